@@ -1,0 +1,245 @@
+"""Structured configs (dataclasses) for every Hydra config group, and their checks.
+
+The dataclasses are the schema: Hydra refuses a misspelt key or a wrong type with
+the key's name before a run starts.  ``validate`` adds the checks a type cannot
+express (n >= 3, k2 >= 0, the object inside the camera circle, ...), each raising
+``ConfigError`` with the dotted key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+from .errors import ConfigError
+
+__all__ = ["Config", "register_configs", "validate"]
+
+
+@dataclass
+class PoseConfig:
+    x_mm: float = 0.0
+    y_mm: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass
+class ObjectConfig:
+    name: str = MISSING
+    kind: str = "polygon"  # polygon | circle | ellipse | half_disk
+    vertices_mm: Optional[List[List[float]]] = None
+    radius_mm: Optional[float] = None
+    axes_mm: Optional[List[float]] = None  # ellipse semi-axes (a along local x, b along y)
+    height_mm: float = 138.0
+    pose: PoseConfig = field(default_factory=PoseConfig)
+    color_bgr: List[int] = field(default_factory=lambda: [40, 40, 200])
+
+
+@dataclass
+class CameraConfig:
+    """The unified (Mei) model; ``file`` (a calibration YAML) overrides the numbers."""
+
+    name: str = "paper_omni"
+    file: Optional[str] = None
+    image_size: List[int] = field(default_factory=lambda: [640, 480])
+    fx: float = 66.5
+    fy: float = 66.5
+    cx: float = 319.5
+    cy: float = 239.5
+    skew: float = 0.0
+    D: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    xi: float = 0.95
+    tilt_rpy_deg: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    max_elevation_deg: float = 45.0
+    min_depression_deg: float = 80.0
+
+
+@dataclass
+class PathConfig:
+    """The camera path: n poses on a circle at the grasp-plane height."""
+
+    radius_mm: float = 200.0
+    center_mm: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    arc_deg: float = 360.0  # a full circle spaces the n views by 360/n; a partial arc includes both ends
+    start_deg: float = -90.0  # polar angle (CCW from +x) of the first camera position
+    yaw_mode: str = "face_center"  # face_center | fixed
+    fixed_yaw_deg: float = 0.0
+
+
+@dataclass
+class CaptureConfig:
+    """Where the views come from; ``_target_`` names the rig class (see softgrasp/hardware)."""
+
+    _target_: str = "softgrasp.hardware.sim.rig.SimRig"
+    name: str = "sim"
+    path: PathConfig = field(default_factory=PathConfig)
+    grasp_plane_z_mm: float = 69.0
+    supersample: bool = True
+    dataset: Optional[str] = None
+    retries: int = 2
+    timeout_ms: int = 1000
+    extra: Dict[str, Any] = field(default_factory=dict)  # a lab backend's own options
+
+
+@dataclass
+class NoiseConfig:
+    """Noise injected by the simulator; each term can also be set alone (noise.pixel_sigma=3)."""
+
+    name: str = "none"
+    pixel_sigma: float = 0.0  # Gaussian pixel noise, 8-bit levels
+    blur_sigma_px: float = 0.0  # Gaussian optical blur
+    salt_pepper: float = 0.0  # fraction of pixels set to 0 or 255
+    pose_xy_mm: float = 0.0  # σ of the arm's position error per view
+    pose_z_mm: float = 0.0
+    pose_yaw_deg: float = 0.0  # σ of the arm's yaw error per view
+    calib_center_px: float = 0.0  # σ of the error of the calibrated image centre (per run)
+    calib_xi: float = 0.0  # σ of the error of the calibrated ξ (per run)
+
+
+@dataclass
+class SegmentConfig:
+    red_threshold: float = 40.0  # R - (G+B)/2 above this (8-bit levels) is object
+    open_px: int = 1  # morphological opening radius (salt removal)
+    close_px: int = 1  # closing radius (pepper removal)
+    min_area_px: int = 30  # connected components smaller than this are noise
+
+
+@dataclass
+class ScanConfig:
+    method: str = "coverage"  # coverage | crossing | binary (the paper's first pixel inside)
+    samples: int = 4096  # points on the scan curve (0.09° apart)
+    window_px: float = 2.5  # half-width over which coverage is integrated at an edge
+    level_px: List[float] = field(default_factory=lambda: [2.5, 6.0])  # where object/background levels are read
+    merge_gap_deg: float = 1.0  # arcs closer than this are one (pepper noise inside the object)
+    min_arc_deg: float = 0.5  # arcs narrower than this are noise
+
+
+@dataclass
+class EdgeFilterConfig:
+    tol_mm: float = 0.35  # a silhouette line "passes through" a vertex within this distance
+    min_lines: int = 3  # a fake vertex is touched by 2 lines; a corner by many
+    min_span_deg: float = 25.0  # the lines through a real corner turn by its exterior angle
+
+
+@dataclass
+class PerceptionConfig:
+    name: str = "camera"
+    oracle: bool = False  # skip capture..edge-filter: use the exact cross-section, true corners real
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    scan: ScanConfig = field(default_factory=ScanConfig)
+    edges: EdgeFilterConfig = field(default_factory=EdgeFilterConfig)
+
+
+@dataclass
+class GraspConfig:
+    normalize: bool = True  # divide d by the radius of the hull's smallest enclosing circle
+    grid: int = 3600  # line directions over [0, 180°) besides the exact vertex directions
+    vertex_capture_mm: float = 0.0  # a contact this close to a real vertex holds the vertex
+
+
+@dataclass
+class ExecuteConfig:
+    name: str = "dryrun"
+    backend: str = "dryrun"  # dryrun | mujoco
+    open_margin_mm: float = 15.0
+    tip_radius_mm: float = 9.0
+    clearance_mm: float = 30.0  # height above the object's top for the approach
+    friction: float = 1.0
+    grip_force_n: float = 15.0
+    extra: Dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class RecordingConfig:
+    enabled: bool = True
+    images: bool = True  # log every view's image and mask (the largest part of run.rrd)
+
+
+@dataclass
+class MetricsConfig:
+    corner_tol_mm: float = 1.0  # a hull vertex within this of a true corner is that corner
+
+
+@dataclass
+class Config:
+    k1: float = 1.0
+    k2: float = 0.01
+    n: int = 36
+    seed: int = 0
+    object: ObjectConfig = field(default_factory=ObjectConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    capture: CaptureConfig = field(default_factory=CaptureConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+    execute: ExecuteConfig = field(default_factory=ExecuteConfig)
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+
+
+def register_configs() -> None:
+    """Store the schema so ``conf/config.yaml`` can extend it (defaults: base_config)."""
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=Config)
+
+
+def _finite(cfg, key: str, lo: float | None = None, strict: bool = False) -> float:
+    node = cfg
+    for part in key.split("."):
+        node = node[part]
+    try:
+        v = float(node)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"must be a number, got {node!r}") from None
+    if not np.isfinite(v):
+        raise ConfigError(key, f"must be finite, got {v}")
+    if lo is not None and (v <= lo if strict else v < lo):
+        raise ConfigError(key, f"must be {'>' if strict else '>='} {lo}, got {v:g}")
+    return v
+
+
+def validate(cfg) -> None:
+    """Check what types cannot; raise ConfigError naming the key."""
+    if int(cfg.n) < 3:
+        raise ConfigError("n", f"need at least 3 views for a bounded visual hull, got n={cfg.n}")
+    if int(cfg.n) > 3600:
+        raise ConfigError("n", f"at most 3600 views, got n={cfg.n}")
+    k1 = _finite(cfg, "k1", 0.0)
+    k2 = _finite(cfg, "k2", 0.0)
+    if k1 == 0 and k2 == 0:
+        raise ConfigError("k1", "k1 and k2 are both 0: the criterion J would be constant")
+    if int(cfg.grasp.grid) < 36:
+        raise ConfigError("grasp.grid", f"need at least 36 directions, got {cfg.grasp.grid}")
+    _finite(cfg, "grasp.vertex_capture_mm", 0.0)
+    for key in ("pixel_sigma", "blur_sigma_px", "salt_pepper", "pose_xy_mm", "pose_z_mm",
+                "pose_yaw_deg", "calib_center_px", "calib_xi"):
+        _finite(cfg, f"noise.{key}", 0.0)
+    if float(cfg.noise.salt_pepper) > 0.5:
+        raise ConfigError("noise.salt_pepper", "is a fraction of pixels, at most 0.5")
+    p = cfg.perception
+    if p.scan.method not in ("coverage", "crossing", "binary"):
+        raise ConfigError("perception.scan.method", f"unknown {p.scan.method!r} (coverage, crossing, binary)")
+    if int(p.scan.samples) < 360:
+        raise ConfigError("perception.scan.samples", f"need at least 360, got {p.scan.samples}")
+    _finite(cfg, "perception.edges.tol_mm", 0.0, strict=True)
+    if int(p.edges.min_lines) < 2:
+        raise ConfigError("perception.edges.min_lines", "must be >= 2 (every hull vertex has 2 lines)")
+    path = cfg.capture.path
+    _finite(cfg, "capture.path.radius_mm", 0.0, strict=True)
+    arc = _finite(cfg, "capture.path.arc_deg", 0.0, strict=True)
+    if arc > 360:
+        raise ConfigError("capture.path.arc_deg", f"at most 360, got {arc:g}")
+    if path.yaw_mode not in ("face_center", "fixed"):
+        raise ConfigError("capture.path.yaw_mode", f"unknown {path.yaw_mode!r} (face_center, fixed)")
+    if int(cfg.capture.retries) < 0:
+        raise ConfigError("capture.retries", "must be >= 0")
+    for key in ("open_margin_mm", "tip_radius_mm", "clearance_mm"):
+        _finite(cfg, f"execute.{key}", 0.0)
+    _finite(cfg, "execute.friction", 0.0, strict=True)
+    _finite(cfg, "execute.grip_force_n", 0.0, strict=True)
+    if cfg.execute.backend not in ("dryrun", "mujoco"):
+        raise ConfigError("execute.backend", f"unknown {cfg.execute.backend!r} (dryrun, mujoco)")

@@ -1,0 +1,1 @@
+"""Simulated hardware: a renderer for the omnidirectional camera, an arm, a hand."""

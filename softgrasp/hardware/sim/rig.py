@@ -1,0 +1,100 @@
+"""The simulated rig: an arm with pose error carrying the rendered omnidirectional camera."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ...camera_model import CameraModel
+from ...errors import ConfigError
+from ...objects import SceneObject
+from ..base import CaptureRig, Frame, Pose
+from .render import Scene, render_view
+
+__all__ = ["SimRig", "circle_poses", "apply_image_noise"]
+
+
+def circle_poses(path, n: int, z_mm: float) -> list[Pose]:
+    """n poses on the path circle; yaw faces the centre (as an arm circling it would) or is fixed."""
+    cx, cy = (float(v) for v in path.center_mm)
+    arc = float(path.arc_deg)
+    if abs(arc - 360.0) < 1e-9:
+        ang = float(path.start_deg) + np.arange(n) * 360.0 / n
+    else:
+        ang = np.linspace(float(path.start_deg), float(path.start_deg) + arc, n)
+    out = []
+    for a in ang:
+        x = cx + float(path.radius_mm) * np.cos(np.deg2rad(a))
+        y = cy + float(path.radius_mm) * np.sin(np.deg2rad(a))
+        # forward (image-up) is +y at yaw 0; facing the centre means forward = a + 180°.
+        yaw = (a + 90.0) if path.yaw_mode == "face_center" else float(path.fixed_yaw_deg)
+        out.append(Pose(x, y, z_mm, float((yaw + 180.0) % 360.0 - 180.0)))
+    return out
+
+
+def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator) -> np.ndarray:
+    """Blur, Gaussian pixel noise and salt-and-pepper on a float BGR image -> uint8."""
+    out = img
+    if noise.blur_sigma_px > 0:
+        out = cv2.GaussianBlur(out, (0, 0), float(noise.blur_sigma_px))
+    if noise.pixel_sigma > 0:
+        out = out + rng.normal(0.0, float(noise.pixel_sigma), out.shape).astype(np.float32)
+    out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    if noise.salt_pepper > 0:
+        m = rng.random(out.shape[:2]) < float(noise.salt_pepper)
+        out[m] = np.where(rng.random(int(m.sum())) < 0.5, 0, 255)[:, None].astype(np.uint8)
+    return out
+
+
+class SimRig(CaptureRig):
+    """Renders the object through the true camera from the true pose; reports noisy ones.
+
+    Pose noise is the arm's error: the image is taken from where the arm really is,
+    the reported pose is the commanded one plus nothing (the arm believes it is
+    there).  Calibration noise perturbs the model handed to perception.
+    """
+
+    def __init__(self, capture_cfg, camera: CameraModel, obj: SceneObject | None, noise, seed: int):
+        if obj is None:
+            raise ConfigError("capture", "the simulated rig needs an object (object=...)")
+        self.cfg, self.true_camera, self.truth, self.noise, self.seed = capture_cfg, camera, obj, noise, int(seed)
+        self.grasp_plane_z_mm = float(capture_cfg.grasp_plane_z_mm)
+        self.scene = Scene(obj)
+        rng = np.random.default_rng([self.seed, 1])
+        dc = rng.normal(0.0, float(noise.calib_center_px), 2)
+        dxi = rng.normal(0.0, float(noise.calib_xi))
+        self.camera_model = camera.with_changes(cx=camera.cx + dc[0], cy=camera.cy + dc[1], xi=camera.xi + dxi)
+        self._check_scene()
+
+    def _check_scene(self) -> None:
+        path = self.cfg.path
+        c = np.asarray(path.center_mm, float)
+        dist = np.hypot(*(self.truth.polygon - c).T).max()
+        clearance = float(path.radius_mm) - dist
+        if clearance < 20.0:
+            raise ConfigError(
+                "object.pose",
+                f"the object reaches {dist:.1f} mm from the camera path's centre but the camera "
+                f"circles at capture.path.radius_mm={float(path.radius_mm):g}: it must stay at least "
+                f"20 mm inside the camera circle",
+            )
+        if not (0.0 < self.grasp_plane_z_mm < self.truth.height_mm):
+            raise ConfigError("capture.grasp_plane_z_mm",
+                              f"{self.grasp_plane_z_mm:g} mm must lie between the table and the object's "
+                              f"top ({self.truth.height_mm:g} mm)")
+
+    def planned_poses(self, n: int) -> list[Pose]:
+        return circle_poses(self.cfg.path, n, self.grasp_plane_z_mm)
+
+    def true_pose(self, view: int, pose: Pose) -> Pose:
+        """Where the arm really is when commanded to ``pose`` (seeded per view)."""
+        rng = np.random.default_rng([self.seed, 2, view])
+        e = rng.normal(0.0, 1.0, 4) * [self.noise.pose_xy_mm, self.noise.pose_xy_mm,
+                                        self.noise.pose_z_mm, self.noise.pose_yaw_deg]
+        return Pose(pose.x_mm + e[0], pose.y_mm + e[1], pose.z_mm + e[2], pose.yaw_deg + e[3])
+
+    def capture(self, view: int, pose: Pose) -> Frame:
+        img = render_view(self.true_camera, self.scene, self.true_pose(view, pose).as_tuple(),
+                          supersample=bool(self.cfg.supersample))
+        rng = np.random.default_rng([self.seed, 3, view])
+        return Frame(view, apply_image_noise(img, self.noise, rng), pose)

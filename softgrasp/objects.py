@@ -1,0 +1,165 @@
+"""Objects of the scene: prisms and columns standing on the table.
+
+An object is a cross-section (the same at every height, z from 0 to
+``height_mm``) placed at a pose (x, y, yaw) in the world frame, millimetres.
+Two views of it are kept:
+
+* ``polygon`` — the cross-section as a CCW polygon in the world frame (curves
+  densified finely enough that the chord error is far below a micrometre), with a
+  flag per vertex saying whether it is a true corner (an edge of the prism);
+* ``pieces`` — convex pieces described exactly (half-planes, optionally one
+  ellipse) for the renderer's ray casting, so a circle renders as a circle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from .errors import ConfigError
+
+__all__ = ["ConvexPiece", "SceneObject", "build_object", "PAPER_OBJECTS"]
+
+PAPER_OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
+_CURVE_SEGMENTS = 2048  # chord error 18 mm * (1 - cos(pi/2048)) = 2e-5 mm
+
+
+@dataclass(frozen=True)
+class ConvexPiece:
+    """A convex 2-D region {p : A p <= b} ∩ optional ellipse {(p-c)^T Q (p-c) <= 1}, world mm."""
+
+    A: np.ndarray  # (E, 2) outward unit normals
+    b: np.ndarray  # (E,)
+    ellipse_c: np.ndarray | None = None  # (2,)
+    ellipse_Q: np.ndarray | None = None  # (2, 2) symmetric positive definite
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """A vertical prism or column: what the simulator renders and metrics compare to."""
+
+    name: str
+    polygon: np.ndarray  # (K, 2) CCW, world mm, not closed
+    corners: np.ndarray  # (K,) bool: vertex is a true corner of the prism
+    pieces: tuple[ConvexPiece, ...]
+    height_mm: float
+    color_bgr: tuple[int, int, int] = (40, 40, 200)
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> Polygon:
+        return Polygon(self.polygon)
+
+    @property
+    def centroid(self) -> np.ndarray:
+        c = self.shape.centroid
+        return np.array([c.x, c.y])
+
+    @property
+    def is_convex(self) -> bool:
+        return len(self.pieces) == 1
+
+    def corner_points(self) -> np.ndarray:
+        return self.polygon[self.corners]
+
+
+def _rot(yaw_deg: float) -> np.ndarray:
+    a = np.deg2rad(yaw_deg)
+    return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+
+
+def _halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Outward normals and offsets of a CCW convex polygon's edges."""
+    e = np.roll(poly, -1, axis=0) - poly
+    n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return n, np.einsum("ij,ij->i", n, poly)
+
+
+def _ccw(poly: np.ndarray) -> np.ndarray:
+    x, y = poly[:, 0], poly[:, 1]
+    area2 = np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)
+    return poly if area2 > 0 else poly[::-1]
+
+
+def _convex_pieces(poly: np.ndarray) -> list[np.ndarray]:
+    """Split a simple polygon into convex CCW pieces (itself when convex)."""
+    shp = Polygon(poly)
+    if shp.convex_hull.area - shp.area <= 1e-9 * max(shp.area, 1.0):
+        return [poly]
+    tris = shapely.constrained_delaunay_triangles(shp)
+    return [_ccw(np.asarray(t.exterior.coords)[:-1]) for t in shapely.get_parts(tris)]
+
+
+def _validate_polygon(verts: np.ndarray, key: str) -> Polygon:
+    if verts.ndim != 2 or verts.shape[1] != 2 or len(verts) < 3:
+        raise ConfigError(key, f"need at least 3 [x, y] vertices in mm, got shape {verts.shape}")
+    if not np.all(np.isfinite(verts)):
+        raise ConfigError(key, "vertices must be finite numbers")
+    shp = Polygon(verts)
+    if not shp.is_valid or shp.area < 1.0:
+        raise ConfigError(key, "the vertices do not form a simple polygon of positive area "
+                               "(self-intersecting, repeated or collinear points?)")
+    return shp
+
+
+def build_object(cfg) -> SceneObject:
+    """Build a SceneObject from an ``object`` config node.
+
+    ``cfg`` has ``name``, ``kind`` (polygon | circle | ellipse | half_disk),
+    the shape's parameters (``vertices_mm``, ``radius_mm``, ``axes_mm``),
+    ``height_mm`` and ``pose`` (``x_mm``, ``y_mm``, ``yaw_deg``); the shape's
+    local frame is rotated by yaw about its origin, then moved to (x, y).
+    """
+    kind = str(cfg.kind)
+    height = float(cfg.height_mm)
+    if not np.isfinite(height) or height <= 0:
+        raise ConfigError("object.height_mm", f"must be > 0, got {cfg.height_mm}")
+    R, t = _rot(float(cfg.pose.yaw_deg)), np.array([float(cfg.pose.x_mm), float(cfg.pose.y_mm)])
+    if not np.all(np.isfinite(t)) or not np.isfinite(float(cfg.pose.yaw_deg)):
+        raise ConfigError("object.pose", "x_mm, y_mm and yaw_deg must be finite")
+
+    def place(p: np.ndarray) -> np.ndarray:
+        return p @ R.T + t
+
+    th = np.linspace(0.0, 2 * np.pi, _CURVE_SEGMENTS, endpoint=False)
+    if kind == "polygon":
+        verts = np.asarray(cfg.vertices_mm, dtype=float)
+        _validate_polygon(verts, "object.vertices_mm")
+        poly = _ccw(place(verts))
+        corners = np.ones(len(poly), bool)
+        pieces = [ConvexPiece(*_halfplanes(p)) for p in _convex_pieces(poly)]
+    elif kind in ("circle", "ellipse"):
+        if kind == "circle":
+            a = b = float(cfg.radius_mm)
+            key = "object.radius_mm"
+        else:
+            a, b = (float(v) for v in cfg.axes_mm)
+            key = "object.axes_mm"
+        if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
+            raise ConfigError(key, f"must be > 0, got {a}, {b}")
+        local = np.stack([a * np.cos(th), b * np.sin(th)], axis=1)
+        poly = place(local)
+        corners = np.zeros(len(poly), bool)
+        Ql = np.diag([1 / a**2, 1 / b**2])
+        pieces = [ConvexPiece(np.zeros((0, 2)), np.zeros(0), t.copy(), R @ Ql @ R.T)]
+    elif kind == "half_disk":
+        r = float(cfg.radius_mm)
+        if not (r > 0 and np.isfinite(r)):
+            raise ConfigError("object.radius_mm", f"must be > 0, got {r}")
+        arc = np.linspace(0.0, np.pi, _CURVE_SEGMENTS // 2 + 1)
+        local = np.stack([r * np.cos(arc), r * np.sin(arc)], axis=1)  # flat face on y = 0
+        poly = place(local)
+        corners = np.zeros(len(poly), bool)
+        corners[[0, -1]] = True
+        n_out = R @ np.array([0.0, -1.0])
+        Ql = np.eye(2) / r**2
+        pieces = [ConvexPiece(n_out[None, :], np.array([n_out @ t]), t.copy(), R @ Ql @ R.T)]
+    else:
+        raise ConfigError("object.kind", f"unknown kind {kind!r} (polygon, circle, ellipse, half_disk)")
+    color = tuple(int(c) for c in cfg.get("color_bgr", (40, 40, 200)))
+    return SceneObject(name=str(cfg.name), polygon=poly, corners=corners, pieces=tuple(pieces),
+                       height_mm=height, color_bgr=color)
