@@ -1,0 +1,890 @@
+"""Physics execution of a planned two-finger grasp in MuJoCo (step 8, "execute").
+
+The scene is built with MuJoCo's model-building API (:class:`mujoco.MjSpec`), never
+from an XML template: a table, the object as the true prism (its cross-section
+extruded into a mesh, its mass from a density) and a hand of two fingers with round
+soft tips carried by an actuated wrist. The hand then runs the paper's sequence: above
+the centroid → open wider than d → descend to the grasp plane with the closing
+direction along the planned line → close with a force limit → lift → hold, and the
+result says whether the object was lifted and held.
+
+Frames and units
+----------------
+- Inputs and outputs are in the world frame of DESIGN.md §2: millimetres, x east,
+  y north, z up, table top at z = 0; angles in degrees.
+- Inside MuJoCo everything is SI (metres, kilograms, seconds, newtons): MuJoCo's
+  default solver tolerances and contact softness assume SI magnitudes, so the
+  conversion happens once, at the boundary (``_MM``).
+- The hand frame (body ``wrist``): origin in the grasp plane between the two
+  fingertip centres, x along the closing line (from contact 1 to contact 2), z up.
+
+Contact model (DESIGN.md §7, measured in a MuJoCo 4.0.1 prototype)
+------------------------------------------------------------------
+Elliptic friction cones, ``condim`` 4 (torsional friction: a soft tip's contact patch
+resists spin about the normal) and ``impratio`` 10 (reduces the creep of MuJoCo's soft
+constraints, which otherwise lets a friction-held grasp slide at any μ). Measured
+here: impratio 10 alone still leaves a *torsional* creep that turns the face–face
+grasp about its closing line by ~9° a second at every μ, so ``noslip_iterations`` (10)
+is on by default; with it the face–face grasp of the 67 mm triangle holds exactly from
+μ = tan 22.5° (0.41–0.42) and the vertex–face grasp from μ = weight/(2·grip) (0.05–0.06),
+the Coulomb limits. The wrist is driven through joints and position actuators, not
+mocap: mocap motion carries no velocity into the contact, so it cannot lift an object
+by friction.
+
+MuJoCo's warning handler is process-wide: :func:`simulate_grasp` swaps it for the
+duration of a run, so run simulations in separate processes, not threads.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import mujoco
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
+
+from softgrasp.errors import ConfigError, StageError
+from softgrasp.grasp_quality import DEFAULT_PATCH_RADIUS_MM, soft_contact_torsion_mm
+
+__all__ = [
+    "MujocoHandConfig",
+    "GraspExecution",
+    "TraceFrame",
+    "ContactSample",
+    "simulate_grasp",
+    "soft_contact_torsion_mm",
+    "tip_centres_mm",
+]
+
+_MM = 1e-3  # metres per millimetre
+
+# Hand build (not physics knobs a user tunes, so not in the config). Masses are
+# plausible for a light gripper; the hand is gravity-compensated, so they only set the
+# inertia the position servos have to move.
+_TIP_MASS_KG = 0.02
+_LINK_MASS_KG = 0.02
+_PALM_MASS_KG = 0.3
+_LINK_RADIUS_FRAC = 0.45  # finger link radius / tip radius: < 1 so a vertical face
+#                           touched by the tip is never touched by the link above it
+_PALM_HALF_THICK_MM = 5.0
+_PALM_HALF_WIDTH_MM = 12.0
+
+_ARM_ARMATURE = 0.01  # kg (slides) / kg·m² (yaw): reflected motor inertia of the arm
+_FINGER_ARMATURE = 0.05  # kg: reflected inertia of the finger drive (a geared motor)
+
+# Servo gains. Stiff enough that lifting the object sags the wrist by < 0.1 mm
+# (0.15 kg · g / 2e4 N/m). The position gain is integrated explicitly (implicitfast
+# treats only the damping implicitly), so every gain is capped at ω·dt ≤ 0.6 for the
+# inertia it drives: a larger timestep gives softer servos instead of a blow-up.
+_KP_XYZ = 2.0e4  # N/m
+_KP_YAW = 50.0  # N·m/rad
+_OMEGA_DT_MAX = 0.6
+_GRIP_LAG_MM = 5.0  # the closing servo saturates at grip_force_n after this much lag
+_GRIP_SQUEEZE_MM = 12.0  # closing target goes this far past the planned contacts, per
+#                         finger, before it steps on to the saturating target
+_CLOSE_SPEED_MM_S = 60.0  # per finger: a gentle touch (a real gripper closes this slow)
+
+_WARNINGS_FATAL = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
+    mujoco.mjtWarning.mjWARN_INERTIA,
+)
+
+
+@dataclass
+class MujocoHandConfig:
+    """Physics and hand parameters of the MuJoCo execution (config group ``execute``).
+
+    Lengths in mm, forces in N, times in s, density in kg/m³, angles in degrees.
+    """
+
+    friction: float = 1.0
+    """μ_f, sliding friction between fingertip and object (dimensionless)."""
+    tip_radius_mm: float = 9.0
+    """Radius of each spherical soft fingertip."""
+    grip_force_n: float = 15.0
+    """Force limit of the closing actuator: the normal load each finger applies."""
+    solref_timeconst_s: float = 0.01
+    """Fingertip contact softness (MuJoCo solref time constant). §7: 0.01–0.02 holds a
+    15 N grip on an edge, 0.03 is so soft the tip sinks ~ a tip radius and fails."""
+    solref_dampratio: float = 1.0
+    """Fingertip contact damping ratio (MuJoCo solref[1]); 1 = critically damped."""
+    condim: int = 4
+    """Contact dimensionality: 4 adds torsional friction (soft finger), 6 adds rolling."""
+    impratio: float = 10.0
+    """Friction-to-normal impedance ratio; ≥ 10 suppresses frictional creep (§7)."""
+    cone: Literal["elliptic", "pyramidal"] = "elliptic"
+    """Friction cone model; §7: pyramidal makes the face–face grasp fail at every μ."""
+    noslip_iterations: int = 10
+    """MuJoCo noslip post-processing iterations (0 = off). On by default: MuJoCo's
+    soft friction lets a held object creep at a rate set by the regulariser, not by μ.
+    With impratio 10 alone, torsional creep turns the face–face grasp ~13° about the
+    closing line in a 1 s hold at every μ (51° in 3 s), though the load is < 10 % of
+    the torsional friction limit; noslip removes that creep and leaves Coulomb
+    friction (tests/hardware/test_mujoco_hand.py shows both)."""
+    timestep_s: float = 0.002
+    """Integration step."""
+    density_kg_m3: float = 500.0
+    """Object density. 500 kg/m³ is dry softwood or a dense foam block: the 67 mm
+    triangular prism then weighs 0.155 kg, so weight/(2·grip) = 0.05, the §7 prototype's
+    low-friction limit of the vertex grasp; a solid plastic (1200) would triple it."""
+    torsional_patch_radius_mm: float = DEFAULT_PATCH_RADIUS_MM
+    """Contact patch radius of the soft tip for torsional friction (see
+    :func:`soft_contact_torsion_mm`); about what a 9 mm gel tip shows under 15 N."""
+    table_friction: float = 0.5
+    """Friction between the object and the table (wood on wood)."""
+    open_margin_mm: float = 15.0
+    """Each finger opens this far beyond its planned contact: aperture = d + 2·margin."""
+    lift_mm: float = 50.0
+    """How far the wrist lifts after closing."""
+    hold_s: float = 1.0
+    """How long the lifted object is held before success is judged."""
+    approach_clearance_mm: float = 30.0
+    """Fingertips hover this far above the object's top before descending."""
+    max_aperture_mm: float = 150.0
+    """Largest gap between the fingertip surfaces the hand can open to."""
+    finger_length_mm: float = 120.0
+    """Tip centre to palm underside; the palm must clear the object's top."""
+    max_slip_mm: float = 5.0
+    """Success: the object moves less than this relative to the fingers."""
+    max_rotation_deg: float = 10.0
+    """Success: the object turns less than this relative to the fingers."""
+    vertex_tol_mm: float = 0.5
+    """A contact this close to a polygon vertex counts as a vertex contact."""
+    contact_tol_mm: float = 1.0
+    """A planned contact must lie this close to the object's boundary when its normal
+    is taken from the cross-section."""
+
+    def validate(self) -> "MujocoHandConfig":
+        """Raise :class:`ConfigError` (key ``execute.<field>``) on an unusable value."""
+
+        def need(ok: bool, key: str, msg: str) -> None:
+            if not ok:
+                raise ConfigError(f"execute.{key}", msg)
+
+        for name in (
+            "friction", "tip_radius_mm", "grip_force_n", "solref_timeconst_s",
+            "solref_dampratio", "impratio", "timestep_s", "density_kg_m3",
+            "torsional_patch_radius_mm", "table_friction", "open_margin_mm", "lift_mm",
+            "hold_s", "approach_clearance_mm", "max_aperture_mm", "finger_length_mm",
+            "max_slip_mm", "max_rotation_deg", "vertex_tol_mm", "contact_tol_mm",
+        ):
+            v = getattr(self, name)
+            need(isinstance(v, (int, float)) and math.isfinite(v), name,
+                 f"must be a finite number, got {v!r}")
+        need(self.friction > 0, "friction",
+             f"μ_f must be > 0 (a frictionless finger cannot lift anything), got {self.friction}")
+        need(self.tip_radius_mm > 0, "tip_radius_mm", f"must be > 0, got {self.tip_radius_mm}")
+        need(self.grip_force_n > 0, "grip_force_n", f"must be > 0, got {self.grip_force_n}")
+        # Above 5 ms the capped servos get too soft to track the sequence.
+        need(0 < self.timestep_s <= 0.005, "timestep_s",
+             f"must be in (0, 0.005] s, got {self.timestep_s}")
+        # MuJoCo's soft contacts are only resolved if the constraint time constant spans
+        # at least two steps; below that it silently clamps and the tips go stiff/unstable.
+        need(self.solref_timeconst_s >= 2 * self.timestep_s, "solref_timeconst_s",
+             f"must be ≥ 2 × timestep_s = {2 * self.timestep_s:g} s, got {self.solref_timeconst_s}")
+        need(self.solref_dampratio > 0, "solref_dampratio",
+             f"must be > 0, got {self.solref_dampratio}")
+        need(self.condim in (1, 3, 4, 6), "condim",
+             f"must be one of 1, 3, 4, 6 (MuJoCo contact dimensionality), got {self.condim}")
+        need(self.impratio >= 1, "impratio", f"must be ≥ 1, got {self.impratio}")
+        need(self.cone in ("elliptic", "pyramidal"), "cone",
+             f"must be 'elliptic' or 'pyramidal', got {self.cone!r}")
+        need(isinstance(self.noslip_iterations, int) and self.noslip_iterations >= 0,
+             "noslip_iterations", f"must be an integer ≥ 0, got {self.noslip_iterations!r}")
+        need(self.density_kg_m3 > 0, "density_kg_m3", f"must be > 0, got {self.density_kg_m3}")
+        need(self.torsional_patch_radius_mm >= 0, "torsional_patch_radius_mm",
+             f"must be ≥ 0, got {self.torsional_patch_radius_mm}")
+        need(self.table_friction > 0, "table_friction", f"must be > 0, got {self.table_friction}")
+        need(self.open_margin_mm > 0, "open_margin_mm", f"must be > 0, got {self.open_margin_mm}")
+        need(self.lift_mm > self.max_slip_mm, "lift_mm",
+             f"must exceed max_slip_mm = {self.max_slip_mm} (else a dropped object "
+             f"passes), got {self.lift_mm}")
+        need(self.hold_s >= 0, "hold_s", f"must be ≥ 0, got {self.hold_s}")
+        need(self.approach_clearance_mm > 0, "approach_clearance_mm",
+             f"must be > 0, got {self.approach_clearance_mm}")
+        need(self.max_aperture_mm > 0, "max_aperture_mm", f"must be > 0, got {self.max_aperture_mm}")
+        need(self.finger_length_mm > self.tip_radius_mm, "finger_length_mm",
+             f"must exceed tip_radius_mm = {self.tip_radius_mm}, got {self.finger_length_mm}")
+        need(self.max_slip_mm > 0, "max_slip_mm", f"must be > 0, got {self.max_slip_mm}")
+        need(0 < self.max_rotation_deg < 180, "max_rotation_deg",
+             f"must be in (0, 180), got {self.max_rotation_deg}")
+        need(self.vertex_tol_mm >= 0, "vertex_tol_mm", f"must be ≥ 0, got {self.vertex_tol_mm}")
+        need(self.contact_tol_mm > 0, "contact_tol_mm", f"must be > 0, got {self.contact_tol_mm}")
+        return self
+
+
+@dataclass
+class ContactSample:
+    """One fingertip/link–object or hand–table contact at a trace instant (world frame)."""
+
+    pos_mm: np.ndarray
+    """(3,) contact point, mm."""
+    normal: np.ndarray
+    """(3,) unit contact normal, pointing from ``geom1`` to ``geom2``."""
+    force_n: np.ndarray
+    """(3,) contact force on ``geom2`` in the world frame, N."""
+    geom1: str
+    geom2: str
+
+
+@dataclass
+class TraceFrame:
+    """One ~50 Hz sample of the simulation for 3-D logging (world frame, mm)."""
+
+    t_s: float
+    phase: str
+    object_pos_mm: np.ndarray
+    """(3,) object body origin: the cross-section centroid at table height, mm."""
+    object_quat_wxyz: np.ndarray
+    """(4,) object orientation, scalar first."""
+    tip_pos_mm: np.ndarray
+    """(2, 3) fingertip sphere centres, mm."""
+    wrist_pos_mm: np.ndarray
+    """(3,) hand-frame origin, mm."""
+    wrist_yaw_deg: float
+    contacts: list[ContactSample] = field(default_factory=list)
+
+
+@dataclass
+class GraspExecution:
+    """Outcome of one simulated grasp. Lengths in mm, forces in N, angles in degrees."""
+
+    success: bool
+    """Lifted and held: rose with the hand, turned and slipped less than the limits."""
+    reason: str
+    """Why it failed (or, on success, the numbers that passed)."""
+    lift_mm: float
+    """Rise of the object's grasp-plane centroid from its rest height, end of hold."""
+    slip_mm: float
+    """Largest displacement of that point relative to the hand during lift and hold."""
+    rotation_deg: float
+    """Largest rotation of the object relative to the hand during lift and hold."""
+    peak_contact_force_n: list[float]
+    """Peak total normal force on each finger (tip and link) over close, lift and hold."""
+    collision_on_descent: bool
+    """A hand geom touched the object or the table before the close phase."""
+    collision_detail: list[str]
+    """One line per first touch (phase, time, geoms, point) before the close phase."""
+    aperture_mm: float
+    """Gap between the fingertip surfaces when open, along the closing line."""
+    d_mm: float
+    """Planned contact distance |c2 − c1|."""
+    closed_gap_mm: float
+    """Gap between the fingertip surfaces after closing (before the lift)."""
+    finger_offset_mm: float
+    """Lateral offset between the two fingers' closing paths (0 for a parallel jaw);
+    needed when the two face normals are not symmetric about the closing line."""
+    max_penetration_mm: float
+    """Deepest fingertip–object penetration (soft-contact sink) seen."""
+    object_mass_kg: float
+    sim_time_s: float
+    wall_time_ms: float
+    trace: list[TraceFrame] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe values (plain floats, bools, strings, lists), without the trace."""
+        out: dict[str, Any] = {}
+        for k, v in asdict(self).items():
+            if k == "trace":
+                continue
+            if isinstance(v, (bool, np.bool_)):
+                out[k] = bool(v)
+            elif isinstance(v, (float, int, np.floating, np.integer)):
+                out[k] = float(v) if math.isfinite(float(v)) else None
+            elif isinstance(v, list):
+                out[k] = [float(x) if isinstance(x, (float, np.floating)) else x for x in v]
+            else:
+                out[k] = v
+        return out
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def _as_polygon(cross_section_mm: np.ndarray) -> Polygon:
+    cs = np.asarray(cross_section_mm, dtype=float)
+    if cs.ndim != 2 or cs.shape[1] != 2 or cs.shape[0] < 3:
+        raise StageError("execute", f"cross_section_mm must be a (K≥3, 2) array, got shape {cs.shape}")
+    if not np.all(np.isfinite(cs)):
+        raise StageError("execute", "cross_section_mm holds a non-finite coordinate")
+    poly = Polygon(cs)
+    if not poly.is_valid or poly.area <= 0:
+        raise StageError("execute", "cross_section_mm is not a valid simple polygon "
+                         f"({shapely.is_valid_reason(poly)})")
+    # CCW is the convention (DESIGN §3); tolerate a CW input rather than mirror the mesh.
+    return orient(poly, 1.0)
+
+
+def _ring(poly: Polygon) -> np.ndarray:
+    """Exterior vertices, CCW, without the closing duplicate, collinear points dropped."""
+    pts = np.asarray(poly.exterior.coords)[:-1]
+    keep = []
+    n = len(pts)
+    for i in range(n):
+        a, b, c = pts[i - 1], pts[i], pts[(i + 1) % n]
+        cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
+        if abs(cross) > 1e-9 * max(1.0, np.linalg.norm(c - a)) ** 2:
+            keep.append(i)
+    return pts[keep]
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _outward_normals(ring: np.ndarray) -> np.ndarray:
+    """Outward unit normal of edge i (from vertex i to i+1) of a CCW ring."""
+    e = np.roll(ring, -1, axis=0) - ring
+    n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def _angle_in_arc(a: float, lo: float, hi: float) -> bool:
+    """Is angle a within the CCW arc from lo to hi (radians)?"""
+    span = (hi - lo) % (2 * math.pi)
+    return (a - lo) % (2 * math.pi) <= span + 1e-12
+
+
+def _contact_normal(ring: np.ndarray, c: np.ndarray, out_dir: np.ndarray,
+                    cfg: MujocoHandConfig, which: str) -> np.ndarray:
+    """Outward unit normal the fingertip must press along to touch the boundary at c.
+
+    On a face it is the face normal. At a vertex (within ``vertex_tol_mm``) the normal
+    is an interval spanned by the two adjacent face normals; a sphere whose centre sits
+    at c + r·n touches c for any n in it, so we use the closing-line direction
+    ``out_dir`` (DESIGN §1 step 7: a soft finger envelops the edge) clamped into it.
+    """
+    normals = _outward_normals(ring)
+    k = len(ring)
+    dv = np.linalg.norm(ring - c, axis=1)
+    iv = int(np.argmin(dv))
+    if dv[iv] <= cfg.vertex_tol_mm:
+        n_prev, n_next = normals[iv - 1], normals[iv]  # edges (iv-1 → iv) and (iv → iv+1)
+        lo, hi = math.atan2(n_prev[1], n_prev[0]), math.atan2(n_next[1], n_next[0])
+        a = math.atan2(out_dir[1], out_dir[0])
+        if _angle_in_arc(a, lo, hi) and (hi - lo) % (2 * math.pi) < math.pi:
+            return _unit(out_dir)
+        # Outside the cone (or a reflex vertex): the tip would touch a face first;
+        # press along the closer face normal so the contact is still at c.
+        return n_prev if np.dot(n_prev, out_dir) >= np.dot(n_next, out_dir) else n_next
+    # Nearest edge by point–segment distance.
+    best, best_d = 0, math.inf
+    for i in range(k):
+        p, q = ring[i], ring[(i + 1) % k]
+        t = np.clip(np.dot(c - p, q - p) / np.dot(q - p, q - p), 0.0, 1.0)
+        d = float(np.linalg.norm(p + t * (q - p) - c))
+        if d < best_d:
+            best, best_d = i, d
+    if best_d > cfg.contact_tol_mm:
+        raise StageError("execute", f"planned contact {which} = ({c[0]:.2f}, {c[1]:.2f}) mm lies "
+                         f"{best_d:.2f} mm from the object's boundary (tolerance "
+                         f"{cfg.contact_tol_mm} mm): pass the planner's normals as "
+                         "contact_normals_out")
+    return normals[best]
+
+
+def tip_centres_mm(contacts_mm: np.ndarray, normals_out: np.ndarray,
+                   tip_radius_mm: float) -> np.ndarray:
+    """Fingertip sphere centres (2, 2) in mm that put the *contact points* on the plan.
+
+    A sphere touching a surface has its centre one radius out along the surface's
+    outward normal from the contact point (DESIGN §7), so t_i = c_i + r·n_i.
+    """
+    return np.asarray(contacts_mm, float) + tip_radius_mm * np.asarray(normals_out, float)
+
+
+def _convex_pieces(poly: Polygon) -> list[np.ndarray]:
+    """Convex CCW pieces whose union is the polygon: itself if convex, else triangles."""
+    ring = _ring(poly)
+    if poly.convex_hull.area - poly.area <= 1e-9 * poly.area:
+        return [ring]
+    # MuJoCo collides a mesh as its convex hull, so a non-convex prism must be split.
+    # A constrained Delaunay triangulation keeps every polygon edge, so the pieces tile
+    # the section exactly; triangles are convex. (Fewer, larger pieces would be faster.)
+    tris = shapely.constrained_delaunay_triangles(Polygon(ring))
+    pieces = []
+    for tri in shapely.get_parts(tris):
+        if tri.area > 1e-9 * poly.area:
+            pieces.append(np.asarray(orient(tri, 1.0).exterior.coords)[:-1])
+    return pieces
+
+
+def _prism_mesh(ring_m: np.ndarray, height_m: float) -> tuple[list[float], list[int]]:
+    """Vertices and outward-wound triangles of a convex prism over a CCW ring (metres)."""
+    k = len(ring_m)
+    verts = np.concatenate([np.c_[ring_m, np.zeros(k)], np.c_[ring_m, np.full(k, height_m)]])
+    faces: list[int] = []
+    for i in range(1, k - 1):
+        faces += [0, i + 1, i]  # bottom cap, facing down
+        faces += [k, k + i, k + i + 1]  # top cap, facing up
+    for i in range(k):
+        j = (i + 1) % k
+        faces += [i, j, k + j, i, k + j, k + i]  # side quad, normal = edge × z (outward)
+    return verts.ravel().tolist(), faces
+
+
+# ------------------------------------------------------------------------ scene build
+
+
+@dataclass
+class _Plan:
+    centroid: np.ndarray  # (2,) mm
+    u: np.ndarray  # (2,) closing direction, contact 1 → contact 2
+    v: np.ndarray  # (2,) lateral, u rotated +90°
+    origin: np.ndarray  # (2,) hand origin in the grasp plane, mm
+    yaw: float  # rad
+    half_span_mm: float  # D/2: axial distance hand origin → each planned tip centre
+    lateral_mm: tuple[float, float]  # each finger's lateral offset in the hand frame
+    d_mm: float
+    aperture_mm: float
+
+
+def _plan(poly: Polygon, contacts: np.ndarray, normals: np.ndarray | None,
+          cfg: MujocoHandConfig) -> _Plan:
+    c1, c2 = contacts
+    d = float(np.linalg.norm(c2 - c1))
+    if d < 1e-6:
+        raise StageError("execute", "the two planned contacts coincide")
+    u = (c2 - c1) / d
+    v = np.array([-u[1], u[0]])
+    if normals is None:
+        ring = _ring(poly)
+        n1 = _contact_normal(ring, c1, -u, cfg, "c1")
+        n2 = _contact_normal(ring, c2, u, cfg, "c2")
+    else:
+        n1, n2 = _unit(normals[0]), _unit(normals[1])
+    # Each finger closes along ±u; it can only press on a surface that faces it.
+    for name, n, s in (("c1", n1, -1.0), ("c2", n2, 1.0)):
+        if s * float(np.dot(n, u)) < 0.1:
+            raise StageError("execute", f"the surface at {name} is (nearly) parallel to or facing "
+                             f"away from the closing line (angle {math.degrees(math.acos(np.clip(s * np.dot(n, u), -1, 1))):.1f}° "
+                             "from it): a finger closing along the line cannot press on it")
+    t1, t2 = tip_centres_mm(contacts, np.stack([n1, n2]), cfg.tip_radius_mm)
+    a1, a2 = float(t1 @ u), float(t2 @ u)
+    e1, e2 = float(t1 @ v), float(t2 @ v)
+    span = a2 - a1
+    r = cfg.tip_radius_mm
+    if span <= 2 * r:
+        raise StageError("execute", f"the planned tip centres are {span:.1f} mm apart along the "
+                         f"closing line, less than two tip radii ({2 * r} mm): the tips would overlap")
+    aperture = span - 2 * r + 2 * cfg.open_margin_mm
+    if aperture > cfg.max_aperture_mm:
+        raise StageError("execute", f"the grasp needs an aperture of {aperture:.1f} mm "
+                         f"(d = {d:.1f} mm + 2 × open_margin {cfg.open_margin_mm} mm), more than "
+                         f"the hand's max_aperture_mm = {cfg.max_aperture_mm}")
+    em = 0.5 * (e1 + e2)
+    origin = 0.5 * (a1 + a2) * u + em * v
+    cen = np.asarray(poly.centroid.coords[0])
+    return _Plan(centroid=cen, u=u, v=v, origin=origin, yaw=math.atan2(u[1], u[0]),
+                 half_span_mm=0.5 * span, lateral_mm=(e1 - em, e2 - em), d_mm=d,
+                 aperture_mm=aperture)
+
+
+def grip_kp(cfg: MujocoHandConfig) -> float:
+    """Position gain (N/m) of the closing servo on the aperture tendon (q1 + q2).
+
+    grip_force_n / 5 mm, so the force limit is reached after a few mm of lag, capped at
+    ω·dt ≤ 0.6 for stability. Each finger moves at half the tendon's rate, so the tendon
+    sees an inertia of 2 · (m_f + armature) / 4 = (m_f + armature) / 2.
+    """
+    m_tendon = 0.5 * (_TIP_MASS_KG + _LINK_MASS_KG + _FINGER_ARMATURE)
+    return min(cfg.grip_force_n / (_GRIP_LAG_MM * _MM),
+               m_tendon * (_OMEGA_DT_MAX / cfg.timestep_s) ** 2)
+
+
+def _build(poly: Polygon, height_mm: float, plan: _Plan, cfg: MujocoHandConfig
+           ) -> mujoco.MjSpec:
+    spec = mujoco.MjSpec()
+    spec.modelname = "softgrasp_execute"
+    opt = spec.option
+    opt.timestep = cfg.timestep_s
+    opt.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if cfg.cone == "elliptic"
+                else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    opt.impratio = cfg.impratio
+    opt.noslip_iterations = cfg.noslip_iterations
+    # implicitfast integrates the servos' velocity gains implicitly: stiff wrist servos
+    # stay stable at 2 ms without shrinking the step.
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+
+    w2 = (_OMEGA_DT_MAX / cfg.timestep_s) ** 2  # largest stable ω² for the explicit gain
+    m_finger = _TIP_MASS_KG + _LINK_MASS_KG
+    m_hand = _PALM_MASS_KG + 2 * m_finger
+
+    wb = spec.worldbody
+    wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.0, 1.0, 0.01],
+                friction=[cfg.table_friction, 0.005, 0.0001], rgba=[0.6, 0.6, 0.6, 1])
+
+    # --- object: the true prism, body frame at the section centroid on the table.
+    obj = wb.add_body(name="object", pos=[plan.centroid[0] * _MM, plan.centroid[1] * _MM, 0.0])
+    obj.add_freejoint(name="object_free")
+    for i, piece in enumerate(_convex_pieces(poly)):
+        verts, faces = _prism_mesh((piece - plan.centroid) * _MM, height_mm * _MM)
+        spec.add_mesh(name=f"object_mesh{i}", uservert=verts, userface=faces)
+        # Friction here only matters against the table: fingertip geoms have priority,
+        # so tip–object contacts use exactly the tip's μ_f, condim and solref.
+        obj.add_geom(name=f"object{i}", type=mujoco.mjtGeom.mjGEOM_MESH,
+                     meshname=f"object_mesh{i}", density=cfg.density_kg_m3,
+                     friction=[cfg.table_friction, 0.005, 0.0001], rgba=[0.8, 0.1, 0.1, 1])
+
+    # --- hand: wrist with x, y, z slides and a yaw hinge, each with a position servo.
+    wrist = wb.add_body(name="wrist", gravcomp=1.0)
+    for name, jtype, axis in (("arm_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),
+                              ("arm_y", mujoco.mjtJoint.mjJNT_SLIDE, [0, 1, 0]),
+                              ("arm_z", mujoco.mjtJoint.mjJNT_SLIDE, [0, 0, 1]),
+                              ("arm_yaw", mujoco.mjtJoint.mjJNT_HINGE, [0, 0, 1])):
+        wrist.add_joint(name=name, type=jtype, axis=axis, armature=_ARM_ARMATURE)
+        act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        if name == "arm_yaw":  # hand inertia about z is tiny next to the armature
+            kp = min(_KP_YAW, _ARM_ARMATURE * w2)
+        else:
+            kp = min(_KP_XYZ, (m_hand + _ARM_ARMATURE) * w2)
+        act.set_to_position(kp=kp, dampratio=1.0)
+    r = cfg.tip_radius_mm
+    lf = cfg.finger_length_mm
+    half_palm = plan.half_span_mm + cfg.open_margin_mm + r + 5.0
+    wrist.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_BOX,
+                   pos=[0, 0, (lf + _PALM_HALF_THICK_MM) * _MM],
+                   size=[half_palm * _MM, _PALM_HALF_WIDTH_MM * _MM, _PALM_HALF_THICK_MM * _MM],
+                   mass=_PALM_MASS_KG, rgba=[0.3, 0.3, 0.35, 1])
+
+    mu_t = soft_contact_torsion_mm(cfg.friction, cfg.torsional_patch_radius_mm) * _MM
+    solref = [cfg.solref_timeconst_s, cfg.solref_dampratio]
+    travel_max = cfg.open_margin_mm + plan.half_span_mm - r - 0.5  # tips never meet
+    for k, sign in ((1, 1.0), (2, -1.0)):
+        # Finger k sits open: margin beyond its planned tip centre, closes along sign·x.
+        x0 = -sign * (plan.half_span_mm + cfg.open_margin_mm)
+        f = wrist.add_body(name=f"finger{k}", pos=[x0 * _MM, plan.lateral_mm[k - 1] * _MM, 0.0],
+                           gravcomp=1.0)
+        f.add_joint(name=f"finger{k}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE,
+                    axis=[sign, 0, 0], range=[0.0, travel_max * _MM],
+                    limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=0.5,
+                    armature=_FINGER_ARMATURE)
+        common = dict(friction=[cfg.friction, mu_t, 0.0], condim=cfg.condim, solref=solref,
+                      priority=1)
+        f.add_geom(name=f"tip{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r * _MM, 0, 0],
+                   mass=_TIP_MASS_KG, rgba=[0.2, 0.5, 0.9, 1], **common)
+        f.add_geom(name=f"link{k}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                   fromto=[0, 0, 0, 0, 0, lf * _MM],
+                   size=[_LINK_RADIUS_FRAC * r * _MM, 0, 0], mass=_LINK_MASS_KG,
+                   rgba=[0.4, 0.4, 0.45, 1], **common)
+    spec.add_exclude(bodyname1="finger1", bodyname2="finger2")
+    # One closing actuator on the sum of the two finger travels: a position servo whose
+    # force limit is the grip force, so each finger pushes with exactly grip_force_n once
+    # the servo saturates (tendon moment arm 1 on each joint). The joint equality keeps
+    # the jaws symmetric about the wrist, like a rack-and-pinion parallel gripper.
+    ten = spec.add_tendon(name="aperture")
+    ten.wrap_joint("finger1_slide", 1.0)
+    ten.wrap_joint("finger2_slide", 1.0)
+    grip = spec.add_actuator(name="grip", target="aperture", trntype=mujoco.mjtTrn.mjTRN_TENDON)
+    grip.set_to_position(kp=grip_kp(cfg), dampratio=1.0)
+    grip.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    grip.forcerange = [-cfg.grip_force_n, cfg.grip_force_n]
+    spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1="finger1_slide", name2="finger2_slide",
+                      objtype=mujoco.mjtObj.mjOBJ_JOINT,
+                      data=[0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], solref=[max(0.01, 2 * cfg.timestep_s), 1.0])
+    return spec
+
+
+# ------------------------------------------------------------------------ simulation
+
+
+def _min_jerk(s: float) -> float:
+    """Smooth 0→1 profile with zero velocity and acceleration at both ends."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10 - 15 * s + 6 * s * s)
+
+
+def _quat_angle_deg(q_rel: np.ndarray) -> float:
+    return math.degrees(2 * math.acos(min(1.0, abs(float(q_rel[0])))))
+
+
+def _check_stable(data: mujoco.MjData, t: float, messages: list[str] | None = None) -> None:
+    """Raise StageError if MuJoCo flagged instability or the state is not finite.
+
+    ``t`` is the time the caller expects (MuJoCo resets the data, time included, when
+    it detects a bad acceleration, so ``data.time`` itself cannot be trusted then);
+    ``messages`` are MuJoCo warning texts caught since the last check.
+    """
+    hint = "; try a smaller timestep_s, a larger solref_timeconst_s or a smaller grip_force_n"
+    for w in _WARNINGS_FATAL:
+        if data.warning[w].number > 0:
+            raise StageError("execute", f"the simulation became unstable at t ≈ {t:.3f} s "
+                             f"(MuJoCo warning {w.name}){hint}")
+    if messages:
+        raise StageError("execute", f"the simulation became unstable at t ≈ {t:.3f} s "
+                         f"(MuJoCo: {messages[0].strip()}){hint}")
+    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        raise StageError("execute", f"the simulation state became non-finite at t ≈ {t:.3f} s{hint}")
+
+
+def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: np.ndarray,
+                   grasp_plane_z_mm: float, cfg: MujocoHandConfig,
+                   record_trace: bool = False,
+                   contact_normals_out: np.ndarray | None = None) -> GraspExecution:
+    """Execute a planned two-finger grasp in MuJoCo and judge whether it lifts and holds.
+
+    Args:
+        cross_section_mm: (K, 2) CCW polygon of the object's cross-section, world frame,
+            mm (a circle comes as a fine polygon). The object is this section extruded
+            from the table (z = 0) to ``height_mm``; a non-convex section is split into
+            convex pieces (MuJoCo collides meshes as their convex hulls).
+        height_mm: prism height, mm.
+        contacts_mm: (2, 2) planned contact points c1, c2 in the grasp plane, world mm.
+            The closing line runs from c1 to c2.
+        grasp_plane_z_mm: height of the grasp plane above the table, mm; the fingertip
+            centres close in it.
+        cfg: physics and hand parameters (validated here).
+        record_trace: keep ~50 Hz frames (object pose, tips, contacts) for 3-D logging.
+        contact_normals_out: optional (2, 2) outward unit normals at the contacts from the
+            planner (the visual hull's); by default they come from ``cross_section_mm``
+            (the face normal, or at a vertex the closing-line direction).
+
+    Returns:
+        The :class:`GraspExecution`. A failed grasp is a result, not an error.
+
+    Raises:
+        ConfigError: a config value is unusable (e.g. ``execute.friction`` ≤ 0).
+        StageError: ``('execute', …)`` bad geometry, an aperture the hand cannot reach,
+            or an unstable simulation; never a silent success.
+    """
+    wall0 = time.perf_counter()
+    cfg.validate()
+    poly = _as_polygon(cross_section_mm)
+    contacts = np.asarray(contacts_mm, dtype=float)
+    if contacts.shape != (2, 2) or not np.all(np.isfinite(contacts)):
+        raise StageError("execute", f"contacts_mm must be a finite (2, 2) array, got shape {contacts.shape}")
+    if not (math.isfinite(height_mm) and height_mm > 0):
+        raise StageError("execute", f"height_mm must be > 0, got {height_mm}")
+    if not (math.isfinite(grasp_plane_z_mm) and 0 < grasp_plane_z_mm < height_mm):
+        raise StageError("execute", f"grasp_plane_z_mm = {grasp_plane_z_mm} is not inside the "
+                         f"object (0, {height_mm}) mm")
+    normals = None
+    if contact_normals_out is not None:
+        normals = np.asarray(contact_normals_out, dtype=float)
+        if normals.shape != (2, 2) or not np.all(np.isfinite(normals)) or \
+                np.any(np.linalg.norm(normals, axis=1) < 1e-9):
+            raise StageError("execute", "contact_normals_out must be a finite (2, 2) array of "
+                             "non-zero vectors")
+    plan = _plan(poly, contacts, normals, cfg)
+
+    spec = _build(poly, height_mm, plan, cfg)
+    try:
+        model = spec.compile()
+    except Exception as exc:  # MuJoCo's compiler error names the element
+        raise StageError("execute", f"MuJoCo could not build the scene: {exc}") from exc
+    data = mujoco.MjData(model)
+
+    def gid(name: str) -> int:
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    obj_bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
+    wrist_bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "wrist")
+    table_g = gid("table")
+    tip_g = (gid("tip1"), gid("tip2"))
+    finger_of = {gid("tip1"): 0, gid("link1"): 0, gid("tip2"): 1, gid("link2"): 1}
+    hand_g = set(finger_of) | {gid("palm")}
+    obj_g = {g for g in range(model.ngeom) if model.geom_bodyid[g] == obj_bid}
+    obj_mass = float(model.body_mass[obj_bid])
+    qadr = {n: model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)]
+            for n in ("arm_x", "arm_y", "arm_z", "arm_yaw", "finger1_slide", "finger2_slide")}
+
+    # --- the sequence, as wrist/aperture targets [x, y, z (tip centre), yaw, travel] in
+    # SI, interpolated with min-jerk between waypoints.
+    r = cfg.tip_radius_mm
+    hover_z = (height_mm + cfg.approach_clearance_mm + r) * _MM
+    grasp_z = grasp_plane_z_mm * _MM
+    cen = plan.centroid * _MM
+    org = plan.origin * _MM
+    pre = 2 * cfg.open_margin_mm * _MM  # fingers at the planned spacing while hovering
+    squeeze = 2 * (cfg.open_margin_mm + _GRIP_SQUEEZE_MM) * _MM
+    close_s = (cfg.open_margin_mm + _GRIP_SQUEEZE_MM) / _CLOSE_SPEED_MM_S
+    # Then on to a target whose error alone saturates the servo at grip_force_n, so the
+    # grip equals the force limit whatever the gain cap (doubled for margin).
+    saturate = squeeze + 2 * cfg.grip_force_n / grip_kp(cfg)
+    p_hover = np.array([cen[0], cen[1], hover_z, plan.yaw, pre])
+    waypoints = [
+        ("settle", 0.15, p_hover),
+        ("open", 0.2, np.array([cen[0], cen[1], hover_z, plan.yaw, 0.0])),
+        ("align", 0.3, np.array([org[0], org[1], hover_z, plan.yaw, 0.0])),
+        ("descend", 0.6, np.array([org[0], org[1], grasp_z, plan.yaw, 0.0])),
+        ("close", close_s, np.array([org[0], org[1], grasp_z, plan.yaw, squeeze])),
+        ("grip", 0.3, np.array([org[0], org[1], grasp_z, plan.yaw, saturate])),
+        ("lift", 0.6, np.array([org[0], org[1], grasp_z + cfg.lift_mm * _MM, plan.yaw, saturate])),
+        ("hold", cfg.hold_s, np.array([org[0], org[1], grasp_z + cfg.lift_mm * _MM, plan.yaw, saturate])),
+    ]
+    # Close at constant speed (a ramp, not min-jerk) so the touch speed is known.
+    linear = {"close", "grip"}
+    t_end = sum(w[1] for w in waypoints)
+    n_steps = int(math.ceil(t_end / cfg.timestep_s))
+
+    mujoco.mj_resetData(model, data)
+    data.qpos[qadr["arm_x"]], data.qpos[qadr["arm_y"]] = cen[0], cen[1]
+    data.qpos[qadr["arm_z"]], data.qpos[qadr["arm_yaw"]] = hover_z, plan.yaw
+    data.qpos[qadr["finger1_slide"]] = data.qpos[qadr["finger2_slide"]] = 0.5 * pre
+    mujoco.mj_forward(model, data)
+
+    grasp_pt_local = np.array([0.0, 0.0, grasp_z])  # object frame: section centroid, grasp plane
+
+    def obj_grasp_pt() -> np.ndarray:
+        return data.xpos[obj_bid] + data.xmat[obj_bid].reshape(3, 3) @ grasp_pt_local
+
+    def rel_pose() -> tuple[np.ndarray, np.ndarray]:
+        """Object grasp point (mm) and orientation, both in the hand frame."""
+        rw = data.xmat[wrist_bid].reshape(3, 3)
+        p = rw.T @ (obj_grasp_pt() - data.xpos[wrist_bid]) / _MM
+        q = np.empty(4)
+        qw_inv = np.empty(4)
+        mujoco.mju_negQuat(qw_inv, data.xquat[wrist_bid])
+        mujoco.mju_mulQuat(q, qw_inv, data.xquat[obj_bid])
+        return p, q
+
+    z_rest = float(obj_grasp_pt()[2])  # re-read once the object has settled, at the close
+    peak = [0.0, 0.0]
+    max_pen = 0.0
+    collisions: list[str] = []
+    seen_pairs: set[tuple[int, int]] = set()
+    trace: list[TraceFrame] | None = [] if record_trace else None
+    trace_every = max(1, int(round(0.02 / cfg.timestep_s)))
+    ref_p = ref_q = None
+    closing = False
+    slip = rot = 0.0
+    closed_gap = float("nan")
+    f6 = np.zeros(6)
+
+    seg_start = 0.0
+    prev = p_hover
+    wi = 0
+    phase_bounds = []
+    for name, dur, target in waypoints:
+        phase_bounds.append((name, seg_start, seg_start + dur, prev, target))
+        seg_start += dur
+        prev = target
+
+    # MuJoCo reports instability through its warning callback (and otherwise prints to
+    # stdout and appends to MUJOCO_LOG.TXT in the working directory): catch the texts
+    # for the error instead, and restore whatever handler was installed before.
+    messages: list[str] = []
+    prev_handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        for step in range(n_steps):
+            t = step * cfg.timestep_s  # not data.time: MuJoCo resets it on a blow-up
+            while wi < len(phase_bounds) - 1 and t >= phase_bounds[wi][2]:
+                wi += 1
+            name, t0, t1, a, b = phase_bounds[wi]
+            s = (t - t0) / max(t1 - t0, 1e-9)
+            s = min(max(s, 0.0), 1.0) if name in linear else _min_jerk(s)
+            data.ctrl[:] = a + s * (b - a)
+
+            mujoco.mj_step(model, data)
+            if messages:  # MuJoCo warned (and may have reset the data): stop now
+                _check_stable(data, t, messages)
+            if name == "close" and not closing:  # the object has settled on the table
+                closing = True
+                z_rest = float(obj_grasp_pt()[2])
+            before_close = name in ("settle", "open", "align", "descend")
+            in_grasp = name in ("close", "grip", "lift", "hold")
+
+            tot = [0.0, 0.0]  # this step's total normal force on each finger (tip + link)
+            for i in range(data.ncon):
+                con = data.contact[i]
+                g1, g2 = int(con.geom1), int(con.geom2)
+                if g1 not in hand_g and g2 not in hand_g:
+                    continue
+                hg, other = (g1, g2) if g1 in hand_g else (g2, g1)
+                if before_close and (other in obj_g or other == table_g) and (hg, other) not in seen_pairs:
+                    # Report each hand/obstacle pair once, at its first touch.
+                    seen_pairs.add((hg, other))
+                    p = con.pos / _MM
+                    collisions.append(
+                        f"{name} t={data.time:.3f} s: {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, hg)} "
+                        f"touched {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, other)} at "
+                        f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm")
+                if in_grasp and other in obj_g and hg in finger_of:
+                    mujoco.mj_contactForce(model, data, i, f6)
+                    tot[finger_of[hg]] += float(f6[0])
+                    if hg in tip_g:
+                        max_pen = max(max_pen, -float(con.dist) / _MM)
+            peak = [max(peak[0], tot[0]), max(peak[1], tot[1])]
+
+            if name == "lift" and ref_p is None:
+                ref_p, ref_q = rel_pose()
+                q1 = data.qpos[qadr["finger1_slide"]] + data.qpos[qadr["finger2_slide"]]
+                closed_gap = plan.aperture_mm - q1 / _MM
+            if ref_p is not None:
+                p, q = rel_pose()
+                slip = max(slip, float(np.linalg.norm(p - ref_p)))
+                qd = np.empty(4)
+                qinv = np.empty(4)
+                mujoco.mju_negQuat(qinv, ref_q)
+                mujoco.mju_mulQuat(qd, qinv, q)
+                rot = max(rot, _quat_angle_deg(qd))
+
+            if step % trace_every == 0 or step == n_steps - 1:
+                _check_stable(data, t, messages)
+                if trace is not None:
+                    trace.append(_frame(model, data, name, obj_bid, wrist_bid, tip_g, hand_g,
+                                        obj_g, table_g, qadr))
+        _check_stable(data, t_end, messages)
+    finally:
+        mujoco.set_mju_user_warning(prev_handler)
+
+    lift = float(obj_grasp_pt()[2]) - z_rest
+    lift /= _MM
+    reasons = []
+    if max(peak) <= 0.0:
+        reasons.append("the fingers never touched the object while closing")
+    if lift < cfg.lift_mm - cfg.max_slip_mm:
+        reasons.append(f"object rose {lift:.1f} mm of the hand's {cfg.lift_mm:g} mm")
+    if slip >= cfg.max_slip_mm:
+        reasons.append(f"object slipped {slip:.1f} mm relative to the fingers (limit {cfg.max_slip_mm:g})")
+    if rot >= cfg.max_rotation_deg:
+        reasons.append(f"object turned {rot:.1f}° relative to the fingers (limit {cfg.max_rotation_deg:g})")
+    success = not reasons
+    reason = ("held: " if success else "") + "; ".join(
+        reasons or [f"lift {lift:.1f} mm, slip {slip:.2f} mm, rotation {rot:.2f}°"])
+    if collisions:
+        reason += f"; approach collided ({len(collisions)} contact(s) before closing)"
+    return GraspExecution(
+        success=success, reason=reason, lift_mm=lift, slip_mm=slip, rotation_deg=rot,
+        peak_contact_force_n=[float(peak[0]), float(peak[1])],
+        collision_on_descent=bool(collisions), collision_detail=collisions,
+        aperture_mm=plan.aperture_mm, d_mm=plan.d_mm, closed_gap_mm=closed_gap,
+        finger_offset_mm=abs(plan.lateral_mm[1] - plan.lateral_mm[0]),
+        max_penetration_mm=max_pen, object_mass_kg=obj_mass, sim_time_s=float(data.time),
+        wall_time_ms=(time.perf_counter() - wall0) * 1e3, trace=trace)
+
+
+
+def _frame(model: mujoco.MjModel, data: mujoco.MjData, phase: str, obj_bid: int,
+           wrist_bid: int, tip_g: tuple[int, int], hand_g: set[int], obj_g: set[int],
+           table_g: int, qadr: dict[str, int]) -> TraceFrame:
+    f6 = np.zeros(6)
+    contacts = []
+    for i in range(data.ncon):
+        con = data.contact[i]
+        g1, g2 = int(con.geom1), int(con.geom2)
+        if not (g1 in hand_g or g2 in hand_g or g1 in obj_g or g2 in obj_g):
+            continue
+        mujoco.mj_contactForce(model, data, i, f6)
+        frame = con.frame.reshape(3, 3)  # rows: normal, tangent 1, tangent 2 (world)
+        contacts.append(ContactSample(
+            pos_mm=con.pos / _MM, normal=frame[0].copy(), force_n=frame.T @ f6[:3],
+            geom1=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g1),
+            geom2=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g2)))
+    return TraceFrame(
+        t_s=float(data.time), phase=phase,
+        object_pos_mm=data.xpos[obj_bid] / _MM, object_quat_wxyz=data.xquat[obj_bid].copy(),
+        tip_pos_mm=np.stack([data.geom_xpos[tip_g[0]], data.geom_xpos[tip_g[1]]]) / _MM,
+        wrist_pos_mm=data.xpos[wrist_bid] / _MM,
+        wrist_yaw_deg=math.degrees(float(data.qpos[qadr["arm_yaw"]])), contacts=contacts)
