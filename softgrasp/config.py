@@ -112,8 +112,8 @@ class SegmentConfig:
 class ScanConfig:
     method: str = "coverage"  # coverage | crossing | binary (the paper's first pixel inside)
     samples: int = 4096  # points on the scan curve (0.09° apart)
-    window_px: float = 2.5  # half-width over which coverage is integrated at an edge
-    level_px: List[float] = field(default_factory=lambda: [2.5, 6.0])  # where object/background levels are read
+    window_px: float = 1.6  # half-width over which coverage is integrated (the edge spreads ±1.5 px)
+    level_px: List[float] = field(default_factory=lambda: [1.6, 3.0])  # where object/background colours are read
     merge_gap_deg: float = 1.0  # arcs closer than this are one (pepper noise inside the object)
     min_arc_deg: float = 0.5  # arcs narrower than this are noise
 

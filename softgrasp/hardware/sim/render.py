@@ -164,7 +164,7 @@ def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.n
     chk = (np.floor(pt[:, 0] / scene.checker_mm) + np.floor(pt[:, 1] / scene.checker_mm)).astype(int) % 2
     table_cols = np.array([[135, 140, 140], [95, 100, 100]], np.float32)
     col[on_table] = table_cols[chk[on_table]]
-    floor = np.isfinite(tt) & ~on_table
+    floor = np.isfinite(tt) & ~on_table & (tt < np.where(np.isfinite(tw), tw, np.inf))
     col[floor] = (60, 70, 75)
     # The object, Lambertian under one light plus ambient.
     t_obj, n_obj = _hit_object(o, d, scene.obj)

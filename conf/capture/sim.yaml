@@ -1,0 +1,13 @@
+# The simulated rig: the renderer (16 staggered rays in the pixels that matter) on an arm with pose error.
+_target_: softgrasp.hardware.sim.rig.SimRig
+name: sim
+path:
+  radius_mm: 200.0
+  center_mm: [0.0, 0.0]
+  arc_deg: 360.0
+  start_deg: -90.0
+  yaw_mode: face_center
+  fixed_yaw_deg: 0.0
+grasp_plane_z_mm: 69.0
+supersample: true
+retries: 2

@@ -1,0 +1,2 @@
+name: camera
+oracle: false

@@ -1,0 +1,103 @@
+"""Command line: ``python -m softgrasp <command> [args]`` (also the ``softgrasp`` script).
+
+Commands:
+  run        one pipeline run (a Hydra app: overrides, --multirun, --cfg job, --help)
+  calibrate  calibrate an omnidirectional camera from chessboard images
+  record     write a dataset from any capture backend
+  report     rebuild a sweep's summary table and plots
+  bench      time every stage against baselines
+  reproduce  the paper's results
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+__all__ = ["main", "config_dir"]
+
+_COMMANDS = ("run", "calibrate", "record", "report", "bench", "reproduce")
+
+
+def config_dir() -> str:
+    """Absolute path of the Hydra config folder: shipped in the wheel, or the checkout's conf/."""
+    here = Path(__file__).resolve().parent
+    for cand in (here / "conf", here.parent / "conf"):
+        if (cand / "config.yaml").is_file():
+            return str(cand)
+    raise SystemExit("softgrasp: error: cannot find the config folder 'conf/' (broken install?)")
+
+
+def _task(cfg) -> dict:
+    """The Hydra task: one run into Hydra's output folder."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    from .errors import SoftgraspError
+    from .pipeline import run_pipeline
+
+    hc = HydraConfig.get()
+    single = hc.mode == RunMode.RUN
+    run_dir = Path(hc.runtime.output_dir)
+    log = logging.getLogger("softgrasp")
+    try:
+        res = run_pipeline(cfg, run_dir, progress=single)
+    except SoftgraspError as e:
+        print(f"softgrasp: error: {e}", file=sys.stderr)
+        log.error("run failed: %s", e)
+        if single:
+            raise SystemExit(2) from None
+        return {"status": "failed", "error": str(e)}
+    except Exception as e:  # noqa: BLE001 - one bad job must not take a sweep down
+        if single:
+            raise
+        log.exception("run failed with an unexpected error")
+        print(f"softgrasp: job {hc.job.num} failed: {type(e).__name__}: {e}", file=sys.stderr)
+        return {"status": "failed", "error": str(e)}
+    g, m = res["grasp"], res["metrics"]
+    parts = [f"{res['object']} n={res['n']}"]
+    if "iou" in m:
+        parts.append(f"IoU {m['iou']:.3f}" + (f" (vs exact cones {m['iou_vs_exact']:.3f})" if "iou_vs_exact" in m else ""))
+    parts.append(f"{res['edges']['n_real']} real vertices")
+    parts.append(f"grasp θ={g['theta_deg']:.2f}° d={g['d_mm']:.1f} mm α={g['alpha_deg']:.1f}° J={g['J']:.4f}")
+    if "grasp_theta_error_deg" in m:
+        parts.append(f"angle error {m['grasp_theta_error_deg']:.2f}°")
+    print("softgrasp: " + ", ".join(parts))
+    print(f"softgrasp: wrote {run_dir / 'result.json'} and {run_dir / 'run.rrd'}")
+    return {"status": res["status"]}
+
+
+def _run(argv: list[str]) -> int:
+    import hydra
+
+    from .config import register_configs
+
+    register_configs()
+    app = hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")(_task)
+    sys.argv = ["softgrasp run", *argv]
+    app()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(__doc__)
+        return 0 if argv else 2
+    cmd, rest = argv[0], argv[1:]
+    if cmd == "run":
+        return _run(rest)
+    if cmd == "calibrate":
+        from .calibration import main as calibrate_main
+
+        return int(calibrate_main(rest) or 0)
+    if cmd in _COMMANDS:
+        print(f"softgrasp: error: '{cmd}' is not available in this version yet", file=sys.stderr)
+        return 2
+    print(f"softgrasp: error: unknown command {cmd!r}; commands: {', '.join(_COMMANDS)}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

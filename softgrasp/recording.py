@@ -1,0 +1,208 @@
+"""The one module that talks to rerun: streams, entity paths, blueprint.
+
+rerun's Python API moves between releases; keeping every call here is one place
+to follow it.  Pinned: rerun-sdk 0.41.0 (a recording opens in a matching viewer).
+
+Entity paths mirror the pipeline.  Per-view stages log on the ``view`` timeline
+(scrub it to walk through the views):
+
+    capture/image            the view as the camera took it (BGR)
+    segment/mask             the binary mask after noise elimination
+    scan_circle/curve        the grasp plane's image curve
+    scan_circle/arcs         the candidate object arcs on it
+    scan_circle/theta_s|e    where the walk enters / leaves the object
+
+The grasp plane is a 3-D space in world millimetres, z up (true coordinates):
+
+    world/cameras            camera centres, world/cones/<i> silhouette wedges
+    world/hull               the visual hull, world/vertices/real|fake
+    world/truth              the true cross-section, world/exact_hull the exact-cone hull
+    world/grasp/*            chosen contacts, closing line, fingertips
+
+and the curves on the ``theta_cdeg`` timeline (angle in hundredths of a degree):
+``curves/h`` (h(θ), mm) and ``curves/J``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+__all__ = ["RunRecorder", "RERUN_VERSION", "read_entity_paths"]
+
+RERUN_VERSION = rr.__version__
+_RED, _GREY, _GREEN, _BLUE, _ORANGE = (230, 40, 40), (150, 150, 150), (40, 200, 80), (60, 120, 230), (255, 160, 0)
+
+
+def _blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(name="view: image, mask, scan", origin="/",
+                                  contents=["capture/**", "segment/**", "scan_circle/**"]),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(name="h(θ) [mm]", origin="/curves/h"),
+                    rrb.TimeSeriesView(name="J(θ)", origin="/curves/J"),
+                ),
+                row_shares=[3, 2],
+            ),
+            rrb.Spatial3DView(name="grasp plane (world mm)", origin="/world"),
+            column_shares=[1, 1],
+        ),
+        collapse_panels=False,
+    )
+
+
+class RunRecorder:
+    """One RecordingStream per run, with an explicit recording id and its file sink started first.
+
+    Sweep workers are reused processes: the implicit global recording would leak
+    from one job into the next, so nothing here touches it.
+    """
+
+    def __init__(self, path: Path | None, recording_id: str, enabled: bool = True, images: bool = True):
+        self.enabled = enabled and path is not None
+        self.images = images
+        self.path = Path(path) if path is not None else None
+        self.stream = None
+        if self.enabled:
+            self.stream = rr.RecordingStream("softgrasp", recording_id=recording_id)
+            self.stream.save(str(self.path), default_blueprint=_blueprint())
+            self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            self.stream.log("segment/mask", rr.AnnotationContext(
+                [(0, "background", (0, 0, 0, 0)), (1, "object", (255, 255, 0, 110))]), static=True)
+
+    # ------------------------------------------------------------- primitives
+    def _log(self, path: str, obj, static: bool = False) -> None:
+        if self.stream is not None:
+            self.stream.log(path, obj, static=static)
+
+    def set_view(self, i: int) -> None:
+        if self.stream is not None:
+            self.stream.set_time("view", sequence=int(i))
+
+    def text(self, msg: str, level: str = "INFO") -> None:
+        self._log("log", rr.TextLog(msg, level=level))
+
+    # ---------------------------------------------------------------- stages
+    def view(self, i: int, image: np.ndarray | None, mask: np.ndarray | None, curve: np.ndarray | None,
+             scan=None, status: str = "used") -> None:
+        """Everything of one view, at view=i."""
+        if self.stream is None:
+            return
+        self.set_view(i)
+        if image is not None and self.images:
+            self._log("capture/image", rr.Image(image, color_model="BGR"))
+        if mask is not None and self.images:
+            self._log("segment/mask", rr.SegmentationImage(mask))
+        if curve is not None:
+            self._log("scan_circle/curve", rr.LineStrips2D([np.vstack([curve, curve[:1]])], colors=[_GREY],
+                                                           radii=0.5), static=True)
+        if scan is not None:
+            th = scan.profile_theta
+            arcs = []
+            for a, b in scan.arcs_deg:
+                k = np.flatnonzero(((np.rad2deg(th) - a) % 360) <= ((b - a) % 360))
+                arcs.append(curve[k] if curve is not None and len(k) else np.zeros((0, 2)))
+            self._log("scan_circle/arcs", rr.LineStrips2D(arcs, colors=[_ORANGE], radii=1.0))
+            self._log("scan_circle/theta_s", rr.Points2D([scan.p_s], colors=[_GREEN], radii=2.5,
+                                                         labels=[f"θs {np.rad2deg(scan.theta_s):.2f}°"]))
+            self._log("scan_circle/theta_e", rr.Points2D([scan.p_e], colors=[_BLUE], radii=2.5,
+                                                         labels=[f"θe {np.rad2deg(scan.theta_e):.2f}°"]))
+        else:
+            self._log("scan_circle/arcs", rr.Clear(recursive=False))
+        self.text(f"view {i}: {status}", "INFO" if status == "used" else "WARN")
+
+    def cone(self, i: int, apex: np.ndarray, dir_s: np.ndarray, dir_e: np.ndarray, z: float, reach: float) -> None:
+        if self.stream is None:
+            return
+        self.set_view(i)
+        a = np.array([*apex, z])
+        pts = [[a, a + reach * np.array([*dir_s, 0.0])], [a, a + reach * np.array([*dir_e, 0.0])]]
+        self._log(f"world/cones/{i}", rr.LineStrips3D(pts, colors=[(120, 120, 255, 90)], radii=0.2))
+
+    def plane(self, z: float, cameras: np.ndarray, hull_vertices: np.ndarray | None = None,
+              is_real: np.ndarray | None = None, truth: np.ndarray | None = None,
+              exact_hull: np.ndarray | None = None) -> None:
+        """The grasp-plane geometry, static (it is the run's outcome, not a view's)."""
+        if self.stream is None:
+            return
+
+        def ring(p):
+            p = np.asarray(p, float)
+            return [np.column_stack([np.vstack([p, p[:1]]), np.full(len(p) + 1, z)])]
+
+        if len(cameras):
+            self._log("world/cameras", rr.Points3D(np.column_stack([cameras, np.full(len(cameras), z)]),
+                                                   colors=[_BLUE], radii=2.0,
+                                                   labels=[str(i) for i in range(len(cameras))]), static=True)
+        if truth is not None:
+            self._log("world/truth", rr.LineStrips3D(ring(truth), colors=[_GREEN], radii=0.4), static=True)
+        if exact_hull is not None:
+            self._log("world/exact_hull", rr.LineStrips3D(ring(exact_hull), colors=[_GREY], radii=0.25), static=True)
+        if hull_vertices is not None:
+            self._log("world/hull", rr.LineStrips3D(ring(hull_vertices), colors=[_RED], radii=0.3), static=True)
+            real = np.zeros(len(hull_vertices), bool) if is_real is None else np.asarray(is_real, bool)
+            v3 = np.column_stack([hull_vertices, np.full(len(hull_vertices), z)])
+            self._log("world/vertices/real", rr.Points3D(v3[real], colors=[_ORANGE], radii=1.2), static=True)
+            self._log("world/vertices/fake", rr.Points3D(v3[~real], colors=[_GREY], radii=0.5), static=True)
+
+    def grasp(self, z: float, contacts: np.ndarray, centroid: np.ndarray, tips: np.ndarray | None,
+              tip_radius: float, label: str) -> None:
+        if self.stream is None:
+            return
+        c3 = np.column_stack([contacts, np.full(2, z)])
+        self._log("world/grasp/contacts", rr.Points3D(c3, colors=[_GREEN], radii=1.5, labels=[label, ""]), static=True)
+        self._log("world/grasp/line", rr.LineStrips3D([c3], colors=[_GREEN], radii=0.4), static=True)
+        self._log("world/centroid", rr.Points3D([[*centroid, z]], colors=[(255, 255, 255)], radii=1.0), static=True)
+        if tips is not None:
+            self._log("world/grasp/fingertips", rr.Ellipsoids3D(
+                centers=np.column_stack([tips, np.full(len(tips), z)]), half_sizes=[[tip_radius] * 3] * len(tips),
+                colors=[(200, 200, 200, 120)]), static=True)
+
+    def curves(self, theta_deg: np.ndarray, h_mm: np.ndarray, phi_deg: np.ndarray, J: np.ndarray,
+               chosen_deg: float) -> None:
+        if self.stream is None:
+            return
+        self._log("curves/h", rr.SeriesLines(colors=[_RED], names=["h(θ) mm"]), static=True)
+        self._log("curves/J", rr.SeriesLines(colors=[_BLUE], names=["J(θ)"]), static=True)
+        for path, x, y in (("curves/h", theta_deg, h_mm), ("curves/J", phi_deg, J)):
+            seq = np.round(np.asarray(x) * 100).astype(np.int64)
+            seq, keep = np.unique(seq, return_index=True)
+            self.stream.send_columns(path, indexes=[rr.TimeColumn("theta_cdeg", sequence=seq)],
+                                     columns=rr.Scalars.columns(scalars=np.asarray(y, float)[keep]))
+        self._log("curves/J_chosen", rr.TextLog(f"chosen grasp θ = {chosen_deg:.3f}°"), static=True)
+
+    def image(self, path: str, png_bytes: bytes) -> None:
+        self._log(path, rr.EncodedImage(contents=png_bytes, media_type="image/png"), static=True)
+
+    def trace3d(self, frames: list[dict]) -> None:
+        """A simulation trace on the ``sim_time`` timeline (object, fingertips, contacts), mm."""
+        if self.stream is None:
+            return
+        for f in frames:
+            self.stream.set_time("sim_time", duration=float(f["t"]))
+            if "object_pos_mm" in f:
+                self._log("world/sim/object", rr.Points3D([f["object_pos_mm"]], colors=[_RED], radii=2.0))
+            if "tips_mm" in f:
+                self._log("world/sim/fingertips", rr.Points3D(f["tips_mm"], colors=[(200, 200, 200)], radii=3.0))
+            if f.get("contacts_mm"):
+                self._log("world/sim/contacts", rr.Points3D(f["contacts_mm"], colors=[_GREEN], radii=1.0))
+
+    def close(self) -> None:
+        if self.stream is not None:
+            self.stream.flush()
+            self.stream.disconnect()
+            self.stream = None
+
+
+def read_entity_paths(path: Path) -> tuple[list[str], list[str]]:
+    """(entity paths, recording ids) of an .rrd file, read back with rerun's own reader."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    ids = [r.recording_id for r in reader.recordings()]
+    return list(reader.store().schema().entity_paths()), ids

@@ -1,0 +1,77 @@
+"""Cones: each view's silhouette cone in the grasp plane.
+
+The two scan-curve points are lifted to rays with the camera model, rotated into
+the world with the view's pose, and projected onto the horizontal plane: two
+half-lines from the camera centre (X_ci, Y_ci).  The cone is the wedge swept
+clockwise (seen from above) from the entering ray to the leaving one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from ..camera_model import CameraModel, camera_to_world
+from ..errors import StageError
+
+__all__ = ["Cone", "cone_from_pixels", "cone_from_bearings", "wedge_polygon"]
+
+
+@dataclass(frozen=True)
+class Cone:
+    """A silhouette wedge; directions are unit vectors in the world xy plane."""
+
+    view: int
+    apex: np.ndarray  # (2,) camera centre, world mm
+    dir_s: np.ndarray  # (2,) ray through the entering edge
+    dir_e: np.ndarray  # (2,) ray through the leaving edge
+
+    @property
+    def width_rad(self) -> float:
+        """Clockwise angle from dir_s to dir_e, radians in (0, 2π)."""
+        a_s = np.arctan2(self.dir_s[1], self.dir_s[0])
+        a_e = np.arctan2(self.dir_e[1], self.dir_e[0])
+        return float((a_s - a_e) % (2 * np.pi))
+
+    def lines(self) -> np.ndarray:
+        """(2, 4): the two silhouette lines as (x0, y0, dx, dy)."""
+        return np.array([[*self.apex, *self.dir_s], [*self.apex, *self.dir_e]])
+
+
+def _horizontal(ray_world: np.ndarray, view: int) -> np.ndarray:
+    h = ray_world[:2]
+    norm = float(np.hypot(*h))
+    if norm < 1e-6:
+        raise StageError("cones", "an edge ray is vertical: the scan point does not see the grasp plane", view)
+    return h / norm
+
+
+def cone_from_pixels(cam: CameraModel, pose_xyz_yaw, p_s: np.ndarray, p_e: np.ndarray, view: int) -> Cone:
+    """Lift the scan's two pixels (u, v) to world half-lines from the camera at ``pose``.
+
+    ``pose_xyz_yaw`` = (x_mm, y_mm, z_mm, yaw_deg) of the camera centre.
+    """
+    x, y, _, yaw = pose_xyz_yaw
+    R = camera_to_world(np.deg2rad(yaw), cam.tilt)
+    rays = cam.lift(np.stack([p_s, p_e])) @ R.T
+    cone = Cone(view, np.array([x, y], float), _horizontal(rays[0], view), _horizontal(rays[1], view))
+    if not (0.0 < cone.width_rad < np.pi):
+        raise StageError("cones", f"the silhouette spans {np.rad2deg(cone.width_rad):.1f}°, "
+                         "not a wedge narrower than 180° (camera inside the object?)", view)
+    return cone
+
+
+def cone_from_bearings(apex: np.ndarray, angle_s: float, angle_e: float, view: int = -1) -> Cone:
+    """A cone from world angles (rad, CCW from +x) of its two edges; dir_e is clockwise of dir_s."""
+    return Cone(view, np.asarray(apex, float), np.array([np.cos(angle_s), np.sin(angle_s)]),
+                np.array([np.cos(angle_e), np.sin(angle_e)]))
+
+
+def wedge_polygon(cone: Cone, reach_mm: float) -> Polygon:
+    """The wedge truncated at ``reach_mm`` from the apex, as a shapely polygon."""
+    a_s = np.arctan2(cone.dir_s[1], cone.dir_s[0])
+    angs = a_s - np.linspace(0.0, cone.width_rad, 5)
+    far = cone.apex + reach_mm * np.stack([np.cos(angs), np.sin(angs)], axis=1)
+    return Polygon(np.vstack([cone.apex, far]))

@@ -1,0 +1,202 @@
+"""Grasp score: the paper's criterion J = k1·d + k2·α over lines through the centroid.
+
+Each line through the hull's centroid p_g, at direction φ ∈ [0°, 180°) CCW from +x,
+meets the boundary at c1 (along +u) and c2 (along -u).  d = |c1 c2| (divided by
+the radius of the hull's smallest enclosing circle when ``normalize``); α [deg] is
+the larger of the two angles between the inward normal at c_i and the chord.
+
+* On an edge the normal is the edge's — except next to a *fake* vertex, where the
+  boundary is treated as smooth: the normal turns linearly along the edge from the
+  fake vertex's bisector normal (Phong-like), so a polygonised circle has α ≈ 0.
+* At a *real* vertex the normal is the interval between the two edges' normals and
+  α_i is the smallest angle in it (0 when the chord lies inside): a soft finger
+  envelops the edge.  J then dips at exactly the vertex direction, which a grid
+  never hits, so every vertex direction is evaluated exactly besides the grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from ..errors import StageError
+
+__all__ = ["GraspResult", "evaluate_lines", "score_grasp", "polar_radius"]
+
+
+@dataclass
+class GraspResult:
+    theta_deg: float  # closing line direction, CCW from +x, [0, 180)
+    contacts: np.ndarray  # (2, 2) c1 (along +u), c2, world mm
+    d_mm: float
+    d: float  # the d that enters J (normalised or mm)
+    alpha_deg: float
+    alphas_deg: np.ndarray  # (2,) per contact
+    J: float
+    contact_kinds: tuple[str, str]  # "edge" or "vertex"
+    scale_mm: float  # what d was divided by (1 when not normalised)
+    centroid: np.ndarray
+    curve_phi_deg: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    curve_J: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    curve_d: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    curve_alpha: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+
+    def to_dict(self) -> dict:
+        return {
+            "theta_deg": float(self.theta_deg),
+            "theta_paper_deg": float(paper_angle_deg(self.theta_deg)),
+            "contacts_mm": self.contacts.tolist(),
+            "d_mm": float(self.d_mm),
+            "d": float(self.d),
+            "alpha_deg": float(self.alpha_deg),
+            "alphas_deg": [float(a) for a in self.alphas_deg],
+            "J": float(self.J),
+            "contact_kinds": list(self.contact_kinds),
+            "scale_mm": float(self.scale_mm),
+        }
+
+
+def paper_angle_deg(theta_deg: float) -> float:
+    """Our closing-line angle (CCW from +x) in the paper's frame: clockwise from image-up, [0, 180)."""
+    return float((90.0 - theta_deg) % 180.0)
+
+
+def _edges(V: np.ndarray):
+    e = np.roll(V, -1, axis=0) - V
+    L = np.linalg.norm(e, axis=1)
+    n_in = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]  # left of a CCW edge is inside
+    return e, L, n_in
+
+
+def _hits(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
+    """For unit directions u (K, 2) from p inside the convex polygon: edge index, param s, distance t."""
+    w = V[None, :, :] - p[None, None, :]  # (1, m, 2)
+    den = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]  # cross(u, e)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (w[..., 0] * e[None, :, 1] - w[..., 1] * e[None, :, 0]) / den
+        s = (w[..., 0] * u[:, None, 1] - w[..., 1] * u[:, None, 0]) / den
+    ok = (s >= -1e-12) & (s <= 1 + 1e-12) & (t > 0) & np.isfinite(t)
+    t_ok = np.where(ok, t, np.inf)
+    k = np.argmin(t_ok, axis=1)
+    r = np.arange(len(u))
+    if not np.all(np.isfinite(t_ok[r, k])):
+        raise StageError("grasp_score", "the centroid is not inside the hull (degenerate hull?)")
+    return k, np.clip(s[r, k], 0.0, 1.0), t_ok[r, k]
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Unsigned angle (deg) between unit vectors, row-wise."""
+    return np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
+
+
+def _alpha(V, e, L, n_in, n_vert, real, k, s, chord, capture):
+    """α_i (deg) and whether the contact holds a vertex, for contacts on edge k at param s."""
+    m = len(V)
+    k1 = (k + 1) % m
+    at_start = (s * L[k] <= capture) & real[k]
+    at_end = ((1 - s) * L[k] <= capture) & real[k1] & ~at_start
+    # smooth normal across fake vertices
+    N0 = np.where(real[k][:, None], n_in[k], n_vert[k])
+    N1 = np.where(real[k1][:, None], n_in[k], n_vert[k1])
+    N = (1 - s)[:, None] * N0 + s[:, None] * N1
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    alpha = _angle(N, chord)
+    vtx = np.where(at_start, k, np.where(at_end, k1, -1))
+    on_v = vtx >= 0
+    if on_v.any():
+        j = vtx[on_v]
+        na, nb = n_in[(j - 1) % m], n_in[j]  # normals of the incoming and outgoing edges
+        c = chord[on_v]
+        a_a = np.arctan2(na[:, 1], na[:, 0])
+        beta = (np.arctan2(nb[:, 1], nb[:, 0]) - a_a) % (2 * np.pi)  # exterior angle, CCW
+        delta = (np.arctan2(c[:, 1], c[:, 0]) - a_a) % (2 * np.pi)
+        inside = delta <= beta + 1e-12
+        alpha[on_v] = np.where(inside, 0.0, np.minimum(_angle(na, c), _angle(nb, c)))
+    return alpha, on_v
+
+
+def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,
+                   scale: float, capture_mm: float = 0.0) -> dict:
+    """J and its parts for lines through p at directions phi (rad), vectorised.
+
+    V: (m, 2) CCW convex polygon, mm; real: (m,) bool; scale: what d is divided by.
+    Returns arrays J, d_mm, alpha, alphas (K, 2), c1, c2 (K, 2), vertex flags (K, 2).
+    """
+    e, L, n_in = _edges(V)
+    n_vert = n_in + np.roll(n_in, 1, axis=0)
+    n_vert /= np.linalg.norm(n_vert, axis=1, keepdims=True)
+    u = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    ka, sa, ta = _hits(V, e, p, u)
+    kb, sb, tb = _hits(V, e, p, -u)
+    c1, c2 = p + ta[:, None] * u, p - tb[:, None] * u
+    cap = max(float(capture_mm), 1e-7)
+    a1, v1 = _alpha(V, e, L, n_in, n_vert, real, ka, sa, -u, cap)
+    a2, v2 = _alpha(V, e, L, n_in, n_vert, real, kb, sb, u, cap)
+    d_mm = ta + tb
+    alpha = np.maximum(a1, a2)
+    J = k1 * d_mm / scale + k2 * alpha
+    return {"J": J, "d_mm": d_mm, "alpha": alpha, "alphas": np.stack([a1, a2], 1), "c1": c1, "c2": c2,
+            "vertex": np.stack([v1, v2], 1)}
+
+
+def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """h(θ): distance (mm) from p to the boundary along directions θ (rad, CCW from +x)."""
+    e, _, _ = _edges(V)
+    _, _, t = _hits(V, e, p, np.stack([np.cos(theta), np.sin(theta)], axis=1))
+    return t
+
+
+def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float, cfg,
+                centroid: np.ndarray | None = None) -> GraspResult:
+    """Choose the line through the centroid that minimises J.  ``cfg`` is a GraspConfig.
+
+    >>> sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    >>> g = score_grasp(sq, np.ones(4, bool), 1.0, 0.01, type("G", (), dict(normalize=True, grid=360, vertex_capture_mm=0.0)))
+    >>> round(g.d_mm, 6), round(g.alpha_deg, 6), round(g.theta_deg % 90, 6)
+    (10.0, 0.0, 0.0)
+    """
+    V = np.asarray(vertices, float)
+    real = np.asarray(is_real, bool)
+    if len(V) < 3:
+        raise StageError("grasp_score", f"the hull has {len(V)} vertices; need a polygon")
+    poly = Polygon(V)
+    p = np.array(poly.centroid.coords[0]) if centroid is None else np.asarray(centroid, float)
+    scale = float(shapely.minimum_bounding_radius(poly)) if cfg.normalize else 1.0
+    if not scale > 0:
+        raise StageError("grasp_score", "the hull has no extent")
+    cap = float(cfg.vertex_capture_mm)
+    G = int(cfg.grid)
+    grid = np.arange(G) * (np.pi / G)
+    vdir = np.arctan2(V[:, 1] - p[1], V[:, 0] - p[0]) % np.pi
+    ev = evaluate_lines(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap)
+    Jg = ev["J"][:G]
+    # refine the continuous minimum between grid neighbours (twice, 1/200 of a step each time)
+    j = int(np.argmin(Jg))
+    lo, hi = grid[j] - np.pi / G, grid[j] + np.pi / G
+    best_phi = [grid[j]]
+    for _ in range(2):
+        fine = np.linspace(lo, hi, 201)
+        Jf = evaluate_lines(V, real, p, fine, k1, k2, scale, cap)["J"]
+        i = int(np.argmin(Jf))
+        best_phi = [fine[i]]
+        w = (hi - lo) / 200
+        lo, hi = fine[i] - w, fine[i] + w
+    cand = np.concatenate([best_phi, vdir])
+    ec = evaluate_lines(V, real, p, cand, k1, k2, scale, cap)
+    i = int(np.argmin(ec["J"]))
+    phi = float(cand[i] % np.pi)
+    order = np.argsort(np.concatenate([grid, vdir]))
+    allphi = np.concatenate([grid, vdir])[order]
+    return GraspResult(
+        theta_deg=float(np.rad2deg(phi)) % 180.0,
+        contacts=np.stack([ec["c1"][i], ec["c2"][i]]),
+        d_mm=float(ec["d_mm"][i]), d=float(ec["d_mm"][i] / scale), alpha_deg=float(ec["alpha"][i]),
+        alphas_deg=ec["alphas"][i], J=float(ec["J"][i]),
+        contact_kinds=tuple("vertex" if v else "edge" for v in ec["vertex"][i]),
+        scale_mm=scale, centroid=p,
+        curve_phi_deg=np.rad2deg(allphi), curve_J=ev["J"][order], curve_d=ev["d_mm"][order],
+        curve_alpha=ev["alpha"][order],
+    )

@@ -1,0 +1,74 @@
+"""Hull: the 2-D visual hull, the intersection of every view's silhouette wedge."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from ..errors import StageError
+from .cones import Cone, wedge_polygon
+
+__all__ = ["Hull", "visual_hull", "ccw_vertices"]
+
+
+@dataclass
+class Hull:
+    polygon: Polygon
+    vertices: np.ndarray  # (m, 2) CCW, world mm, not closed
+    centroid: np.ndarray  # (2,) area centroid p_g
+    lines: np.ndarray  # (2n, 4) every silhouette line (x0, y0, dx, dy)
+    line_views: np.ndarray  # (2n,) view of each line
+
+    @property
+    def area(self) -> float:
+        return float(self.polygon.area)
+
+
+def ccw_vertices(poly: Polygon, dup_mm: float = 1e-6, sin_tol: float = 1e-9) -> np.ndarray:
+    """Exterior vertices, CCW, without the closing repeat, near-duplicates or collinear points.
+
+    Many silhouette lines pass through a true corner, so the intersection repeats it
+    at micrometre-scale distances: duplicates go first, then vertices whose turn has
+    a sine below ``sin_tol`` (a relative test, so a corner between two nearly
+    coincident copies is not mistaken for a straight run).
+    """
+    poly = shapely.orient_polygons(shapely.remove_repeated_points(poly, tolerance=dup_mm))
+    v = np.asarray(poly.exterior.coords)[:-1]
+    while len(v) > 3:
+        e_in = v - np.roll(v, 1, axis=0)
+        e_out = np.roll(v, -1, axis=0) - v
+        cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+        sin = cross / (np.linalg.norm(e_in, axis=1) * np.linalg.norm(e_out, axis=1))
+        straight = np.abs(sin) < sin_tol
+        if not straight.any():
+            break
+        v = np.delete(v, int(np.flatnonzero(straight)[0]), axis=0)
+    return v
+
+
+def visual_hull(cones: list[Cone]) -> Hull:
+    """Intersect the wedges of ``cones`` (at least 3); raise StageError when they miss."""
+    if len(cones) < 3:
+        raise StageError("hull", f"need at least 3 views, got {len(cones)}")
+    apexes = np.array([c.apex for c in cones])
+    reach = 20.0 * (float(np.ptp(apexes, axis=0).max()) + 1.0)
+    polys = [wedge_polygon(c, reach) for c in cones]
+    inter = shapely.intersection_all(polys)
+    if inter.is_empty or inter.area <= 1e-9:
+        raise StageError("hull", "the silhouette cones have no common area (inconsistent poses, "
+                         "calibration, or a different object in some views)")
+    if inter.geom_type != "Polygon":
+        inter = max(shapely.get_parts(inter), key=lambda g: g.area)
+    verts = ccw_vertices(inter)
+    if np.linalg.norm(verts - apexes.mean(axis=0), axis=1).max() > 0.25 * reach:
+        # the wedges' truncation shows: nothing closes the hull on some side
+        raise StageError("hull", "the visual hull is not bounded by the views (are the cameras all "
+                         "on one side of the object?)")
+    poly = Polygon(verts)
+    c = poly.centroid
+    lines = np.concatenate([c.lines() for c in cones])
+    views = np.repeat([c.view for c in cones], 2)
+    return Hull(polygon=poly, vertices=verts, centroid=np.array([c.x, c.y]), lines=lines, line_views=views)
