@@ -143,13 +143,32 @@ class GraspConfig:
 
 @dataclass
 class ExecuteConfig:
+    """How the grasp is carried out; the physics keys are used by backend=mujoco only."""
+
     name: str = "dryrun"
     backend: str = "dryrun"  # dryrun | mujoco
     open_margin_mm: float = 15.0
     tip_radius_mm: float = 9.0
     clearance_mm: float = 30.0  # height above the object's top for the approach
-    friction: float = 1.0
+    friction: float = 1.0  # μ_f between fingertip and object
     grip_force_n: float = 15.0
+    solref_timeconst_s: float = 0.01  # tip softness; must be >= 2 timesteps (DESIGN.md §7)
+    solref_dampratio: float = 1.0
+    condim: int = 4  # 4: torsional friction of a soft contact; 6 adds rolling
+    impratio: float = 10.0  # suppresses creep of elliptic cones
+    cone: str = "elliptic"
+    noslip_iterations: int = 10
+    timestep_s: float = 0.002
+    torsional_patch_radius_mm: float = 4.0
+    table_friction: float = 0.5
+    density_kg_m3: float = 500.0
+    lift_mm: float = 50.0
+    hold_s: float = 1.0
+    max_aperture_mm: float = 150.0
+    finger_length_mm: float = 120.0
+    max_slip_mm: float = 5.0
+    max_rotation_deg: float = 10.0
+    record_trace: bool = True  # log the simulation to run.rrd on the sim_time timeline
     extra: Dict[str, Any] = field(default_factory=dict)
 
 

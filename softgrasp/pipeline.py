@@ -218,7 +218,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
     with timer("execute"):
         top = obj.height_mm if obj is not None else z * 2
         plan = plan_grasp(g.contacts, hull_poly, z, top, cfg.execute)
-        result["execute"] = {"backend": str(cfg.execute.backend), "plan": plan.to_dict(), **_execute(cfg, plan, g, obj, z, rec)}
+        result["execute"] = {"backend": str(cfg.execute.backend), "plan": plan.to_dict(), **_execute(cfg, plan, g, np.asarray(vertices, float), obj, z, rec)}
     if obj is not None:
         with timer("metrics"):
             m = shape_metrics(hull_poly, obj.shape)
@@ -247,7 +247,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
             rec.image(f"plots/{name}", data)
 
 
-def _execute(cfg, plan, g, obj, z: float, rec: RunRecorder) -> dict:
+def _execute(cfg, plan, g, hull_vertices: np.ndarray, obj, z: float, rec: RunRecorder) -> dict:
     if cfg.execute.backend == "dryrun":
         return {"simulated": False, "success": bool(plan.approach_clear),
                 "reason": "dry run: the plan is feasible" if plan.approach_clear
@@ -256,7 +256,7 @@ def _execute(cfg, plan, g, obj, z: float, rec: RunRecorder) -> dict:
         raise ConfigError("execute.backend", "mujoco needs the object's true shape (a simulated or recorded-with-truth run)")
     from .hardware.mujoco_exec import run_mujoco
 
-    return run_mujoco(cfg, g, obj, z, rec)
+    return run_mujoco(cfg, g, hull_vertices, obj, z, rec)
 
 
 def config_to_yaml(cfg) -> str:
