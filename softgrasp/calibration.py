@@ -1,0 +1,494 @@
+"""Calibrate an omnidirectional camera from chessboard images (``cv2.omnidir``).
+
+Pipeline: find the board's inner corners in each image (cv2.findChessboardCornersSB,
+or cv2.findChessboardCorners where it finds nothing, both refined by
+cv2.cornerSubPix with a window sized to each corner), then fit the unified (Mei) model with
+``cv2.omnidir.calibrate``.  The result is a :class:`~softgrasp.camera_model.CameraModel`
+(K, D, ξ in the camera frame of DESIGN.md §2), the RMS reprojection error, each
+used image's own RMS error, and every rejected image with the reason.
+
+The camera file written by :func:`write_camera_file` holds a ``camera:`` block
+exactly like a dataset.yaml's (``CameraModel.to_dict``) and a ``calibration:``
+block that says where the numbers came from.
+
+On ξ: with the radial distortion k1, k2 free, ξ trades off against the focal
+length and k1 along an almost flat valley of the reprojection error (on the
+shipped parabolic-mirror images, every ξ from 0.9 to 1.3 fits within 0.002 px
+RMS of the best).  The pixel-to-ray mapping, which is all the pipeline uses, is
+the same along that valley; ξ itself is only pinned down by fixing the
+distortion (``fix=k1,k2,p1,p2``) or by fixing ξ = 1 for a parabolic mirror
+(``fix=xi``: cv2.omnidir starts from ξ = 1 and keeps it).
+
+CLI: ``python -m softgrasp calibrate <image folder> board=8x6 square_mm=42
+[out=camera.yaml] [fix=skew]``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+import yaml
+
+from .camera_model import CameraModel
+from .dataset import atomic_write_text, resolve_dataset, yaml_key_line
+from .errors import InputError, SoftgraspError
+
+__all__ = [
+    "Detection", "RejectedImage", "CalibrationResult", "FIX_FLAGS", "DEFAULT_FIX",
+    "flags_from_fix", "detect_corners", "calibrate_detections", "calibrate_images",
+    "write_camera_file", "read_camera_file", "list_images", "main",
+]
+
+#: parameter names accepted by ``fix=``, and the cv2.omnidir flag that holds each fixed
+FIX_FLAGS: dict[str, int] = {
+    "skew": cv2.omnidir.CALIB_FIX_SKEW,
+    "k1": cv2.omnidir.CALIB_FIX_K1,
+    "k2": cv2.omnidir.CALIB_FIX_K2,
+    "p1": cv2.omnidir.CALIB_FIX_P1,
+    "p2": cv2.omnidir.CALIB_FIX_P2,
+    "xi": cv2.omnidir.CALIB_FIX_XI,
+    "gamma": cv2.omnidir.CALIB_FIX_GAMMA,
+    "center": cv2.omnidir.CALIB_FIX_CENTER,
+}
+#: fixed by default: sensor pixels are square-cornered (skew 0); everything else is fitted
+DEFAULT_FIX: tuple[str, ...] = ("skew",)
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
+
+# cv2.omnidir.calibrate is an undamped Gauss-Newton: run to convergence (relative
+# step 1e-8, ~300 iterations on 10 views) but never past it — with a pure
+# iteration count it can wander off after converging.
+_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 1000, 1e-8)
+_CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+_SB_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+MIN_VIEWS = 3
+
+
+@dataclass(frozen=True)
+class RejectedImage:
+    """An image the calibration did not use, and why."""
+
+    path: str
+    reason: str
+
+
+@dataclass
+class Detection:
+    """The board corners found in one image.
+
+    Attributes:
+        path: the image file.
+        image_size: (width, height), pixels.
+        corners: (cols·rows, 2) pixel positions (u, v) = (column, row) of the inner
+            corners in cv2.findChessboardCorners order; None when no board was found.
+        method: "sb" (findChessboardCornersSB) or "classic" (findChessboardCorners),
+            each refined by cornerSubPix; None when no board was found.
+        reason: why there are no corners (None when found).
+    """
+
+    path: str
+    image_size: tuple[int, int] | None
+    corners: np.ndarray | None
+    method: str | None = None
+    reason: str | None = None
+
+
+@dataclass
+class CalibrationResult:
+    """The fitted camera and the evidence for it.
+
+    Attributes:
+        camera: the unified model (K and D in pixels / dimensionless, ξ), camera
+            frame of DESIGN.md §2; mounting tilt 0 and the default mirror limits,
+            which a chessboard calibration does not measure.
+        rms_px: RMS reprojection error over every corner of the used images, px
+            (as cv2.omnidir.calibrate returns it; recomputed and equal).
+        per_image_rms_px: RMS reprojection error of each used image, px, by path.
+        rejected: the images not used, with the reason.
+        board: (cols, rows) inner corners.
+        square_mm: square side, mm.
+        images: every source image, in the order given.
+        used: the images the fit used, in the order of ``rvecs``/``tvecs``.
+        rvecs, tvecs: board-to-camera pose of each used image (Rodrigues rad, mm).
+        fixed: names of the parameters held fixed (see FIX_FLAGS).
+        flags: the cv2.omnidir flags that were passed.
+    """
+
+    camera: CameraModel
+    rms_px: float
+    per_image_rms_px: dict[str, float]
+    rejected: list[RejectedImage]
+    board: tuple[int, int]
+    square_mm: float
+    images: list[str]
+    used: list[str]
+    rvecs: list[np.ndarray] = field(repr=False)
+    tvecs: list[np.ndarray] = field(repr=False)
+    fixed: tuple[str, ...] = DEFAULT_FIX
+    flags: int = cv2.omnidir.CALIB_FIX_SKEW
+
+    def calibration_block(self) -> dict:
+        """The ``calibration:`` block of a camera file (plain YAML types)."""
+        return {
+            "method": "cv2.omnidir.calibrate",
+            "opencv_version": cv2.__version__,
+            "rms_px": float(self.rms_px),
+            "per_image_rms_px": {Path(p).name: float(e) for p, e in self.per_image_rms_px.items()},
+            "rejected": [{"image": Path(r.path).name, "reason": r.reason} for r in self.rejected],
+            "board": [int(self.board[0]), int(self.board[1])],
+            "square_mm": float(self.square_mm),
+            "fixed": list(self.fixed),
+            "source_images": [str(p) for p in self.images],
+        }
+
+
+# ------------------------------------------------------------------ helpers
+def flags_from_fix(fix: Sequence[str]) -> int:
+    """cv2.omnidir flags holding the named parameters fixed; ValueError on an unknown name."""
+    flags = 0
+    for name in fix:
+        key = name.strip().lower()
+        if key not in FIX_FLAGS:
+            raise ValueError(f"unknown parameter {name!r} to fix (known: {', '.join(FIX_FLAGS)})")
+        flags |= FIX_FLAGS[key]
+    return flags
+
+
+def list_images(folder: str | Path) -> list[Path]:
+    """The image files directly in ``folder``, sorted by name; InputError if none."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(folder, "no such folder")
+    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise InputError(folder, f"no images in this folder (looked for {', '.join(IMAGE_SUFFIXES)})")
+    return files
+
+
+def _board_points(board: tuple[int, int], square_mm: float) -> np.ndarray:
+    """Inner corners in the board frame (1, cols·rows, 3) mm, x fastest (detector order)."""
+    cols, rows = board
+    jj, ii = np.mgrid[0:rows, 0:cols]
+    pts = np.zeros((1, rows * cols, 3))
+    pts[0, :, 0] = ii.ravel() * square_mm
+    pts[0, :, 1] = jj.ravel() * square_mm
+    return pts
+
+
+def _subpix_windows(corners: np.ndarray, board: tuple[int, int]) -> np.ndarray:
+    """Half-size (px) of each corner's cornerSubPix window: half its nearest neighbour's distance.
+
+    The window must hold only the four squares around its corner (a neighbouring
+    corner inside it pulls the estimate), yet be as large as that allows (more edge
+    pixels, less noise).  Squares in an omnidirectional image range from a few
+    pixels to tens of pixels within one board, so one fixed size is wrong for part
+    of every board: on the shipped parabolic images a fixed 5 px fitted at 0.375 px
+    RMS, 3 px at 0.54 px and 8 px at 1.37 px.
+    """
+    cols, rows = board
+    g = corners.reshape(rows, cols, 2)
+    pad = np.full((rows + 2, cols + 2, 2), np.nan)
+    pad[1:-1, 1:-1] = g
+    near = np.full((rows, cols), np.inf)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr or dc:
+                nb = pad[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+                near = np.fmin(near, np.linalg.norm(nb - g, axis=2))  # fmin skips off-grid NaNs
+    return np.clip(np.floor(0.5 * near.ravel()), 2, 11).astype(int)
+
+
+def _refine_corners(gray: np.ndarray, corners: np.ndarray, board: tuple[int, int]) -> np.ndarray:
+    """cornerSubPix with a window per corner (see _subpix_windows); (N, 2) float64."""
+    c = corners.reshape(-1, 1, 2).astype(np.float32)
+    w = _subpix_windows(c.reshape(-1, 2).astype(np.float64), board)
+    out = c.copy()
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    for size in np.unique(w):
+        sel = np.flatnonzero(w == size)
+        out[sel] = cv2.cornerSubPix(gray, np.ascontiguousarray(c[sel]), (int(size), int(size)), (-1, -1), crit)
+    return out.reshape(-1, 2).astype(np.float64)
+
+
+def detect_corners(path: str | Path, board: tuple[int, int]) -> Detection:
+    """Find the board's inner corners in one image file (never raises on a bad image)."""
+    path = str(path)
+    gray = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+    if gray is None or gray.size == 0:
+        return Detection(path, None, None, reason="cannot be read as an image")
+    size = (int(gray.shape[1]), int(gray.shape[0]))
+    # The sector-based detector first: it finds every corner to within a fraction of a
+    # pixel even on the tiny, sheared squares near the image centre, where the
+    # classic quad detector starts corners up to ~3 px off (too far for cornerSubPix
+    # to recover).  Both are then refined by cornerSubPix with per-corner windows,
+    # which brought rendered boards from 0.04-0.14 px RMS (max 0.57) to 0.06-0.08
+    # (max 0.2).  The classic detector is the fallback.
+    ok, c = cv2.findChessboardCornersSB(gray, board, flags=_SB_FLAGS)
+    if ok:
+        return Detection(path, size, _refine_corners(gray, c, board), "sb")
+    ok, c = cv2.findChessboardCorners(gray, board, flags=_CLASSIC_FLAGS)
+    if ok:
+        return Detection(path, size, _refine_corners(gray, c, board), "classic")
+    return Detection(path, size, None, reason=f"no {board[0]}x{board[1]} chessboard found")
+
+
+def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int], square_mm: float,
+                         flags: int | None = None, fixed: Sequence[str] | None = None,
+                         where: str | Path | None = None) -> CalibrationResult:
+    """Fit the unified model to detected corners.
+
+    Args:
+        detections: one per source image (those without corners become rejections).
+        board: (cols, rows) inner corners.
+        square_mm: square side, mm (sets the unit of the board poses only).
+        flags: cv2.omnidir flags; default ``flags_from_fix(fixed)``.
+        fixed: parameter names to hold fixed (default DEFAULT_FIX); recorded in the result.
+        where: the folder named in errors (default: the images' common parent).
+
+    Raises:
+        InputError: fewer than MIN_VIEWS usable views, before or after the calibration.
+    """
+    fixed = tuple(DEFAULT_FIX if fixed is None else fixed)
+    flags = flags_from_fix(fixed) if flags is None else int(flags)
+    images = [d.path for d in detections]
+    if where is None:
+        parents = {str(Path(p).parent) for p in images}
+        where = parents.pop() if len(parents) == 1 else "calibration images"
+    rejected = [RejectedImage(d.path, d.reason or "no corners") for d in detections if d.corners is None]
+    found = [d for d in detections if d.corners is not None]
+    if found:
+        # One calibration is one sensor: images of another size cannot share K.
+        size = found[0].image_size
+        for d in found[1:]:
+            if d.image_size != size:
+                rejected.append(RejectedImage(
+                    d.path, f"size {d.image_size[0]}x{d.image_size[1]} differs from "
+                            f"{Path(found[0].path).name}'s {size[0]}x{size[1]}"))
+        found = [d for d in found if d.image_size == size]
+
+    def too_few(stage: str) -> InputError:
+        lines = "; ".join(f"{Path(r.path).name}: {r.reason}" for r in rejected)
+        return InputError(where, f"only {n_ok} usable view(s) {stage}, need at least {MIN_VIEWS}"
+                                 + (f" (rejected: {lines})" if lines else ""))
+
+    n_ok = len(found)
+    if n_ok < MIN_VIEWS:
+        raise too_few("with a detected board")
+    obj = _board_points(board, square_mm)
+    obj_pts = [obj.copy() for _ in found]
+    img_pts = [d.corners.reshape(1, -1, 2).astype(np.float64) for d in found]
+    try:
+        rms, K, xi, D, rvecs, tvecs, idx = cv2.omnidir.calibrate(
+            obj_pts, img_pts, size, None, None, None, flags, _CRITERIA)
+    except cv2.error as e:
+        raise InputError(where, f"cv2.omnidir.calibrate failed: {str(e).strip().splitlines()[-1]}") from None
+    idx = [] if idx is None else [int(i) for i in np.asarray(idx).ravel()]
+    used_set = set(idx)
+    for k, d in enumerate(found):
+        if k not in used_set:
+            # omnidir's linear initialisation (Li et al., IROS 2013) drops views whose
+            # initial reprojection error is >= 100 px; it says no more than that.
+            rejected.append(RejectedImage(
+                d.path, "rejected by cv2.omnidir.calibrate (its initialisation could not fit this view)"))
+    n_ok = len(idx)
+    if n_ok < MIN_VIEWS:
+        raise too_few("after cv2.omnidir.calibrate's initialisation")
+    K = np.asarray(K, float)
+    xi_v = float(np.asarray(xi).ravel()[0])
+    D = np.asarray(D, float).reshape(1, 4)
+    if not (np.all(np.isfinite(K)) and np.isfinite(xi_v) and np.all(np.isfinite(D)) and np.isfinite(rms)):
+        raise InputError(where, "cv2.omnidir.calibrate did not converge (non-finite parameters)")
+    try:
+        cam = CameraModel(width=size[0], height=size[1], fx=float(K[0, 0]), fy=float(K[1, 1]),
+                          cx=float(K[0, 2]), cy=float(K[1, 2]), skew=float(K[0, 1]),
+                          dist=tuple(float(x) for x in D.ravel()), xi=xi_v)
+        cam.validate("camera")
+    except ValueError as e:
+        raise InputError(where, f"the calibration gave an unusable camera: {e}") from None
+    per_image: dict[str, float] = {}
+    rv_list, tv_list, used = [], [], []
+    sq_all = []
+    for j, k in enumerate(idx):
+        rv = np.asarray(rvecs[j], float).reshape(3, 1)
+        tv = np.asarray(tvecs[j], float).reshape(3, 1)
+        proj, _ = cv2.omnidir.projectPoints(obj_pts[k], rv, tv, K, xi_v, D)
+        sq = np.sum((proj.reshape(-1, 2) - img_pts[k].reshape(-1, 2)) ** 2, axis=1)
+        per_image[found[k].path] = float(np.sqrt(sq.mean()))
+        sq_all.append(sq)
+        rv_list.append(rv.ravel())
+        tv_list.append(tv.ravel())
+        used.append(found[k].path)
+    # Recomputed over the used views: equals omnidir's own figure, and does not rely
+    # on how it weighs views.
+    rms_px = float(np.sqrt(np.concatenate(sq_all).mean()))
+    order = {p: i for i, p in enumerate(images)}
+    rejected.sort(key=lambda r: order.get(r.path, len(order)))
+    return CalibrationResult(camera=cam, rms_px=rms_px, per_image_rms_px=per_image, rejected=rejected,
+                             board=tuple(board), square_mm=float(square_mm), images=images, used=used,
+                             rvecs=rv_list, tvecs=tv_list, fixed=fixed, flags=flags)
+
+
+def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6), square_mm: float = 42.0,
+                     flags: int | None = None, fixed: Sequence[str] | None = None) -> CalibrationResult:
+    """Detect the chessboard in each image and fit the unified model with cv2.omnidir.calibrate.
+
+    Args:
+        paths: image files (any format cv2.imread reads; colour is converted to grey).
+        board: (cols, rows) of inner corners, e.g. (8, 6) for a 9×7-square board.
+        square_mm: side of one square, mm.
+        flags: cv2.omnidir calibration flags; default: fix the skew only
+            (``flags_from_fix(DEFAULT_FIX)``).  ``fixed`` names them instead.
+        fixed: parameter names to hold fixed (keys of FIX_FLAGS); used when flags is None.
+
+    Returns:
+        CalibrationResult with the camera, the RMS and per-image errors (px) and the
+        rejected images with reasons ("no 8x6 chessboard found", "rejected by
+        cv2.omnidir.calibrate ...", unreadable, wrong size).
+
+    Raises:
+        InputError: fewer than 3 usable views; a bad board or square size.
+    """
+    _check_board(board, square_mm)
+    if flags is not None and fixed is None:
+        fixed = tuple(n for n, f in FIX_FLAGS.items() if flags & f)
+    dets = [detect_corners(p, board) for p in paths]
+    return calibrate_detections(dets, board, square_mm, flags=flags, fixed=fixed)
+
+
+def _check_board(board: tuple[int, int], square_mm: float) -> None:
+    if len(board) != 2 or min(int(board[0]), int(board[1])) < 3:
+        raise ValueError(f"board must be (cols, rows) inner corners, each >= 3, got {board}")
+    if not (math.isfinite(square_mm) and square_mm > 0):
+        raise ValueError(f"square_mm must be a positive length in mm, got {square_mm}")
+
+
+# ------------------------------------------------------------- camera file
+def write_camera_file(path: str | Path, result: CalibrationResult) -> Path:
+    """Write the camera file (atomically): ``camera:`` as in dataset.yaml, plus ``calibration:``."""
+    doc = {"camera": result.camera.to_dict(), "calibration": result.calibration_block()}
+    text = ("# softgrasp camera file: unified (Mei) model, cv2.omnidir conventions\n"
+            + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
+    path = Path(path)
+    atomic_write_text(path, text)
+    return path
+
+
+def read_camera_file(path: str | Path) -> CameraModel:
+    """Read the ``camera:`` block of a camera file (or of a dataset.yaml).
+
+    Raises:
+        InputError: missing file, bad YAML, no ``camera:`` block, or a bad camera
+            block (message names the file and, where it can, the line of the key).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(path, "no such camera file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(path, f"cannot read: {e}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        line = getattr(getattr(e, "problem_mark", None), "line", None)
+        raise InputError(path, f"not valid YAML: {getattr(e, 'problem', e)}",
+                         None if line is None else line + 1) from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("camera"), dict):
+        raise InputError(path, "no 'camera:' block (a mapping with model, image_size, K, D, xi)")
+    try:
+        return CameraModel.from_dict(doc["camera"], where="camera")
+    except ValueError as e:
+        raise InputError(path, str(e), yaml_key_line(text, str(e))) from None
+
+
+# -------------------------------------------------------------------- CLI
+_USAGE = ("usage: python -m softgrasp calibrate <image folder> board=8x6 square_mm=42 "
+          "[out=camera.yaml] [fix=skew[,k1,k2,p1,p2,xi,gamma,center]]")
+
+
+def _parse_args(argv: Sequence[str]) -> dict:
+    folder = None
+    opts = {"board": "8x6", "square_mm": "42", "out": "camera.yaml", "fix": ",".join(DEFAULT_FIX)}
+    for a in argv:
+        if "=" in a:
+            k, v = a.split("=", 1)
+            k = k.strip().lstrip("+")
+            if k not in opts:
+                raise ValueError(f"unknown option {k!r}; {_USAGE}")
+            opts[k] = v.strip()
+        elif folder is None:
+            folder = a
+        else:
+            raise ValueError(f"more than one image folder given ({folder!r}, {a!r}); {_USAGE}")
+    if folder is None:
+        raise ValueError(f"no image folder given; {_USAGE}")
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", opts["board"])
+    if not m:
+        raise ValueError(f"board={opts['board']!r}: give inner corners as COLSxROWS, e.g. board=8x6")
+    board = (int(m.group(1)), int(m.group(2)))
+    if min(board) < 3:
+        raise ValueError(f"board={opts['board']!r}: need at least 3 inner corners each way")
+    try:
+        square = float(opts["square_mm"])
+    except ValueError:
+        raise ValueError(f"square_mm={opts['square_mm']!r}: not a number") from None
+    if not (math.isfinite(square) and square > 0):
+        raise ValueError(f"square_mm={opts['square_mm']!r}: must be a positive length in mm")
+    fix = tuple(s for s in (x.strip() for x in opts["fix"].split(",")) if s)
+    flags_from_fix(fix)  # validates the names
+    return {"folder": folder, "board": board, "square_mm": square, "out": opts["out"], "fix": fix}
+
+
+def _report(result: CalibrationResult, out: Path) -> str:
+    cam = result.camera
+    n = len(result.images)
+    lines = [f"calibrated {len(result.used)} of {n} images (board {result.board[0]}x{result.board[1]}, "
+             f"{result.square_mm:g} mm squares; fixed: {', '.join(result.fixed) or 'none'})",
+             f"RMS reprojection error: {result.rms_px:.3f} px",
+             "per-image RMS (px):"]
+    lines += [f"  {Path(p).name:<28} {e:.3f}" for p, e in result.per_image_rms_px.items()]
+    if result.rejected:
+        lines.append("rejected:")
+        lines += [f"  {Path(r.path).name:<28} {r.reason}" for r in result.rejected]
+    lines.append(f"camera: fx={cam.fx:.2f} fy={cam.fy:.2f} cx={cam.cx:.2f} cy={cam.cy:.2f} "
+                 f"xi={cam.xi:.4f} D=[{', '.join(f'{x:.5f}' for x in cam.dist)}] "
+                 f"size={cam.width}x{cam.height}")
+    lines.append(f"wrote {out}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``calibrate`` subcommand; argv are the arguments after it.  Returns the exit code.
+
+    Bad input (no folder, no images, a board spec not like 8x6, fewer than 3
+    usable views, ...) prints one ``error:`` line on stderr and returns 2.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = _parse_args(argv)
+        folder = Path(args["folder"])
+        if not folder.exists():
+            # A bare name may be a folder under the repository's datasets/.
+            try:
+                folder = resolve_dataset(args["folder"])
+            except InputError:
+                raise InputError(args["folder"], "no such folder") from None
+        files = list_images(folder)
+        result = calibrate_images(files, args["board"], args["square_mm"], fixed=args["fix"])
+        out = write_camera_file(args["out"], result)
+    except (SoftgraspError, ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(_report(result, out))
+    return 0
+
+
+if __name__ == "__main__":  # python -m softgrasp.calibration <folder> board=8x6 ...
+    raise SystemExit(main())

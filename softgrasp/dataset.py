@@ -1,0 +1,521 @@
+"""Datasets of recorded views: the folder format of DESIGN.md §3.
+
+A dataset is a folder::
+
+    dataset.yaml      format, camera block, grasp plane height, optional truth
+    poses.csv         view,x_mm,y_mm,z_mm,yaw_deg,image  (one row per view)
+    images/000.png    8-bit 3-channel PNG, BGR as cv2.imwrite writes it
+
+Frames and units (DESIGN.md §2): poses are the camera centre in the world frame
+(x east, y north, z up, mm; table top z = 0) and the hand yaw in degrees,
+counter-clockwise about +z.  The truth cross-section is in world mm, in the
+grasp plane, counter-clockwise.
+
+Reading is strict and never unpickles: YAML through ``yaml.safe_load`` (and
+``yaml.compose`` only to find line numbers), the CSV through the csv module,
+images through ``cv2.imdecode``.  Every refusal is an
+:class:`~softgrasp.errors.InputError` naming the file and, where there is one,
+the line (poses.csv lines as a text editor numbers them: the header is line 1).
+Images are checked at read time: every image is decoded once and kept, so a
+dataset that loads is a dataset that replays (they are small: 36 views of
+640×480 are 33 MB decoded).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+from typing import Any, Sequence
+
+import cv2
+import numpy as np
+import yaml
+
+from .camera_model import CameraModel
+from .errors import InputError
+
+__all__ = [
+    "FORMAT", "POSE_COLUMNS", "ViewRecord", "Dataset", "read_dataset", "write_dataset",
+    "resolve_dataset", "dataset_roots", "atomic_write_bytes", "atomic_write_text", "yaml_key_line",
+]
+
+FORMAT = "softgrasp-dataset/1"
+POSE_COLUMNS = ("view", "x_mm", "y_mm", "z_mm", "yaw_deg", "image")
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+
+
+@dataclass
+class ViewRecord:
+    """One row of poses.csv.
+
+    Attributes:
+        view: the view id (unique in a dataset; capture order is the row order).
+        x_mm, y_mm, z_mm: camera centre, world frame, mm.
+        yaw_deg: hand yaw, degrees counter-clockwise about +z (0 = image-up is north).
+        image: the image file, relative to the dataset folder, '/'-separated.
+    """
+
+    view: int
+    x_mm: float
+    y_mm: float
+    z_mm: float
+    yaw_deg: float
+    image: str
+
+
+@dataclass
+class Dataset:
+    """A dataset read by :func:`read_dataset`.
+
+    Attributes:
+        root: the dataset folder.
+        camera: the camera model of every view.
+        grasp_plane_z_mm: height of the camera centre above the table, mm.
+        views: the poses, in file (capture) order.
+        truth_cross_section_mm: (N, 2) world mm, CCW, or None when unknown.
+        truth_object: a label such as "rect_prism", or None.
+        truth_corners: per vertex of the cross-section, whether it is a real edge
+            of the object (False for the polygon approximating a circle), or None.
+    """
+
+    root: Path
+    camera: CameraModel
+    grasp_plane_z_mm: float
+    views: list[ViewRecord]
+    truth_cross_section_mm: np.ndarray | None = None
+    truth_object: str | None = None
+    truth_corners: list[bool] | None = None
+    _images: list[np.ndarray] | None = field(default=None, repr=False, compare=False)
+
+    def __len__(self) -> int:
+        return len(self.views)
+
+    def image_path(self, i: int) -> Path:
+        """Absolute path of the image of ``views[i]`` (i is a position, not a view id)."""
+        return self.root / self.views[i].image
+
+    def load_image(self, i: int) -> np.ndarray:
+        """The image of ``views[i]`` (i is a position, not a view id): (H, W, 3) uint8 BGR.
+
+        Returns a copy of the image decoded (and checked) at read time, so callers
+        may change it freely.
+        """
+        if self._images is not None:
+            return self._images[i].copy()
+        # Only reached for a Dataset built by hand: no poses.csv line to name.
+        return _load_checked_image(self.root, self.views[i].image, self.camera,
+                                   self.root / "poses.csv", None)
+
+
+# --------------------------------------------------------------- file writes
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: a temp file in the same folder, fsync, os.replace.
+
+    A crash leaves either the old file or the new one, never half a file (the temp
+    file is in the same folder so that the rename stays on one file system).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """:func:`atomic_write_bytes` of UTF-8 text (newlines written as given)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+# ---------------------------------------------------------------- YAML lines
+_ALIAS = {"fx": "K", "fy": "K", "cx": "K", "cy": "K", "skew": "K"}
+
+
+def yaml_key_line(text: str, message_or_key: str) -> int | None:
+    """1-based line of a dotted key (``camera.K``) in a YAML text, or None.
+
+    ``message_or_key`` may be an error message that starts with the dotted key, as
+    CameraModel.from_dict's do ("camera.xi: ..."); the deepest key found is used.
+    Only ``yaml.compose`` is run: it builds nodes, never Python objects.
+    """
+    m = re.match(r"\s*([A-Za-z_][\w.]*)", message_or_key)
+    if not m:
+        return None
+    try:
+        node = yaml.compose(text)
+    except yaml.YAMLError:
+        return None
+    line = None
+    for part in m.group(1).split("."):
+        part = _ALIAS.get(part, part)
+        if not isinstance(node, yaml.MappingNode):
+            break
+        for k, v in node.value:
+            if isinstance(k, yaml.ScalarNode) and k.value == part:
+                line, node = k.start_mark.line + 1, v
+                break
+        else:
+            break
+    return line
+
+
+# ------------------------------------------------------------------ reading
+def _finite(value: Any, what: str, path: Path, line: int | None) -> float:
+    """A finite float, or InputError naming ``what``; booleans are not numbers."""
+    if isinstance(value, bool):
+        raise InputError(path, f"{what}: {value!r} is not a number", line)
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(path, f"{what}: {value!r} is not a number", line) from None
+    if not math.isfinite(x):
+        raise InputError(path, f"{what}: {value!r} is not a finite number", line)
+    return x
+
+
+def _read_yaml(path: Path) -> tuple[dict, str]:
+    if not path.is_file():
+        raise InputError(path, "missing: a dataset folder needs dataset.yaml and poses.csv")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(path, f"cannot read: {e}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        raise InputError(path, f"not valid YAML: {getattr(e, 'problem', None) or e}",
+                         None if mark is None else mark.line + 1) from None
+    if not isinstance(doc, dict):
+        raise InputError(path, "must be a YAML mapping (format:, camera:, grasp_plane_z_mm:, ...)", 1)
+    return doc, text
+
+
+def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str | None, list[bool] | None]:
+    path = root / "dataset.yaml"
+    doc, text = _read_yaml(path)
+
+    def line_of(key: str) -> int | None:
+        return yaml_key_line(text, key)
+
+    fmt = doc.get("format")
+    if fmt is None:
+        raise InputError(path, f"missing 'format:' (expected {FORMAT!r})", 1)
+    if fmt != FORMAT:
+        raise InputError(path, f"unknown format {fmt!r}; this reader knows {FORMAT!r}", line_of("format"))
+    cam_block = doc.get("camera")
+    if not isinstance(cam_block, dict):
+        raise InputError(path, "missing 'camera:' block (model, image_size, K, D, xi)",
+                         line_of("camera") or 1)
+    try:
+        camera = CameraModel.from_dict(cam_block, where="camera")
+    except ValueError as e:
+        raise InputError(path, str(e), line_of(str(e))) from None
+    if "grasp_plane_z_mm" not in doc:
+        raise InputError(path, "missing 'grasp_plane_z_mm:' (height of the camera centre above the table, mm)", 1)
+    z = _finite(doc["grasp_plane_z_mm"], "grasp_plane_z_mm", path, line_of("grasp_plane_z_mm"))
+    if z <= 0:
+        raise InputError(path, f"grasp_plane_z_mm: {z} must be above the table (> 0 mm)", line_of("grasp_plane_z_mm"))
+    truth = doc.get("truth")
+    xs = obj = corners = None
+    if truth is not None:
+        if not isinstance(truth, dict):
+            raise InputError(path, "truth: must be a mapping (cross_section_mm, object, corners)", line_of("truth"))
+        if truth.get("cross_section_mm") is not None:
+            ln = line_of("truth.cross_section_mm")
+            pts = truth["cross_section_mm"]
+            if not isinstance(pts, list) or len(pts) < 3:
+                raise InputError(path, "truth.cross_section_mm: need a list of at least 3 [x, y] points", ln)
+            rows = []
+            for k, p in enumerate(pts):
+                if not isinstance(p, (list, tuple)) or len(p) != 2:
+                    raise InputError(path, f"truth.cross_section_mm[{k}]: need [x, y], got {p!r}", ln)
+                rows.append([_finite(c, f"truth.cross_section_mm[{k}]", path, ln) for c in p])
+            xs = np.asarray(rows, dtype=float)
+        if truth.get("object") is not None:
+            obj = str(truth["object"])
+        if truth.get("corners") is not None:
+            ln = line_of("truth.corners")
+            c = truth["corners"]
+            if not isinstance(c, list) or not all(isinstance(b, bool) for b in c):
+                raise InputError(path, "truth.corners: need a list of true/false, one per cross-section vertex", ln)
+            if xs is None or len(c) != len(xs):
+                n = "no" if xs is None else len(xs)
+                raise InputError(path, f"truth.corners: {len(c)} flags for {n} cross-section vertices", ln)
+            corners = list(c)
+    return camera, z, xs, obj, corners
+
+
+def _safe_relpath(rel: str) -> bool:
+    """True when ``rel`` stays inside the dataset folder (relative, no '..')."""
+    p = PurePosixPath(rel.replace("\\", "/"))
+    return bool(rel) and not p.is_absolute() and ".." not in p.parts and not re.match(r"^[A-Za-z]:", rel)
+
+
+def _load_checked_image(root: Path, rel: str, camera: CameraModel, csv_path: Path,
+                        line: int | None) -> np.ndarray:
+    """Decode one view's image, refusing anything but an 8-bit 3-channel PNG of the camera's size."""
+    f = root / rel
+    what = f"image {rel!r}"
+    if not f.is_file():
+        raise InputError(csv_path, f"{what} does not exist", line)
+    data = f.read_bytes()
+    if len(data) == 0:
+        raise InputError(csv_path, f"{what} is an empty file (0 bytes)", line)
+    if not data.startswith(_PNG_SIGNATURE):
+        raise InputError(csv_path, f"{what} is not a PNG file", line)
+    # A PNG ends with its IEND chunk; decoders may return a partial image from a
+    # truncated file, so look for it explicitly (some writers pad after it).
+    if data.rfind(_PNG_IEND) == -1:
+        raise InputError(csv_path, f"{what} is truncated or corrupt (no PNG end chunk)", line)
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        raise InputError(csv_path, f"{what} does not decode (corrupt PNG)", line)
+    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
+        ch = 1 if img.ndim == 2 else img.shape[2]
+        bits = img.dtype.itemsize * 8
+        raise InputError(csv_path, f"{what} is {bits}-bit {ch}-channel; need 8-bit 3-channel colour", line)
+    h, w = img.shape[:2]
+    if (w, h) != (camera.width, camera.height):
+        raise InputError(csv_path, f"{what} is {w}x{h}, but camera.image_size is "
+                                   f"{camera.width}x{camera.height}", line)
+    return img
+
+
+def _parse_poses(root: Path) -> tuple[list[ViewRecord], list[int]]:
+    """Rows of poses.csv and the line of each (header = line 1)."""
+    path = root / "poses.csv"
+    if not path.is_file():
+        raise InputError(path, "missing: a dataset folder needs dataset.yaml and poses.csv")
+    try:
+        text = path.read_text(encoding="utf-8-sig")  # tolerate a spreadsheet's BOM
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(path, f"cannot read: {e}") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise InputError(path, f"empty file; expected the header {','.join(POSE_COLUMNS)}", 1) from None
+    except csv.Error as e:
+        raise InputError(path, f"not valid CSV: {e}", 1) from None
+    names = [h.strip() for h in header]
+    missing = [c for c in POSE_COLUMNS if c not in names]
+    if missing:
+        raise InputError(path, f"missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                               f"(header must have {','.join(POSE_COLUMNS)})", 1)
+    dup = sorted({n for n in names if names.count(n) > 1 and n in POSE_COLUMNS})
+    if dup:
+        raise InputError(path, f"column {', '.join(dup)} appears twice in the header", 1)
+    col = {c: names.index(c) for c in POSE_COLUMNS}
+    views: list[ViewRecord] = []
+    lines: list[int] = []
+    seen: dict[int, int] = {}
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as e:
+            raise InputError(path, f"not valid CSV: {e}", reader.line_num) from None
+        line = reader.line_num
+        if not row or all(not c.strip() for c in row):
+            continue  # blank lines carry nothing
+        if len(row) != len(names):
+            raise InputError(path, f"{len(row)} fields, the header has {len(names)}", line)
+        raw_view = row[col["view"]].strip()
+        if not re.fullmatch(r"[+]?\d+", raw_view):
+            raise InputError(path, f"view: {raw_view!r} is not a non-negative integer id", line)
+        view = int(raw_view)
+        if view in seen:
+            raise InputError(path, f"duplicate view id {view} (first on line {seen[view]})", line)
+        seen[view] = line
+        nums = [_finite(row[col[c]].strip(), c, path, line) for c in ("x_mm", "y_mm", "z_mm", "yaw_deg")]
+        image = row[col["image"]].strip()
+        if not _safe_relpath(image):
+            raise InputError(path, f"image: {image!r} must be a path relative to the dataset folder", line)
+        views.append(ViewRecord(view, *nums, image=image.replace("\\", "/")))
+        lines.append(line)
+    if not views:
+        raise InputError(path, "no views (only a header)", 1)
+    return views, lines
+
+
+def read_dataset(folder: str | Path) -> Dataset:
+    """Read and check a dataset folder (DESIGN.md §3); every image is decoded and checked.
+
+    Raises:
+        InputError: naming the file and line of the first problem found — a missing
+            dataset.yaml or poses.csv, an unknown ``format``, a bad camera block, a
+            missing column, a non-numeric or non-finite number, a duplicate view id,
+            or an image that is missing, empty, not a PNG, truncated, corrupt, not
+            8-bit 3-channel, or of another size than ``camera.image_size``.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        raise InputError(root, "not a dataset folder (no such directory)")
+    camera, z, xs, obj, corners = _parse_yaml(root)
+    views, lines = _parse_poses(root)
+    csv_path = root / "poses.csv"
+    images = [_load_checked_image(root, v.image, camera, csv_path, ln) for v, ln in zip(views, lines)]
+    return Dataset(root=root, camera=camera, grasp_plane_z_mm=z, views=views,
+                   truth_cross_section_mm=xs, truth_object=obj, truth_corners=corners, _images=images)
+
+
+# ------------------------------------------------------------------ writing
+def _is_dataset(folder: Path) -> bool:
+    """True when ``folder`` holds a dataset.yaml of our format (so it may be overwritten)."""
+    try:
+        doc = yaml.safe_load((folder / "dataset.yaml").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == FORMAT
+
+
+def _old_images(folder: Path) -> set[str]:
+    try:
+        rows = list(csv.DictReader(io.StringIO((folder / "poses.csv").read_text(encoding="utf-8-sig"))))
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return set()
+    return {r["image"].strip() for r in rows if r.get("image") and _safe_relpath(r["image"].strip())}
+
+
+def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: float,
+                  views: Sequence[ViewRecord], images: Sequence[np.ndarray],
+                  truth_cross_section_mm: np.ndarray | Sequence[Sequence[float]] | None = None,
+                  truth_object: str | None = None, truth_corners: Sequence[bool] | None = None) -> Path:
+    """Write a dataset folder; every file atomically (images, then poses.csv, then dataset.yaml).
+
+    Args:
+        folder: created if missing; an existing non-empty folder must already be a
+            softgrasp dataset (it is then replaced: images its poses.csv listed and
+            the new one does not are removed).
+        camera: the camera model of every view.
+        grasp_plane_z_mm: camera centre height above the table, mm (> 0).
+        views: one per image; ``image`` is the path written, relative to ``folder``.
+        images: (H, W, 3) uint8 BGR, H×W = camera.image_size.
+        truth_cross_section_mm: optional (N, 2) world mm, CCW.
+        truth_object: optional label.
+        truth_corners: optional, one bool per cross-section vertex.
+
+    Raises:
+        InputError: the folder is not empty and not a softgrasp dataset.
+        ValueError: inconsistent arguments (counts, sizes, ids, non-finite numbers).
+    """
+    root = Path(folder)
+    if root.exists() and not root.is_dir():
+        raise InputError(root, "exists and is not a folder; refusing to overwrite it")
+    if root.is_dir() and any(root.iterdir()) and not _is_dataset(root):
+        raise InputError(root, "exists, is not empty and is not a softgrasp dataset; refusing to overwrite it")
+    if len(views) != len(images):
+        raise ValueError(f"{len(views)} views but {len(images)} images")
+    if not views:
+        raise ValueError("a dataset needs at least one view")
+    camera.validate("camera")
+    if not (math.isfinite(grasp_plane_z_mm) and grasp_plane_z_mm > 0):
+        raise ValueError(f"grasp_plane_z_mm must be finite and > 0, got {grasp_plane_z_mm}")
+    ids = [int(v.view) for v in views]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"duplicate view ids in {ids}")
+    rels = [v.image.replace("\\", "/") for v in views]
+    if len(set(rels)) != len(rels):
+        raise ValueError("two views share an image file")
+    for v, rel, img in zip(views, rels, images):
+        if not _safe_relpath(rel) or not rel.lower().endswith(".png"):
+            raise ValueError(f"view {v.view}: image {v.image!r} must be a relative .png path")
+        for name in ("x_mm", "y_mm", "z_mm", "yaw_deg"):
+            if not math.isfinite(float(getattr(v, name))):
+                raise ValueError(f"view {v.view}: {name} is not finite")
+        a = np.asarray(img)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+            raise ValueError(f"view {v.view}: image must be (H, W, 3) uint8 BGR, got {a.dtype} {a.shape}")
+        if a.shape[:2] != (camera.height, camera.width):
+            raise ValueError(f"view {v.view}: image is {a.shape[1]}x{a.shape[0]}, camera is "
+                             f"{camera.width}x{camera.height}")
+    doc: dict[str, Any] = {"format": FORMAT, "camera": camera.to_dict(),
+                           "grasp_plane_z_mm": float(grasp_plane_z_mm)}
+    truth: dict[str, Any] = {}
+    if truth_cross_section_mm is not None:
+        xs = np.asarray(truth_cross_section_mm, dtype=float)
+        if xs.ndim != 2 or xs.shape[1] != 2 or len(xs) < 3 or not np.all(np.isfinite(xs)):
+            raise ValueError("truth_cross_section_mm must be (N >= 3, 2) finite mm")
+        truth["cross_section_mm"] = [[float(x), float(y)] for x, y in xs]
+    if truth_object is not None:
+        truth["object"] = str(truth_object)
+    if truth_corners is not None:
+        if truth_cross_section_mm is None or len(truth_corners) != len(truth["cross_section_mm"]):
+            raise ValueError("truth_corners needs one flag per truth_cross_section_mm vertex")
+        truth["corners"] = [bool(b) for b in truth_corners]
+    if truth:
+        doc["truth"] = truth
+
+    old = _old_images(root) if root.is_dir() else set()
+    root.mkdir(parents=True, exist_ok=True)
+    for rel, img in zip(rels, images):
+        ok, buf = cv2.imencode(".png", np.ascontiguousarray(img))
+        if not ok:
+            raise ValueError(f"cannot encode {rel} as PNG")
+        atomic_write_bytes(root / rel, buf.tobytes())
+    out = io.StringIO(newline="")
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(POSE_COLUMNS)
+    for v, rel in zip(views, rels):
+        # repr() is the shortest text that reads back as the same float: exact round trip.
+        w.writerow([int(v.view), repr(float(v.x_mm)), repr(float(v.y_mm)), repr(float(v.z_mm)),
+                    repr(float(v.yaw_deg)), rel])
+    atomic_write_text(root / "poses.csv", out.getvalue())
+    # dataset.yaml last: a folder only looks like a (new) dataset once everything is in place.
+    atomic_write_text(root / "dataset.yaml",
+                      yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
+    for rel in sorted(old - set(rels)):
+        stale = root / rel
+        try:
+            if stale.resolve().is_relative_to(root.resolve()):
+                stale.unlink(missing_ok=True)
+        except OSError:
+            pass
+    return root
+
+
+# ---------------------------------------------------------------- resolving
+def dataset_roots() -> list[Path]:
+    """Folders searched for datasets by name: the repository's ``datasets/`` (a
+    checkout: the package's parent folder) and ``softgrasp/datasets`` (a wheel,
+    where pyproject force-includes them)."""
+    pkg = Path(__file__).resolve().parent
+    return [p for p in (pkg.parent / "datasets", pkg / "datasets") if p.is_dir()]
+
+
+def resolve_dataset(name_or_path: str | Path) -> Path:
+    """A dataset folder from a path, or from a name under :func:`dataset_roots`.
+
+    Raises:
+        InputError: neither exists; the message lists the available dataset names.
+    """
+    p = Path(name_or_path).expanduser()
+    if p.exists():
+        return p
+    roots = dataset_roots()
+    for r in roots:
+        cand = r / str(name_or_path)
+        if cand.is_dir():
+            return cand
+    names = sorted({d.name for r in roots for d in r.iterdir() if d.is_dir() and (d / "dataset.yaml").is_file()})
+    where = ", ".join(str(r) for r in roots) or "no datasets/ folder found"
+    raise InputError(str(name_or_path), f"no such dataset folder, and no dataset of that name in {where}; "
+                                        f"available: {', '.join(names) if names else 'none'}")

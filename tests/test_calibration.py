@@ -1,0 +1,314 @@
+"""Calibration: real parabolic-mirror images (Mei's toolbox), rendered boards, the camera file, the CLI.
+
+Timing (2 cores): chessboard detection is the slow part (~0.35 s per 1280x1024
+image), so the real images are detected once per session (module fixtures) and
+both fits reuse the detections.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from softgrasp.calibration import (
+    FIX_FLAGS, calibrate_detections, calibrate_images, detect_corners, flags_from_fix, list_images,
+    main, read_camera_file, write_camera_file,
+)
+from softgrasp.camera_model import CameraModel
+from softgrasp.errors import InputError
+from softgrasp.hardware.sim_chessboard import (
+    board_points, board_pose_facing, nrooks_offsets, render_chessboard,
+)
+
+MEI = Path(__file__).resolve().parents[1] / "datasets" / "mei-parabolic-calib"
+BOARD, SQUARE = (8, 6), 42.0
+
+
+# ----------------------------------------------------------------- real data
+@pytest.fixture(scope="module")
+def mei_detections():
+    return [detect_corners(p, BOARD) for p in list_images(MEI)]
+
+
+@pytest.fixture(scope="module")
+def mei_free(mei_detections):
+    return calibrate_detections(mei_detections, BOARD, SQUARE)  # default: only the skew fixed
+
+
+@pytest.fixture(scope="module")
+def mei_xi1(mei_detections):
+    return calibrate_detections(mei_detections, BOARD, SQUARE, fixed=("skew", "xi"))
+
+
+def test_mei_images_shipped():
+    files = list_images(MEI)
+    assert [f.name for f in files] == [f"img_para_{i:03d}.png" for i in range(1, 11)]
+    assert (MEI / "SOURCE.md").is_file()
+
+
+def test_mei_board_found_in_every_image(mei_detections):
+    assert all(d.corners is not None and d.corners.shape == (48, 2) for d in mei_detections)
+    assert all(d.image_size == (1280, 1024) for d in mei_detections)
+
+
+def test_mei_calibration_rms_below_half_pixel(mei_free):
+    r = mei_free
+    assert r.rms_px < 0.5
+    # cv2.omnidir's own initialisation drops two views (boards near the image centre).
+    assert len(r.used) >= 8
+    assert {Path(x.path).name for x in r.rejected} <= {"img_para_003.png", "img_para_006.png"}
+    assert all("rejected by cv2.omnidir.calibrate" in x.reason for x in r.rejected)
+    assert set(r.per_image_rms_px) == set(r.used)
+    assert all(0 < e < 0.7 for e in r.per_image_rms_px.values())
+    # The RMS is the RMS over all corners of the per-image figures (48 corners each).
+    assert r.rms_px == pytest.approx(np.sqrt(np.mean([e**2 for e in r.per_image_rms_px.values()])), rel=1e-9)
+    cam = r.camera
+    assert (cam.width, cam.height) == (1280, 1024)
+    assert abs(cam.cx - 643.5) < 2 and abs(cam.cy - 520.7) < 2  # the mirror's centre in the image
+    assert abs(cam.fx / cam.fy - 1) < 2e-3
+
+
+def test_mei_xi_near_one(mei_free, mei_xi1):
+    """ξ is near 1, but with k1, k2 free the data only bound it.
+
+    Along the (ξ, γ, k1) valley the RMS is flat: every ξ from 0.9 to 1.3 fits within
+    0.002 px of the best (profile measured with the detections of this module), so
+    the free fit's ξ lands anywhere in it (1.0-1.3 depending on sub-pixel corner
+    noise).  The honest claims are: the free fit stays in that range, and the
+    parabolic mirror's ξ = 1 fits as well as the free ξ.
+    """
+    assert 0.9 < mei_free.camera.xi < 1.35
+    assert mei_xi1.camera.xi == 1.0
+    assert mei_xi1.rms_px < 0.5
+    assert mei_xi1.rms_px - mei_free.rms_px < 0.005
+
+
+def test_mei_pixel_to_ray_mapping_is_the_same_along_the_valley(mei_free, mei_xi1):
+    """What the pipeline uses is the mapping, and both fits give the same one."""
+    a, b = mei_free.camera, mei_xi1.camera
+    th = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    worst = 0.0
+    for r in (100, 150, 200, 250, 300, 340):  # the annulus the boards cover, px
+        px = np.stack([a.cx + r * np.cos(th), a.cy + r * np.sin(th)], axis=-1)
+        worst = max(worst, float(np.max(np.linalg.norm(b.project(a.lift(px)) - px, axis=1))))
+    assert worst < 0.5
+    # The horizon (the scan circle's radius) is the same to a small fraction of a pixel.
+    assert abs(a.scan_radius_px() - b.scan_radius_px()) < 0.3
+
+
+def test_per_image_errors_are_recomputed_from_the_poses(mei_free):
+    r = mei_free
+    obj = board_points(BOARD, SQUARE).reshape(1, -1, 3)
+    assert len(r.used) == len(r.rvecs) == len(r.tvecs)
+    p = r.used[0]
+    corners = detect_corners(p, BOARD).corners
+    proj, _ = cv2.omnidir.projectPoints(obj, r.rvecs[0].reshape(3, 1), r.tvecs[0].reshape(3, 1),
+                                        r.camera.K, r.camera.xi, r.camera.D.reshape(1, 4))
+    e = np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - corners) ** 2, axis=1)))
+    assert e == pytest.approx(r.per_image_rms_px[p], rel=1e-9)
+
+
+# -------------------------------------------------------------- camera file
+def test_camera_file_round_trip(tmp_path, mei_free):
+    out = write_camera_file(tmp_path / "camera.yaml", mei_free)
+    cam = read_camera_file(out)
+    assert cam == mei_free.camera
+    doc = yaml.safe_load(out.read_text())
+    assert doc["camera"] == mei_free.camera.to_dict()  # exactly a dataset.yaml camera block
+    cal = doc["calibration"]
+    assert cal["rms_px"] == pytest.approx(mei_free.rms_px)
+    assert cal["board"] == [8, 6] and cal["square_mm"] == 42.0
+    assert len(cal["source_images"]) == 10
+    assert set(cal["per_image_rms_px"]) == {Path(p).name for p in mei_free.used}
+    assert {x["image"] for x in cal["rejected"]} == {Path(x.path).name for x in mei_free.rejected}
+    assert all(x["reason"] for x in cal["rejected"])
+    assert not list(tmp_path.glob(".*tmp"))  # the atomic write left no temp file
+
+
+@pytest.mark.parametrize("text, needle, line", [
+    ("camera: [1, 2]\n", "no 'camera:' block", None),
+    ("camera:\n  model: mei\n  image_size: [640, 480]\n  K: [[1, 0], [0, 1]]\n  D: [0, 0, 0, 0]\n  xi: 1\n",
+     "camera.K", 4),
+    ("camera:\n  model: mei\n  image_size: [640, 480]\n  K: [[100, 0, 320], [0, 100, 240], [0, 0, 1]]\n"
+     "  D: [0, 0, 0, 0]\n", "missing key 'xi'", 1),
+    ("camera:\n  model: mei\n  image_size: [640, 480]\n  K: [[100, 0, 320], [0, 100, 240], [0, 0, 1]]\n"
+     "  D: [0, 0, 0, 0]\n  xi: .nan\n", "camera.xi", 6),
+    ("camera:\n  model: [unclosed\n", "not valid YAML", None),
+])
+def test_read_camera_file_refuses_bad_content(tmp_path, text, needle, line):
+    p = tmp_path / "cam.yaml"
+    p.write_text(text)
+    with pytest.raises(InputError) as ei:
+        read_camera_file(p)
+    assert needle in str(ei.value) and str(p) in str(ei.value)
+    if line is not None:
+        assert ei.value.line == line
+
+
+def test_read_camera_file_missing(tmp_path):
+    with pytest.raises(InputError, match="no such camera file"):
+        read_camera_file(tmp_path / "nope.yaml")
+
+
+def test_read_camera_file_reads_a_dataset_yaml_camera_block(tmp_path):
+    cam = CameraModel(fx=80.0, fy=80.5, cx=321.0, cy=238.0, xi=0.9, dist=(0.01, 0.0, 0.0, 0.0))
+    p = tmp_path / "dataset.yaml"
+    p.write_text(yaml.safe_dump({"format": "softgrasp-dataset/1", "camera": cam.to_dict(), "grasp_plane_z_mm": 69.0}))
+    assert read_camera_file(p) == cam
+
+
+# ---------------------------------------------------------------- simulator
+def test_nrooks_offsets_are_staggered():
+    o = nrooks_offsets(4)
+    assert o.shape == (16, 2)
+    assert len(set(np.round(o[:, 0] * 16, 6))) == 16 and len(set(np.round(o[:, 1] * 16, 6))) == 16
+    assert np.allclose(o.mean(axis=0), 0) and np.all(np.abs(o) < 0.5)
+    strata = {(int((x + 0.5) * 4), int((y + 0.5) * 4)) for x, y in o}
+    assert len(strata) == 16
+
+
+def test_render_puts_corners_where_the_model_projects_them():
+    cam = CameraModel(fx=100.0, fy=100.0)
+    rv, tv = board_pose_facing(30, -10, 450, BOARD, SQUARE, (10, -10), 5)
+    img = render_chessboard(cam, BOARD, SQUARE, rv, tv)
+    assert img.shape == (480, 640, 3) and img.dtype == np.uint8
+    assert np.all(img[..., 0] == img[..., 2])  # grey, BGR
+    assert img[240, 320, 0] == 0  # the camera's own blob at the centre
+    proj, _ = cv2.omnidir.projectPoints(board_points(BOARD, SQUARE).reshape(1, -1, 3), rv.reshape(3, 1),
+                                        tv.reshape(3, 1), cam.K, cam.xi, cam.D.reshape(1, 4))
+    proj = proj.reshape(-1, 2)
+    # Next to a corner the squares alternate: the four diagonal neighbours at 2 px
+    # are dark, light, dark, light.
+    g = img[..., 0].astype(float)
+    u, v = proj[9]
+    q = [g[int(round(v + dy)), int(round(u + dx))] for dx, dy in ((2, 2), (-2, 2), (-2, -2), (2, -2))]
+    assert abs(q[0] - q[2]) < 60 and abs(q[1] - q[3]) < 60 and abs(q[0] - q[1]) > 100
+
+
+def _sim_views(cam: CameraModel, folder: Path, scale: float, noise: float = 2.0) -> list[Path]:
+    """Ten boards around the camera, 0.35-0.6 m (× scale) away, tilted up to 25°."""
+    poses = [(0, -10, 450, (0, 0), 0), (36, 5, 500, (20, 0), 10), (72, -25, 400, (0, 25), -10),
+             (108, -5, 600, (-20, 10), 5), (144, 10, 450, (15, -15), 0), (180, -35, 380, (10, 0), 20),
+             (216, 0, 550, (0, -20), -15), (252, -15, 420, (-25, 0), 0), (288, 10, 520, (0, 15), 10),
+             (324, -45, 350, (20, 20), 0)]
+    rng = np.random.default_rng(7)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for k, (az, el, d, tilt, roll) in enumerate(poses):
+        rv, tv = board_pose_facing(az, el, d * scale, BOARD, SQUARE, tilt, roll)
+        p = folder / f"board_{k:02d}.png"
+        cv2.imwrite(str(p), render_chessboard(cam, BOARD, SQUARE, rv, tv, noise_sigma=noise, rng=rng))
+        paths.append(p)
+    return paths
+
+
+# Tolerances: on these renders (16 staggered rays a pixel, σ = 2 grey levels of
+# noise) cornerSubPix places corners to 0.05-0.08 px RMS, with a bias of a few
+# hundredths of a pixel from the curvature of the squares' edges (it assumes
+# straight edges through the corner).  Measured recovery errors over fx = 66.5, 100
+# and 150 px, with and without noise: ξ ≤ 0.001, fx, fy ≤ 0.08 px (0.1 %), cx, cy
+# ≤ 0.17 px.  The tolerances are about twice that: ξ 0.003, focal 0.25 %, centre
+# 0.3 px.  For the pipeline, 0.3 px of centre error on the r = 70 px scan circle
+# is at most 0.25° of bearing; the calibration test is the guard against a
+# systematic error, the calibration's own noise is far below it.
+@pytest.mark.parametrize("fx, scale, min_views", [(100.0, 1.0, 10), (66.5, 0.7, 7)],
+                         ids=["fx100", "default-fx66.5"])
+def test_calibration_recovers_the_rendering_camera(tmp_path, fx, scale, min_views):
+    truth = CameraModel(fx=fx, fy=fx)  # the default camera, focal length aside
+    paths = _sim_views(truth, tmp_path, scale)
+    # The simulator's camera has no lens distortion: calibrate that model.
+    r = calibrate_images(paths, BOARD, SQUARE, flags=flags_from_fix(("skew", "k1", "k2", "p1", "p2")))
+    c = r.camera
+    assert len(r.used) >= min_views
+    assert r.rms_px < 0.15
+    assert abs(c.xi - truth.xi) < 0.003
+    assert abs(c.fx / truth.fx - 1) < 2.5e-3 and abs(c.fy / truth.fy - 1) < 2.5e-3
+    assert abs(c.cx - truth.cx) < 0.3 and abs(c.cy - truth.cy) < 0.3
+    assert c.dist == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_full_model_fits_as_well_but_xi_slides_along_the_valley(tmp_path):
+    """With k1, k2 free (the default), renders of a distortion-free camera are fitted
+    as well as by the exact model, with ξ and fx off along the (ξ, γ, k1) valley
+    (measured: ξ 0.93 for 0.95, fx 99.0 for 100).  What the pipeline needs is kept:
+    the centre, and the horizon's radius (the scan circle, DESIGN.md §1.3)."""
+    truth = CameraModel(fx=100.0, fy=100.0)
+    paths = _sim_views(truth, tmp_path, 1.0)
+    free = calibrate_images(paths, BOARD, SQUARE)  # default: only the skew fixed
+    exact = calibrate_images(paths, BOARD, SQUARE, fixed=("skew", "k1", "k2", "p1", "p2"))
+    assert free.rms_px < 0.1
+    assert free.rms_px - exact.rms_px < 0.003
+    c = free.camera
+    assert abs(c.xi - truth.xi) < 0.1 and abs(c.fx / truth.fx - 1) < 0.05
+    assert abs(c.cx - truth.cx) < 0.3 and abs(c.cy - truth.cy) < 0.3
+    assert abs(c.scan_radius_px() - truth.scan_radius_px()) < 0.2
+
+
+# ------------------------------------------------------------------ the CLI
+def test_cli_calibrates_the_mei_images(tmp_path, capsys):
+    out = tmp_path / "camera.yaml"
+    rc = main([str(MEI), "board=8x6", "square_mm=42", f"out={out}"])
+    text = capsys.readouterr().out
+    assert rc == 0
+    assert "RMS reprojection error:" in text and "per-image RMS" in text
+    assert "img_para_001.png" in text and "rejected:" in text and "wrote" in text
+    rms = float(text.split("RMS reprojection error:")[1].split()[0])
+    assert rms < 0.5
+    cam = read_camera_file(out)
+    assert 0.9 < cam.xi < 1.35
+
+
+def _cli_error(args, capsys) -> str:
+    rc = main(args)
+    cap = capsys.readouterr()
+    assert rc != 0
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert "Traceback" not in cap.err
+    return lines[0]
+
+
+def test_cli_bad_input(tmp_path, capsys):
+    assert "no such folder" in _cli_error([str(tmp_path / "missing")], capsys)
+    assert "no image folder" in _cli_error([], capsys)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert "no images" in _cli_error([str(empty)], capsys)
+    assert "COLSxROWS" in _cli_error([str(MEI), "board=8by6"], capsys)
+    assert "COLSxROWS" in _cli_error([str(MEI), "board=8x"], capsys)
+    assert "at least 3" in _cli_error([str(MEI), "board=2x6"], capsys)
+    assert "square_mm" in _cli_error([str(MEI), "square_mm=-4"], capsys)
+    assert "square_mm" in _cli_error([str(MEI), "square_mm=abc"], capsys)
+    assert "unknown option" in _cli_error([str(MEI), "bord=8x6"], capsys)
+    assert "unknown parameter" in _cli_error([str(MEI), "fix=skew,zeta"], capsys)
+
+
+def test_cli_too_few_usable_views(tmp_path, capsys):
+    folder = tmp_path / "few"
+    cam = CameraModel(fx=100.0, fy=100.0)
+    paths = _sim_views(cam, folder, 1.0)
+    for p in paths[2:]:
+        p.unlink()
+    cv2.imwrite(str(folder / "blank.png"), np.full((480, 640, 3), 128, np.uint8))
+    (folder / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    line = _cli_error([str(folder), "board=8x6", "square_mm=42", f"out={tmp_path / 'c.yaml'}"], capsys)
+    assert "only 2 usable view(s)" in line and "need at least 3" in line
+    assert "blank.png: no 8x6 chessboard found" in line
+    assert "broken.png: cannot be read as an image" in line
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_flags_from_fix():
+    assert flags_from_fix(()) == 0
+    assert flags_from_fix(["skew", "XI"]) == FIX_FLAGS["skew"] | FIX_FLAGS["xi"]
+    with pytest.raises(ValueError, match="unknown parameter"):
+        flags_from_fix(["nope"])
+
+
+def test_calibrate_images_rejects_a_bad_board():
+    with pytest.raises(ValueError, match="board"):
+        calibrate_images([], board=(2, 6))
