@@ -255,8 +255,14 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
     Raises:
         InputError: fewer than MIN_VIEWS usable views, before or after the calibration.
     """
-    fixed = tuple(DEFAULT_FIX if fixed is None else fixed)
-    flags = flags_from_fix(fixed) if flags is None else int(flags)
+    if flags is None:
+        fixed = tuple(DEFAULT_FIX if fixed is None else fixed)
+        flags = flags_from_fix(fixed)
+    else:
+        flags = int(flags)
+        if fixed is None:  # name what the flags hold fixed, for the camera file
+            fixed = tuple(n for n, f in FIX_FLAGS.items() if flags & f)
+        fixed = tuple(fixed)
     images = [d.path for d in detections]
     if where is None:
         parents = {str(Path(p).parent) for p in images}
@@ -356,8 +362,6 @@ def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6
         InputError: fewer than 3 usable views; a bad board or square size.
     """
     _check_board(board, square_mm)
-    if flags is not None and fixed is None:
-        fixed = tuple(n for n, f in FIX_FLAGS.items() if flags & f)
     dets = [detect_corners(p, board) for p in paths]
     return calibrate_detections(dets, board, square_mm, flags=flags, fixed=fixed)
 

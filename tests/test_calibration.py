@@ -223,6 +223,7 @@ def test_calibration_recovers_the_rendering_camera(tmp_path, fx, scale, min_view
     # The simulator's camera has no lens distortion: calibrate that model.
     r = calibrate_images(paths, BOARD, SQUARE, flags=flags_from_fix(("skew", "k1", "k2", "p1", "p2")))
     c = r.camera
+    assert r.fixed == ("skew", "k1", "k2", "p1", "p2")
     assert len(r.used) >= min_views
     assert r.rms_px < 0.15
     assert abs(c.xi - truth.xi) < 0.003
