@@ -120,9 +120,9 @@ class ScanConfig:
 
 @dataclass
 class EdgeFilterConfig:
-    tol_mm: float = 0.35  # a silhouette line "passes through" a vertex within this distance
+    tol_mm: float = 0.3  # a silhouette line "passes through" a vertex within this distance
     min_lines: int = 3  # a fake vertex is touched by 2 lines; a corner by many
-    min_span_deg: float = 25.0  # the lines through a real corner turn by its exterior angle
+    min_span_deg: float = 35.0  # the lines through a real corner turn by its exterior angle
 
 
 @dataclass
@@ -169,6 +169,7 @@ class ExecuteConfig:
     max_slip_mm: float = 5.0
     max_rotation_deg: float = 10.0
     record_trace: bool = True  # log the simulation to run.rrd on the sim_time timeline
+    reject_colliding: bool = False  # a hand/object or hand/table touch before closing fails the grasp
     extra: Dict[str, Any] = field(default_factory=dict)
 
 

@@ -175,7 +175,8 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
                 with timer("segment"):
                     seg = segment(c.frame.image, cfg.perception.segment)
                 with timer("scan_circle"):
-                    sc = scan_view(seg.mask, seg.score, cam, cfg.perception.scan, view=c.view)
+                    sc = scan_view(seg.mask, seg.score, cam, cfg.perception.scan, view=c.view,
+                                   image_bgr=c.frame.image)
                 with timer("cones"):
                     cone = cone_from_pixels(cam, c.frame.pose.as_tuple(), sc.p_s, sc.p_e, c.view)
             except StageError as e:

@@ -123,7 +123,12 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
         real = n_lines >= int(cfg.min_lines) and span >= float(cfg.min_span_deg)
         if real:
             is_real[members] = True
-            real_points.append(p)
+            # a corner split into neighbouring clusters by discretisation is still one corner
+            dup = [k for k, q in enumerate(real_points) if np.linalg.norm(q - p) <= 2 * tol]
+            if dup:
+                real_points[dup[0]] = 0.5 * (real_points[dup[0]] + p)
+            else:
+                real_points.append(p)
         t = float(turn[members].sum())
         evidence += [VertexEvidence(int(i), int(c), int(n_lines), span, t, bool(real)) for i in members]
     evidence.sort(key=lambda e: e.index)

@@ -43,6 +43,7 @@ class Scene:
     checker_mm: float = 40.0
     wall_radius_mm: float = 1200.0
     band_px: int = 4  # half-width of the supersampled band around the scan curve
+    wall_stripes: bool = False
 
 
 class _CameraCache:
@@ -151,9 +152,15 @@ def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.n
         cq = o[0] ** 2 + o[1] ** 2 - scene.wall_radius_mm**2
         tw = (-bq + np.sqrt(np.maximum(bq * bq - 4 * a * cq, 0))) / (2 * a)
     pw = o + np.where(np.isfinite(tw), tw, 0)[:, None] * d
-    az = np.floor(np.rad2deg(np.arctan2(pw[:, 1], pw[:, 0])) / 15.0).astype(int) % 3
-    wall_cols = np.array([[150, 160, 120], [120, 150, 110], [170, 170, 160]], np.float32)
-    col[:] = wall_cols[az]
+    az = np.arctan2(pw[:, 1], pw[:, 0])
+    if scene.wall_stripes:  # hard colour edges: a background edge next to a silhouette biases it
+        wall_cols = np.array([[150, 160, 120], [120, 150, 110], [170, 170, 160]], np.float32)
+        col[:] = wall_cols[np.floor(np.rad2deg(az) / 15.0).astype(int) % 3]
+    else:  # a painted wall: colour varies smoothly with azimuth and height
+        wz = np.clip(pw[:, 2] / 1500.0, -1, 1)
+        col[:, 0] = 140 + 25 * np.sin(3 * az) + 10 * wz
+        col[:, 1] = 155 + 15 * np.cos(2 * az + 0.5)
+        col[:, 2] = 130 + 20 * np.sin(az + 1.0) - 10 * wz
     ceiling = ~np.isfinite(tw) | (pw[:, 2] > 1500)
     col[ceiling] = (225, 225, 225)
     # Table top (z = 0) with a grey checker.
