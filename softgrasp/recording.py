@@ -179,18 +179,63 @@ class RunRecorder:
     def image(self, path: str, png_bytes: bytes) -> None:
         self._log(path, rr.EncodedImage(contents=png_bytes, media_type="image/png"), static=True)
 
-    def trace3d(self, frames: list[dict]) -> None:
-        """A simulation trace on the ``sim_time`` timeline (object, fingertips, contacts), mm."""
+    def trace3d(self, frames: list[dict], object_section_mm: np.ndarray | None = None,
+                object_height_mm: float | None = None, tip_radius_mm: float | None = None,
+                force_scale_mm_per_n: float = 2.0) -> None:
+        """A simulation trace on the ``sim_time`` timeline (object, fingertips, contacts), mm.
+
+        Each frame is a dict: ``t`` (s), ``object_pos_mm`` (3,), ``tips_mm`` (2, 3),
+        ``contacts_mm`` (list of (3,)); optionally ``object_quat_wxyz`` (4,) (the object
+        then moves as a rigid frame carrying the prism outline ``object_section_mm``,
+        given in the object's frame, extruded to ``object_height_mm``), ``forces_n``
+        (list of (3,), one per contact, drawn as arrows at ``force_scale_mm_per_n``) and
+        ``phase`` (logged as text when it changes).
+
+            world/sim/object          object pose (Transform3D) or its origin (point)
+            world/sim/object/prism    the prism's edges, in the object frame
+            world/sim/fingertips      the fingertip spheres
+            world/sim/contacts        contact points
+            world/sim/forces          contact forces (on the object), arrows
+        """
         if self.stream is None:
             return
+        if object_section_mm is not None and object_height_mm is not None:
+            p = np.asarray(object_section_mm, float)
+            lo = np.column_stack([np.vstack([p, p[:1]]), np.zeros(len(p) + 1)])
+            hi = lo + [0.0, 0.0, float(object_height_mm)]
+            strips = [lo, hi] + [np.stack([a, b]) for a, b in zip(lo[:-1], hi[:-1])]
+            self._log("world/sim/object/prism", rr.LineStrips3D(strips, colors=[_RED], radii=0.5), static=True)
+        phase = None
         for f in frames:
             self.stream.set_time("sim_time", duration=float(f["t"]))
+            if f.get("phase") is not None and f["phase"] != phase:
+                phase = f["phase"]
+                self._log("world/sim/phase", rr.TextLog(f"sim phase: {phase}"))
             if "object_pos_mm" in f:
-                self._log("world/sim/object", rr.Points3D([f["object_pos_mm"]], colors=[_RED], radii=2.0))
+                if f.get("object_quat_wxyz") is not None:
+                    w, x, y, z = (float(v) for v in f["object_quat_wxyz"])
+                    self._log("world/sim/object", rr.Transform3D(
+                        translation=np.asarray(f["object_pos_mm"], float),
+                        quaternion=rr.Quaternion(xyzw=[x, y, z, w])))
+                else:
+                    self._log("world/sim/object", rr.Points3D([f["object_pos_mm"]], colors=[_RED], radii=2.0))
             if "tips_mm" in f:
-                self._log("world/sim/fingertips", rr.Points3D(f["tips_mm"], colors=[(200, 200, 200)], radii=3.0))
+                tips = np.asarray(f["tips_mm"], float)
+                if tip_radius_mm is not None:
+                    self._log("world/sim/fingertips", rr.Ellipsoids3D(
+                        centers=tips, half_sizes=[[float(tip_radius_mm)] * 3] * len(tips),
+                        colors=[(60, 120, 230, 160)], fill_mode="solid"))
+                else:
+                    self._log("world/sim/fingertips", rr.Points3D(tips, colors=[(200, 200, 200)], radii=3.0))
             if f.get("contacts_mm"):
                 self._log("world/sim/contacts", rr.Points3D(f["contacts_mm"], colors=[_GREEN], radii=1.0))
+                if f.get("forces_n") is not None:
+                    vec = np.asarray(f["forces_n"], float).reshape(-1, 3) * float(force_scale_mm_per_n)
+                    self._log("world/sim/forces", rr.Arrows3D(origins=f["contacts_mm"], vectors=vec,
+                                                              colors=[_ORANGE], radii=0.4))
+            else:  # nothing touching: do not leave the last contacts on screen
+                self._log("world/sim/contacts", rr.Clear(recursive=False))
+                self._log("world/sim/forces", rr.Clear(recursive=False))
 
     def close(self) -> None:
         if self.stream is not None:
