@@ -106,9 +106,9 @@ def grasp_metrics(grasp: GraspResult, truth: SceneObject, k1: float, k2: float, 
                   corner_tol_mm: float) -> dict:
     """Compare the chosen grasp with the criterion's optimum on the true cross-section.
 
-    grasp_theta_error_deg: angle (mod 180°) to the nearest truly optimal direction
-    (directions whose true J is within 1e-4 of the minimum count as optimal, so
-    symmetric optima are equal).  J_regret: the true J of the chosen line (through
+    grasp_theta_error_deg: angle (mod 180°) to the nearest truly optimal direction of
+    the exact criterion (directions whose true J is within 1e-4 of the minimum count
+    as optimal, so symmetric optima are equal).  J_regret: the true J of the chosen line (through
     the true centroid) minus the true optimum; both with a contact within
     ``corner_tol_mm`` of a true corner counted as holding it — a soft fingertip
     (9 mm radius) envelops an edge it misses by a fraction of a millimetre.
@@ -116,7 +116,8 @@ def grasp_metrics(grasp: GraspResult, truth: SceneObject, k1: float, k2: float, 
     V, real = truth.polygon, truth.corners
     p = truth.centroid
     scale = float(shapely.minimum_bounding_radius(truth.shape)) if grasp_cfg.normalize else 1.0
-    opt, Jmin = _optimal_set(V, real, p, k1, k2, scale, corner_tol_mm)
+    opt, _ = _optimal_set(V, real, p, k1, k2, scale, 0.0)  # the criterion's own optima
+    _, Jmin = _optimal_set(V, real, p, k1, k2, scale, corner_tol_mm)
     th = np.deg2rad(grasp.theta_deg)
     diff = np.abs((opt - th + np.pi / 2) % np.pi - np.pi / 2)
     Jc = float(evaluate_lines(V, real, p, np.array([th]), k1, k2, scale, corner_tol_mm)["J"][0])

@@ -166,6 +166,79 @@ def _edge(score: np.ndarray, colors: np.ndarray | None, j_edge: int, into: int, 
     return float(pos), contrast, ok
 
 
+def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: float, into: int, cfg,
+               max_obj_px: float = np.inf) -> float | None:
+    """Place one silhouette edge exactly where the pixels' coverage says, in 2-D.
+
+    Integrating the coverage along the scan curve through bilinear interpolation is
+    exact only where the curve runs along a pixel axis.  Along one pixel row,
+    though, the summed coverage of an area-integrated straight edge is exactly the
+    edge's x at the row's centre line, whatever its tilt.  So the edge is measured
+    in the rows (or columns, whichever the edge crosses more squarely) around the
+    scan point, a line is fitted through those crossings, and the scan curve is
+    intersected with it.  ``max_obj_px`` keeps the rows off the arc's other edge.
+    Returns the refined θ (rad) or None when it cannot.
+    """
+    h, w = image.shape[:2]
+    win = int(np.ceil(float(cfg.window_px) + float(cfg.level_px[1]) + 1))
+    q = cam.scan_curve(np.array([theta0]))[0]
+    dq = cam.scan_curve(np.array([theta0 + 1e-4]))[0] - q
+    t = dq / np.linalg.norm(dq)  # direction of increasing θ; the object lies at into·t
+    rows = abs(t[0]) >= abs(t[1])
+    img = image if rows else image.transpose(1, 0, 2)
+    qa, qb, ta, tb = (q[0], q[1], t[0], t[1]) if rows else (q[1], q[0], t[1], t[0])
+    obj_right = (into * ta) > 0
+    slope = -tb / ta  # d(along)/d(across) of the edge, perpendicular to t
+    lv0, lv1 = (float(v) for v in cfg.level_px)
+    obj_reach = min(lv1 + 1.5, float(max_obj_px))
+    if obj_reach < lv0 + 1.0:
+        return None
+    pts = []
+    for i in range(int(np.floor(qb)) - 2, int(np.floor(qb)) + 4):
+        xc = qa + (i - qb) * slope
+        j0, j1 = int(round(xc)) - win, int(round(xc)) + win
+        if i < 0 or i >= img.shape[0] or j0 < 0 or j1 >= img.shape[1]:
+            continue
+        seg = img[i, j0:j1 + 1].astype(np.float64)
+        jj = np.arange(j0, j1 + 1)
+        near_obj = (jj - xc) * (1 if obj_right else -1)
+        o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= obj_reach)
+        b_sel = (-near_obj >= lv0 + 0.5) & (-near_obj <= lv1 + 1.5)
+        if not o_sel.any() or not b_sel.any():
+            continue
+        obj_col, bg_col = np.median(seg[o_sel], axis=0), np.median(seg[b_sel], axis=0)
+        if np.linalg.norm(obj_col - bg_col) < 20 or np.linalg.norm(bg_col) < 20:
+            return None
+        keep = near_obj <= obj_reach
+        seg, jj = seg[keep], jj[keep]
+        c = _coverage(seg, obj_col, bg_col)
+        if not obj_right:
+            c = c[::-1]
+        # the row crosses background then object: the edge is where the background's share ends
+        e = -0.5 + float(np.sum(1.0 - c))
+        pts.append((jj[0] + e if obj_right else jj[-1] - e, float(i)))
+    if len(pts) < 3:
+        return None
+    P = np.array(pts)
+    A = np.stack([np.ones(len(P)), P[:, 1]], axis=1)
+    (a, b), *_ = np.linalg.lstsq(A, P[:, 0], rcond=None)
+    if np.max(np.abs(A @ [a, b] - P[:, 0])) > 0.5:  # not a straight edge here (a corner, noise)
+        return None
+    th = theta0
+    for _ in range(8):  # Newton on: the curve point lies on the fitted edge line
+        p = cam.scan_curve(np.array([th, th + 1e-6]))
+        if not rows:
+            p = p[:, ::-1]
+        f = p[:, 0] - (a + b * p[:, 1])
+        step = f[0] / ((f[1] - f[0]) / 1e-6)
+        th -= step
+        if abs(step) < 1e-10:
+            break
+    if abs(th - theta0) > float(cfg.window_px) / max(float(np.linalg.norm(dq)) / 1e-4, 1e-9):
+        return None
+    return float(th)
+
+
 def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
               image_bgr: np.ndarray | None = None) -> ScanResult:
     """Walk the scan curve of one view.  ``cfg`` is a ScanConfig; angles come back in radians.
@@ -210,6 +283,14 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
             pos_s, pos_e = float(f), float(l)
     theta_s = (pos_s * _TWO_PI / n) % _TWO_PI
     theta_e = (pos_e * _TWO_PI / n) % _TWO_PI
+    if method == "coverage" and image_bgr is not None:
+        half_px = 0.5 * arc_len * step_px
+        ts = _refine_2d(image_bgr, cam, theta_s, +1, cfg, half_px)
+        te = _refine_2d(image_bgr, cam, theta_e, -1, cfg, half_px)
+        if ts is not None and te is not None:
+            theta_s, theta_e = ts % _TWO_PI, te % _TWO_PI
+        else:
+            method = "coverage-curve"
     p = cam.scan_curve(np.array([theta_s, theta_e]))
     return ScanResult(theta_s=float(theta_s), theta_e=float(theta_e), p_s=p[0], p_e=p[1],
                       arcs_deg=[(float(a * deg), float(b * deg)) for a, b in arcs], chosen=chosen,

@@ -30,7 +30,9 @@ def redness(image_bgr: np.ndarray) -> np.ndarray:
 
 
 def _disk(r: int) -> np.ndarray:
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    # a 3x3 "ellipse" is a cross, which would eat the corners of every blob
+    shape = cv2.MORPH_RECT if r <= 1 else cv2.MORPH_ELLIPSE
+    return cv2.getStructuringElement(shape, (2 * r + 1, 2 * r + 1))
 
 
 def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
