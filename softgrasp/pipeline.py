@@ -151,6 +151,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
         real_points = obj.corner_points()
         evidence = []
         centroid = obj.centroid
+        face_normals = None
     else:
         with timer("capture"):
             rig = build_rig(cfg, camera, obj)
@@ -201,6 +202,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
             ef = filter_edges(hull.vertices, hull.lines, cfg.perception.edges)
         vertices, is_real, real_points, evidence, centroid = (hull.vertices, ef.is_real, ef.real_points,
                                                              ef.evidence, hull.centroid)
+        face_normals = ef.face_normals
     if obj is not None and not obj.is_convex:
         result["notes"].append("the object is not convex: its concavities are invisible from outside, "
                                "so the hull is only an outer bound of the cross-section")
@@ -212,7 +214,8 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
     result["edges"] = {"real_vertices_mm": real_points, "is_real": is_real,
                        "evidence": [e.to_dict() for e in evidence], "n_real": len(real_points)}
     with timer("grasp_score"):
-        g = score_grasp(vertices, is_real, float(cfg.k1), float(cfg.k2), cfg.grasp, centroid=centroid)
+        g = score_grasp(vertices, is_real, float(cfg.k1), float(cfg.k2), cfg.grasp, centroid=centroid,
+                        face_normals=face_normals)
         th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
         h = polar_radius(np.asarray(vertices, float), g.centroid, th)
     result["grasp"] = g.to_dict()

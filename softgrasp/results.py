@@ -108,8 +108,9 @@ def grasp_metrics(grasp: GraspResult, truth: SceneObject, k1: float, k2: float, 
 
     grasp_theta_error_deg: angle (mod 180°) to the nearest truly optimal direction of
     the exact criterion (directions whose true J is within 1e-4 of the minimum count
-    as optimal, so symmetric optima are equal).  J_regret: the true J of the chosen line (through
-    the true centroid) minus the true optimum; both with a contact within
+    as optimal, so symmetric optima are equal).  J_regret: the true J of the chosen closing line
+    (the world line through the chosen contacts, met with the true boundary) minus
+    the true optimum over lines through the true centroid; both with a contact within
     ``corner_tol_mm`` of a true corner counted as holding it — a soft fingertip
     (9 mm radius) envelops an edge it misses by a fraction of a millimetre.
     """
@@ -120,7 +121,10 @@ def grasp_metrics(grasp: GraspResult, truth: SceneObject, k1: float, k2: float, 
     _, Jmin = _optimal_set(V, real, p, k1, k2, scale, corner_tol_mm)
     th = np.deg2rad(grasp.theta_deg)
     diff = np.abs((opt - th + np.pi / 2) % np.pi - np.pi / 2)
-    Jc = float(evaluate_lines(V, real, p, np.array([th]), k1, k2, scale, corner_tol_mm)["J"][0])
+    # the fingers close along the chosen chord in the world: evaluate that very line on the truth
+    mid = np.mean(grasp.contacts, axis=0)
+    through = mid if truth.shape.contains(shapely.Point(*mid)) else p
+    Jc = float(evaluate_lines(V, real, through, np.array([th]), k1, k2, scale, corner_tol_mm)["J"][0])
     best = score_grasp(V, real, k1, k2, grasp_cfg)
     return {
         "grasp_theta_error_deg": float(np.rad2deg(diff.min())),

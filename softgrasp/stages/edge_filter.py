@@ -46,7 +46,8 @@ class VertexEvidence:
 class EdgeFilterResult:
     is_real: np.ndarray  # (m,) bool per hull vertex
     evidence: list[VertexEvidence]
-    real_points: np.ndarray  # (r, 2) one point per real corner (the lines' common point), mm
+    real_points: np.ndarray  # (r, 2) one hull vertex per real corner, mm
+    face_normals: np.ndarray | None = None  # (m, 2) inward normal inferred for edge k (NaN: none)
 
     @property
     def n_real(self) -> int:
@@ -106,7 +107,9 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
         cluster[order] = np.cumsum(breaks[order]) - 1
     is_real = np.zeros(m, bool)
     evidence: list[VertexEvidence] = []
-    real_points = []
+    real_points: list[np.ndarray] = []
+    common: list[np.ndarray] = []
+    gaps: list[float] = []
     for c in np.unique(cluster):
         members = np.flatnonzero(cluster == c)
         sel = np.flatnonzero((dist[members] <= tol).any(axis=0))
@@ -123,14 +126,53 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
         real = n_lines >= int(cfg.min_lines) and span >= float(cfg.min_span_deg)
         if real:
             is_real[members] = True
-            # a corner split into neighbouring clusters by discretisation is still one corner
-            dup = [k for k, q in enumerate(real_points) if np.linalg.norm(q - p) <= 2 * tol]
-            if dup:
-                real_points[dup[0]] = 0.5 * (real_points[dup[0]] + p)
-            else:
-                real_points.append(p)
+            # report the corner as the hull vertex nearest the lines' common point: it is
+            # exactly the corner for exact cones, and the point the grasp can use
+            dv = np.linalg.norm(vertices[members] - p, axis=1)
+            v, gap = vertices[members[np.argmin(dv)]], float(dv.min())
+            # a corner split into neighbouring clusters by discretisation is still one corner:
+            # keep the vertex that lies closest to the lines' common point
+            dup = [k for k, q in enumerate(common) if np.linalg.norm(q - p) <= 2 * tol]
+            if not dup:
+                common.append(p)
+                real_points.append(v)
+                gaps.append(gap)
+            elif gap < gaps[dup[0]]:
+                real_points[dup[0]], gaps[dup[0]] = v, gap
         t = float(turn[members].sum())
         evidence += [VertexEvidence(int(i), int(c), int(n_lines), span, t, bool(real)) for i in members]
     evidence.sort(key=lambda e: e.index)
     return EdgeFilterResult(is_real=is_real, evidence=evidence,
-                            real_points=np.array(real_points).reshape(-1, 2))
+                            real_points=np.array(real_points).reshape(-1, 2),
+                            face_normals=_cap_normals(vertices, lines, is_real, dist, tol))
+
+
+def _cap_normals(vertices: np.ndarray, lines: np.ndarray, is_real: np.ndarray, dist: np.ndarray,
+                 tol: float) -> np.ndarray:
+    """Inward normals of the faces hidden under caps.
+
+    No view saw a flat face exactly edge-on, so above it the hull has a shallow
+    tent of fake vertices, each made by silhouette lines through the face's two
+    corners.  The face itself is then the chord between those real corners: its
+    normal, not the tent's, is what a finger pressing there meets.  A run of fake
+    vertices between two real ones is such a cap when every line that makes one of
+    them passes through one of the two corners; an arc (lines tangent all along)
+    is not.
+    """
+    m = len(vertices)
+    out = np.full((m, 2), np.nan)
+    real_idx = np.flatnonzero(is_real)
+    if len(real_idx) < 2:
+        return out
+    for a, b in zip(real_idx, np.roll(real_idx, -1)):
+        run = (np.arange(a + 1, a + (b - a) % m) % m)
+        if len(run) == 0:
+            continue
+        pa, pb = vertices[a], vertices[b]
+        near_a = line_distances(pa[None], lines)[0] <= tol
+        near_b = line_distances(pb[None], lines)[0] <= tol
+        if all(np.all((near_a | near_b)[dist[v] <= tol]) for v in run):
+            e = pb - pa
+            n = np.array([-e[1], e[0]]) / np.linalg.norm(e)
+            out[np.arange(a, a + (b - a) % m) % m] = n
+    return out

@@ -5,9 +5,10 @@ meets the boundary at c1 (along +u) and c2 (along -u).  d = |c1 c2| (divided by
 the radius of the hull's smallest enclosing circle when ``normalize``); α [deg] is
 the larger of the two angles between the inward normal at c_i and the chord.
 
-* On an edge the normal is the edge's — except next to a *fake* vertex, where the
-  boundary is treated as smooth: the normal turns linearly along the edge from the
-  fake vertex's bisector normal (Phong-like), so a polygonised circle has α ≈ 0.
+* On an edge the normal is the edge's — except across a *fake* vertex, where the
+  boundary is treated as smooth: each edge touches the object near its midpoint and
+  the normal turns linearly with arclength from one edge's midpoint to the next
+  (as on a circle), so the hull of a column has α ≈ 0 through its centre.
 * At a *real* vertex the normal is the interval between the two edges' normals and
   α_i is the smallest angle in it (0 when the chord lies inside): a soft finger
   envelops the edge.  J then dips at exactly the vertex direction, which a grid
@@ -92,17 +93,27 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
 
 
-def _alpha(V, e, L, n_in, n_vert, real, k, s, chord, capture):
+def _alpha(V, e, L, n_in, n_vert, real, k, s, chord, capture, face_n=None):
     """α_i (deg) and whether the contact holds a vertex, for contacts on edge k at param s."""
     m = len(V)
-    k1 = (k + 1) % m
+    k0, k1 = (k - 1) % m, (k + 1) % m
     at_start = (s * L[k] <= capture) & real[k]
     at_end = ((1 - s) * L[k] <= capture) & real[k1] & ~at_start
-    # smooth normal across fake vertices
-    N0 = np.where(real[k][:, None], n_in[k], n_vert[k])
-    N1 = np.where(real[k1][:, None], n_in[k], n_vert[k1])
-    N = (1 - s)[:, None] * N0 + s[:, None] * N1
-    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    # Smooth boundary across fake vertices: each hull edge is tangent to the object near
+    # its midpoint, and between neighbouring midpoints the normal turns linearly with
+    # arclength, as on a circle.  At a real vertex the edge keeps its own normal.
+    ang = np.arctan2(n_in[:, 1], n_in[:, 0])
+    first = s < 0.5
+    nb = np.where(first, k0, k1)  # the neighbouring edge on the contact's side
+    smooth = ~np.where(first, real[k], real[k1])
+    span = 0.5 * (L[k] + L[nb])
+    f = np.where(first, (0.5 - s) * L[k], (s - 0.5) * L[k]) / span  # 0 at this midpoint, 1 at the other
+    dang = (ang[nb] - ang[k] + np.pi) % (2 * np.pi) - np.pi
+    a = ang[k] + np.where(smooth, f, 0.0) * dang
+    N = np.stack([np.cos(a), np.sin(a)], axis=1)
+    if face_n is not None:  # a face inferred under a cap of fake vertices
+        has = np.isfinite(face_n[k, 0])
+        N[has] = face_n[k[has]]
     alpha = _angle(N, chord)
     vtx = np.where(at_start, k, np.where(at_end, k1, -1))
     on_v = vtx >= 0
@@ -119,22 +130,22 @@ def _alpha(V, e, L, n_in, n_vert, real, k, s, chord, capture):
 
 
 def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,
-                   scale: float, capture_mm: float = 0.0) -> dict:
+                   scale: float, capture_mm: float = 0.0, face_normals: np.ndarray | None = None) -> dict:
     """J and its parts for lines through p at directions phi (rad), vectorised.
 
     V: (m, 2) CCW convex polygon, mm; real: (m,) bool; scale: what d is divided by.
+    face_normals: optional (m, 2) inward normal per edge overriding the hull's (NaN: none).
     Returns arrays J, d_mm, alpha, alphas (K, 2), c1, c2 (K, 2), vertex flags (K, 2).
     """
     e, L, n_in = _edges(V)
-    n_vert = n_in + np.roll(n_in, 1, axis=0)
-    n_vert /= np.linalg.norm(n_vert, axis=1, keepdims=True)
+    n_vert = None
     u = np.stack([np.cos(phi), np.sin(phi)], axis=1)
     ka, sa, ta = _hits(V, e, p, u)
     kb, sb, tb = _hits(V, e, p, -u)
     c1, c2 = p + ta[:, None] * u, p - tb[:, None] * u
     cap = max(float(capture_mm), 1e-7)
-    a1, v1 = _alpha(V, e, L, n_in, n_vert, real, ka, sa, -u, cap)
-    a2, v2 = _alpha(V, e, L, n_in, n_vert, real, kb, sb, u, cap)
+    a1, v1 = _alpha(V, e, L, n_in, n_vert, real, ka, sa, -u, cap, face_normals)
+    a2, v2 = _alpha(V, e, L, n_in, n_vert, real, kb, sb, u, cap, face_normals)
     d_mm = ta + tb
     alpha = np.maximum(a1, a2)
     J = k1 * d_mm / scale + k2 * alpha
@@ -150,7 +161,7 @@ def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
 
 
 def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float, cfg,
-                centroid: np.ndarray | None = None) -> GraspResult:
+                centroid: np.ndarray | None = None, face_normals: np.ndarray | None = None) -> GraspResult:
     """Choose the line through the centroid that minimises J.  ``cfg`` is a GraspConfig.
 
     >>> sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
@@ -171,7 +182,7 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     G = int(cfg.grid)
     grid = np.arange(G) * (np.pi / G)
     vdir = np.arctan2(V[:, 1] - p[1], V[:, 0] - p[0]) % np.pi
-    ev = evaluate_lines(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap)
+    ev = evaluate_lines(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap, face_normals)
     Jg = ev["J"][:G]
     # refine the continuous minimum between grid neighbours (twice, 1/200 of a step each time)
     j = int(np.argmin(Jg))
@@ -179,13 +190,13 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     best_phi = [grid[j]]
     for _ in range(2):
         fine = np.linspace(lo, hi, 201)
-        Jf = evaluate_lines(V, real, p, fine, k1, k2, scale, cap)["J"]
+        Jf = evaluate_lines(V, real, p, fine, k1, k2, scale, cap, face_normals)["J"]
         i = int(np.argmin(Jf))
         best_phi = [fine[i]]
         w = (hi - lo) / 200
         lo, hi = fine[i] - w, fine[i] + w
     cand = np.concatenate([best_phi, vdir])
-    ec = evaluate_lines(V, real, p, cand, k1, k2, scale, cap)
+    ec = evaluate_lines(V, real, p, cand, k1, k2, scale, cap, face_normals)
     i = int(np.argmin(ec["J"]))
     phi = float(cand[i] % np.pi)
     order = np.argsort(np.concatenate([grid, vdir]))
