@@ -6,7 +6,7 @@ defaults:
   - capture: sim
   - noise: none
   - perception: camera
-  - execute: dryrun
+  - execute: mujoco
   - _self_
 
 k1: 1.0      # weight of the contact distance d (normalised by the hull's enclosing radius)

@@ -45,9 +45,9 @@ def _task(cfg) -> dict:
         res = run_pipeline(cfg, run_dir, progress=single)
     except SoftgraspError as e:
         print(f"softgrasp: error: {e}", file=sys.stderr)
-        log.error("run failed: %s", e)
         if single:
             raise SystemExit(2) from None
+        log.error("run failed: %s", e)
         return {"status": "failed", "error": str(e)}
     except Exception as e:  # noqa: BLE001 - one bad job must not take a sweep down
         if single:
@@ -68,12 +68,52 @@ def _task(cfg) -> dict:
     return {"status": res["status"]}
 
 
+def _one_line(exc: BaseException) -> str:
+    """Hydra's and OmegaConf's multi-line messages as one line."""
+    parts = []
+    e: BaseException | None = exc
+    while e is not None:
+        text = str(e).strip()
+        if text:
+            head = text.splitlines()[0].strip()
+            if "Available options in" in text:
+                opts = []
+                for ln in text.split("Available options in", 1)[1].splitlines()[1:]:
+                    if not ln.startswith("\t"):
+                        break
+                    opts.append(ln.strip())
+                head += f" (available: {', '.join(opts)})"
+            if head not in parts and "$VALUE" not in head:
+                parts.append(head)
+        e = e.__cause__ or e.__context__
+    return ": ".join(parts)
+
+
+def _precheck(argv: list[str]) -> None:
+    """Compose a single run's config once before Hydra does, to refuse bad overrides in one line."""
+    if any(a.startswith("-") for a in argv):  # --multirun, --help, --cfg ... are Hydra's own business
+        return
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    overrides = [a for a in argv if not a.startswith("hydra.") and not a.startswith("hydra/")]
+    try:
+        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+            compose(config_name="config", overrides=overrides)
+    except Exception as e:  # noqa: BLE001 - any composition failure is the user's override
+        print(f"softgrasp: error: {_one_line(e)}", file=sys.stderr)
+        raise SystemExit(2) from None
+    finally:
+        GlobalHydra.instance().clear()
+
+
 def _run(argv: list[str]) -> int:
     import hydra
 
     from .config import register_configs
 
     register_configs()
+    _precheck(argv)
     app = hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")(_task)
     sys.argv = ["softgrasp run", *argv]
     app()

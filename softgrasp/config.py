@@ -31,7 +31,7 @@ class PoseConfig:
 class ObjectConfig:
     name: str = MISSING
     kind: str = "polygon"  # polygon | circle | ellipse | half_disk
-    vertices_mm: Optional[List[List[float]]] = None
+    vertices_mm: Optional[List[Any]] = None  # [[x, y], ...] mm; checked by softgrasp.objects
     radius_mm: Optional[float] = None
     axes_mm: Optional[List[float]] = None  # ellipse semi-axes (a along local x, b along y)
     height_mm: float = 138.0

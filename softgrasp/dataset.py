@@ -26,9 +26,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any, Sequence
@@ -37,6 +35,7 @@ import cv2
 import numpy as np
 import yaml
 
+from .atomic import write_bytes, write_text
 from .camera_model import CameraModel
 from .errors import InputError
 
@@ -115,32 +114,9 @@ class Dataset:
 
 
 # --------------------------------------------------------------- file writes
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: a temp file in the same folder, fsync, os.replace.
-
-    A crash leaves either the old file or the new one, never half a file (the temp
-    file is in the same folder so that the rename stays on one file system).
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """:func:`atomic_write_bytes` of UTF-8 text (newlines written as given)."""
-    atomic_write_bytes(path, text.encode("utf-8"))
+# Kept under their old names for callers of this module.
+atomic_write_bytes = write_bytes
+atomic_write_text = write_text
 
 
 # ---------------------------------------------------------------- YAML lines

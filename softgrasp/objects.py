@@ -127,7 +127,10 @@ def build_object(cfg) -> SceneObject:
 
     th = np.linspace(0.0, 2 * np.pi, _CURVE_SEGMENTS, endpoint=False)
     if kind == "polygon":
-        verts = np.asarray(cfg.vertices_mm, dtype=float)
+        try:
+            verts = np.asarray([[float(x) for x in v] for v in cfg.vertices_mm], dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError("object.vertices_mm", f"need a list of [x, y] numbers in mm, got {cfg.vertices_mm}") from None
         _validate_polygon(verts, "object.vertices_mm")
         poly = _ccw(place(verts))
         corners = np.ones(len(poly), bool)

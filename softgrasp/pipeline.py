@@ -26,7 +26,8 @@ from .config import validate
 from .errors import ConfigError, SoftgraspError, StageError
 from .objects import build_object
 from .recording import RERUN_VERSION, RunRecorder
-from .results import edge_metrics, exact_cone_hull, grasp_metrics, shape_metrics, write_json_atomic
+from .atomic import write_json
+from .results import edge_metrics, exact_cone_hull, grasp_metrics, shape_metrics
 from .stages.capture import capture_views
 from .stages.cones import cone_from_pixels
 from .stages.edge_filter import filter_edges
@@ -136,7 +137,7 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
         if rec is not None:
             with timer("recording"):
                 rec.close()
-        write_json_atomic(run_dir / "result.json", result)
+        write_json(run_dir / "result.json", result)
     return result
 
 

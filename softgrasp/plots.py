@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .results import write_bytes_atomic  # noqa: E402
+from .atomic import write_bytes  # noqa: E402
 
 __all__ = ["run_plots", "figure_png"]
 
@@ -53,9 +53,9 @@ def run_plots(out_dir: Path, theta_deg: np.ndarray, h_mm: np.ndarray, grasp, ver
     ax.plot(c[:, 0], c[:, 1], "-o", color="black", lw=2, label=f"grasp θ={grasp.theta_deg:.1f}°")
     ax.set_aspect("equal")
     ax.set(xlabel="x [mm]", ylabel="y [mm]", title="grasp plane")
-    ax.legend(loc="upper left", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     out["plane"] = figure_png(fig)
 
     for name, data in out.items():
-        write_bytes_atomic(Path(out_dir) / f"{name}.png", data)
+        write_bytes(Path(out_dir) / f"{name}.png", data)
     return out

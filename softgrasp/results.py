@@ -1,12 +1,6 @@
-"""result.json: atomic writing, and the metrics that compare a run with the truth."""
+"""The metrics that compare a run with the truth, and the exact-cone hull (the method's limit)."""
 
 from __future__ import annotations
-
-import json
-import math
-import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import shapely
@@ -17,46 +11,8 @@ from .stages.cones import Cone, cone_from_bearings
 from .stages.grasp_score import GraspResult, evaluate_lines, score_grasp
 from .stages.hull import Hull, visual_hull
 
-__all__ = ["write_json_atomic", "write_bytes_atomic", "exact_cones", "exact_cone_hull", "shape_metrics",
-           "grasp_metrics", "edge_metrics", "jsonable"]
-
-
-def jsonable(x):
-    """Plain-JSON copy of nested numpy / tuple data; non-finite floats become None."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (np.bool_, bool)):
-        return bool(x)
-    if isinstance(x, (np.integer, int)):
-        return int(x)
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(float(x)) else None
-    return x
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write to a temporary file beside ``path`` and rename it: never a half file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_json_atomic(path: Path, obj) -> None:
-    write_bytes_atomic(path, (json.dumps(jsonable(obj), indent=2) + "\n").encode())
+__all__ = ["exact_cones", "exact_cone_hull", "shape_metrics",
+           "grasp_metrics", "edge_metrics"]
 
 
 # ----------------------------------------------------------------- exact cones

@@ -1,0 +1,90 @@
+"""The command line as a user types it: outputs, exit codes, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+RUN = [sys.executable, "-m", "softgrasp", "run"]
+
+
+def sh(args, cwd: Path, timeout=120):
+    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def test_main_command_writes_result_rrd_and_config(tmp_path):
+    p = sh(RUN + ["object=rect_prism", "n=12", f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    run = tmp_path / "run"
+    res = json.loads((run / "result.json").read_text())
+    assert res["status"] == "ok" and res["execute"]["backend"] == "mujoco"
+    assert (run / "run.rrd").stat().st_size > 10_000
+    assert (run / ".hydra" / "config.yaml").is_file()
+    assert {"h_theta.png", "J_theta.png", "plane.png"} <= {f.name for f in (run / "plots").iterdir()}
+    assert "IoU" in p.stdout
+
+
+def test_default_output_folder_is_outputs_date_time(tmp_path):
+    p = sh(RUN + ["n=6", "execute=dryrun", "recording.images=false"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    found = list((tmp_path / "outputs").glob("*/*/result.json"))
+    assert len(found) == 1
+
+
+@pytest.mark.parametrize(
+    "override,needle",
+    [
+        ("n=1", "config key 'n'"),
+        ("k2=-1", "config key 'k2'"),
+        ("object=nosuch", "Could not find 'object/nosuch'"),
+        ("object.pose.x_mm=300", "config key 'object.pose'"),
+        ("object.colour=1", "Key 'colour' not in 'ObjectConfig'"),
+        ("execute.friction=0", "config key 'execute.friction'"),
+        ("n=abc", "n=abc"),
+    ],
+)
+def test_bad_input_is_one_line_and_non_zero(tmp_path, override, needle):
+    p = sh(RUN + [override, f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    assert p.returncode != 0
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip() and not ln.startswith("capture")]
+    assert len(lines) == 1, p.stderr
+    assert needle in lines[0] and "Traceback" not in p.stderr
+
+
+def test_failed_run_still_leaves_a_result(tmp_path):
+    p = sh(RUN + ["object.pose.x_mm=300", f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    assert p.returncode == 2
+    res = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert res["status"] == "failed" and "object.pose" in res["error"]["message"]
+
+
+def test_multirun_k2(tmp_path):
+    p = sh(RUN + ["--multirun", "k2=0.001,0.01", "n=6", "execute=dryrun", "recording.images=false",
+                  f"hydra.sweep.dir={tmp_path}/sweep"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    results = sorted((tmp_path / "sweep").glob("*/result.json"))
+    assert [json.loads(r.read_text())["k2"] for r in results] == [0.001, 0.01]
+
+
+def test_cfg_job_and_help(tmp_path):
+    p = sh(RUN + ["--cfg", "job", "object=tri_prism"], tmp_path)
+    assert p.returncode == 0 and "name: tri_prism" in p.stdout
+    p = sh(RUN + ["--help"], tmp_path)
+    assert p.returncode == 0 and "object: " in p.stdout
+
+
+def test_polygon_and_oracle_commands_of_the_issue(tmp_path):
+    p = sh(RUN + ["object=polygon", "object.vertices_mm=[[0,0],[50,0],[25,40]]", "object.pose.yaw_deg=30",
+                  "execute=dryrun", f"hydra.run.dir={tmp_path}/poly"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    res = json.loads((tmp_path / "poly" / "result.json").read_text())
+    assert res["edges"]["n_real"] == 3 and res["metrics"]["iou_vs_exact"] > 0.98
+    p = sh(RUN + ["object=circle_column", "perception=oracle", "execute=dryrun", f"hydra.run.dir={tmp_path}/orc"],
+           tmp_path)
+    assert p.returncode == 0, p.stderr
+    res = json.loads((tmp_path / "orc" / "result.json").read_text())
+    assert res["metrics"]["iou"] == pytest.approx(1.0) and res["grasp"]["d_mm"] == pytest.approx(36.0, abs=1e-3)
