@@ -18,6 +18,9 @@ from pathlib import Path
 __all__ = ["main", "config_dir"]
 
 _COMMANDS = ("run", "calibrate", "record", "report", "bench", "reproduce")
+# each command other than run is a module with main(argv) -> exit code
+_MODULES = {"calibrate": ".calibration", "record": ".record", "report": ".sweeps.report",
+            "bench": ".bench", "reproduce": ".reproduce"}
 
 
 def config_dir() -> str:
@@ -128,13 +131,11 @@ def main(argv: list[str] | None = None) -> int:
     cmd, rest = argv[0], argv[1:]
     if cmd == "run":
         return _run(rest)
-    if cmd == "calibrate":
-        from .calibration import main as calibrate_main
-
-        return int(calibrate_main(rest) or 0)
     if cmd in _COMMANDS:
-        print(f"softgrasp: error: '{cmd}' is not available in this version yet", file=sys.stderr)
-        return 2
+        import importlib
+
+        module = importlib.import_module(_MODULES[cmd], __package__)
+        return int(module.main(rest) or 0)
     print(f"softgrasp: error: unknown command {cmd!r}; commands: {', '.join(_COMMANDS)}", file=sys.stderr)
     return 2
 
