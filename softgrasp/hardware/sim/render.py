@@ -50,7 +50,8 @@ class _CameraCache:
     """Per-camera precomputation shared by every view and run of a process."""
 
     def __init__(self, cam: CameraModel, band_px: int):
-        self.rays = cam.pixel_rays().reshape(-1, 3)
+        # float32 is ample for rendering (1e-7 rad is 2e-5 mm at 200 mm) and halves the work
+        self.rays = cam.pixel_rays().reshape(-1, 3).astype(np.float32)
         elev = np.rad2deg(np.arcsin(np.clip(-self.rays[:, 2], -1, 1)))
         self.valid = (elev <= cam.max_elevation_deg) & (-elev <= cam.min_depression_deg)
         curve = cam.scan_curve(np.linspace(0, 2 * np.pi, 2048, endpoint=False))
@@ -58,7 +59,7 @@ class _CameraCache:
         pts = np.round(curve * 16).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(band, [pts], True, 1, thickness=2 * band_px + 1, shift=4)
         self.band_idx = np.flatnonzero(band.ravel() & self.valid)
-        self.band_sub = _sub_rays(cam, self.band_idx)
+        self.band_sub = _sub_rays(cam, self.band_idx).astype(np.float32)
 
 
 _CACHE: "OrderedDict[tuple, _CameraCache]" = OrderedDict()
@@ -173,13 +174,33 @@ def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.n
     col[on_table] = table_cols[chk[on_table]]
     floor = np.isfinite(tt) & ~on_table & (tt < np.where(np.isfinite(tw), tw, np.inf))
     col[floor] = (60, 70, 75)
-    # The object, Lambertian under one light plus ambient.
-    t_obj, n_obj = _hit_object(o, d, scene.obj)
-    hit = np.isfinite(t_obj)
-    shade = 0.35 + np.clip(n_obj[hit] @ _LIGHTS.T, 0, None) @ _LIGHT_GAIN
+    # The object, Lambertian under two lights plus ambient; only rays in its wedge can hit it.
+    cand = _in_object_wedge(o, d, scene.obj)
+    t_obj, n_obj = _hit_object(o, d[cand].astype(np.float64), scene.obj)
+    hit = np.zeros(M, bool)
+    hit[cand] = np.isfinite(t_obj)
+    shade = 0.35 + np.clip(n_obj[np.isfinite(t_obj)] @ _LIGHTS.T, 0, None) @ _LIGHT_GAIN
     col[hit] = np.asarray(scene.obj.color_bgr, np.float32)[None, :] * shade[:, None].astype(np.float32)
     label = np.where(hit, _OBJ, _BG).astype(np.uint8)
     return col, label
+
+
+def _in_object_wedge(o: np.ndarray, d: np.ndarray, obj: SceneObject, margin_deg: float = 1.0) -> np.ndarray:
+    """Rays whose horizontal direction lies in the object's angular extent seen from o (+ margin).
+
+    A cheap cull before the exact intersection: the object subtends ~20° of the 360°.
+    """
+    rel = obj.polygon - o[:2]
+    ref = np.arctan2(*(obj.centroid - o[:2])[::-1])
+    ang = (np.arctan2(rel[:, 1], rel[:, 0]) - ref + np.pi) % (2 * np.pi) - np.pi
+    lo, hi = ang.min() - np.deg2rad(margin_deg), ang.max() + np.deg2rad(margin_deg)
+    if hi - lo >= np.deg2rad(170.0) or np.hypot(*rel.T).min() < 1e-6:
+        return np.ones(len(d), bool)  # too wide to cull with one wedge
+    ulo = np.array([np.cos(ref + lo), np.sin(ref + lo)])
+    uhi = np.array([np.cos(ref + hi), np.sin(ref + hi)])
+    c1 = ulo[0] * d[:, 1] - ulo[1] * d[:, 0]
+    c2 = d[:, 0] * uhi[1] - d[:, 1] * uhi[0]
+    return (c1 >= 0) & (c2 >= 0)
 
 
 def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float, float, float],
@@ -191,7 +212,7 @@ def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float
     cache = _camera_cache(cam, scene.band_px)
     x, y, z, yaw = pose_xyz_yaw
     o = np.array([x, y, z], float)
-    R = camera_to_world(np.deg2rad(yaw), cam.tilt)
+    R = camera_to_world(np.deg2rad(yaw), cam.tilt).astype(np.float32)
     img = np.zeros((cam.height * cam.width, 3), np.float32)
     vidx = np.flatnonzero(cache.valid)
     col, label = _shade(o, cache.rays[vidx] @ R.T, scene)
