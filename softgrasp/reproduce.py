@@ -1,0 +1,201 @@
+"""``python -m softgrasp reproduce``: the paper's results, item by item, next to ours.
+
+Writes ``outputs/reproduce/`` (or ``--out DIR``): PNG figures, one ``reproduce.rrd``,
+``summary.md`` comparing each item with the paper, and ``reproduce.json`` with the
+numbers (the tests assert them):
+
+* Fig. 10 — the right triangle with circumradius 1, k1 = 1: the optimal grasp as a
+  function of k2 and the k2 of the switch from P1 (face–face) to P2 (vertex–face),
+  found by bisection (the paper: 0.006).
+* Figs. 12–15 — the visual hulls of the four objects from 36 simulated views with the
+  paper-like noise, the true cross-section and the exact-cone hull drawn over them.
+* Figs. 16–17 — h(θ) and J(θ) of the rectangular prism and the chosen grasp angle, in
+  our frame and in the paper's (clockwise from the image's upward vertical).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import uuid
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+from .atomic import write_bytes, write_json, write_text  # noqa: E402
+from .config import GraspConfig  # noqa: E402
+from .errors import SoftgraspError  # noqa: E402
+from .plots import figure_png  # noqa: E402
+from .recording import RunRecorder  # noqa: E402
+from .stages.grasp_score import score_grasp  # noqa: E402
+
+__all__ = ["main", "fig10", "switch_k2", "hull_figures", "rect_curves"]
+
+PAPER_K2_SWITCH = 0.006
+PAPER_RECT_THETA_DEG = 150.0  # the paper's Fig. 17, its own image frame
+# The right isosceles triangle of Fig. 10 with circumradius 1 (hypotenuse = diameter = 2).
+TRIANGLE = np.array([[0.0, 0.0], [np.sqrt(2.0), 0.0], [0.0, np.sqrt(2.0)]])
+OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
+# off-centre so no bias hides in 36 identical views (DESIGN.md §6)
+POSE = ["object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17"]
+
+
+def _grasp(k2: float, poly: np.ndarray = TRIANGLE):
+    return score_grasp(poly, np.ones(len(poly), bool), 1.0, k2, OmegaConf.structured(GraspConfig()))
+
+
+def _is_vertex_grasp(k2: float) -> bool:
+    return "vertex" in _grasp(k2).contact_kinds
+
+
+def switch_k2(lo: float = 1e-4, hi: float = 0.1, iters: int = 40) -> float:
+    """The k2 where the triangle's optimum switches from face–face to vertex–face (bisection)."""
+    if _is_vertex_grasp(lo) or not _is_vertex_grasp(hi):
+        raise SoftgraspError(f"no single switch between k2={lo} and {hi}")
+    for _ in range(iters):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (lo, mid) if _is_vertex_grasp(mid) else (mid, hi)
+    return float(np.sqrt(lo * hi))
+
+
+def fig10(out: Path) -> tuple[dict, dict[str, bytes]]:
+    """Fig. 10: the optimum vs k2 and the switch, with P1 and P2 drawn."""
+    k2s = np.geomspace(1e-4, 0.05, 80)
+    gs = [_grasp(k) for k in k2s]
+    k2_star = switch_k2()
+    p1, p2 = _grasp(0.5 * k2_star), _grasp(2.0 * k2_star)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
+    t = np.vstack([TRIANGLE, TRIANGLE[:1]])
+    a.plot(t[:, 0], t[:, 1], "k-")
+    for g, name, col in ((p1, "P1 face–face", "tab:red"), (p2, "P2 vertex–face", "tab:blue")):
+        a.plot(g.contacts[:, 0], g.contacts[:, 1], "-o", color=col, label=f"{name}: d={g.d:.3f}, α={g.alpha_deg:.1f}°")
+    a.plot(*TRIANGLE.mean(0), "k+", ms=10)
+    a.set_aspect("equal")
+    a.legend(fontsize=7, loc="upper right")
+    a.set_title("Fig. 10: right triangle, circumradius 1")
+    b.semilogx(k2s, [g.J for g in gs], "k-", label="min J")
+    b.semilogx(k2s, [1.0 if "vertex" in g.contact_kinds else 0.0 for g in gs], "tab:blue", lw=1,
+               label="1 = vertex–face")
+    b.axvline(k2_star, color="tab:green", ls="--", label=f"switch k2 = {k2_star:.5f}")
+    b.axvline(PAPER_K2_SWITCH, color="grey", ls=":", label="paper: 0.006")
+    b.set(xlabel="k2 (k1 = 1)", ylabel="J of the optimum")
+    b.legend(fontsize=7)
+    png = figure_png(fig)
+    write_bytes(out / "fig10_triangle_k2.png", png)
+    nums = {"k2_switch": k2_star, "paper_k2_switch": PAPER_K2_SWITCH,
+            "P1": {"d": p1.d, "alpha_deg": p1.alpha_deg, "theta_deg": p1.theta_deg},
+            "P2": {"d": p2.d, "alpha_deg": p2.alpha_deg, "theta_deg": p2.theta_deg}}
+    return nums, {"fig10_triangle_k2": png}
+
+
+def _run(name: str, run_dir: Path, extra: list[str]) -> tuple[dict, np.ndarray]:
+    """One pipeline run of an object; returns its result and the true cross-section."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from .__main__ import config_dir
+    from .config import register_configs
+    from .objects import build_object
+    from .pipeline import run_pipeline
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[f"object={name}", "n=36", *POSE, *extra])
+    GlobalHydra.instance().clear()
+    res = run_pipeline(cfg, run_dir, progress=False)
+    write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+    return res, build_object(cfg.object).polygon
+
+
+def hull_figures(out: Path, noise: str = "paper") -> tuple[dict, dict[str, bytes]]:
+    """Figs. 12–15: each object's hull with the truth and the exact-cone hull over it."""
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.8))
+    nums: dict = {}
+    for ax, name, figno in zip(axes, OBJECTS, (12, 13, 14, 15)):
+        res, truth = _run(name, out / "runs" / name, [f"noise={noise}", "execute=dryrun"])
+        m = res["metrics"]
+        nums[name] = {"figure": figno, "iou": m["iou"], "iou_vs_exact": m["iou_vs_exact"],
+                      "exact_iou": m["exact_iou"], "hausdorff_mm": m["hausdorff_mm"],
+                      "n_real": res["edges"]["n_real"]}
+        hv = np.asarray(res["hull"]["vertices_mm"])
+        for poly, style, label in ((truth, "g-", "truth"), (hv, "r-", "visual hull")):
+            p = np.vstack([poly, poly[:1]])
+            ax.plot(p[:, 0], p[:, 1], style, lw=1.2, label=label)
+        real = np.asarray(res["edges"]["real_vertices_mm"]).reshape(-1, 2)
+        ax.plot(real[:, 0], real[:, 1], "o", mfc="none", color="tab:orange", label="real vertex")
+        ax.set_aspect("equal")
+        ax.set_title(f"Fig. {figno}: {name}\nIoU {m['iou']:.3f} (exact cones {m['exact_iou']:.3f})", fontsize=9)
+    axes[0].legend(fontsize=7)
+    png = figure_png(fig)
+    write_bytes(out / "figs12-15_hulls.png", png)
+    return nums, {"figs12-15_hulls": png}
+
+
+def rect_curves(out: Path) -> tuple[dict, dict[str, bytes]]:
+    """Figs. 16–17: h(θ) and J(θ) of the rectangular prism and the chosen grasp angle."""
+    res, _ = _run("rect_prism", out / "runs" / "rect_prism_curves", ["noise=paper", "execute=dryrun"])
+    g = res["grasp"]
+    yaw = 17.0  # the object's yaw in this set-up: its short side's normal is at 90° + 17°
+    pngs = {}
+    src = out / "runs" / "rect_prism_curves" / "plots"
+    for figno, name in ((16, "h_theta"), (17, "J_theta")):
+        pngs[f"fig{figno}_{name}"] = (src / f"{name}.png").read_bytes()
+        write_bytes(out / f"fig{figno}_rect_{name}.png", pngs[f"fig{figno}_{name}"])
+    nums = {"theta_deg": g["theta_deg"], "theta_paper_deg": g["theta_paper_deg"], "d_mm": g["d_mm"],
+            "alpha_deg": g["alpha_deg"], "short_side_normal_deg": 90.0 + yaw,
+            "paper_theta_deg": PAPER_RECT_THETA_DEG,
+            "across_short_side": abs(((g["theta_deg"] - (90.0 + yaw)) + 90) % 180 - 90) < 2.0}
+    return nums, pngs
+
+
+def _summary(f10: dict, hulls: dict, rect: dict) -> str:
+    lines = ["# The paper, reproduced", "",
+             "Yoshikawa, Koeda, Fujimoto: shape recognition and grasping with soft fingers and an "
+             "omnidirectional camera. Ours: 36 simulated views on a 200 mm circle, `noise=paper`, "
+             "objects off-centre (x 13, y −8 mm, yaw 17°).", "",
+             "| item | paper | softgrasp |", "|---|---|---|",
+             f"| Fig. 10: k2 where the triangle's optimum switches P1 → P2 | ≈ 0.006 | {f10['k2_switch']:.5f} "
+             f"(P1: d = {f10['P1']['d']:.3f}, α = {f10['P1']['alpha_deg']:.1f}°; P2: d = {f10['P2']['d']:.3f}, "
+             f"α = {f10['P2']['alpha_deg']:.1f}°) |"]
+    for name, v in hulls.items():
+        lines.append(f"| Fig. {v['figure']}: visual hull of {name} | \"not accurate enough yet\" | IoU {v['iou']:.3f} "
+                     f"vs truth (exact-cone limit {v['exact_iou']:.3f}), {v['iou_vs_exact']:.3f} vs the exact-cone "
+                     f"hull; {v['n_real']} real corners |")
+    lines.append(f"| Figs. 16–17: rectangular prism, grasp angle | 150° in its image (across the short side) | "
+                 f"{rect['theta_deg']:.1f}° CCW from +x = {rect['theta_paper_deg']:.1f}° clockwise from image-up; "
+                 f"{'across' if rect['across_short_side'] else 'NOT across'} the short side "
+                 f"(its normal is at {rect['short_side_normal_deg']:.0f}°), d = {rect['d_mm']:.1f} mm |")
+    lines += ["", "The paper's 150° is measured in its own image of an object placed at an unknown yaw, so "
+              "only \"across the short side\" is comparable; our angle is given in both conventions.", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="softgrasp reproduce", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="outputs/reproduce", help="output folder (default outputs/reproduce)")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    try:
+        f10, p1 = fig10(out)
+        hulls, p2 = hull_figures(out)
+        rect, p3 = rect_curves(out)
+    except SoftgraspError as e:
+        print(f"softgrasp: error: {e}", file=sys.stderr)
+        return 2
+    nums = {"fig10": f10, "hulls": hulls, "rect": rect}
+    write_json(out / "reproduce.json", nums)
+    write_text(out / "summary.md", _summary(f10, hulls, rect))
+    rec = RunRecorder(out / "reproduce.rrd", uuid.uuid4().hex)
+    for name, png in {**p1, **p2, **p3}.items():
+        rec.image(f"reproduce/{name}", png)
+    rec.text(_summary(f10, hulls, rect))
+    rec.close()
+    print(_summary(f10, hulls, rect))
+    print(f"softgrasp: wrote {out}/summary.md, reproduce.json, reproduce.rrd and the figures")
+    return 0
