@@ -27,7 +27,7 @@ from .errors import ConfigError, SoftgraspError, StageError
 from .objects import build_object
 from .recording import RERUN_VERSION, RunRecorder
 from .atomic import write_json
-from .results import edge_metrics, exact_cone_hull, grasp_metrics, shape_metrics
+from .results import edge_metrics, exact_cone_hull, exact_cones, grasp_metrics, shape_metrics
 from .stages.capture import capture_views
 from .stages.cones import cone_from_pixels
 from .stages.edge_filter import filter_edges
@@ -236,6 +236,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
                 for k, v in shape_metrics(hull_poly, exact.polygon).items():
                     m[f"{k}_vs_exact"] = v
                 m["exact_iou"] = shape_metrics(exact.polygon, obj.shape)["iou"]
+                m.update(_bearing_errors(cones, exact_cones(obj, true_poses[used]), result["views"]))
             result["metrics"] = m
     with timer("recording"):
         cams = np.array(used_poses).reshape(-1, 2)
@@ -250,6 +251,28 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
                                None if obj is None else obj.polygon, cams)
         for name, data in pngs.items():
             rec.image(f"plots/{name}", data)
+
+
+def _bearing_errors(cones: list, exact: list, views: list[dict]) -> dict:
+    """Per-view error (deg) of each silhouette edge's world bearing against the exact cone's.
+
+    This is the scan + cones stages' accuracy (with pose noise included, as the cones are
+    built from the reported poses): where the hull misses its target, these numbers say
+    whether the silhouettes are to blame.  Positive = the cone is wider on that side.
+    """
+    errs = []
+    by_view = {v["view"]: v for v in views}
+    for c, x in zip(cones, exact):
+        def ang(u, w):
+            return float(np.rad2deg(np.arctan2(u[0] * w[1] - u[1] * w[0], u @ w)))
+        es, ee = ang(x.dir_s, c.dir_s), -ang(x.dir_e, c.dir_e)
+        by_view[c.view].update(bearing_error_s_deg=es, bearing_error_e_deg=ee)
+        errs += [es, ee]
+    e = np.asarray(errs)
+    if not len(e):
+        return {}
+    return {"bearing_error_mean_deg": float(e.mean()), "bearing_error_std_deg": float(e.std()),
+            "bearing_error_max_deg": float(np.abs(e).max())}
 
 
 def _execute(cfg, plan, g, hull_vertices: np.ndarray, obj, z: float, rec: RunRecorder) -> dict:
