@@ -89,3 +89,12 @@ def test_rect_grasp_is_across_the_short_side(runs):
     assert angle_diff_deg(res["grasp"]["theta_deg"], 90.0 + 17.0) <= 1.0
     assert res["grasp"]["d_mm"] == pytest.approx(lim["d_mm"], abs=0.2)
     assert 33.0 <= res["grasp"]["d_mm"] < 36.0
+
+
+@pytest.mark.parametrize("k2,kinds", [(0.005, ["edge", "edge"]), (0.007, ["edge", "vertex"])])
+def test_oracle_triangle_switches_between_0005_and_0007(tmp_path, k2, kinds):
+    cfg = compose_cfg(["object=tri_prism", "perception=oracle", f"k2={k2}", "execute=dryrun"])
+    res = run_pipeline(cfg, tmp_path, progress=False)
+    assert sorted(res["grasp"]["contact_kinds"]) == kinds
+    assert res["metrics"]["iou"] == pytest.approx(1.0)
+    assert res["metrics"]["grasp_theta_error_deg"] == pytest.approx(0.0, abs=1e-6)
