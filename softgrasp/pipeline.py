@@ -222,7 +222,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
     result["grasp"] = g.to_dict()
     with timer("execute"):
         top = obj.height_mm if obj is not None else z * 2
-        plan = plan_grasp(g.contacts, hull_poly, z, top, cfg.execute)
+        plan = plan_grasp(g.contacts, g.normals_in, hull_poly, z, top, cfg.execute)
         result["execute"] = {"backend": str(cfg.execute.backend), "plan": plan.to_dict(), **_execute(cfg, plan, g, np.asarray(vertices, float), obj, z, rec)}
     if obj is not None:
         with timer("metrics"):

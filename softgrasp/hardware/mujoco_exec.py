@@ -6,11 +6,10 @@ The glue between the pipeline and :mod:`softgrasp.hardware.mujoco_hand`:
   ``execute.clearance_mm`` → ``approach_clearance_mm``; any other hand field, e.g.
   ``vertex_tol_mm``, can be set through ``execute.extra``) and validates it, so a bad
   value is a :class:`ConfigError` naming the ``execute.<key>`` the user typed;
-- aims the fingers with the *hull's* outward normals at the planned contacts (the
-  contacts lie on the hull the grasp was planned on, which is not always the true
-  boundary): on an edge the edge normal, at a hull vertex the closing-line direction
-  clamped into the vertex's normal cone (a soft finger envelops the edge, DESIGN §1
-  step 7);
+- aims the fingers with the normals the criterion scored at the planned contacts
+  (``GraspResult.normals_in``: the contacts lie on the hull the grasp was planned on,
+  which is not always the true boundary; at a real vertex the closing-line direction
+  clamped into the vertex's normal interval: a soft finger envelops the edge);
 - simulates the true object (``obj.polygon`` extruded to ``obj.height_mm``), logs the
   trace to the recording on the ``sim_time`` timeline, and returns a JSON-safe dict
   for ``result.json.execute``, with the Ferrari–Canny ε of the planned contacts.
@@ -22,23 +21,20 @@ failure whatever the physics did afterwards.
 
 from __future__ import annotations
 
-import math
 from dataclasses import fields
 from typing import Any
 
 import numpy as np
 from shapely.geometry import Polygon
 
-from softgrasp.errors import ConfigError, StageError
+from softgrasp.errors import ConfigError
 from softgrasp.grasp_quality import ferrari_canny_epsilon, soft_contact_torsion_mm
 from softgrasp.hardware.mujoco_hand import GraspExecution, MujocoHandConfig, simulate_grasp
 
-__all__ = ["run_mujoco", "hand_config", "hull_contact_normals"]
+__all__ = ["run_mujoco", "hand_config"]
 
 # ExecuteConfig key → MujocoHandConfig field, where the names differ.
 _RENAMED = {"approach_clearance_mm": "clearance_mm"}
-_ON_VERTEX_MM = 1e-6  # an "edge" contact this close to a hull vertex sits on it
-_ON_HULL_MM = 1.0  # a planned contact farther than this from the hull is a planner bug
 FORCE_ARROW_MM_PER_N = 2.0  # contact-force arrows in run.rrd: 15 N → 30 mm
 
 
@@ -80,61 +76,6 @@ def hand_config(ex) -> MujocoHandConfig:
         raise
 
 
-def _outward_edge_normals(V: np.ndarray) -> np.ndarray:
-    e = np.roll(V, -1, axis=0) - V
-    n = np.stack([e[:, 1], -e[:, 0]], axis=1)
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
-
-
-def _in_arc(a: float, lo: float, hi: float) -> bool:
-    return (a - lo) % (2 * math.pi) <= (hi - lo) % (2 * math.pi) + 1e-12
-
-
-def hull_contact_normals(hull_vertices: np.ndarray, contacts_mm: np.ndarray,
-                         kinds: tuple[str, str] | list[str]) -> np.ndarray:
-    """Outward unit normals (2, 2) of the hull at the planned contacts c1, c2.
-
-    On an edge: the edge's normal. At a hull vertex (a contact the planner says holds a
-    vertex, or one within 1e-6 mm of a vertex): the direction from the other contact
-    through this one, if it lies in the vertex's normal cone (the finger presses along
-    the closing line, enveloping the edge), else the closer of the two edge normals.
-
-    Raises:
-        StageError: the hull is degenerate or a contact is not on it.
-    """
-    V = np.asarray(hull_vertices, float)
-    C = np.asarray(contacts_mm, float)
-    if V.ndim != 2 or V.shape[1] != 2 or len(V) < 3 or not Polygon(V).is_valid:
-        raise StageError("execute", f"the hull must be a valid (m≥3, 2) polygon, got shape {V.shape}")
-    if Polygon(V).exterior.is_ccw is False:
-        V = V[::-1]
-    N = _outward_edge_normals(V)
-    m = len(V)
-    out = np.zeros((2, 2))
-    for i in range(2):
-        c, other = C[i], C[1 - i]
-        o = (c - other) / np.linalg.norm(c - other)  # outward along the closing line
-        dv = np.linalg.norm(V - c, axis=1)
-        j = int(np.argmin(dv))
-        if dv[j] <= (_ON_HULL_MM if kinds[i] == "vertex" else _ON_VERTEX_MM):
-            n_prev, n_next = N[j - 1], N[j]
-            lo, hi = math.atan2(n_prev[1], n_prev[0]), math.atan2(n_next[1], n_next[0])
-            if _in_arc(math.atan2(o[1], o[0]), lo, hi):
-                out[i] = o
-            else:
-                out[i] = n_prev if n_prev @ o >= n_next @ o else n_next
-            continue
-        p, q = V, np.roll(V, -1, axis=0)
-        t = np.clip(np.einsum("ij,ij->i", c - p, q - p) / np.einsum("ij,ij->i", q - p, q - p), 0, 1)
-        dist = np.linalg.norm(p + t[:, None] * (q - p) - c, axis=1)
-        k = int(np.argmin(dist))
-        if dist[k] > _ON_HULL_MM:
-            raise StageError("execute", f"planned contact c{i + 1} = ({c[0]:.2f}, {c[1]:.2f}) mm is "
-                             f"{dist[k]:.2f} mm off the hull it was planned on")
-        out[i] = N[k % m]
-    return out
-
-
 def _trace_frames(ex: GraspExecution) -> list[dict]:
     frames = []
     for f in ex.trace or []:
@@ -170,7 +111,7 @@ def run_mujoco(cfg, g, hull_vertices: np.ndarray, obj, z: float, rec) -> dict:
     hand = hand_config(ex_cfg)
     reject = bool(ex_cfg.get("reject_colliding", False))
     contacts = np.asarray(g.contacts, float)
-    normals_out = hull_contact_normals(hull_vertices, contacts, tuple(g.contact_kinds))
+    normals_out = -np.asarray(g.normals_in, float)  # the normals the criterion scored
 
     res = simulate_grasp(np.asarray(obj.polygon, float), float(obj.height_mm), contacts, float(z),
                          hand, record_trace=bool(ex_cfg.record_trace), contact_normals_out=normals_out)

@@ -38,6 +38,7 @@ class GraspResult:
     alphas_deg: np.ndarray  # (2,) per contact
     J: float
     contact_kinds: tuple[str, str]  # "edge" or "vertex"
+    normals_in: np.ndarray  # (2, 2) inward normals the fingers meet at c1, c2 (as scored)
     scale_mm: float  # what d was divided by (1 when not normalised)
     centroid: np.ndarray
     curve_phi_deg: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
@@ -56,6 +57,7 @@ class GraspResult:
             "alphas_deg": [float(a) for a in self.alphas_deg],
             "J": float(self.J),
             "contact_kinds": list(self.contact_kinds),
+            "normals_in": self.normals_in.tolist(),
             "scale_mm": float(self.scale_mm),
         }
 
@@ -93,7 +95,7 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
 
 
-def _alpha(V, e, L, n_in, n_vert, real, k, s, chord, capture, face_n=None):
+def _alpha(V, e, L, n_in, real, k, s, chord, capture, face_n=None):
     """α_i (deg) and whether the contact holds a vertex, for contacts on edge k at param s."""
     m = len(V)
     k0, k1 = (k - 1) % m, (k + 1) % m
@@ -125,8 +127,11 @@ def _alpha(V, e, L, n_in, n_vert, real, k, s, chord, capture, face_n=None):
         beta = (np.arctan2(nb[:, 1], nb[:, 0]) - a_a) % (2 * np.pi)  # exterior angle, CCW
         delta = (np.arctan2(c[:, 1], c[:, 0]) - a_a) % (2 * np.pi)
         inside = delta <= beta + 1e-12
-        alpha[on_v] = np.where(inside, 0.0, np.minimum(_angle(na, c), _angle(nb, c)))
-    return alpha, on_v
+        aa, ab = _angle(na, c), _angle(nb, c)
+        alpha[on_v] = np.where(inside, 0.0, np.minimum(aa, ab))
+        # the normal the finger meets: the chord itself inside the interval, else the nearer edge's
+        N[on_v] = np.where(inside[:, None], c, np.where((aa <= ab)[:, None], na, nb))
+    return alpha, on_v, N
 
 
 def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,
@@ -135,22 +140,22 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
 
     V: (m, 2) CCW convex polygon, mm; real: (m,) bool; scale: what d is divided by.
     face_normals: optional (m, 2) inward normal per edge overriding the hull's (NaN: none).
-    Returns arrays J, d_mm, alpha, alphas (K, 2), c1, c2 (K, 2), vertex flags (K, 2).
+    Returns arrays J, d_mm, alpha, alphas (K, 2), c1, c2 (K, 2), vertex flags (K, 2) and
+    n1, n2 (K, 2): the inward normals the fingers meet at c1, c2.
     """
     e, L, n_in = _edges(V)
-    n_vert = None
     u = np.stack([np.cos(phi), np.sin(phi)], axis=1)
     ka, sa, ta = _hits(V, e, p, u)
     kb, sb, tb = _hits(V, e, p, -u)
     c1, c2 = p + ta[:, None] * u, p - tb[:, None] * u
     cap = max(float(capture_mm), 1e-7)
-    a1, v1 = _alpha(V, e, L, n_in, n_vert, real, ka, sa, -u, cap, face_normals)
-    a2, v2 = _alpha(V, e, L, n_in, n_vert, real, kb, sb, u, cap, face_normals)
+    a1, v1, N1 = _alpha(V, e, L, n_in, real, ka, sa, -u, cap, face_normals)
+    a2, v2, N2 = _alpha(V, e, L, n_in, real, kb, sb, u, cap, face_normals)
     d_mm = ta + tb
     alpha = np.maximum(a1, a2)
     J = k1 * d_mm / scale + k2 * alpha
     return {"J": J, "d_mm": d_mm, "alpha": alpha, "alphas": np.stack([a1, a2], 1), "c1": c1, "c2": c2,
-            "vertex": np.stack([v1, v2], 1)}
+            "vertex": np.stack([v1, v2], 1), "n1": N1, "n2": N2}
 
 
 def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -207,6 +212,7 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         d_mm=float(ec["d_mm"][i]), d=float(ec["d_mm"][i] / scale), alpha_deg=float(ec["alpha"][i]),
         alphas_deg=ec["alphas"][i], J=float(ec["J"][i]),
         contact_kinds=tuple("vertex" if v else "edge" for v in ec["vertex"][i]),
+        normals_in=np.stack([ec["n1"][i], ec["n2"][i]]),
         scale_mm=scale, centroid=p,
         curve_phi_deg=np.rad2deg(allphi), curve_J=ev["J"][order], curve_d=ev["d_mm"][order],
         curve_alpha=ev["alpha"][order],
