@@ -214,16 +214,27 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
                       "n_vertices": len(vertices)}
     result["edges"] = {"real_vertices_mm": real_points, "is_real": is_real,
                        "evidence": [e.to_dict() for e in evidence], "n_real": len(real_points)}
+    top = obj.height_mm if obj is not None else z * 2
+
+    def feasible(contacts: np.ndarray, normals_in: np.ndarray) -> bool:
+        plan = plan_grasp(contacts, normals_in, hull_poly, z, top, cfg.execute)
+        # the hand's max_aperture_mm is between the tip surfaces, as MujocoHandConfig counts it
+        gap = plan.aperture_mm - 2.0 * float(cfg.execute.tip_radius_mm)
+        return plan.approach_clear and gap <= float(cfg.execute.max_aperture_mm)
+
     with timer("grasp_score"):
         g = score_grasp(vertices, is_real, float(cfg.k1), float(cfg.k2), cfg.grasp, centroid=centroid,
-                        face_normals=face_normals)
+                        face_normals=face_normals, feasible=feasible)
         th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
         h = polar_radius(np.asarray(vertices, float), g.centroid, th)
+    if g.rejected:
+        result["notes"].append(f"{g.rejected} better-scoring grasp lines were rejected: the hand could not "
+                               "open wide enough or the open fingers would hit the hull")
     result["grasp"] = g.to_dict()
     with timer("execute"):
-        top = obj.height_mm if obj is not None else z * 2
         plan = plan_grasp(g.contacts, g.normals_in, hull_poly, z, top, cfg.execute)
-        result["execute"] = {"backend": str(cfg.execute.backend), "plan": plan.to_dict(), **_execute(cfg, plan, g, np.asarray(vertices, float), obj, z, rec)}
+        result["execute"] = {"backend": str(cfg.execute.backend), "plan": plan.to_dict(),
+                             **_execute(cfg, plan, g, np.asarray(vertices, float), obj, z, rec)}
     if obj is not None:
         with timer("metrics"):
             m = shape_metrics(hull_poly, obj.shape)

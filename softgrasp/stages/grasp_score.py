@@ -45,6 +45,7 @@ class GraspResult:
     curve_J: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     curve_d: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     curve_alpha: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    rejected: int = 0  # better-scoring lines the hand could not execute
 
     def to_dict(self) -> dict:
         return {
@@ -59,6 +60,7 @@ class GraspResult:
             "contact_kinds": list(self.contact_kinds),
             "normals_in": self.normals_in.tolist(),
             "scale_mm": float(self.scale_mm),
+            "rejected_candidates": int(self.rejected),
         }
 
 
@@ -166,8 +168,13 @@ def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
 
 
 def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float, cfg,
-                centroid: np.ndarray | None = None, face_normals: np.ndarray | None = None) -> GraspResult:
+                centroid: np.ndarray | None = None, face_normals: np.ndarray | None = None,
+                feasible=None) -> GraspResult:
     """Choose the line through the centroid that minimises J.  ``cfg`` is a GraspConfig.
+
+    ``feasible(contacts (2, 2), normals_in (2, 2)) -> bool``, when given, rejects lines the
+    hand cannot execute (too wide, or the open fingers hit the hull on the way down):
+    the best remaining one is chosen and ``rejected`` counts the better ones passed over.
 
     >>> sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
     >>> g = score_grasp(sq, np.ones(4, bool), 1.0, 0.01, type("G", (), dict(normalize=True, grid=360, vertex_capture_mm=0.0)))
@@ -200,9 +207,19 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         best_phi = [fine[i]]
         w = (hi - lo) / 200
         lo, hi = fine[i] - w, fine[i] + w
-    cand = np.concatenate([best_phi, vdir])
+    cand = np.concatenate([best_phi, vdir, grid])
     ec = evaluate_lines(V, real, p, cand, k1, k2, scale, cap, face_normals)
-    i = int(np.argmin(ec["J"]))
+    ranked = np.argsort(ec["J"], kind="stable")
+    i, rejected = int(ranked[0]), 0
+    if feasible is not None:  # the best line the hand can actually execute
+        for j in ranked:
+            if feasible(np.stack([ec["c1"][j], ec["c2"][j]]), np.stack([ec["n1"][j], ec["n2"][j]])):
+                i = int(j)
+                break
+            rejected += 1
+        else:
+            raise StageError("grasp_score", "no line through the centroid gives a grasp the hand can execute "
+                             f"(all {len(ranked)} candidates rejected: aperture or approach)")
     phi = float(cand[i] % np.pi)
     order = np.argsort(np.concatenate([grid, vdir]))
     allphi = np.concatenate([grid, vdir])[order]
@@ -215,5 +232,5 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         normals_in=np.stack([ec["n1"][i], ec["n2"][i]]),
         scale_mm=scale, centroid=p,
         curve_phi_deg=np.rad2deg(allphi), curve_J=ev["J"][order], curve_d=ev["d_mm"][order],
-        curve_alpha=ev["alpha"][order],
+        curve_alpha=ev["alpha"][order], rejected=rejected,
     )

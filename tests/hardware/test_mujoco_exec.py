@@ -156,9 +156,18 @@ def test_bad_physics_input_names_the_key(tmp_path, override: str, key: str) -> N
     assert r["status"] == "failed" and key in r["error"]["message"]
 
 
-def test_aperture_beyond_the_hand_is_an_error(tmp_path) -> None:
-    # The vertex–face grasp needs 47.4 + 2 × 15 = 77.4 mm between the tip surfaces.
-    with pytest.raises(StageError, match=r"aperture of 77\.4 mm.*max_aperture_mm = 60"):
-        run(tmp_path, "k2=0.01", "execute.max_aperture_mm=60")
+def test_aperture_beyond_the_hand_makes_the_planner_choose_another_grasp(tmp_path) -> None:
+    # The vertex–face grasp needs 47.4 + 2 × 15 = 77.4 mm between the tip surfaces: with a
+    # 75 mm hand the planner passes over it and takes the best line the hand can open for
+    # (the 22.5° face–face chord: 41.3 + 30 = 71.3 mm).
+    r = run(tmp_path, "k2=0.01", "execute.max_aperture_mm=75")
+    assert r["status"] == "ok" and "vertex" not in r["grasp"]["contact_kinds"]
+    assert r["grasp"]["rejected_candidates"] > 0 and any("rejected" in n for n in r["notes"])
+    assert r["execute"]["aperture_mm"] <= 75.0
+
+
+def test_no_grasp_the_hand_can_reach_is_an_error(tmp_path) -> None:
+    with pytest.raises(StageError, match="no line through the centroid gives a grasp the hand can execute"):
+        run(tmp_path, "k2=0.01", "execute.max_aperture_mm=20")
     r = json.loads((tmp_path / "result.json").read_text())
-    assert r["status"] == "failed" and "max_aperture_mm" in r["error"]["message"]
+    assert r["status"] == "failed" and "grasp_score" in r["error"]["message"]
