@@ -1,0 +1,601 @@
+"""``python -m softgrasp bench [--quick] [--out bench.json] [--plot PNG] [--repeats R]``
+
+Times every stage of a run — render, segment, scan, cones, hull, edge filter, grasp
+score, execute (MuJoCo), rerun logging — for n = 12, 36, 72 views and images of
+640×480 and 1280×1024 (the default camera's fx, fy scaled with the width, the
+principal point moved to the new image's centre, so the scan circle grows with the
+image), and, in the same run, the baselines of :mod:`softgrasp.baselines`:
+
+* perception on the whole image (the paper's way, and the pipeline's) vs. on the
+  crop of the scan curve's band only;
+* the polygon intersection vs. 2-D occupancy-grid carving and 3-D voxel carving,
+  each at the cell where the grid's exact IoU against the polygon hull first
+  reaches 0.99 (so the comparison is at equal accuracy; the voxels' own IoU at that
+  cell is reported beside it);
+* the vectorised grasp score vs. a plain per-angle Python loop (checked equal).
+
+Each stage is timed over repeats (per-view stages: one repeat = one pass over the
+n views); the table gives the median per run, the spread (interquartile range) and,
+for per-view stages, the median per view.  Ratios are between medians measured in
+the same process minutes apart, so a shared, noisy machine slows both sides alike.
+bench.json is written atomically; --quick (n = 12, 640×480, 3 repeats) is a smoke test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import math
+import os
+import platform
+import pstats
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "run_bench", "format_tables", "STAGE_COLUMNS", "BASELINE_COLUMNS"]
+
+STAGE_COLUMNS = ("stage", "n", "image", "median_ms", "iqr_ms", "per_view_ms", "repeats")
+BASELINE_COLUMNS = ("comparison", "n", "image", "ours_ms", "baseline_ms", "ratio", "resolution", "accuracy")
+POSE = ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
+        "noise=none"]
+IOU_TARGET = 0.99
+CELL_LADDER_MM = (2.0, 1.4, 1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.125, 0.09, 0.0625)
+TARGETS = {"perception_per_view_ms": 0.5, "plan_ms": 10.0, "voxel_ratio": 100.0, "run_s": 3.0}
+
+
+# ------------------------------------------------------------------ helpers
+def _compose(overrides: list[str]):
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from .__main__ import config_dir
+    from .config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+            return compose(config_name="config", overrides=overrides)
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def _ms(t0: float) -> float:
+    return 1e3 * (time.perf_counter() - t0)
+
+
+def _stats(samples: list[float]) -> dict:
+    a = np.asarray(samples, float)
+    q1, med, q3 = (float(v) for v in np.percentile(a, [25, 50, 75]))
+    return {"median_ms": med, "iqr_ms": q3 - q1, "q1_ms": q1, "q3_ms": q3, "repeats": len(a)}
+
+
+def _repeat(fn, repeats: int, warmup: int = 1) -> tuple[list[float], object]:
+    out = None
+    for _ in range(warmup):
+        out = fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        samples.append(_ms(t0))
+    return samples, out
+
+
+def _size_str(cam) -> str:
+    return f"{cam.width}x{cam.height}"
+
+
+def scaled_camera(cam, width: int, height: int):
+    """The default camera for another image size: fx, fy × (width / 640), centre moved with the image."""
+    sx, sy = width / cam.width, height / cam.height
+    return cam.with_changes(width=width, height=height, fx=cam.fx * sx, fy=cam.fy * sx,
+                            cx=(cam.cx + 0.5) * sx - 0.5, cy=(cam.cy + 0.5) * sy - 0.5)
+
+
+class _CallLog:
+    """Stands in for the RunRecorder during timing: keeps the calls to replay them later."""
+
+    def __init__(self):
+        self.calls: list[tuple[str, tuple, dict]] = []
+
+    def __getattr__(self, name):
+        return lambda *a, **k: self.calls.append((name, a, k))
+
+
+# --------------------------------------------------------------- the bench
+class _Bench:
+    def __init__(self, quick: bool, repeats: int | None, log=print):
+        self.quick = quick
+        self.R = repeats or (3 if quick else 7)  # cheap stages get 3R
+        self.R_slow = 3  # passes over all views, carving, loops, MuJoCo, logging
+        self.ns = (12,) if quick else (12, 36, 72)
+        self.sizes = ((640, 480),) if quick else ((640, 480), (1280, 1024))
+        self.voxel_slab = 2 if quick else 8
+        self.stages: list[dict] = []
+        self.baselines: list[dict] = []
+        self.log = log
+        self.cfg = _compose(POSE)
+
+    def add(self, stage: str, n: int, image: str, samples: list[float], per_view: bool, **extra) -> dict:
+        row = {"stage": stage, "n": n, "image": image, **_stats(samples)}
+        row["per_view_ms"] = row["median_ms"] / n if per_view else None
+        row.update(extra)
+        self.stages.append(row)
+        return row
+
+    def compare(self, comparison: str, n: int, image: str, ours: str, ours_ms: float, baseline: str,
+                baseline_ms: float, resolution: str, accuracy: str, **extra) -> dict:
+        row = {"comparison": comparison, "n": n, "image": image, "ours": ours, "ours_ms": ours_ms,
+               "baseline": baseline, "baseline_ms": baseline_ms,
+               "ratio": baseline_ms / ours_ms if ours_ms > 0 else float("nan"),
+               "resolution": resolution, "accuracy": accuracy, **extra}
+        self.baselines.append(row)
+        return row
+
+    # ------------------------------------------------------------ per size
+    def run_size(self, width: int, height: int) -> None:
+        from .baselines.band import band_crop
+        from .hardware.sim.render import Scene, render_view
+        from .hardware.sim.rig import apply_image_noise, circle_poses
+        from .objects import build_object
+        from .pipeline import build_camera
+
+        cfg = self.cfg
+        cam = scaled_camera(build_camera(cfg), width, height)
+        size = _size_str(cam)
+        obj = build_object(cfg.object)
+        scene = Scene(obj)
+        z = float(cfg.capture.grasp_plane_z_mm)
+        nmax = max(self.ns)
+        poses = [p.as_tuple() for p in circle_poses(cfg.capture.path, nmax, z)]
+        self.log(f"bench: {size}: rendering {nmax} views")
+        t0 = time.perf_counter()
+        render_view(cam, scene, poses[0])
+        self.add("render setup (rays, once)", 1, size, [_ms(t0)], False)
+        images, render_ms = [], []
+        rng = np.random.default_rng(0)
+        for p in poses:
+            t0 = time.perf_counter()
+            img = render_view(cam, scene, p)
+            render_ms.append(_ms(t0))
+            images.append(apply_image_noise(img, cfg.noise, rng))
+        crop = band_crop(cam, cfg.perception.scan, cfg.perception.segment, int(cfg.perception.scan.samples))
+        for n in self.ns:
+            idx = list(range(0, nmax, nmax // n))
+            per = [render_ms[i] for i in idx]
+            # render: each view once; a run's cost is n × the per-view median, its spread n × IQR
+            st = _stats(per)
+            self.stages.append({"stage": "render", "n": n, "image": size, "median_ms": n * st["median_ms"],
+                                "iqr_ms": n * st["iqr_ms"], "q1_ms": n * st["q1_ms"], "q3_ms": n * st["q3_ms"],
+                                "repeats": len(per), "per_view_ms": st["median_ms"],
+                                "note": "per-view samples (each view rendered once), scaled by n"})
+            self.run_n(cam, obj, [images[i] for i in idx], [poses[i] for i in idx], crop, n, size, z)
+
+    def run_n(self, cam, obj, images, poses, crop, n: int, size: str, z: float) -> None:
+        from .baselines.band import crop_image
+        from .baselines.carving import (carve_grid_2d, carve_voxels_3d, grid_iou, make_grid, silhouette)
+        from .baselines.grasp_loop import score_grasp_loop
+        from .stages.cones import cone_from_pixels
+        from .stages.edge_filter import filter_edges
+        from .stages.grasp_score import score_grasp
+        from .stages.hull import visual_hull
+        from .stages.scan_circle import scan_view
+        from .stages.segment import segment
+
+        cfg, P = self.cfg, self.cfg.perception
+        self.log(f"bench: {size} n={n}: perception")
+        # ---- perception, whole image (the pipeline's way) and band only
+        seg_s, scan_s, cone_s = [], [], []
+        bseg_s, bscan_s, bcone_s = [], [], []
+        segs = scans = cones = band_scans = None
+        for r in range(self.R_slow + 1):  # the first pass warms caches
+            ts, tb = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+            segs, scans, cones, band_scans = [], [], [], []
+            for i, (img, pose) in enumerate(zip(images, poses)):
+                t0 = time.perf_counter()
+                s = segment(img, P.segment)
+                t1 = time.perf_counter()
+                sc = scan_view(s.mask, s.score, cam, P.scan, view=i, image_bgr=img)
+                t2 = time.perf_counter()
+                c = cone_from_pixels(cam, pose, sc.p_s, sc.p_e, i)
+                t3 = time.perf_counter()
+                for k, dt in enumerate((t1 - t0, t2 - t1, t3 - t2)):
+                    ts[k] += dt
+                segs.append(s)
+                scans.append(sc)
+                cones.append(c)
+            for i, (img, pose) in enumerate(zip(images, poses)):
+                # the band-only path: the same stage functions on the crop (softgrasp.baselines.band)
+                t0 = time.perf_counter()
+                sub = crop_image(img, crop)
+                s = segment(sub, P.segment)
+                t1 = time.perf_counter()
+                sc = scan_view(s.mask, s.score, crop.camera, P.scan, view=i, image_bgr=sub)
+                t2 = time.perf_counter()
+                cone_from_pixels(crop.camera, pose, sc.p_s, sc.p_e, i)
+                t3 = time.perf_counter()
+                for k, dt in enumerate((t1 - t0, t2 - t1, t3 - t2)):
+                    tb[k] += dt
+                band_scans.append(sc)
+            if r:
+                for dst, v in zip((seg_s, scan_s, cone_s, bseg_s, bscan_s, bcone_s), ts + tb):
+                    dst.append(1e3 * v)
+        self.add("segment", n, size, seg_s, True)
+        self.add("scan", n, size, scan_s, True)
+        self.add("cones", n, size, cone_s, True)
+        full = [a + b + c for a, b, c in zip(seg_s, scan_s, cone_s)]
+        self.add("perception (segment+scan+cones)", n, size, full, True)
+        self.add("segment, band only (baseline)", n, size, bseg_s, True, crop_fraction=crop.fraction)
+        self.add("scan, band only (baseline)", n, size, bscan_s, True)
+        band_s = [a + b + c for a, b, c in zip(bseg_s, bscan_s, bcone_s)]
+        self.add("perception, band only (baseline)", n, size, band_s, True, crop_fraction=crop.fraction)
+        dth = max(max(abs(a.theta_s - b.theta_s), abs(a.theta_e - b.theta_e)) for a, b in zip(scans, band_scans))
+        self.compare("perception: whole image vs band only", n, size, "whole image", float(np.median(full)),
+                     "band crop", float(np.median(band_s)),
+                     f"crop {crop.x1 - crop.x0}x{crop.y1 - crop.y0} px ({100 * crop.fraction:.1f}% of the image)",
+                     f"max |Δθ| {np.rad2deg(dth):.1e}°", note="ratio < 1: the band-only path is faster")
+        self.compare("segment: whole image vs band only", n, size, "whole image", float(np.median(seg_s)),
+                     "band crop", float(np.median(bseg_s)), f"{100 * crop.fraction:.1f}% of the pixels", "same mask on the band")
+        # ---- planning
+        R3 = 3 * self.R
+        hull_s, hull = _repeat(lambda: visual_hull(cones), R3)
+        self.add("hull", n, size, hull_s, False)
+        ef_s, ef = _repeat(lambda: filter_edges(hull.vertices, hull.lines, P.edges), R3)
+        self.add("edge filter", n, size, ef_s, False)
+        k1, k2 = float(cfg.k1), float(cfg.k2)
+        gs_s, g = _repeat(lambda: score_grasp(hull.vertices, ef.is_real, k1, k2, cfg.grasp, centroid=hull.centroid,
+                                              face_normals=ef.face_normals), R3)
+        self.add("grasp score", n, size, gs_s, False)
+        plan = [a + b + c for a, b, c in zip(hull_s, ef_s, gs_s)]
+        self.add("plan (hull+edge filter+grasp score)", n, size, plan, False)
+        # ---- grasp-score baseline: the per-angle loop, checked equal
+        loop_s, gl = _repeat(lambda: score_grasp_loop(hull.vertices, ef.is_real, k1, k2, cfg.grasp,
+                                                      centroid=hull.centroid, face_normals=ef.face_normals),
+                             self.R_slow, warmup=0)
+        self.add("grasp score, per-angle loop (baseline)", n, size, loop_s, False)
+        self.compare("grasp score: vectorised vs per-angle loop", n, size, "score_grasp", float(np.median(gs_s)),
+                     "Python loop", float(np.median(loop_s)), f"grid {int(cfg.grasp.grid)} + 2×201 + vertices",
+                     f"|ΔJ| {abs(gl['J'] - g.J):.1e}, |Δθ| {abs(gl['theta_deg'] - g.theta_deg):.1e}°")
+        # ---- carving baselines at equal accuracy
+        self.log(f"bench: {size} n={n}: carving baselines")
+        poly = hull.polygon
+        cell, iou = None, 0.0
+        for c in CELL_LADDER_MM:
+            grid = make_grid(poly.bounds, c)
+            iou = grid_iou(carve_grid_2d(cones, grid), grid, poly)
+            cell = c
+            if iou >= IOU_TARGET:
+                break
+        grid = make_grid(poly.bounds, cell)
+        g2_s, _ = _repeat(lambda: carve_grid_2d(cones, grid), self.R)
+        self.add("2-D grid carving (baseline)", n, size, g2_s, False, cell_mm=cell, cells=grid.nx * grid.ny)
+        self.compare("hull: polygon vs 2-D grid carving", n, size, "visual_hull", float(np.median(hull_s)),
+                     "grid carving", float(np.median(g2_s)),
+                     f"cell {cell} mm ({grid.nx}x{grid.ny})", f"IoU vs polygon {iou:.4f}", cell_mm=cell,
+                     iou_vs_polygon=iou)
+        sils = [silhouette(s.score, s.mask, p) for s, p in zip(segs, poses)]
+        lv = np.arange(math.ceil(-z / cell), math.floor((obj.height_mm - z) / cell) + 1)
+        levels = z + cell * lv  # one layer exactly in the grasp plane
+        mid = int(np.flatnonzero(lv == 0)[0])
+        k = self.voxel_slab
+        slab = levels[max(mid - k // 2, 0):max(mid - k // 2, 0) + k]
+        vx_s, occ = _repeat(lambda: carve_voxels_3d(sils, cam, grid, slab), self.R_slow, warmup=0)
+        layer = int(np.flatnonzero(slab == z)[0])
+        v_iou = grid_iou(occ[layer], grid, poly)
+        finer = make_grid(poly.bounds, cell / 2)
+        v_iou_fine = grid_iou(carve_voxels_3d(sils, cam, finer, np.array([z]))[0], finer, poly)
+        scale = len(levels) / len(slab)
+        vox_full = [v * scale for v in vx_s]
+        self.add("3-D voxel carving (baseline)", n, size, vox_full, False, cell_mm=cell,
+                 voxels=grid.nx * grid.ny * len(levels), slab_layers=len(slab), layers=len(levels),
+                 note=f"timed on {len(slab)} of {len(levels)} layers, scaled by the layer count")
+        self.compare("hull: polygon vs 3-D voxel carving", n, size, "visual_hull", float(np.median(hull_s)),
+                     "voxel carving", float(np.median(vox_full)),
+                     f"cell {cell} mm, {grid.nx}x{grid.ny}x{len(levels)} voxels",
+                     f"grasp-plane IoU vs polygon {v_iou:.4f} ({v_iou_fine:.4f} at {cell / 2:g} mm)",
+                     cell_mm=cell, iou_vs_polygon=v_iou, iou_vs_polygon_half_cell=v_iou_fine,
+                     extrapolated_from_layers=len(slab))
+        layer_ms = [v / len(slab) for v in vx_s]
+        self.compare("hull: polygon vs one voxel layer (grasp plane)", n, size, "visual_hull",
+                     float(np.median(hull_s)), "voxel layer", float(np.median(layer_ms)),
+                     f"cell {cell} mm, {grid.nx}x{grid.ny} voxels", f"IoU vs polygon {v_iou:.4f}")
+        # ---- execute (MuJoCo) and rerun logging
+        self.log(f"bench: {size} n={n}: execute and logging")
+        from .hardware.mujoco_exec import run_mujoco
+
+        calls = _CallLog()
+        ex_s, ex = _repeat(lambda: run_mujoco(cfg, g, np.asarray(hull.vertices, float), obj, z, calls),
+                           self.R_slow, warmup=0)
+        self.add("execute (MuJoCo)", n, size, ex_s, False, success=bool(ex.get("success")))
+        trace = [c for c in calls.calls if c[0] == "trace3d"][-1:]
+        rec_s = self._logging(cam, images, segs, scans, cones, hull, ef, g, obj, z, trace)
+        self.add("rerun logging", n, size, rec_s, False)
+
+    def _logging(self, cam, images, segs, scans, cones, hull, ef, g, obj, z, trace) -> list[float]:
+        from .recording import RunRecorder
+        from .stages.grasp_score import polar_radius
+        from .stages.scan_circle import scan_curve_samples
+
+        _, curve, _ = scan_curve_samples(cam, int(self.cfg.perception.scan.samples))
+        th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+        h = polar_radius(np.asarray(hull.vertices, float), g.centroid, th)
+        reach = 1.2 * float(self.cfg.capture.path.radius_mm)
+        out = []
+        with tempfile.TemporaryDirectory(prefix="softgrasp-bench-") as d:
+            for r in range(self.R_slow):
+                path = Path(d) / f"run{r}.rrd"
+                t0 = time.perf_counter()
+                rec = RunRecorder(path, uuid.uuid4().hex, enabled=True, images=True)
+                for i, (img, s, sc, c) in enumerate(zip(images, segs, scans, cones)):
+                    rec.view(i, img, s.mask, curve, sc)
+                    rec.cone(i, c.apex, c.dir_s, c.dir_e, z, reach)
+                rec.plane(z, np.array([c.apex for c in cones]), np.asarray(hull.vertices), np.asarray(ef.is_real),
+                          truth=obj.polygon, exact_hull=None)
+                rec.grasp(z, g.contacts, g.centroid, g.contacts, float(self.cfg.execute.tip_radius_mm),
+                          f"θ={g.theta_deg:.1f}°")
+                rec.curves(np.rad2deg(th), h, g.curve_phi_deg, g.curve_J, g.theta_deg)
+                for name, a, k in trace:
+                    getattr(rec, name)(*a, **k)
+                rec.close()
+                out.append(_ms(t0))
+                path.unlink(missing_ok=True)
+        return out
+
+    # ---------------------------------------------------------------- runs
+    def run_runs(self) -> dict:
+        """Whole runs (n = 36, 640×480, recording on, execute=mujoco): in-process and from the CLI."""
+        from .pipeline import run_pipeline
+
+        n = 12 if self.quick else 36
+        cfg = _compose(POSE + [f"n={n}"])
+        out: dict = {"n": n, "image": "640x480"}
+        with tempfile.TemporaryDirectory(prefix="softgrasp-bench-run-") as d:
+            totals, timings = [], []
+            try:
+                for r in range(1 if self.quick else self.R_slow):
+                    t0 = time.perf_counter()
+                    res = run_pipeline(cfg, Path(d) / f"in{r}", progress=False)
+                    totals.append(_ms(t0))
+                    timings.append(dict(res["timings_ms"]))
+                out["in_process"] = {**_stats(totals), "timings_ms": timings[-1], "status": res["status"],
+                                     "note": "caches already warm (after the stage timings)"}
+            except Exception as e:  # noqa: BLE001 - a broken run is a finding, not the bench's end
+                out["in_process"] = {"median_ms": float("nan"), "status": "failed",
+                                     "error": f"{type(e).__name__}: {e}"}
+            if not self.quick:
+                cmd = [sys.executable, "-m", "softgrasp", "run", *POSE, f"n={n}", f"hydra.run.dir={d}/cli"]
+                t0 = time.perf_counter()
+                p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+                wall = _ms(t0)
+                cli: dict = {"wall_ms": wall, "exit_code": p.returncode}
+                try:
+                    r = json.loads((Path(d) / "cli" / "result.json").read_text())
+                    cli.update(total_ms=r["timings_ms"]["total"], startup_ms=wall - r["timings_ms"]["total"],
+                               timings_ms=r["timings_ms"], status=r["status"])
+                except (OSError, ValueError, KeyError) as e:
+                    cli["error"] = f"{type(e).__name__}: {e}; stderr: {p.stderr.strip()[-300:]}"
+                out["cli"] = cli
+        return out
+
+    # ------------------------------------------------------------ profiles
+    def profile_perception(self, n: int = 36) -> list[dict]:
+        """cProfile of one pass of segment + scan + cones over n views at 640×480."""
+        from .hardware.sim.render import Scene, render_view
+        from .hardware.sim.rig import apply_image_noise, circle_poses
+        from .objects import build_object
+        from .pipeline import build_camera
+        from .stages.cones import cone_from_pixels
+        from .stages.scan_circle import scan_view
+        from .stages.segment import segment
+
+        cfg, P = self.cfg, self.cfg.perception
+        cam, obj = build_camera(cfg), build_object(cfg.object)
+        poses = [p.as_tuple() for p in circle_poses(cfg.capture.path, n, float(cfg.capture.grasp_plane_z_mm))]
+        rng = np.random.default_rng(0)
+        imgs = [apply_image_noise(render_view(cam, Scene(obj), p), cfg.noise, rng) for p in poses]
+
+        def one_pass():
+            for i, (img, p) in enumerate(zip(imgs, poses)):
+                s = segment(img, P.segment)
+                sc = scan_view(s.mask, s.score, cam, P.scan, view=i, image_bgr=img)
+                cone_from_pixels(cam, p, sc.p_s, sc.p_e, i)
+
+        one_pass()
+        return _profile(one_pass, per=n)
+
+    def profile_call(self, fn, per: int = 1) -> list[dict]:
+        return _profile(fn, per=per)
+
+
+def _profile(fn, per: int = 1, top: int = 12) -> list[dict]:
+    pr = cProfile.Profile()
+    pr.enable()
+    fn()
+    pr.disable()
+    st = pstats.Stats(pr, stream=io.StringIO())
+    rows = []
+    for (file, line, func), (cc, nc, tt, ct, _) in st.stats.items():
+        rows.append({"function": f"{Path(file).name}:{line}({func})", "calls": nc / per,
+                     "tottime_ms": 1e3 * tt / per, "cumtime_ms": 1e3 * ct / per})
+    rows.sort(key=lambda r: -r["tottime_ms"])
+    return rows[:top]
+
+
+def _pick(rows: list[dict], key: str, value: str, n: int, image: str) -> dict | None:
+    for r in rows:
+        if r.get(key) == value and r["n"] == n and r["image"] == image:
+            return r
+    return None
+
+
+def _targets(b: _Bench, run: dict) -> list[dict]:
+    n = 36 if 36 in b.ns else max(b.ns)
+    img = "640x480"
+    out = []
+
+    def target(name, value, limit, better, what, n_=n):
+        met = None if value is None or not math.isfinite(value) else (value < limit if better == "<" else value >= limit)
+        out.append({"target": name, "what": what, "n": n_, "image": img, "value": value,
+                    "limit": f"{better} {limit:g}", "met": met})
+
+    p = _pick(b.stages, "stage", "perception (segment+scan+cones)", n, img)
+    target("perception_per_view_ms", p["per_view_ms"] if p else None, TARGETS["perception_per_view_ms"], "<",
+           "segment + scan + cones per view, whole image (the pipeline's path), ms")
+    pb = _pick(b.stages, "stage", "perception, band only (baseline)", n, img)
+    target("perception_band_per_view_ms", pb["per_view_ms"] if pb else None, TARGETS["perception_per_view_ms"],
+           "<", "the same on the scan band only (softgrasp.baselines.band), ms")
+    p = _pick(b.stages, "stage", "plan (hull+edge filter+grasp score)", n, img)
+    target("plan_ms", p["median_ms"] if p else None, TARGETS["plan_ms"], "<", "hull + edge filter + grasp score, ms")
+    v = _pick(b.baselines, "comparison", "hull: polygon vs 3-D voxel carving", n, img)
+    target("voxel_ratio", v["ratio"] if v else None, TARGETS["voxel_ratio"], ">=",
+           "3-D voxel carving time / polygon intersection time, same cell")
+    total = run.get("cli", {}).get("total_ms", run["in_process"]["median_ms"])
+    target("run_s", total / 1e3, TARGETS["run_s"], "<",
+           "one run with the recording, after start-up (result.json timings_ms.total"
+           + (" of a CLI run)" if "cli" in run else ", in-process)"), n_=run["n"])
+    return out
+
+
+# ---------------------------------------------------------------- output
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return "nan"
+        return f"{v:.3g}" if abs(v) < 100 else f"{v:.0f}"
+    return str(v)
+
+
+def _table(rows: list[dict], cols: tuple[str, ...]) -> str:
+    cells = [list(cols)] + [[_fmt(r.get(c)) for c in cols] for r in rows]
+    w = [max(len(row[i]) for row in cells) for i in range(len(cols))]
+    lines = ["  ".join(c.ljust(w[i]) if i == 0 else c.rjust(w[i]) for i, c in enumerate(row)) for row in cells]
+    lines.insert(1, "  ".join("-" * x for x in w))
+    return "\n".join(lines)
+
+
+def format_tables(result: dict) -> str:
+    parts = ["stages (median and IQR per run of n views, ms):", _table(result["stages"], STAGE_COLUMNS), "",
+             "baselines (ratio = baseline_ms / ours_ms, same run):", _table(result["baselines"], BASELINE_COLUMNS),
+             "", "targets:"]
+    for t in result["targets"]:
+        met = {True: "met", False: "MISSED", None: "n/a"}[t["met"]]
+        parts.append(f"  {t['target']:<28} {_fmt(t['value']):>8} (target {t['limit']}, n={t['n']}) {met}")
+    return "\n".join(parts)
+
+
+def plot_scaling(result: dict, path: Path) -> None:
+    """Each stage's cost per run vs n (640×480) and vs image size (n = 36), log scale."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .atomic import write_bytes
+
+    rows = result["stages"]
+    names = list(dict.fromkeys(r["stage"] for r in rows if not r["stage"].startswith("render setup")
+                               and not r["stage"].startswith("perception (") and not r["stage"].startswith("plan (")))
+    ns = sorted({r["n"] for r in rows if r["stage"] == "hull"})
+    sizes = sorted({r["image"] for r in rows if r["stage"] == "hull"}, key=lambda s: math.prod(map(int, s.split("x"))))
+    n_ref = 36 if 36 in ns else ns[-1]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), sharey=True)
+    for name in names:
+        style = "--" if "baseline" in name else "-"
+        pts = [(r["n"], r["median_ms"], r["q1_ms"], r["q3_ms"]) for n in ns for r in rows
+               if r["stage"] == name and r["n"] == n and r["image"] == sizes[0]]
+        if pts:
+            x, y, lo, hi = map(np.asarray, zip(*pts))
+            axes[0].errorbar(x, y, yerr=[y - lo, hi - y], fmt="o" + style, ms=4, capsize=2, label=name)
+        pts = [(math.prod(map(int, s.split("x"))) / 1e6, r["median_ms"], r["q1_ms"], r["q3_ms"]) for s in sizes
+               for r in rows if r["stage"] == name and r["n"] == n_ref and r["image"] == s]
+        if pts:
+            x, y, lo, hi = map(np.asarray, zip(*pts))
+            axes[1].errorbar(x, y, yerr=[y - lo, hi - y], fmt="o" + style, ms=4, capsize=2, label=name)
+    axes[0].set(xscale="log", yscale="log", xlabel="views n", ylabel="ms per run (median, IQR bars)",
+                title=f"cost vs n ({sizes[0]})")
+    axes[0].set_xticks(ns, [str(n) for n in ns])
+    axes[1].set(xscale="log", xlabel="image size (megapixels)", title=f"cost vs image size (n = {n_ref})")
+    axes[1].set_xticks([math.prod(map(int, s.split("x"))) / 1e6 for s in sizes], sizes)
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    axes[1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    write_bytes(path, buf.getvalue())
+
+
+def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = True, log=print) -> dict:
+    """Measure everything; the dict bench.json holds."""
+    import numpy
+
+    load0 = os.getloadavg()
+    t_start = time.perf_counter()
+    b = _Bench(quick, repeats, log=log)
+    for w, h in b.sizes:
+        b.run_size(w, h)
+    log("bench: whole runs")
+    run = b.run_runs()
+    targets = _targets(b, run)
+    profiles = {}
+    if profile and not quick:
+        for t in targets:
+            if t["met"] is False and t["target"] == "perception_per_view_ms":
+                profiles["perception_per_view"] = b.profile_perception(36)
+    return {
+        "schema": "softgrasp-bench/1", "quick": quick,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "numpy": numpy.__version__, "loadavg_start": load0, "loadavg_end": os.getloadavg()},
+        "setup": {"overrides": POSE, "iou_target": IOU_TARGET, "cell_ladder_mm": list(CELL_LADDER_MM),
+                  "repeats": {"cheap stages": 3 * b.R, "grid carving": b.R, "passes, voxels, loop, mujoco, logging":
+                              b.R_slow},
+                  "cameras": "fx, fy x (width/640); cx, cy moved to the image centre"},
+        "stages": b.stages, "baselines": b.baselines, "targets": targets, "run": run, "profiles": profiles,
+        "bench_wall_s": time.perf_counter() - t_start,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="softgrasp bench", description=__doc__.split("\n\n")[1])
+    ap.add_argument("--quick", action="store_true", help="smoke test: n=12, 640x480, 3 repeats")
+    ap.add_argument("--out", default="bench.json", help="where to write the JSON (default bench.json)")
+    ap.add_argument("--plot", default=None, help="also write the scaling plot (PNG) there")
+    ap.add_argument("--repeats", type=int, default=None, help="repeats of the cheap stages / 3")
+    ap.add_argument("--no-profile", action="store_true", help="skip the profiles of missed targets")
+    try:
+        args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    except SystemExit as e:  # argparse already printed its one line
+        return int(e.code or 0)
+    if args.repeats is not None and args.repeats < 1:
+        print("softgrasp: error: --repeats must be >= 1", file=sys.stderr)
+        return 2
+    from .atomic import write_json
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    result = run_bench(args.quick, args.repeats, profile=not args.no_profile, log=log)
+    print(format_tables(result))
+    write_json(args.out, result)
+    print(f"softgrasp: wrote {args.out}")
+    if args.plot:
+        plot_scaling(result, Path(args.plot))
+        print(f"softgrasp: wrote {args.plot}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
