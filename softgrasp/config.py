@@ -13,7 +13,8 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
+from omegaconf.errors import InterpolationResolutionError, MissingMandatoryValue
 
 from .errors import ConfigError
 
@@ -222,8 +223,20 @@ def _finite(cfg, key: str, lo: float | None = None, strict: bool = False) -> flo
     return v
 
 
+def _resolve_all(cfg) -> None:
+    """Resolve every interpolation once, so a bad one (``k1=${nosuch}``) is a ConfigError naming
+    its key here, not an omegaconf error wherever the value is first read."""
+    try:
+        OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    except (InterpolationResolutionError, MissingMandatoryValue) as e:
+        key = str(getattr(e, "full_key", "") or "config")
+        what = "has no value (???)" if isinstance(e, MissingMandatoryValue) else "cannot be resolved"
+        raise ConfigError(key, f"{what}: {str(e).splitlines()[0]}") from None
+
+
 def validate(cfg) -> None:
     """Check what types cannot; raise ConfigError naming the key."""
+    _resolve_all(cfg)
     if int(cfg.n) < 3:
         raise ConfigError("n", f"need at least 3 views for a bounded visual hull, got n={cfg.n}")
     if int(cfg.n) > 3600:

@@ -118,9 +118,10 @@ def build_object(cfg) -> SceneObject:
     height = float(cfg.height_mm)
     if not np.isfinite(height) or height <= 0:
         raise ConfigError("object.height_mm", f"must be > 0, got {cfg.height_mm}")
-    R, t = _rot(float(cfg.pose.yaw_deg)), np.array([float(cfg.pose.x_mm), float(cfg.pose.y_mm)])
-    if not np.all(np.isfinite(t)) or not np.isfinite(float(cfg.pose.yaw_deg)):
+    t, yaw = np.array([float(cfg.pose.x_mm), float(cfg.pose.y_mm)]), float(cfg.pose.yaw_deg)
+    if not np.all(np.isfinite(t)) or not np.isfinite(yaw):  # before cos(yaw): an inf would warn first
         raise ConfigError("object.pose", "x_mm, y_mm and yaw_deg must be finite")
+    R = _rot(yaw)
 
     def place(p: np.ndarray) -> np.ndarray:
         return p @ R.T + t
