@@ -124,6 +124,7 @@ class EdgeFilterConfig:
     tol_mm: float = 0.3  # a silhouette line "passes through" a vertex within this distance
     min_lines: int = 3  # a fake vertex is touched by 2 lines; a corner by many
     min_span_deg: float = 35.0  # the lines through a real corner turn by its exterior angle
+    min_turn_deg: float = 15.0  # ... and so does the hull there (a smooth curve: ~2°)
 
 
 @dataclass

@@ -7,8 +7,9 @@ a line through it, and those lines turn by the corner's exterior angle.  So a
 vertex (or a tight cluster of vertices: with noise a corner splits into several)
 is real when
 
-* at least ``min_lines`` distinct lines pass within ``tol_mm`` of one point, and
-* those lines' directions span at least ``min_span_deg``.
+* at least ``min_lines`` lines of different directions pass within ``tol_mm`` of one point,
+* those lines' directions span at least ``min_span_deg``, and
+* the hull itself turns by at least ``min_turn_deg`` there.
 
 Why these defaults: a fake vertex is touched by exactly 2 lines, so 3 is the least
 evidence that can tell them apart.  A smooth boundary of curvature radius ρ also
@@ -16,7 +17,11 @@ sends near-concurrent lines, within tol over a span of 2·acos(1 - tol/ρ); for 
 paper's column (ρ = 18 mm) at tol 0.3 mm that is 21°, so a corner must turn the
 lines by more than that: 35° (a regular octagon's corner, 45°, still counts).
 tol 0.3 mm is about 3σ of where a silhouette line passes with noise=paper
-(bearing σ ≈ 0.03° at 200 mm plus the arm's ±0.1 mm).
+(bearing σ ≈ 0.03° at 200 mm plus the arm's ±0.1 mm).  The turn test catches a least-
+squares point that drifted off a curve, where near-tangent lines on both sides pass
+within tol: within a cluster (2·tol across) a smooth boundary turns the hull by at most
+2·tol/ρ (1.9° for the column), a corner by its exterior angle, shared at worst with
+one neighbouring fake vertex of a cap: 15° keeps every corner of 45° or sharper.
 """
 
 from __future__ import annotations
@@ -77,6 +82,19 @@ def _span_deg(dirs: np.ndarray) -> float:
     return float(180.0 - gaps.max())
 
 
+def _distinct_directions(dirs: np.ndarray, sep_deg: float = 1.0) -> int:
+    """How many different directions (period 180°) the lines have, closer than sep_deg counted once.
+
+    The left silhouette of one view and the right of another can be the same line to a
+    fraction of a degree; that is one piece of evidence, not two.
+    """
+    if len(dirs) == 0:
+        return 0
+    a = np.sort(np.rad2deg(np.arctan2(dirs[:, 1], dirs[:, 0])) % 180.0)
+    gaps = np.diff(np.concatenate([a, [a[0] + 180.0]]))
+    return max(1, int(np.sum(gaps > sep_deg)))
+
+
 def _common_point(lines: np.ndarray) -> np.ndarray:
     """Least-squares point nearest to all lines."""
     d = lines[:, 2:]
@@ -122,8 +140,10 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
                     break
                 sel = near
                 p = _common_point(lines[sel])
-            n_lines, span = len(sel), _span_deg(lines[sel, 2:])
-        real = n_lines >= int(cfg.min_lines) and span >= float(cfg.min_span_deg)
+            n_lines, span = _distinct_directions(lines[sel, 2:]), _span_deg(lines[sel, 2:])
+        turn_c = float(turn[members].sum())
+        real = (n_lines >= int(cfg.min_lines) and span >= float(cfg.min_span_deg)
+                and turn_c >= float(cfg.min_turn_deg))
         if real:
             is_real[members] = True
             # report the corner as the hull vertex nearest the lines' common point: it is

@@ -106,10 +106,17 @@ def _coverage(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray) -> np
     squares per sample.  The object's own shading, which darkens towards a
     column's limb, then does not move the edge.
     """
+    return _unmix(colors, obj_col, bg_col)[0]
+
+
+def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coverage (K,) and the unmixing residual (K,) in 8-bit levels (large: not a mix of the two)."""
     o = obj_col / max(float(np.linalg.norm(obj_col)), 1e-9)
     M = np.stack([o, -bg_col], axis=1)  # (3, 2)
-    sol, *_ = np.linalg.lstsq(M, (colors - bg_col).T, rcond=None)
-    return np.clip(sol[1], 0.0, 1.0)
+    rhs = (colors - bg_col).T
+    sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
+    resid = np.linalg.norm(M @ sol - rhs, axis=0)
+    return np.clip(sol[1], 0.0, 1.0), resid
 
 
 def _edge(score: np.ndarray, colors: np.ndarray | None, j_edge: int, into: int, cfg, step_px: float,
@@ -211,7 +218,9 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: float, into: int, cf
             return None
         keep = near_obj <= obj_reach
         seg, jj = seg[keep], jj[keep]
-        c = _coverage(seg, obj_col, bg_col)
+        c, resid = _unmix(seg, obj_col, bg_col)
+        if resid.max() > 40.0:  # a salt or pepper pixel (or another object) in this row: skip it
+            continue
         if not obj_right:
             c = c[::-1]
         # the row crosses background then object: the edge is where the background's share ends
@@ -220,10 +229,17 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: float, into: int, cf
     if len(pts) < 3:
         return None
     P = np.array(pts)
-    A = np.stack([np.ones(len(P)), P[:, 1]], axis=1)
-    (a, b), *_ = np.linalg.lstsq(A, P[:, 0], rcond=None)
-    if np.max(np.abs(A @ [a, b] - P[:, 0])) > 0.5:  # not a straight edge here (a corner, noise)
-        return None
+    for _ in range(2):  # fit the edge line, drop an outlying row once
+        A = np.stack([np.ones(len(P)), P[:, 1]], axis=1)
+        (a, b), *_ = np.linalg.lstsq(A, P[:, 0], rcond=None)
+        r = np.abs(A @ [a, b] - P[:, 0])
+        if r.max() <= 0.25:
+            break
+        P = np.delete(P, int(np.argmax(r)), axis=0)
+        if len(P) < 3:
+            return None
+    else:
+        return None  # not a straight edge here (a corner, noise)
     th = theta0
     for _ in range(8):  # Newton on: the curve point lies on the fitted edge line
         p = cam.scan_curve(np.array([th, th + 1e-6]))
@@ -287,10 +303,13 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
         half_px = 0.5 * arc_len * step_px
         ts = _refine_2d(image_bgr, cam, theta_s, +1, cfg, half_px)
         te = _refine_2d(image_bgr, cam, theta_e, -1, cfg, half_px)
-        if ts is not None and te is not None:
-            theta_s, theta_e = ts % _TWO_PI, te % _TWO_PI
-        else:
-            method = "coverage-curve"
+        # an end the rows cannot measure (a narrow arc, a noisy row) keeps its curve estimate
+        if ts is not None:
+            theta_s = ts % _TWO_PI
+        if te is not None:
+            theta_e = te % _TWO_PI
+        if ts is None or te is None:
+            method = "coverage-curve" if ts is None and te is None else "coverage-mixed"
     p = cam.scan_curve(np.array([theta_s, theta_e]))
     return ScanResult(theta_s=float(theta_s), theta_e=float(theta_e), p_s=p[0], p_e=p[1],
                       arcs_deg=[(float(a * deg), float(b * deg)) for a, b in arcs], chosen=chosen,
