@@ -22,3 +22,6 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  callbacks:
+    summary:  # at the end of a multirun: summary.parquet / summary.csv in the sweep folder
+      _target_: softgrasp.sweeps.callback.SummaryCallback

@@ -117,9 +117,15 @@ def _run(argv: list[str]) -> int:
 
     register_configs()
     _precheck(argv)
+    from .sweeps import callback as sweep_callback
+
     app = hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")(_task)
     sys.argv = ["softgrasp run", *argv]
+    sweep_callback.reset()
     app()
+    outcome = sweep_callback.last_outcome()  # set by the callback at the end of a multirun
+    if outcome is not None and (outcome.all_failed or outcome.error):
+        return 1
     return 0
 
 

@@ -31,7 +31,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-__all__ = ["RunRecorder", "RERUN_VERSION", "read_entity_paths"]
+__all__ = ["RunRecorder", "RERUN_VERSION", "read_entity_paths", "log_report"]
 
 RERUN_VERSION = rr.__version__
 _RED, _GREY, _GREEN, _BLUE, _ORANGE = (230, 40, 40), (150, 150, 150), (40, 200, 80), (60, 120, 230), (255, 160, 0)
@@ -251,3 +251,24 @@ def read_entity_paths(path: Path) -> tuple[list[str], list[str]]:
     reader = RrdReader(str(path))
     ids = [r.recording_id for r in reader.recordings()]
     return list(reader.store().schema().entity_paths()), ids
+
+
+def log_report(path: Path, pngs: dict[str, bytes], table_text: str, recording_id: str) -> None:
+    """A sweep report's plots and summary text as one recording at ``path`` (``report.rrd``).
+
+    Its own RecordingStream with an explicit ``recording_id``, the file sink started
+    before anything is logged; entities ``report/summary`` (text) and
+    ``report/plots/<name>`` (PNG), all static.
+    """
+    names = list(pngs)
+    stream = rr.RecordingStream("softgrasp_report", recording_id=recording_id)
+    views = [rrb.TextDocumentView(name="summary", origin="/report/summary")]
+    views += [rrb.Spatial2DView(name=n, origin=f"/report/plots/{n}") for n in names]
+    stream.save(str(path), default_blueprint=rrb.Blueprint(rrb.Grid(*views), collapse_panels=True))
+    try:
+        stream.log("report/summary", rr.TextDocument(table_text, media_type=rr.MediaType.TEXT), static=True)
+        for n in names:
+            stream.log(f"report/plots/{n}", rr.EncodedImage(contents=pngs[n], media_type="image/png"), static=True)
+    finally:
+        stream.flush()
+        stream.disconnect()

@@ -1,0 +1,137 @@
+"""The end-of-sweep Hydra callback: one table of every run, and the sweep's exit status.
+
+Registered in ``conf/config.yaml`` under ``hydra.callbacks``.  ``on_multirun_end``
+receives no job results (with joblib or submitit they live in other processes), so
+it reads the job folders back with :func:`softgrasp.sweeps.summary.collect` and
+writes ``summary.parquet`` and ``summary.csv`` into the sweep folder.
+
+``python -m softgrasp run --multirun ...`` ends non-zero only if every run failed:
+the callback records the sweep's :class:`SweepOutcome` here and the CLI reads it
+with :func:`last_outcome` after the Hydra app returns.
+
+In each job's process ``on_job_start``/``on_job_end`` write ``worker.json`` into the
+job folder (host, pid, job id, start and end time), so the table says which worker
+ran which job.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+
+__all__ = ["SummaryCallback", "SweepOutcome", "last_outcome", "reset"]
+
+log = logging.getLogger("softgrasp")
+_MAX_LISTED = 5
+
+
+@dataclass
+class SweepOutcome:
+    """How a sweep ended: the number of runs per status, and the summary's path (or why none)."""
+
+    sweep_dir: str
+    counts: dict[str, int] = field(default_factory=dict)
+    summary: str | None = None
+    error: str | None = None  # the summary could not be written
+
+    @property
+    def n_runs(self) -> int:
+        return sum(self.counts.values())
+
+    @property
+    def n_ok(self) -> int:
+        return self.counts.get("ok", 0)
+
+    @property
+    def all_failed(self) -> bool:
+        """No run ended ok (failed, interrupted, killed or never started)."""
+        return self.n_ok == 0
+
+
+_OUTCOME: SweepOutcome | None = None
+
+
+def last_outcome() -> SweepOutcome | None:
+    """The outcome of the last sweep this process ran, or None (no multirun ended)."""
+    return _OUTCOME
+
+
+def reset() -> None:
+    global _OUTCOME
+    _OUTCOME = None
+
+
+def _is_multirun() -> bool:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    try:
+        return HydraConfig.get().mode == RunMode.MULTIRUN
+    except ValueError:  # HydraConfig not set
+        return False
+
+
+class SummaryCallback(Callback):
+    """Collect a multirun's job folders into summary.parquet / summary.csv at its end."""
+
+    def __init__(self, worker_file: bool = True) -> None:
+        self.worker_file = bool(worker_file)
+        self._t0: float | None = None
+
+    # ------------------------------------------------------------ in each job's process
+    def on_job_start(self, config: Any, **kwargs: Any) -> None:
+        self._t0 = time.time()
+
+    def on_job_end(self, config: Any, job_return: Any, **kwargs: Any) -> None:
+        if not self.worker_file or not _is_multirun():
+            return
+        from hydra.core.hydra_config import HydraConfig
+
+        from ..atomic import write_json
+
+        hc = HydraConfig.get()
+        try:
+            write_json(Path(hc.runtime.output_dir) / "worker.json", {
+                "host": socket.gethostname(), "pid": os.getpid(), "job_id": str(hc.job.id),
+                "start_unix_s": self._t0, "end_unix_s": time.time()})
+        except OSError as e:  # metadata only: never fail a job for it
+            log.warning("could not write worker.json: %s", e)
+
+    # ------------------------------------------------------------ in the launching process
+    def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+        global _OUTCOME
+        from ..errors import SoftgraspError
+        from .summary import collect, status_counts, write_summary
+
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        if not sweep_dir.is_absolute():
+            sweep_dir = Path.cwd() / sweep_dir
+        try:
+            df = collect(sweep_dir)
+            pq, _ = write_summary(sweep_dir, df)
+        except (SoftgraspError, OSError, ValueError) as e:
+            _OUTCOME = SweepOutcome(str(sweep_dir), error=str(e))
+            print(f"softgrasp: error: cannot write the sweep's summary: {e}", file=sys.stderr)
+            return
+        _OUTCOME = out = SweepOutcome(str(sweep_dir), status_counts(df), summary=str(pq))
+        bad = df[df["status"] != "ok"]
+        other = {s: n for s, n in out.counts.items() if s not in ("ok", "failed")}
+        detail = f" ({', '.join(f'{n} {s}' for s, n in other.items())})" if other else ""
+        print(f"softgrasp: sweep of {out.n_runs} runs: {out.n_ok} ok, {len(bad)} failed{detail}; "
+              f"table: {pq} (and summary.csv)")
+        for _, r in bad.head(_MAX_LISTED).iterrows():
+            err = r["error"] if isinstance(r["error"], str) else ""
+            first = err.strip().splitlines()[0] if err.strip() else ""
+            print(f"softgrasp:   job {r['job']}: {r['status']}: {first}")
+        if len(bad) > _MAX_LISTED:
+            print(f"softgrasp:   ... and {len(bad) - _MAX_LISTED} more (see the table's status and error columns)")
+        if out.all_failed:
+            print(f"softgrasp: error: every run of the sweep failed ({len(bad)} of {out.n_runs})", file=sys.stderr)

@@ -1,0 +1,335 @@
+"""One table of a sweep: every job folder's overrides and ``result.json``, one row a run.
+
+A Hydra multirun leaves, in its sweep folder, ``multirun.yaml`` and one folder per job
+(``hydra.sweep.subdir``, the job number by default) holding ``.hydra/overrides.yaml``,
+``.hydra/config.yaml`` and, once the run has ended, ``result.json``.  :func:`collect`
+reads them back; it is shared by the end-of-sweep callback and ``softgrasp report``.
+
+Columns (see docs/sweeps.md):
+
+    job, job_num                 the job folder (relative to the sweep folder) and its number
+    <override keys>              every key of the job's overrides (``k2``, ``object``,
+                                 ``execute.friction``...), typed as Hydra parses them
+    status, error_type, error    ok / failed / interrupted from result.json; or
+                                 missing (a job folder without result.json: running or killed),
+                                 corrupt (an unreadable result.json or overrides.yaml),
+                                 not_started (a job of multirun.yaml that has no folder yet)
+    object, n, k1, k2, seed,     the run's identity from .hydra/config.yaml (when not an
+    noise, perception, execute,  override already); ``noise``, ``perception``, ``execute``
+    execute.friction             are the group options' names
+    metrics.*, grasp.*, hull.*,  the scalar leaves of result.json under those keys, dotted
+    edges.*, execute.*,          (``grasp.contact_kinds`` joined: ``vertex-face``)
+    timings_ms.*
+    views.used, views.skipped    how many views were used / skipped
+    run_id, softgrasp_version    from result.json
+    worker.*                     host, pid, job_id, start/end time of the job's process
+                                 (worker.json, written by the callback)
+
+Degenerate input: a folder that does not exist, is empty, or is not a sweep (no
+``multirun.yaml`` and no job folder) raises :class:`~softgrasp.errors.InputError`.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections import Counter
+from pathlib import Path
+
+import pandas as pd
+import yaml
+
+from ..atomic import write_bytes, write_text
+from ..errors import InputError
+
+__all__ = ["collect", "write_summary", "swept_keys", "job_dirs", "status_counts",
+           "SUMMARY_PARQUET", "SUMMARY_CSV", "OK", "MISSING", "CORRUPT", "NOT_STARTED"]
+
+SUMMARY_PARQUET, SUMMARY_CSV = "summary.parquet", "summary.csv"
+OK, MISSING, CORRUPT, NOT_STARTED = "ok", "missing", "corrupt", "not_started"
+_SECTIONS = ("metrics", "grasp", "hull", "edges", "execute", "timings_ms")
+_IDENTITY = (("object", ("object", "name")), ("n", ("n",)), ("k1", ("k1",)), ("k2", ("k2",)),
+             ("seed", ("seed",)), ("noise", ("noise", "name")), ("perception", ("perception", "name")),
+             ("execute", ("execute", "name")), ("execute.friction", ("execute", "friction")))
+_BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+
+try:  # the C loader is ~10x faster on 200 config files
+    _Loader = yaml.CSafeLoader
+except AttributeError:  # pragma: no cover - PyYAML built without libyaml
+    _Loader = yaml.SafeLoader
+
+
+def _load_yaml(path: Path):
+    with open(path, encoding="utf-8") as f:
+        return yaml.load(f, Loader=_Loader)
+
+
+def job_dirs(sweep_dir: Path) -> list[Path]:
+    """The job folders under ``sweep_dir``: folders holding ``.hydra/overrides.yaml``, in job order.
+
+    Hidden folders (``.submitit``, ...) are skipped; numeric names sort as numbers.
+    """
+    sweep_dir = Path(sweep_dir)
+    found = []
+    for hydra_dir in sweep_dir.rglob(".hydra"):
+        job = hydra_dir.parent
+        rel = job.relative_to(sweep_dir)
+        if rel == Path(".") or any(p.startswith(".") for p in rel.parts):
+            continue
+        if (hydra_dir / "overrides.yaml").is_file():
+            found.append(job)
+
+    def order(p: Path):
+        rel = p.relative_to(sweep_dir).as_posix()
+        return (0, int(rel), "") if rel.isdigit() else (1, 0, rel)
+
+    return sorted(found, key=order)
+
+
+def _parse_overrides(lines: list[str]) -> dict:
+    """{key: typed value} of one job's overrides, as Hydra's grammar reads them."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    out = {}
+    for o in OverridesParser.create().parse_overrides([str(s) for s in lines]):
+        if o.is_delete():
+            continue
+        key = o.key_or_group + (f"@{o.package}" if o.package else "")
+        try:
+            v = o.value()
+        except Exception:  # noqa: BLE001 - a value Hydra cannot type stays its text
+            v = o.get_value_element_as_str()
+        if isinstance(v, (list, dict, tuple)) or not isinstance(v, (str, int, float, bool, type(None))):
+            v = o.get_value_element_as_str()
+        out[key] = v
+    return out
+
+
+def _scalar(v) -> bool:
+    return v is None or isinstance(v, (str, int, float, bool))
+
+
+def _leaves(prefix: str, d: dict, out: dict) -> None:
+    for k, v in d.items():
+        key = f"{prefix}.{k}"
+        if isinstance(v, dict):
+            _leaves(key, v, out)
+        elif _scalar(v):
+            out[key] = v
+
+
+def _flatten_result(res: dict) -> dict:
+    """The table's columns of one result.json (scalar leaves, dotted)."""
+    row: dict = {"status": res.get("status")}
+    err = res.get("error")
+    if isinstance(err, dict):
+        row["error_type"], row["error"] = err.get("type"), err.get("message")
+    elif err is not None:
+        row["error_type"], row["error"] = None, str(err)
+    for key in ("object", "n", "k1", "k2", "seed"):
+        if res.get(key) is not None:
+            row[key] = res[key]
+    for sec in _SECTIONS:
+        if isinstance(res.get(sec), dict):
+            _leaves(sec, res[sec], row)
+        if sec == "grasp" and isinstance(res.get(sec), dict) and isinstance(res[sec].get("contact_kinds"), list):
+            row["grasp.contact_kinds"] = "-".join(str(k) for k in res[sec]["contact_kinds"])
+    views = res.get("views")
+    if isinstance(views, list):
+        st = Counter(v.get("status") for v in views if isinstance(v, dict))
+        row["views.used"], row["views.skipped"] = st.get("used", 0), len(views) - st.get("used", 0)
+    row["run_id"], row["softgrasp_version"] = res.get("run_id"), res.get("softgrasp_version")
+    return row
+
+
+def _identity(cfg: dict) -> dict:
+    out = {}
+    for col, path in _IDENTITY:
+        node = cfg
+        for p in path:
+            node = node.get(p) if isinstance(node, dict) else None
+        if node is not None and _scalar(node):
+            out[col] = node
+    return out
+
+
+def _read_job(sweep_dir: Path, job: Path) -> tuple[dict, list[str], list[str]]:
+    """(row, override keys, override strings) of one job folder."""
+    rel = job.relative_to(sweep_dir).as_posix()
+    row: dict = {"job": rel, "job_num": int(rel) if rel.isdigit() else None}
+    problems = []
+    lines: list[str] = []
+    keys: list[str] = []
+    try:
+        lines = _load_yaml(job / ".hydra" / "overrides.yaml") or []
+        if not isinstance(lines, list):
+            raise ValueError("not a list of overrides")
+        ov = _parse_overrides(lines)
+        keys = list(ov)
+        row.update(ov)
+    except Exception as e:  # noqa: BLE001 - a damaged file is a row, not a crash
+        problems.append(f".hydra/overrides.yaml: {_first_line(e)}")
+    try:
+        cfg = _load_yaml(job / ".hydra" / "config.yaml")
+        for k, v in _identity(cfg if isinstance(cfg, dict) else {}).items():
+            row.setdefault(k, v)
+    except FileNotFoundError:
+        pass
+    except Exception as e:  # noqa: BLE001
+        problems.append(f".hydra/config.yaml: {_first_line(e)}")
+    res_path = job / "result.json"
+    if not res_path.is_file():
+        row.update(status=MISSING, error_type=None,
+                   error="no result.json: the job is still running, or it was killed")
+    else:
+        try:
+            res = json.loads(res_path.read_text(encoding="utf-8"))
+            if not isinstance(res, dict) or "status" not in res:
+                raise ValueError("not a softgrasp result (no 'status')")
+        except Exception as e:  # noqa: BLE001
+            row.update(status=CORRUPT, error_type=type(e).__name__, error=f"result.json: {_first_line(e)}")
+        else:
+            for k, v in _flatten_result(res).items():
+                if k in keys and k in row:
+                    continue  # the override names the swept value; the result repeats it
+                row[k] = v
+    if problems and row.get("status") in (OK, MISSING):
+        row.update(status=CORRUPT, error_type="InputError", error="; ".join(problems))
+    try:
+        w = json.loads((job / "worker.json").read_text(encoding="utf-8"))
+        for k, v in w.items():
+            if _scalar(v):
+                row[f"worker.{k}"] = v
+    except Exception:  # noqa: BLE001 - optional metadata
+        pass
+    return row, keys, [str(s) for s in lines]
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return text[0] if text else type(e).__name__
+
+
+def _expected_jobs(sweep_dir: Path) -> list[list[str]] | None:
+    """Every job's overrides as multirun.yaml's basic sweep expands them; None when unknown."""
+    path = sweep_dir / "multirun.yaml"
+    if not path.is_file():
+        return None
+    try:
+        from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        h = (_load_yaml(path) or {}).get("hydra", {})
+        if h.get("sweeper", {}).get("_target_") != _BASIC_SWEEPER:
+            return None  # other sweepers (optuna, ...) decide their jobs as they go
+        params = h["sweeper"].get("params") or {}
+        args = [f"{k}={v}" for k, v in params.items()] + list(h.get("overrides", {}).get("task") or [])
+        batches = BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(args), None)
+        return [list(job) for batch in batches for job in batch]
+    except Exception:  # noqa: BLE001 - glob sweeps need the config loader; then we cannot know
+        return None
+
+
+def _normalise(df: pd.DataFrame) -> pd.DataFrame:
+    """One type a column (parquet needs it): bool, Int64, float or text."""
+    for c in df.columns:
+        if df[c].dtype != object:
+            continue
+        vals = [v for v in df[c] if v is not None and not (isinstance(v, float) and math.isnan(v))]
+        if not vals:  # e.g. no run has an error: a text column of nulls
+            df[c] = pd.Series([None] * len(df), index=df.index, dtype=object)
+        elif all(isinstance(v, bool) for v in vals):
+            df[c] = df[c].astype("boolean")
+        elif all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
+            df[c] = df[c].astype("Int64")
+        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            df[c] = df[c].astype("float64")
+        else:
+            df[c] = df[c].map(lambda v: None if v is None or (isinstance(v, float) and math.isnan(v)) else str(v))
+    return df
+
+
+def collect(sweep_dir: str | Path) -> pd.DataFrame:
+    """The sweep's table, one row a run (see the module docstring for the columns).
+
+    Robust to a half-written sweep: a job folder without result.json is a row with
+    status ``missing``, an unreadable one ``corrupt``; a job that multirun.yaml's
+    basic sweep lists but that has no folder is ``not_started``.  ``df.attrs`` holds
+    ``override_keys`` (the override columns, in order) and ``sweep_dir``.
+
+    Raises:
+        InputError: ``sweep_dir`` does not exist, is empty, is one run's folder, or holds
+            neither multirun.yaml nor a job folder.
+    """
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.exists():
+        raise InputError(sweep_dir, "no such folder")
+    if not sweep_dir.is_dir():
+        raise InputError(sweep_dir, "is a file; give the sweep folder (the one holding multirun.yaml)")
+    if not any(sweep_dir.iterdir()):
+        raise InputError(sweep_dir, "the folder is empty: not a sweep (a sweep folder holds multirun.yaml "
+                         "and one folder per job)")
+    if (sweep_dir / ".hydra").is_dir() and not (sweep_dir / "multirun.yaml").is_file():
+        raise InputError(sweep_dir, "is the folder of a single run, not a sweep (run with --multirun; "
+                         "a sweep folder holds multirun.yaml and one folder per job)")
+    jobs = job_dirs(sweep_dir)
+    expected = _expected_jobs(sweep_dir)
+    if not jobs and expected is None:
+        raise InputError(sweep_dir, "not a sweep: no multirun.yaml and no job folder (<job>/.hydra/overrides.yaml)")
+    rows, keys = [], []
+    seen: Counter = Counter()
+    for job in jobs:
+        row, k, lines = _read_job(sweep_dir, job)
+        rows.append(row)
+        keys += [x for x in k if x not in keys]
+        seen[tuple(lines)] += 1
+    for lines in expected or []:
+        if seen[tuple(lines)] > 0:
+            seen[tuple(lines)] -= 1
+            continue
+        row = {"job": None, "job_num": None}
+        try:
+            ov = _parse_overrides(lines)
+        except Exception:  # noqa: BLE001
+            ov = {}
+        row.update(ov)
+        keys += [x for x in ov if x not in keys]
+        row.update(status=NOT_STARTED, error_type=None, error="no job folder: the job has not started")
+        rows.append(row)
+    if not rows:
+        raise InputError(sweep_dir, "the sweep has no jobs")
+    df = pd.DataFrame(rows)
+    head = ["job", "job_num", *keys, "status", "error_type", "error"]
+    ident = [c for c, _ in _IDENTITY if c not in head]
+    for c in head + ident:
+        if c not in df.columns:
+            df[c] = None
+    rest = [c for c in df.columns if c not in head and c not in ident]
+    df = _normalise(df[head + ident + rest].copy())
+    df.attrs["override_keys"] = list(keys)
+    df.attrs["sweep_dir"] = str(sweep_dir)
+    return df
+
+
+def status_counts(df: pd.DataFrame) -> dict[str, int]:
+    """{status: number of rows}, ok first."""
+    c = Counter(str(s) for s in df["status"])
+    return {k: c[k] for k in sorted(c, key=lambda s: (s != OK, s))}
+
+
+def swept_keys(df: pd.DataFrame) -> list[str]:
+    """The override columns that take more than one value in the table."""
+    keys = df.attrs.get("override_keys") or []
+    return [k for k in keys if k in df.columns and df[k].dropna().astype(str).nunique() > 1]
+
+
+def write_summary(sweep_dir: str | Path, df: pd.DataFrame) -> tuple[Path, Path]:
+    """Write ``summary.parquet`` and ``summary.csv`` into ``sweep_dir``, each atomically."""
+    sweep_dir = Path(sweep_dir)
+    buf = io.BytesIO()
+    df.to_parquet(buf, index=False)
+    pq, csv = sweep_dir / SUMMARY_PARQUET, sweep_dir / SUMMARY_CSV
+    write_bytes(pq, buf.getvalue())
+    write_text(csv, df.to_csv(index=False))
+    return pq, csv
