@@ -235,9 +235,79 @@ def _resolve_all(cfg) -> None:
         raise ConfigError(key, f"{what}: {str(e).splitlines()[0]}") from None
 
 
+def _missing_keys(schema, node, prefix: str = "") -> list[str]:
+    """Keys of the schema that ``node`` lacks (an override ``~key`` deletes one)."""
+    out = []
+    if not isinstance(schema, dict):
+        return out
+    for k, v in schema.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if not isinstance(node, dict) or k not in node:
+            out.append(key)
+        elif isinstance(v, dict) and v and not key.endswith("extra"):
+            out += _missing_keys(v, node[k], key)
+    return out
+
+
+def _numbers(cfg, key: str, count: int, lo: float | None = None, hi: float | None = None,
+             integer: bool = False) -> list[float]:
+    """A list of ``count`` finite numbers (integers if asked) in [lo, hi]."""
+    node = cfg
+    for part in key.split("."):
+        node = node[part]
+    vals = list(node) if node is not None and not isinstance(node, (str, bytes, int, float)) else None
+    what = f"{count} {'integers' if integer else 'numbers'}"
+    if vals is None or len(vals) != count:
+        raise ConfigError(key, f"need a list of {what}, got {node!r}")
+    out = []
+    for v in vals:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(float(v)) \
+                or (integer and float(v) != int(v)):
+            raise ConfigError(key, f"need a list of {what}, got {list(vals)!r}")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise ConfigError(key, f"each must lie in [{lo:g}, {hi:g}], got {list(vals)!r}")
+        out.append(float(v))
+    return out
+
+
+def _check_camera(cfg) -> None:
+    """The camera numbers: image size, D, tilt, and a scan curve that lies inside the image."""
+    c = cfg.camera
+    if c.get("file"):
+        return  # read and checked by softgrasp.calibration.read_camera_file
+    w, h = (int(v) for v in _numbers(cfg, "camera.image_size", 2, 16, 20000, integer=True))
+    _numbers(cfg, "camera.D", 4)
+    _numbers(cfg, "camera.tilt_rpy_deg", 3, -180, 180)
+    for key in ("fx", "fy"):
+        _finite(cfg, f"camera.{key}", 0.0, strict=True)
+    for key in ("cx", "cy", "skew", "xi", "max_elevation_deg", "min_depression_deg"):
+        _finite(cfg, f"camera.{key}")
+    from .camera_model import CameraModel
+
+    cam = CameraModel(width=w, height=h, fx=float(c.fx), fy=float(c.fy), cx=float(c.cx), cy=float(c.cy),
+                      skew=float(c.skew), dist=tuple(float(x) for x in c.D), xi=float(c.xi),
+                      tilt_rpy_deg=tuple(float(x) for x in c.tilt_rpy_deg))
+    try:
+        cam.validate()
+    except ValueError as e:
+        raise ConfigError(str(e).split(":")[0], str(e).split(":", 1)[-1].strip()) from None
+    with np.errstate(all="ignore"):
+        pts = cam.scan_curve(np.linspace(0.0, 2 * np.pi, 360, endpoint=False))
+    if not np.all(np.isfinite(pts)) or pts[:, 0].min() < 0 or pts[:, 1].min() < 0 \
+            or pts[:, 0].max() > w - 1 or pts[:, 1].max() > h - 1:
+        raise ConfigError("camera", f"the grasp plane's image curve leaves the {w}x{h} image with these "
+                                    "intrinsics (fx, fy, cx, cy, skew, D, xi, tilt)")
+
+
 def validate(cfg) -> None:
     """Check what types cannot; raise ConfigError naming the key."""
     _resolve_all(cfg)
+    from omegaconf import OmegaConf as _OC
+
+    missing = _missing_keys(_OC.to_container(_OC.structured(Config)), _OC.to_container(cfg))
+    if missing:
+        raise ConfigError(missing[0], "is missing (deleted by an override '~key'?); every key of the schema "
+                                      "needs a value")
     if int(cfg.n) < 3:
         raise ConfigError("n", f"need at least 3 views for a bounded visual hull, got n={cfg.n}")
     if int(cfg.n) > 3600:
@@ -277,3 +347,18 @@ def validate(cfg) -> None:
     _finite(cfg, "execute.grip_force_n", 0.0, strict=True)
     if cfg.execute.backend not in ("dryrun", "mujoco"):
         raise ConfigError("execute.backend", f"unknown {cfg.execute.backend!r} (dryrun, mujoco)")
+    # list-valued keys (a typed List accepts nested lists) and the scan's reach, whose absurd
+    # values used to surface as TypeErrors, overflows or a scan that never ends
+    _numbers(cfg, "object.color_bgr", 3, 0, 255, integer=True)
+    _numbers(cfg, "capture.path.center_mm", 2)
+    _finite(cfg, "perception.scan.window_px", 0.0, strict=True)
+    if float(p.scan.window_px) > 20:
+        raise ConfigError("perception.scan.window_px", f"at most 20 px, got {float(p.scan.window_px):g}")
+    lv = _numbers(cfg, "perception.scan.level_px", 2, 0, 30)
+    if not lv[0] < lv[1]:
+        raise ConfigError("perception.scan.level_px", f"need [near, far] with near < far, got {lv}")
+    _finite(cfg, "perception.scan.merge_gap_deg", 0.0)
+    _finite(cfg, "perception.scan.min_arc_deg", 0.0)
+    if int(p.scan.samples) > 1 << 16:
+        raise ConfigError("perception.scan.samples", f"at most {1 << 16}, got {p.scan.samples}")
+    _check_camera(cfg)

@@ -492,6 +492,22 @@ def test_infinite_pose_is_one_clean_config_error(key):
             build_object(compose_cfg([f"object.pose.{key}=-inf"]).object)
 
 
+@pytest.mark.parametrize("over,key", [
+    (["~k1"], "k1"),  # was omegaconf's ConfigKeyError from validate
+    (["object.color_bgr=[[0,0],[1,1],[2,2]]"], "object.color_bgr"),  # was a TypeError in build_object
+    (["camera.image_size=[[0,0],[1,1],[2,2]]"], "camera.image_size"),  # was a TypeError in build_camera
+    (["camera.skew=1e9"], "camera"),  # was a RuntimeWarning (cast of inf) deep in a run
+    (["perception.scan.window_px=1000000"], "perception.scan.window_px"),  # was a scan that never ended
+    (["perception.scan.window_px=-1e309"], "perception.scan.window_px"),  # was an OverflowError in the scan
+    (["perception.scan.merge_gap_deg=-1"], "perception.scan.merge_gap_deg"),
+])
+def test_overrides_the_fuzzing_broke_are_config_errors(over, key):
+    """Regressions found by SOFTGRASP_FUZZ_SCALE=8: each is now refused by validate, naming the key."""
+    with pytest.raises(ConfigError) as ei:
+        validate(compose_cfg(over))
+    assert ei.value.key == key
+
+
 def test_zz_fuzz_total():
     total = sum(COUNTS.values())
     print(f"\nfuzz: {total} cases in all ({', '.join(f'{k}: {v}' for k, v in COUNTS.items())})")
