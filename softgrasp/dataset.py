@@ -6,13 +6,22 @@ A dataset is a folder::
     poses.csv         view,x_mm,y_mm,z_mm,yaw_deg,image  (one row per view)
     images/000.png    8-bit 3-channel PNG, BGR as cv2.imwrite writes it
 
+Two optional extensions of the format, both ground truth that only a simulator (or
+a motion-capture system) knows, and both ignored by a reader that does not know
+them: ``truth.height_mm`` in dataset.yaml (the object's height, for the grasp
+execution), and the poses.csv columns ``true_x_mm,true_y_mm,true_z_mm,true_yaw_deg``
+(all four or none): where the camera really was when the arm reported ``x_mm, ...``
+(the exact-cone metrics of a replay need them).  A ``provenance:`` mapping in
+dataset.yaml (how the dataset was made) is kept as written.
+
 Frames and units (DESIGN.md §2): poses are the camera centre in the world frame
 (x east, y north, z up, mm; table top z = 0) and the hand yaw in degrees,
 counter-clockwise about +z.  The truth cross-section is in world mm, in the
 grasp plane, counter-clockwise.
 
-Reading is strict and never unpickles: YAML through ``yaml.safe_load`` (and
-``yaml.compose`` only to find line numbers), the CSV through the csv module,
+Reading is strict and never unpickles: YAML through yaml's safe loader (libyaml's
+CSafeLoader when installed: a circle's 2048-point truth loads 20x faster) and
+``yaml.compose`` only to find line numbers (once per file), the CSV through the csv module,
 images through ``cv2.imdecode``.  Every refusal is an
 :class:`~softgrasp.errors.InputError` naming the file and, where there is one,
 the line (poses.csv lines as a text editor numbers them: the header is line 1).
@@ -24,8 +33,10 @@ dataset that loads is a dataset that replays (they are small: 36 views of
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
+import os  # noqa: F401 - tests patch dataset.os.replace to crash a write midway
 import re
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
@@ -40,12 +51,18 @@ from .camera_model import CameraModel
 from .errors import InputError
 
 __all__ = [
-    "FORMAT", "POSE_COLUMNS", "ViewRecord", "Dataset", "read_dataset", "write_dataset",
+    "FORMAT", "POSE_COLUMNS", "TRUE_POSE_COLUMNS", "PNG_SMALL", "ViewRecord", "Dataset", "read_dataset", "write_dataset",
     "resolve_dataset", "dataset_roots", "atomic_write_bytes", "atomic_write_text", "yaml_key_line",
 ]
 
 FORMAT = "softgrasp-dataset/1"
 POSE_COLUMNS = ("view", "x_mm", "y_mm", "z_mm", "yaw_deg", "image")
+TRUE_POSE_COLUMNS = ("true_x_mm", "true_y_mm", "true_z_mm", "true_yaw_deg")  # optional, all or none
+#: cv2.imencode flags of the smallest lossless PNG for noisy camera images (measured on
+#: noise=paper views of 640x480: 355 KB, against 394 KB at OpenCV's default and 401 KB at
+#: level 9: zlib's matching finds nothing in sensor noise, per-row filter choice does)
+PNG_SMALL = (cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_ALL_FILTERS,
+             cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY)
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 
@@ -59,6 +76,8 @@ class ViewRecord:
         x_mm, y_mm, z_mm: camera centre, world frame, mm.
         yaw_deg: hand yaw, degrees counter-clockwise about +z (0 = image-up is north).
         image: the image file, relative to the dataset folder, '/'-separated.
+        true_pose: (x_mm, y_mm, z_mm, yaw_deg) where the camera really was, when
+            known (a simulator's truth), else None.
     """
 
     view: int
@@ -67,6 +86,7 @@ class ViewRecord:
     z_mm: float
     yaw_deg: float
     image: str
+    true_pose: tuple[float, float, float, float] | None = None
 
 
 @dataclass
@@ -82,6 +102,8 @@ class Dataset:
         truth_object: a label such as "rect_prism", or None.
         truth_corners: per vertex of the cross-section, whether it is a real edge
             of the object (False for the polygon approximating a circle), or None.
+        truth_height_mm: the object's height, mm, or None.
+        provenance: how the dataset was made (dataset.yaml's ``provenance:``), or None.
     """
 
     root: Path
@@ -91,6 +113,8 @@ class Dataset:
     truth_cross_section_mm: np.ndarray | None = None
     truth_object: str | None = None
     truth_corners: list[bool] | None = None
+    truth_height_mm: float | None = None
+    provenance: dict | None = None
     _images: list[np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
@@ -121,6 +145,16 @@ atomic_write_text = write_text
 
 # ---------------------------------------------------------------- YAML lines
 _ALIAS = {"fx": "K", "fy": "K", "cx": "K", "cy": "K", "skew": "K"}
+_SafeLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # safe either way: plain YAML types only
+
+
+@functools.lru_cache(maxsize=4)
+def _compose(text: str):
+    """The node tree of a YAML text (cached: every refusal's line number reuses it)."""
+    try:
+        return yaml.compose(text, Loader=_SafeLoader)
+    except yaml.YAMLError:
+        return None
 
 
 def yaml_key_line(text: str, message_or_key: str) -> int | None:
@@ -133,9 +167,8 @@ def yaml_key_line(text: str, message_or_key: str) -> int | None:
     m = re.match(r"\s*([A-Za-z_][\w.]*)", message_or_key)
     if not m:
         return None
-    try:
-        node = yaml.compose(text)
-    except yaml.YAMLError:
+    node = _compose(text)
+    if node is None:
         return None
     line = None
     for part in m.group(1).split("."):
@@ -173,7 +206,7 @@ def _read_yaml(path: Path) -> tuple[dict, str]:
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(path, f"cannot read: {e}") from None
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a safe loader
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         raise InputError(path, f"not valid YAML: {getattr(e, 'problem', None) or e}",
@@ -183,7 +216,8 @@ def _read_yaml(path: Path) -> tuple[dict, str]:
     return doc, text
 
 
-def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str | None, list[bool] | None]:
+def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str | None, list[bool] | None,
+                                     float | None, dict | None]:
     path = root / "dataset.yaml"
     doc, text = _read_yaml(path)
 
@@ -209,7 +243,7 @@ def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str 
     if z <= 0:
         raise InputError(path, f"grasp_plane_z_mm: {z} must be above the table (> 0 mm)", line_of("grasp_plane_z_mm"))
     truth = doc.get("truth")
-    xs = obj = corners = None
+    xs = obj = corners = height = None
     if truth is not None:
         if not isinstance(truth, dict):
             raise InputError(path, "truth: must be a mapping (cross_section_mm, object, corners)", line_of("truth"))
@@ -235,7 +269,15 @@ def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str 
                 n = "no" if xs is None else len(xs)
                 raise InputError(path, f"truth.corners: {len(c)} flags for {n} cross-section vertices", ln)
             corners = list(c)
-    return camera, z, xs, obj, corners
+        if truth.get("height_mm") is not None:
+            ln = line_of("truth.height_mm")
+            height = _finite(truth["height_mm"], "truth.height_mm", path, ln)
+            if height <= 0:
+                raise InputError(path, f"truth.height_mm: {height:g} must be > 0", ln)
+    prov = doc.get("provenance")
+    if prov is not None and not isinstance(prov, dict):
+        raise InputError(path, "provenance: must be a mapping", line_of("provenance"))
+    return camera, z, xs, obj, corners, height, prov
 
 
 def _safe_relpath(rel: str) -> bool:
@@ -299,6 +341,11 @@ def _parse_poses(root: Path) -> tuple[list[ViewRecord], list[int]]:
     if dup:
         raise InputError(path, f"column {', '.join(dup)} appears twice in the header", 1)
     col = {c: names.index(c) for c in POSE_COLUMNS}
+    has_true = [c in names for c in TRUE_POSE_COLUMNS]
+    if any(has_true) and not all(has_true):
+        missing = [c for c, h in zip(TRUE_POSE_COLUMNS, has_true) if not h]
+        raise InputError(path, f"true-pose columns come all four or none; missing {', '.join(missing)}", 1)
+    tcol = [names.index(c) for c in TRUE_POSE_COLUMNS] if all(has_true) else None
     views: list[ViewRecord] = []
     lines: list[int] = []
     seen: dict[int, int] = {}
@@ -325,7 +372,10 @@ def _parse_poses(root: Path) -> tuple[list[ViewRecord], list[int]]:
         image = row[col["image"]].strip()
         if not _safe_relpath(image):
             raise InputError(path, f"image: {image!r} must be a path relative to the dataset folder", line)
-        views.append(ViewRecord(view, *nums, image=image.replace("\\", "/")))
+        true_pose = None
+        if tcol is not None:
+            true_pose = tuple(_finite(row[i].strip(), c, path, line) for i, c in zip(tcol, TRUE_POSE_COLUMNS))
+        views.append(ViewRecord(view, *nums, image=image.replace("\\", "/"), true_pose=true_pose))
         lines.append(line)
     if not views:
         raise InputError(path, "no views (only a header)", 1)
@@ -345,12 +395,13 @@ def read_dataset(folder: str | Path) -> Dataset:
     root = Path(folder)
     if not root.is_dir():
         raise InputError(root, "not a dataset folder (no such directory)")
-    camera, z, xs, obj, corners = _parse_yaml(root)
+    camera, z, xs, obj, corners, height, prov = _parse_yaml(root)
     views, lines = _parse_poses(root)
     csv_path = root / "poses.csv"
     images = [_load_checked_image(root, v.image, camera, csv_path, ln) for v, ln in zip(views, lines)]
     return Dataset(root=root, camera=camera, grasp_plane_z_mm=z, views=views,
-                   truth_cross_section_mm=xs, truth_object=obj, truth_corners=corners, _images=images)
+                   truth_cross_section_mm=xs, truth_object=obj, truth_corners=corners,
+                   truth_height_mm=height, provenance=prov, _images=images)
 
 
 # ------------------------------------------------------------------ writing
@@ -374,7 +425,9 @@ def _old_images(folder: Path) -> set[str]:
 def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: float,
                   views: Sequence[ViewRecord], images: Sequence[np.ndarray],
                   truth_cross_section_mm: np.ndarray | Sequence[Sequence[float]] | None = None,
-                  truth_object: str | None = None, truth_corners: Sequence[bool] | None = None) -> Path:
+                  truth_object: str | None = None, truth_corners: Sequence[bool] | None = None,
+                  truth_height_mm: float | None = None, provenance: dict | None = None,
+                  png_params: Sequence[int] = ()) -> Path:
     """Write a dataset folder; every file atomically (images, then poses.csv, then dataset.yaml).
 
     Args:
@@ -388,6 +441,12 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
         truth_cross_section_mm: optional (N, 2) world mm, CCW.
         truth_object: optional label.
         truth_corners: optional, one bool per cross-section vertex.
+        truth_height_mm: optional object height, mm (> 0).
+        provenance: optional mapping written as dataset.yaml's ``provenance:``
+            (plain YAML types: how the dataset was made).
+        png_params: cv2.imencode flags, e.g. :data:`PNG_SMALL` (lossless either way).
+
+    The true-pose columns are written when every view has a ``true_pose``.
 
     Raises:
         InputError: the folder is not empty and not a softgrasp dataset.
@@ -437,23 +496,35 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
         if truth_cross_section_mm is None or len(truth_corners) != len(truth["cross_section_mm"]):
             raise ValueError("truth_corners needs one flag per truth_cross_section_mm vertex")
         truth["corners"] = [bool(b) for b in truth_corners]
+    if truth_height_mm is not None:
+        if not (math.isfinite(float(truth_height_mm)) and float(truth_height_mm) > 0):
+            raise ValueError(f"truth_height_mm must be finite and > 0, got {truth_height_mm}")
+        truth["height_mm"] = float(truth_height_mm)
     if truth:
         doc["truth"] = truth
+    if provenance is not None:
+        doc["provenance"] = dict(provenance)
+    with_true = all(v.true_pose is not None for v in views)
+    if with_true:
+        for v in views:
+            if len(v.true_pose) != 4 or not all(math.isfinite(float(t)) for t in v.true_pose):
+                raise ValueError(f"view {v.view}: true_pose must be 4 finite numbers, got {v.true_pose}")
 
     old = _old_images(root) if root.is_dir() else set()
     root.mkdir(parents=True, exist_ok=True)
     for rel, img in zip(rels, images):
-        ok, buf = cv2.imencode(".png", np.ascontiguousarray(img))
+        ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [int(p) for p in png_params])
         if not ok:
             raise ValueError(f"cannot encode {rel} as PNG")
         atomic_write_bytes(root / rel, buf.tobytes())
     out = io.StringIO(newline="")
     w = csv.writer(out, lineterminator="\n")
-    w.writerow(POSE_COLUMNS)
+    w.writerow(POSE_COLUMNS + (TRUE_POSE_COLUMNS if with_true else ()))
     for v, rel in zip(views, rels):
         # repr() is the shortest text that reads back as the same float: exact round trip.
         w.writerow([int(v.view), repr(float(v.x_mm)), repr(float(v.y_mm)), repr(float(v.z_mm)),
-                    repr(float(v.yaw_deg)), rel])
+                    repr(float(v.yaw_deg)), rel]
+                   + ([repr(float(t)) for t in v.true_pose] if with_true else []))
     atomic_write_text(root / "poses.csv", out.getvalue())
     # dataset.yaml last: a folder only looks like a (new) dataset once everything is in place.
     atomic_write_text(root / "dataset.yaml",

@@ -1,4 +1,11 @@
-"""The simulated rig: an arm with pose error carrying the rendered omnidirectional camera."""
+"""The simulated rig: an arm with pose error carrying the rendered omnidirectional camera.
+
+The rig is made of devices (softgrasp/hardware/base.py): a :class:`SimArm` and a
+:class:`SimHand` by default, or a lab's own arm / hand driver named by
+``capture.extra.arm._target_`` / ``capture.extra.hand._target_`` (hardware in the
+loop with a simulated camera).  The hand is opened on connect and checked open
+before every view; on any error the arm retreats and the hand opens.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +15,9 @@ import numpy as np
 from ...camera_model import CameraModel
 from ...errors import ConfigError
 from ...objects import SceneObject
-from ..base import CaptureRig, Frame, Pose
+from ..base import Arm, DeviceRig, Frame, Hand, Pose, device_from_config
+from .arm import SimArm
+from .hand import SimHand
 from .render import Scene, render_view
 
 __all__ = ["SimRig", "circle_poses", "apply_image_noise"]
@@ -46,7 +55,7 @@ def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator) -> np.nd
     return out
 
 
-class SimRig(CaptureRig):
+class SimRig(DeviceRig):
     """Renders the object through the true camera from the true pose; reports noisy ones.
 
     Pose noise is the arm's error: the image is taken from where the arm really is,
@@ -65,6 +74,9 @@ class SimRig(CaptureRig):
         dxi = rng.normal(0.0, float(noise.calib_xi))
         self.camera_model = camera.with_changes(cx=camera.cx + dc[0], cy=camera.cy + dc[1], xi=camera.xi + dxi)
         self._check_scene()
+        extra = capture_cfg.get("extra") or {}
+        self.arm = device_from_config(extra, "arm", Arm, SimArm)
+        self.hand = device_from_config(extra, "hand", Hand, SimHand)
 
     def _check_scene(self) -> None:
         path = self.cfg.path
@@ -94,7 +106,9 @@ class SimRig(CaptureRig):
         return Pose(pose.x_mm + e[0], pose.y_mm + e[1], pose.z_mm + e[2], pose.yaw_deg + e[3])
 
     def capture(self, view: int, pose: Pose) -> Frame:
-        img = render_view(self.true_camera, self.scene, self.true_pose(view, pose).as_tuple(),
+        self.check_hand_clear(view)
+        reached = self.move_arm(view, pose)
+        img = render_view(self.true_camera, self.scene, self.true_pose(view, reached).as_tuple(),
                           supersample=bool(self.cfg.supersample))
         rng = np.random.default_rng([self.seed, 3, view])
-        return Frame(view, apply_image_noise(img, self.noise, rng), pose)
+        return Frame(view, apply_image_noise(img, self.noise, rng), reached)

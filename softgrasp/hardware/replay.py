@@ -1,0 +1,159 @@
+"""Replay a recorded dataset (DESIGN.md §3) as a capture rig: ``capture=replay capture.dataset=<folder or name>``.
+
+A name resolves under ``datasets/`` (:func:`softgrasp.dataset.resolve_dataset`); the
+dataset is read with every refusal of :func:`softgrasp.dataset.read_dataset` (file and
+line in the message) before the first view.  The rig gives perception exactly what
+the recording rig gave it — the camera model, the reported pose and the image of each
+view — so a replay's result.json has the same numbers as the run that recorded it.
+
+- camera model: the dataset's (the calibrated model the recording used), or the run's
+  ``camera`` config with ``capture.extra.camera: config`` (replay old images with a new
+  calibration; the image size must match).
+- truth: a :class:`~softgrasp.objects.SceneObject` from ``truth.cross_section_mm``
+  (and ``truth.corners``; without them every vertex is a corner), its height from
+  ``truth.height_mm``, else ``capture.extra.truth_height_mm``, else twice the grasp
+  plane's height (the paper's set-up: the camera at mid-height).  With the optional
+  true-pose columns the rig also answers ``true_pose`` (the exact-cone metrics).
+- poses: ``planned_poses(n)`` are the dataset's poses in file order.  n must not exceed
+  the dataset's view count; a smaller n takes an evenly spaced subset, positions
+  ``floor(k * N / n)`` for k = 0..n-1 (every third view for 12 of 36; the first view
+  always in), so a full circle stays a full circle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+
+import numpy as np
+
+from ..camera_model import CameraModel
+from ..dataset import Dataset, read_dataset, resolve_dataset
+from ..errors import ConfigError, DeviceError
+from ..objects import SceneObject, build_object
+from .base import CaptureRig, Frame, Pose
+
+__all__ = ["ReplayRig", "subset_indices", "truth_object"]
+
+log = logging.getLogger(__name__)
+
+
+def subset_indices(n_total: int, n: int) -> list[int]:
+    """Positions of n evenly spaced views among n_total: floor(k * n_total / n).
+
+    >>> subset_indices(36, 12)[:4]
+    [0, 3, 6, 9]
+    >>> subset_indices(8, 8)
+    [0, 1, 2, 3, 4, 5, 6, 7]
+    """
+    if not 1 <= n <= n_total:
+        raise ValueError(f"need 1 <= n <= {n_total}, got {n}")
+    return [k * n_total // n for k in range(n)]
+
+
+class _Node(dict):
+    """A dict with attribute access: what build_object reads from an object config."""
+
+    __getattr__ = dict.__getitem__
+
+
+def truth_object(ds: Dataset, default_height_mm: float | None = None) -> SceneObject | None:
+    """The dataset's truth as a SceneObject (None without ``truth.cross_section_mm``)."""
+    if ds.truth_cross_section_mm is None:
+        return None
+    height = ds.truth_height_mm or default_height_mm or 2.0 * ds.grasp_plane_z_mm
+    # a plain mapping, not an OmegaConf node: wrapping a circle's 2048 vertices takes 1.5 s
+    node = _Node(name=ds.truth_object or ds.root.name, kind="polygon",
+                 vertices_mm=ds.truth_cross_section_mm.tolist(), height_mm=float(height),
+                 pose=_Node(x_mm=0.0, y_mm=0.0, yaw_deg=0.0))
+    try:
+        obj = build_object(node)
+    except ConfigError as e:
+        raise ConfigError("capture.dataset", f"{ds.root / 'dataset.yaml'}: truth.cross_section_mm: {e}") from None
+    if not np.array_equal(obj.polygon, ds.truth_cross_section_mm):
+        # build_object orders the vertices counter-clockwise: keep the flags with their vertices
+        flipped = obj.polygon.shape == ds.truth_cross_section_mm.shape and np.array_equal(
+            obj.polygon, ds.truth_cross_section_mm[::-1])
+        if not flipped:
+            raise ConfigError("capture.dataset", "truth.cross_section_mm did not survive as given")
+        corners = None if ds.truth_corners is None else ds.truth_corners[::-1]
+    else:
+        corners = ds.truth_corners
+    if corners is not None:
+        obj = dataclasses.replace(obj, corners=np.asarray(corners, bool))
+    return obj
+
+
+class ReplayRig(CaptureRig):
+    """A rig whose views come from a dataset folder.
+
+    Args (as pipeline.build_rig passes them):
+        capture_cfg: ``capture``: ``dataset`` (folder or name, required);
+            ``extra.camera`` (``dataset`` | ``config``), ``extra.truth_height_mm``.
+        camera: the run's camera model (used only with ``extra.camera: config``).
+        obj, noise, seed: unused (the images already hold the scene and its noise).
+    """
+
+    def __init__(self, capture_cfg, camera: CameraModel | None = None, obj=None, noise=None, seed: int = 0):
+        name = capture_cfg.get("dataset")
+        if not name:
+            raise ConfigError("capture.dataset", "capture=replay needs a dataset: capture.dataset=<folder or name "
+                                                 "under datasets/>")
+        self.dataset = read_dataset(resolve_dataset(str(name)))
+        ds = self.dataset
+        extra = capture_cfg.get("extra") or {}
+        which = str(extra.get("camera", "dataset"))
+        if which == "dataset":
+            self.camera_model = ds.camera
+        elif which == "config":
+            if camera is None or (camera.width, camera.height) != (ds.camera.width, ds.camera.height):
+                size = "none" if camera is None else f"{camera.width}x{camera.height}"
+                raise ConfigError("capture.extra.camera", f"the run's camera is {size}, the dataset's images are "
+                                                          f"{ds.camera.width}x{ds.camera.height}")
+            self.camera_model = camera
+        else:
+            raise ConfigError("capture.extra.camera", f"unknown {which!r} (dataset, config)")
+        self.grasp_plane_z_mm = ds.grasp_plane_z_mm
+        cfg_z = float(capture_cfg.get("grasp_plane_z_mm", ds.grasp_plane_z_mm))
+        if not math.isclose(cfg_z, ds.grasp_plane_z_mm, rel_tol=0.0, abs_tol=1e-6):
+            # the pipeline plans the grasp at capture.grasp_plane_z_mm: it must be the dataset's
+            raise ConfigError("capture.grasp_plane_z_mm",
+                              f"{cfg_z:g} mm, but {ds.root} was recorded at {ds.grasp_plane_z_mm:g} mm; "
+                              f"pass capture.grasp_plane_z_mm={ds.grasp_plane_z_mm:g}")
+        h = extra.get("truth_height_mm")
+        self.truth = truth_object(ds, None if h is None else float(h))
+        if all(v.true_pose is not None for v in ds.views):
+            self.true_pose = self._true_pose  # only then: the pipeline asks hasattr(rig, "true_pose")
+        self._index: list[int] = list(range(len(ds)))
+
+    def planned_poses(self, n: int) -> list[Pose]:
+        N = len(self.dataset)
+        if n > N:
+            raise ConfigError("n", f"n={n}, but dataset {self.dataset.root} has only {N} views: "
+                                   f"pass n={N} (or fewer: an evenly spaced subset)")
+        self._index = subset_indices(N, int(n))
+        if n < N:
+            log.info("replay: %d of %d views, dataset positions %s", n, N, self._index)
+        return [self._pose(i) for i in self._index]
+
+    def _pose(self, i: int) -> Pose:
+        v = self.dataset.views[i]
+        return Pose(v.x_mm, v.y_mm, v.z_mm, v.yaw_deg)
+
+    def capture(self, view: int, pose: Pose) -> Frame:
+        if not 0 <= view < len(self._index):
+            raise DeviceError(f"replay: no view {view} planned (planned_poses gave {len(self._index)})")
+        i = self._index[view]
+        recorded = self._pose(i)
+        if pose != recorded:
+            raise DeviceError(f"replay: view {view} was recorded at {recorded}, cannot take it from {pose}")
+        return Frame(view, self.dataset.load_image(i), recorded)
+
+    def _true_pose(self, view: int, pose: Pose) -> Pose:
+        """Where the camera really was for ``view`` (the dataset's true-pose columns)."""
+        return Pose(*self.dataset.views[self._index[view]].true_pose)
+
+    def dataset_view_id(self, view: int) -> int:
+        """The dataset's view id of the run's view ``view``."""
+        return self.dataset.views[self._index[view]].view

@@ -1,0 +1,169 @@
+"""``python -m softgrasp record [overrides] out=<folder>``: write a dataset from any capture backend.
+
+The run config is composed exactly as ``python -m softgrasp run`` composes it (the same
+overrides: ``capture=sim object=tri_prism n=36 noise=paper ...``); the rig named by
+``capture._target_`` is built and entered as a run would, its n views captured (bad
+frames retried ``capture.retries`` times, then skipped and left out of the dataset),
+and the dataset written atomically (softgrasp/dataset.py, DESIGN.md §3):
+
+- the camera model the rig hands to perception (for the simulator: the calibrated
+  model, with its injected calibration error), the grasp plane's height;
+- each view's reported pose and image (PNGs in the smallest lossless encoding,
+  :data:`softgrasp.dataset.PNG_SMALL`);
+- the truth when the backend knows it: the cross-section, its corners, the object's
+  label (``truth.object``) and height, and the true camera poses (simulator);
+- ``provenance:`` the exact command, the backend, the softgrasp version, the skipped views.
+
+Arguments besides the overrides: ``out=<folder>`` (required; an existing folder must
+be empty or a dataset, and a dataset is replaced only with ``overwrite=true``).
+Errors are one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+__all__ = ["main", "record"]
+
+USAGE = "usage: python -m softgrasp record [overrides] out=<folder> [overwrite=true]"
+
+
+def _parse(argv: list[str]) -> tuple[list[str], Path, bool]:
+    out, overwrite, rest = None, False, []
+    for a in argv:
+        if a.startswith("out="):
+            out = a[4:]
+        elif a.startswith("overwrite="):
+            v = a.split("=", 1)[1].lower()
+            if v not in ("true", "false"):
+                raise ValueError(f"overwrite={a.split('=', 1)[1]}: must be true or false")
+            overwrite = v == "true"
+        elif a.startswith("-"):
+            raise ValueError(f"unknown option {a!r}; {USAGE}")
+        else:
+            rest.append(a)
+    if not out:
+        raise ValueError(f"out=<folder> is required; {USAGE}")
+    return rest, Path(out).expanduser(), overwrite
+
+
+def compose_config(overrides: Sequence[str]):
+    """The run config for ``overrides``, as ``python -m softgrasp run`` composes it."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from .__main__ import config_dir
+    from .config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+            return compose(config_name="config", overrides=list(overrides))
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, command: str | None = None) -> dict:
+    """Capture ``cfg.n`` views with ``cfg.capture``'s rig and write them to ``out``.
+
+    Returns a summary: ``out``, ``views`` (written), ``skipped`` ([(view, error)]),
+    ``truth`` (the object label or None), ``seconds``.
+
+    Raises:
+        SoftgraspError: a bad config (ConfigError), an existing folder that may not be
+            replaced (InputError), a device fault that stops the capture, or no view at all.
+    """
+    from .config import validate
+    from .dataset import PNG_SMALL, ViewRecord, _is_dataset, write_dataset
+    from .errors import InputError, StageError
+    from .pipeline import _needs_object, _version, build_camera, build_rig
+    from .objects import build_object
+    from .stages.capture import capture_views
+
+    t0 = time.perf_counter()
+    validate(cfg)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not _is_dataset(out):
+            raise InputError(out, "exists, is not empty and is not a softgrasp dataset; refusing to overwrite it")
+        if not overwrite:
+            raise InputError(out, "is already a dataset; pass overwrite=true to replace it")
+    camera = build_camera(cfg)
+    obj = build_object(cfg.object) if _needs_object(cfg) else None
+    rig = build_rig(cfg, camera, obj)
+    with rig:
+        caps = capture_views(rig, int(cfg.n), int(cfg.capture.retries), progress=progress)
+        true_poses = None
+        if hasattr(rig, "true_pose"):
+            true_poses = {c.view: rig.true_pose(c.view, c.frame.pose).as_tuple() for c in caps if c.frame}
+    kept = [c for c in caps if c.frame is not None]
+    skipped = [(c.view, c.error) for c in caps if c.frame is None]
+    if not kept:
+        raise StageError("capture", "every view was skipped: " + "; ".join(f"view {v}: {e}" for v, e in skipped))
+    views = [ViewRecord(c.view, *c.frame.pose.as_tuple(), image=f"images/{c.view:03d}.png",
+                        true_pose=None if true_poses is None else tuple(float(t) for t in true_poses[c.view]))
+             for c in kept]
+    truth = rig.truth
+    provenance = {
+        "command": command, "backend": str(cfg.capture._target_), "softgrasp_version": _version(),
+        "recorded_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "n_planned": int(cfg.n), "seed": int(cfg.seed), "noise": str(cfg.noise.name),
+        "skipped": [{"view": int(v), "error": str(e)} for v, e in skipped],
+    }
+    if command is None:
+        del provenance["command"]
+    write_dataset(out, rig.camera_model, float(rig.grasp_plane_z_mm), views, [c.frame.image for c in kept],
+                  truth_cross_section_mm=None if truth is None else truth.polygon,
+                  truth_object=None if truth is None else truth.name,
+                  truth_corners=None if truth is None else [bool(b) for b in truth.corners],
+                  truth_height_mm=None if truth is None else float(truth.height_mm),
+                  provenance=provenance, png_params=PNG_SMALL)
+    return {"out": out, "views": len(kept), "skipped": skipped, "truth": None if truth is None else truth.name,
+            "seconds": time.perf_counter() - t0}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``record`` subcommand; ``argv`` are the arguments after it.  Returns the exit code."""
+    from .__main__ import _one_line
+    from .errors import SoftgraspError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        print(USAGE)
+        return 0
+    try:
+        overrides, out, overwrite = _parse(argv)
+    except ValueError as e:
+        print(f"softgrasp: error: {e}", file=sys.stderr)
+        return 2
+    try:
+        cfg = compose_config(overrides)
+    except Exception as e:  # noqa: BLE001 - any composition failure is the user's override
+        print(f"softgrasp: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    command = "python -m softgrasp record " + " ".join(argv)
+    try:
+        s = record(cfg, out, overwrite=overwrite, progress=sys.stderr.isatty(), command=command)
+    except SoftgraspError as e:
+        print(f"softgrasp: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("softgrasp: error: interrupted by the user", file=sys.stderr)
+        return 130
+    for v, err in s["skipped"]:
+        print(f"softgrasp: warning: view {v} skipped: {err}", file=sys.stderr)
+    truth = f"truth: {s['truth']}" if s["truth"] else "no truth"
+    print(f"softgrasp: wrote {s['out']} ({s['views']} views, {len(s['skipped'])} skipped, {truth}) "
+          f"in {s['seconds']:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

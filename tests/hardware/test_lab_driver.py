@@ -1,0 +1,49 @@
+"""A lab's own driver, outside softgrasp, plugged in by _target_ — from the command line and
+from a config file of the lab's own (tests/hardware/lab_conf/capture/lab_rig.yaml)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from softgrasp.dataset import read_dataset
+from softgrasp.hardware.replay import truth_object
+from softgrasp.pipeline import run_pipeline
+
+from ..conftest import compose_cfg
+from .fake_lab_driver import LabArm, LabRig
+
+HERE = Path(__file__).resolve().parent
+DS = HERE.parents[1] / "datasets" / "rect_prism_paper"
+COMMON = [f"camera.file={DS / 'dataset.yaml'}", "n=8", "execute=dryrun", "recording.images=false"]
+
+
+def _iou(vertices, truth) -> float:
+    a, b = Polygon(vertices), truth.shape
+    return a.intersection(b).area / a.union(b).area
+
+
+@pytest.mark.parametrize("how", ["override", "own config file"])
+def test_an_external_rig_is_picked_up(tmp_path, how):
+    LabRig.instances.clear()
+    if how == "override":
+        ov = ["capture._target_=tests.hardware.fake_lab_driver.LabRig", f"+capture.extra.frames={DS / 'images'}"]
+    else:
+        ov = [f"hydra.searchpath=[file://{HERE / 'lab_conf'}]", "capture=lab_rig", f"capture.extra.frames={DS / 'images'}"]
+    cfg = compose_cfg([*ov, *COMMON])
+    res = run_pipeline(cfg, tmp_path, progress=False)
+    rig = LabRig.instances[-1]
+    assert type(rig) is LabRig and isinstance(rig.arm, LabArm)
+    assert res["status"] == "ok" and len(rig.arm.moves) == 8 and not rig.arm.is_connected
+    assert not rig.camera.is_connected
+    if how == "own config file":
+        assert cfg.capture.name == "lab_rig" and rig.arm.host == "10.0.0.2"
+    # the views of rect_prism_paper, with poses as the lab's encoders report them (0.01 mm):
+    # the hull of a lossless replay (IoU 0.768) within a hair
+    ds = read_dataset(DS)
+    assert [v["x_mm"] for v in res["views"]] == [p.x_mm for p in rig.arm.moves]
+    assert np.allclose([v["x_mm"] for v in res["views"]], [v.x_mm for v in ds.views], atol=0.005)
+    assert _iou(res["hull"]["vertices_mm"], truth_object(ds)) == pytest.approx(0.768, abs=0.003)

@@ -1,0 +1,110 @@
+"""``python -m softgrasp record``: a dataset from any capture backend; one-line errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from softgrasp.dataset import read_dataset
+from softgrasp.record import main
+
+DATASETS = Path(__file__).resolve().parent.parent / "datasets"
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("softgrasp: error: ")
+    return err[0]
+
+
+def test_record_reproduces_a_shipped_dataset(tmp_path, capsys):
+    """The command in datasets/README.md writes exactly the shipped tri_prism_paper."""
+    out = tmp_path / "tri"
+    argv = ["capture=sim", "object=tri_prism", "noise=paper", "n=8", "object.pose.x_mm=13", "object.pose.y_mm=-8",
+            "object.pose.yaw_deg=17", f"out={out}"]
+    assert main(argv) == 0
+    assert "wrote" in capsys.readouterr().out
+    new, old = read_dataset(out), read_dataset(DATASETS / "tri_prism_paper")
+    assert new.camera == old.camera and new.grasp_plane_z_mm == old.grasp_plane_z_mm == 69.0
+    assert [v.__dict__ for v in new.views] == [v.__dict__ for v in old.views]  # poses, true poses, files
+    for i in range(len(old)):
+        assert np.array_equal(new.load_image(i), old.load_image(i))
+    assert np.array_equal(new.truth_cross_section_mm, old.truth_cross_section_mm)
+    assert (new.truth_object, new.truth_corners, new.truth_height_mm) == ("tri_prism", [True] * 3, 138.0)
+    assert new.provenance["command"] == "python -m softgrasp record " + " ".join(argv)
+    assert new.provenance["backend"] == "softgrasp.hardware.sim.rig.SimRig"
+    # and it is refused a second time without overwrite=true
+    assert main(argv) == 2
+    assert "overwrite=true" in _one_error_line(capsys)
+
+
+def test_record_from_a_replay_keeps_the_truth(tmp_path, capsys):
+    out = tmp_path / "half"
+    assert main(["capture=replay", "capture.dataset=rect_prism_paper", "n=4", f"out={out}"]) == 0
+    new, old = read_dataset(out), read_dataset(DATASETS / "rect_prism_paper")
+    assert [v.view for v in new.views] == [0, 1, 2, 3]
+    for v, i in zip(new.views, [0, 2, 4, 6]):
+        assert (v.x_mm, v.y_mm, v.yaw_deg, v.true_pose) == (old.views[i].x_mm, old.views[i].y_mm,
+                                                            old.views[i].yaw_deg, old.views[i].true_pose)
+        assert np.array_equal(new.load_image(v.view), old.load_image(i))
+    assert new.truth_object == "rect_prism" and new.camera == old.camera
+    assert "truth: rect_prism" in capsys.readouterr().out
+
+
+def test_skipped_views_are_left_out_and_reported(tmp_path, capsys):
+    out = tmp_path / "flaky"
+    argv = ["capture=replay", "capture._target_=tests.hardware.fault_backends.FlakyReplayRig",
+            "capture.dataset=circle_column_paper", "n=8", "capture.retries=1", "+capture.extra.bad_views=[5]",
+            f"out={out}"]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    assert "7 views, 1 skipped" in cap.out
+    assert "view 5 skipped: frame is 640x479" in cap.err
+    d = read_dataset(out)
+    assert [v.view for v in d.views] == [0, 1, 2, 3, 4, 6, 7]
+    assert d.provenance["skipped"][0]["view"] == 5
+    # no truth without a truth-knowing backend: strip it and record again
+    doc = yaml.safe_load((out / "dataset.yaml").read_text())
+    del doc["truth"]
+    (out / "dataset.yaml").write_text(yaml.safe_dump(doc))
+    assert main(["capture=replay", f"capture.dataset={out}", "n=3", f"out={tmp_path / 'bare'}"]) == 0
+    assert "no truth" in capsys.readouterr().out
+    assert read_dataset(tmp_path / "bare").truth_cross_section_mm is None
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["capture=sim", "object=tri_prism"], "out=<folder> is required"),
+    (["object=no_such_object", "out=x"], "Could not find 'object/no_such_object'"),
+    (["n=2", "out=x"], "config key 'n'"),
+    (["capture=replay", "capture.dataset=nope", "out=x"], "no such dataset folder"),
+    (["overwrite=maybe", "out=x"], "overwrite=maybe: must be true or false"),
+    (["--bogus", "out=x"], "unknown option '--bogus'"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert needle in _one_error_line(capsys)
+    assert not (tmp_path / "x").exists()
+
+
+def test_refuses_a_folder_that_is_not_a_dataset(tmp_path, capsys):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep me")
+    assert main(["capture=replay", "capture.dataset=rect_prism_paper", "n=3", f"out={tmp_path / 'mine'}"]) == 2
+    assert "is not a softgrasp dataset" in _one_error_line(capsys)
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
+
+
+def test_the_cli_dispatches_record(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "softgrasp", "record", "capture=sim"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [
+        "softgrasp: error: out=<folder> is required; usage: python -m softgrasp record [overrides] out=<folder> "
+        "[overwrite=true]"]
