@@ -77,12 +77,33 @@ def _edges(V: np.ndarray):
 
 
 def _hits(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
-    """For unit directions u (K, 2) from p inside the convex polygon: edge index, param s, distance t."""
-    w = V[None, :, :] - p[None, None, :]  # (1, m, 2)
+    """For unit directions u (K, 2) from p inside the polygon: edge index, param s, distance t.
+
+    Seen from a point inside a convex polygon the vertices' polar angles increase
+    monotonically, so each direction's edge is found by binary search (O(K log m): a
+    2048-vertex cross-section costs what a square does).  Other polygons (a non-convex
+    truth) take the brute-force nearest hit over all edges.
+    """
+    w = V - p
+    ang = np.arctan2(w[:, 1], w[:, 0])
+    start = int(np.argmin(ang))
+    rel = (ang - ang[start]) % (2 * np.pi)
+    order = (np.arange(len(V)) + start) % len(V)
+    if np.all(np.diff(rel[order]) > 0):
+        ua = (np.arctan2(u[:, 1], u[:, 0]) - ang[start]) % (2 * np.pi)
+        k = order[(np.searchsorted(rel[order], ua, side="right") - 1) % len(V)]
+        ek, wk = e[k], w[k]
+        den = u[:, 0] * ek[:, 1] - u[:, 1] * ek[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (wk[:, 0] * ek[:, 1] - wk[:, 1] * ek[:, 0]) / den
+            s = (wk[:, 0] * u[:, 1] - wk[:, 1] * u[:, 0]) / den
+        if np.all(np.isfinite(t) & (t > 0) & (s > -1e-9) & (s < 1 + 1e-9)):
+            return k, np.clip(s, 0.0, 1.0), t
+    wb = w[None, :, :]
     den = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]  # cross(u, e)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (w[..., 0] * e[None, :, 1] - w[..., 1] * e[None, :, 0]) / den
-        s = (w[..., 0] * u[:, None, 1] - w[..., 1] * u[:, None, 0]) / den
+        t = (wb[..., 0] * e[None, :, 1] - wb[..., 1] * e[None, :, 0]) / den
+        s = (wb[..., 0] * u[:, None, 1] - wb[..., 1] * u[:, None, 0]) / den
     ok = (s >= -1e-12) & (s <= 1 + 1e-12) & (t > 0) & np.isfinite(t)
     t_ok = np.where(ok, t, np.inf)
     k = np.argmin(t_ok, axis=1)
