@@ -94,8 +94,8 @@ def _one_line(exc: BaseException) -> str:
 
 def _precheck(argv: list[str]) -> None:
     """Compose a single run's config once before Hydra does, to refuse bad overrides in one line."""
-    if any(a.startswith("-") for a in argv):  # --multirun, --help, --cfg ... are Hydra's own business
-        return
+    if any(a.startswith("-") or a.startswith("hydra.searchpath") for a in argv):
+        return  # --multirun, --help, --cfg, extra search paths ... are Hydra's own business
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 

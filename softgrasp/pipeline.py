@@ -162,6 +162,12 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
                 if hasattr(rig, "true_pose"):
                     true_poses = np.array([rig.true_pose(c.view, c.planned).as_tuple()[:2] for c in caps])
         obj = truth if truth is not None else obj
+        if len(caps) != int(cfg.n):
+            result["notes"].append(f"n={int(cfg.n)} asked, {len(caps)} views available from the capture backend")
+            result["n"] = len(caps)
+        if truth is not None:
+            result["object"] = truth.name  # a replayed dataset names its own object
+        z = float(rig.grasp_plane_z_mm)  # a recorded rig knows the height it was recorded at
         cam = rig.camera_model
         _, curve, _ = scan_curve_samples(cam, int(cfg.perception.scan.samples))
         cones = []

@@ -78,11 +78,18 @@ def test_a_smaller_n_takes_an_evenly_spaced_subset(tmp_path):
     assert subset_indices(36, 12)[:3] == [0, 3, 6] and subset_indices(10, 3) == [0, 3, 6]
 
 
+def test_more_views_asked_than_recorded_replays_them_all(tmp_path):
+    res = run_pipeline(compose_cfg(["capture=replay", "capture.dataset=rect_prism_paper", "n=36", "execute=dryrun",
+                                    "capture.grasp_plane_z_mm=80"]), tmp_path, progress=False)
+    assert res["status"] == "ok" and res["n"] == 8 and len(res["views"]) == 8
+    assert any("n=36 asked, 8 views" in note for note in res["notes"])
+    # the grasp plane is the dataset's, not the config's
+    assert res["execute"]["plan"]["grasp_mm"][2] == pytest.approx(69.0)
+
+
 @pytest.mark.parametrize("overrides,error,needle", [
-    (["n=36"], ConfigError, "n=36, but dataset"),
     (["capture.dataset=no_such_dataset"], InputError, "available: circle_column_paper"),
     (["capture.dataset=null"], ConfigError, "capture.dataset"),
-    (["capture.grasp_plane_z_mm=80"], ConfigError, "pass capture.grasp_plane_z_mm=69"),
     (["capture.extra.camera=mine"], ConfigError, "capture.extra.camera"),
 ])
 def test_replay_refuses_with_the_key(tmp_path, overrides, error, needle):

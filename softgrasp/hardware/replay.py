@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 
 import numpy as np
 
@@ -115,12 +114,6 @@ class ReplayRig(CaptureRig):
         else:
             raise ConfigError("capture.extra.camera", f"unknown {which!r} (dataset, config)")
         self.grasp_plane_z_mm = ds.grasp_plane_z_mm
-        cfg_z = float(capture_cfg.get("grasp_plane_z_mm", ds.grasp_plane_z_mm))
-        if not math.isclose(cfg_z, ds.grasp_plane_z_mm, rel_tol=0.0, abs_tol=1e-6):
-            # the pipeline plans the grasp at capture.grasp_plane_z_mm: it must be the dataset's
-            raise ConfigError("capture.grasp_plane_z_mm",
-                              f"{cfg_z:g} mm, but {ds.root} was recorded at {ds.grasp_plane_z_mm:g} mm; "
-                              f"pass capture.grasp_plane_z_mm={ds.grasp_plane_z_mm:g}")
         h = extra.get("truth_height_mm")
         self.truth = truth_object(ds, None if h is None else float(h))
         if all(v.true_pose is not None for v in ds.views):
@@ -129,9 +122,9 @@ class ReplayRig(CaptureRig):
 
     def planned_poses(self, n: int) -> list[Pose]:
         N = len(self.dataset)
-        if n > N:
-            raise ConfigError("n", f"n={n}, but dataset {self.dataset.root} has only {N} views: "
-                                   f"pass n={N} (or fewer: an evenly spaced subset)")
+        if n > N:  # the run asks for more views than were recorded: replay them all (the result says so)
+            log.warning("replay: n=%d, but %s has %d views: replaying all %d", n, self.dataset.root, N, N)
+            n = N
         self._index = subset_indices(N, int(n))
         if n < N:
             log.info("replay: %d of %d views, dataset positions %s", n, N, self._index)
