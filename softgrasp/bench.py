@@ -42,7 +42,7 @@ import numpy as np
 
 __all__ = ["main", "run_bench", "format_tables", "STAGE_COLUMNS", "BASELINE_COLUMNS"]
 
-STAGE_COLUMNS = ("stage", "n", "image", "median_ms", "iqr_ms", "per_view_ms", "repeats")
+STAGE_COLUMNS = ("stage", "n", "image", "median_ms", "iqr_ms", "per_view_ms", "cpu_ms", "repeats")
 BASELINE_COLUMNS = ("comparison", "n", "image", "ours_ms", "baseline_ms", "ratio", "resolution", "accuracy")
 POSE = ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
         "noise=none"]
@@ -78,16 +78,22 @@ def _stats(samples: list[float]) -> dict:
     return {"median_ms": med, "iqr_ms": q3 - q1, "q1_ms": q1, "q3_ms": q3, "repeats": len(a)}
 
 
-def _repeat(fn, repeats: int, warmup: int = 1) -> tuple[list[float], object]:
+def _cpu_ms(c0: float) -> float:
+    return 1e3 * (time.process_time() - c0)
+
+
+def _repeat(fn, repeats: int, warmup: int = 1) -> tuple[list[float], object, list[float]]:
+    """Wall-clock samples (ms), the last result, and the process CPU time of each repeat (ms)."""
     out = None
     for _ in range(warmup):
         out = fn()
-    samples = []
+    samples, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         samples.append(_ms(t0))
-    return samples, out
+        cpu.append(_cpu_ms(c0))
+    return samples, out, cpu
 
 
 def _size_str(cam) -> str:
@@ -122,12 +128,17 @@ class _Bench:
         self.voxel_slab = 2 if quick else 8
         self.stages: list[dict] = []
         self.baselines: list[dict] = []
+        self.saved: dict = {}  # (n, image) -> (cones, cfg), for the profiles
+        self.voxel_full = False
+        self.voxel_check: dict | None = None
         self.log = log
         self.cfg = _compose(POSE)
 
-    def add(self, stage: str, n: int, image: str, samples: list[float], per_view: bool, **extra) -> dict:
+    def add(self, stage: str, n: int, image: str, samples: list[float], per_view: bool,
+            cpu: list[float] | None = None, **extra) -> dict:
         row = {"stage": stage, "n": n, "image": image, **_stats(samples)}
         row["per_view_ms"] = row["median_ms"] / n if per_view else None
+        row["cpu_ms"] = float(np.median(cpu)) if cpu else None
         row.update(extra)
         self.stages.append(row)
         return row
@@ -161,12 +172,13 @@ class _Bench:
         t0 = time.perf_counter()
         render_view(cam, scene, poses[0])
         self.add("render setup (rays, once)", 1, size, [_ms(t0)], False)
-        images, render_ms = [], []
+        images, render_ms, render_cpu = [], [], []
         rng = np.random.default_rng(0)
         for p in poses:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             img = render_view(cam, scene, p)
             render_ms.append(_ms(t0))
+            render_cpu.append(_cpu_ms(c0))
             images.append(apply_image_noise(img, cfg.noise, rng))
         crop = band_crop(cam, cfg.perception.scan, cfg.perception.segment, int(cfg.perception.scan.samples))
         for n in self.ns:
@@ -177,6 +189,7 @@ class _Bench:
             self.stages.append({"stage": "render", "n": n, "image": size, "median_ms": n * st["median_ms"],
                                 "iqr_ms": n * st["iqr_ms"], "q1_ms": n * st["q1_ms"], "q3_ms": n * st["q3_ms"],
                                 "repeats": len(per), "per_view_ms": st["median_ms"],
+                                "cpu_ms": n * float(np.median([render_cpu[i] for i in idx])),
                                 "note": "per-view samples (each view rendered once), scaled by n"})
             self.run_n(cam, obj, [images[i] for i in idx], [poses[i] for i in idx], crop, n, size, z)
 
@@ -196,48 +209,58 @@ class _Bench:
         # ---- perception, whole image (the pipeline's way) and band only
         seg_s, scan_s, cone_s = [], [], []
         bseg_s, bscan_s, bcone_s = [], [], []
+        cpu = {k: [] for k in ("seg", "scan", "cone", "bseg", "bscan", "bcone")}
         segs = scans = cones = band_scans = None
         for r in range(self.R_slow + 1):  # the first pass warms caches
             ts, tb = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+            cs, cb = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
             segs, scans, cones, band_scans = [], [], [], []
             for i, (img, pose) in enumerate(zip(images, poses)):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 s = segment(img, P.segment)
-                t1 = time.perf_counter()
+                t1, c1 = time.perf_counter(), time.process_time()
                 sc = scan_view(s.mask, s.score, cam, P.scan, view=i, image_bgr=img)
-                t2 = time.perf_counter()
+                t2, c2 = time.perf_counter(), time.process_time()
                 c = cone_from_pixels(cam, pose, sc.p_s, sc.p_e, i)
-                t3 = time.perf_counter()
-                for k, dt in enumerate((t1 - t0, t2 - t1, t3 - t2)):
+                t3, c3 = time.perf_counter(), time.process_time()
+                for k, (dt, dc) in enumerate(((t1 - t0, c1 - c0), (t2 - t1, c2 - c1), (t3 - t2, c3 - c2))):
                     ts[k] += dt
+                    cs[k] += dc
                 segs.append(s)
                 scans.append(sc)
                 cones.append(c)
             for i, (img, pose) in enumerate(zip(images, poses)):
                 # the band-only path: the same stage functions on the crop (softgrasp.baselines.band)
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 sub = crop_image(img, crop)
                 s = segment(sub, P.segment)
-                t1 = time.perf_counter()
+                t1, c1 = time.perf_counter(), time.process_time()
                 sc = scan_view(s.mask, s.score, crop.camera, P.scan, view=i, image_bgr=sub)
-                t2 = time.perf_counter()
+                t2, c2 = time.perf_counter(), time.process_time()
                 cone_from_pixels(crop.camera, pose, sc.p_s, sc.p_e, i)
-                t3 = time.perf_counter()
-                for k, dt in enumerate((t1 - t0, t2 - t1, t3 - t2)):
+                t3, c3 = time.perf_counter(), time.process_time()
+                for k, (dt, dc) in enumerate(((t1 - t0, c1 - c0), (t2 - t1, c2 - c1), (t3 - t2, c3 - c2))):
                     tb[k] += dt
+                    cb[k] += dc
                 band_scans.append(sc)
             if r:
                 for dst, v in zip((seg_s, scan_s, cone_s, bseg_s, bscan_s, bcone_s), ts + tb):
                     dst.append(1e3 * v)
-        self.add("segment", n, size, seg_s, True)
-        self.add("scan", n, size, scan_s, True)
-        self.add("cones", n, size, cone_s, True)
-        full = [a + b + c for a, b, c in zip(seg_s, scan_s, cone_s)]
-        self.add("perception (segment+scan+cones)", n, size, full, True)
-        self.add("segment, band only (baseline)", n, size, bseg_s, True, crop_fraction=crop.fraction)
-        self.add("scan, band only (baseline)", n, size, bscan_s, True)
-        band_s = [a + b + c for a, b, c in zip(bseg_s, bscan_s, bcone_s)]
-        self.add("perception, band only (baseline)", n, size, band_s, True, crop_fraction=crop.fraction)
+                for k, v in zip(cpu, cs + cb):
+                    cpu[k].append(1e3 * v)
+        def tot(*ls):
+            return [sum(v) for v in zip(*ls)]
+
+        self.add("segment", n, size, seg_s, True, cpu["seg"])
+        self.add("scan", n, size, scan_s, True, cpu["scan"])
+        self.add("cones", n, size, cone_s, True, cpu["cone"])
+        full = tot(seg_s, scan_s, cone_s)
+        self.add("perception (segment+scan+cones)", n, size, full, True, tot(cpu["seg"], cpu["scan"], cpu["cone"]))
+        self.add("segment, band only (baseline)", n, size, bseg_s, True, cpu["bseg"], crop_fraction=crop.fraction)
+        self.add("scan, band only (baseline)", n, size, bscan_s, True, cpu["bscan"])
+        band_s = tot(bseg_s, bscan_s, bcone_s)
+        self.add("perception, band only (baseline)", n, size, band_s, True, tot(cpu["bseg"], cpu["bscan"], cpu["bcone"]),
+                 crop_fraction=crop.fraction)
         dth = max(max(abs(a.theta_s - b.theta_s), abs(a.theta_e - b.theta_e)) for a, b in zip(scans, band_scans))
         self.compare("perception: whole image vs band only", n, size, "whole image", float(np.median(full)),
                      "band crop", float(np.median(band_s)),
@@ -245,23 +268,25 @@ class _Bench:
                      f"max |Δθ| {np.rad2deg(dth):.1e}°", note="ratio < 1: the band-only path is faster")
         self.compare("segment: whole image vs band only", n, size, "whole image", float(np.median(seg_s)),
                      "band crop", float(np.median(bseg_s)), f"{100 * crop.fraction:.1f}% of the pixels", "same mask on the band")
+        self.saved[(n, size)] = (cones, cfg)
         # ---- planning
         R3 = 3 * self.R
-        hull_s, hull = _repeat(lambda: visual_hull(cones), R3)
-        self.add("hull", n, size, hull_s, False)
-        ef_s, ef = _repeat(lambda: filter_edges(hull.vertices, hull.lines, P.edges), R3)
-        self.add("edge filter", n, size, ef_s, False)
+        hull_s, hull, hull_c = _repeat(lambda: visual_hull(cones), R3)
+        self.add("hull", n, size, hull_s, False, hull_c)
+        ef_s, ef, ef_c = _repeat(lambda: filter_edges(hull.vertices, hull.lines, P.edges), R3)
+        self.add("edge filter", n, size, ef_s, False, ef_c)
         k1, k2 = float(cfg.k1), float(cfg.k2)
-        gs_s, g = _repeat(lambda: score_grasp(hull.vertices, ef.is_real, k1, k2, cfg.grasp, centroid=hull.centroid,
+        gs_s, g, gs_c = _repeat(lambda: score_grasp(hull.vertices, ef.is_real, k1, k2, cfg.grasp, centroid=hull.centroid,
                                               face_normals=ef.face_normals), R3)
-        self.add("grasp score", n, size, gs_s, False)
+        self.add("grasp score", n, size, gs_s, False, gs_c)
         plan = [a + b + c for a, b, c in zip(hull_s, ef_s, gs_s)]
-        self.add("plan (hull+edge filter+grasp score)", n, size, plan, False)
+        self.add("plan (hull+edge filter+grasp score)", n, size, plan, False,
+                 [a + b + c for a, b, c in zip(hull_c, ef_c, gs_c)])
         # ---- grasp-score baseline: the per-angle loop, checked equal
-        loop_s, gl = _repeat(lambda: score_grasp_loop(hull.vertices, ef.is_real, k1, k2, cfg.grasp,
+        loop_s, gl, loop_c = _repeat(lambda: score_grasp_loop(hull.vertices, ef.is_real, k1, k2, cfg.grasp,
                                                       centroid=hull.centroid, face_normals=ef.face_normals),
                              self.R_slow, warmup=0)
-        self.add("grasp score, per-angle loop (baseline)", n, size, loop_s, False)
+        self.add("grasp score, per-angle loop (baseline)", n, size, loop_s, False, loop_c)
         self.compare("grasp score: vectorised vs per-angle loop", n, size, "score_grasp", float(np.median(gs_s)),
                      "Python loop", float(np.median(loop_s)), f"grid {int(cfg.grasp.grid)} + 2×201 + vertices",
                      f"|ΔJ| {abs(gl['J'] - g.J):.1e}, |Δθ| {abs(gl['theta_deg'] - g.theta_deg):.1e}°")
@@ -276,8 +301,8 @@ class _Bench:
             if iou >= IOU_TARGET:
                 break
         grid = make_grid(poly.bounds, cell)
-        g2_s, _ = _repeat(lambda: carve_grid_2d(cones, grid), self.R)
-        self.add("2-D grid carving (baseline)", n, size, g2_s, False, cell_mm=cell, cells=grid.nx * grid.ny)
+        g2_s, _, g2_c = _repeat(lambda: carve_grid_2d(cones, grid), self.R)
+        self.add("2-D grid carving (baseline)", n, size, g2_s, False, g2_c, cell_mm=cell, cells=grid.nx * grid.ny)
         self.compare("hull: polygon vs 2-D grid carving", n, size, "visual_hull", float(np.median(hull_s)),
                      "grid carving", float(np.median(g2_s)),
                      f"cell {cell} mm ({grid.nx}x{grid.ny})", f"IoU vs polygon {iou:.4f}", cell_mm=cell,
@@ -286,16 +311,19 @@ class _Bench:
         lv = np.arange(math.ceil(-z / cell), math.floor((obj.height_mm - z) / cell) + 1)
         levels = z + cell * lv  # one layer exactly in the grasp plane
         mid = int(np.flatnonzero(lv == 0)[0])
-        k = self.voxel_slab
-        slab = levels[max(mid - k // 2, 0):max(mid - k // 2, 0) + k]
-        vx_s, occ = _repeat(lambda: carve_voxels_3d(sils, cam, grid, slab), self.R_slow, warmup=0)
+        # time k layers spread evenly over the height (the grasp plane's among them): layers are
+        # carved independently, so their mean cost times the layer count is the volume's
+        k = min(self.voxel_slab, len(levels))
+        pick = sorted(set(np.linspace(0, len(levels) - 1, k).round().astype(int).tolist()) | {mid})
+        slab = levels[pick]
+        vx_s, occ, vx_c = _repeat(lambda: carve_voxels_3d(sils, cam, grid, slab), self.R_slow, warmup=0)
         layer = int(np.flatnonzero(slab == z)[0])
         v_iou = grid_iou(occ[layer], grid, poly)
         finer = make_grid(poly.bounds, cell / 2)
         v_iou_fine = grid_iou(carve_voxels_3d(sils, cam, finer, np.array([z]))[0], finer, poly)
         scale = len(levels) / len(slab)
         vox_full = [v * scale for v in vx_s]
-        self.add("3-D voxel carving (baseline)", n, size, vox_full, False, cell_mm=cell,
+        self.add("3-D voxel carving (baseline)", n, size, vox_full, False, [v * scale for v in vx_c], cell_mm=cell,
                  voxels=grid.nx * grid.ny * len(levels), slab_layers=len(slab), layers=len(levels),
                  note=f"timed on {len(slab)} of {len(levels)} layers, scaled by the layer count")
         self.compare("hull: polygon vs 3-D voxel carving", n, size, "visual_hull", float(np.median(hull_s)),
@@ -304,6 +332,13 @@ class _Bench:
                      f"grasp-plane IoU vs polygon {v_iou:.4f} ({v_iou_fine:.4f} at {cell / 2:g} mm)",
                      cell_mm=cell, iou_vs_polygon=v_iou, iou_vs_polygon_half_cell=v_iou_fine,
                      extrapolated_from_layers=len(slab))
+        if self.voxel_full and n == 36 and size == "640x480":
+            self.log(f"bench: {size} n={n}: the whole voxel volume once ({len(levels)} layers)")
+            t0 = time.perf_counter()
+            full_occ = carve_voxels_3d(sils, cam, grid, levels)
+            self.voxel_check = {"n": n, "image": size, "layers": len(levels), "measured_ms": _ms(t0),
+                                "extrapolated_ms": float(np.median(vox_full)),
+                                "occupied_voxels": int(full_occ.sum())}
         layer_ms = [v / len(slab) for v in vx_s]
         self.compare("hull: polygon vs one voxel layer (grasp plane)", n, size, "visual_hull",
                      float(np.median(hull_s)), "voxel layer", float(np.median(layer_ms)),
@@ -313,12 +348,12 @@ class _Bench:
         from .hardware.mujoco_exec import run_mujoco
 
         calls = _CallLog()
-        ex_s, ex = _repeat(lambda: run_mujoco(cfg, g, np.asarray(hull.vertices, float), obj, z, calls),
+        ex_s, ex, ex_c = _repeat(lambda: run_mujoco(cfg, g, np.asarray(hull.vertices, float), obj, z, calls),
                            self.R_slow, warmup=0)
-        self.add("execute (MuJoCo)", n, size, ex_s, False, success=bool(ex.get("success")))
+        self.add("execute (MuJoCo)", n, size, ex_s, False, ex_c, success=bool(ex.get("success")))
         trace = [c for c in calls.calls if c[0] == "trace3d"][-1:]
-        rec_s = self._logging(cam, images, segs, scans, cones, hull, ef, g, obj, z, trace)
-        self.add("rerun logging", n, size, rec_s, False)
+        rec_s, rec_c = self._logging(cam, images, segs, scans, cones, hull, ef, g, obj, z, trace)
+        self.add("rerun logging", n, size, rec_s, False, rec_c)
 
     def _logging(self, cam, images, segs, scans, cones, hull, ef, g, obj, z, trace) -> list[float]:
         from .recording import RunRecorder
@@ -329,11 +364,11 @@ class _Bench:
         th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
         h = polar_radius(np.asarray(hull.vertices, float), g.centroid, th)
         reach = 1.2 * float(self.cfg.capture.path.radius_mm)
-        out = []
+        out, cpu = [], []
         with tempfile.TemporaryDirectory(prefix="softgrasp-bench-") as d:
             for r in range(self.R_slow):
                 path = Path(d) / f"run{r}.rrd"
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 rec = RunRecorder(path, uuid.uuid4().hex, enabled=True, images=True)
                 for i, (img, s, sc, c) in enumerate(zip(images, segs, scans, cones)):
                     rec.view(i, img, s.mask, curve, sc)
@@ -347,8 +382,9 @@ class _Bench:
                     getattr(rec, name)(*a, **k)
                 rec.close()
                 out.append(_ms(t0))
+                cpu.append(_cpu_ms(c0))
                 path.unlink(missing_ok=True)
-        return out
+        return out, cpu
 
     # ---------------------------------------------------------------- runs
     def run_runs(self) -> dict:
@@ -359,24 +395,32 @@ class _Bench:
         cfg = _compose(POSE + [f"n={n}"])
         out: dict = {"n": n, "image": "640x480"}
         with tempfile.TemporaryDirectory(prefix="softgrasp-bench-run-") as d:
-            totals, timings = [], []
+            totals, timings, cpu = [], [], []
             try:
                 for r in range(1 if self.quick else self.R_slow):
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     res = run_pipeline(cfg, Path(d) / f"in{r}", progress=False)
                     totals.append(_ms(t0))
+                    cpu.append(1e3 * (time.process_time() - c0))
                     timings.append(dict(res["timings_ms"]))
-                out["in_process"] = {**_stats(totals), "timings_ms": timings[-1], "status": res["status"],
-                                     "note": "caches already warm (after the stage timings)"}
+                out["in_process"] = {**_stats(totals), "cpu_ms": float(np.median(cpu)), "timings_ms": timings[-1],
+                                     "status": res["status"],
+                                     "note": "caches already warm (after the stage timings); cpu_ms: this "
+                                             "process's CPU time (all threads), less sensitive to a loaded machine"}
             except Exception as e:  # noqa: BLE001 - a broken run is a finding, not the bench's end
                 out["in_process"] = {"median_ms": float("nan"), "status": "failed",
                                      "error": f"{type(e).__name__}: {e}"}
             if not self.quick:
                 cmd = [sys.executable, "-m", "softgrasp", "run", *POSE, f"n={n}", f"hydra.run.dir={d}/cli"]
+                import resource
+
+                ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 t0 = time.perf_counter()
                 p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
                 wall = _ms(t0)
-                cli: dict = {"wall_ms": wall, "exit_code": p.returncode}
+                ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cli: dict = {"wall_ms": wall, "exit_code": p.returncode,
+                             "cpu_ms": 1e3 * (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime)}
                 try:
                     r = json.loads((Path(d) / "cli" / "result.json").read_text())
                     cli.update(total_ms=r["timings_ms"]["total"], startup_ms=wall - r["timings_ms"]["total"],
@@ -412,11 +456,34 @@ class _Bench:
         one_pass()
         return _profile(one_pass, per=n)
 
-    def profile_call(self, fn, per: int = 1) -> list[dict]:
-        return _profile(fn, per=per)
+    def profile_plan(self, n: int = 36, image: str = "640x480", loops: int = 30) -> list[dict]:
+        """cProfile of hull + edge filter + grasp score, per call."""
+        from .stages.edge_filter import filter_edges
+        from .stages.grasp_score import score_grasp
+        from .stages.hull import visual_hull
+
+        cones, cfg = self.saved[(n, image)]
+
+        def plan():
+            for _ in range(loops):
+                h = visual_hull(cones)
+                ef = filter_edges(h.vertices, h.lines, cfg.perception.edges)
+                score_grasp(h.vertices, ef.is_real, float(cfg.k1), float(cfg.k2), cfg.grasp, centroid=h.centroid,
+                            face_normals=ef.face_normals)
+
+        return _profile(plan, per=loops)
+
+    def profile_run(self, n: int = 36) -> list[dict]:
+        """cProfile of one whole run (in-process, warm): softgrasp's functions by cumulative time."""
+        from .pipeline import run_pipeline
+
+        cfg = _compose(POSE + [f"n={n}"])
+        with tempfile.TemporaryDirectory(prefix="softgrasp-bench-prof-") as d:
+            return _profile(lambda: run_pipeline(cfg, Path(d), progress=False), sort="cumtime", top=20,
+                            only=("softgrasp", "matplotlib/pyplot", "rerun/"))
 
 
-def _profile(fn, per: int = 1, top: int = 12) -> list[dict]:
+def _profile(fn, per: int = 1, top: int = 12, sort: str = "tottime", only: tuple[str, ...] | None = None) -> list[dict]:
     pr = cProfile.Profile()
     pr.enable()
     fn()
@@ -424,9 +491,11 @@ def _profile(fn, per: int = 1, top: int = 12) -> list[dict]:
     st = pstats.Stats(pr, stream=io.StringIO())
     rows = []
     for (file, line, func), (cc, nc, tt, ct, _) in st.stats.items():
+        if only is not None and not any(o in file for o in only):
+            continue
         rows.append({"function": f"{Path(file).name}:{line}({func})", "calls": nc / per,
                      "tottime_ms": 1e3 * tt / per, "cumtime_ms": 1e3 * ct / per})
-    rows.sort(key=lambda r: -r["tottime_ms"])
+    rows.sort(key=lambda r: -r[f"{sort}_ms"])
     return rows[:top]
 
 
@@ -442,26 +511,37 @@ def _targets(b: _Bench, run: dict) -> list[dict]:
     img = "640x480"
     out = []
 
-    def target(name, value, limit, better, what, n_=n):
+    def target(name, value, limit, better, what, n_=n, cpu=None):
         met = None if value is None or not math.isfinite(value) else (value < limit if better == "<" else value >= limit)
-        out.append({"target": name, "what": what, "n": n_, "image": img, "value": value,
+        out.append({"target": name, "what": what, "n": n_, "image": img, "value": value, "value_cpu": cpu,
                     "limit": f"{better} {limit:g}", "met": met})
+
+    def per_view_cpu(row):
+        return row["cpu_ms"] / row["n"] if row and row.get("cpu_ms") is not None else None
 
     p = _pick(b.stages, "stage", "perception (segment+scan+cones)", n, img)
     target("perception_per_view_ms", p["per_view_ms"] if p else None, TARGETS["perception_per_view_ms"], "<",
-           "segment + scan + cones per view, whole image (the pipeline's path), ms")
+           "segment + scan + cones per view, whole image (the pipeline's path), ms", cpu=per_view_cpu(p))
     pb = _pick(b.stages, "stage", "perception, band only (baseline)", n, img)
     target("perception_band_per_view_ms", pb["per_view_ms"] if pb else None, TARGETS["perception_per_view_ms"],
-           "<", "the same on the scan band only (softgrasp.baselines.band), ms")
+           "<", "the same on the scan band only (softgrasp.baselines.band), ms", cpu=per_view_cpu(pb))
     p = _pick(b.stages, "stage", "plan (hull+edge filter+grasp score)", n, img)
-    target("plan_ms", p["median_ms"] if p else None, TARGETS["plan_ms"], "<", "hull + edge filter + grasp score, ms")
+    target("plan_ms", p["median_ms"] if p else None, TARGETS["plan_ms"], "<", "hull + edge filter + grasp score, ms",
+           cpu=p.get("cpu_ms") if p else None)
     v = _pick(b.baselines, "comparison", "hull: polygon vs 3-D voxel carving", n, img)
     target("voxel_ratio", v["ratio"] if v else None, TARGETS["voxel_ratio"], ">=",
            "3-D voxel carving time / polygon intersection time, same cell")
     total = run.get("cli", {}).get("total_ms", run["in_process"]["median_ms"])
+    cpu = run["in_process"].get("cpu_ms")
     target("run_s", total / 1e3, TARGETS["run_s"], "<",
            "one run with the recording, after start-up (result.json timings_ms.total"
-           + (" of a CLI run)" if "cli" in run else ", in-process)"), n_=run["n"])
+           + (" of a CLI run)" if "cli" in run else ", in-process)") + "; value_cpu: in-process CPU time",
+           n_=run["n"], cpu=None if cpu is None else cpu / 1e3)
+    cap = run.get("cli", run["in_process"]).get("timings_ms", {}).get("capture")
+    if cap is not None and math.isfinite(total):
+        target("run_without_render_s", (total - cap) / 1e3, TARGETS["run_s"], "<",
+               "the same run less its capture stage (the simulator's rendering; a real rig's camera and arm "
+               "take its place)", n_=run["n"])
     return out
 
 
@@ -490,7 +570,8 @@ def format_tables(result: dict) -> str:
              "", "targets:"]
     for t in result["targets"]:
         met = {True: "met", False: "MISSED", None: "n/a"}[t["met"]]
-        parts.append(f"  {t['target']:<28} {_fmt(t['value']):>8} (target {t['limit']}, n={t['n']}) {met}")
+        cpu = "" if t.get("value_cpu") is None else f", CPU {_fmt(t['value_cpu'])}"
+        parts.append(f"  {t['target']:<28} {_fmt(t['value']):>8} (target {t['limit']}, n={t['n']}{cpu}) {met}")
     return "\n".join(parts)
 
 
@@ -509,7 +590,12 @@ def plot_scaling(result: dict, path: Path) -> None:
     ns = sorted({r["n"] for r in rows if r["stage"] == "hull"})
     sizes = sorted({r["image"] for r in rows if r["stage"] == "hull"}, key=lambda s: math.prod(map(int, s.split("x"))))
     n_ref = 36 if 36 in ns else ns[-1]
+    from matplotlib.ticker import NullFormatter
+
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), sharey=True)
+    colours = plt.get_cmap("tab20").colors
+    for ax in axes:
+        ax.set_prop_cycle(color=[colours[(2 * i) % 20 + (i // 10) % 2] for i in range(len(names))])
     for name in names:
         style = "--" if "baseline" in name else "-"
         pts = [(r["n"], r["median_ms"], r["q1_ms"], r["q3_ms"]) for n in ns for r in rows
@@ -529,6 +615,7 @@ def plot_scaling(result: dict, path: Path) -> None:
     axes[1].set_xticks([math.prod(map(int, s.split("x"))) / 1e6 for s in sizes], sizes)
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
+        ax.xaxis.set_minor_formatter(NullFormatter())
     axes[1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     fig.tight_layout()
     buf = io.BytesIO()
@@ -537,13 +624,15 @@ def plot_scaling(result: dict, path: Path) -> None:
     write_bytes(path, buf.getvalue())
 
 
-def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = True, log=print) -> dict:
+def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = True, log=print,
+              voxel_full: bool = False) -> dict:
     """Measure everything; the dict bench.json holds."""
     import numpy
 
     load0 = os.getloadavg()
     t_start = time.perf_counter()
     b = _Bench(quick, repeats, log=log)
+    b.voxel_full = voxel_full
     for w, h in b.sizes:
         b.run_size(w, h)
     log("bench: whole runs")
@@ -551,9 +640,14 @@ def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = T
     targets = _targets(b, run)
     profiles = {}
     if profile and not quick:
-        for t in targets:
-            if t["met"] is False and t["target"] == "perception_per_view_ms":
-                profiles["perception_per_view"] = b.profile_perception(36)
+        missed = {t["target"] for t in targets if t["met"] is False}
+        log(f"bench: profiling the missed targets {sorted(missed)}")
+        if "perception_per_view_ms" in missed:
+            profiles["perception_per_view"] = b.profile_perception(36)
+        if "plan_ms" in missed and (36, "640x480") in b.saved:
+            profiles["plan"] = b.profile_plan(36)
+        if "run_s" in missed:
+            profiles["run"] = b.profile_run(36)
     return {
         "schema": "softgrasp-bench/1", "quick": quick,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -564,6 +658,7 @@ def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = T
                               b.R_slow},
                   "cameras": "fx, fy x (width/640); cx, cy moved to the image centre"},
         "stages": b.stages, "baselines": b.baselines, "targets": targets, "run": run, "profiles": profiles,
+        "voxel_full_volume": b.voxel_check,
         "bench_wall_s": time.perf_counter() - t_start,
     }
 
@@ -575,6 +670,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plot", default=None, help="also write the scaling plot (PNG) there")
     ap.add_argument("--repeats", type=int, default=None, help="repeats of the cheap stages / 3")
     ap.add_argument("--no-profile", action="store_true", help="skip the profiles of missed targets")
+    ap.add_argument("--voxel-full", action="store_true",
+                    help="also carve the whole voxel volume once (n=36, 640x480) to check the layer extrapolation")
     try:
         args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     except SystemExit as e:  # argparse already printed its one line
@@ -587,7 +684,7 @@ def main(argv: list[str] | None = None) -> int:
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    result = run_bench(args.quick, args.repeats, profile=not args.no_profile, log=log)
+    result = run_bench(args.quick, args.repeats, profile=not args.no_profile, log=log, voxel_full=args.voxel_full)
     print(format_tables(result))
     write_json(args.out, result)
     print(f"softgrasp: wrote {args.out}")
