@@ -25,6 +25,7 @@ __all__ = ["ConvexPiece", "SceneObject", "build_object", "PAPER_OBJECTS"]
 
 PAPER_OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
 _CURVE_SEGMENTS = 2048  # chord error 18 mm * (1 - cos(pi/2048)) = 2e-5 mm
+_MIN_EDGE_MM = 1e-6  # shorter polygon edges have no direction (their normals would be 0/0)
 
 
 @dataclass(frozen=True)
@@ -99,6 +100,11 @@ def _validate_polygon(verts: np.ndarray, key: str) -> Polygon:
         raise ConfigError(key, f"need at least 3 [x, y] vertices in mm, got shape {verts.shape}")
     if not np.all(np.isfinite(verts)):
         raise ConfigError(key, "vertices must be finite numbers")
+    gaps = np.linalg.norm(np.roll(verts, -1, axis=0) - verts, axis=1)
+    if gaps.min() < _MIN_EDGE_MM:
+        k = int(np.argmin(gaps))
+        raise ConfigError(key, f"vertices {k} and {(k + 1) % len(verts)} coincide (closer than "
+                               f"{_MIN_EDGE_MM:g} mm): an edge needs a length")
     shp = Polygon(verts)
     if not shp.is_valid or shp.area < 1.0:
         raise ConfigError(key, "the vertices do not form a simple polygon of positive area "

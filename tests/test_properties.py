@@ -66,10 +66,13 @@ def convex_sections(draw, r_min=12.0, r_max=40.0):
     ang = np.sort(np.array(draw(st.lists(st.floats(0, 2 * np.pi), min_size=k, max_size=k, unique=True))))
     rad = np.array(draw(st.lists(st.floats(r_min, r_max), min_size=k, max_size=k)))
     hull = MultiPoint(np.stack([rad * np.cos(ang), rad * np.sin(ang)], 1)).convex_hull
-    if hull.geom_type != "Polygon" or hull.area < 150.0 or hull.area < 0.15 * hull.length**2 / (4 * np.pi):
-        pts = np.array([[-20.0, -15.0], [25.0, -12.0], [5.0, 22.0]])  # a thin or degenerate draw: a triangle
-    else:
+    pts = None
+    if hull.geom_type == "Polygon" and hull.area >= 150.0 and hull.area >= 0.15 * hull.length**2 / (4 * np.pi):
         pts = np.asarray(shapely.orient_polygons(hull).exterior.coords)[:-1]
+        if np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1).min() < 0.5:
+            pts = None  # near-coincident corners: a real prism has none (build_object refuses < 1e-6 mm)
+    if pts is None:  # a thin or degenerate draw: a triangle
+        pts = np.array([[-20.0, -15.0], [25.0, -12.0], [5.0, 22.0]])
     pose = (draw(st.floats(-20, 20)), draw(st.floats(-20, 20)), draw(st.floats(-180, 180)))
     return pts, pose
 
@@ -218,6 +221,15 @@ def test_alpha_in_range_on_exact_cone_hulls(section, cams):
     assert 0.0 <= g.alpha_deg <= 90.0
     assert np.all((g.curve_alpha >= 0.0) & (g.curve_alpha <= 90.0 + 1e-9))
     assert g.J <= g.curve_J.min() + 1e-12
+
+
+def test_coincident_vertices_are_refused():
+    """Regression (found by the grasp property): two vertices 1e-307 mm apart passed shapely's
+    validity check, and the renderer's half-planes divided 0 by 0 (a RuntimeWarning, NaN normals)."""
+    from softgrasp.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="coincide"):
+        make_object([[1.4, -11.9], [12.0, 0.0], [12.0, 1.3e-307], [-3.8, 11.4], [-11.9, -1.1]])
 
 
 # ------------------------------------------------------------- non-convex L
