@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import shapely
@@ -36,6 +38,16 @@ from softgrasp.stages.segment import segment
 
 from .conftest import compose_cfg
 from .helpers import angle_diff_deg
+
+# hypothesis's pytest plugin imports its patch writer (libcst -> mypy_extensions) only to report a
+# failure, and that import warns (DeprecationWarning): with warnings as errors the report itself
+# crashes as an INTERNALERROR that hides the falsifying example.  Import it once, quietly, here.
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", DeprecationWarning)
+    try:
+        import hypothesis.extra._patching  # noqa: F401
+    except ImportError:  # pragma: no cover - libcst not installed: nothing to pre-import
+        pass
 
 # derandomized (the same examples every run) and without shrinking, which would re-run renders
 # and hulls for minutes: a failure is reported with the example that was generated.
