@@ -46,6 +46,10 @@ def _task(cfg) -> dict:
     log = logging.getLogger("softgrasp")
     try:
         res = run_pipeline(cfg, run_dir, progress=single)
+    except KeyboardInterrupt:
+        # result.json already says "interrupted" and run.rrd holds what was logged
+        print(f"softgrasp: interrupted; {run_dir / 'result.json'} records it", file=sys.stderr)
+        raise SystemExit(130) from None
     except SoftgraspError as e:
         print(f"softgrasp: error: {e}", file=sys.stderr)
         if single:

@@ -76,8 +76,8 @@ def build_camera(cfg) -> CameraModel:
                           max_elevation_deg=float(c.max_elevation_deg),
                           min_depression_deg=float(c.min_depression_deg))
         cam.validate()
-    except ValueError as e:
-        key = str(e).split(":")[0]
+    except (TypeError, ValueError) as e:
+        key = str(e).split(":")[0] if str(e).startswith("camera") else "camera"
         raise ConfigError(key, str(e).split(":", 1)[-1].strip()) from None
     return cam
 
