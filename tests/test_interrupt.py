@@ -114,7 +114,8 @@ def test_sigint_to_the_cli_leaves_an_interrupted_result(tmp_path):
         if p.poll() is None:
             p.kill()
             p.communicate()
-    assert p.returncode != 0
+    assert p.returncode == 130
+    assert "Traceback" not in err and "softgrasp: interrupted" in err
     res = json.loads((run / "result.json").read_text())
     assert res["status"] == "interrupted" and res["error"]["type"] == "KeyboardInterrupt"
     paths, ids = read_entity_paths(run / "run.rrd")
