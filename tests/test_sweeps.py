@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -185,6 +186,37 @@ def test_launcher_configs_extend_the_plugins():
         cfg = compose(config_name="config", return_hydra_config=True)
         assert cfg.hydra.callbacks.summary._target_ == "softgrasp.sweeps.callback.SummaryCallback"
     GlobalHydra.instance().clear()
+
+
+def test_slurm_example_makes_a_valid_batch_script(tmp_path, monkeypatch):
+    """The SLURM config through the plugin's parameter mapping into submitit's sbatch script."""
+    import submitit
+    from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf
+    from omegaconf import OmegaConf
+    from submitit.slurm import slurm
+
+    (tmp_path / "srun").write_text("#!/bin/sh\nexit 0\n")  # submitit insists on finding srun
+    (tmp_path / "srun").chmod(0o755)
+    monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ['PATH']}")
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["hydra/launcher=slurm", f"hydra.sweep.dir={tmp_path}/sw"],
+                      return_hydra_config=True)
+    GlobalHydra.instance().clear()
+    lc = OmegaConf.to_container(cfg.hydra.launcher, resolve=True)
+    lc.pop("_target_")
+    # as SlurmLauncher.launch maps them (hydra_submitit_launcher/submitit_launcher.py)
+    ex = submitit.AutoExecutor(cluster="slurm", folder=lc.pop("submitit_folder"),
+                               slurm_max_num_timeout=lc.pop("max_num_timeout"))
+    base = set(OmegaConf.structured(BaseQueueConf).keys())
+    ex.update_parameters(**{k if k in base else f"slurm_{k}": v for k, v in lc.items()})
+    script = slurm._make_sbatch_string(command="python -m submitit.core._submit x", folder=str(tmp_path),
+                                       map_count=200, **ex._executor.parameters)
+    for line in ("#SBATCH --array=0-199%64", "#SBATCH --partition=cpu", "#SBATCH --cpus-per-task=1",
+                 "#SBATCH --mem=2GB", "#SBATCH --time=20", "#SBATCH --job-name=softgrasp",
+                 "export OMP_NUM_THREADS=1"):
+        assert line in script
 
 
 def test_camera_rays_are_built_once_per_process(monkeypatch, tmp_path):

@@ -94,7 +94,7 @@ def grouped_summary(df: pd.DataFrame) -> str:
 
 # ------------------------------------------------------------------------------ plots
 def _series(ok: pd.DataFrame, x: str, y: str, by: list[str]):
-    """[(label, xs, mean, std)] of y against x, one series per combination of ``by``."""
+    """[(label, xs, mean, std, raw x, raw y)] of y against x, one series per combination of ``by``."""
     by = [b for b in by if b in ok.columns and ok[b].notna().any()]
     d = pd.DataFrame({"x": _num(ok[x]), "y": _value(ok[y])})
     d["series"] = ok[by].astype(str).agg(" / ".join, axis=1).to_numpy() if by else ""
@@ -103,7 +103,7 @@ def _series(ok: pd.DataFrame, x: str, y: str, by: list[str]):
     for label, g in d.groupby("series", sort=True):
         a = g.groupby("x")["y"].agg(["mean", "std", "count"]).sort_index()
         out.append((str(label), a.index.to_numpy(float), a["mean"].to_numpy(float),
-                    a["std"].fillna(0.0).to_numpy(float)))
+                    a["std"].fillna(0.0).to_numpy(float), g["x"].to_numpy(float), g["y"].to_numpy(float)))
     return out, by
 
 
@@ -111,15 +111,21 @@ def _varies(ok: pd.DataFrame, col: str) -> bool:
     return col in ok.columns and len(set(_num(ok[col])[np.isfinite(_num(ok[col]))])) > 1
 
 
-def _draw(ax, series, xlabel: str, ylabel: str, by: list[str], logx: bool) -> None:
-    for label, xs, m, s in series:
-        ax.errorbar(xs, m, yerr=s, marker="o", ms=4, capsize=3, lw=1.2, label=label or None)
+def _draw(ax, series, xlabel: str, ylabel: str, by: list[str], logx: bool, runs: bool = False,
+          legend: bool = True) -> None:
+    """Mean ± std per x; with ``runs`` the individual runs as faint dots and the mean as a line."""
+    for label, xs, m, s, rx, ry in series:
+        if runs:
+            (line,) = ax.plot(xs, m, marker="o", ms=4, lw=1.2, label=label or None)
+            ax.plot(rx, ry, ".", color=line.get_color(), alpha=0.35, ms=5)
+        else:
+            ax.errorbar(xs, m, yerr=s, marker="o", ms=4, capsize=3, lw=1.2, label=label or None)
     if logx:
         ax.set_xscale("log")
     ax.set(xlabel=xlabel, ylabel=ylabel)
     ax.grid(alpha=0.3)
-    if any(lbl for lbl, *_ in series):
-        ax.legend(title=" / ".join(by), fontsize=7, title_fontsize=7, loc="best")
+    if legend and any(lbl for lbl, *_ in series):
+        ax.legend(title=" / ".join(by), fontsize=7, title_fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
 
 
 def _logx(xs: np.ndarray) -> bool:
@@ -146,11 +152,13 @@ def make_plots(df: pd.DataFrame) -> tuple[dict[str, bytes], list[str]]:
         skipped.append("iou_hausdorff_vs_n: no run knows its truth (metrics.iou)")
     else:
         fig, axes = plt.subplots(1, len(have), figsize=(5.2 * len(have), 3.6), squeeze=False)
-        for ax, (col, ylab) in zip(axes[0], [(c, {"metrics.iou": "IoU vs truth",
-                                                  "metrics.hausdorff_mm": "Hausdorff vs truth [mm]"}[c])
-                                             for c in have]):
+        labels = {"metrics.iou": "IoU vs truth", "metrics.hausdorff_mm": "Hausdorff vs truth [mm]"}
+        ns = np.unique(_num(ok["n"])[np.isfinite(_num(ok["n"]))])
+        for i, (ax, col) in enumerate(zip(axes[0], have)):
             series, by = _series(ok, "n", col, ["object", "noise"])
-            _draw(ax, series, "n (views)", ylab, by, logx=False)
+            _draw(ax, series, "n (views)", labels[col], by, logx=False, legend=i == len(have) - 1)
+            if len(ns) <= 12:
+                ax.set_xticks(ns)
         fig.suptitle("hull accuracy vs number of views (mean ± std over the other keys)", fontsize=9)
         pngs["iou_hausdorff_vs_n"] = figure_png(fig)
 
@@ -166,7 +174,9 @@ def make_plots(df: pd.DataFrame) -> tuple[dict[str, bytes], list[str]]:
         else:
             fig, ax = plt.subplots(figsize=(5.2, 3.6))
             series, by = _series(ok, "k2", col, by_k2)
-            _draw(ax, series, "k2 (weight of α)", ylab, by, logx)
+            _draw(ax, series, "k2 (weight of α)", ylab, by, logx, runs=name == "grasp_theta_vs_k2")
+            ax.set_title("mean over runs (dots: each run)" if name == "grasp_theta_vs_k2"
+                         else "mean ± std over the other keys", fontsize=9)
             pngs[name] = figure_png(fig)
     sim = ok[ok["execute.simulated"].fillna(False).astype(bool)] if "execute.simulated" in ok.columns else ok.iloc[:0]
     if not k2_varies:
