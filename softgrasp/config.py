@@ -179,6 +179,7 @@ class ExecuteConfig:
 class RecordingConfig:
     enabled: bool = True
     images: bool = True  # log every view's image and mask (the largest part of run.rrd)
+    plots: bool = True  # write plots/*.png (a quarter of a warm run's time: turn off in big sweeps)
 
 
 @dataclass

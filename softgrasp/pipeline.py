@@ -263,6 +263,8 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
         rec.grasp(z, g.contacts, g.centroid, plan.tip_targets_mm, float(cfg.execute.tip_radius_mm),
                   f"θ={g.theta_deg:.1f}° J={g.J:.4f}")
         rec.curves(np.rad2deg(th), h, g.curve_phi_deg, g.curve_J, g.theta_deg)
+    if not cfg.recording.plots:
+        return
     with timer("plots"):
         pngs = plots.run_plots(run_dir / "plots", np.rad2deg(th), h, g, np.asarray(vertices), np.asarray(is_real),
                                None if obj is None else obj.polygon, cams)

@@ -84,7 +84,9 @@ def grasp_metrics(grasp: GraspResult, truth: SceneObject, k1: float, k2: float, 
     best = score_grasp(V, real, k1, k2, grasp_cfg)
     return {
         "grasp_theta_error_deg": float(np.rad2deg(diff.min())),
-        "J_regret": Jc - Jmin,
+        # a chosen chord off the true centroid can score below every line through it (assumption (1)
+        # of the paper admits only those): no regret then
+        "J_regret": max(0.0, Jc - Jmin),
         "J_true_chosen": Jc,
         "J_true_optimum": Jmin,
         "theta_true_optimum_deg": best.theta_deg,

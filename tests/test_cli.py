@@ -88,3 +88,9 @@ def test_polygon_and_oracle_commands_of_the_issue(tmp_path):
     assert p.returncode == 0, p.stderr
     res = json.loads((tmp_path / "orc" / "result.json").read_text())
     assert res["metrics"]["iou"] == pytest.approx(1.0) and res["grasp"]["d_mm"] == pytest.approx(36.0, abs=1e-3)
+
+
+def test_plots_can_be_turned_off_for_big_sweeps(tmp_path):
+    p = sh(RUN + ["n=6", "execute=dryrun", "recording.plots=false", f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert not (tmp_path / "run" / "plots").exists() and (tmp_path / "run" / "result.json").is_file()
