@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from hydra.utils import instantiate
+from shapely.geometry import Polygon
 from omegaconf import OmegaConf
 
 from . import plots
@@ -213,8 +214,6 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
     if obj is not None and not obj.is_convex:
         result["notes"].append("the object is not convex: its concavities are invisible from outside, "
                                "so the hull is only an outer bound of the cross-section")
-    from shapely.geometry import Polygon
-
     hull_poly = Polygon(vertices)
     result["hull"] = {"vertices_mm": vertices, "centroid_mm": centroid, "area_mm2": hull_poly.area,
                       "n_vertices": len(vertices)}
