@@ -1,26 +1,33 @@
-"""Calibrate an omnidirectional camera from chessboard images (``cv2.omnidir``).
+"""Calibrate an omnidirectional camera from chessboard images.
 
 Pipeline: find the board's inner corners in each image (cv2.findChessboardCornersSB,
 or cv2.findChessboardCorners where it finds nothing, both refined by
-cv2.cornerSubPix with a window sized to each corner), then fit the unified (Mei) model with
-``cv2.omnidir.calibrate``.  The result is a :class:`~softgrasp.camera_model.CameraModel`
-(K, D, ξ in the camera frame of DESIGN.md §2), the RMS reprojection error, each
-used image's own RMS error, and every rejected image with the reason.
+cv2.cornerSubPix with a window sized to each corner); fit the unified (Mei) model
+with ``cv2.omnidir.calibrate`` as a start; then refine every view together
+(:mod:`softgrasp.omni_refine`): the views cv2.omnidir's initialisation dropped get
+a pose from the start camera's rays, and one bounded least-squares fit (scipy)
+refines all intrinsics and poses, with ξ held within what the mirror allows.  The
+result is a :class:`~softgrasp.camera_model.CameraModel` (K, D, ξ in the camera
+frame of DESIGN.md §2), the RMS reprojection error, each used image's own RMS, every
+rejected image with the reason, and how well the images determine ξ.
 
 The camera file written by :func:`write_camera_file` holds a ``camera:`` block
 exactly like a dataset.yaml's (``CameraModel.to_dict``) and a ``calibration:``
 block that says where the numbers came from.
 
-On ξ: with the radial distortion k1, k2 free, ξ trades off against the focal
-length and k1 along an almost flat valley of the reprojection error (on the
-shipped parabolic-mirror images, every ξ from 0.9 to 1.3 fits within 0.002 px
-RMS of the best).  The pixel-to-ray mapping, which is all the pipeline uses, is
-the same along that valley; ξ itself is only pinned down by fixing the
-distortion (``fix=k1,k2,p1,p2``) or by fixing ξ = 1 for a parabolic mirror
-(``fix=xi``: cv2.omnidir starts from ξ = 1 and keeps it).
+On ξ (``mirror=``): with the radial distortion k1, k2 free, ξ trades off against the
+focal length and k1 along an almost flat valley of the reprojection error, with
+shallow side minima (cv2.omnidir alone stops at ξ = 1.27 on the shipped parabolic
+images; their own optimum is ξ = 1.02, and every ξ from 0.92 to 1.34 fits within
+the noise).  So ξ is bounded by the mirror: ``catadioptric`` (default) 0 ≤ ξ ≤ 1,
+which every central catadioptric mirror satisfies (ξ = 1: a paraboloid);
+``parabolic`` ξ = 1; ``free`` 0 ≤ ξ ≤ 1.5 (a fisheye approximated by the unified
+model).  The profile of the fit along ξ (``xi_support``) is reported whatever the
+bound, and a warning says when the images exclude the mirror's range.  The
+pixel-to-ray mapping, which is all the pipeline uses, is the same along the valley.
 
 CLI: ``python -m softgrasp calibrate <image folder> board=8x6 square_mm=42
-[out=camera.yaml] [fix=skew]``.
+[out=camera.yaml] [mirror=catadioptric|parabolic|free] [fix=skew]``.
 """
 
 from __future__ import annotations
@@ -37,11 +44,12 @@ import numpy as np
 import yaml
 
 from .camera_model import CameraModel
+from .omni_refine import MIRRORS, XiSupport, fit_all_views, pose_from_rays, refine_pose, view_rms
 from .dataset import atomic_write_text, resolve_dataset, yaml_key_line
 from .errors import InputError, SoftgraspError
 
 __all__ = [
-    "Detection", "RejectedImage", "CalibrationResult", "FIX_FLAGS", "DEFAULT_FIX",
+    "Detection", "RejectedImage", "CalibrationResult", "FIX_FLAGS", "DEFAULT_FIX", "DEFAULT_MIRROR", "MIRRORS",
     "flags_from_fix", "detect_corners", "calibrate_detections", "calibrate_images",
     "write_camera_file", "read_camera_file", "list_images", "main",
 ]
@@ -59,6 +67,15 @@ FIX_FLAGS: dict[str, int] = {
 }
 #: fixed by default: sensor pixels are square-cornered (skew 0); everything else is fitted
 DEFAULT_FIX: tuple[str, ...] = ("skew",)
+#: by default ξ is bounded to what a central catadioptric mirror can have (0 ≤ ξ ≤ 1)
+DEFAULT_MIRROR = "catadioptric"
+#: a view cv2.omnidir dropped is put back when a pose-only fit with the start camera
+#: reaches this RMS (px); on the shipped images those views reach 0.42 px
+MAX_POSE_RMS_PX = 5.0
+#: after the joint fit a view is dropped as misdetected when its RMS exceeds both
+#: OUTLIER_MIN_PX and OUTLIER_RATIO times the median of the other views
+OUTLIER_MIN_PX = 1.0
+OUTLIER_RATIO = 4.0
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
@@ -109,7 +126,7 @@ class CalibrationResult:
             frame of DESIGN.md §2; mounting tilt 0 and the default mirror limits,
             which a chessboard calibration does not measure.
         rms_px: RMS reprojection error over every corner of the used images, px
-            (as cv2.omnidir.calibrate returns it; recomputed and equal).
+            (√ mean |projected − detected|²), after the joint refinement.
         per_image_rms_px: RMS reprojection error of each used image, px, by path.
         rejected: the images not used, with the reason.
         board: (cols, rows) inner corners.
@@ -118,7 +135,13 @@ class CalibrationResult:
         used: the images the fit used, in the order of ``rvecs``/``tvecs``.
         rvecs, tvecs: board-to-camera pose of each used image (Rodrigues rad, mm).
         fixed: names of the parameters held fixed (see FIX_FLAGS).
-        flags: the cv2.omnidir flags that were passed.
+        flags: the cv2.omnidir flags of the start.
+        mirror: the mirror type (a key of MIRRORS) that bounded ξ.
+        xi_bounds: (lo, hi) of ξ in the fit.
+        xi_at_bound: ξ ended on a bound (the images would have it beyond).
+        xi_support: the ξ range these images cannot tell apart from the best fit.
+        cv2_rms_px: cv2.omnidir.calibrate's own RMS (over cv2_used), px: the start.
+        cv2_used: the images cv2.omnidir.calibrate kept.
     """
 
     camera: CameraModel
@@ -133,13 +156,28 @@ class CalibrationResult:
     tvecs: list[np.ndarray] = field(repr=False)
     fixed: tuple[str, ...] = DEFAULT_FIX
     flags: int = cv2.omnidir.CALIB_FIX_SKEW
+    mirror: str = DEFAULT_MIRROR
+    xi_bounds: tuple[float, float] = MIRRORS[DEFAULT_MIRROR]
+    xi_at_bound: bool = False
+    xi_support: XiSupport | None = field(default=None, repr=False)
+    cv2_rms_px: float = math.nan
+    cv2_used: list[str] = field(default_factory=list, repr=False)
 
     def calibration_block(self) -> dict:
         """The ``calibration:`` block of a camera file (plain YAML types)."""
+        sup = self.xi_support
         return {
-            "method": "cv2.omnidir.calibrate",
+            "method": "cv2.omnidir.calibrate start, joint bounded refinement of every view "
+                      "(scipy.optimize.least_squares)",
             "opencv_version": cv2.__version__,
             "rms_px": float(self.rms_px),
+            "mirror": self.mirror,
+            "xi_bounds": [float(b) for b in self.xi_bounds],
+            "xi_at_bound": bool(self.xi_at_bound),
+            "xi_supported_range": None if sup is None else {
+                "lo": round(sup.lo, 4), "hi": round(sup.hi, 4), "lo_open": sup.lo_open, "hi_open": sup.hi_open,
+                "best_xi": round(sup.best_xi, 4), "level": sup.level},
+            "cv2_start": {"rms_px": float(self.cv2_rms_px), "images": [Path(p).name for p in self.cv2_used]},
             "per_image_rms_px": {Path(p).name: float(e) for p, e in self.per_image_rms_px.items()},
             "rejected": [{"image": Path(r.path).name, "reason": r.reason} for r in self.rejected],
             "board": [int(self.board[0]), int(self.board[1])],
@@ -241,20 +279,30 @@ def detect_corners(path: str | Path, board: tuple[int, int]) -> Detection:
 
 def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int], square_mm: float,
                          flags: int | None = None, fixed: Sequence[str] | None = None,
-                         where: str | Path | None = None) -> CalibrationResult:
+                         where: str | Path | None = None, mirror: str = DEFAULT_MIRROR) -> CalibrationResult:
     """Fit the unified model to detected corners.
+
+    cv2.omnidir.calibrate gives the start; every view with a board then gets a pose
+    and one bounded least-squares fit refines all views together (see the module
+    docstring and :mod:`softgrasp.omni_refine`).
 
     Args:
         detections: one per source image (those without corners become rejections).
         board: (cols, rows) inner corners.
         square_mm: square side, mm (sets the unit of the board poses only).
-        flags: cv2.omnidir flags; default ``flags_from_fix(fixed)``.
+        flags: cv2.omnidir flags of the start; default ``flags_from_fix(fixed)``.
         fixed: parameter names to hold fixed (default DEFAULT_FIX); recorded in the result.
         where: the folder named in errors (default: the images' common parent).
+        mirror: a key of MIRRORS, the bounds of ξ: "catadioptric" 0 ≤ ξ ≤ 1,
+            "parabolic" ξ = 1, "free" 0 ≤ ξ ≤ 1.5.
 
     Raises:
         InputError: fewer than MIN_VIEWS usable views, before or after the calibration.
+        ValueError: an unknown mirror.
     """
+    if mirror not in MIRRORS:
+        raise ValueError(f"unknown mirror {mirror!r} (known: {', '.join(MIRRORS)})")
+    xi_bounds = MIRRORS[mirror]
     if flags is None:
         fixed = tuple(DEFAULT_FIX if fixed is None else fixed)
         flags = flags_from_fix(fixed)
@@ -290,60 +338,80 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
     obj = _board_points(board, square_mm)
     obj_pts = [obj.copy() for _ in found]
     img_pts = [d.corners.reshape(1, -1, 2).astype(np.float64) for d in found]
+    cv_flags = flags | (FIX_FLAGS["xi"] if xi_bounds[0] == xi_bounds[1] == 1.0 else 0)
     try:
-        rms, K, xi, D, rvecs, tvecs, idx = cv2.omnidir.calibrate(
-            obj_pts, img_pts, size, None, None, None, flags, _CRITERIA)
+        rms0, K, xi, D, rvecs, tvecs, idx = cv2.omnidir.calibrate(
+            obj_pts, img_pts, size, None, None, None, cv_flags, _CRITERIA)
     except cv2.error as e:
         raise InputError(where, f"cv2.omnidir.calibrate failed: {str(e).strip().splitlines()[-1]}") from None
     idx = [] if idx is None else [int(i) for i in np.asarray(idx).ravel()]
-    used_set = set(idx)
-    for k, d in enumerate(found):
-        if k not in used_set:
-            # omnidir's linear initialisation (Li et al., IROS 2013) drops views whose
-            # initial reprojection error is >= 100 px; it says no more than that.
-            rejected.append(RejectedImage(
-                d.path, "rejected by cv2.omnidir.calibrate (its initialisation could not fit this view)"))
-    n_ok = len(idx)
-    if n_ok < MIN_VIEWS:
+    if len(idx) < MIN_VIEWS:
+        n_ok = len(idx)
         raise too_few("after cv2.omnidir.calibrate's initialisation")
     K = np.asarray(K, float)
     xi_v = float(np.asarray(xi).ravel()[0])
     D = np.asarray(D, float).reshape(1, 4)
-    if not (np.all(np.isfinite(K)) and np.isfinite(xi_v) and np.all(np.isfinite(D)) and np.isfinite(rms)):
+    if not (np.all(np.isfinite(K)) and np.isfinite(xi_v) and np.all(np.isfinite(D)) and np.isfinite(rms0)):
         raise InputError(where, "cv2.omnidir.calibrate did not converge (non-finite parameters)")
+    start = CameraModel(width=size[0], height=size[1], fx=float(K[0, 0]), fy=float(K[1, 1]),
+                        cx=float(K[0, 2]), cy=float(K[1, 2]), skew=float(K[0, 1]),
+                        dist=tuple(float(x) for x in D.ravel()), xi=min(max(xi_v, 0.0), 1.5))
+    # Every view gets a pose: omnidir's own for the views it kept; for those its
+    # linear initialisation dropped (Li et al., IROS 2013: initial error >= 100 px),
+    # one from the start camera's rays, kept when it fits.
+    obj3 = obj.reshape(-1, 3)
+    views: list[tuple[Detection, np.ndarray, np.ndarray]] = []
+    pos = {k: j for j, k in enumerate(idx)}
+    for k, d in enumerate(found):
+        if k in pos:
+            views.append((d, np.asarray(rvecs[pos[k]], float).ravel(), np.asarray(tvecs[pos[k]], float).ravel()))
+            continue
+        try:
+            rv, tv = pose_from_rays(start, obj3, d.corners)
+            rv, tv, res = refine_pose(start, obj3, d.corners, rv, tv)
+            err = view_rms(res)
+        except (ValueError, cv2.error, np.linalg.LinAlgError):
+            err = math.inf
+        if err <= MAX_POSE_RMS_PX:
+            views.append((d, rv, tv))
+        else:
+            rejected.append(RejectedImage(
+                d.path, f"cv2.omnidir.calibrate's initialisation dropped it and no board pose fits it with "
+                        f"the other views' camera (RMS {err:.1f} px > {MAX_POSE_RMS_PX:g} px)"))
+    while True:
+        fit, support = fit_all_views(start, obj3, [d.corners for d, _, _ in views], [v[1] for v in views],
+                                     [v[2] for v in views], fixed, xi_bounds)
+        errs = fit.per_view_rms_px
+        worst = int(np.argmax(errs))
+        rest = np.median([e for j, e in enumerate(errs) if j != worst])
+        if len(views) <= MIN_VIEWS or errs[worst] <= max(OUTLIER_MIN_PX, OUTLIER_RATIO * rest):
+            break
+        # One bad board (a corner ordering flipped, a smudge) pulls every parameter: drop
+        # the worst view and refit, one at a time.
+        rejected.append(RejectedImage(
+            views[worst][0].path, f"reprojection RMS {errs[worst]:.2f} px, more than {OUTLIER_RATIO:g}x the "
+                                  f"median {rest:.2f} px of the other views (a misdetected board?)"))
+        views.pop(worst)
     try:
-        cam = CameraModel(width=size[0], height=size[1], fx=float(K[0, 0]), fy=float(K[1, 1]),
-                          cx=float(K[0, 2]), cy=float(K[1, 2]), skew=float(K[0, 1]),
-                          dist=tuple(float(x) for x in D.ravel()), xi=xi_v)
+        cam = fit.camera
         cam.validate("camera")
     except ValueError as e:
         raise InputError(where, f"the calibration gave an unusable camera: {e}") from None
-    per_image: dict[str, float] = {}
-    rv_list, tv_list, used = [], [], []
-    sq_all = []
-    for j, k in enumerate(idx):
-        rv = np.asarray(rvecs[j], float).reshape(3, 1)
-        tv = np.asarray(tvecs[j], float).reshape(3, 1)
-        proj, _ = cv2.omnidir.projectPoints(obj_pts[k], rv, tv, K, xi_v, D)
-        sq = np.sum((proj.reshape(-1, 2) - img_pts[k].reshape(-1, 2)) ** 2, axis=1)
-        per_image[found[k].path] = float(np.sqrt(sq.mean()))
-        sq_all.append(sq)
-        rv_list.append(rv.ravel())
-        tv_list.append(tv.ravel())
-        used.append(found[k].path)
-    # Recomputed over the used views: equals omnidir's own figure, and does not rely
-    # on how it weighs views.
-    rms_px = float(np.sqrt(np.concatenate(sq_all).mean()))
+    used = [d.path for d, _, _ in views]
     order = {p: i for i, p in enumerate(images)}
     rejected.sort(key=lambda r: order.get(r.path, len(order)))
-    return CalibrationResult(camera=cam, rms_px=rms_px, per_image_rms_px=per_image, rejected=rejected,
-                             board=tuple(board), square_mm=float(square_mm), images=images, used=used,
-                             rvecs=rv_list, tvecs=tv_list, fixed=fixed, flags=flags)
+    return CalibrationResult(camera=cam, rms_px=fit.rms_px, per_image_rms_px=dict(zip(used, errs)),
+                             rejected=rejected, board=tuple(board), square_mm=float(square_mm), images=images,
+                             used=used, rvecs=fit.rvecs, tvecs=fit.tvecs, fixed=fixed, flags=flags,
+                             mirror=mirror, xi_bounds=fit.xi_bounds, xi_at_bound=fit.xi_at_bound,
+                             xi_support=support, cv2_rms_px=float(rms0),
+                             cv2_used=[found[k].path for k in idx])
 
 
 def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6), square_mm: float = 42.0,
-                     flags: int | None = None, fixed: Sequence[str] | None = None) -> CalibrationResult:
-    """Detect the chessboard in each image and fit the unified model with cv2.omnidir.calibrate.
+                     flags: int | None = None, fixed: Sequence[str] | None = None,
+                     mirror: str = DEFAULT_MIRROR) -> CalibrationResult:
+    """Detect the chessboard in each image and fit the unified model (see calibrate_detections).
 
     Args:
         paths: image files (any format cv2.imread reads; colour is converted to grey).
@@ -352,18 +420,19 @@ def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6
         flags: cv2.omnidir calibration flags; default: fix the skew only
             (``flags_from_fix(DEFAULT_FIX)``).  ``fixed`` names them instead.
         fixed: parameter names to hold fixed (keys of FIX_FLAGS); used when flags is None.
+        mirror: the bounds of ξ (a key of MIRRORS; default catadioptric, 0 ≤ ξ ≤ 1).
 
     Returns:
         CalibrationResult with the camera, the RMS and per-image errors (px) and the
-        rejected images with reasons ("no 8x6 chessboard found", "rejected by
-        cv2.omnidir.calibrate ...", unreadable, wrong size).
+        rejected images with reasons ("no 8x6 chessboard found", unreadable, wrong
+        size, no pose fits it, an outlier after the joint fit).
 
     Raises:
         InputError: fewer than 3 usable views; a bad board or square size.
     """
     _check_board(board, square_mm)
     dets = [detect_corners(p, board) for p in paths]
-    return calibrate_detections(dets, board, square_mm, flags=flags, fixed=fixed)
+    return calibrate_detections(dets, board, square_mm, flags=flags, fixed=fixed, mirror=mirror)
 
 
 def _check_board(board: tuple[int, int], square_mm: float) -> None:
@@ -414,12 +483,13 @@ def read_camera_file(path: str | Path) -> CameraModel:
 
 # -------------------------------------------------------------------- CLI
 _USAGE = ("usage: python -m softgrasp calibrate <image folder> board=8x6 square_mm=42 "
-          "[out=camera.yaml] [fix=skew[,k1,k2,p1,p2,xi,gamma,center]]")
+          "[out=camera.yaml] [mirror=catadioptric|parabolic|free] [fix=skew[,k1,k2,p1,p2,xi,gamma,center]]")
 
 
 def _parse_args(argv: Sequence[str]) -> dict:
     folder = None
-    opts = {"board": "8x6", "square_mm": "42", "out": "camera.yaml", "fix": ",".join(DEFAULT_FIX)}
+    opts = {"board": "8x6", "square_mm": "42", "out": "camera.yaml", "fix": ",".join(DEFAULT_FIX),
+            "mirror": DEFAULT_MIRROR}
     for a in argv:
         if "=" in a:
             k, v = a.split("=", 1)
@@ -447,7 +517,12 @@ def _parse_args(argv: Sequence[str]) -> dict:
         raise ValueError(f"square_mm={opts['square_mm']!r}: must be a positive length in mm")
     fix = tuple(s for s in (x.strip() for x in opts["fix"].split(",")) if s)
     flags_from_fix(fix)  # validates the names
-    return {"folder": folder, "board": board, "square_mm": square, "out": opts["out"], "fix": fix}
+    mirror = opts["mirror"].lower()
+    if mirror not in MIRRORS:
+        raise ValueError(f"mirror={opts['mirror']!r}: give one of {', '.join(MIRRORS)} "
+                         f"(catadioptric: 0 <= xi <= 1; parabolic: xi = 1; free: 0 <= xi <= 1.5)")
+    return {"folder": folder, "board": board, "square_mm": square, "out": opts["out"], "fix": fix,
+            "mirror": mirror}
 
 
 def _report(result: CalibrationResult, out: Path) -> str:
@@ -464,8 +539,30 @@ def _report(result: CalibrationResult, out: Path) -> str:
     lines.append(f"camera: fx={cam.fx:.2f} fy={cam.fy:.2f} cx={cam.cx:.2f} cy={cam.cy:.2f} "
                  f"xi={cam.xi:.4f} D=[{', '.join(f'{x:.5f}' for x in cam.dist)}] "
                  f"size={cam.width}x{cam.height}")
+    lines += _xi_lines(result)
     lines.append(f"wrote {out}")
     return "\n".join(lines)
+
+
+def _xi_lines(result: CalibrationResult) -> list[str]:
+    """What the fit says about ξ, in words: the bound, and the range the images support."""
+    lo, hi = result.xi_bounds
+    if lo == hi:
+        head = f"xi held at {lo:g} (mirror={result.mirror})" if "xi" not in result.fixed else f"xi held at {result.camera.xi:g} (fix=xi)"
+    elif result.xi_at_bound:
+        head = f"xi on its bound {result.camera.xi:g} (mirror={result.mirror}: {lo:g} <= xi <= {hi:g})"
+    else:
+        head = f"xi fitted within mirror={result.mirror}'s bounds {lo:g}..{hi:g}"
+    out = [head]
+    sup = result.xi_support
+    if sup is not None:
+        rng = (f"{'<= ' if sup.lo_open else ''}{sup.lo:.3f}" + " .. " + f"{sup.hi:.3f}{' or more' if sup.hi_open else ''}")
+        out.append(f"xi supported by these images: {rng} ({sup.level:.0%}, profile of the fit; best {sup.best_xi:.3f}); "
+                   "along that range the focal length and k1 trade off with xi and the pixel-to-ray mapping stays the same")
+        if sup.hi < lo - 1e-9 or sup.lo > hi + 1e-9:
+            out.append(f"warning: the images exclude xi in [{lo:g}, {hi:g}]: this is not a mirror={result.mirror} "
+                       "camera as modelled (try mirror=free)")
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -485,7 +582,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             except InputError:
                 raise InputError(args["folder"], "no such folder") from None
         files = list_images(folder)
-        result = calibrate_images(files, args["board"], args["square_mm"], fixed=args["fix"])
+        result = calibrate_images(files, args["board"], args["square_mm"], fixed=args["fix"],
+                                  mirror=args["mirror"])
         out = write_camera_file(args["out"], result)
     except (SoftgraspError, ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)

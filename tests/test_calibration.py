@@ -20,6 +20,7 @@ from softgrasp.calibration import (
 )
 from softgrasp.camera_model import CameraModel
 from softgrasp.errors import InputError
+from softgrasp.omni_refine import refine
 from softgrasp.hardware.sim_chessboard import (
     board_points, board_pose_facing, nrooks_offsets, render_chessboard,
 )
@@ -35,13 +36,18 @@ def mei_detections():
 
 
 @pytest.fixture(scope="module")
+def mei_cal(mei_detections):
+    return calibrate_detections(mei_detections, BOARD, SQUARE)  # defaults: skew fixed, mirror=catadioptric
+
+
+@pytest.fixture(scope="module")
 def mei_free(mei_detections):
-    return calibrate_detections(mei_detections, BOARD, SQUARE)  # default: only the skew fixed
+    return calibrate_detections(mei_detections, BOARD, SQUARE, mirror="free")
 
 
 @pytest.fixture(scope="module")
 def mei_xi1(mei_detections):
-    return calibrate_detections(mei_detections, BOARD, SQUARE, fixed=("skew", "xi"))
+    return calibrate_detections(mei_detections, BOARD, SQUARE, mirror="parabolic")
 
 
 def test_mei_images_shipped():
@@ -55,53 +61,106 @@ def test_mei_board_found_in_every_image(mei_detections):
     assert all(d.image_size == (1280, 1024) for d in mei_detections)
 
 
-def test_mei_calibration_rms_below_half_pixel(mei_free):
-    r = mei_free
+def test_mei_calibration_rms_below_half_pixel_on_all_ten_views(mei_cal):
+    r = mei_cal
     assert r.rms_px < 0.5
-    # cv2.omnidir's own initialisation drops two views (boards near the image centre).
-    assert len(r.used) >= 8
-    assert {Path(x.path).name for x in r.rejected} <= {"img_para_003.png", "img_para_006.png"}
-    assert all("rejected by cv2.omnidir.calibrate" in x.reason for x in r.rejected)
+    # cv2.omnidir's own initialisation drops the two boards nearest the image centre;
+    # the joint refinement puts them back with poses from the start camera's rays.
+    assert {Path(p).name for p in set(r.images) - set(r.cv2_used)} == {"img_para_003.png", "img_para_006.png"}
+    assert r.used == r.images and r.rejected == []
     assert set(r.per_image_rms_px) == set(r.used)
-    assert all(0 < e < 0.7 for e in r.per_image_rms_px.values())
+    assert all(0.15 < e < 0.5 for e in r.per_image_rms_px.values())
     # The RMS is the RMS over all corners of the per-image figures (48 corners each).
     assert r.rms_px == pytest.approx(np.sqrt(np.mean([e**2 for e in r.per_image_rms_px.values()])), rel=1e-9)
     cam = r.camera
     assert (cam.width, cam.height) == (1280, 1024)
-    assert abs(cam.cx - 643.5) < 2 and abs(cam.cy - 520.7) < 2  # the mirror's centre in the image
+    assert abs(cam.cx - 643.0) < 2 and abs(cam.cy - 521.0) < 2  # the mirror's centre in the image
     assert abs(cam.fx / cam.fy - 1) < 2e-3
 
 
-def test_mei_xi_near_one(mei_free, mei_xi1):
-    """ξ is near 1, but with k1, k2 free the data only bound it.
+def test_mei_xi_is_one(mei_cal, mei_free, mei_xi1):
+    """The parabolic mirror's ξ = 1, three ways.
 
-    Along the (ξ, γ, k1) valley the RMS is flat: every ξ from 0.9 to 1.3 fits within
-    0.002 px of the best (profile measured with the detections of this module), so
-    the free fit's ξ lands anywhere in it (1.0-1.3 depending on sub-pixel corner
-    noise).  The honest claims are: the free fit stays in that range, and the
-    parabolic mirror's ξ = 1 fits as well as the free ξ.
+    Measured (OpenCV 5.1 corners): the images' own optimum over the model's whole
+    range is ξ = 1.021; the default bound of a catadioptric mirror (ξ ≤ 1) is then
+    active and the fit sits on ξ = 1; ξ held at 1 (mirror=parabolic) gives the same
+    camera.  The profile of the fit shows how loosely the images pin ξ down with k1,
+    k2 free (0.92–1.34 at 95 %): cv2.omnidir alone stopped at ξ = 1.27 (8 views) in
+    a shallow side minimum 0.00006 px above the optimum.
     """
-    assert 0.9 < mei_free.camera.xi < 1.35
+    assert mei_cal.mirror == "catadioptric" and mei_cal.xi_bounds == (0.0, 1.0)
+    assert mei_cal.camera.xi == 1.0 and mei_cal.xi_at_bound
+    assert abs(mei_free.camera.xi - 1.0) < 0.05 and not mei_free.xi_at_bound
     assert mei_xi1.camera.xi == 1.0
-    assert mei_xi1.rms_px < 0.5
-    assert mei_xi1.rms_px - mei_free.rms_px < 0.005
+    a, b = mei_xi1.camera, mei_cal.camera  # the same optimum, reached from different starts
+    assert np.allclose(a.K, b.K, atol=1e-5) and np.allclose(a.D, b.D, atol=1e-8)
+    assert mei_free.rms_px <= mei_cal.rms_px + 1e-9 and mei_cal.rms_px - mei_free.rms_px < 1e-3
+    for r in (mei_cal, mei_free, mei_xi1):
+        sup = r.xi_support
+        assert sup.lo < 1.0 < sup.hi and not (sup.lo_open or sup.hi_open)
+        assert 0.85 < sup.lo and sup.hi < 1.45
+        assert abs(sup.best_xi - mei_free.camera.xi) < 0.01
 
 
-def test_mei_pixel_to_ray_mapping_is_the_same_along_the_valley(mei_free, mei_xi1):
-    """What the pipeline uses is the mapping, and both fits give the same one."""
-    a, b = mei_free.camera, mei_xi1.camera
+def test_mei_cv2_start_is_kept_on_record(mei_cal):
+    assert mei_cal.cv2_rms_px < 0.5
+    assert len(mei_cal.cv2_used) == 8
+
+
+def _with_corners(d, corners):
+    return type(d)(d.path, d.image_size, corners, d.method, d.reason)
+
+
+def test_a_misdetected_board_is_dropped_after_the_joint_fit(mei_detections, mei_cal):
+    """Two corners swapped in one view (a detector mislabel): that view alone is dropped,
+    with its RMS in the reason, and the others fit as before."""
+    dets = list(mei_detections)
+    c = dets[4].corners.copy()
+    c[[5, 30]] = c[[30, 5]]
+    dets[4] = _with_corners(dets[4], c)
+    r = calibrate_detections(dets, BOARD, SQUARE)
+    assert [Path(x.path).name for x in r.rejected] == ["img_para_005.png"]
+    assert "more than 4x the median" in r.rejected[0].reason and "misdetected" in r.rejected[0].reason
+    assert len(r.used) == 9 and r.rms_px < 0.5
+    assert abs(r.camera.fx - mei_cal.camera.fx) < 3
+
+
+def test_a_board_no_pose_fits_is_rejected_with_the_reason(mei_detections):
+    """Corners scattered at random: cv2.omnidir's initialisation drops the view, no pose
+    fits it either, and the reason says both."""
+    dets = list(mei_detections)
+    rng = np.random.default_rng(0)
+    dets[2] = _with_corners(dets[2], rng.uniform([300, 200], [1000, 800], size=(48, 2)))
+    r = calibrate_detections(dets, BOARD, SQUARE)
+    assert [Path(x.path).name for x in r.rejected] == ["img_para_003.png"]
+    assert "no board pose fits it" in r.rejected[0].reason
+    assert len(r.used) == 9 and r.rms_px < 0.5
+
+
+def test_mei_pixel_to_ray_mapping_is_the_same_along_the_valley(mei_detections, mei_cal):
+    """What the pipeline uses is the mapping: the fit held at ξ = 1.3 (near the far end
+    of the supported range; focal length and k1 move with it) maps pixels to the same
+    rays within half a pixel over the annulus the boards cover, and puts the horizon
+    (the scan circle) at the same radius."""
+    r = mei_cal
+    obj = board_points(BOARD, SQUARE)
+    corners = {d.path: d.corners for d in mei_detections}
+    far = refine(r.camera.with_changes(xi=1.3), obj, [corners[p] for p in r.used], r.rvecs, r.tvecs,
+                 ("skew",), (1.3, 1.3))
+    a, b = r.camera, far.camera
+    assert b.xi == 1.3 and abs(b.fx - a.fx) > 30  # really somewhere else along the valley
+    assert far.rms_px - r.rms_px < 0.002
     th = np.linspace(0, 2 * np.pi, 90, endpoint=False)
     worst = 0.0
-    for r in (100, 150, 200, 250, 300, 340):  # the annulus the boards cover, px
-        px = np.stack([a.cx + r * np.cos(th), a.cy + r * np.sin(th)], axis=-1)
+    for rad in (100, 150, 200, 250, 300, 340):  # the annulus the boards cover, px
+        px = np.stack([a.cx + rad * np.cos(th), a.cy + rad * np.sin(th)], axis=-1)
         worst = max(worst, float(np.max(np.linalg.norm(b.project(a.lift(px)) - px, axis=1))))
     assert worst < 0.5
-    # The horizon (the scan circle's radius) is the same to a small fraction of a pixel.
     assert abs(a.scan_radius_px() - b.scan_radius_px()) < 0.3
 
 
-def test_per_image_errors_are_recomputed_from_the_poses(mei_free):
-    r = mei_free
+def test_per_image_errors_are_recomputed_from_the_poses(mei_cal):
+    r = mei_cal
     obj = board_points(BOARD, SQUARE).reshape(1, -1, 3)
     assert len(r.used) == len(r.rvecs) == len(r.tvecs)
     p = r.used[0]
@@ -113,18 +172,18 @@ def test_per_image_errors_are_recomputed_from_the_poses(mei_free):
 
 
 # -------------------------------------------------------------- camera file
-def test_camera_file_round_trip(tmp_path, mei_free):
-    out = write_camera_file(tmp_path / "camera.yaml", mei_free)
+def test_camera_file_round_trip(tmp_path, mei_cal):
+    out = write_camera_file(tmp_path / "camera.yaml", mei_cal)
     cam = read_camera_file(out)
-    assert cam == mei_free.camera
+    assert cam == mei_cal.camera
     doc = yaml.safe_load(out.read_text())
-    assert doc["camera"] == mei_free.camera.to_dict()  # exactly a dataset.yaml camera block
+    assert doc["camera"] == mei_cal.camera.to_dict()  # exactly a dataset.yaml camera block
     cal = doc["calibration"]
-    assert cal["rms_px"] == pytest.approx(mei_free.rms_px)
+    assert cal["rms_px"] == pytest.approx(mei_cal.rms_px)
     assert cal["board"] == [8, 6] and cal["square_mm"] == 42.0
     assert len(cal["source_images"]) == 10
-    assert set(cal["per_image_rms_px"]) == {Path(p).name for p in mei_free.used}
-    assert {x["image"] for x in cal["rejected"]} == {Path(x.path).name for x in mei_free.rejected}
+    assert set(cal["per_image_rms_px"]) == {Path(p).name for p in mei_cal.used}
+    assert {x["image"] for x in cal["rejected"]} == {Path(x.path).name for x in mei_cal.rejected}
     assert all(x["reason"] for x in cal["rejected"])
     assert not list(tmp_path.glob(".*tmp"))  # the atomic write left no temp file
 
@@ -235,7 +294,7 @@ def test_calibration_recovers_the_rendering_camera(tmp_path, fx, scale, min_view
 def test_full_model_fits_as_well_but_xi_slides_along_the_valley(tmp_path):
     """With k1, k2 free (the default), renders of a distortion-free camera are fitted
     as well as by the exact model, with ξ and fx off along the (ξ, γ, k1) valley
-    (measured: ξ 0.93 for 0.95, fx 99.0 for 100).  What the pipeline needs is kept:
+    (measured: ξ 0.931 for 0.95, fx 98.97 for 100).  What the pipeline needs is kept:
     the centre, and the horizon's radius (the scan circle, DESIGN.md §1.3)."""
     truth = CameraModel(fx=100.0, fy=100.0)
     paths = _sim_views(truth, tmp_path, 1.0)
@@ -247,6 +306,11 @@ def test_full_model_fits_as_well_but_xi_slides_along_the_valley(tmp_path):
     assert abs(c.xi - truth.xi) < 0.1 and abs(c.fx / truth.fx - 1) < 0.05
     assert abs(c.cx - truth.cx) < 0.3 and abs(c.cy - truth.cy) < 0.3
     assert abs(c.scan_radius_px() - truth.scan_radius_px()) < 0.2
+    # ... and the fit's profile along ξ says so: the true ξ is inside the supported range
+    # (measured 0.89-1.05), while the exact model pins it to 0.949-0.950.
+    assert free.xi_support.lo < truth.xi < free.xi_support.hi
+    assert exact.xi_support.lo < truth.xi < exact.xi_support.hi
+    assert exact.xi_support.hi - exact.xi_support.lo < 0.02
 
 
 # ------------------------------------------------------------------ the CLI
@@ -256,11 +320,24 @@ def test_cli_calibrates_the_mei_images(tmp_path, capsys):
     text = capsys.readouterr().out
     assert rc == 0
     assert "RMS reprojection error:" in text and "per-image RMS" in text
-    assert "img_para_001.png" in text and "rejected:" in text and "wrote" in text
+    assert "calibrated 10 of 10 images" in text and "img_para_003.png" in text and "wrote" in text
+    assert "rejected:" not in text
+    assert "xi on its bound 1 (mirror=catadioptric" in text and "xi supported by these images: 0.9" in text
     rms = float(text.split("RMS reprojection error:")[1].split()[0])
     assert rms < 0.5
     cam = read_camera_file(out)
-    assert 0.9 < cam.xi < 1.35
+    assert cam.xi == 1.0
+    cal = yaml.safe_load(out.read_text())["calibration"]
+    assert cal["mirror"] == "catadioptric" and cal["xi_at_bound"] is True
+    assert cal["xi_supported_range"]["lo"] < 1 < cal["xi_supported_range"]["hi"]
+
+
+def test_cli_mirror_option(tmp_path, capsys):
+    out = tmp_path / "camera.yaml"
+    assert main([str(MEI), "mirror=parabolic", f"out={out}"]) == 0
+    assert "xi held at 1 (mirror=parabolic)" in capsys.readouterr().out
+    assert read_camera_file(out).xi == 1.0
+    assert "mirror='cone'" in _cli_error([str(MEI), "mirror=cone"], capsys)
 
 
 def _cli_error(args, capsys) -> str:
