@@ -289,6 +289,10 @@ def test_calibration_recovers_the_rendering_camera(tmp_path, fx, scale, min_view
     assert abs(c.fx / truth.fx - 1) < 2.5e-3 and abs(c.fy / truth.fy - 1) < 2.5e-3
     assert abs(c.cx - truth.cx) < 0.3 and abs(c.cy - truth.cy) < 0.3
     assert c.dist == (0.0, 0.0, 0.0, 0.0)
+    # What the pipeline takes from it: the scan curve (DESIGN.md §1.3), derived from the
+    # calibrated model, lies on the simulator's own within 0.3 px (measured 0.13 and 0.18 px).
+    th = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+    assert np.max(np.linalg.norm(c.scan_curve(th) - truth.scan_curve(th), axis=1)) < 0.3
 
 
 def test_full_model_fits_as_well_but_xi_slides_along_the_valley(tmp_path):
