@@ -31,7 +31,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-__all__ = ["RunRecorder", "RERUN_VERSION", "read_entity_paths", "log_report"]
+__all__ = ["RunRecorder", "RERUN_VERSION", "read_entity_paths", "log_report", "release_closed_recordings"]
 
 RERUN_VERSION = rr.__version__
 _RED, _GREY, _GREEN, _BLUE, _ORANGE = (230, 40, 40), (150, 150, 150), (40, 200, 80), (60, 120, 230), (255, 160, 0)
@@ -70,7 +70,7 @@ class RunRecorder:
         self.stream = None
         if self.enabled:
             self.stream = rr.RecordingStream("softgrasp", recording_id=recording_id)
-            self.stream.save(str(self.path), default_blueprint=_blueprint())
+            _save(self.stream, self.path, _blueprint())
             self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
             self.stream.log("segment/mask", rr.AnnotationContext(
                 [(0, "background", (0, 0, 0, 0)), (1, "object", (255, 255, 0, 110))]), static=True)
@@ -242,6 +242,57 @@ class RunRecorder:
             self.stream.flush()
             self.stream.disconnect()
             self.stream = None
+            release_closed_recordings()
+
+
+def _save(stream: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint) -> None:
+    """Start ``stream``'s file sink at ``path`` with ``blueprint`` as the default layout.
+
+    ``RecordingStream.save(default_blueprint=...)`` builds the blueprint in a
+    hidden stream of its own that nothing ever disconnects: in rerun-sdk 0.41 each
+    call leaves two threads and its buffers behind (a sweep worker running 100 jobs
+    held 200 threads).  So the blueprint stream is built here, exactly as
+    ``rerun.blueprint.api.create_in_memory_blueprint`` does, and disconnected once
+    the file sink holds its contents.  Those are internal rerun calls (rerun-sdk is
+    pinned); if they change, the public call is used.
+    """
+    try:
+        import rerun_bindings as bindings
+        from rerun.recording_stream import RecordingStream
+
+        bp_stream = RecordingStream._from_native(bindings.new_blueprint(
+            application_id=stream.get_application_id(), make_default=False, make_thread_default=False,
+            default_enabled=True))
+    except (ImportError, AttributeError, TypeError):  # pragma: no cover - another rerun release
+        stream.save(str(path), default_blueprint=blueprint)
+        return
+    try:
+        bp_stream.set_time("blueprint", sequence=0)
+        blueprint.to_blueprint()._log_to_stream(bp_stream)
+        memory = bp_stream.memory_recording()
+        bindings.save(path=str(path), default_blueprint=memory.storage, recording=stream.to_native(),
+                      write_footer=True)
+    finally:
+        bp_stream.flush()
+        bp_stream.disconnect()
+
+
+def release_closed_recordings() -> None:
+    """Free the native side of every RecordingStream no longer referenced.
+
+    rerun keeps a disconnected stream's buffers and threads until an orphan sweep
+    runs (with the blueprint stream of :func:`_save`, a reused sweep worker grew by
+    ~2.3 MB and 2 threads a run, and joblib replaced it with a "memory leak" warning).  rerun-sdk 0.41 exposes the
+    sweep as ``rerun_bindings.flush_and_cleanup_orphaned_recordings``; where a
+    release lacks it, nothing is done.
+    """
+    try:
+        import rerun_bindings
+    except ImportError:  # pragma: no cover - part of rerun-sdk
+        return
+    sweep = getattr(rerun_bindings, "flush_and_cleanup_orphaned_recordings", None)
+    if sweep is not None:
+        sweep()
 
 
 def read_entity_paths(path: Path) -> tuple[list[str], list[str]]:
@@ -264,7 +315,7 @@ def log_report(path: Path, pngs: dict[str, bytes], table_text: str, recording_id
     stream = rr.RecordingStream("softgrasp_report", recording_id=recording_id)
     views = [rrb.TextDocumentView(name="summary", origin="/report/summary")]
     views += [rrb.Spatial2DView(name=n, origin=f"/report/plots/{n}") for n in names]
-    stream.save(str(path), default_blueprint=rrb.Blueprint(rrb.Grid(*views), collapse_panels=True))
+    _save(stream, path, rrb.Blueprint(rrb.Grid(*views), collapse_panels=True))
     try:
         stream.log("report/summary", rr.TextDocument(table_text, media_type=rr.MediaType.TEXT), static=True)
         for n in names:
@@ -272,3 +323,5 @@ def log_report(path: Path, pngs: dict[str, bytes], table_text: str, recording_id
     finally:
         stream.flush()
         stream.disconnect()
+        del stream
+        release_closed_recordings()
