@@ -81,7 +81,7 @@ def _one_line(exc: BaseException) -> str:
     e: BaseException | None = exc
     while e is not None:
         text = str(e).strip()
-        if text:
+        if text and text != "None":  # Hydra's parse errors chain a cause that prints as None
             head = text.splitlines()[0].strip()
             if "Available options in" in text:
                 opts = []
@@ -96,20 +96,68 @@ def _one_line(exc: BaseException) -> str:
     return ": ".join(parts)
 
 
+_MULTIRUN_FLAGS = ("-m", "--multirun")
+
+
+def _sweep_variants(overrides: list[str]) -> list[tuple[str | None, list[str]]]:
+    """Single-run override lists that together try every value of every sweep.
+
+    Each sweep override (``k2=0.001,0.01``, ``n=range(8,40,8)``, ``object=glob(*)``)
+    is tried value by value with every other sweep at its first value: one
+    composition per value, not per job of the Cartesian product.  Returns
+    (the ``key=value`` being tried or None for the base, the overrides).
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import ValueType
+
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    values: list[list[str]] = []
+    for o in parsed:
+        key = o.get_key_element()
+        if o.is_sweep_override():
+            if o.is_interval_sweep() or o.value_type == ValueType.GLOB_CHOICE_SWEEP:
+                continue  # a sweeper's search space or a glob of group options: Hydra resolves those
+            values.append([f"{key}={v}" for v in o.sweep_string_iterator()])
+        else:
+            values.append([o.input_line])
+    base = [v[0] for v in values if v]
+    out: list[tuple[str | None, list[str]]] = [(None, base)]
+    for i, vals in enumerate(values):
+        for v in vals[1:]:
+            out.append((v, base[:i] + [v] + base[i + 1:]))
+    return out
+
+
 def _precheck(argv: list[str]) -> None:
-    """Compose a single run's config once before Hydra does, to refuse bad overrides in one line."""
-    if any(a.startswith("-") or a.startswith("hydra.searchpath") for a in argv):
-        return  # --multirun, --help, --cfg, extra search paths ... are Hydra's own business
+    """Compose the config before Hydra does, to refuse bad overrides in one line.
+
+    A single run is composed once; a multirun once per value of each sweep (see
+    _sweep_variants), so ``n=6,abc`` is refused before any job starts instead of
+    with Hydra's multi-line message.
+    """
+    flags = [a for a in argv if a.startswith("-")]
+    multirun = any(a in _MULTIRUN_FLAGS for a in flags)
+    if any(a not in _MULTIRUN_FLAGS for a in flags) or any(a.startswith("hydra.searchpath") for a in argv):
+        return  # --help, --cfg, extra search paths ... are Hydra's own business
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    overrides = [a for a in argv if not a.startswith("hydra.") and not a.startswith("hydra/")]
+    overrides = [a for a in argv if not a.startswith("-") and not a.startswith("hydra.")
+                 and not a.startswith("hydra/")]
     try:
-        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-            compose(config_name="config", overrides=overrides)
-    except Exception as e:  # noqa: BLE001 - any composition failure is the user's override
+        variants = _sweep_variants(overrides) if multirun else [(None, overrides)]
+    except Exception as e:  # noqa: BLE001 - a sweep Hydra's parser cannot read
         print(f"softgrasp: error: {_one_line(e)}", file=sys.stderr)
         raise SystemExit(2) from None
+    try:
+        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+            for tried, ovs in variants:
+                try:
+                    compose(config_name="config", overrides=ovs)
+                except Exception as e:  # noqa: BLE001 - any composition failure is the user's override
+                    where = f"in the sweep, {tried}: " if tried is not None and multirun else ""
+                    print(f"softgrasp: error: {where}{_one_line(e)}", file=sys.stderr)
+                    raise SystemExit(2) from None
     finally:
         GlobalHydra.instance().clear()
 

@@ -55,6 +55,37 @@ def test_bad_input_is_one_line_and_non_zero(tmp_path, override, needle):
     assert needle in lines[0] and "Traceback" not in p.stderr
 
 
+@pytest.mark.parametrize(
+    "sweep,needle",
+    [
+        (["n=6,abc"], "in the sweep, n=abc"),
+        (["k2=0.001,0.01", "object=rect_prism,nosuch"], "in the sweep, object=nosuch: In 'config': Could not find 'object/nosuch'"),
+        (["k2=0.001,0.01", "objekt=x"], "Key 'objekt' not in 'Config'"),
+        (["n=6,,"], "mismatched input ','"),
+    ],
+)
+def test_bad_sweep_value_is_one_line_before_any_job(tmp_path, sweep, needle):
+    """Every value of every sweep is composed before Hydra starts a job (one composition
+    per value, not per job): a bad one is named in one line, exit 2, no job folder."""
+    p = sh(RUN + ["--multirun", *sweep, "execute=dryrun", f"hydra.sweep.dir={tmp_path}/sweep"], tmp_path)
+    assert p.returncode == 2
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, p.stderr
+    assert needle in lines[0] and "Traceback" not in p.stderr and ": None" not in lines[0]
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_sweep_variants_try_each_value_once():
+    from softgrasp.__main__ import _sweep_variants
+
+    v = _sweep_variants(["k2=0.001,0.01", "object=rect_prism,tri_prism", "n=range(6,10,2)", "seed=3",
+                         "object.pose.yaw_deg=glob(*)"])
+    base = ["k2=0.001", "object=rect_prism", "n=6", "seed=3"]
+    assert v == [(None, base), ("k2=0.01", ["k2=0.01", *base[1:]]),
+                 ("object=tri_prism", ["k2=0.001", "object=tri_prism", "n=6", "seed=3"]),
+                 ("n=8", ["k2=0.001", "object=rect_prism", "n=8", "seed=3"])]
+
+
 def test_failed_run_still_leaves_a_result(tmp_path):
     p = sh(RUN + ["object.pose.x_mm=300", f"hydra.run.dir={tmp_path}/run"], tmp_path)
     assert p.returncode == 2
