@@ -1,8 +1,9 @@
+import cv2
 import numpy as np
 import pytest
 
 from softgrasp.config import SegmentConfig
-from softgrasp.stages.segment import redness, segment
+from softgrasp.stages.segment import _disk, redness, segment
 
 
 def _img():
@@ -34,3 +35,52 @@ def test_redness_is_linear_in_coverage():
 def test_empty_image_is_refused():
     with pytest.raises(ValueError, match="colour image"):
         segment(np.zeros((0, 0, 3), np.uint8), SegmentConfig())
+
+
+def _reference_segment(img, cfg):
+    """The stage as first written: float32 planes, whole-image labelling of the blobs."""
+    f = img.astype(np.float32)
+    score = f[..., 2] - 0.5 * (f[..., 0] + f[..., 1])
+    mask = (score > cfg.red_threshold).astype(np.uint8)
+    if cfg.open_px > 0:
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _disk(cfg.open_px))
+    if cfg.close_px > 0:
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _disk(cfg.close_px))
+    if cfg.min_area_px > 0:
+        _, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < cfg.min_area_px)
+        mask[np.isin(lab, small[small > 0])] = 0
+    return mask, score
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_segment_equals_whole_image_labelling(seed):
+    # blobs of every size, touching the border, nested in holes, thin diagonal lines
+    rng = np.random.default_rng(seed)
+    for k in range(40):
+        h, w = (int(v) for v in rng.integers(1, 90, 2))
+        img = np.empty((h, w, 3), np.uint8)
+        img[:] = (120, 130, 125)
+        cover = rng.random((h, w)) < rng.uniform(0.05, 0.7)
+        img[cover] = (30, 30, 200)
+        if k % 4 == 0:
+            img[:] = rng.integers(0, 256, (h, w, 3))
+        for o, c, a in ((0, 0, 1), (1, 1, 30), (0, 1, 5), (2, 0, 200), (1, 0, 0)):
+            cfg = SegmentConfig(open_px=o, close_px=c, min_area_px=a)
+            mask, score = _reference_segment(img, cfg)
+            seg = segment(img, cfg)
+            assert seg.mask.dtype == np.uint8 and seg.score.dtype == np.float32
+            np.testing.assert_array_equal(seg.mask, mask)
+            np.testing.assert_array_equal(seg.score, score)
+
+
+def test_ring_around_a_blob_and_a_long_thin_blob():
+    img = np.full((40, 60, 3), (120, 130, 125), np.uint8)
+    img[5:16, 5:16] = (30, 30, 200)
+    img[6:15, 6:15] = (120, 130, 125)  # a 40-px ring (a hole inside) ...
+    img[9:12, 9:12] = (30, 30, 200)  # ... round a 9-px blob
+    for i in range(25):  # a 1-px diagonal line: 25 px in a large bounding box
+        img[10 + i // 2, 30 + i] = (30, 30, 200)
+    for a in (9, 10, 25, 26, 40, 41):
+        cfg = SegmentConfig(open_px=0, close_px=0, min_area_px=a)
+        np.testing.assert_array_equal(segment(img, cfg).mask, _reference_segment(img, cfg)[0])
