@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from omegaconf import DictConfig, OmegaConf
 
 from ..camera_model import CameraModel
 from ..errors import StageError
@@ -29,6 +30,7 @@ __all__ = ["ScanResult", "scan_curve_samples", "find_arcs", "scan_view"]
 
 _TWO_PI = 2.0 * np.pi
 _CURVES: dict = {}
+_PROBE = np.array([0.0, 1e-4, 1e-6])  # rad: a scan point, its direction, Newton's first difference
 
 
 @dataclass
@@ -97,6 +99,74 @@ def _merge_arcs(arcs: list[tuple[int, int]], n: int, gap: int, min_len: int) -> 
     return [(f, l) for f, l in merged if (l - f) % n + 1 >= min_len]
 
 
+@dataclass(frozen=True)
+class _Params:
+    """The scan config read once into plain numbers (each OmegaConf attribute read costs ~10 µs)."""
+
+    method: str
+    samples: int
+    window_px: float
+    level_px: tuple[float, float]
+    merge_gap_deg: float
+    min_arc_deg: float
+
+    @classmethod
+    def of(cls, cfg) -> "_Params":
+        d = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else None
+        get = d.__getitem__ if d is not None else lambda k: getattr(cfg, k)
+        lv = get("level_px")
+        return cls(str(get("method")), int(get("samples")), float(get("window_px")), (float(lv[0]), float(lv[1])),
+                   float(get("merge_gap_deg")), float(get("min_arc_deg")))
+
+
+def _sample_maps(cam: CameraModel, n: int, shape: tuple[int, int]):
+    """The crop (y0, y1, x0, x1) holding every pixel the curve's samples read, and the samples'
+    remap coordinates (float32, (1, n)) relative to it; cached per camera and image size.
+
+    cv2.remap then reads the same pixels with the same weights as on the whole image: the
+    crop reaches 2 px past the samples (bilinear reads floor and floor + 1), is clipped at the
+    image's border (so the border modes still act there), and starts at even pixels, since a
+    shift by an even integer keeps OpenCV's round-half-to-even of a nearest-neighbour
+    coordinate such as cx = 319.5 exact.
+    """
+    key = ("maps", cam.key(), n, shape)
+    if key not in _CURVES:
+        _, pts, _ = scan_curve_samples(cam, n)
+        mx = pts[:, 0].astype(np.float32).reshape(1, -1)
+        my = pts[:, 1].astype(np.float32).reshape(1, -1)
+        h, w = shape
+        y0, y1, x0, x1 = 0, h, 0, w
+        if np.isfinite(mx).all() and np.isfinite(my).all() and n and max(np.abs(mx).max(), np.abs(my).max()) < 2**23:
+            cx0 = max(int(np.floor(mx.min())) - 2, 0) & ~1
+            cy0 = max(int(np.floor(my.min())) - 2, 0) & ~1
+            cx1 = min(int(np.ceil(mx.max())) + 3, w)
+            cy1 = min(int(np.ceil(my.max())) + 3, h)
+            if cx1 - cx0 >= 2 and cy1 - cy0 >= 2:
+                y0, y1, x0, x1 = cy0, cy1, cx0, cx1
+        # subtracting an integer no larger than a float32 below 2**23 from it is exact
+        _CURVES[key] = ((y0, y1, x0, x1), mx - np.float32(x0), my - np.float32(y0))
+        if len(_CURVES) > 16:
+            _CURVES.pop(next(iter(_CURVES)))
+    return _CURVES[key]
+
+
+def _median(a: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """``np.median`` over axis -2 of ``a`` (..., K, C), of the entries where ``valid`` (M, K).
+
+    One sort for a whole stack of small sets instead of one ``np.median`` call per set,
+    giving the same values (the middle one, or the mean of the two middle ones) in a's
+    dtype.  With ``valid``, ``a`` is (M, K, C) and an empty set gives +inf.
+    """
+    if valid is None:
+        s = np.sort(a, axis=-2)
+        k = a.shape[-2]
+        return (s[..., (k - 1) // 2, :] + s[..., k // 2, :]) / 2
+    s = np.sort(np.where(valid[..., None], a, np.inf), axis=-2)
+    cnt = valid.sum(axis=-1)
+    r = np.arange(len(a))
+    return (s[r, np.maximum(cnt - 1, 0) // 2] + s[r, cnt // 2]) / 2
+
+
 def _coverage(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray) -> np.ndarray:
     """Fraction of each sample (K, 3 BGR) covered by the object, independent of its shading.
 
@@ -106,76 +176,148 @@ def _coverage(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray) -> np
     squares per sample.  The object's own shading, which darkens towards a
     column's limb, then does not move the edge.
     """
-    return _unmix(colors, obj_col, bg_col)[0]
+    return _unmix(colors, obj_col, bg_col, resid=False)[0]
 
 
-def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Coverage (K,) and the unmixing residual (K,) in 8-bit levels (large: not a mix of the two)."""
-    o = obj_col / max(float(np.linalg.norm(obj_col)), 1e-9)
-    M = np.stack([o, -bg_col], axis=1)  # (3, 2)
-    rhs = (colors - bg_col).T
-    sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
-    resid = np.linalg.norm(M @ sol - rhs, axis=0)
-    return np.clip(sol[1], 0.0, 1.0), resid
+def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray,
+           resid: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    """Coverage and the unmixing residual in 8-bit levels (large: not a mix of the two).
+
+    ``colors`` (..., K, 3) are BGR samples, ``obj_col`` and ``bg_col`` (..., 3) the colours
+    each stack of K samples is unmixed against; returns (..., K) twice (the residual None
+    unless ``resid``).  Each sample's 3×2 least squares [o, -B]·(c·s, c) ≈ P - B with
+    o = O/|O| has a closed form: from the normal equations of the unit columns [o, -u],
+    u = B/|B| (as well conditioned as the colours' angle allows), c = (P - B)·v for one
+    vector v per stack, and the residual is the part of P - B along o × u.  That is the
+    solution ``np.linalg.lstsq`` gives, to rounding, in one matrix product for all samples.
+    Colours (nearly) parallel, with no colour to unmix by, get ``lstsq``'s minimum-norm
+    answer instead.
+    """
+    colors = np.asarray(colors, float)
+    obj_col = np.asarray(obj_col, float)
+    bg_col = np.asarray(bg_col, float)
+    nb = np.sqrt((bg_col * bg_col).sum(axis=-1))[..., None]
+    o = obj_col / np.maximum(np.sqrt((obj_col * obj_col).sum(axis=-1)), 1e-9)[..., None]
+    u = bg_col / np.maximum(nb, 1e-300)
+    g, uu, h = (o * o).sum(axis=-1)[..., None], (u * u).sum(axis=-1)[..., None], (o * u).sum(axis=-1)[..., None]
+    det = g * uu - h * h  # of the normal matrix [[g, -h], [-h, uu]]; also |o × u|²
+    rhs = colors - bg_col[..., None, :]
+    if not np.all(det > 1e-6 * g * uu):
+        return _unmix_lstsq(rhs, o, bg_col, resid)
+    v = (h * o - g * u) / (det * nb)  # c = (P - B)·v
+    c = (rhs @ v[..., None])[..., 0]
+    c = np.minimum(np.maximum(c, 0.0), 1.0)
+    if not resid:
+        return c, None
+    normal = (o[..., [1, 2, 0]] * u[..., [2, 0, 1]] - o[..., [2, 0, 1]] * u[..., [1, 2, 0]]) / np.sqrt(det)
+    return c, np.abs((rhs @ normal[..., None])[..., 0])
 
 
-def _edge(score: np.ndarray, colors: np.ndarray | None, j_edge: int, into: int, cfg, step_px: float,
-          arc_len: int) -> tuple[float, float, bool]:
-    """Sub-pixel position (in samples, may be fractional / outside [0, n)) of one arc end.
+def _unmix_lstsq(rhs: np.ndarray, o: np.ndarray, bg_col: np.ndarray,
+                 resid: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """``_unmix`` by ``np.linalg.lstsq``, stack by stack (the degenerate case)."""
+    c = np.empty(rhs.shape[:-1])
+    r = np.empty(rhs.shape[:-1])
+    for i in np.ndindex(*rhs.shape[:-2]):
+        M = np.stack([o[i], -bg_col[i]], axis=1)  # (3, 2)
+        sol, *_ = np.linalg.lstsq(M, rhs[i].T, rcond=None)
+        c[i] = sol[1]
+        r[i] = np.linalg.norm(M @ sol - rhs[i].T, axis=0)
+    return np.clip(c, 0.0, 1.0), (r if resid else None)
 
-    ``j_edge`` is the end sample inside the mask's arc, ``into`` +1 if the arc continues
-    at larger indices (an entering edge), -1 otherwise.  Returns (position, contrast, ok).
+
+def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, into: np.ndarray, p: _Params,
+           step_px: float, arc_len: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sub-pixel positions (in samples, may be fractional / outside [0, n)) of arc ends.
+
+    ``j_edge`` (E,) are the end samples inside the mask's arc, ``into`` (E,) +1 where the
+    arc continues at larger indices (an entering edge), -1 otherwise.  Returns
+    (position, contrast, ok), each (E,).
 
     An area-integrated step seen through bilinear interpolation spreads over ±1.5 px,
     so the object and background colours are read just beyond that (``level_px``) on
     each side of the current estimate, the coverage is integrated over ±window_px,
     and the estimate is refined twice: a background that changes colour 2 px away
-    (a wall's stripe) then does not leak in.
+    (a wall's stripe) then does not leak in.  The ends are independent; each step
+    reads, sorts and unmixes the samples of all of them in the same numpy calls.
     """
     n = len(score)
-    lv0, lv1 = (float(v) / step_px for v in cfg.level_px)
-    w = float(cfg.window_px) / step_px
+    j_edge = [int(j) for j in j_edge]
+    sgn = [int(s) for s in into]
+    E = len(j_edge)
+    lv0, lv1 = (v / step_px for v in p.level_px)
+    w = p.window_px / step_px
     half_arc = max(1.0, 0.5 * arc_len)
-    pos = float(j_edge) - 0.5 * into  # the mask's edge, between samples
-    contrast, ok = 0.0, False
-    for it in range(3):
-        e = int(round(pos))
-        inner = np.arange(int(min(lv0, half_arc - 1)), int(min(lv1, half_arc)) + 1)
-        obj_idx = (e + into * inner) % n
-        bg_idx = (e - into * np.arange(int(lv0), int(lv1) + 1)) % n
-        s_obj, s_bg = float(np.median(score[obj_idx])), float(np.median(score[bg_idx]))
-        contrast = s_obj - s_bg
-        if contrast < 10.0:
-            return float(j_edge), contrast, False
-        idx = np.arange(e - int(np.ceil(w)), e + int(np.ceil(w)) + 1)
-        bg_col = None if colors is None else np.median(colors[bg_idx], axis=0)
-        if bg_col is not None and np.linalg.norm(bg_col) > 20.0:
-            c = _coverage(colors[idx % n], np.median(colors[obj_idx], axis=0), bg_col)
-        else:  # a black background carries no colour to unmix against: use the score
-            c = np.clip((score[idx % n] - s_bg) / contrast, 0.0, 1.0)
-        if into < 0:  # make the profile rise with the index: background -> object
-            c = 1.0 - c
-        above = c >= 0.5
-        cross = np.flatnonzero(~above[:-1] & above[1:])
-        if len(cross) == 0:
-            return float(j_edge), contrast, False
-        k = cross[np.argmin(np.abs(cross + idx[0] - pos))]
-        x50 = idx[0] + k + (0.5 - c[k]) / max(c[k + 1] - c[k], 1e-9)
-        if cfg.method == "crossing":
-            pos, ok = float(x50), True
-            continue
-        # coverage integrated over the window: the step sits where the background's share ends
-        lo = int(np.clip(round(x50 - w) - idx[0], 0, len(c) - 1))
-        hi = int(np.clip(round(x50 + w) - idx[0], 0, len(c) - 1))
-        new = idx[0] + lo - 0.5 + float(np.sum(1.0 - c[lo:hi + 1]))
-        ok = abs(new - x50) < w
-        pos = new if ok else float(x50)
-    return float(pos), contrast, ok
+    inner = np.arange(int(min(lv0, half_arc - 1)), int(min(lv1, half_arc)) + 1)
+    outer = np.arange(int(lv0), int(lv1) + 1)
+    cw = int(np.ceil(w))
+    ki, kb = len(inner), len(outer)
+    # per end, the offsets of the object's level samples, the background's, and the window
+    s_col = np.array(sgn)[:, None]
+    offs = np.concatenate([s_col * inner, -s_col * outer, np.broadcast_to(np.arange(-cw, cw + 1), (E, 2 * cw + 1))],
+                          axis=1)
+    # the score as the last channel, so that one sort gives both levels.  Its median is taken
+    # in float64 and rounded to float32: exactly the float32 median np.median gives
+    data = score[:, None].astype(float) if colors is None else np.concatenate([colors, score[:, None]], axis=1)
+    pos = [j - 0.5 * s for j, s in zip(j_edge, sgn)]  # the mask's edge, between samples
+    contrast = [0.0] * E
+    ok = [False] * E
+    act = list(range(E))
+    for _ in range(3):
+        e = [int(round(pos[i])) for i in act]
+        d = data[(np.array(e)[:, None] + offs[act]) % n]  # (m, ki + kb + window, C)
+        if ki == kb:
+            lev = _median(d[:, :2 * ki].reshape(len(act), 2, ki, -1))  # (m, 2, C): object, background
+        else:
+            lev = np.stack([_median(d[:, :ki]), _median(d[:, ki:ki + kb])], axis=1)
+        s_lev = lev[..., -1].astype(score.dtype).tolist()  # the score's own dtype, as np.median on it
+        if colors is not None:
+            bg_bright = (np.sqrt((lev[:, 1, :3] ** 2).sum(axis=-1)) > 20.0).tolist()
+            cov = None
+        still = []
+        for r, i in enumerate(act):
+            s_obj, s_bg = s_lev[r]
+            contrast[i] = con = s_obj - s_bg
+            if con < 10.0:
+                pos[i], ok[i] = float(j_edge[i]), False
+                continue
+            idx0 = e[r] - cw
+            if colors is not None and bg_bright[r]:
+                if cov is None:  # all the ends' windows at once
+                    cov = _unmix(d[:, ki + kb:, :3], lev[:, 0, :3], lev[:, 1, :3], resid=False)[0]
+                c = cov[r]
+            else:  # a black background carries no colour to unmix against: use the score
+                win = d[r, ki + kb:, -1].astype(score.dtype)
+                c = np.clip((win - score.dtype.type(s_bg)) / score.dtype.type(con), 0.0, 1.0)
+            if sgn[i] < 0:  # make the profile rise with the index: background -> object
+                c = 1.0 - c
+            cross = np.flatnonzero((c[:-1] < 0.5) & (c[1:] >= 0.5)).tolist()
+            if not cross:
+                pos[i], ok[i] = float(j_edge[i]), False
+                continue
+            k = min(cross, key=lambda k: abs(k + idx0 - pos[i]))
+            # c's dtype (float32 for the score's profile) for the crossing, as the per-end code
+            x50 = idx0 + k + float((0.5 - c[k]) / max(c[k + 1] - c[k], 1e-9))
+            if p.method == "crossing":
+                pos[i], ok[i] = x50, True
+                still.append(i)
+                continue
+            # coverage integrated over the window: the step sits where the background's share ends
+            lo = min(max(round(x50 - w) - idx0, 0), len(c) - 1)
+            hi = min(max(round(x50 + w) - idx0, 0), len(c) - 1)
+            new = idx0 + lo - 0.5 + float((1.0 - c[lo:hi + 1]).sum())
+            ok[i] = abs(new - x50) < w
+            pos[i] = new if ok[i] else x50
+            still.append(i)
+        act = still
+        if not act:
+            break
+    return np.array(pos, float), np.array(contrast, float), np.array(ok, bool)
 
 
-def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: float, into: int, cfg,
-               max_obj_px: float = np.inf) -> float | None:
-    """Place one silhouette edge exactly where the pixels' coverage says, in 2-D.
+def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np.ndarray, p: _Params,
+               max_obj_px: float = np.inf) -> list[float | None]:
+    """Place silhouette edges exactly where the pixels' coverage says, in 2-D.
 
     Integrating the coverage along the scan curve through bilinear interpolation is
     exact only where the curve runs along a pixel axis.  Along one pixel row,
@@ -184,75 +326,131 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: float, into: int, cf
     in the rows (or columns, whichever the edge crosses more squarely) around the
     scan point, a line is fitted through those crossings, and the scan curve is
     intersected with it.  ``max_obj_px`` keeps the rows off the arc's other edge.
-    Returns the refined θ (rad) or None when it cannot.
+
+    ``theta0`` (E,) are the edges' scan angles (rad), ``into`` (E,) +1 for an entering
+    edge (the object at larger θ), -1 for a leaving one; the rows of all the edges are
+    read, sorted and unmixed together.  Returns the refined θ (rad) of each, or None
+    where it cannot be measured.
     """
-    h, w = image.shape[:2]
-    win = int(np.ceil(float(cfg.window_px) + float(cfg.level_px[1]) + 1))
-    q = cam.scan_curve(np.array([theta0]))[0]
-    dq = cam.scan_curve(np.array([theta0 + 1e-4]))[0] - q
-    t = dq / np.linalg.norm(dq)  # direction of increasing θ; the object lies at into·t
-    rows = abs(t[0]) >= abs(t[1])
-    img = image if rows else image.transpose(1, 0, 2)
-    qa, qb, ta, tb = (q[0], q[1], t[0], t[1]) if rows else (q[1], q[0], t[1], t[0])
-    obj_right = (into * ta) > 0
-    slope = -tb / ta  # d(along)/d(across) of the edge, perpendicular to t
-    lv0, lv1 = (float(v) for v in cfg.level_px)
+    theta0 = np.asarray(theta0, float)
+    E = len(theta0)
+    out: list[float | None] = [None] * E
+    lv0, lv1 = p.level_px
     obj_reach = min(lv1 + 1.5, float(max_obj_px))
     if obj_reach < lv0 + 1.0:
-        return None
-    pts = []
-    for i in range(int(np.floor(qb)) - 2, int(np.floor(qb)) + 4):
-        xc = qa + (i - qb) * slope
-        j0, j1 = int(round(xc)) - win, int(round(xc)) + win
-        if i < 0 or i >= img.shape[0] or j0 < 0 or j1 >= img.shape[1]:
-            continue
-        seg = img[i, j0:j1 + 1].astype(np.float64)
-        jj = np.arange(j0, j1 + 1)
-        near_obj = (jj - xc) * (1 if obj_right else -1)
-        o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= obj_reach)
-        b_sel = (-near_obj >= lv0 + 0.5) & (-near_obj <= lv1 + 1.5)
-        if not o_sel.any() or not b_sel.any():
-            continue
-        obj_col, bg_col = np.median(seg[o_sel], axis=0), np.median(seg[b_sel], axis=0)
-        if np.linalg.norm(obj_col - bg_col) < 20 or np.linalg.norm(bg_col) < 20:
-            return None
-        keep = near_obj <= obj_reach
-        seg, jj = seg[keep], jj[keep]
-        c, resid = _unmix(seg, obj_col, bg_col)
-        if resid.max() > 40.0:  # a salt or pepper pixel (or another object) in this row: skip it
-            continue
-        if not obj_right:
-            c = c[::-1]
-        # the row crosses background then object: the edge is where the background's share ends
-        e = -0.5 + float(np.sum(1.0 - c))
-        pts.append((jj[0] + e if obj_right else jj[-1] - e, float(i)))
-    if len(pts) < 3:
-        return None
-    P = np.array(pts)
-    for _ in range(2):  # fit the edge line, drop an outlying row once
-        A = np.stack([np.ones(len(P)), P[:, 1]], axis=1)
-        (a, b), *_ = np.linalg.lstsq(A, P[:, 0], rcond=None)
-        r = np.abs(A @ [a, b] - P[:, 0])
-        if r.max() <= 0.25:
+        return out
+    win = int(np.ceil(p.window_px + lv1 + 1))
+    K = 2 * win + 1
+    # each scan point with θ + 1e-4 (the curve's direction) and θ + 1e-6 (Newton's first step)
+    qq = cam.scan_curve(theta0[:, None] + _PROBE)  # (E, 3, 2)
+    h, w = image.shape[:2]
+    rows_of, setup = [], []
+    base_y, base_x, step_y, step_x, sides = [], [], [], [], []
+    for m, ((qx, qy), (px, py), _) in enumerate(qq.tolist()):
+        dx, dy = px - qx, py - qy
+        nd = float(np.hypot(dx, dy))
+        tx, ty = dx / nd, dy / nd  # direction of increasing θ; the object lies at into·t
+        rows = abs(tx) >= abs(ty)  # else columns: the image transposed
+        qa, qb, ta, tb = (qx, qy, tx, ty) if rows else (qy, qx, ty, tx)
+        n_along, n_across = (h, w) if rows else (w, h)
+        obj_right = (int(into[m]) * ta) > 0
+        slope = -tb / ta  # d(along)/d(across) of the edge, perpendicular to t
+        setup.append((rows, nd, obj_right))
+        for i in range(int(np.floor(qb)) - 2, int(np.floor(qb)) + 4):
+            xc = qa + (i - qb) * slope
+            j0 = int(round(xc)) - win
+            if i < 0 or i >= n_along or j0 < 0 or j0 + 2 * win >= n_across:
+                continue
+            rows_of.append((m, i, j0, xc))
+            base_y.append(i if rows else j0)
+            base_x.append(j0 if rows else i)
+            step_y.append(0 if rows else 1)
+            step_x.append(1 if rows else 0)
+            sides.append(1.0 if obj_right else -1.0)
+    if not rows_of:
+        return out
+    ar = np.arange(K)
+    seg = image[np.array(base_y)[:, None] + np.array(step_y)[:, None] * ar,
+                np.array(base_x)[:, None] + np.array(step_x)[:, None] * ar].astype(np.float64)  # (R, K, 3)
+    _, _, j0s, xcs = zip(*rows_of)
+    near_obj = (np.array(j0s)[:, None] + ar - np.array(xcs)[:, None]) * np.array(sides)[:, None]
+    o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= obj_reach)
+    b_sel = (-near_obj >= lv0 + 0.5) & (-near_obj <= lv1 + 1.5)
+    R = len(rows_of)
+    lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
+    obj_col, bg_col = lev[:R], lev[R:]
+    dc = obj_col - bg_col
+    with np.errstate(invalid="ignore"):  # inf - inf where a row has no such pixels
+        flat = ((np.sqrt((dc * dc).sum(axis=1)) < 20) | (np.sqrt((bg_col * bg_col).sum(axis=1)) < 20)).tolist()
+    has = (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist()
+    dead = [False] * E
+    use = []
+    for r, (m, *_) in enumerate(rows_of):
+        if has[r]:
+            if flat[r]:  # a row without the two colours: the edge is not measurable here
+                dead[m] = True
+            use.append(r)
+    use = [r for r in use if not dead[rows_of[r][0]]]
+    if not use:
+        return out
+    keep = near_obj[use] <= obj_reach
+    c, resid = _unmix(seg[use], obj_col[use], bg_col[use])
+    # a salt or pepper pixel (or another object) in a row: skip that row
+    clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
+    # each row crosses background then object: the edge is where the background's share ends
+    e = (-0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)).tolist()
+    pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
+    for r, ok_r, e_r in zip(use, clean, e):
+        if ok_r:
+            m, i, j0, _ = rows_of[r]
+            pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
+            pts[m][1].append(float(i))
+    lines = {m: _fit_edge_line(*pts[m]) for m in range(E) if len(pts[m][0]) >= 3}
+    lines = {m: ln for m, ln in lines.items() if ln is not None}
+    if not lines:
+        return out
+    # Newton on: the curve point lies on the fitted edge line, all the edges at once
+    todo = sorted(lines)
+    th = theta0.tolist()
+    pc = qq[todo][:, [0, 2]].tolist()  # the first step's two points came with the scan points
+    for it in range(8):
+        if it:
+            pc = cam.scan_curve(np.array([th[m] for m in todo])[:, None] + _PROBE[[0, 2]]).tolist()
+        nxt = []
+        for m, (p0, p1) in zip(todo, pc):
+            a, b = lines[m]
+            if not setup[m][0]:
+                p0, p1 = p0[::-1], p1[::-1]
+            f0, f1 = p0[0] - (a + b * p0[1]), p1[0] - (a + b * p1[1])
+            step = f0 / ((f1 - f0) / 1e-6)
+            th[m] -= step
+            if abs(step) >= 1e-10:
+                nxt.append(m)
+        todo = nxt
+        if not todo:
             break
-        P = np.delete(P, int(np.argmax(r)), axis=0)
-        if len(P) < 3:
+    for m in lines:
+        if abs(th[m] - theta0[m]) <= p.window_px / max(setup[m][1] / 1e-4, 1e-9):
+            out[m] = float(th[m])
+    return out
+
+
+def _fit_edge_line(x: list[float], y: list[float]) -> tuple[float, float] | None:
+    """x = a + b·y through the rows' edge crossings (least squares), dropping one outlying row;
+    None when they are not on a straight edge (a corner, noise) within 0.25 px."""
+    for _ in range(2):
+        k = len(x)
+        ym, xm = sum(y) / k, sum(x) / k
+        b = sum((v - ym) * (u - xm) for u, v in zip(x, y)) / sum((v - ym) ** 2 for v in y)
+        a = xm - b * ym
+        r = [abs(a + b * v - u) for u, v in zip(x, y)]
+        if max(r) <= 0.25:
+            return a, b
+        worst = r.index(max(r))
+        del x[worst], y[worst]
+        if len(x) < 3:
             return None
-    else:
-        return None  # not a straight edge here (a corner, noise)
-    th = theta0
-    for _ in range(8):  # Newton on: the curve point lies on the fitted edge line
-        p = cam.scan_curve(np.array([th, th + 1e-6]))
-        if not rows:
-            p = p[:, ::-1]
-        f = p[:, 0] - (a + b * p[:, 1])
-        step = f[0] / ((f[1] - f[0]) / 1e-6)
-        th -= step
-        if abs(step) < 1e-10:
-            break
-    if abs(th - theta0) > float(cfg.window_px) / max(float(np.linalg.norm(dq)) / 1e-4, 1e-9):
-        return None
-    return float(th)
+    return None
 
 
 def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
@@ -262,22 +460,25 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     mask and score come from ``segment``; with ``image_bgr`` the edges are placed by
     colour unmixing (shading-independent), without it by the score alone.
     """
-    th, pts, step_px = scan_curve_samples(cam, int(cfg.samples))
+    p = _Params.of(cfg)
+    th, pts, step_px = scan_curve_samples(cam, p.samples)
     n = len(th)
-    mx = pts[:, 0].astype(np.float32).reshape(1, -1)
-    my = pts[:, 1].astype(np.float32).reshape(1, -1)
-    s = cv2.remap(score.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
+    # only the band of pixels around the curve is read (and converted)
+    (y0, y1, x0, x1), mx, my = _sample_maps(cam, p.samples, mask.shape[:2])
+    s = cv2.remap(score[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE)[0]
     colors = None
     if image_bgr is not None:
-        colors = cv2.remap(image_bgr.astype(np.float32), mx, my, cv2.INTER_LINEAR,
+        colors = cv2.remap(image_bgr[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
-    inside = cv2.remap(mask.astype(np.uint8), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)[0] > 0
+    inside = cv2.remap(mask[y0:y1, x0:x1].astype(np.uint8), mx, my, cv2.INTER_NEAREST,
+                       borderMode=cv2.BORDER_CONSTANT)[0] > 0
     if inside.all():
         raise StageError("scan_circle", "the object covers the whole scan circle "
                          "(is the camera inside or touching the object?)", view)
     deg = np.rad2deg(_TWO_PI / n)
-    arcs = _merge_arcs(find_arcs(inside), n, int(round(cfg.merge_gap_deg / deg)),
-                       max(1, int(round(cfg.min_arc_deg / deg))))
+    arcs = _merge_arcs(find_arcs(inside), n, int(round(p.merge_gap_deg / deg)),
+                       max(1, int(round(p.min_arc_deg / deg))))
     if not arcs:
         raise StageError("scan_circle", "no object on the scan circle (nothing red at the "
                          "grasp plane's height in this view)", view)
@@ -288,21 +489,21 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     chosen = int(np.argmax(mass))
     f, l = arcs[chosen]
     arc_len = (l - f) % n + 1
-    method = cfg.method
+    method = p.method
     if method == "binary":
         pos_s, pos_e, cs, ce = float(f), float(l), 0.0, 0.0
     else:
-        pos_s, cs, ok_s = _edge(s, colors, f, +1, cfg, step_px, arc_len)
-        pos_e, ce, ok_e = _edge(s, colors, l, -1, cfg, step_px, arc_len)
-        if not (ok_s and ok_e):
+        pos, con, ok = _edges(s, colors, np.array([f, l]), np.array([+1, -1]), p, step_px, arc_len)
+        pos_s, pos_e = float(pos[0]), float(pos[1])
+        cs, ce = float(con[0]), float(con[1])
+        if not ok.all():
             method = "binary"
             pos_s, pos_e = float(f), float(l)
     theta_s = (pos_s * _TWO_PI / n) % _TWO_PI
     theta_e = (pos_e * _TWO_PI / n) % _TWO_PI
     if method == "coverage" and image_bgr is not None:
         half_px = 0.5 * arc_len * step_px
-        ts = _refine_2d(image_bgr, cam, theta_s, +1, cfg, half_px)
-        te = _refine_2d(image_bgr, cam, theta_e, -1, cfg, half_px)
+        ts, te = _refine_2d(image_bgr, cam, np.array([theta_s, theta_e]), np.array([+1, -1]), p, half_px)
         # an end the rows cannot measure (a narrow arc, a noisy row) keeps its curve estimate
         if ts is not None:
             theta_s = ts % _TWO_PI
@@ -310,7 +511,7 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
             theta_e = te % _TWO_PI
         if ts is None or te is None:
             method = "coverage-curve" if ts is None and te is None else "coverage-mixed"
-    p = cam.scan_curve(np.array([theta_s, theta_e]))
-    return ScanResult(theta_s=float(theta_s), theta_e=float(theta_e), p_s=p[0], p_e=p[1],
+    p_se = cam.scan_curve(np.array([theta_s, theta_e]))
+    return ScanResult(theta_s=float(theta_s), theta_e=float(theta_e), p_s=p_se[0], p_e=p_se[1],
                       arcs_deg=[(float(a * deg), float(b * deg)) for a, b in arcs], chosen=chosen,
                       method=method, contrast=(cs, ce), profile_theta=th, profile_score=s)

@@ -6,7 +6,7 @@ from softgrasp.camera_model import CameraModel
 from softgrasp.config import ScanConfig, SegmentConfig
 from softgrasp.errors import StageError
 from softgrasp.hardware.sim.render import SUBSAMPLE_OFFSETS
-from softgrasp.stages.scan_circle import find_arcs, scan_view
+from softgrasp.stages.scan_circle import _fit_edge_line, _median, _unmix, find_arcs, scan_view
 from softgrasp.stages.segment import segment
 
 CAM = CameraModel()
@@ -82,3 +82,68 @@ def test_find_arcs_wraps():
     assert find_arcs(np.array([1, 0, 0, 1, 1], bool)) == [(3, 0)]
     assert find_arcs(np.array([0, 1, 1, 0, 1], bool)) == [(1, 2), (4, 4)]
     assert find_arcs(np.ones(3, bool)) == [(0, 2)]
+
+
+def test_batched_median_is_numpys_median():
+    rng = np.random.default_rng(0)
+    for k in (1, 2, 5, 14, 15):
+        a = rng.normal(100, 40, (6, k, 4))
+        np.testing.assert_array_equal(_median(a), np.median(a, axis=1))
+        a32 = a.astype(np.float32)  # the score's dtype: the same float32 values
+        np.testing.assert_array_equal(_median(a32), np.median(a32, axis=1))
+        valid = rng.random((6, k)) < 0.6
+        valid[:, 0] = True
+        got = _median(a, valid)
+        for r in range(6):
+            np.testing.assert_array_equal(got[r], np.median(a[r][valid[r]], axis=0))
+    assert np.isinf(_median(np.ones((1, 3, 3)), np.zeros((1, 3), bool))).all()
+
+
+def _unmix_reference(colors, obj_col, bg_col):
+    """The per-sample least squares the closed form replaces."""
+    o = obj_col / max(float(np.linalg.norm(obj_col)), 1e-9)
+    M = np.stack([o, -bg_col], axis=1)
+    rhs = (colors - bg_col).T
+    sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
+    return np.clip(sol[1], 0.0, 1.0), np.linalg.norm(M @ sol - rhs, axis=0)
+
+
+def test_closed_form_unmixing_is_the_least_squares_solution():
+    rng = np.random.default_rng(1)
+    obj, bg = rng.uniform(0, 255, (50, 3)), rng.uniform(0, 255, (50, 3))
+    colors = rng.uniform(0, 255, (50, 31, 3))
+    c, resid = _unmix(colors, obj, bg)
+    for i in range(50):
+        c_ref, r_ref = _unmix_reference(colors[i], obj[i], bg[i])
+        np.testing.assert_allclose(c[i], c_ref, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(resid[i], r_ref, rtol=1e-9, atol=1e-9)
+    # known answers: P = c·s·O + (1 - c)·B is recovered whatever the shading s, with no residual
+    cov, shade = rng.uniform(0, 1, (50, 31)), rng.uniform(0.3, 1.2, (50, 31))
+    mix = (cov * shade)[..., None] * obj[:, None] + (1 - cov)[..., None] * bg[:, None]
+    c, resid = _unmix(mix, obj, bg)
+    np.testing.assert_allclose(c, cov, atol=1e-9)
+    assert resid.max() < 1e-9
+
+
+def test_parallel_colours_fall_back_to_the_minimum_norm_solution():
+    bg = np.array([100.0, 100.0, 100.0])
+    colors = np.random.default_rng(2).uniform(0, 255, (7, 3))
+    for obj in (0.5 * bg, np.zeros(3)):  # no colour to unmix by, or a black object
+        c, resid = _unmix(colors, obj, bg)
+        c_ref, r_ref = _unmix_reference(colors, obj, bg)
+        np.testing.assert_allclose(c, c_ref, atol=1e-12)
+        np.testing.assert_allclose(resid, r_ref, atol=1e-9)
+
+
+def test_edge_line_fit_is_least_squares_and_drops_one_outlier():
+    y = [200.0, 201.0, 202.0, 203.0, 204.0, 205.0]
+    x = [10.0 + 0.3 * v + 0.01 * (-1) ** i for i, v in enumerate(y)]
+    a, b = _fit_edge_line(list(x), list(y))
+    b_ref, a_ref = np.polyfit(y, x, 1)
+    assert (a, b) == pytest.approx((a_ref, b_ref), abs=1e-9)
+    x_bad = list(x)
+    x_bad[2] += 3.0  # a salt pixel's row
+    b5, a5 = np.polyfit(np.delete(y, 2), np.delete(x, 2), 1)  # the fit without that row
+    assert _fit_edge_line(x_bad, list(y)) == pytest.approx((a5, b5), abs=1e-9)
+    x_corner = [10.0, 10.0, 10.0, 11.0, 12.0, 13.0]  # two straight pieces: a corner
+    assert _fit_edge_line(x_corner, list(y)) is None
