@@ -58,19 +58,28 @@ def _drop_small_blobs(mask: np.ndarray, min_area: int) -> None:
     of the stage; the blobs' outer borders (``cv2.findContours``, one per 8-connected
     component) are an order of magnitude cheaper and settle almost every blob: one whose
     border is 8·min_area points long is not small (the trace, a function of the last two
-    pixels, passes a pixel at most 8 times, once from each neighbour).  The few others are
-    labelled inside their bounding box only, which holds the whole component.
+    pixels, passes a pixel at most 8 times, once from each neighbour).  The pixels of any
+    other are counted in its bounding box, which holds the whole component: directly when
+    no other component's box meets it, else by labelling the box.
     """
     contours, hier = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if hier is None:
         return
-    outer = hier[0][:, 3] < 0  # the others are the borders of holes
-    for i in np.flatnonzero(outer).tolist():
+    outer = np.flatnonzero(hier[0][:, 3] < 0).tolist()  # the others are the borders of holes
+    unsure = [i for i in outer if len(contours[i]) < 8 * min_area]
+    if not unsure:
+        return
+    boxes = [cv2.boundingRect(contours[i]) for i in outer] if len(outer) <= 64 else None
+    for i in unsure:
         c = contours[i]
-        if len(c) >= 8 * min_area:
-            continue
         x, y, w, h = cv2.boundingRect(c)
         box = mask[y:y + h, x:x + w]
+        if boxes is not None and sum(bx < x + w and x < bx + bw and by < y + h and y < by + bh
+                                     for bx, by, bw, bh in boxes) == 1:
+            # no other component reaches into the box (its own is the one box that meets it)
+            if cv2.countNonZero(box) < min_area:
+                box[:] = 0
+            continue
         _, lab, stats, _ = cv2.connectedComponentsWithStats(box, connectivity=8)
         k = lab[c[0, 0, 1] - y, c[0, 0, 0] - x]  # the component this border belongs to
         if stats[k, cv2.CC_STAT_AREA] < min_area:
@@ -99,10 +108,22 @@ def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
     threshold, open_px, close_px, min_area = float(c[0]), int(c[1]), int(c[2]), int(c[3])
     score = redness(image_bgr)
     mask = (score > threshold).view(np.uint8)  # a bool array's bytes are 0 and 1
+    # the rest of the stage only ever acts near object pixels: run it on their bounding box
+    # and a margin in which it reads zeros whole-image or cropped alike (the closing grows
+    # the mask by close_px, and its erosion reads close_px further)
+    x, y, w, h = cv2.boundingRect(mask)
+    if w == 0 or not (open_px > 0 or close_px > 0 or min_area > 0):
+        return Segmentation(mask=mask, score=score)
+    margin = open_px + 2 * close_px + 2
+    y0, y1 = max(y - margin, 0), min(y + h + margin, mask.shape[0])
+    x0, x1 = max(x - margin, 0), min(x + w + margin, mask.shape[1])
+    sub = mask[y0:y1, x0:x1]
     if open_px > 0:
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _disk(open_px))
+        sub = cv2.morphologyEx(sub, cv2.MORPH_OPEN, _disk(open_px))
     if close_px > 0:
-        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _disk(close_px))
+        sub = cv2.morphologyEx(sub, cv2.MORPH_CLOSE, _disk(close_px))
     if min_area > 0:
-        _drop_small_blobs(mask, min_area)
+        sub = np.ascontiguousarray(sub)
+        _drop_small_blobs(sub, min_area)
+    mask[y0:y1, x0:x1] = sub
     return Segmentation(mask=mask, score=score)

@@ -58,14 +58,20 @@ def test_segment_equals_whole_image_labelling(seed):
     # blobs of every size, touching the border, nested in holes, thin diagonal lines
     rng = np.random.default_rng(seed)
     for k in range(40):
-        h, w = (int(v) for v in rng.integers(1, 90, 2))
+        h, w = (int(v) for v in rng.integers(1, 90 if k % 4 != 1 else 200, 2))
         img = np.empty((h, w, 3), np.uint8)
         img[:] = (120, 130, 125)
         cover = rng.random((h, w)) < rng.uniform(0.05, 0.7)
         img[cover] = (30, 30, 200)
         if k % 4 == 0:
             img[:] = rng.integers(0, 256, (h, w, 3))
-        for o, c, a in ((0, 0, 1), (1, 1, 30), (0, 1, 5), (2, 0, 200), (1, 0, 0)):
+        if k % 4 == 1:  # a few blobs in a large empty image, some at its border
+            img[:] = (120, 130, 125)
+            h, w = img.shape[:2]
+            for _ in range(int(rng.integers(1, 5))):
+                y, x, s = int(rng.integers(0, h)), int(rng.integers(0, w)), int(rng.integers(1, 12))
+                img[y:y + s, x:x + s] = (30, 30, 200)
+        for o, c, a in ((0, 0, 1), (1, 1, 30), (0, 1, 5), (2, 0, 200), (1, 0, 0), (1, 2, 10), (0, 3, 0), (0, 0, 0)):
             cfg = SegmentConfig(open_px=o, close_px=c, min_area_px=a)
             mask, score = _reference_segment(img, cfg)
             seg = segment(img, cfg)
