@@ -17,6 +17,7 @@ continuous score places each end to a few hundredths of a pixel:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -77,11 +78,12 @@ def find_arcs(inside: np.ndarray) -> list[tuple[int, int]]:
         return [(0, n - 1)]
     if not inside.any():
         return []
-    start = int(np.flatnonzero(~inside)[0])  # begin the walk outside the object
-    rolled = np.roll(inside, -start).astype(np.int8)
-    d = np.diff(np.concatenate([[0], rolled, [0]]))
-    firsts, lasts = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
-    return [(int((f + start) % n), int((l + start) % n)) for f, l in zip(firsts, lasts)]
+    x = np.asarray(inside, bool).view(np.int8)
+    start = int(np.argmin(x))  # begin the walk outside the object
+    walk = np.concatenate(([0], x[start:], x[:start], [0]))
+    d = walk[1:] - walk[:-1]
+    firsts, lasts = (np.flatnonzero(d == 1) + start).tolist(), (np.flatnonzero(d == -1) + (start - 1)).tolist()
+    return [(f % n, l % n) for f, l in zip(firsts, lasts)]
 
 
 def _merge_arcs(arcs: list[tuple[int, int]], n: int, gap: int, min_len: int) -> list[tuple[int, int]]:
@@ -188,42 +190,54 @@ def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray,
     unless ``resid``).  Each sample's 3×2 least squares [o, -B]·(c·s, c) ≈ P - B with
     o = O/|O| has a closed form: from the normal equations of the unit columns [o, -u],
     u = B/|B| (as well conditioned as the colours' angle allows), c = (P - B)·v for one
-    vector v per stack, and the residual is the part of P - B along o × u.  That is the
-    solution ``np.linalg.lstsq`` gives, to rounding, in one matrix product for all samples.
-    Colours (nearly) parallel, with no colour to unmix by, get ``lstsq``'s minimum-norm
-    answer instead.
+    vector v per stack, and the residual is |(P - B)·n| with n the unit normal of o and u.
+    That is the solution ``np.linalg.lstsq`` gives, to rounding, in one matrix product for
+    all the samples.  The few per-stack vectors are worked out in Python floats (cheaper than
+    numpy calls on 3-vectors).  Colours (nearly) parallel, with no colour to unmix by, get
+    ``lstsq``'s minimum-norm answer instead.
     """
     colors = np.asarray(colors, float)
-    obj_col = np.asarray(obj_col, float)
-    bg_col = np.asarray(bg_col, float)
-    nb = np.sqrt((bg_col * bg_col).sum(axis=-1))[..., None]
-    o = obj_col / np.maximum(np.sqrt((obj_col * obj_col).sum(axis=-1)), 1e-9)[..., None]
-    u = bg_col / np.maximum(nb, 1e-300)
-    g, uu, h = (o * o).sum(axis=-1)[..., None], (u * u).sum(axis=-1)[..., None], (o * u).sum(axis=-1)[..., None]
-    det = g * uu - h * h  # of the normal matrix [[g, -h], [-h, uu]]; also |o × u|²
-    rhs = colors - bg_col[..., None, :]
-    if not np.all(det > 1e-6 * g * uu):
-        return _unmix_lstsq(rhs, o, bg_col, resid)
-    v = (h * o - g * u) / (det * nb)  # c = (P - B)·v
-    c = (rhs @ v[..., None])[..., 0]
-    c = np.minimum(np.maximum(c, 0.0), 1.0)
-    if not resid:
-        return c, None
-    normal = (o[..., [1, 2, 0]] * u[..., [2, 0, 1]] - o[..., [2, 0, 1]] * u[..., [1, 2, 0]]) / np.sqrt(det)
-    return c, np.abs((rhs @ normal[..., None])[..., 0])
+    lead = colors.shape[:-2]
+    obj_col = np.broadcast_to(np.asarray(obj_col, float), lead + (3,))
+    bg_col = np.broadcast_to(np.asarray(bg_col, float), lead + (3,))
+    vecs, degenerate = [], []
+    for s, (o3, b3) in enumerate(zip(obj_col.reshape(-1, 3).tolist(), bg_col.reshape(-1, 3).tolist())):
+        no, nb = max(math.hypot(*o3), 1e-9), math.hypot(*b3)
+        o0, o1, o2 = o3[0] / no, o3[1] / no, o3[2] / no
+        u0, u1, u2 = (b3[0] / nb, b3[1] / nb, b3[2] / nb) if nb > 0 else (0.0, 0.0, 0.0)
+        g, uu, h = o0 * o0 + o1 * o1 + o2 * o2, u0 * u0 + u1 * u1 + u2 * u2, o0 * u0 + o1 * u1 + o2 * u2
+        det = g * uu - h * h  # of the normal matrix [[g, -h], [-h, uu]]; also |o × u|²
+        if not det > 1e-6 * g * uu:
+            degenerate.append(s)
+            vecs.append((0.0,) * 8)
+            continue
+        k, rs = 1.0 / (det * nb), 1.0 / math.sqrt(det)
+        v = ((h * o0 - g * u0) * k, (h * o1 - g * u1) * k, (h * o2 - g * u2) * k)
+        n = ((o1 * u2 - o2 * u1) * rs, (o2 * u0 - o0 * u2) * rs, (o0 * u1 - o1 * u0) * rs)
+        vecs.append(v + n + (b3[0] * v[0] + b3[1] * v[1] + b3[2] * v[2], b3[0] * n[0] + b3[1] * n[1] + b3[2] * n[2]))
+    a = np.array(vecs).reshape(lead + (8,))
+    # (P - B)·v = P·v - B·v; B·v is -1 and B·n 0 up to rounding, so nothing cancels
+    r = colors @ a[..., :6].reshape(lead + (2, 3)).swapaxes(-1, -2) - a[..., None, 6:]  # (..., K, 2)
+    c = np.minimum(np.maximum(r[..., 0], 0.0), 1.0)
+    res = np.abs(r[..., 1]) if resid else None
+    if degenerate:
+        c, res = c.reshape(-1, colors.shape[-2]), None if res is None else res.reshape(-1, colors.shape[-2])
+        flat_c, flat_o, flat_b = colors.reshape(-1, *colors.shape[-2:]), obj_col.reshape(-1, 3), bg_col.reshape(-1, 3)
+        for s in degenerate:
+            c[s], r_s = _unmix_lstsq(flat_c[s], flat_o[s], flat_b[s])
+            if res is not None:
+                res[s] = r_s
+        c, res = c.reshape(lead + c.shape[-1:]), None if res is None else res.reshape(lead + res.shape[-1:])
+    return c, res
 
 
-def _unmix_lstsq(rhs: np.ndarray, o: np.ndarray, bg_col: np.ndarray,
-                 resid: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """``_unmix`` by ``np.linalg.lstsq``, stack by stack (the degenerate case)."""
-    c = np.empty(rhs.shape[:-1])
-    r = np.empty(rhs.shape[:-1])
-    for i in np.ndindex(*rhs.shape[:-2]):
-        M = np.stack([o[i], -bg_col[i]], axis=1)  # (3, 2)
-        sol, *_ = np.linalg.lstsq(M, rhs[i].T, rcond=None)
-        c[i] = sol[1]
-        r[i] = np.linalg.norm(M @ sol - rhs[i].T, axis=0)
-    return np.clip(c, 0.0, 1.0), (r if resid else None)
+def _unmix_lstsq(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``_unmix`` of one stack (K, 3) by ``np.linalg.lstsq`` (the degenerate case)."""
+    o = obj_col / max(float(np.linalg.norm(obj_col)), 1e-9)
+    M = np.stack([o, -bg_col], axis=1)  # (3, 2)
+    rhs = (colors - bg_col).T
+    sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
+    return np.clip(sol[1], 0.0, 1.0), np.linalg.norm(M @ sol - rhs, axis=0)
 
 
 def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, into: np.ndarray, p: _Params,
@@ -289,25 +303,11 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
             else:  # a black background carries no colour to unmix against: use the score
                 win = d[r, ki + kb:, -1].astype(score.dtype)
                 c = np.clip((win - score.dtype.type(s_bg)) / score.dtype.type(con), 0.0, 1.0)
-            if sgn[i] < 0:  # make the profile rise with the index: background -> object
-                c = 1.0 - c
-            cross = np.flatnonzero((c[:-1] < 0.5) & (c[1:] >= 0.5)).tolist()
-            if not cross:
+            step = _step(1.0 - c if sgn[i] < 0 else c, idx0, pos[i], w, p.method)
+            if step is None:
                 pos[i], ok[i] = float(j_edge[i]), False
                 continue
-            k = min(cross, key=lambda k: abs(k + idx0 - pos[i]))
-            # c's dtype (float32 for the score's profile) for the crossing, as the per-end code
-            x50 = idx0 + k + float((0.5 - c[k]) / max(c[k + 1] - c[k], 1e-9))
-            if p.method == "crossing":
-                pos[i], ok[i] = x50, True
-                still.append(i)
-                continue
-            # coverage integrated over the window: the step sits where the background's share ends
-            lo = min(max(round(x50 - w) - idx0, 0), len(c) - 1)
-            hi = min(max(round(x50 + w) - idx0, 0), len(c) - 1)
-            new = idx0 + lo - 0.5 + float((1.0 - c[lo:hi + 1]).sum())
-            ok[i] = abs(new - x50) < w
-            pos[i] = new if ok[i] else x50
+            pos[i], ok[i] = step
             still.append(i)
         act = still
         if not act:
@@ -315,8 +315,35 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
     return np.array(pos, float), np.array(contrast, float), np.array(ok, bool)
 
 
+def _step(c: np.ndarray, idx0: int, pos: float, w: float, method: str) -> tuple[float, bool] | None:
+    """One refinement of an arc end from its coverage profile ``c`` (K,), rising from
+    background to object, over the samples idx0 .. idx0 + K - 1; None without a crossing.
+
+    A float64 profile (unmixed colours) is stepped in Python floats: 31 values cost less
+    that way than in numpy calls.  A float32 one (the score's) keeps numpy's float32
+    arithmetic, rounding and all, so that its positions stay those it always gave.
+    """
+    cl = c.tolist()
+    cross = [k for k in range(len(cl) - 1) if cl[k] < 0.5 <= cl[k + 1]]
+    if not cross:
+        return None
+    k = min(cross, key=lambda k: abs(k + idx0 - pos))  # the crossing nearest the estimate
+    exact = c.dtype == np.float64
+    frac = (0.5 - cl[k]) / max(cl[k + 1] - cl[k], 1e-9) if exact else float((0.5 - c[k]) / max(c[k + 1] - c[k], 1e-9))
+    x50 = idx0 + k + frac
+    if method == "crossing":
+        return x50, True
+    # coverage integrated over the window: the step sits where the background's share ends
+    lo = min(max(round(x50 - w) - idx0, 0), len(cl) - 1)
+    hi = min(max(round(x50 + w) - idx0, 0), len(cl) - 1)
+    share = sum(1.0 - v for v in cl[lo:hi + 1]) if exact else float((1.0 - c[lo:hi + 1]).sum())
+    new = idx0 + lo - 0.5 + share
+    ok = abs(new - x50) < w
+    return (new if ok else x50), ok
+
+
 def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np.ndarray, p: _Params,
-               max_obj_px: float = np.inf) -> list[float | None]:
+               max_obj_px: float = np.inf) -> list[tuple[float, list[float] | None] | None]:
     """Place silhouette edges exactly where the pixels' coverage says, in 2-D.
 
     Integrating the coverage along the scan curve through bilinear interpolation is
@@ -329,12 +356,12 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
 
     ``theta0`` (E,) are the edges' scan angles (rad), ``into`` (E,) +1 for an entering
     edge (the object at larger θ), -1 for a leaving one; the rows of all the edges are
-    read, sorted and unmixed together.  Returns the refined θ (rad) of each, or None
-    where it cannot be measured.
+    read, sorted and unmixed together.  Returns, for each, the refined θ (rad) and its
+    pixel on the curve (None if Newton did not settle), or None where it cannot be measured.
     """
     theta0 = np.asarray(theta0, float)
     E = len(theta0)
-    out: list[float | None] = [None] * E
+    out: list = [None] * E
     lv0, lv1 = p.level_px
     obj_reach = min(lv1 + 1.5, float(max_obj_px))
     if obj_reach < lv0 + 1.0:
@@ -348,7 +375,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     base_y, base_x, step_y, step_x, sides = [], [], [], [], []
     for m, ((qx, qy), (px, py), _) in enumerate(qq.tolist()):
         dx, dy = px - qx, py - qy
-        nd = float(np.hypot(dx, dy))
+        nd = math.hypot(dx, dy)
         tx, ty = dx / nd, dy / nd  # direction of increasing θ; the object lies at into·t
         rows = abs(tx) >= abs(ty)  # else columns: the image transposed
         qa, qb, ta, tb = (qx, qy, tx, ty) if rows else (qy, qx, ty, tx)
@@ -356,7 +383,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
         obj_right = (int(into[m]) * ta) > 0
         slope = -tb / ta  # d(along)/d(across) of the edge, perpendicular to t
         setup.append((rows, nd, obj_right))
-        for i in range(int(np.floor(qb)) - 2, int(np.floor(qb)) + 4):
+        for i in range(math.floor(qb) - 2, math.floor(qb) + 4):
             xc = qa + (i - qb) * slope
             j0 = int(round(xc)) - win
             if i < 0 or i >= n_along or j0 < 0 or j0 + 2 * win >= n_across:
@@ -379,16 +406,15 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     R = len(rows_of)
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
-    dc = obj_col - bg_col
-    with np.errstate(invalid="ignore"):  # inf - inf where a row has no such pixels
-        flat = ((np.sqrt((dc * dc).sum(axis=1)) < 20) | (np.sqrt((bg_col * bg_col).sum(axis=1)) < 20)).tolist()
+    levels = lev.tolist()
     has = (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist()
     dead = [False] * E
     use = []
     for r, (m, *_) in enumerate(rows_of):
         if has[r]:
-            if flat[r]:  # a row without the two colours: the edge is not measurable here
-                dead[m] = True
+            o_r, b_r = levels[r], levels[R + r]
+            if math.dist(o_r, b_r) < 20 or math.hypot(*b_r) < 20:  # a row without the two colours:
+                dead[m] = True  # the edge is not measurable here
             use.append(r)
     use = [r for r in use if not dead[rows_of[r][0]]]
     if not use:
@@ -412,6 +438,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     # Newton on: the curve point lies on the fitted edge line, all the edges at once
     todo = sorted(lines)
     th = theta0.tolist()
+    root: list[list[float] | None] = [None] * E
     pc = qq[todo][:, [0, 2]].tolist()  # the first step's two points came with the scan points
     for it in range(8):
         if it:
@@ -419,19 +446,21 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
         nxt = []
         for m, (p0, p1) in zip(todo, pc):
             a, b = lines[m]
-            if not setup[m][0]:
-                p0, p1 = p0[::-1], p1[::-1]
-            f0, f1 = p0[0] - (a + b * p0[1]), p1[0] - (a + b * p1[1])
+            u0, u1 = (p0, p1) if setup[m][0] else (p0[::-1], p1[::-1])
+            f0, f1 = u0[0] - (a + b * u0[1]), u1[0] - (a + b * u1[1])
             step = f0 / ((f1 - f0) / 1e-6)
             th[m] -= step
             if abs(step) >= 1e-10:
                 nxt.append(m)
+            else:  # the curve's point at the root, from the last step's two points: exact to
+                # ~1e-14 px (the step is < 1e-10 rad), and one evaluation of the model fewer
+                root[m] = [v0 - step * (v1 - v0) / 1e-6 for v0, v1 in zip(p0, p1)]
         todo = nxt
         if not todo:
             break
     for m in lines:
         if abs(th[m] - theta0[m]) <= p.window_px / max(setup[m][1] / 1e-4, 1e-9):
-            out[m] = float(th[m])
+            out[m] = (float(th[m]), root[m])
     return out
 
 
@@ -485,7 +514,7 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     if len(arcs) == 1 and (arcs[0][1] - arcs[0][0]) % n + 1 >= n - 1:
         raise StageError("scan_circle", "the object covers the whole scan circle", view)
     # the object is the arc with the most redness mass: noise blobs are small and pale
-    mass = [np.clip(s[np.arange(f, f + (l - f) % n + 1) % n], 0, None).sum() for f, l in arcs]
+    mass = [np.maximum(s[f:l + 1] if f <= l else np.concatenate((s[f:], s[:l + 1])), 0).sum() for f, l in arcs]
     chosen = int(np.argmax(mass))
     f, l = arcs[chosen]
     arc_len = (l - f) % n + 1
@@ -501,17 +530,21 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
             pos_s, pos_e = float(f), float(l)
     theta_s = (pos_s * _TWO_PI / n) % _TWO_PI
     theta_e = (pos_e * _TWO_PI / n) % _TWO_PI
+    p_se = None
     if method == "coverage" and image_bgr is not None:
         half_px = 0.5 * arc_len * step_px
-        ts, te = _refine_2d(image_bgr, cam, np.array([theta_s, theta_e]), np.array([+1, -1]), p, half_px)
+        rs, re_ = _refine_2d(image_bgr, cam, np.array([theta_s, theta_e]), np.array([+1, -1]), p, half_px)
         # an end the rows cannot measure (a narrow arc, a noisy row) keeps its curve estimate
-        if ts is not None:
-            theta_s = ts % _TWO_PI
-        if te is not None:
-            theta_e = te % _TWO_PI
-        if ts is None or te is None:
-            method = "coverage-curve" if ts is None and te is None else "coverage-mixed"
-    p_se = cam.scan_curve(np.array([theta_s, theta_e]))
+        if rs is not None:
+            theta_s = rs[0] % _TWO_PI
+        if re_ is not None:
+            theta_e = re_[0] % _TWO_PI
+        if rs is None or re_ is None:
+            method = "coverage-curve" if rs is None and re_ is None else "coverage-mixed"
+        elif rs[1] is not None and re_[1] is not None:
+            p_se = np.array([rs[1], re_[1]])
+    if p_se is None:
+        p_se = cam.scan_curve(np.array([theta_s, theta_e]))
     return ScanResult(theta_s=float(theta_s), theta_e=float(theta_e), p_s=p_se[0], p_e=p_se[1],
                       arcs_deg=[(float(a * deg), float(b * deg)) for a, b in arcs], chosen=chosen,
                       method=method, contrast=(cs, ce), profile_theta=th, profile_score=s)
