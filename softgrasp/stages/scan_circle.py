@@ -65,6 +65,27 @@ def scan_curve_samples(cam: CameraModel, n: int) -> tuple[np.ndarray, np.ndarray
     return _CURVES[key]
 
 
+def _curve_points(cam: CameraModel, theta: np.ndarray) -> np.ndarray:
+    """``cam.scan_curve(theta)`` for the few points the refinement evaluates at a time.
+
+    ``plane_dirs_cam`` is linear in (sin θ, cos θ); its 2×3 matrix is taken from it once per
+    camera (at θ = π/2 and 0) instead of rebuilding the mounting rotation at every call, and
+    it is used only where it reproduces ``scan_curve`` on the cached curve's samples.
+    """
+    key = ("dirs", cam.key())
+    if key not in _CURVES:
+        m1 = cam.plane_dirs_cam(np.array(0.0))
+        m0 = cam.plane_dirs_cam(np.array(np.pi / 2)) - np.cos(np.pi / 2) * m1
+        mat = np.stack([m0, m1])
+        th, pts, _ = scan_curve_samples(cam, 360)
+        ok = np.allclose(cam.project(np.stack([np.sin(th), np.cos(th)], axis=-1) @ mat), pts, rtol=0, atol=1e-9)
+        _CURVES[key] = mat if ok else None
+    mat = _CURVES[key]
+    if mat is None:
+        return cam.scan_curve(theta)
+    return cam.project(np.stack([np.sin(theta), np.cos(theta)], axis=-1) @ mat)
+
+
 def find_arcs(inside: np.ndarray) -> list[tuple[int, int]]:
     """Runs of True on a circular sequence as (first, last) indices; last may be < first (wrap).
 
@@ -277,33 +298,31 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
     contrast = [0.0] * E
     ok = [False] * E
     act = list(range(E))
+    f32 = score.dtype.type
     for _ in range(3):
         e = [int(round(pos[i])) for i in act]
-        d = data[(np.array(e)[:, None] + offs[act]) % n]  # (m, ki + kb + window, C)
+        d = data[(np.array(e)[:, None] + (offs if len(act) == E else offs[act])) % n]  # (m, ki + kb + K, C)
         if ki == kb:
             lev = _median(d[:, :2 * ki].reshape(len(act), 2, ki, -1))  # (m, 2, C): object, background
         else:
             lev = np.stack([_median(d[:, :ki]), _median(d[:, ki:ki + kb])], axis=1)
-        s_lev = lev[..., -1].astype(score.dtype).tolist()  # the score's own dtype, as np.median on it
-        if colors is not None:
-            bg_bright = (np.sqrt((lev[:, 1, :3] ** 2).sum(axis=-1)) > 20.0).tolist()
-            cov = None
+        levels = lev.tolist()
+        cov = None
         still = []
         for r, i in enumerate(act):
-            s_obj, s_bg = s_lev[r]
+            (*obj_c, s_obj), (*bg_c, s_bg) = levels[r]
+            s_obj, s_bg = float(f32(s_obj)), float(f32(s_bg))  # the score's own dtype, as np.median on it
             contrast[i] = con = s_obj - s_bg
             if con < 10.0:
                 pos[i], ok[i] = float(j_edge[i]), False
                 continue
-            idx0 = e[r] - cw
-            if colors is not None and bg_bright[r]:
+            if colors is not None and math.hypot(*bg_c) > 20.0:
                 if cov is None:  # all the ends' windows at once
                     cov = _unmix(d[:, ki + kb:, :3], lev[:, 0, :3], lev[:, 1, :3], resid=False)[0]
                 c = cov[r]
             else:  # a black background carries no colour to unmix against: use the score
-                win = d[r, ki + kb:, -1].astype(score.dtype)
-                c = np.clip((win - score.dtype.type(s_bg)) / score.dtype.type(con), 0.0, 1.0)
-            step = _step(1.0 - c if sgn[i] < 0 else c, idx0, pos[i], w, p.method)
+                c = np.clip((d[r, ki + kb:, -1].astype(score.dtype) - f32(s_bg)) / f32(con), 0.0, 1.0)
+            step = _step(c, sgn[i] < 0, e[r] - cw, pos[i], w, p.method)
             if step is None:
                 pos[i], ok[i] = float(j_edge[i]), False
                 continue
@@ -315,20 +334,26 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
     return np.array(pos, float), np.array(contrast, float), np.array(ok, bool)
 
 
-def _step(c: np.ndarray, idx0: int, pos: float, w: float, method: str) -> tuple[float, bool] | None:
-    """One refinement of an arc end from its coverage profile ``c`` (K,), rising from
-    background to object, over the samples idx0 .. idx0 + K - 1; None without a crossing.
+def _step(c: np.ndarray, flip: bool, idx0: int, pos: float, w: float, method: str) -> tuple[float, bool] | None:
+    """One refinement of an arc end from its coverage profile ``c`` (K,) over the samples
+    idx0 .. idx0 + K - 1 (``flip``: it falls from background to object); None without a
+    crossing.
 
     A float64 profile (unmixed colours) is stepped in Python floats: 31 values cost less
     that way than in numpy calls.  A float32 one (the score's) keeps numpy's float32
     arithmetic, rounding and all, so that its positions stay those it always gave.
     """
-    cl = c.tolist()
+    exact = c.dtype == np.float64
+    if exact:
+        cl = [1.0 - v for v in c.tolist()] if flip else c.tolist()
+    else:
+        c = 1.0 - c if flip else c
+        cl = c.tolist()
+    # the profile now rises with the index: background -> object
     cross = [k for k in range(len(cl) - 1) if cl[k] < 0.5 <= cl[k + 1]]
     if not cross:
         return None
     k = min(cross, key=lambda k: abs(k + idx0 - pos))  # the crossing nearest the estimate
-    exact = c.dtype == np.float64
     frac = (0.5 - cl[k]) / max(cl[k + 1] - cl[k], 1e-9) if exact else float((0.5 - c[k]) / max(c[k + 1] - c[k], 1e-9))
     x50 = idx0 + k + frac
     if method == "crossing":
@@ -369,7 +394,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     win = int(np.ceil(p.window_px + lv1 + 1))
     K = 2 * win + 1
     # each scan point with θ + 1e-4 (the curve's direction) and θ + 1e-6 (Newton's first step)
-    qq = cam.scan_curve(theta0[:, None] + _PROBE)  # (E, 3, 2)
+    qq = _curve_points(cam, theta0[:, None] + _PROBE)  # (E, 3, 2)
     h, w = image.shape[:2]
     rows_of, setup = [], []
     base_y, base_x, step_y, step_x, sides = [], [], [], [], []
@@ -442,7 +467,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     pc = qq[todo][:, [0, 2]].tolist()  # the first step's two points came with the scan points
     for it in range(8):
         if it:
-            pc = cam.scan_curve(np.array([th[m] for m in todo])[:, None] + _PROBE[[0, 2]]).tolist()
+            pc = _curve_points(cam, np.array([th[m] for m in todo])[:, None] + _PROBE[[0, 2]]).tolist()
         nxt = []
         for m, (p0, p1) in zip(todo, pc):
             a, b = lines[m]
@@ -544,7 +569,7 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
         elif rs[1] is not None and re_[1] is not None:
             p_se = np.array([rs[1], re_[1]])
     if p_se is None:
-        p_se = cam.scan_curve(np.array([theta_s, theta_e]))
+        p_se = _curve_points(cam, np.array([theta_s, theta_e]))
     return ScanResult(theta_s=float(theta_s), theta_e=float(theta_e), p_s=p_se[0], p_e=p_se[1],
                       arcs_deg=[(float(a * deg), float(b * deg)) for a, b in arcs], chosen=chosen,
                       method=method, contrast=(cs, ce), profile_theta=th, profile_score=s)
