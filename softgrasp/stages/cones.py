@@ -8,6 +8,7 @@ clockwise (seen from above) from the entering ray to the leaving one.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,8 @@ from ..camera_model import CameraModel, camera_to_world
 from ..errors import StageError
 
 __all__ = ["Cone", "cone_from_pixels", "cone_from_bearings", "wedge_polygon"]
+
+_TILTS: dict = {}  # mounting rotation per tilt_rpy_deg: CameraModel.tilt rebuilds it at every read
 
 
 @dataclass(frozen=True)
@@ -41,11 +44,22 @@ class Cone:
 
 
 def _horizontal(ray_world: np.ndarray, view: int) -> np.ndarray:
-    h = ray_world[:2]
-    norm = float(np.hypot(*h))
+    x, y = float(ray_world[0]), float(ray_world[1])
+    norm = math.hypot(x, y)
     if norm < 1e-6:
         raise StageError("cones", "an edge ray is vertical: the scan point does not see the grasp plane", view)
-    return h / norm
+    return np.array([x / norm, y / norm])
+
+
+def _tilt(cam: CameraModel) -> np.ndarray:
+    key = tuple(cam.tilt_rpy_deg)
+    if key not in _TILTS:
+        if len(_TILTS) > 64:
+            _TILTS.clear()
+        t = cam.tilt
+        t.flags.writeable = False  # shared by every cone of this camera
+        _TILTS[key] = t
+    return _TILTS[key]
 
 
 def cone_from_pixels(cam: CameraModel, pose_xyz_yaw, p_s: np.ndarray, p_e: np.ndarray, view: int) -> Cone:
@@ -54,7 +68,7 @@ def cone_from_pixels(cam: CameraModel, pose_xyz_yaw, p_s: np.ndarray, p_e: np.nd
     ``pose_xyz_yaw`` = (x_mm, y_mm, z_mm, yaw_deg) of the camera centre.
     """
     x, y, _, yaw = pose_xyz_yaw
-    R = camera_to_world(np.deg2rad(yaw), cam.tilt)
+    R = camera_to_world(np.deg2rad(yaw), _tilt(cam))
     rays = cam.lift(np.stack([p_s, p_e])) @ R.T
     cone = Cone(view, np.array([x, y], float), _horizontal(rays[0], view), _horizontal(rays[1], view))
     if not (0.0 < cone.width_rad < np.pi):
