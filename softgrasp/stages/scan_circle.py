@@ -219,8 +219,9 @@ def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray,
     """
     colors = np.asarray(colors, float)
     lead = colors.shape[:-2]
-    obj_col = np.broadcast_to(np.asarray(obj_col, float), lead + (3,))
-    bg_col = np.broadcast_to(np.asarray(bg_col, float), lead + (3,))
+    obj_col, bg_col = np.asarray(obj_col, float), np.asarray(bg_col, float)
+    if obj_col.shape != lead + (3,) or bg_col.shape != lead + (3,):
+        obj_col, bg_col = np.broadcast_to(obj_col, lead + (3,)), np.broadcast_to(bg_col, lead + (3,))
     vecs, degenerate = [], []
     for s, (o3, b3) in enumerate(zip(obj_col.reshape(-1, 3).tolist(), bg_col.reshape(-1, 3).tolist())):
         no, nb = max(math.hypot(*o3), 1e-9), math.hypot(*b3)

@@ -69,13 +69,13 @@ def _drop_small_blobs(mask: np.ndarray, min_area: int) -> None:
     unsure = [i for i in outer if len(contours[i]) < 8 * min_area]
     if not unsure:
         return
-    boxes = [cv2.boundingRect(contours[i]) for i in outer] if len(outer) <= 64 else None
+    boxes = {i: cv2.boundingRect(contours[i]) for i in outer} if len(outer) <= 64 else None
     for i in unsure:
         c = contours[i]
-        x, y, w, h = cv2.boundingRect(c)
+        x, y, w, h = boxes[i] if boxes is not None else cv2.boundingRect(c)
         box = mask[y:y + h, x:x + w]
         if boxes is not None and sum(bx < x + w and x < bx + bw and by < y + h and y < by + bh
-                                     for bx, by, bw, bh in boxes) == 1:
+                                     for bx, by, bw, bh in boxes.values()) == 1:
             # no other component reaches into the box (its own is the one box that meets it)
             if cv2.countNonZero(box) < min_area:
                 box[:] = 0

@@ -6,7 +6,7 @@ from softgrasp.camera_model import CameraModel
 from softgrasp.config import ScanConfig, SegmentConfig
 from softgrasp.errors import StageError
 from softgrasp.hardware.sim.render import SUBSAMPLE_OFFSETS
-from softgrasp.stages.scan_circle import _fit_edge_line, _median, _unmix, find_arcs, scan_view
+from softgrasp.stages.scan_circle import _curve_points, _fit_edge_line, _median, _unmix, find_arcs, scan_view
 from softgrasp.stages.segment import segment
 
 CAM = CameraModel()
@@ -147,3 +147,33 @@ def test_edge_line_fit_is_least_squares_and_drops_one_outlier():
     assert _fit_edge_line(x_bad, list(y)) == pytest.approx((a5, b5), abs=1e-9)
     x_corner = [10.0, 10.0, 10.0, 11.0, 12.0, 13.0]  # two straight pieces: a corner
     assert _fit_edge_line(x_corner, list(y)) is None
+
+
+def _arcs_reference(inside):
+    """Runs of True walked from the first False sample, one sample at a time."""
+    n = len(inside)
+    start = int(np.flatnonzero(~inside)[0])
+    arcs, first = [], None
+    for k in range(start, start + n + 1):
+        v = bool(inside[k % n]) if k < start + n else False
+        if v and first is None:
+            first = k
+        elif not v and first is not None:
+            arcs.append((first % n, (k - 1) % n))
+            first = None
+    return arcs
+
+
+def test_find_arcs_matches_a_sample_by_sample_walk():
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        inside = rng.random(int(rng.integers(2, 60))) < rng.uniform(0.1, 0.9)
+        if inside.all() or not inside.any():
+            continue
+        assert find_arcs(inside) == _arcs_reference(inside)
+
+
+def test_curve_points_are_the_models_scan_curve():
+    th = np.random.default_rng(4).uniform(0, 2 * np.pi, (5, 3))
+    for cam in (CAM, CameraModel(tilt_rpy_deg=(1.0, -2.0, 3.0), dist=(0.01, -0.002, 0.001, 0.0005), skew=0.3)):
+        np.testing.assert_allclose(_curve_points(cam, th), cam.scan_curve(th), rtol=0, atol=1e-12)
