@@ -314,38 +314,49 @@ def xi_support(fit: Refined, obj: np.ndarray, corners: Sequence[np.ndarray], fix
         best = min(p.sse for p in points.values())
         return r.sse - best - chi2.ppf(level, 1) * best / dof
 
-    ends, open_ = [], []
-    for direction, limit in ((-1, limits[0]), (+1, limits[1])):
-        prev, xi = fit, fit.camera.xi
-        end, reached = None, False
-        while end is None:
-            nxt = xi + direction * step
-            if (nxt - limit) * direction > 0:
-                nxt = limit
-            if abs(nxt - xi) < 1e-12:
-                end, reached = xi, True
-                break
-            cur = at(nxt, prev)
-            if excess(cur) > 0:
-                a, ra, b = xi, prev, nxt  # inside at a, outside at b
-                while abs(b - a) > 0.01 * step:
-                    m = 0.5 * (a + b)
-                    rm = at(m, ra)
-                    if excess(rm) > 0:
-                        b = m
-                    else:
-                        a, ra = m, rm
-                end = 0.5 * (a + b)
-            prev, xi = cur, nxt
-        ends.append(end)
-        open_.append(reached)
-    best = min(points.values(), key=lambda r: r.sse)
-    # The grid's best is only as fine as the step: polish it with ξ free over the
-    # model's range, so best_xi is the images' own optimum whatever the bounds were.
-    polished = refine(best.camera, obj, corners, best.rvecs, best.tvecs, fixed, limits)
-    if polished.sse < best.sse:
-        best = polished
-        points[round(polished.camera.xi, 12)] = polished
+    def walk(start: Refined) -> tuple[list[float], list[bool]]:
+        ends, open_ = [], []
+        for direction, limit in ((-1, limits[0]), (+1, limits[1])):
+            prev, xi = start, start.camera.xi
+            end, reached = None, False
+            while end is None:
+                nxt = xi + direction * step
+                if (nxt - limit) * direction > 0:
+                    nxt = limit
+                if abs(nxt - xi) < 1e-12:
+                    end, reached = xi, True
+                    break
+                cur = at(nxt, prev)
+                if excess(cur) > 0:
+                    a, ra, b = xi, prev, nxt  # inside at a, outside at b
+                    while abs(b - a) > 0.01 * step:
+                        m = 0.5 * (a + b)
+                        rm = at(m, ra)
+                        if excess(rm) > 0:
+                            b = m
+                        else:
+                            a, ra = m, rm
+                    end = 0.5 * (a + b)
+                prev, xi = cur, nxt
+            ends.append(end)
+            open_.append(reached)
+        return ends, open_
+
+    start = fit
+    for _ in range(3):
+        ends, open_ = walk(start)
+        best = min(points.values(), key=lambda r: r.sse)
+        # The grid's best is only as fine as the step: polish it with ξ free over the
+        # model's range, so best_xi is the images' own optimum whatever the bounds were.
+        polished = refine(best.camera, obj, corners, best.rvecs, best.tvecs, fixed, limits)
+        if polished.sse < best.sse:
+            best = polished
+            points[round(polished.camera.xi, 12)] = polished
+        if start.sse - best.sse < 0.1 * chi2.ppf(level, 1) * best.sse / dof:
+            break
+        # That walk started from a clearly worse fit (one held at a bound, far from the
+        # optimum) and measured its first crossings against it: walk again from the optimum.
+        start = best
     prof = sorted((k, v.rms_px) for k, v in points.items())
     return XiSupport(lo=float(ends[0]), hi=float(ends[1]), lo_open=open_[0], hi_open=open_[1],
                      best_xi=float(best.camera.xi), level=level, profile=prof)

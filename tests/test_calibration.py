@@ -394,3 +394,26 @@ def test_flags_from_fix():
 def test_calibrate_images_rejects_a_bad_board():
     with pytest.raises(ValueError, match="board"):
         calibrate_images([], board=(2, 6))
+
+
+def test_images_that_exclude_the_mirrors_range_get_a_warning(capsys):
+    """Exact corners of a ξ = 1.4 camera (a fisheye-like unified model) with the distortion
+    held, so ξ is determined: the catadioptric default stops at its bound ξ = 1, and the
+    report says the images exclude [0, 1] and suggests mirror=free, which recovers 1.4."""
+    from softgrasp.calibration import Detection, _xi_lines
+    from tests.test_omni_refine import POSES, _project as project_board
+
+    truth = CameraModel(width=1280, height=1024, fx=300.0, fy=300.0, cx=640.0, cy=512.0, xi=1.4)
+    dets = []
+    for k, p in enumerate(POSES):
+        rv, tv = board_pose_facing(*p[:3], BOARD, SQUARE, p[3], p[4])
+        dets.append(Detection(f"synthetic_{k}.png", (1280, 1024), project_board(truth, rv, tv), "sb"))
+    fix = ("skew", "k1", "k2", "p1", "p2")
+    cat = calibrate_detections(dets, BOARD, SQUARE, fixed=fix)
+    free = calibrate_detections(dets, BOARD, SQUARE, fixed=fix, mirror="free")
+    assert cat.camera.xi == 1.0 and cat.xi_at_bound
+    assert cat.xi_support.lo > 1.0
+    text = "\n".join(_xi_lines(cat))
+    assert "warning: the images exclude xi in [0, 1]" in text and "mirror=free" in text
+    assert free.camera.xi == pytest.approx(1.4, abs=1e-6) and free.rms_px < 1e-6
+    assert "warning" not in "\n".join(_xi_lines(free))
