@@ -417,3 +417,24 @@ def test_images_that_exclude_the_mirrors_range_get_a_warning(capsys):
     assert "warning: the images exclude xi in [0, 1]" in text and "mirror=free" in text
     assert free.camera.xi == pytest.approx(1.4, abs=1e-6) and free.rms_px < 1e-6
     assert "warning" not in "\n".join(_xi_lines(free))
+
+
+def test_the_pipeline_runs_on_the_calibrated_real_camera(tmp_path, mei_cal):
+    """A lab's first step after calibrating: the simulator and the whole pipeline on its
+    own camera file (the Mei camera: 1280x1024, ξ = 1, k1 = -0.064).  The scan curve comes
+    from the calibrated model, and the cones match the exact ones: measured at n = 12
+    IoU vs the exact-cone hull 0.9995, bearing error std 0.0026° (max 0.007°)."""
+    from softgrasp.pipeline import run_pipeline
+
+    from .conftest import compose_cfg
+
+    cam_file = write_camera_file(tmp_path / "camera.yaml", mei_cal)
+    cfg = compose_cfg([f"camera.file={cam_file}", "object=rect_prism", "n=12", "execute=dryrun",
+                       "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
+                       "recording.images=false", "recording.plots=false"])
+    res = run_pipeline(cfg, tmp_path / "run", progress=False)
+    assert res["status"] == "ok"
+    m = res["metrics"]
+    assert m["iou_vs_exact"] > 0.995
+    assert m["bearing_error_std_deg"] < 0.01
+    assert res["edges"]["n_real"] == 4
