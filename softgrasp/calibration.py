@@ -42,6 +42,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 import yaml
+from tqdm import tqdm
 
 from .camera_model import CameraModel
 from .omni_refine import MIRRORS, XiSupport, fit_all_views, pose_from_rays, refine_pose, view_rms
@@ -51,7 +52,7 @@ from .errors import InputError, SoftgraspError
 __all__ = [
     "Detection", "RejectedImage", "CalibrationResult", "FIX_FLAGS", "DEFAULT_FIX", "DEFAULT_MIRROR", "MIRRORS",
     "flags_from_fix", "detect_corners", "calibrate_detections", "calibrate_images",
-    "write_camera_file", "read_camera_file", "list_images", "main",
+    "write_camera_file", "write_report_plot", "read_camera_file", "list_images", "main",
 ]
 
 #: parameter names accepted by ``fix=``, and the cv2.omnidir flag that holds each fixed
@@ -410,7 +411,7 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
 
 def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6), square_mm: float = 42.0,
                      flags: int | None = None, fixed: Sequence[str] | None = None,
-                     mirror: str = DEFAULT_MIRROR) -> CalibrationResult:
+                     mirror: str = DEFAULT_MIRROR, progress: bool = False) -> CalibrationResult:
     """Detect the chessboard in each image and fit the unified model (see calibrate_detections).
 
     Args:
@@ -421,6 +422,8 @@ def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6
             (``flags_from_fix(DEFAULT_FIX)``).  ``fixed`` names them instead.
         fixed: parameter names to hold fixed (keys of FIX_FLAGS); used when flags is None.
         mirror: the bounds of ξ (a key of MIRRORS; default catadioptric, 0 ≤ ξ ≤ 1).
+        progress: show a progress bar over the images on stderr (detection is ~0.35 s
+            an image at 1280×1024).
 
     Returns:
         CalibrationResult with the camera, the RMS and per-image errors (px) and the
@@ -431,7 +434,8 @@ def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6
         InputError: fewer than 3 usable views; a bad board or square size.
     """
     _check_board(board, square_mm)
-    dets = [detect_corners(p, board) for p in paths]
+    dets = [detect_corners(p, board) for p in tqdm(list(paths), desc="corners", unit="image",
+                                                    disable=not progress, leave=False)]
     return calibrate_detections(dets, board, square_mm, flags=flags, fixed=fixed, mirror=mirror)
 
 
@@ -440,6 +444,17 @@ def _check_board(board: tuple[int, int], square_mm: float) -> None:
         raise ValueError(f"board must be (cols, rows) inner corners, each >= 3, got {board}")
     if not (math.isfinite(square_mm) and square_mm > 0):
         raise ValueError(f"square_mm must be a positive length in mm, got {square_mm}")
+
+
+def write_report_plot(path: str | Path, result: CalibrationResult) -> Path:
+    """The calibration's report PNG (softgrasp.plots.calibration_plot) at ``path``."""
+    from .plots import calibration_plot
+
+    sup = result.xi_support
+    calibration_plot(Path(path), result.per_image_rms_px, [r.path for r in result.rejected],
+                     [] if sup is None else sup.profile, result.camera.xi, result.xi_bounds,
+                     (result.camera.xi, result.camera.xi) if sup is None else (sup.lo, sup.hi), result.rms_px)
+    return Path(path)
 
 
 # ------------------------------------------------------------- camera file
@@ -583,12 +598,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise InputError(args["folder"], "no such folder") from None
         files = list_images(folder)
         result = calibrate_images(files, args["board"], args["square_mm"], fixed=args["fix"],
-                                  mirror=args["mirror"])
+                                  mirror=args["mirror"], progress=sys.stderr.isatty())
         out = write_camera_file(args["out"], result)
+        plot = write_report_plot(out.with_name(out.stem + "_report.png"), result)
     except (SoftgraspError, ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(_report(result, out))
+    print(f"wrote {plot} (per-image errors, the profile of the fit along xi)")
     return 0
 
 

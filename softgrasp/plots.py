@@ -1,4 +1,4 @@
-"""PNG plots of one run: h(θ), J(θ) and the grasp plane (hull, truth, grasp)."""
+"""PNG plots: one run's h(θ), J(θ) and grasp plane (hull, truth, grasp); a calibration's report."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 
 from .atomic import write_bytes  # noqa: E402
 
-__all__ = ["run_plots", "figure_png"]
+__all__ = ["run_plots", "figure_png", "calibration_plot"]
 
 
 def figure_png(fig) -> bytes:
@@ -59,3 +59,42 @@ def run_plots(out_dir: Path, theta_deg: np.ndarray, h_mm: np.ndarray, grasp, ver
     for name, data in out.items():
         write_bytes(Path(out_dir) / f"{name}.png", data)
     return out
+
+
+def calibration_plot(path: Path, per_image_rms_px: dict[str, float], rejected: list[str],
+                     profile: list[tuple[float, float]], xi: float, xi_bounds: tuple[float, float],
+                     support: tuple[float, float], rms_px: float) -> bytes:
+    """Write a calibration's report PNG at ``path``; return its bytes.
+
+    Left: each used image's RMS reprojection error (px), the rejected images named
+    below.  Right: the fit's RMS (px) along the profile of ξ, the supported range
+    shaded, the mirror's bounds dashed and the chosen ξ marked.
+    """
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 3.4), gridspec_kw={"width_ratios": [1.2, 1]})
+    names = list(per_image_rms_px)
+    a0.bar(range(len(names)), [per_image_rms_px[k] for k in names], color="tab:blue")
+    a0.axhline(rms_px, color="k", lw=1, ls="--", label=f"all corners {rms_px:.3f} px")
+    a0.set_xticks(range(len(names)), [Path(k).stem for k in names], rotation=60, ha="right", fontsize=7)
+    a0.set(ylabel="RMS reprojection error [px]", title="per image")
+    if rejected:
+        a0.set_xlabel("rejected: " + ", ".join(Path(r).name for r in rejected), fontsize=7)
+    a0.legend(loc="best", fontsize=8)
+    lo_b, hi_b = xi_bounds
+    if profile:
+        x, y = np.array(profile, float).T
+        a1.plot(x, y, ".-", color="tab:red", ms=3, lw=1)
+        pad = 0.15 * max(x.max() - x.min(), 0.02)
+        a1.set_xlim(min(x.min(), xi) - pad, max(x.max(), xi) + pad)
+    a1.axvspan(*support, color="tab:green", alpha=0.15, label=f"supported {support[0]:.2f}–{support[1]:.2f}")
+    for b in sorted({lo_b, hi_b}):
+        a1.axvline(b, color="grey", ls="--", lw=1)
+    a1.axvline(xi, color="tab:green", lw=1.5, label=f"ξ = {xi:.3f}" + (" (on a bound)" if xi in (lo_b, hi_b) else ""))
+    bounds = f"ξ = {lo_b:g}" if lo_b == hi_b else f"{lo_b:g} ≤ ξ ≤ {hi_b:g}"
+    a1.set(xlabel=f"ξ (dashed: the mirror's bounds, {bounds})", ylabel="RMS [px], ξ held",
+           title="profile of the fit along ξ")
+    a1.legend(loc="best", fontsize=8)
+    a1.grid(alpha=0.3)
+    fig.tight_layout()
+    png = figure_png(fig)
+    write_bytes(Path(path), png)
+    return png

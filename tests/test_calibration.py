@@ -334,6 +334,9 @@ def test_cli_calibrates_the_mei_images(tmp_path, capsys):
     cal = yaml.safe_load(out.read_text())["calibration"]
     assert cal["mirror"] == "catadioptric" and cal["xi_at_bound"] is True
     assert cal["xi_supported_range"]["lo"] < 1 < cal["xi_supported_range"]["hi"]
+    report = tmp_path / "camera_report.png"
+    assert f"wrote {report}" in text
+    assert report.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and report.stat().st_size > 20_000
 
 
 def test_cli_mirror_option(tmp_path, capsys):
@@ -381,7 +384,7 @@ def test_cli_too_few_usable_views(tmp_path, capsys):
     assert "only 2 usable view(s)" in line and "need at least 3" in line
     assert "blank.png: no 8x6 chessboard found" in line
     assert "broken.png: cannot be read as an image" in line
-    assert not (tmp_path / "c.yaml").exists()
+    assert not (tmp_path / "c.yaml").exists() and not (tmp_path / "c_report.png").exists()
 
 
 def test_flags_from_fix():
