@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_bytes", "write_text", "write_json", "jsonable"]
+__all__ = ["write_bytes", "write_text", "write_json", "jsonable", "writable_reason"]
 
 
 def _umask() -> int:
@@ -39,6 +39,32 @@ def write_bytes(path: str | Path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def writable_reason(path: str | Path, folder: bool = False) -> str | None:
+    """Why ``path`` cannot be written (a file, or with ``folder`` a folder), or None if it can.
+
+    Checked by doing what the write will do, in the nearest folder that exists: create
+    (and remove) a temporary entry there.  Meant for before long work (a capture, a
+    calibration), so that a bad output path is refused before, not after.
+    """
+    path = Path(path).expanduser()
+    if path.exists():
+        if folder and not path.is_dir():
+            return "exists and is not a folder"
+        if not folder and path.is_dir():
+            return "is a folder; give a file name"
+    parent = path if folder and path.is_dir() else path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is not a folder"
+    try:
+        probe = tempfile.mkdtemp(prefix=".softgrasp-probe.", dir=parent)
+        os.rmdir(probe)
+    except OSError as e:
+        return f"cannot write in {parent}: {e.strerror or e}"
+    return None
 
 
 def write_text(path: str | Path, text: str) -> None:

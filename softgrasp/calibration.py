@@ -46,6 +46,7 @@ from tqdm import tqdm
 
 from .camera_model import CameraModel
 from .omni_refine import MIRRORS, XiSupport, fit_all_views, pose_from_rays, refine_pose, view_rms
+from .atomic import writable_reason
 from .dataset import atomic_write_text, resolve_dataset, yaml_key_line
 from .errors import InputError, SoftgraspError
 
@@ -597,12 +598,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             except InputError:
                 raise InputError(args["folder"], "no such folder") from None
         files = list_images(folder)
+        why = writable_reason(args["out"])
+        if why is not None:  # before the fit, not after it
+            raise InputError(f"out={args['out']}", why)
         result = calibrate_images(files, args["board"], args["square_mm"], fixed=args["fix"],
                                   mirror=args["mirror"], progress=sys.stderr.isatty())
         out = write_camera_file(args["out"], result)
         plot = write_report_plot(out.with_name(out.stem + "_report.png"), result)
     except (SoftgraspError, ValueError, OSError) as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"softgrasp: error: {e}", file=sys.stderr)
         return 2
     print(_report(result, out))
     print(f"wrote {plot} (per-image errors, the profile of the fit along xi)")

@@ -77,6 +77,7 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
         SoftgraspError: a bad config (ConfigError), an existing folder that may not be
             replaced (InputError), a device fault that stops the capture, or no view at all.
     """
+    from .atomic import writable_reason
     from .config import validate
     from .dataset import PNG_SMALL, ViewRecord, _is_dataset, write_dataset
     from .errors import InputError, StageError
@@ -87,8 +88,9 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
     t0 = time.perf_counter()
     validate(cfg)
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(out, "exists and is not a folder")
+    why = writable_reason(out, folder=True)
+    if why is not None:  # before the capture: on a real rig that is minutes of work
+        raise InputError(out, why)
     if out.is_dir() and any(out.iterdir()):
         if not _is_dataset(out):
             raise InputError(out, "exists, is not empty and is not a softgrasp dataset; refusing to overwrite it")

@@ -352,7 +352,7 @@ def _cli_error(args, capsys) -> str:
     cap = capsys.readouterr()
     assert rc != 0
     lines = cap.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert len(lines) == 1 and lines[0].startswith("softgrasp: error: ")
     assert "Traceback" not in cap.err
     return lines[0]
 
@@ -370,6 +370,15 @@ def test_cli_bad_input(tmp_path, capsys):
     assert "square_mm" in _cli_error([str(MEI), "square_mm=abc"], capsys)
     assert "unknown option" in _cli_error([str(MEI), "bord=8x6"], capsys)
     assert "unknown parameter" in _cli_error([str(MEI), "fix=skew,zeta"], capsys)
+
+
+def test_cli_refuses_a_bad_out_before_fitting(tmp_path, capsys):
+    """Checked before the ~6 s of detection and fitting, with the key and the reason."""
+    assert "out=/proc/x.yaml: cannot write in /proc" in _cli_error([str(MEI), "out=/proc/x.yaml"], capsys)
+    assert f"out={tmp_path}: is a folder; give a file name" in _cli_error([str(MEI), f"out={tmp_path}"], capsys)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert "is not a folder" in _cli_error([str(MEI), f"out={blocker}/camera.yaml"], capsys)
 
 
 def test_cli_too_few_usable_views(tmp_path, capsys):

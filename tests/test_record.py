@@ -93,6 +93,22 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, argv, n
     assert not (tmp_path / "x").exists()
 
 
+def test_an_unwritable_out_is_refused_before_the_capture(tmp_path, capsys, monkeypatch):
+    """Found in review: out=/proc/x used to fail with a traceback after every view was
+    captured (on a real rig, the whole capture lost)."""
+    import softgrasp.stages.capture as capture_stage
+
+    def no_capture(*a, **k):
+        raise AssertionError("captured before checking out=")
+
+    monkeypatch.setattr(capture_stage, "capture_views", no_capture)
+    assert main(["capture=sim", "object=tri_prism", "n=4", "out=/proc/x"]) == 2
+    assert "/proc/x: cannot write in /proc" in _one_error_line(capsys)
+    (tmp_path / "afile").write_text("x")
+    assert main(["capture=sim", "n=4", f"out={tmp_path / 'afile' / 'sub'}"]) == 2
+    assert "is not a folder" in _one_error_line(capsys)
+
+
 def test_refuses_a_folder_that_is_not_a_dataset(tmp_path, capsys):
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")
