@@ -71,6 +71,8 @@ def _task(cfg) -> dict:
     if "grasp_theta_error_deg" in m:
         parts.append(f"angle error {m['grasp_theta_error_deg']:.2f}°")
     print("softgrasp: " + ", ".join(parts))
+    for note in res["notes"]:
+        print(f"softgrasp: note: {note}")
     print(f"softgrasp: wrote {run_dir / 'result.json'} and {run_dir / 'run.rrd'}")
     return {"status": res["status"]}
 

@@ -147,6 +147,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
     z = float(cfg.capture.grasp_plane_z_mm)
     true_poses = None
     used_poses = []
+    backend = str(cfg.execute.backend)
     if cfg.perception.oracle:
         result["notes"].append("perception=oracle: the hull is the exact cross-section, its true corners real")
         vertices, is_real = obj.polygon, obj.corners
@@ -157,6 +158,12 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
     else:
         with timer("capture"):
             rig = build_rig(cfg, camera, obj)
+            if backend == "mujoco" and rig.truth is None:
+                # Known before the first view: a real rig (or a dataset recorded without truth)
+                # gives the shape to find, not one MuJoCo could be handed.
+                backend = "dryrun"
+                result["notes"].append("execute=mujoco needs the object's true shape, which this capture does not "
+                                       "know: the grasp is planned and checked only, as with execute=dryrun")
             with rig:
                 caps = capture_views(rig, int(cfg.n), int(cfg.capture.retries), progress=progress)
                 truth = rig.truth
@@ -238,8 +245,10 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
     result["grasp"] = g.to_dict()
     with timer("execute"):
         plan = plan_grasp(g.contacts, g.normals_in, hull_poly, z, top, cfg.execute)
-        result["execute"] = {"backend": str(cfg.execute.backend), "plan": plan.to_dict(),
-                             **_execute(cfg, plan, g, np.asarray(vertices, float), obj, z, rec)}
+        result["execute"] = {"backend": backend, "plan": plan.to_dict(),
+                             **_execute(cfg, backend, plan, g, np.asarray(vertices, float), obj, z, rec)}
+        if backend != str(cfg.execute.backend):
+            result["execute"]["requested_backend"] = str(cfg.execute.backend)
     if obj is not None:
         with timer("metrics"):
             m = shape_metrics(hull_poly, obj.shape)
@@ -293,8 +302,8 @@ def _bearing_errors(cones: list, exact: list, views: list[dict]) -> dict:
             "bearing_error_max_deg": float(np.abs(e).max())}
 
 
-def _execute(cfg, plan, g, hull_vertices: np.ndarray, obj, z: float, rec: RunRecorder) -> dict:
-    if cfg.execute.backend == "dryrun":
+def _execute(cfg, backend: str, plan, g, hull_vertices: np.ndarray, obj, z: float, rec: RunRecorder) -> dict:
+    if backend == "dryrun":
         return {"simulated": False, "success": bool(plan.approach_clear),
                 "reason": "dry run: the plan is feasible" if plan.approach_clear
                 else "dry run: the open fingers would hit the hull on the way down"}

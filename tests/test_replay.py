@@ -221,3 +221,25 @@ def _field(path: Path, line: int, col: int, value: str) -> None:
     row[col] = value
     lines[line - 1] = ",".join(row)
     path.write_text("\n".join(lines) + "\n")
+
+
+def test_a_dataset_without_truth_is_planned_not_simulated(tmp_path):
+    """Found in review: with the default execute=mujoco a capture without the true shape
+    (a real rig; a dataset recorded without truth) failed after the whole capture.  It
+    now plans and checks the grasp (as execute=dryrun), says so, and the run is ok."""
+    bare = tmp_path / "bare"
+    shutil.copytree(DATASETS / "rect_prism_paper", bare)
+    doc = yaml.safe_load((bare / "dataset.yaml").read_text())
+    del doc["truth"]
+    (bare / "dataset.yaml").write_text(yaml.safe_dump(doc))
+    cfg = compose_cfg(["capture=replay", f"capture.dataset={bare}", "recording.images=false",
+                       "recording.plots=false"])
+    assert cfg.execute.backend == "mujoco"
+    res = run_pipeline(cfg, tmp_path / "run", progress=False)
+    assert res["status"] == "ok"
+    ex = res["execute"]
+    assert ex["backend"] == "dryrun" and ex["requested_backend"] == "mujoco" and ex["simulated"] is False
+    assert any("execute=mujoco needs the object's true shape" in n for n in res["notes"])
+    # across the short side of the prism, recorded at yaw 17°
+    assert res["grasp"]["theta_deg"] % 180 == pytest.approx(90.0 + 17.0, abs=2.0)
+    assert "iou" not in res["metrics"]  # nothing to compare against
