@@ -208,13 +208,30 @@ class CameraModel:
             model = d.get("model", "mei")
             if model != "mei":
                 raise ValueError(f"{where}.model: only 'mei' is supported, got {model!r}")
-            w, h = (int(x) for x in d["image_size"])
-            K = np.asarray(d["K"], dtype=float)
+            size = d["image_size"]
+            if not isinstance(size, (list, tuple)) or len(size) != 2:
+                raise ValueError(f"{where}.image_size: need [width, height] in pixels, got {size!r}")
+            try:
+                w, h = (int(x) for x in size)
+            except (TypeError, ValueError):
+                raise ValueError(f"{where}.image_size: need two whole numbers of pixels, got {size!r}") from None
+            try:
+                K = np.asarray(d["K"], dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{where}.K: need a 3x3 matrix of numbers, got {d['K']!r}") from None
             if K.shape != (3, 3):
                 raise ValueError(f"{where}.K: need a 3x3 matrix, got shape {K.shape}")
-            dist = tuple(float(x) for x in d.get("D", (0, 0, 0, 0)))
+            try:
+                xi = float(d["xi"])
+            except (TypeError, ValueError):
+                raise ValueError(f"{where}.xi: need a number, got {d['xi']!r}") from None
+            D = d.get("D", (0, 0, 0, 0))
+            try:
+                dist = tuple(float(x) for x in D)
+            except (TypeError, ValueError):
+                raise ValueError(f"{where}.D: need 4 numbers (k1, k2, p1, p2), got {D!r}") from None
             cam = cls(width=w, height=h, fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
-                      skew=K[0, 1], dist=dist, xi=float(d["xi"]),
+                      skew=K[0, 1], dist=dist, xi=xi,
                       tilt_rpy_deg=tuple(float(x) for x in d.get("tilt_rpy_deg", (0, 0, 0))),
                       max_elevation_deg=float(d.get("max_elevation_deg", 45.0)),
                       min_depression_deg=float(d.get("min_depression_deg", 80.0)))

@@ -342,6 +342,8 @@ def validate(cfg) -> None:
         raise ConfigError("capture.path.yaw_mode", f"unknown {path.yaw_mode!r} (face_center, fixed)")
     if int(cfg.capture.retries) < 0:
         raise ConfigError("capture.retries", "must be >= 0")
+    if int(cfg.capture.timeout_ms) <= 0:
+        raise ConfigError("capture.timeout_ms", f"must be > 0 (a frame's read timeout, ms), got {cfg.capture.timeout_ms}")
     for key in ("open_margin_mm", "tip_radius_mm", "clearance_mm"):
         _finite(cfg, f"execute.{key}", 0.0)
     _finite(cfg, "execute.friction", 0.0, strict=True)

@@ -209,8 +209,11 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
                 rec.cone(c.view, cone.apex, cone.dir_s, cone.dir_e, z, 1.2 * float(cfg.capture.path.radius_mm))
         if len(cones) < 3:
             bad = [f"view {v['view']}: {v['error']}" for v in result["views"] if v["status"] != "used"]
-            raise StageError("hull", f"only {len(cones)} usable views, need at least 3; unusable: "
-                             + "; ".join(bad))
+            why = (f"unusable: {'; '.join(bad)}" if bad else
+                   f"the capture gave only {len(caps)} view(s)"
+                   + (f" (capture.dataset={cfg.capture.dataset} has {len(caps)})"
+                      if cfg.capture.get("dataset") else ""))
+            raise StageError("hull", f"only {len(cones)} usable views, need at least 3; {why}")
         with timer("hull"):
             hull = visual_hull(cones)
         with timer("edge_filter"):

@@ -197,6 +197,13 @@ def test_camera_file_round_trip(tmp_path, mei_cal):
     ("camera:\n  model: mei\n  image_size: [640, 480]\n  K: [[100, 0, 320], [0, 100, 240], [0, 0, 1]]\n"
      "  D: [0, 0, 0, 0]\n  xi: .nan\n", "camera.xi", 6),
     ("camera:\n  model: [unclosed\n", "not valid YAML", None),
+    # found in review: these gave Python's own message and the line of the block
+    ("camera:\n  model: mei\n  image_size: [640]\n  K: [[100, 0, 320], [0, 100, 240], [0, 0, 1]]\n"
+     "  D: [0, 0, 0, 0]\n  xi: 1\n", "camera.image_size: need [width, height]", 3),
+    ("camera:\n  model: mei\n  image_size: [640, 480]\n  K: [[100, 0, 320], [0, 100, 240], [0, 0, 1]]\n"
+     "  D: [0.1, abc, 0, 0]\n  xi: 1\n", "camera.D: need 4 numbers", 5),
+    ("camera:\n  model: mei\n  image_size: [640, 480]\n  K: [[100, 0, 320], [0, 100, 240], [0, 0, 1]]\n"
+     "  D: [0, 0, 0, 0]\n  xi: one\n", "camera.xi: need a number", 6),
 ])
 def test_read_camera_file_refuses_bad_content(tmp_path, text, needle, line):
     p = tmp_path / "cam.yaml"

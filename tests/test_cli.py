@@ -45,6 +45,7 @@ def test_default_output_folder_is_outputs_date_time(tmp_path):
         ("object.colour=1", "Key 'colour' not in 'ObjectConfig'"),
         ("execute.friction=0", "config key 'execute.friction'"),
         ("n=abc", "n=abc"),
+        ("capture.timeout_ms=0", "config key 'capture.timeout_ms': must be > 0"),
     ],
 )
 def test_bad_input_is_one_line_and_non_zero(tmp_path, override, needle):

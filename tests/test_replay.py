@@ -12,7 +12,7 @@ import yaml
 from shapely.geometry import Polygon
 
 from softgrasp.dataset import dataset_roots, read_dataset
-from softgrasp.errors import ConfigError, InputError
+from softgrasp.errors import ConfigError, InputError, StageError
 from softgrasp.hardware.replay import ReplayRig, subset_indices, truth_object
 from softgrasp.pipeline import run_pipeline
 
@@ -243,3 +243,17 @@ def test_a_dataset_without_truth_is_planned_not_simulated(tmp_path):
     # across the short side of the prism, recorded at yaw 17°
     assert res["grasp"]["theta_deg"] % 180 == pytest.approx(90.0 + 17.0, abs=2.0)
     assert "iou" not in res["metrics"]  # nothing to compare against
+
+
+def test_a_dataset_of_two_views_says_so(tmp_path):
+    """Found in review: the message ended in an empty 'unusable: '."""
+    two = tmp_path / "two"
+    shutil.copytree(DATASETS / "rect_prism_paper", two)
+    lines = (two / "poses.csv").read_text().splitlines()
+    (two / "poses.csv").write_text("\n".join(lines[:3]) + "\n")
+    cfg = compose_cfg(["capture=replay", f"capture.dataset={two}", "execute=dryrun", "recording.enabled=false"])
+    with pytest.raises(StageError) as ei:
+        run_pipeline(cfg, tmp_path / "run", progress=False)
+    msg = str(ei.value)
+    assert "only 2 usable views, need at least 3" in msg
+    assert f"the capture gave only 2 view(s) (capture.dataset={two} has 2)" in msg
