@@ -175,6 +175,8 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
             result["n"] = len(caps)
         if truth is not None:
             result["object"] = truth.name  # a replayed dataset names its own object
+        else:  # a real rig: object= only sets what a simulation would render
+            result["object"] = "unknown"
         z = float(rig.grasp_plane_z_mm)  # a recorded rig knows the height it was recorded at
         cam = rig.camera_model
         _, curve, _ = scan_curve_samples(cam, int(cfg.perception.scan.samples))
@@ -182,6 +184,10 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
         for c in caps:
             entry = {"view": c.view, **(c.frame.pose if c.frame else c.planned).to_dict(),
                      "theta_s_deg": None, "theta_e_deg": None, "status": c.status, "error": c.error}
+            if hasattr(rig, "dataset_view_id") and rig.dataset_view_id(c.view) != c.view:
+                # a replayed subset: which recorded view this is (a full replay's result.json
+                # stays exactly the recording run's)
+                entry["dataset_view"] = int(rig.dataset_view_id(c.view))
             result["views"].append(entry)
             if c.frame is None:
                 rec.view(c.view, None, None, curve, None, status=f"skipped: {c.error}")

@@ -257,3 +257,15 @@ def test_a_dataset_of_two_views_says_so(tmp_path):
     msg = str(ei.value)
     assert "only 2 usable views, need at least 3" in msg
     assert f"the capture gave only 2 view(s) (capture.dataset={two} has 2)" in msg
+
+
+def test_a_replayed_subset_names_the_recorded_views(tmp_path):
+    """n=4 of 8: the run numbers its views 0..3; each says which recorded view it is."""
+    cfg = compose_cfg(["capture=replay", "capture.dataset=rect_prism_paper", "n=4", "execute=dryrun",
+                       "recording.enabled=false"])
+    res = run_pipeline(cfg, tmp_path / "run", progress=False)
+    assert [v["view"] for v in res["views"]] == [0, 1, 2, 3]
+    assert [v.get("dataset_view", v["view"]) for v in res["views"]] == [0, 2, 4, 6]
+    assert "dataset_view" not in res["views"][0]  # view 0 is recorded view 0
+    assert [v["yaw_deg"] % 360 for v in res["views"]] == pytest.approx([res["views"][0]["yaw_deg"] % 360 + d
+                                                                        for d in (0, 90, 180, 270)], abs=1e-6)

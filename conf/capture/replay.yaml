@@ -1,10 +1,11 @@
 # Replay a recorded dataset (DESIGN.md §3): capture=replay capture.dataset=<folder, or a name under datasets/>.
-# The camera model, the grasp plane's height and the truth come from the dataset; n views
-# must not exceed the dataset's (fewer take an evenly spaced subset). See docs/hardware.md.
+# The camera model, the grasp plane's height and the truth come from the dataset; a smaller n
+# takes an evenly spaced subset (result.json views[i].dataset_view says which), a larger n
+# replays every view and says so. See docs/hardware.md.
 _target_: softgrasp.hardware.replay.ReplayRig
 name: replay
 dataset: null          # required: e.g. rect_prism_paper, or a path
-grasp_plane_z_mm: 69.0 # must equal the dataset's (the shipped datasets: 69 mm)
+grasp_plane_z_mm: 69.0 # not used: the dataset's own grasp_plane_z_mm is (the shipped datasets: 69 mm)
 retries: 0             # a recorded image does not get better on a second read
 extra:
   camera: dataset      # dataset: the model the recording used; config: the run's camera= (a new calibration)
