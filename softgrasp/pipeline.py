@@ -165,7 +165,13 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
                 result["notes"].append("execute=mujoco needs the object's true shape, which this capture does not "
                                        "know: the grasp is planned and checked only, as with execute=dryrun")
             with rig:
-                caps = capture_views(rig, int(cfg.n), int(cfg.capture.retries), progress=progress)
+                try:
+                    caps = capture_views(rig, int(cfg.n), int(cfg.capture.retries), progress=progress)
+                except BaseException as e:
+                    for c in getattr(e, "partial_captures", []):
+                        result["views"].append({"view": c.view, **(c.frame.pose if c.frame else c.planned).to_dict(),
+                                                "status": c.status, "error": c.error})
+                    raise
                 truth = rig.truth
                 if hasattr(rig, "true_pose"):
                     true_poses = np.array([rig.true_pose(c.view, c.planned).as_tuple()[:2] for c in caps])

@@ -44,22 +44,32 @@ def check_frame(image, width: int, height: int) -> str | None:
 
 
 def capture_views(rig: CaptureRig, n: int, retries: int, progress: bool = True) -> list[ViewCapture]:
-    """Capture n views from ``rig`` (already connected); bad frames retried, then skipped."""
+    """Capture n views from ``rig`` (already connected); bad frames retried, then skipped.
+
+    Any other error stops the capture and carries the views taken so far as its
+    ``partial_captures`` attribute.
+    """
     cam = rig.camera_model
     out: list[ViewCapture] = []
     poses = rig.planned_poses(n)
-    for i, pose in enumerate(tqdm(poses, desc="capture", unit="view", disable=not progress, leave=False)):
-        err = None
-        for attempt in range(1, retries + 2):
-            try:
-                frame = rig.capture(i, pose)
-                err = check_frame(frame.image, cam.width, cam.height)
-            except DeviceError as e:
-                frame, err = None, str(e)
-            if err is None:
-                out.append(ViewCapture(i, pose, frame, "captured", attempts=attempt))
-                break
-            log.warning("view %d attempt %d: %s", i, attempt, err)
-        else:
-            out.append(ViewCapture(i, pose, None, "skipped", error=err, attempts=retries + 1))
+    try:
+        for i, pose in enumerate(tqdm(poses, desc="capture", unit="view", disable=not progress, leave=False)):
+            err = None
+            for attempt in range(1, retries + 2):
+                try:
+                    frame = rig.capture(i, pose)
+                    err = check_frame(frame.image, cam.width, cam.height)
+                except DeviceError as e:
+                    frame, err = None, str(e)
+                if err is None:
+                    out.append(ViewCapture(i, pose, frame, "captured", attempts=attempt))
+                    break
+                log.warning("view %d attempt %d: %s", i, attempt, err)
+            else:
+                out.append(ViewCapture(i, pose, None, "skipped", error=err, attempts=retries + 1))
+    except BaseException as e:
+        # An arm or hand fault (or Ctrl-C) ends the capture: the views taken so far go with
+        # the exception, so that the run's record still lists them.
+        e.partial_captures = out
+        raise
     return out

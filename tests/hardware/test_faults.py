@@ -93,6 +93,8 @@ def test_an_arm_error_stops_the_run_safely(tmp_path):
     on_disk = _result(tmp_path)
     assert on_disk["status"] == "failed" and on_disk["error"]["type"] == "ArmError"
     assert "joint 4 following error" in on_disk["error"]["message"]
+    # the views captured before the fault are on record (found in review: views was [])
+    assert [(v["view"], v["status"]) for v in on_disk["views"]] == [(0, "captured"), (1, "captured")]
     arm, hand = FailingArm.instances[-1], FailingHand.instances[-1]
     assert arm.moves == 3  # the run stopped at the failing move: no retry of a motion fault
     assert arm.retreated and [k for k, _ in arm.trajectory][-2:] == ["retreat", "retreat"]
