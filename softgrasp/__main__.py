@@ -157,7 +157,7 @@ def _precheck(argv: list[str]) -> None:
                 try:
                     compose(config_name="config", overrides=ovs)
                 except Exception as e:  # noqa: BLE001 - any composition failure is the user's override
-                    where = f"in the sweep, {tried}: " if tried is not None and multirun else ""
+                    where = "" if tried is None else f"in the sweep, {tried}: "
                     print(f"softgrasp: error: {where}{_one_line(e)}", file=sys.stderr)
                     raise SystemExit(2) from None
     finally:

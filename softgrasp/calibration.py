@@ -45,7 +45,7 @@ import yaml
 from tqdm import tqdm
 
 from .camera_model import CameraModel
-from .omni_refine import MIRRORS, XiSupport, fit_all_views, pose_from_rays, refine_pose, view_rms
+from .omni_refine import MIRRORS, XiSupport, fit_all_views, pose_from_rays, refine, refine_pose, view_rms
 from .atomic import writable_reason
 from .dataset import atomic_write_text, resolve_dataset, yaml_key_line
 from .errors import InputError, SoftgraspError
@@ -381,8 +381,9 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
                 d.path, f"cv2.omnidir.calibrate's initialisation dropped it and no board pose fits it with "
                         f"the other views' camera (RMS {err:.1f} px > {MAX_POSE_RMS_PX:g} px)"))
     while True:
-        fit, support = fit_all_views(start, obj3, [d.corners for d, _, _ in views], [v[1] for v in views],
-                                     [v[2] for v in views], fixed, xi_bounds)
+        # outliers on the local fit; the profile along ξ (the costly part) once, at the end
+        fit = refine(start, obj3, [d.corners for d, _, _ in views], [v[1] for v in views],
+                     [v[2] for v in views], fixed, xi_bounds)
         errs = fit.per_view_rms_px
         worst = int(np.argmax(errs))
         rest = np.median([e for j, e in enumerate(errs) if j != worst])
@@ -394,6 +395,9 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
             views[worst][0].path, f"reprojection RMS {errs[worst]:.2f} px, more than {OUTLIER_RATIO:g}x the "
                                   f"median {rest:.2f} px of the other views (a misdetected board?)"))
         views.pop(worst)
+    fit, support = fit_all_views(fit.camera, obj3, [d.corners for d, _, _ in views], fit.rvecs, fit.tvecs,
+                                 fixed, xi_bounds)
+    errs = fit.per_view_rms_px
     try:
         cam = fit.camera
         cam.validate("camera")

@@ -42,6 +42,14 @@ def camera_to_world(yaw_rad: float, tilt: np.ndarray | None = None) -> np.ndarra
     return r if tilt is None else r @ tilt
 
 
+def _convert(key: str, need: str, value, fn):
+    """``fn(value)``, or a ValueError naming ``key`` and what it needs."""
+    try:
+        return fn(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{key}: need {need}, got {value!r}") from None
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """Intrinsics of a unified-model camera.
@@ -211,25 +219,13 @@ class CameraModel:
             size = d["image_size"]
             if not isinstance(size, (list, tuple)) or len(size) != 2:
                 raise ValueError(f"{where}.image_size: need [width, height] in pixels, got {size!r}")
-            try:
-                w, h = (int(x) for x in size)
-            except (TypeError, ValueError):
-                raise ValueError(f"{where}.image_size: need two whole numbers of pixels, got {size!r}") from None
-            try:
-                K = np.asarray(d["K"], dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"{where}.K: need a 3x3 matrix of numbers, got {d['K']!r}") from None
+            w, h = _convert(f"{where}.image_size", "two whole numbers of pixels", size, lambda v: [int(x) for x in v])
+            K = _convert(f"{where}.K", "a 3x3 matrix of numbers", d["K"], lambda v: np.asarray(v, dtype=float))
             if K.shape != (3, 3):
                 raise ValueError(f"{where}.K: need a 3x3 matrix, got shape {K.shape}")
-            try:
-                xi = float(d["xi"])
-            except (TypeError, ValueError):
-                raise ValueError(f"{where}.xi: need a number, got {d['xi']!r}") from None
-            D = d.get("D", (0, 0, 0, 0))
-            try:
-                dist = tuple(float(x) for x in D)
-            except (TypeError, ValueError):
-                raise ValueError(f"{where}.D: need 4 numbers (k1, k2, p1, p2), got {D!r}") from None
+            xi = _convert(f"{where}.xi", "a number", d["xi"], float)
+            dist = _convert(f"{where}.D", "4 numbers (k1, k2, p1, p2)", d.get("D", (0, 0, 0, 0)),
+                            lambda v: tuple(float(x) for x in v))
             cam = cls(width=w, height=h, fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
                       skew=K[0, 1], dist=dist, xi=xi,
                       tilt_rpy_deg=tuple(float(x) for x in d.get("tilt_rpy_deg", (0, 0, 0))),

@@ -23,7 +23,7 @@ Pure functions: no files, no printing.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import cv2
@@ -277,6 +277,7 @@ class XiSupport:
             point, polished with ξ free).
         level: the confidence level.
         profile: (ξ, RMS px) of every point evaluated, sorted by ξ.
+        fits: the fit of each profile point, in the same order.
     """
 
     lo: float
@@ -286,6 +287,7 @@ class XiSupport:
     best_xi: float
     level: float
     profile: list[tuple[float, float]]
+    fits: list[Refined] = field(default_factory=list, repr=False)
 
 
 def xi_support(fit: Refined, obj: np.ndarray, corners: Sequence[np.ndarray], fixed: Sequence[str] = ("skew",),
@@ -357,9 +359,10 @@ def xi_support(fit: Refined, obj: np.ndarray, corners: Sequence[np.ndarray], fix
         # That walk started from a clearly worse fit (one held at a bound, far from the
         # optimum) and measured its first crossings against it: walk again from the optimum.
         start = best
-    prof = sorted((k, v.rms_px) for k, v in points.items())
+    keys = sorted(points)
     return XiSupport(lo=float(ends[0]), hi=float(ends[1]), lo_open=open_[0], hi_open=open_[1],
-                     best_xi=float(best.camera.xi), level=level, profile=prof)
+                     best_xi=float(best.camera.xi), level=level, profile=[(k, points[k].rms_px) for k in keys],
+                     fits=[points[k] for k in keys])
 
 
 def fit_all_views(cam: CameraModel, obj: np.ndarray, corners: Sequence[np.ndarray], rvecs: Sequence[np.ndarray],
@@ -382,10 +385,9 @@ def fit_all_views(cam: CameraModel, obj: np.ndarray, corners: Sequence[np.ndarra
     lo, hi = fit.xi_bounds
     held = lo == hi or any(f.strip().lower() == "xi" for f in fixed)
     if not held:
-        inside = [(xi, rms) for xi, rms in support.profile if lo - 1e-12 <= xi <= hi + 1e-12]
-        xi_b, rms_b = min(inside, key=lambda t: t[1], default=(None, np.inf))
-        if xi_b is not None and rms_b < fit.rms_px - 1e-9:
-            start = refine(fit.camera.with_changes(xi=xi_b), obj, corners, fit.rvecs, fit.tvecs, fixed, (xi_b, xi_b))
+        inside = [r for r in support.fits if lo - 1e-12 <= r.camera.xi <= hi + 1e-12]
+        start = min(inside, key=lambda r: r.rms_px, default=None)
+        if start is not None and start.rms_px < fit.rms_px - 1e-9:
             again = refine(start.camera, obj, corners, start.rvecs, start.tvecs, fixed, xi_bounds)
             if again.sse < fit.sse:
                 fit = again

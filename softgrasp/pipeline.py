@@ -168,9 +168,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
                 try:
                     caps = capture_views(rig, int(cfg.n), int(cfg.capture.retries), progress=progress)
                 except BaseException as e:
-                    for c in getattr(e, "partial_captures", []):
-                        result["views"].append({"view": c.view, **(c.frame.pose if c.frame else c.planned).to_dict(),
-                                                "status": c.status, "error": c.error})
+                    result["views"] += [_view_entry(c) for c in getattr(e, "partial_captures", [])]
                     raise
                 truth = rig.truth
                 if hasattr(rig, "true_pose"):
@@ -188,8 +186,7 @@ def _run_stages(cfg, camera: CameraModel, obj, rec: RunRecorder, timer: _Timer, 
         _, curve, _ = scan_curve_samples(cam, int(cfg.perception.scan.samples))
         cones = []
         for c in caps:
-            entry = {"view": c.view, **(c.frame.pose if c.frame else c.planned).to_dict(),
-                     "theta_s_deg": None, "theta_e_deg": None, "status": c.status, "error": c.error}
+            entry = _view_entry(c)
             if hasattr(rig, "dataset_view_id") and rig.dataset_view_id(c.view) != c.view:
                 # a replayed subset: which recorded view this is (a full replay's result.json
                 # stays exactly the recording run's)
@@ -315,6 +312,12 @@ def _bearing_errors(cones: list, exact: list, views: list[dict]) -> dict:
         return {}
     return {"bearing_error_mean_deg": float(e.mean()), "bearing_error_std_deg": float(e.std()),
             "bearing_error_max_deg": float(np.abs(e).max())}
+
+
+def _view_entry(c) -> dict:
+    """A ViewCapture's row of result.json ``views`` (the scan angles filled in once known)."""
+    return {"view": c.view, **(c.frame.pose if c.frame else c.planned).to_dict(),
+            "theta_s_deg": None, "theta_e_deg": None, "status": c.status, "error": c.error}
 
 
 def _execute(cfg, backend: str, plan, g, hull_vertices: np.ndarray, obj, z: float, rec: RunRecorder) -> dict:

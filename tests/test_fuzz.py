@@ -231,6 +231,22 @@ def check_dataset(d: Dataset) -> None:
         assert xs.ndim == 2 and xs.shape[1] == 2 and np.all(np.isfinite(xs))
 
 
+def classify(outcomes: dict, bugs: list, what: str, attempt, ok: str, refused: str,
+             seconds: int = CASE_TIMEOUT_S) -> None:
+    """Run ``attempt()``: count ``ok`` when it returns, ``refused`` on a SoftgraspError (a
+    clean refusal); anything else, or a hang, is a bug."""
+    try:
+        with time_limit(seconds):
+            attempt()
+        outcomes[ok] = outcomes.get(ok, 0) + 1
+    except SoftgraspError:
+        outcomes[refused] = outcomes.get(refused, 0) + 1
+    except Hang as e:
+        bugs.append(f"{what}: hang: {e}")
+    except Exception as e:  # noqa: BLE001 - the point of the test
+        bugs.append(f"{what}: {type(e).__name__}: {e}")
+
+
 def try_read(root: Path, outcomes: dict, bugs: list, what: str) -> None:
     try:
         with time_limit():
@@ -315,19 +331,14 @@ def test_fuzz_camera_file(tmp_path):
         text = mutate_text(rng, good) if case % 2 else yaml.safe_dump(mutate_tree(rng, doc), sort_keys=False)
         p.write_text(text, encoding="utf-8")
         what = f"camera file case {case}: {text[:300]!r}"
-        try:
-            with time_limit():
-                cam = read_camera_file(p)
+
+        def load():
+            cam = read_camera_file(p)
             cam.validate()
             ray = cam.lift(np.array([[cam.cx + 3.0, cam.cy - 2.0]]))
             assert np.all(np.isfinite(ray)) and np.all(np.isfinite(cam.project(ray)))
-            outcomes["loaded"] = outcomes.get("loaded", 0) + 1
-        except SoftgraspError:
-            outcomes["refused"] = outcomes.get("refused", 0) + 1
-        except Hang as e:
-            bugs.append(f"{what}: hang: {e}")
-        except Exception as e:  # noqa: BLE001
-            bugs.append(f"{what}: {type(e).__name__}: {e}")
+
+        classify(outcomes, bugs, what, load, "loaded", "refused")
     for bad in (tmp_path / "nope.yaml", tmp_path):
         try:
             read_camera_file(bad)
@@ -433,18 +444,13 @@ def test_fuzz_config_overrides(tmp_path):
         keep = [o for o in over if not o.split("=")[0] in ("n", "execute.backend", "recording.images")]
         run_dir = tmp_path / f"run{i}"
         what = f"run {keep}"
-        try:
-            with time_limit(60):
-                res = run_pipeline(compose_cfg(keep + ["n=4", "execute=dryrun", "recording.images=false"]), run_dir,
-                                   progress=False)
+
+        def run(keep=keep, run_dir=run_dir):
+            res = run_pipeline(compose_cfg(keep + ["n=4", "execute=dryrun", "recording.images=false"]), run_dir,
+                               progress=False)
             assert res["status"] == "ok"
-            outcomes["run ok"] = outcomes.get("run ok", 0) + 1
-        except SoftgraspError:
-            outcomes["run failed cleanly"] = outcomes.get("run failed cleanly", 0) + 1
-        except Hang as e:
-            bugs.append(f"{what}: hang: {e}")
-        except Exception as e:  # noqa: BLE001
-            bugs.append(f"{what}: {type(e).__name__}: {e}")
+
+        classify(outcomes, bugs, what, run, "run ok", "run failed cleanly", seconds=60)
         if (run_dir / "result.json").exists():
             json.loads((run_dir / "result.json").read_text())  # whole, parseable
             assert not [f for f in run_dir.iterdir() if f.name.endswith(".tmp")]

@@ -66,27 +66,25 @@ class HandError(SoftgraspError, RuntimeError):
 
 
 @contextlib.contextmanager
-def arm_call(what: str) -> Iterator[None]:
-    """Turn any exception a lab's arm driver raises into :class:`ArmError` naming ``what``."""
+def _driver_call(device: str, error: type[SoftgraspError], what: str) -> Iterator[None]:
+    """Turn any exception a lab's driver raises into ``error`` naming the device and ``what``."""
     try:
         yield
-    except ArmError:
+    except error:
         raise
     except Exception as e:  # noqa: BLE001 - a driver may raise anything; it must stop the run
-        raise ArmError(f"arm: {what}: {type(e).__name__}: {e}" if not isinstance(e, SoftgraspError)
-                       else f"arm: {what}: {e}") from e
+        detail = str(e) if isinstance(e, SoftgraspError) else f"{type(e).__name__}: {e}"
+        raise error(f"{device}: {what}: {detail}") from e
 
 
-@contextlib.contextmanager
-def hand_call(what: str) -> Iterator[None]:
+def arm_call(what: str) -> contextlib.AbstractContextManager[None]:
+    """Turn any exception a lab's arm driver raises into :class:`ArmError` naming ``what``."""
+    return _driver_call("arm", ArmError, what)
+
+
+def hand_call(what: str) -> contextlib.AbstractContextManager[None]:
     """Turn any exception a lab's hand driver raises into :class:`HandError` naming ``what``."""
-    try:
-        yield
-    except HandError:
-        raise
-    except Exception as e:  # noqa: BLE001
-        raise HandError(f"hand: {what}: {type(e).__name__}: {e}" if not isinstance(e, SoftgraspError)
-                        else f"hand: {what}: {e}") from e
+    return _driver_call("hand", HandError, what)
 
 
 # ------------------------------------------------------------------ data types
