@@ -1,0 +1,74 @@
+"""result.json is frozen: every key and every number of five fixed-seed runs, to 1e-9.
+
+The references in tests/data/pinned/ were written by softgrasp before the stage redesign
+(commit 2dcfe09) with the old override names; each case here runs with today's names.
+Timings, the run id and MuJoCo's wall time are left out: they differ between any two runs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from softgrasp.errors import SoftgraspError
+from softgrasp.pipeline import run_pipeline
+
+from .conftest import compose_cfg
+
+PINNED = Path(__file__).parent / "data" / "pinned"
+
+CASES = {
+    "sim_paper": ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
+                  "n=36", "noise=paper", "seed=3"],
+    "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun"],
+    "oracle_tri": ["object=tri_prism", "perception=oracle", "k2=0.001"],
+    "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "perception.segment.red_threshold=300",
+                      "n=8"],
+    "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12",
+                   "perception.scan.method=binary", "execute=dryrun"],
+}
+
+
+def _strip(r: dict) -> dict:
+    r = json.loads(json.dumps(r))  # numpy → plain JSON, as result.json holds it
+    r.pop("timings_ms", None)
+    r.pop("run_id", None)
+    if r.get("execute"):
+        r["execute"].pop("wall_time_ms", None)
+    return r
+
+
+def _diff(a, b, path: str = "") -> list[str]:
+    """Every place where ``a`` and ``b`` differ: a missing or extra key, a type, a number beyond 1e-9."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = [f"{path}.{k}: missing" for k in a.keys() - b.keys()]
+        out += [f"{path}.{k}: extra" for k in b.keys() - a.keys()]
+        for k in a.keys() & b.keys():
+            out += _diff(a[k], b[k], f"{path}.{k}")
+        return out
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"{path}: length {len(a)} != {len(b)}"]
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _diff(x, y, f"{path}[{i}]")]
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool) \
+            and not isinstance(b, bool):
+        if math.isnan(a) and math.isnan(b):
+            return []
+        return [] if abs(a - b) <= 1e-9 * max(1.0, abs(a)) else [f"{path}: {a!r} != {b!r}"]
+    return [] if a == b else [f"{path}: {a!r} != {b!r}"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_result_json_unchanged(case, tmp_path):
+    want = json.loads((PINNED / f"{case}.json").read_text())
+    cfg = compose_cfg(CASES[case])
+    try:
+        run_pipeline(cfg, tmp_path, progress=False)
+    except SoftgraspError:
+        assert want["status"] == "failed"
+    got = _strip(json.loads((tmp_path / "result.json").read_text()))
+    assert _diff(want, got) == []
