@@ -17,19 +17,12 @@ from pathlib import Path
 
 __all__ = ["main", "config_dir"]
 
+from softgrasp.compose import config_dir  # noqa: E402  (re-exported: older scripts import it from here)
+
 _COMMANDS = ("run", "calibrate", "record", "report", "bench", "reproduce")
 # each command other than run is a module with main(argv) -> exit code
-_MODULES = {"calibrate": ".calibration", "record": ".record", "report": ".sweeps.report",
-            "bench": ".bench", "reproduce": ".reproduce"}
-
-
-def config_dir() -> str:
-    """Absolute path of the Hydra config folder: shipped in the wheel, or the checkout's conf/."""
-    here = Path(__file__).resolve().parent
-    for cand in (here / "conf", here.parent / "conf"):
-        if (cand / "config.yaml").is_file():
-            return str(cand)
-    raise SystemExit("softgrasp: error: cannot find the config folder 'conf/' (broken install?)")
+_MODULES = {"calibrate": ".camera.calibration", "record": ".tools.record", "report": ".sweeps.report",
+            "bench": ".tools.bench", "reproduce": ".tools.reproduce"}
 
 
 def _task(cfg) -> dict:
@@ -37,8 +30,8 @@ def _task(cfg) -> dict:
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
-    from .errors import SoftgraspError
-    from .pipeline import run_pipeline
+    from softgrasp.errors import SoftgraspError
+    from softgrasp.pipeline import run_pipeline
 
     hc = HydraConfig.get()
     single = hc.mode == RunMode.RUN
@@ -167,11 +160,11 @@ def _precheck(argv: list[str]) -> None:
 def _run(argv: list[str]) -> int:
     import hydra
 
-    from .config import register_configs
+    from softgrasp.config import register_configs
 
     register_configs()
     _precheck(argv)
-    from .sweeps import callback as sweep_callback
+    from softgrasp.sweeps import callback as sweep_callback
 
     app = hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")(_task)
     sys.argv = ["softgrasp run", *argv]

@@ -16,7 +16,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 from omegaconf.errors import InterpolationResolutionError, MissingMandatoryValue
 
-from .errors import ConfigError
+from softgrasp.errors import ConfigError
 
 __all__ = ["Config", "register_configs", "validate"]
 
@@ -275,7 +275,7 @@ def _check_camera(cfg) -> None:
     """The camera numbers: image size, D, tilt, and a scan curve that lies inside the image."""
     c = cfg.camera
     if c.get("file"):
-        return  # read and checked by softgrasp.calibration.read_camera_file
+        return  # read and checked by softgrasp.camera.calibration.read_camera_file
     w, h = (int(v) for v in _numbers(cfg, "camera.image_size", 2, 16, 20000, integer=True))
     _numbers(cfg, "camera.D", 4)
     _numbers(cfg, "camera.tilt_rpy_deg", 3, -180, 180)
@@ -283,7 +283,7 @@ def _check_camera(cfg) -> None:
         _finite(cfg, f"camera.{key}", 0.0, strict=True)
     for key in ("cx", "cy", "skew", "xi", "max_elevation_deg", "min_depression_deg"):
         _finite(cfg, f"camera.{key}")
-    from .camera_model import CameraModel
+    from softgrasp.camera.model import CameraModel
 
     cam = CameraModel(width=w, height=h, fx=float(c.fx), fy=float(c.fy), cx=float(c.cx), cy=float(c.cy),
                       skew=float(c.skew), dist=tuple(float(x) for x in c.D), xi=float(c.xi),

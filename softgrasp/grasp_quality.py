@@ -31,7 +31,7 @@ def soft_contact_torsion_mm(mu: float, patch_radius_mm: float = DEFAULT_PATCH_RA
     A circular contact patch of radius a under a Hertzian pressure distribution resists
     spin about its normal up to τ = (3π/16)·μ·a·N (Johnson, *Contact Mechanics*, §7).
     MuJoCo's torsional friction coefficient is exactly this length, so the same number
-    feeds the simulation (:mod:`softgrasp.hardware.mujoco_hand`) and ε here.
+    feeds the simulation (:mod:`softgrasp.hardware.mujoco.hand`) and ε here.
     """
     return 3.0 * math.pi / 16.0 * mu * patch_radius_mm
 

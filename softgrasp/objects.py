@@ -19,7 +19,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from .errors import ConfigError
+from softgrasp.errors import ConfigError
 
 __all__ = ["ConvexPiece", "SceneObject", "build_object", "PAPER_OBJECTS"]
 

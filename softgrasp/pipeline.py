@@ -21,22 +21,22 @@ from hydra.utils import instantiate
 from shapely.geometry import Polygon
 from omegaconf import OmegaConf
 
-from . import plots
-from .camera_model import CameraModel
-from .config import validate
-from .errors import ConfigError, SoftgraspError, StageError
-from .objects import build_object
-from .recording import RERUN_VERSION, RunRecorder
-from .atomic import write_json
-from .results import edge_metrics, exact_cone_hull, exact_cones, grasp_metrics, shape_metrics
-from .stages.capture import capture_views
-from .stages.cones import cone_from_pixels
-from .stages.edge_filter import filter_edges
-from .stages.execute import plan_grasp
-from .stages.grasp_score import polar_radius, score_grasp
-from .stages.hull import visual_hull
-from .stages.scan_circle import scan_curve_samples, scan_view
-from .stages.segment import segment
+from softgrasp.viz import plots
+from softgrasp.camera.model import CameraModel
+from softgrasp.config import validate
+from softgrasp.errors import ConfigError, SoftgraspError, StageError
+from softgrasp.objects import build_object
+from softgrasp.viz.recording import RERUN_VERSION, RunRecorder
+from softgrasp.io.atomic import write_json
+from softgrasp.stages.evaluate import edge_metrics, exact_cone_hull, exact_cones, grasp_metrics, shape_metrics
+from softgrasp.stages.capture import capture_views
+from softgrasp.stages.cones import cone_from_pixels
+from softgrasp.stages.edge_filter import filter_edges
+from softgrasp.stages.execute.plan import plan_grasp
+from softgrasp.stages.grasp_score import polar_radius, score_grasp
+from softgrasp.stages.hull import visual_hull
+from softgrasp.stages.scan.circle import scan_curve_samples, scan_view
+from softgrasp.stages.segment.redness import segment
 
 __all__ = ["run_pipeline", "build_camera", "build_rig"]
 
@@ -67,7 +67,7 @@ def build_camera(cfg) -> CameraModel:
     """The camera model from ``camera`` (numbers) or ``camera.file`` (a calibration YAML)."""
     c = cfg.camera
     if c.get("file"):
-        from .calibration import read_camera_file
+        from softgrasp.camera.calibration import read_camera_file
 
         return read_camera_file(c.file)
     try:
@@ -327,7 +327,7 @@ def _execute(cfg, backend: str, plan, g, hull_vertices: np.ndarray, obj, z: floa
                 else "dry run: the open fingers would hit the hull on the way down"}
     if obj is None:
         raise ConfigError("execute.backend", "mujoco needs the object's true shape (a simulated or recorded-with-truth run)")
-    from .hardware.mujoco_exec import run_mujoco
+    from softgrasp.stages.execute.mujoco import run_mujoco
 
     return run_mujoco(cfg, g, hull_vertices, obj, z, rec)
 

@@ -4,19 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
-
-from softgrasp.__main__ import config_dir
-from softgrasp.config import register_configs
+from softgrasp.compose import compose_config
 
 
 def compose_cfg(overrides: list[str] | None = None):
     """The run config exactly as `python -m softgrasp run <overrides>` composes it."""
-    register_configs()
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides or []))
+    return compose_config(list(overrides or []))
 
 
 def circle_positions(n: int, radius: float = 200.0, start_deg: float = -90.0) -> np.ndarray:

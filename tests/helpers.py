@@ -6,7 +6,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from softgrasp.config import EdgeFilterConfig, GraspConfig
-from softgrasp.results import exact_cone_hull, grasp_metrics
+from softgrasp.stages.evaluate import exact_cone_hull, grasp_metrics
 from softgrasp.stages.edge_filter import filter_edges
 from softgrasp.stages.grasp_score import score_grasp
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 
-from softgrasp.bench import BASELINE_COLUMNS, STAGE_COLUMNS, main
+from softgrasp.tools.bench import BASELINE_COLUMNS, STAGE_COLUMNS, main
 
 STAGES = ("render", "segment", "scan", "cones", "hull", "edge filter", "grasp score", "execute (MuJoCo)",
           "rerun logging")

@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 import yaml
 
-from softgrasp.calibration import (
+from softgrasp.camera.calibration import (
     FIX_FLAGS, calibrate_detections, calibrate_images, detect_corners, flags_from_fix, list_images,
     main, read_camera_file, write_camera_file,
 )
-from softgrasp.camera_model import CameraModel
+from softgrasp.camera.model import CameraModel
 from softgrasp.errors import InputError
-from softgrasp.omni_refine import refine
-from softgrasp.hardware.sim_chessboard import (
+from softgrasp.camera.refine import refine
+from softgrasp.hardware.sim.chessboard import (
     board_points, board_pose_facing, nrooks_offsets, render_chessboard,
 )
 
@@ -419,7 +419,7 @@ def test_images_that_exclude_the_mirrors_range_get_a_warning(capsys):
     """Exact corners of a ξ = 1.4 camera (a fisheye-like unified model) with the distortion
     held, so ξ is determined: the catadioptric default stops at its bound ξ = 1, and the
     report says the images exclude [0, 1] and suggests mirror=free, which recovers 1.4."""
-    from softgrasp.calibration import Detection, _xi_lines
+    from softgrasp.camera.calibration import Detection, _xi_lines
     from tests.test_omni_refine import POSES, _project as project_board
 
     truth = CameraModel(width=1280, height=1024, fx=300.0, fy=300.0, cx=640.0, cy=512.0, xi=1.4)

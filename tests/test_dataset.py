@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
-import softgrasp.dataset as dsmod
-from softgrasp.camera_model import CameraModel
-from softgrasp.dataset import (
+import softgrasp.io.dataset as dsmod
+from softgrasp.camera.model import CameraModel
+from softgrasp.io.dataset import (
     FORMAT, Dataset, ViewRecord, read_dataset, resolve_dataset, write_dataset,
 )
 from softgrasp.errors import InputError

@@ -10,7 +10,7 @@ import pytest
 from softgrasp.hardware.sim.rig import circle_poses
 from softgrasp.objects import build_object
 from softgrasp.pipeline import run_pipeline
-from softgrasp.recording import read_entity_paths
+from softgrasp.viz.recording import read_entity_paths
 
 from .conftest import compose_cfg
 from .helpers import angle_diff_deg, exact_limit

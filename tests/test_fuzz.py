@@ -25,10 +25,10 @@ import numpy as np
 import pytest
 import yaml
 
-from softgrasp.calibration import read_camera_file
-from softgrasp.camera_model import CameraModel
+from softgrasp.camera.calibration import read_camera_file
+from softgrasp.camera.model import CameraModel
 from softgrasp.config import validate
-from softgrasp.dataset import Dataset, ViewRecord, read_dataset, write_dataset
+from softgrasp.io.dataset import Dataset, ViewRecord, read_dataset, write_dataset
 from softgrasp.errors import ConfigError, SoftgraspError
 from softgrasp.objects import build_object
 from softgrasp.pipeline import build_camera, run_pipeline

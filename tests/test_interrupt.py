@@ -12,10 +12,10 @@ import time
 
 import pytest
 
-import softgrasp.hardware.mujoco_exec as mujoco_exec
+import softgrasp.stages.execute.mujoco as mujoco_exec
 import softgrasp.pipeline as pipeline
 from softgrasp.errors import StageError
-from softgrasp.recording import read_entity_paths
+from softgrasp.viz.recording import read_entity_paths
 
 from .conftest import compose_cfg
 

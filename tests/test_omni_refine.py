@@ -1,4 +1,4 @@
-"""The joint refinement of the unified model (softgrasp.omni_refine), on exact synthetic corners.
+"""The joint refinement of the unified model (softgrasp.camera.refine), on exact synthetic corners.
 
 Known answers: corners projected by a known camera from known poses are fitted back
 to that camera exactly (zero residual), from a perturbed start; poses are found from
@@ -13,9 +13,9 @@ import cv2
 import numpy as np
 import pytest
 
-from softgrasp.camera_model import CameraModel
-from softgrasp.hardware.sim_chessboard import board_points, board_pose_facing
-from softgrasp.omni_refine import (
+from softgrasp.camera.model import CameraModel
+from softgrasp.hardware.sim.chessboard import board_points, board_pose_facing
+from softgrasp.camera.refine import (
     INTRINSICS, MIRRORS, fit_all_views, pose_from_rays, refine, refine_pose, view_rms, xi_support,
 )
 

@@ -22,19 +22,19 @@ from hypothesis import strategies as st
 from omegaconf import OmegaConf
 from shapely.geometry import MultiPoint, Point, Polygon
 
-from softgrasp.camera_model import CameraModel
+from softgrasp.camera.model import CameraModel
 from softgrasp.config import EdgeFilterConfig, GraspConfig, PerceptionConfig
 from softgrasp.hardware.sim.render import Scene, render_view
 from softgrasp.hardware.sim.rig import apply_image_noise
 from softgrasp.objects import build_object
 from softgrasp.pipeline import run_pipeline
-from softgrasp.results import exact_cone_hull, exact_cones
+from softgrasp.stages.evaluate import exact_cone_hull, exact_cones
 from softgrasp.stages.cones import cone_from_pixels
 from softgrasp.stages.edge_filter import filter_edges
 from softgrasp.stages.grasp_score import evaluate_lines, score_grasp
 from softgrasp.stages.hull import visual_hull
-from softgrasp.stages.scan_circle import scan_view
-from softgrasp.stages.segment import segment
+from softgrasp.stages.scan.circle import scan_view
+from softgrasp.stages.segment.redness import segment
 
 from .conftest import compose_cfg
 from .helpers import angle_diff_deg

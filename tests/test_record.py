@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
-from softgrasp.dataset import read_dataset
-from softgrasp.record import main
+from softgrasp.io.dataset import read_dataset
+from softgrasp.tools.record import main
 
 DATASETS = Path(__file__).resolve().parent.parent / "datasets"
 

@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from softgrasp.recording import RunRecorder, read_entity_paths
+from softgrasp.viz.recording import RunRecorder, read_entity_paths
 
 
 def _threads() -> int:
@@ -38,7 +38,7 @@ def test_closed_recordings_free_their_threads_and_memory(tmp_path):
 
 
 def test_every_file_carries_its_default_blueprint(tmp_path):
-    """The blueprint goes through a stream of our own (softgrasp.recording._save): each
+    """The blueprint goes through a stream of our own (softgrasp.viz.recording._save): each
     run's file still holds one, not only the first in the process."""
     from rerun.chunk import RrdReader
 

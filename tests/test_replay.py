@@ -11,7 +11,7 @@ import pytest
 import yaml
 from shapely.geometry import Polygon
 
-from softgrasp.dataset import dataset_roots, read_dataset
+from softgrasp.io.dataset import dataset_roots, read_dataset
 from softgrasp.errors import ConfigError, InputError, StageError
 from softgrasp.hardware.replay import ReplayRig, subset_indices, truth_object
 from softgrasp.pipeline import run_pipeline

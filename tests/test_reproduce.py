@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from softgrasp.recording import read_entity_paths
-from softgrasp.reproduce import main
+from softgrasp.viz.recording import read_entity_paths
+from softgrasp.tools.reproduce import main
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from hydra.core.global_hydra import GlobalHydra
 from softgrasp.__main__ import config_dir
 from softgrasp.config import register_configs
 from softgrasp.errors import InputError
-from softgrasp.recording import read_entity_paths
+from softgrasp.viz.recording import read_entity_paths
 from softgrasp.sweeps import report
 from softgrasp.sweeps.summary import collect, swept_keys
 

@@ -1,4 +1,4 @@
-# Execute the grasp in MuJoCo (softgrasp/hardware/mujoco_exec.py): the true prism, a two-finger hand
+# Execute the grasp in MuJoCo (softgrasp/stages/execute/mujoco.py): the true prism, a two-finger hand
 # with soft round tips on an actuated wrist; above the centroid → open → descend → close → lift → hold.
 # Units: mm, N, s, kg/m³, degrees. Values are the DESIGN.md §7 prototype's unless said otherwise.
 name: mujoco

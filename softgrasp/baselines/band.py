@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera_model import CameraModel
-from ..stages.cones import Cone, cone_from_pixels
-from ..stages.scan_circle import ScanResult, scan_view
-from ..stages.segment import segment
+from softgrasp.camera.model import CameraModel
+from softgrasp.stages.cones import Cone, cone_from_pixels
+from softgrasp.stages.scan.circle import ScanResult, scan_view
+from softgrasp.stages.segment.redness import segment
 
 __all__ = ["BandCrop", "band_crop", "crop_image", "perceive_band", "perceive_full"]
 

@@ -24,8 +24,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from ..camera_model import CameraModel, camera_to_world
-from ..stages.cones import Cone
+from softgrasp.camera.model import CameraModel, camera_to_world
+from softgrasp.stages.cones import Cone
 
 __all__ = ["Grid", "make_grid", "carve_grid_2d", "Silhouette", "silhouette", "carve_voxels_3d",
            "grid_iou"]

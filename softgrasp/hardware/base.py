@@ -31,9 +31,9 @@ from typing import Iterator
 
 import numpy as np
 
-from ..camera_model import CameraModel
-from ..errors import ConfigError, DeviceError, SoftgraspError
-from ..objects import SceneObject
+from softgrasp.camera.model import CameraModel
+from softgrasp.errors import ConfigError, DeviceError, SoftgraspError
+from softgrasp.objects import SceneObject
 
 __all__ = [
     "Pose", "Frame", "HandState", "CaptureRig", "Camera", "Arm", "Hand",

@@ -52,12 +52,12 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from ..camera_model import CameraModel
-from ..errors import ConfigError
-from .base import (Arm, BadFrameError, Camera, DeviceRig, DeviceTimeoutError, Frame, Hand, Pose,
+from softgrasp.camera.model import CameraModel
+from softgrasp.errors import ConfigError
+from softgrasp.hardware.base import (Arm, BadFrameError, Camera, DeviceRig, DeviceTimeoutError, Frame, Hand, Pose,
                    device_from_config)
-from .replay import subset_indices
-from .sim.rig import circle_poses
+from softgrasp.hardware.replay import subset_indices
+from softgrasp.hardware.sim.rig import circle_poses
 
 __all__ = ["OpenCVCamera", "OpenCVRig", "turntable_pose", "parse_source"]
 
@@ -370,7 +370,7 @@ class OpenCVRig(DeviceRig):
 
 def _read_angles(path: Path) -> tuple[list[int], list[float]]:
     """A turntable log: CSV with columns frame,angle_deg (header line 1)."""
-    from ..errors import InputError
+    from softgrasp.errors import InputError
 
     if not path.is_file():
         raise InputError(path, "no such turntable angles file")

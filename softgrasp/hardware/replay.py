@@ -1,7 +1,7 @@
 """Replay a recorded dataset (DESIGN.md §3) as a capture rig: ``capture=replay capture.dataset=<folder or name>``.
 
-A name resolves under ``datasets/`` (:func:`softgrasp.dataset.resolve_dataset`); the
-dataset is read with every refusal of :func:`softgrasp.dataset.read_dataset` (file and
+A name resolves under ``datasets/`` (:func:`softgrasp.io.dataset.resolve_dataset`); the
+dataset is read with every refusal of :func:`softgrasp.io.dataset.read_dataset` (file and
 line in the message) before the first view.  The rig gives perception exactly what
 the recording rig gave it — the camera model, the reported pose and the image of each
 view — so a replay's result.json has the same numbers as the run that recorded it.
@@ -27,11 +27,11 @@ import logging
 
 import numpy as np
 
-from ..camera_model import CameraModel
-from ..dataset import Dataset, read_dataset, resolve_dataset
-from ..errors import ConfigError, DeviceError
-from ..objects import SceneObject, build_object
-from .base import CaptureRig, Frame, Pose
+from softgrasp.camera.model import CameraModel
+from softgrasp.io.dataset import Dataset, read_dataset, resolve_dataset
+from softgrasp.errors import ConfigError, DeviceError
+from softgrasp.objects import SceneObject, build_object
+from softgrasp.hardware.base import CaptureRig, Frame, Pose
 
 __all__ = ["ReplayRig", "subset_indices", "truth_object"]
 

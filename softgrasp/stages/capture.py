@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from ..errors import DeviceError
-from ..hardware.base import CaptureRig, Frame, Pose
+from softgrasp.errors import DeviceError
+from softgrasp.hardware.base import CaptureRig, Frame, Pose
 
 __all__ = ["ViewCapture", "check_frame", "capture_views"]
 

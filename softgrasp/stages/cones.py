@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from shapely.geometry import Polygon
 
-from ..camera_model import CameraModel, camera_to_world
-from ..errors import StageError
+from softgrasp.camera.model import CameraModel, camera_to_world
+from softgrasp.errors import StageError
 
 __all__ = ["Cone", "cone_from_pixels", "cone_from_bearings", "wedge_polygon"]
 

@@ -23,7 +23,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from ..errors import StageError
+from softgrasp.errors import StageError
 
 __all__ = ["GraspResult", "evaluate_lines", "score_grasp", "polar_radius"]
 

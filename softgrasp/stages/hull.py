@@ -8,8 +8,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from ..errors import StageError
-from .cones import Cone, wedge_polygon
+from softgrasp.errors import StageError
+from softgrasp.stages.cones import Cone, wedge_polygon
 
 __all__ = ["Hull", "visual_hull", "ccw_vertices"]
 

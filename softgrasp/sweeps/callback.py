@@ -95,7 +95,7 @@ class SummaryCallback(Callback):
             return
         from hydra.core.hydra_config import HydraConfig
 
-        from ..atomic import write_json
+        from softgrasp.io.atomic import write_json
 
         hc = HydraConfig.get()
         try:
@@ -108,8 +108,8 @@ class SummaryCallback(Callback):
     # ------------------------------------------------------------ in the launching process
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
         global _OUTCOME
-        from ..errors import SoftgraspError
-        from .summary import collect, status_counts, write_summary
+        from softgrasp.errors import SoftgraspError
+        from softgrasp.sweeps.summary import collect, status_counts, write_summary
 
         sweep_dir = Path(str(config.hydra.sweep.dir))
         if not sweep_dir.is_absolute():

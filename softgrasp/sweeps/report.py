@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..errors import InputError, SoftgraspError
-from .summary import MISSING, NOT_STARTED, OK, collect, status_counts, swept_keys, write_summary
+from softgrasp.errors import InputError, SoftgraspError
+from softgrasp.sweeps.summary import MISSING, NOT_STARTED, OK, collect, status_counts, swept_keys, write_summary
 
 __all__ = ["main", "build_report", "PLOT_NAMES"]
 
@@ -140,7 +140,7 @@ def make_plots(df: pd.DataFrame) -> tuple[dict[str, bytes], list[str]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plots import figure_png
+    from softgrasp.viz.plots import figure_png
 
     ok = df[df["status"] == OK]
     pngs: dict[str, bytes] = {}
@@ -202,8 +202,8 @@ def build_report(sweep_dir: str | Path, out=None, err=None) -> dict:
     Raises:
         InputError: the folder is not a sweep, or no run of it has finished.
     """
-    from ..atomic import write_bytes
-    from ..recording import log_report
+    from softgrasp.io.atomic import write_bytes
+    from softgrasp.viz.recording import log_report
 
     out = sys.stdout if out is None else out
     err = sys.stderr if err is None else err

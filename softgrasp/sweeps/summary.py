@@ -40,8 +40,8 @@ from pathlib import Path
 import pandas as pd
 import yaml
 
-from ..atomic import write_bytes, write_text
-from ..errors import InputError
+from softgrasp.io.atomic import write_bytes, write_text
+from softgrasp.errors import InputError
 
 __all__ = ["collect", "write_summary", "swept_keys", "job_dirs", "status_counts",
            "SUMMARY_PARQUET", "SUMMARY_CSV", "OK", "MISSING", "CORRUPT", "NOT_STARTED"]

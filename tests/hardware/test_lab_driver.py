@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from softgrasp.dataset import read_dataset
+from softgrasp.io.dataset import read_dataset
 from softgrasp.hardware.replay import truth_object
 from softgrasp.pipeline import run_pipeline
 

@@ -23,7 +23,7 @@ import softgrasp.__main__
 import softgrasp.config
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.pipeline import run_pipeline
-from softgrasp.recording import read_entity_paths
+from softgrasp.viz.recording import read_entity_paths
 
 BASE = ["object=tri_prism", "perception=oracle", "execute=mujoco"]
 

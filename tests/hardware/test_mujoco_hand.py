@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from softgrasp.errors import ConfigError, StageError
-from softgrasp.hardware.mujoco_hand import (
+from softgrasp.hardware.mujoco.hand import (
     GraspExecution,
     MujocoHandConfig,
     simulate_grasp,

@@ -15,7 +15,7 @@ import pytest
 from omegaconf import OmegaConf
 from shapely.geometry import Polygon
 
-from softgrasp.dataset import read_dataset
+from softgrasp.io.dataset import read_dataset
 from softgrasp.errors import ConfigError
 from softgrasp.hardware.base import BadFrameError, DeviceNotConnectedError, DeviceTimeoutError, Pose
 from softgrasp.hardware.opencv_camera import OpenCVCamera, OpenCVRig, parse_source, turntable_pose
@@ -24,7 +24,7 @@ from softgrasp.hardware.sim.render import Scene, render_view
 from softgrasp.hardware.sim.rig import circle_poses
 from softgrasp.objects import build_object
 from softgrasp.pipeline import build_camera, run_pipeline
-from softgrasp.results import exact_cone_hull
+from softgrasp.stages.evaluate import exact_cone_hull
 
 from ..conftest import compose_cfg
 from . import fake_lab_driver

@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from softgrasp.camera_model import CameraModel, camera_to_world
+from softgrasp.camera.model import CameraModel, camera_to_world
 
 
 @pytest.fixture

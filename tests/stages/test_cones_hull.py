@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from softgrasp.camera_model import CameraModel
+from softgrasp.camera.model import CameraModel
 from softgrasp.errors import StageError
 from softgrasp.stages.cones import cone_from_bearings, cone_from_pixels
 from softgrasp.stages.hull import ccw_vertices, visual_hull

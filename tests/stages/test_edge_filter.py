@@ -4,7 +4,7 @@ from omegaconf import OmegaConf
 
 from softgrasp.config import EdgeFilterConfig
 from softgrasp.objects import build_object
-from softgrasp.results import exact_cone_hull
+from softgrasp.stages.evaluate import exact_cone_hull
 from softgrasp.stages.edge_filter import filter_edges, turning_angles
 
 from ..conftest import circle_positions

@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from softgrasp.camera_model import CameraModel
+from softgrasp.camera.model import CameraModel
 from softgrasp.config import ScanConfig, SegmentConfig
 from softgrasp.errors import StageError
 from softgrasp.hardware.sim.render import SUBSAMPLE_OFFSETS
-from softgrasp.stages.scan_circle import _curve_points, _fit_edge_line, _median, _unmix, find_arcs, scan_view
-from softgrasp.stages.segment import segment
+from softgrasp.stages.scan.circle import _curve_points, _fit_edge_line, _median, _unmix, find_arcs, scan_view
+from softgrasp.stages.segment.redness import segment
 
 CAM = CameraModel()
 OBJ, BG = np.array([30.0, 30.0, 190.0]), np.array([150.0, 155.0, 140.0])

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from softgrasp.config import SegmentConfig
-from softgrasp.stages.segment import _disk, redness, segment
+from softgrasp.stages.segment.redness import _disk, redness, segment
 
 
 def _img():

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from ..base import Arm, ArmError, Pose
+from softgrasp.hardware.base import Arm, ArmError, Pose
 
 __all__ = ["SimArm"]
 

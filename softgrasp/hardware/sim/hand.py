@@ -1,6 +1,6 @@
 """A simulated two-finger hand: aperture, force-limited closing, state.
 
-The grasp itself is simulated in MuJoCo (softgrasp/hardware/mujoco_hand.py); this is
+The grasp itself is simulated in MuJoCo (softgrasp/hardware/mujoco/hand.py); this is
 the device-level hand a rig carries during capture, with the state a driver reports.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from ..base import Hand, HandError, HandState
+from softgrasp.hardware.base import Hand, HandError, HandState
 
 __all__ = ["SimHand"]
 

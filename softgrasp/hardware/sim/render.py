@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ...camera_model import CameraModel, camera_to_world
-from ...objects import SceneObject
+from softgrasp.camera.model import CameraModel, camera_to_world
+from softgrasp.objects import SceneObject
 
 __all__ = ["Scene", "render_view", "SUBSAMPLE_OFFSETS"]
 

@@ -12,13 +12,13 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ...camera_model import CameraModel
-from ...errors import ConfigError
-from ...objects import SceneObject
-from ..base import Arm, DeviceRig, Frame, Hand, Pose, device_from_config
-from .arm import SimArm
-from .hand import SimHand
-from .render import Scene, render_view
+from softgrasp.camera.model import CameraModel
+from softgrasp.errors import ConfigError
+from softgrasp.objects import SceneObject
+from softgrasp.hardware.base import Arm, DeviceRig, Frame, Hand, Pose, device_from_config
+from softgrasp.hardware.sim.arm import SimArm
+from softgrasp.hardware.sim.hand import SimHand
+from softgrasp.hardware.sim.render import Scene, render_view
 
 __all__ = ["SimRig", "circle_poses", "apply_image_noise"]
 

@@ -4,12 +4,12 @@ The run config is composed exactly as ``python -m softgrasp run`` composes it (t
 overrides: ``capture=sim object=tri_prism n=36 noise=paper ...``); the rig named by
 ``capture._target_`` is built and entered as a run would, its n views captured (bad
 frames retried ``capture.retries`` times, then skipped and left out of the dataset),
-and the dataset written atomically (softgrasp/dataset.py, DESIGN.md §3):
+and the dataset written atomically (softgrasp/io/dataset.py, DESIGN.md §3):
 
 - the camera model the rig hands to perception (for the simulator: the calibrated
   model, with its injected calibration error), the grasp plane's height;
 - each view's reported pose and image (PNGs in the smallest lossless encoding,
-  :data:`softgrasp.dataset.PNG_SMALL`);
+  :data:`softgrasp.io.dataset.PNG_SMALL`);
 - the truth when the backend knows it: the cross-section, its corners, the object's
   label (``truth.object``) and height, and the true camera poses (simulator);
 - ``provenance:`` the exact command, the backend, the softgrasp version, the skipped views.
@@ -25,6 +25,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Sequence
+
+from softgrasp.compose import compose_config
 
 __all__ = ["main", "record"]
 
@@ -50,23 +52,6 @@ def _parse(argv: list[str]) -> tuple[list[str], Path, bool]:
     return rest, Path(out).expanduser(), overwrite
 
 
-def compose_config(overrides: Sequence[str]):
-    """The run config for ``overrides``, as ``python -m softgrasp run`` composes it."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    from .__main__ import config_dir
-    from .config import register_configs
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-            return compose(config_name="config", overrides=list(overrides))
-    finally:
-        GlobalHydra.instance().clear()
-
-
 def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, command: str | None = None) -> dict:
     """Capture ``cfg.n`` views with ``cfg.capture``'s rig and write them to ``out``.
 
@@ -77,13 +62,13 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
         SoftgraspError: a bad config (ConfigError), an existing folder that may not be
             replaced (InputError), a device fault that stops the capture, or no view at all.
     """
-    from .atomic import writable_reason
-    from .config import validate
-    from .dataset import PNG_SMALL, ViewRecord, _is_dataset, write_dataset
-    from .errors import InputError, StageError
-    from .pipeline import _needs_object, _version, build_camera, build_rig
-    from .objects import build_object
-    from .stages.capture import capture_views
+    from softgrasp.io.atomic import writable_reason
+    from softgrasp.config import validate
+    from softgrasp.io.dataset import PNG_SMALL, ViewRecord, _is_dataset, write_dataset
+    from softgrasp.errors import InputError, StageError
+    from softgrasp.pipeline import _needs_object, _version, build_camera, build_rig
+    from softgrasp.objects import build_object
+    from softgrasp.stages.capture import capture_views
 
     t0 = time.perf_counter()
     validate(cfg)
@@ -132,8 +117,8 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``record`` subcommand; ``argv`` are the arguments after it.  Returns the exit code."""
-    from .__main__ import _one_line
-    from .errors import SoftgraspError
+    from softgrasp.__main__ import _one_line
+    from softgrasp.errors import SoftgraspError
 
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):

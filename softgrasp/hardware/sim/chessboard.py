@@ -20,7 +20,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..camera_model import CameraModel
+from softgrasp.camera.model import CameraModel
 
 __all__ = ["render_chessboard", "board_points", "board_pose_facing", "nrooks_offsets"]
 

@@ -1,6 +1,6 @@
 """``execute.backend = mujoco``: run the planned grasp in MuJoCo from the pipeline.
 
-The glue between the pipeline and :mod:`softgrasp.hardware.mujoco_hand`:
+The glue between the pipeline and :mod:`softgrasp.hardware.mujoco.hand`:
 
 - builds a :class:`MujocoHandConfig` from ``cfg.execute`` (same key names, except
   ``execute.clearance_mm`` → ``approach_clearance_mm``; any other hand field, e.g.
@@ -29,7 +29,7 @@ from shapely.geometry import Polygon
 
 from softgrasp.errors import ConfigError
 from softgrasp.grasp_quality import ferrari_canny_epsilon, soft_contact_torsion_mm
-from softgrasp.hardware.mujoco_hand import GraspExecution, MujocoHandConfig, simulate_grasp
+from softgrasp.hardware.mujoco.hand import GraspExecution, MujocoHandConfig, simulate_grasp
 
 __all__ = ["run_mujoco", "hand_config"]
 
@@ -100,7 +100,7 @@ def run_mujoco(cfg, g, hull_vertices: np.ndarray, obj, z: float, rec) -> dict:
         hull_vertices: (m, 2) CCW hull the grasp was planned on, mm.
         obj: the true :class:`~softgrasp.objects.SceneObject`.
         z: grasp-plane height, mm.
-        rec: the run's :class:`~softgrasp.recording.RunRecorder`.
+        rec: the run's :class:`~softgrasp.viz.recording.RunRecorder`.
 
     Raises:
         ConfigError: an unusable ``execute.<key>`` (e.g. ``execute.friction`` ≤ 0).

@@ -4,10 +4,10 @@ Pipeline: find the board's inner corners in each image (cv2.findChessboardCorner
 or cv2.findChessboardCorners where it finds nothing, both refined by
 cv2.cornerSubPix with a window sized to each corner); fit the unified (Mei) model
 with ``cv2.omnidir.calibrate`` as a start; then refine every view together
-(:mod:`softgrasp.omni_refine`): the views cv2.omnidir's initialisation dropped get
+(:mod:`softgrasp.camera.refine`): the views cv2.omnidir's initialisation dropped get
 a pose from the start camera's rays, and one bounded least-squares fit (scipy)
 refines all intrinsics and poses, with ξ held within what the mirror allows.  The
-result is a :class:`~softgrasp.camera_model.CameraModel` (K, D, ξ in the camera
+result is a :class:`~softgrasp.camera.model.CameraModel` (K, D, ξ in the camera
 frame of DESIGN.md §2), the RMS reprojection error, each used image's own RMS, every
 rejected image with the reason, and how well the images determine ξ.
 
@@ -44,11 +44,11 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from .camera_model import CameraModel
-from .omni_refine import MIRRORS, XiSupport, fit_all_views, pose_from_rays, refine, refine_pose, view_rms
-from .atomic import writable_reason
-from .dataset import atomic_write_text, resolve_dataset, yaml_key_line
-from .errors import InputError, SoftgraspError
+from softgrasp.camera.model import CameraModel
+from softgrasp.camera.refine import MIRRORS, XiSupport, fit_all_views, pose_from_rays, refine, refine_pose, view_rms
+from softgrasp.io.atomic import writable_reason
+from softgrasp.io.dataset import atomic_write_text, resolve_dataset, yaml_key_line
+from softgrasp.errors import InputError, SoftgraspError
 
 __all__ = [
     "Detection", "RejectedImage", "CalibrationResult", "FIX_FLAGS", "DEFAULT_FIX", "DEFAULT_MIRROR", "MIRRORS",
@@ -286,7 +286,7 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
 
     cv2.omnidir.calibrate gives the start; every view with a board then gets a pose
     and one bounded least-squares fit refines all views together (see the module
-    docstring and :mod:`softgrasp.omni_refine`).
+    docstring and :mod:`softgrasp.camera.refine`).
 
     Args:
         detections: one per source image (those without corners become rejections).
@@ -452,8 +452,8 @@ def _check_board(board: tuple[int, int], square_mm: float) -> None:
 
 
 def write_report_plot(path: str | Path, result: CalibrationResult) -> Path:
-    """The calibration's report PNG (softgrasp.plots.calibration_plot) at ``path``."""
-    from .plots import calibration_plot
+    """The calibration's report PNG (softgrasp.viz.plots.calibration_plot) at ``path``."""
+    from softgrasp.viz.plots import calibration_plot
 
     sup = result.xi_support
     calibration_plot(Path(path), result.per_image_rms_px, [r.path for r in result.rejected],
@@ -617,5 +617,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":  # python -m softgrasp.calibration <folder> board=8x6 ...
+if __name__ == "__main__":  # python -m softgrasp.camera.calibration <folder> board=8x6 ...
     raise SystemExit(main())

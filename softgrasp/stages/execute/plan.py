@@ -3,7 +3,7 @@
 ``dryrun`` plans the motion (approach above the centroid, open wider than d,
 descend to the grasp plane with the closing direction along the chosen line,
 close) and checks that the open fingers clear the hull on the way down; it moves
-nothing.  ``mujoco`` runs the same plan in a physics engine (softgrasp.hardware.mujoco_hand).
+nothing.  ``mujoco`` runs the same plan in a physics engine (softgrasp.hardware.mujoco.hand).
 """
 
 from __future__ import annotations

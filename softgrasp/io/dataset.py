@@ -46,9 +46,9 @@ import cv2
 import numpy as np
 import yaml
 
-from .atomic import write_bytes, write_text
-from .camera_model import CameraModel
-from .errors import InputError
+from softgrasp.io.atomic import write_bytes, write_text
+from softgrasp.camera.model import CameraModel
+from softgrasp.errors import InputError
 
 __all__ = [
     "FORMAT", "POSE_COLUMNS", "TRUE_POSE_COLUMNS", "PNG_SMALL", "ViewRecord", "Dataset", "read_dataset", "write_dataset",
@@ -544,7 +544,7 @@ def dataset_roots() -> list[Path]:
     """Folders searched for datasets by name: the repository's ``datasets/`` (a
     checkout: the package's parent folder) and ``softgrasp/datasets`` (a wheel,
     where pyproject force-includes them)."""
-    pkg = Path(__file__).resolve().parent
+    pkg = Path(__file__).resolve().parents[1]  # softgrasp/
     return [p for p in (pkg.parent / "datasets", pkg / "datasets") if p.is_dir()]
 
 

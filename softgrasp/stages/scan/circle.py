@@ -24,8 +24,8 @@ import cv2
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from ..camera_model import CameraModel
-from ..errors import StageError
+from softgrasp.camera.model import CameraModel
+from softgrasp.errors import StageError
 
 __all__ = ["ScanResult", "scan_curve_samples", "find_arcs", "scan_view"]
 

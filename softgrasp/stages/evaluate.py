@@ -6,10 +6,10 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from .objects import SceneObject
-from .stages.cones import Cone, cone_from_bearings
-from .stages.grasp_score import GraspResult, evaluate_lines, score_grasp
-from .stages.hull import Hull, visual_hull
+from softgrasp.objects import SceneObject
+from softgrasp.stages.cones import Cone, cone_from_bearings
+from softgrasp.stages.grasp_score import GraspResult, evaluate_lines, score_grasp
+from softgrasp.stages.hull import Hull, visual_hull
 
 __all__ = ["exact_cones", "exact_cone_hull", "shape_metrics",
            "grasp_metrics", "edge_metrics"]

@@ -27,12 +27,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from .atomic import write_bytes, write_json, write_text  # noqa: E402
-from .config import GraspConfig  # noqa: E402
-from .errors import SoftgraspError  # noqa: E402
-from .plots import figure_png  # noqa: E402
-from .recording import RunRecorder  # noqa: E402
-from .stages.grasp_score import score_grasp  # noqa: E402
+from softgrasp.io.atomic import write_bytes, write_json, write_text  # noqa: E402
+from softgrasp.config import GraspConfig  # noqa: E402
+from softgrasp.errors import SoftgraspError  # noqa: E402
+from softgrasp.viz.plots import figure_png  # noqa: E402
+from softgrasp.viz.recording import RunRecorder  # noqa: E402
+from softgrasp.stages.grasp_score import score_grasp  # noqa: E402
 
 __all__ = ["main", "fig10", "switch_k2", "hull_figures", "rect_curves"]
 
@@ -95,19 +95,11 @@ def fig10(out: Path) -> tuple[dict, dict[str, bytes]]:
 
 def _run(name: str, run_dir: Path, extra: list[str]) -> tuple[dict, np.ndarray]:
     """One pipeline run of an object; returns its result and the true cross-section."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from softgrasp.compose import compose_config
+    from softgrasp.objects import build_object
+    from softgrasp.pipeline import run_pipeline
 
-    from .__main__ import config_dir
-    from .config import register_configs
-    from .objects import build_object
-    from .pipeline import run_pipeline
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"object={name}", "n=36", *POSE, *extra])
-    GlobalHydra.instance().clear()
+    cfg = compose_config([f"object={name}", "n=36", *POSE, *extra])
     res = run_pipeline(cfg, run_dir, progress=False)
     write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     return res, build_object(cfg.object).polygon

@@ -53,19 +53,9 @@ TARGETS = {"perception_per_view_ms": 0.5, "plan_ms": 10.0, "voxel_ratio": 100.0,
 
 # ------------------------------------------------------------------ helpers
 def _compose(overrides: list[str]):
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from softgrasp.compose import compose_config
 
-    from .__main__ import config_dir
-    from .config import register_configs
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-            return compose(config_name="config", overrides=overrides)
-    finally:
-        GlobalHydra.instance().clear()
+    return compose_config(overrides)
 
 
 def _ms(t0: float) -> float:
@@ -154,11 +144,11 @@ class _Bench:
 
     # ------------------------------------------------------------ per size
     def run_size(self, width: int, height: int) -> None:
-        from .baselines.band import band_crop
-        from .hardware.sim.render import Scene, render_view
-        from .hardware.sim.rig import apply_image_noise, circle_poses
-        from .objects import build_object
-        from .pipeline import build_camera
+        from softgrasp.baselines.band import band_crop
+        from softgrasp.hardware.sim.render import Scene, render_view
+        from softgrasp.hardware.sim.rig import apply_image_noise, circle_poses
+        from softgrasp.objects import build_object
+        from softgrasp.pipeline import build_camera
 
         cfg = self.cfg
         cam = scaled_camera(build_camera(cfg), width, height)
@@ -194,15 +184,15 @@ class _Bench:
             self.run_n(cam, obj, [images[i] for i in idx], [poses[i] for i in idx], crop, n, size, z)
 
     def run_n(self, cam, obj, images, poses, crop, n: int, size: str, z: float) -> None:
-        from .baselines.band import crop_image
-        from .baselines.carving import (carve_grid_2d, carve_voxels_3d, grid_iou, make_grid, silhouette)
-        from .baselines.grasp_loop import score_grasp_loop
-        from .stages.cones import cone_from_pixels
-        from .stages.edge_filter import filter_edges
-        from .stages.grasp_score import score_grasp
-        from .stages.hull import visual_hull
-        from .stages.scan_circle import scan_view
-        from .stages.segment import segment
+        from softgrasp.baselines.band import crop_image
+        from softgrasp.baselines.carving import (carve_grid_2d, carve_voxels_3d, grid_iou, make_grid, silhouette)
+        from softgrasp.baselines.grasp_loop import score_grasp_loop
+        from softgrasp.stages.cones import cone_from_pixels
+        from softgrasp.stages.edge_filter import filter_edges
+        from softgrasp.stages.grasp_score import score_grasp
+        from softgrasp.stages.hull import visual_hull
+        from softgrasp.stages.scan.circle import scan_view
+        from softgrasp.stages.segment.redness import segment
 
         cfg, P = self.cfg, self.cfg.perception
         self.log(f"bench: {size} n={n}: perception")
@@ -345,7 +335,7 @@ class _Bench:
                      f"cell {cell} mm, {grid.nx}x{grid.ny} voxels", f"IoU vs polygon {v_iou:.4f}")
         # ---- execute (MuJoCo) and rerun logging
         self.log(f"bench: {size} n={n}: execute and logging")
-        from .hardware.mujoco_exec import run_mujoco
+        from softgrasp.stages.execute.mujoco import run_mujoco
 
         calls = _CallLog()
         ex_s, ex, ex_c = _repeat(lambda: run_mujoco(cfg, g, np.asarray(hull.vertices, float), obj, z, calls),
@@ -356,9 +346,9 @@ class _Bench:
         self.add("rerun logging", n, size, rec_s, False, rec_c)
 
     def _logging(self, cam, images, segs, scans, cones, hull, ef, g, obj, z, trace) -> list[float]:
-        from .recording import RunRecorder
-        from .stages.grasp_score import polar_radius
-        from .stages.scan_circle import scan_curve_samples
+        from softgrasp.viz.recording import RunRecorder
+        from softgrasp.stages.grasp_score import polar_radius
+        from softgrasp.stages.scan.circle import scan_curve_samples
 
         _, curve, _ = scan_curve_samples(cam, int(self.cfg.perception.scan.samples))
         th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
@@ -389,7 +379,7 @@ class _Bench:
     # ---------------------------------------------------------------- runs
     def run_runs(self) -> dict:
         """Whole runs (n = 36, 640×480, recording on, execute=mujoco): in-process and from the CLI."""
-        from .pipeline import run_pipeline
+        from softgrasp.pipeline import run_pipeline
 
         n = 12 if self.quick else 36
         cfg = _compose(POSE + [f"n={n}"])
@@ -433,13 +423,13 @@ class _Bench:
     # ------------------------------------------------------------ profiles
     def profile_perception(self, n: int = 36) -> list[dict]:
         """cProfile of one pass of segment + scan + cones over n views at 640×480."""
-        from .hardware.sim.render import Scene, render_view
-        from .hardware.sim.rig import apply_image_noise, circle_poses
-        from .objects import build_object
-        from .pipeline import build_camera
-        from .stages.cones import cone_from_pixels
-        from .stages.scan_circle import scan_view
-        from .stages.segment import segment
+        from softgrasp.hardware.sim.render import Scene, render_view
+        from softgrasp.hardware.sim.rig import apply_image_noise, circle_poses
+        from softgrasp.objects import build_object
+        from softgrasp.pipeline import build_camera
+        from softgrasp.stages.cones import cone_from_pixels
+        from softgrasp.stages.scan.circle import scan_view
+        from softgrasp.stages.segment.redness import segment
 
         cfg, P = self.cfg, self.cfg.perception
         cam, obj = build_camera(cfg), build_object(cfg.object)
@@ -458,9 +448,9 @@ class _Bench:
 
     def profile_plan(self, n: int = 36, image: str = "640x480", loops: int = 30) -> list[dict]:
         """cProfile of hull + edge filter + grasp score, per call."""
-        from .stages.edge_filter import filter_edges
-        from .stages.grasp_score import score_grasp
-        from .stages.hull import visual_hull
+        from softgrasp.stages.edge_filter import filter_edges
+        from softgrasp.stages.grasp_score import score_grasp
+        from softgrasp.stages.hull import visual_hull
 
         cones, cfg = self.saved[(n, image)]
 
@@ -475,7 +465,7 @@ class _Bench:
 
     def profile_run(self, n: int = 36) -> list[dict]:
         """cProfile of one whole run (in-process, warm): softgrasp's functions by cumulative time."""
-        from .pipeline import run_pipeline
+        from softgrasp.pipeline import run_pipeline
 
         cfg = _compose(POSE + [f"n={n}"])
         with tempfile.TemporaryDirectory(prefix="softgrasp-bench-prof-") as d:
@@ -582,7 +572,7 @@ def plot_scaling(result: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .atomic import write_bytes
+    from softgrasp.io.atomic import write_bytes
 
     rows = result["stages"]
     names = list(dict.fromkeys(r["stage"] for r in rows if not r["stage"].startswith("render setup")
@@ -679,7 +669,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats is not None and args.repeats < 1:
         print("softgrasp: error: --repeats must be >= 1", file=sys.stderr)
         return 2
-    from .atomic import write_json
+    from softgrasp.io.atomic import write_json
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)

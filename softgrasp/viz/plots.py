@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .atomic import write_bytes  # noqa: E402
+from softgrasp.io.atomic import write_bytes  # noqa: E402
 
 __all__ = ["run_plots", "figure_png", "calibration_plot"]
 

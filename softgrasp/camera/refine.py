@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.stats import chi2
 
-from .camera_model import CameraModel
+from softgrasp.camera.model import CameraModel
 
 __all__ = ["INTRINSICS", "MIRRORS", "FIX_GROUPS", "Refined", "XiSupport", "pose_from_rays", "refine_pose",
            "refine", "xi_support", "fit_all_views", "view_rms"]
