@@ -154,7 +154,7 @@ class ExecuteConfig:
     clearance_mm: float = 30.0  # height above the object's top for the approach
     friction: float = 1.0  # μ_f between fingertip and object
     grip_force_n: float = 15.0
-    solref_timeconst_s: float = 0.01  # tip softness; must be >= 2 timesteps (DESIGN.md §7)
+    solref_timeconst_s: float = 0.01  # tip softness; must be >= 2 timesteps (docs/physics.md)
     solref_dampratio: float = 1.0
     condim: int = 4  # 4: torsional friction of a soft contact; 6 adds rolling
     impratio: float = 10.0  # suppresses creep of elliptic cones

@@ -1,4 +1,4 @@
-"""Established grasp-quality measures, to report beside the paper's J (DESIGN §1 step 7).
+"""Established grasp-quality measures, to report beside the paper's J (docs/method.md step 7).
 
 :func:`ferrari_canny_epsilon` is the Ferrari–Canny ε (Ferrari & Canny, ICRA 1992): the
 radius of the largest origin-centred ball inside the grasp wrench space, here its L1
@@ -149,7 +149,7 @@ def ferrari_canny_epsilon(contacts_mm: np.ndarray, normals_in: np.ndarray, mu: f
         contacts_mm: (N, 2) grasp-plane or (N, 3) contact points, mm.
         normals_in: inward normals at the contacts (into the object), same shape; need
             not be unit. At a vertex grasped by a soft finger pass the direction the
-            finger presses along (DESIGN §1 step 7).
+            finger presses along (docs/method.md step 7).
         mu: Coulomb friction coefficient μ ≥ 0.
         torsional_mu: torsional friction coefficient in mm (maximal spin moment per
             unit normal force, N·mm/N); default :func:`soft_contact_torsion_mm` (μ, 4 mm

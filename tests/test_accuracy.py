@@ -35,7 +35,7 @@ def test_noise_none_reaches_the_exact_cone_hull(results, name):
     m = results[name, "none"]["metrics"]
     assert m["iou_vs_exact"] >= 0.99
     assert m["max_vertex_outside_mm_vs_exact"] <= 0.5
-    assert m["bearing_error_std_deg"] < 0.03  # the scan's own accuracy (DESIGN.md §6: ~0.02° needed)
+    assert m["bearing_error_std_deg"] < 0.03  # the scan's own accuracy (docs/accuracy.md: ~0.02° needed)
 
 
 @pytest.mark.parametrize("name", OBJECTS)

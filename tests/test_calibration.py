@@ -296,7 +296,7 @@ def test_calibration_recovers_the_rendering_camera(tmp_path, fx, scale, min_view
     assert abs(c.fx / truth.fx - 1) < 2.5e-3 and abs(c.fy / truth.fy - 1) < 2.5e-3
     assert abs(c.cx - truth.cx) < 0.3 and abs(c.cy - truth.cy) < 0.3
     assert c.dist == (0.0, 0.0, 0.0, 0.0)
-    # What the pipeline takes from it: the scan curve (DESIGN.md §1.3), derived from the
+    # What the pipeline takes from it: the scan curve (docs/method.md.3), derived from the
     # calibrated model, lies on the simulator's own within 0.3 px (measured 0.13 and 0.18 px).
     th = np.linspace(0, 2 * np.pi, 360, endpoint=False)
     assert np.max(np.linalg.norm(c.scan_curve(th) - truth.scan_curve(th), axis=1)) < 0.3
@@ -306,7 +306,7 @@ def test_full_model_fits_as_well_but_xi_slides_along_the_valley(tmp_path):
     """With k1, k2 free (the default), renders of a distortion-free camera are fitted
     as well as by the exact model, with ξ and fx off along the (ξ, γ, k1) valley
     (measured: ξ 0.931 for 0.95, fx 98.97 for 100).  What the pipeline needs is kept:
-    the centre, and the horizon's radius (the scan circle, DESIGN.md §1.3)."""
+    the centre, and the horizon's radius (the scan circle, docs/method.md.3)."""
     truth = CameraModel(fx=100.0, fy=100.0)
     paths = _sim_views(truth, tmp_path, 1.0)
     free = calibrate_images(paths, BOARD, SQUARE)  # default: only the skew fixed

@@ -1,4 +1,4 @@
-"""Dataset folders (DESIGN.md §3): round trip, and every refusal names the file and the line."""
+"""Dataset folders (docs/formats.md): round trip, and every refusal names the file and the line."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 # A 640x480 unified-model camera like the paper's VS-C450N: the grasp plane images to a circle of
-# r = fx / xi = 70 px about the centre (DESIGN.md §6: one pixel of that circle is 0.82° of bearing).
+# r = fx / xi = 70 px about the centre (docs/accuracy.md: one pixel of that circle is 0.82° of bearing).
 name: paper_omni
 file: null
 image_size: [640, 480]

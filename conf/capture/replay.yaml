@@ -1,4 +1,4 @@
-# Replay a recorded dataset (DESIGN.md §3): capture=replay capture.dataset=<folder, or a name under datasets/>.
+# Replay a recorded dataset (docs/formats.md): capture=replay capture.dataset=<folder, or a name under datasets/>.
 # The camera model, the grasp plane's height and the truth come from the dataset; a smaller n
 # takes an evenly spaced subset (result.json views[i].dataset_view says which), a larger n
 # replays every view and says so. See docs/hardware.md.

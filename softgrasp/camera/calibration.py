@@ -8,7 +8,7 @@ with ``cv2.omnidir.calibrate`` as a start; then refine every view together
 a pose from the start camera's rays, and one bounded least-squares fit (scipy)
 refines all intrinsics and poses, with ξ held within what the mirror allows.  The
 result is a :class:`~softgrasp.camera.model.CameraModel` (K, D, ξ in the camera
-frame of DESIGN.md §2), the RMS reprojection error, each used image's own RMS, every
+frame of docs/frames.md), the RMS reprojection error, each used image's own RMS, every
 rejected image with the reason, and how well the images determine ξ.
 
 The camera file written by :func:`write_camera_file` holds a ``camera:`` block
@@ -125,7 +125,7 @@ class CalibrationResult:
 
     Attributes:
         camera: the unified model (K and D in pixels / dimensionless, ξ), camera
-            frame of DESIGN.md §2; mounting tilt 0 and the default mirror limits,
+            frame of docs/frames.md; mounting tilt 0 and the default mirror limits,
             which a chessboard calibration does not measure.
         rms_px: RMS reprojection error over every corner of the used images, px
             (√ mean |projected − detected|²), after the joint refinement.

@@ -1,6 +1,6 @@
 """The unified (Mei) omnidirectional camera model, as in OpenCV's ``cv2.omnidir``.
 
-Frames (DESIGN.md §2): the camera frame at yaw 0 has x_cam = +x_world,
+Frames (docs/frames.md): the camera frame at yaw 0 has x_cam = +x_world,
 y_cam = -y_world, z_cam = -z_world (the optical axis points down into the
 mirror's field).  A camera-frame direction maps to the world by
 ``R = Rz(yaw) @ diag(1, -1, -1) @ R_tilt``.  Pixels are (u, v) = (column, row)

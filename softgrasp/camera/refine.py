@@ -17,7 +17,7 @@ fits all intrinsics and poses together, ξ within the bounds the mirror allows.
 the fit along ξ.
 
 Units: pixels for the image, the board's unit (mm) for the poses; rvecs are
-Rodrigues vectors (rad) of board-to-camera rotations, camera frame of DESIGN.md §2.
+Rodrigues vectors (rad) of board-to-camera rotations, camera frame of docs/frames.md.
 Pure functions: no files, no printing.
 """
 
@@ -57,7 +57,7 @@ class Refined:
     """A refined calibration.
 
     Attributes:
-        camera: the unified model (K, D, ξ), camera frame of DESIGN.md §2.
+        camera: the unified model (K, D, ξ), camera frame of docs/frames.md.
         rvecs, tvecs: (3,) board-to-camera Rodrigues rotation (rad) and translation
             (board units) of each view, in the order given.
         residuals: (N, 2) projected minus detected corner positions of each view, px.

@@ -16,7 +16,7 @@ Errors (all :class:`~softgrasp.errors.SoftgraspError`, so the CLI prints one lin
   the run's result.json says ``status: failed`` with the reason.  A rig wraps whatever
   a driver raises in one of these (:func:`arm_call`, :func:`hand_call`).
 
-Frames and units (DESIGN.md §2): world mm, x east, y north, z up, table top z = 0;
+Frames and units (docs/frames.md): world mm, x east, y north, z up, table top z = 0;
 yaw in degrees counter-clockwise about +z, 0 = image-up is north.
 """
 

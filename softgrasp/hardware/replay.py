@@ -1,4 +1,4 @@
-"""Replay a recorded dataset (DESIGN.md §3) as a capture rig: ``capture=replay capture.dataset=<folder or name>``.
+"""Replay a recorded dataset (docs/formats.md) as a capture rig: ``capture=replay capture.dataset=<folder or name>``.
 
 A name resolves under ``datasets/`` (:func:`softgrasp.io.dataset.resolve_dataset`); the
 dataset is read with every refusal of :func:`softgrasp.io.dataset.read_dataset` (file and

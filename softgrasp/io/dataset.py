@@ -1,4 +1,4 @@
-"""Datasets of recorded views: the folder format of DESIGN.md §3.
+"""Datasets of recorded views: the folder format of docs/formats.md.
 
 A dataset is a folder::
 
@@ -14,7 +14,7 @@ execution), and the poses.csv columns ``true_x_mm,true_y_mm,true_z_mm,true_yaw_d
 (the exact-cone metrics of a replay need them).  A ``provenance:`` mapping in
 dataset.yaml (how the dataset was made) is kept as written.
 
-Frames and units (DESIGN.md §2): poses are the camera centre in the world frame
+Frames and units (docs/frames.md): poses are the camera centre in the world frame
 (x east, y north, z up, mm; table top z = 0) and the hand yaw in degrees,
 counter-clockwise about +z.  The truth cross-section is in world mm, in the
 grasp plane, counter-clockwise.
@@ -383,7 +383,7 @@ def _parse_poses(root: Path) -> tuple[list[ViewRecord], list[int]]:
 
 
 def read_dataset(folder: str | Path) -> Dataset:
-    """Read and check a dataset folder (DESIGN.md §3); every image is decoded and checked.
+    """Read and check a dataset folder (docs/formats.md); every image is decoded and checked.
 
     Raises:
         InputError: naming the file and line of the first problem found — a missing

@@ -4,7 +4,7 @@ The run config is composed exactly as ``python -m softgrasp run`` composes it (t
 overrides: ``capture=sim object=tri_prism n=36 noise=paper ...``); the rig named by
 ``capture._target_`` is built and entered as a run would, its n views captured (bad
 frames retried ``capture.retries`` times, then skipped and left out of the dataset),
-and the dataset written atomically (softgrasp/io/dataset.py, DESIGN.md §3):
+and the dataset written atomically (softgrasp/io/dataset.py, docs/formats.md):
 
 - the camera model the rig hands to perception (for the simulator: the calibrated
   model, with its injected calibration error), the grasp plane's height;

@@ -41,7 +41,7 @@ PAPER_RECT_THETA_DEG = 150.0  # the paper's Fig. 17, its own image frame
 # The right isosceles triangle of Fig. 10 with circumradius 1 (hypotenuse = diameter = 2).
 TRIANGLE = np.array([[0.0, 0.0], [np.sqrt(2.0), 0.0], [0.0, np.sqrt(2.0)]])
 OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
-# off-centre so no bias hides in 36 identical views (DESIGN.md §6)
+# off-centre so no bias hides in 36 identical views (docs/accuracy.md)
 POSE = ["object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17"]
 
 

@@ -10,7 +10,7 @@ result says whether the object was lifted and held.
 
 Frames and units
 ----------------
-- Inputs and outputs are in the world frame of DESIGN.md §2: millimetres, x east,
+- Inputs and outputs are in the world frame of docs/frames.md: millimetres, x east,
   y north, z up, table top at z = 0; angles in degrees.
 - Inside MuJoCo everything is SI (metres, kilograms, seconds, newtons): MuJoCo's
   default solver tolerances and contact softness assume SI magnitudes, so the
@@ -18,7 +18,7 @@ Frames and units
 - The hand frame (body ``wrist``): origin in the grasp plane between the two
   fingertip centres, x along the closing line (from contact 1 to contact 2), z up.
 
-Contact model (DESIGN.md §7, measured in a MuJoCo 4.0.1 prototype)
+Contact model (docs/physics.md, measured in a MuJoCo 4.0.1 prototype)
 ------------------------------------------------------------------
 Elliptic friction cones, ``condim`` 4 (torsional friction: a soft tip's contact patch
 resists spin about the normal) and ``impratio`` 10 (reduces the creep of MuJoCo's soft
@@ -320,7 +320,7 @@ def _as_polygon(cross_section_mm: np.ndarray) -> Polygon:
     if not poly.is_valid or poly.area <= 0:
         raise StageError("execute", "cross_section_mm is not a valid simple polygon "
                          f"({shapely.is_valid_reason(poly)})")
-    # CCW is the convention (DESIGN §3); tolerate a CW input rather than mirror the mesh.
+    # CCW is the convention (docs/formats.md); tolerate a CW input rather than mirror the mesh.
     return orient(poly, 1.0)
 
 
@@ -361,7 +361,7 @@ def _contact_normal(ring: np.ndarray, c: np.ndarray, out_dir: np.ndarray,
     On a face it is the face normal. At a vertex (within ``vertex_tol_mm``) the normal
     is an interval spanned by the two adjacent face normals; a sphere whose centre sits
     at c + r·n touches c for any n in it, so we use the closing-line direction
-    ``out_dir`` (DESIGN §1 step 7: a soft finger envelops the edge) clamped into it.
+    ``out_dir`` (docs/method.md step 7: a soft finger envelops the edge) clamped into it.
     """
     normals = _outward_normals(ring)
     k = len(ring)
@@ -397,7 +397,7 @@ def tip_centres_mm(contacts_mm: np.ndarray, normals_out: np.ndarray,
     """Fingertip sphere centres (2, 2) in mm that put the *contact points* on the plan.
 
     A sphere touching a surface has its centre one radius out along the surface's
-    outward normal from the contact point (DESIGN §7), so t_i = c_i + r·n_i.
+    outward normal from the contact point (docs/physics.md), so t_i = c_i + r·n_i.
     """
     return np.asarray(contacts_mm, float) + tip_radius_mm * np.asarray(normals_out, float)
 

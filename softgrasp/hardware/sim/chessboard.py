@@ -11,7 +11,7 @@ steps).
 
 Frames: the board frame has its inner corners at (i·square, j·square, 0) mm,
 i = 0..cols-1, j = 0..rows-1 (the ``objectPoints`` OpenCV calibration uses).  A
-board point X maps to the camera frame (DESIGN.md §2; z_cam is the optical
+board point X maps to the camera frame (docs/frames.md; z_cam is the optical
 axis, pointing down for the nominal mount) by X_cam = R(rvec)·X + tvec, mm.
 """
 

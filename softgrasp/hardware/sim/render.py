@@ -4,7 +4,7 @@ Each pixel's ray comes from the camera model (``CameraModel.lift``), so the
 renderer and the perception agree on the model exactly (unless a calibration
 error is injected on purpose).  A real sensor integrates light over each pixel's
 area; one ray per pixel would give hard steps with no sub-pixel information
-(DESIGN.md §6), so pixels where it matters — the band the scan reads and every
+(docs/accuracy.md), so pixels where it matters — the band the scan reads and every
 pixel on an object edge — are integrated with 16 staggered rays (no two share a
 row or column offset).  Per-camera rays are cached (lifting is the slow part).
 """

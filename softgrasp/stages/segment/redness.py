@@ -4,7 +4,7 @@ Two outputs: a binary mask after the paper's noise elimination (threshold,
 morphological opening and closing, small-blob removal), which says *where* the
 object is; and a continuous redness score R - (G+B)/2, which is linear in the
 fraction of a pixel the object covers and so keeps the sub-pixel edge
-information the scan needs (DESIGN.md §6).
+information the scan needs (docs/accuracy.md).
 """
 
 from __future__ import annotations
