@@ -147,7 +147,7 @@ class MujocoHandConfig:
     """How far the wrist lifts after closing."""
     hold_s: float = 1.0
     """How long the lifted object is held before success is judged."""
-    approach_clearance_mm: float = 30.0
+    clearance_mm: float = 30.0
     """Fingertips hover this far above the object's top before descending."""
     max_aperture_mm: float = 150.0
     """Largest gap between the fingertip surfaces the hand can open to."""
@@ -174,7 +174,7 @@ class MujocoHandConfig:
             "friction", "tip_radius_mm", "grip_force_n", "solref_timeconst_s",
             "solref_dampratio", "impratio", "timestep_s", "density_kg_m3",
             "torsional_patch_radius_mm", "table_friction", "open_margin_mm", "lift_mm",
-            "hold_s", "approach_clearance_mm", "max_aperture_mm", "finger_length_mm",
+            "hold_s", "clearance_mm", "max_aperture_mm", "finger_length_mm",
             "max_slip_mm", "max_rotation_deg", "vertex_tol_mm", "contact_tol_mm",
         ):
             v = getattr(self, name)
@@ -209,8 +209,8 @@ class MujocoHandConfig:
              f"must exceed max_slip_mm = {self.max_slip_mm} (else a dropped object "
              f"passes), got {self.lift_mm}")
         need(self.hold_s >= 0, "hold_s", f"must be ≥ 0, got {self.hold_s}")
-        need(self.approach_clearance_mm > 0, "approach_clearance_mm",
-             f"must be > 0, got {self.approach_clearance_mm}")
+        need(self.clearance_mm > 0, "clearance_mm",
+             f"must be > 0, got {self.clearance_mm}")
         need(self.max_aperture_mm > 0, "max_aperture_mm", f"must be > 0, got {self.max_aperture_mm}")
         need(self.finger_length_mm > self.tip_radius_mm, "finger_length_mm",
              f"must exceed tip_radius_mm = {self.tip_radius_mm}, got {self.finger_length_mm}")
@@ -701,7 +701,7 @@ def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: 
     # --- the sequence, as wrist/aperture targets [x, y, z (tip centre), yaw, travel] in
     # SI, interpolated with min-jerk between waypoints.
     r = cfg.tip_radius_mm
-    hover_z = (height_mm + cfg.approach_clearance_mm + r) * _MM
+    hover_z = (height_mm + cfg.clearance_mm + r) * _MM
     grasp_z = grasp_plane_z_mm * _MM
     cen = plan.centroid * _MM
     org = plan.origin * _MM
