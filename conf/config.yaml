@@ -5,8 +5,16 @@ defaults:
   - camera: paper_omni
   - capture: sim
   - noise: none
-  - perception: camera
+  - pipeline: camera      # the stages and their order (conf/pipeline/)
+  - segment: redness      # one option per stage group; each is a class and a YAML file
+  - scan: coverage
+  - cones: silhouette
+  - hull: polygon
+  - edges: pivot
+  - grasp: paper
   - execute: mujoco
+  - metrics: truth
+  - oracle: exact
   - _self_
 
 k1: 1.0      # weight of the contact distance d (normalised by the hull's enclosing radius)

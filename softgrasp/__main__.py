@@ -21,7 +21,7 @@ from softgrasp.compose import config_dir  # noqa: E402  (re-exported: older scri
 
 _COMMANDS = ("run", "calibrate", "record", "report", "bench", "reproduce")
 # each command other than run is a module with main(argv) -> exit code
-_MODULES = {"calibrate": ".camera.calibration", "record": ".tools.record", "report": ".sweeps.report",
+_MODULES = {"calibrate": ".tools.calibrate", "record": ".tools.record", "report": ".sweeps.report",
             "bench": ".tools.bench", "reproduce": ".tools.reproduce"}
 
 
@@ -160,9 +160,14 @@ def _precheck(argv: list[str]) -> None:
 def _run(argv: list[str]) -> int:
     import hydra
 
+    from softgrasp.migrate import translate
+
     from softgrasp.config import register_configs
 
     register_configs()
+    argv, notes = translate(argv)
+    for note in notes:
+        print(f"softgrasp: note: {note}", file=sys.stderr)
     _precheck(argv)
     from softgrasp.sweeps import callback as sweep_callback
 

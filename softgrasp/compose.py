@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Sequence
 
@@ -24,8 +25,12 @@ def compose_config(overrides: Sequence[str] = ()):
     from hydra.core.global_hydra import GlobalHydra
 
     from softgrasp.config import register_configs
+    from softgrasp.migrate import translate
 
     register_configs()
+    overrides, notes = translate(list(overrides))
+    for note in notes:
+        print(f"softgrasp: note: {note}", file=sys.stderr)
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):

@@ -1,9 +1,11 @@
-"""Structured configs (dataclasses) for every Hydra config group, and their checks.
+"""The root config's schema (dataclasses in Hydra's ConfigStore) and the checks of its own keys.
 
-The dataclasses are the schema: Hydra refuses a misspelt key or a wrong type with
-the key's name before a run starts.  ``validate`` adds the checks a type cannot
-express (n >= 3, k2 >= 0, the object inside the camera circle, ...), each raising
-``ConfigError`` with the dotted key.
+The stages' schemas live beside their code (``softgrasp.stages.*``, registered with
+``softgrasp.stages.base.register``) and are stored here by :func:`register_configs`, so that
+``conf/<group>/<option>.yaml`` extends them: Hydra refuses a misspelt key or a wrong type with
+the key's name before a run starts.  ``validate`` adds the checks a type cannot express for
+the root's own keys (n >= 3, the camera's image curve inside the image, ...), each raising
+``ConfigError`` with the dotted key; a stage checks its own keys when it is built.
 """
 
 from __future__ import annotations
@@ -102,80 +104,6 @@ class NoiseConfig:
 
 
 @dataclass
-class SegmentConfig:
-    red_threshold: float = 40.0  # R - (G+B)/2 above this (8-bit levels) is object
-    open_px: int = 1  # morphological opening radius (salt removal)
-    close_px: int = 1  # closing radius (pepper removal)
-    min_area_px: int = 30  # connected components smaller than this are noise
-
-
-@dataclass
-class ScanConfig:
-    method: str = "coverage"  # coverage | crossing | binary (the paper's first pixel inside)
-    samples: int = 4096  # points on the scan curve (0.09° apart)
-    window_px: float = 1.6  # half-width over which coverage is integrated (the edge spreads ±1.5 px)
-    level_px: List[float] = field(default_factory=lambda: [1.6, 3.0])  # where object/background colours are read
-    merge_gap_deg: float = 1.0  # arcs closer than this are one (pepper noise inside the object)
-    min_arc_deg: float = 0.5  # arcs narrower than this are noise
-
-
-@dataclass
-class EdgeFilterConfig:
-    tol_mm: float = 0.3  # a silhouette line "passes through" a vertex within this distance
-    min_lines: int = 3  # a fake vertex is touched by 2 lines; a corner by many
-    min_span_deg: float = 35.0  # the lines through a real corner turn by its exterior angle
-    min_turn_deg: float = 15.0  # ... and so does the hull there (a smooth curve: ~2°)
-
-
-@dataclass
-class PerceptionConfig:
-    name: str = "camera"
-    oracle: bool = False  # skip capture..edge-filter: use the exact cross-section, true corners real
-    segment: SegmentConfig = field(default_factory=SegmentConfig)
-    scan: ScanConfig = field(default_factory=ScanConfig)
-    edges: EdgeFilterConfig = field(default_factory=EdgeFilterConfig)
-
-
-@dataclass
-class GraspConfig:
-    normalize: bool = True  # divide d by the radius of the hull's smallest enclosing circle
-    grid: int = 3600  # line directions over [0, 180°) besides the exact vertex directions
-    vertex_capture_mm: float = 0.0  # a contact this close to a real vertex holds the vertex
-
-
-@dataclass
-class ExecuteConfig:
-    """How the grasp is carried out; the physics keys are used by backend=mujoco only."""
-
-    name: str = "dryrun"
-    backend: str = "dryrun"  # dryrun | mujoco
-    open_margin_mm: float = 15.0
-    tip_radius_mm: float = 9.0
-    clearance_mm: float = 30.0  # height above the object's top for the approach
-    friction: float = 1.0  # μ_f between fingertip and object
-    grip_force_n: float = 15.0
-    solref_timeconst_s: float = 0.01  # tip softness; must be >= 2 timesteps (docs/physics.md)
-    solref_dampratio: float = 1.0
-    condim: int = 4  # 4: torsional friction of a soft contact; 6 adds rolling
-    impratio: float = 10.0  # suppresses creep of elliptic cones
-    cone: str = "elliptic"
-    noslip_iterations: int = 10
-    timestep_s: float = 0.002
-    torsional_patch_radius_mm: float = 4.0
-    table_friction: float = 0.5
-    density_kg_m3: float = 500.0
-    lift_mm: float = 50.0
-    hold_s: float = 1.0
-    max_aperture_mm: float = 150.0
-    finger_length_mm: float = 120.0
-    max_slip_mm: float = 5.0
-    max_rotation_deg: float = 10.0
-    record_trace: bool = True  # log the simulation to run.rrd on the sim_time timeline
-    reject_colliding: bool = False  # a hand/object or hand/table touch before closing fails the grasp
-    extra: Dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass
 class RecordingConfig:
     enabled: bool = True
     images: bool = True  # log every view's image and mask (the largest part of run.rrd)
@@ -183,31 +111,60 @@ class RecordingConfig:
 
 
 @dataclass
-class MetricsConfig:
-    corner_tol_mm: float = 1.0  # a hull vertex within this of a true corner is that corner
+class PipelineConfig:
+    """The stages of a run, in order: config keys naming stage nodes (or inline ``{_target_: ...}``)."""
+
+    name: str = "camera"
+    stages: List[Any] = field(default_factory=lambda: list(STAGE_KEYS))
+
+
+#: the stage nodes of the root config, each chosen from its config group (conf/<key>/)
+STAGE_KEYS = ("capture", "segment", "scan", "cones", "hull", "edges", "grasp", "execute", "metrics")
 
 
 @dataclass
 class Config:
-    k1: float = 1.0
-    k2: float = 0.01
-    n: int = 36
+    k1: float = 1.0  # weight of the contact distance d in J (grasp.k1 follows it)
+    k2: float = 0.01  # weight of the contact angle α [deg] in J (grasp.k2 follows it)
+    n: int = 36  # views to take
     seed: int = 0
     object: ObjectConfig = field(default_factory=ObjectConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     capture: CaptureConfig = field(default_factory=CaptureConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
-    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
-    grasp: GraspConfig = field(default_factory=GraspConfig)
-    execute: ExecuteConfig = field(default_factory=ExecuteConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    # stage nodes: typed by the schema of the option each group's YAML extends
+    segment: Any = MISSING
+    scan: Any = MISSING
+    cones: Any = MISSING
+    hull: Any = MISSING
+    edges: Any = MISSING
+    grasp: Any = MISSING
+    execute: Any = MISSING
+    metrics: Any = MISSING
+    oracle: Any = MISSING
     recording: RecordingConfig = field(default_factory=RecordingConfig)
-    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+
+
+#: the modules whose stage classes register a schema (imported by register_configs)
+_STAGE_MODULES = ("softgrasp.stages.segment", "softgrasp.stages.scan", "softgrasp.stages.cones",
+                  "softgrasp.stages.hull", "softgrasp.stages.edge_filter", "softgrasp.stages.grasp_score",
+                  "softgrasp.stages.execute.dryrun", "softgrasp.stages.execute.mujoco",
+                  "softgrasp.stages.evaluate", "softgrasp.stages.oracle")
 
 
 def register_configs() -> None:
-    """Store the schema so ``conf/config.yaml`` can extend it (defaults: base_config)."""
+    """Store the root schema (``base_config``) and every stage's (``<group>/<option>_schema``)."""
+    import importlib
+
+    for mod in _STAGE_MODULES:
+        importlib.import_module(mod)
+    from softgrasp.stages.base import SCHEMAS
+
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
+    for group, option, schema in SCHEMAS:
+        cs.store(group=group, name=f"{option}_schema", node=schema)
 
 
 def _finite(cfg, key: str, lo: float | None = None, strict: bool = False) -> float:
@@ -283,15 +240,9 @@ def _check_camera(cfg) -> None:
         _finite(cfg, f"camera.{key}", 0.0, strict=True)
     for key in ("cx", "cy", "skew", "xi", "max_elevation_deg", "min_depression_deg"):
         _finite(cfg, f"camera.{key}")
-    from softgrasp.camera.model import CameraModel
+    from softgrasp.camera.model import build_camera
 
-    cam = CameraModel(width=w, height=h, fx=float(c.fx), fy=float(c.fy), cx=float(c.cx), cy=float(c.cy),
-                      skew=float(c.skew), dist=tuple(float(x) for x in c.D), xi=float(c.xi),
-                      tilt_rpy_deg=tuple(float(x) for x in c.tilt_rpy_deg))
-    try:
-        cam.validate()
-    except ValueError as e:
-        raise ConfigError(str(e).split(":")[0], str(e).split(":", 1)[-1].strip()) from None
+    cam = build_camera(cfg)
     with np.errstate(all="ignore"):
         pts = cam.scan_curve(np.linspace(0.0, 2 * np.pi, 360, endpoint=False))
     if not np.all(np.isfinite(pts)) or pts[:, 0].min() < 0 or pts[:, 1].min() < 0 \
@@ -301,11 +252,16 @@ def _check_camera(cfg) -> None:
 
 
 def validate(cfg) -> None:
-    """Check what types cannot; raise ConfigError naming the key."""
+    """Check what types cannot for the root's own keys; raise ConfigError naming the key.
+
+    The stages check their own keys when they are built (their ``__post_init__``).
+    """
     _resolve_all(cfg)
     from omegaconf import OmegaConf as _OC
 
-    missing = _missing_keys(_OC.to_container(_OC.structured(Config)), _OC.to_container(cfg))
+    schema = {k: v for k, v in _OC.to_container(_OC.structured(Config)).items() if v != "???"}
+    missing = _missing_keys(schema, _OC.to_container(cfg))
+    missing += [k for k in STAGE_KEYS if k not in cfg or cfg[k] is None]
     if missing:
         raise ConfigError(missing[0], "is missing (deleted by an override '~key'?); every key of the schema "
                                       "needs a value")
@@ -317,22 +273,11 @@ def validate(cfg) -> None:
     k2 = _finite(cfg, "k2", 0.0)
     if k1 == 0 and k2 == 0:
         raise ConfigError("k1", "k1 and k2 are both 0: the criterion J would be constant")
-    if int(cfg.grasp.grid) < 36:
-        raise ConfigError("grasp.grid", f"need at least 36 directions, got {cfg.grasp.grid}")
-    _finite(cfg, "grasp.vertex_capture_mm", 0.0)
     for key in ("pixel_sigma", "blur_sigma_px", "salt_pepper", "pose_xy_mm", "pose_z_mm",
                 "pose_yaw_deg", "calib_center_px", "calib_xi"):
         _finite(cfg, f"noise.{key}", 0.0)
     if float(cfg.noise.salt_pepper) > 0.5:
         raise ConfigError("noise.salt_pepper", "is a fraction of pixels, at most 0.5")
-    p = cfg.perception
-    if p.scan.method not in ("coverage", "crossing", "binary"):
-        raise ConfigError("perception.scan.method", f"unknown {p.scan.method!r} (coverage, crossing, binary)")
-    if int(p.scan.samples) < 360:
-        raise ConfigError("perception.scan.samples", f"need at least 360, got {p.scan.samples}")
-    _finite(cfg, "perception.edges.tol_mm", 0.0, strict=True)
-    if int(p.edges.min_lines) < 2:
-        raise ConfigError("perception.edges.min_lines", "must be >= 2 (every hull vertex has 2 lines)")
     path = cfg.capture.path
     _finite(cfg, "capture.path.radius_mm", 0.0, strict=True)
     arc = _finite(cfg, "capture.path.arc_deg", 0.0, strict=True)
@@ -344,24 +289,8 @@ def validate(cfg) -> None:
         raise ConfigError("capture.retries", "must be >= 0")
     if int(cfg.capture.timeout_ms) <= 0:
         raise ConfigError("capture.timeout_ms", f"must be > 0 (a frame's read timeout, ms), got {cfg.capture.timeout_ms}")
-    for key in ("open_margin_mm", "tip_radius_mm", "clearance_mm"):
-        _finite(cfg, f"execute.{key}", 0.0)
-    _finite(cfg, "execute.friction", 0.0, strict=True)
-    _finite(cfg, "execute.grip_force_n", 0.0, strict=True)
-    if cfg.execute.backend not in ("dryrun", "mujoco"):
-        raise ConfigError("execute.backend", f"unknown {cfg.execute.backend!r} (dryrun, mujoco)")
-    # list-valued keys (a typed List accepts nested lists) and the scan's reach, whose absurd
-    # values used to surface as TypeErrors, overflows or a scan that never ends
+    # list-valued keys (a typed List accepts nested lists), whose absurd values used to surface
+    # as TypeErrors or overflows
     _numbers(cfg, "object.color_bgr", 3, 0, 255, integer=True)
     _numbers(cfg, "capture.path.center_mm", 2)
-    _finite(cfg, "perception.scan.window_px", 0.0, strict=True)
-    if float(p.scan.window_px) > 20:
-        raise ConfigError("perception.scan.window_px", f"at most 20 px, got {float(p.scan.window_px):g}")
-    lv = _numbers(cfg, "perception.scan.level_px", 2, 0, 30)
-    if not lv[0] < lv[1]:
-        raise ConfigError("perception.scan.level_px", f"need [near, far] with near < far, got {lv}")
-    _finite(cfg, "perception.scan.merge_gap_deg", 0.0)
-    _finite(cfg, "perception.scan.min_arc_deg", 0.0)
-    if int(p.scan.samples) > 1 << 16:
-        raise ConfigError("perception.scan.samples", f"at most {1 << 16}, got {p.scan.samples}")
     _check_camera(cfg)

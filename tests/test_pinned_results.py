@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
 from softgrasp.errors import SoftgraspError
 from softgrasp.pipeline import run_pipeline
@@ -24,12 +25,29 @@ CASES = {
     "sim_paper": ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
                   "n=36", "noise=paper", "seed=3"],
     "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun"],
+    "oracle_tri": ["object=tri_prism", "pipeline=oracle", "k2=0.001"],
+    "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "segment.red_threshold=300", "n=8"],
+    "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12", "scan=binary",
+                   "execute=dryrun"],
+}
+# the same runs as the references were made, in the old spelling (translated, with a note)
+OLD_SPELLING = {
     "oracle_tri": ["object=tri_prism", "perception=oracle", "k2=0.001"],
     "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "perception.segment.red_threshold=300",
                       "n=8"],
     "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12",
-                   "perception.scan.method=binary", "execute=dryrun"],
+                   "perception.scan.method=binary", "execute.backend=dryrun"],
 }
+
+
+# the one sentence of result.json that names a config option renamed by the redesign
+_RENAMED_IN_NOTES = {"perception=oracle": "pipeline=oracle"}
+
+
+def _renamed(want: dict) -> dict:
+    for old, new in _RENAMED_IN_NOTES.items():
+        want["notes"] = [n.replace(old, new) for n in want["notes"]]
+    return want
 
 
 def _strip(r: dict) -> dict:
@@ -64,7 +82,7 @@ def _diff(a, b, path: str = "") -> list[str]:
 @pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_result_json_unchanged(case, tmp_path):
-    want = json.loads((PINNED / f"{case}.json").read_text())
+    want = _renamed(json.loads((PINNED / f"{case}.json").read_text()))
     cfg = compose_cfg(CASES[case])
     try:
         run_pipeline(cfg, tmp_path, progress=False)
@@ -72,3 +90,10 @@ def test_result_json_unchanged(case, tmp_path):
         assert want["status"] == "failed"
     got = _strip(json.loads((tmp_path / "result.json").read_text()))
     assert _diff(want, got) == []
+
+
+@pytest.mark.parametrize("case", sorted(OLD_SPELLING))
+def test_old_spelling_composes_the_same_config(case, capsys):
+    old = compose_cfg(OLD_SPELLING[case])
+    assert "now spelt" in capsys.readouterr().err
+    assert OmegaConf.to_container(old, resolve=True) == OmegaConf.to_container(compose_cfg(CASES[case]), resolve=True)

@@ -257,3 +257,35 @@ class CameraModel:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "_cache"}
         d.update(kw)
         return CameraModel(**d)
+
+
+def build_camera(cfg) -> CameraModel:
+    """The run's camera model from the config: ``camera.file`` (a calibration YAML) or the numbers
+    under ``camera`` (fx, fy, cx, cy, skew, D, xi, ...), through :meth:`CameraModel.from_dict`.
+
+    Raises:
+        ConfigError: a camera number is unusable (the key, e.g. ``camera.xi``).
+        InputError: the camera file is (file and line).
+    """
+    from omegaconf import DictConfig, OmegaConf
+
+    from softgrasp.errors import ConfigError
+
+    c = cfg.camera
+    if c.get("file"):
+        from softgrasp.camera.files import read_camera_file
+
+        return read_camera_file(c.file)
+    d = OmegaConf.to_container(c, resolve=True) if isinstance(c, DictConfig) else dict(c)
+    block = {"model": "mei", "image_size": d.get("image_size"), "D": d.get("D"), "xi": d.get("xi"),
+             "K": [[d.get("fx"), d.get("skew"), d.get("cx")], [0.0, d.get("fy"), d.get("cy")], [0.0, 0.0, 1.0]],
+             "tilt_rpy_deg": d.get("tilt_rpy_deg"), "max_elevation_deg": d.get("max_elevation_deg"),
+             "min_depression_deg": d.get("min_depression_deg")}
+    try:
+        return CameraModel.from_dict(block, where="camera")
+    except ValueError as e:
+        msg = str(e)
+        key, _, rest = msg.partition(": ")
+        if key == "camera.K":  # the numbers of K are the config's fx, fy, cx, cy, skew
+            key = "camera"
+        raise ConfigError(key if key.startswith("camera") else "camera", rest or msg) from None

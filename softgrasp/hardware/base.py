@@ -114,6 +114,7 @@ class Frame:
     view: int
     image: np.ndarray  # (H, W, 3) uint8 BGR
     pose: Pose
+    background: np.ndarray | None = None  # the empty scene at this pose, when the rig has it
 
 
 @dataclass(frozen=True)
@@ -282,6 +283,10 @@ class CaptureRig(abc.ABC):
     grasp_plane_z_mm: float
     #: the object when the backend knows it (simulation, a dataset with truth), else None
     truth: SceneObject | None = None
+    #: the dataset a recorded rig replays (its name or folder), else None
+    dataset_name: str | None = None
+    #: the rig renders the object that ``object=`` describes (a simulation): it is built for it
+    needs_scene_object: bool = False
 
     def __enter__(self) -> "CaptureRig":
         self.connect()
@@ -304,6 +309,15 @@ class CaptureRig(abc.ABC):
     def capture(self, view: int, pose: Pose) -> Frame:
         """Move to ``pose``, take an image; raise DeviceError on a timeout or bad frame
         (retried, then skipped), ArmError / HandError on a motion fault (stops the run)."""
+
+    def true_pose(self, view: int, pose: Pose) -> Pose | None:
+        """Where the camera really was for ``view`` (planned at ``pose``), when the rig knows it
+        (a simulation, a dataset with true poses); None for a real rig."""
+        return None
+
+    def dataset_view_id(self, view: int) -> int:
+        """The recorded view id of the run's view ``view`` (a replayed subset); else ``view``."""
+        return view
 
 
 class DeviceRig(CaptureRig):

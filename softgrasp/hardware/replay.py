@@ -116,8 +116,8 @@ class ReplayRig(CaptureRig):
         self.grasp_plane_z_mm = ds.grasp_plane_z_mm
         h = extra.get("truth_height_mm")
         self.truth = truth_object(ds, None if h is None else float(h))
-        if all(v.true_pose is not None for v in ds.views):
-            self.true_pose = self._true_pose  # only then: the pipeline asks hasattr(rig, "true_pose")
+        self.dataset_name = str(name)
+        self._has_true_poses = all(v.true_pose is not None for v in ds.views)
         self._index: list[int] = list(range(len(ds)))
 
     def planned_poses(self, n: int) -> list[Pose]:
@@ -143,8 +143,11 @@ class ReplayRig(CaptureRig):
             raise DeviceError(f"replay: view {view} was recorded at {recorded}, cannot take it from {pose}")
         return Frame(view, self.dataset.load_image(i), recorded)
 
-    def _true_pose(self, view: int, pose: Pose) -> Pose:
-        """Where the camera really was for ``view`` (the dataset's true-pose columns)."""
+    def true_pose(self, view: int, pose: Pose) -> Pose | None:
+        """Where the camera really was for ``view`` (the dataset's true-pose columns, when every
+        recorded view has them)."""
+        if not self._has_true_poses:
+            return None
         return Pose(*self.dataset.views[self._index[view]].true_pose)
 
     def dataset_view_id(self, view: int) -> int:

@@ -8,14 +8,16 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
 from softgrasp.errors import DeviceError
 from softgrasp.hardware.base import CaptureRig, Frame, Pose
+from softgrasp.stages.base import RunContext, RunStage, View
 
-__all__ = ["ViewCapture", "check_frame", "capture_views"]
+__all__ = ["Views", "Capture", "ViewCapture", "check_frame", "capture_views"]
 
 log = logging.getLogger(__name__)
 
@@ -73,3 +75,62 @@ def capture_views(rig: CaptureRig, n: int, retries: int, progress: bool = True) 
         e.partial_captures = out
         raise
     return out
+
+
+@dataclass
+class Views:
+    """What the capture gave: every view (skipped ones without an image), in capture order.
+
+    n_asked: the n the run asked for; dataset: the replayed dataset, if any; dataset_views:
+    view → the recorded view id, where a replayed subset's differs.
+    """
+
+    views: list[View]
+    n_asked: int
+    dataset: str | None = None
+    dataset_views: dict[int, int] | None = None
+    source: Any = None
+
+
+class Capture(RunStage):
+    """Build the rig named by ``capture._target_``, take the n views, release the rig.
+
+    What the rig knows goes into the run's context: the camera model perception must use, the
+    grasp plane's height, the true object and the true poses (a simulation or a dataset with
+    them).  An arm or hand fault stops the capture; the views taken before it travel with the
+    exception (``partial_result``) so result.json still lists them.
+    """
+
+    name = "capture"
+
+    def __init__(self, rig_factory, capture_cfg, noise, n: int, retries: int):
+        self.rig_factory, self.cfg, self.noise = rig_factory, capture_cfg, noise
+        self.n, self.retries = int(n), int(retries)
+
+    def build_rig(self, ctx: RunContext) -> CaptureRig:
+        return self.rig_factory(capture_cfg=self.cfg, camera=ctx.camera, obj=ctx.scene_object, noise=self.noise,
+                                seed=int(ctx.seed))
+
+    def __call__(self, _: Any, ctx: RunContext) -> Views:
+        rig = self.build_rig(ctx)
+        with rig:
+            try:
+                caps = capture_views(rig, self.n, self.retries, progress=ctx.progress)
+            except BaseException as e:
+                e.partial_result = self._views(getattr(e, "partial_captures", []), rig)
+                raise
+        ctx.truth, ctx.z_mm, ctx.camera = rig.truth, float(rig.grasp_plane_z_mm), rig.camera_model
+        true = [rig.true_pose(c.view, c.planned) for c in caps]
+        ctx.true_poses = ({c.view: p for c, p in zip(caps, true)} if all(p is not None for p in true) else None)
+        if len(caps) != self.n:
+            ctx.note(f"n={self.n} asked, {len(caps)} views available from the capture backend")
+        return self._views(caps, rig)
+
+    def _views(self, caps: list[ViewCapture], rig: CaptureRig) -> Views:
+        views = [View(index=c.view, image=None if c.frame is None else c.frame.image,
+                      pose=(c.frame.pose if c.frame else c.planned), camera=rig.camera_model,
+                      background=None if c.frame is None else c.frame.background, planned=c.planned,
+                      status=c.status, error=c.error) for c in caps]
+        ids = {c.view: int(rig.dataset_view_id(c.view)) for c in caps}
+        return Views(views=views, n_asked=self.n, dataset=rig.dataset_name,
+                     dataset_views={v: i for v, i in ids.items() if i != v} or None)

@@ -9,15 +9,17 @@ clockwise (seen from above) from the entering ray to the leaving one.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from shapely.geometry import Polygon
 
 from softgrasp.camera.model import CameraModel, camera_to_world
 from softgrasp.errors import StageError
+from softgrasp.stages.base import View, ViewStage, register
 
-__all__ = ["Cone", "cone_from_pixels", "cone_from_bearings", "wedge_polygon"]
+__all__ = ["Cone", "Silhouettes", "SilhouetteCones", "cone_from_pixels", "cone_from_bearings", "wedge_polygon"]
 
 _TILTS: dict = {}  # mounting rotation per tilt_rpy_deg: CameraModel.tilt rebuilds it at every read
 
@@ -89,3 +91,37 @@ def wedge_polygon(cone: Cone, reach_mm: float) -> Polygon:
     angs = a_s - np.linspace(0.0, cone.width_rad, 5)
     far = cone.apex + reach_mm * np.stack([np.cos(angs), np.sin(angs)], axis=1)
     return Polygon(np.vstack([cone.apex, far]))
+
+
+@dataclass
+class Silhouettes:
+    """Every view after the per-view stages: the cones of the used ones, in view order.
+
+    views: every captured view (``status`` used / skipped, ``error`` for a skipped one);
+    n_captured: how many views the capture gave; dataset: the replayed dataset's name, if any.
+    """
+
+    views: list[View]
+    cones: list[Cone]
+    n_captured: int
+    dataset: str | None = None
+    source: Any = field(default=None, repr=False)
+
+    @property
+    def used(self) -> list[View]:
+        return [v for v in self.views if v.status == "used"]
+
+
+@register("cones", "silhouette")
+@dataclass
+class SilhouetteCones(ViewStage):
+    """Lift the scan's two pixels to world half-lines from the camera (the view's pose)."""
+
+    name = "cones"
+
+    def __call__(self, view: View) -> Cone:
+        sc = view.scan
+        if sc is None:
+            raise StageError(self.name, "no scan of this view (is a scan stage before the cones in "
+                                        "pipeline.stages?)", view.index)
+        return cone_from_pixels(view.camera, view.pose.as_tuple(), sc.p_s, sc.p_e, view.index)

@@ -26,11 +26,17 @@ one neighbouring fake vertex of a cap: 15° keeps every corner of 45° or sharpe
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from typing import Any
 
 import numpy as np
 
-__all__ = ["VertexEvidence", "EdgeFilterResult", "filter_edges", "line_distances", "turning_angles"]
+from softgrasp.errors import ConfigError
+from softgrasp.stages.base import RunContext, RunStage, register
+
+__all__ = ["Edges", "PivotEdges", "VertexEvidence", "EdgeFilterResult", "filter_edges", "line_distances",
+           "turning_angles"]
 
 
 @dataclass
@@ -196,3 +202,50 @@ def _cap_normals(vertices: np.ndarray, lines: np.ndarray, is_real: np.ndarray, d
             n = np.array([-e[1], e[0]]) / np.linalg.norm(e)
             out[np.arange(a, a + (b - a) % m) % m] = n
     return out
+
+
+@dataclass
+class Edges:
+    """The hull with each vertex decided real (an edge of the object) or fake.
+
+    hull: the :class:`~softgrasp.stages.hull.Hull`; is_real: (m,) bool per hull vertex;
+    real_points: (r, 2) one hull vertex per real corner, world mm; evidence: per vertex, what
+    decided it; face_normals: (m, 2) inward normal inferred for hull edge k (NaN: none), or None.
+    """
+
+    hull: Any
+    is_real: np.ndarray
+    real_points: np.ndarray
+    evidence: list[VertexEvidence] = field(default_factory=list)
+    face_normals: np.ndarray | None = None
+
+    @property
+    def source(self):
+        return self.hull
+
+    @property
+    def n_real(self) -> int:
+        return len(self.real_points)
+
+
+@register("edges", "pivot")
+@dataclass
+class PivotEdges(RunStage):
+    """A vertex is real where the silhouette lines of many views pivot (thresholds: module docstring)."""
+
+    name = "edge_filter"
+    tol_mm: float = 0.3  # a silhouette line "passes through" a vertex within this distance
+    min_lines: int = 3  # a fake vertex is touched by 2 lines; a corner by many
+    min_span_deg: float = 35.0  # the lines through a real corner turn by its exterior angle
+    min_turn_deg: float = 15.0  # ... and so does the hull there (a smooth curve: ~2°)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(float(self.tol_mm)) and float(self.tol_mm) > 0):
+            raise ConfigError("tol_mm", f"must be > 0, got {self.tol_mm:g}")
+        if int(self.min_lines) < 2:
+            raise ConfigError("min_lines", "must be >= 2 (every hull vertex has 2 lines)")
+
+    def __call__(self, hull, ctx: RunContext) -> Edges:
+        ef = filter_edges(hull.vertices, hull.lines, self)
+        return Edges(hull=hull, is_real=ef.is_real, real_points=ef.real_points, evidence=ef.evidence,
+                     face_normals=ef.face_normals)

@@ -1,18 +1,27 @@
-"""The metrics that compare a run with the truth, and the exact-cone hull (the method's limit)."""
+"""Evaluate: the metrics that compare a run with the truth, and the exact-cone hull (the method's limit).
+
+``metrics`` is the last stage of a run whose truth is known (a simulation, a dataset recorded
+with it, the oracle); without a truth it adds nothing.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from softgrasp.errors import ConfigError
 from softgrasp.objects import SceneObject
-from softgrasp.stages.cones import Cone, cone_from_bearings
-from softgrasp.stages.grasp_score import GraspResult, evaluate_lines, score_grasp
+from softgrasp.stages.base import RunContext, RunStage, register, upstream
+from softgrasp.stages.cones import Cone, Silhouettes, cone_from_bearings
+from softgrasp.stages.grasp_score import Grasp, GraspResult, evaluate_lines, score_grasp
 from softgrasp.stages.hull import Hull, visual_hull
 
-__all__ = ["exact_cones", "exact_cone_hull", "shape_metrics",
-           "grasp_metrics", "edge_metrics"]
+__all__ = ["Metrics", "TruthMetrics", "exact_cones", "exact_cone_hull", "shape_metrics",
+           "grasp_metrics", "edge_metrics", "bearing_errors"]
 
 
 # ----------------------------------------------------------------- exact cones
@@ -114,3 +123,76 @@ def edge_metrics(real_points: np.ndarray, truth: SceneObject, tol_mm: float) -> 
         "real_vertices_found": n_pred,
         "true_corners": int(len(corners)),
     }
+
+
+def bearing_errors(cones: list[Cone], exact: list[Cone]) -> tuple[dict, dict]:
+    """Per-view error (deg) of each silhouette edge's world bearing against the exact cone's.
+
+    This is the scan + cones stages' accuracy (with pose noise included, as the cones are
+    built from the reported poses): where the hull misses its target, these numbers say
+    whether the silhouettes are to blame.  Positive = the cone is wider on that side.
+    Returns (summary, per view {view: {bearing_error_s_deg, bearing_error_e_deg}}).
+    """
+
+    def ang(u, w):
+        return float(np.rad2deg(np.arctan2(u[0] * w[1] - u[1] * w[0], u @ w)))
+
+    errs, per_view = [], {}
+    for c, x in zip(cones, exact):
+        es, ee = ang(x.dir_s, c.dir_s), -ang(x.dir_e, c.dir_e)
+        per_view[c.view] = {"bearing_error_s_deg": es, "bearing_error_e_deg": ee}
+        errs += [es, ee]
+    e = np.asarray(errs)
+    if not len(e):
+        return {}, per_view
+    return ({"bearing_error_mean_deg": float(e.mean()), "bearing_error_std_deg": float(e.std()),
+             "bearing_error_max_deg": float(np.abs(e).max())}, per_view)
+
+
+@dataclass
+class Metrics:
+    """The run against the truth: ``values`` (result.json ``metrics``), per-view bearing errors,
+    and the references the recording draws (the true section, the exact-cone hull)."""
+
+    values: dict
+    per_view: dict[int, dict] = field(default_factory=dict)
+    truth_mm: np.ndarray | None = None
+    exact_hull_mm: np.ndarray | None = None
+    source: Any = field(default=None, repr=False)
+
+
+@register("metrics", "truth")
+@dataclass
+class TruthMetrics(RunStage):
+    """IoU, Hausdorff, corners, the grasp's angle error and J-regret against the truth; and with
+    true poses, the same against the exact-cone hull and the silhouettes' bearing errors."""
+
+    name = "metrics"
+    corner_tol_mm: float = 1.0  # a hull vertex within this of a true corner is that corner
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(float(self.corner_tol_mm)):
+            raise ConfigError("corner_tol_mm", f"must be finite, got {self.corner_tol_mm}")
+
+    def __call__(self, x: Any, ctx: RunContext) -> Metrics | None:
+        obj = ctx.truth
+        grasp = upstream(x, Grasp)
+        if obj is None or grasp is None:
+            return None
+        edges = grasp.edges
+        hull_poly, tol, crit = edges.hull.polygon, float(self.corner_tol_mm), grasp.criterion
+        m = shape_metrics(hull_poly, obj.shape)
+        m.update(grasp_metrics(grasp.choice, obj, float(crit.k1), float(crit.k2), crit, tol))
+        m.update(edge_metrics(edges.real_points, obj, tol))
+        sil = upstream(x, Silhouettes)
+        exact, per_view = None, {}
+        if ctx.true_poses is not None and sil is not None:
+            used = np.array([ctx.true_poses[c.view].as_tuple()[:2] for c in sil.cones]).reshape(-1, 2)
+            exact = exact_cone_hull(obj, used)
+            for k, v in shape_metrics(hull_poly, exact.polygon).items():
+                m[f"{k}_vs_exact"] = v
+            m["exact_iou"] = shape_metrics(exact.polygon, obj.shape)["iou"]
+            summary, per_view = bearing_errors(sil.cones, exact_cones(obj, used))
+            m.update(summary)
+        return Metrics(values=m, per_view=per_view, truth_mm=np.asarray(obj.polygon, float),
+                       exact_hull_mm=None if exact is None else exact.vertices, source=x)

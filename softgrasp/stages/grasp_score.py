@@ -23,9 +23,12 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from softgrasp.errors import StageError
+from typing import Any
 
-__all__ = ["GraspResult", "evaluate_lines", "score_grasp", "polar_radius"]
+from softgrasp.errors import ConfigError, StageError
+from softgrasp.stages.base import RunContext, RunStage, register
+
+__all__ = ["Grasp", "PaperCriterion", "GraspResult", "evaluate_lines", "score_grasp", "polar_radius"]
 
 
 @dataclass
@@ -255,3 +258,72 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         curve_phi_deg=np.rad2deg(allphi), curve_J=ev["J"][order], curve_d=ev["d_mm"][order],
         curve_alpha=ev["alpha"][order], rejected=rejected,
     )
+
+
+@dataclass
+class Grasp:
+    """The chosen grasp (``choice``) on ``edges``' hull, and what execution needs to plan it.
+
+    h_theta_rad / h_mm: the polar form h(θ) of the hull about the centroid (720 directions);
+    z_mm: the grasp plane; top_mm: the object's top (its true height where known, else 2·z).
+    """
+
+    choice: GraspResult
+    edges: Any
+    criterion: Any  # the stage that chose it (k1, k2, normalize, grid, vertex_capture_mm)
+    z_mm: float
+    top_mm: float
+    h_theta_rad: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    h_mm: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+
+    @property
+    def source(self):
+        return self.edges
+
+    def plan_with(self, hand, ctx: RunContext):
+        """The motion ``hand`` (an execute stage) would make for this grasp."""
+        g = self.choice
+        return hand.plan(g.contacts, g.normals_in, self.edges.hull.polygon, self.z_mm, self.top_mm)
+
+
+@register("grasp", "paper")
+@dataclass
+class PaperCriterion(RunStage):
+    """J = k1·d + k2·α over the lines through the hull's centroid (module docstring)."""
+
+    name = "grasp_score"
+    k1: float = 1.0  # weight of the contact distance d
+    k2: float = 0.01  # weight of the contact angle α [deg]
+    normalize: bool = True  # divide d by the radius of the hull's smallest enclosing circle
+    grid: int = 3600  # line directions over [0, 180°) besides the exact vertex directions
+    vertex_capture_mm: float = 0.0  # a contact this close to a real vertex holds the vertex
+
+    def __post_init__(self) -> None:
+        if int(self.grid) < 36:
+            raise ConfigError("grid", f"need at least 36 directions, got {self.grid}")
+        v = float(self.vertex_capture_mm)
+        if not (np.isfinite(v) and v >= 0):
+            raise ConfigError("vertex_capture_mm", f"must be >= 0, got {v:g}")
+        for key in ("k1", "k2"):
+            v = float(getattr(self, key))
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(key, f"must be >= 0, got {v:g}")
+        if float(self.k1) == 0 and float(self.k2) == 0:
+            raise ConfigError("k1", "k1 and k2 are both 0: the criterion J would be constant")
+
+    def __call__(self, edges, ctx: RunContext) -> Grasp:
+        hull = edges.hull
+        z = float(ctx.z_mm)
+        top = float(ctx.truth.height_mm) if ctx.truth is not None else 2 * z
+        feasible = None
+        if ctx.hand is not None:
+            def feasible(contacts: np.ndarray, normals_in: np.ndarray) -> bool:
+                return ctx.hand.feasible(contacts, normals_in, hull.polygon, z, top)
+        g = score_grasp(hull.vertices, edges.is_real, float(self.k1), float(self.k2), self, centroid=hull.centroid,
+                        face_normals=edges.face_normals, feasible=feasible)
+        th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+        h = polar_radius(np.asarray(hull.vertices, float), g.centroid, th)
+        if g.rejected:
+            ctx.note(f"{g.rejected} better-scoring grasp lines were rejected: the hand could not "
+                     "open wide enough or the open fingers would hit the hull")
+        return Grasp(choice=g, edges=edges, criterion=self, z_mm=z, top_mm=top, h_theta_rad=th, h_mm=h)

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
 from softgrasp.errors import StageError
-from softgrasp.stages.cones import Cone, wedge_polygon
+from softgrasp.stages.base import RunContext, RunStage, register
+from softgrasp.stages.cones import Cone, Silhouettes, wedge_polygon
 
-__all__ = ["Hull", "visual_hull", "ccw_vertices"]
+__all__ = ["Hull", "PolygonHull", "visual_hull", "ccw_vertices", "hull_of_shape"]
 
 
 @dataclass
@@ -21,6 +23,7 @@ class Hull:
     centroid: np.ndarray  # (2,) area centroid p_g
     lines: np.ndarray  # (2n, 4) every silhouette line (x0, y0, dx, dy)
     line_views: np.ndarray  # (2n,) view of each line
+    source: Any = field(default=None, repr=False)  # the Silhouettes it was built from (None: not from views)
 
     @property
     def area(self) -> float:
@@ -72,3 +75,34 @@ def visual_hull(cones: list[Cone]) -> Hull:
     lines = np.concatenate([c.lines() for c in cones])
     views = np.repeat([c.view for c in cones], 2)
     return Hull(polygon=poly, vertices=verts, centroid=np.array([c.x, c.y]), lines=lines, line_views=views)
+
+
+def hull_of_shape(vertices: np.ndarray, centroid: np.ndarray) -> Hull:
+    """A "hull" that is a known polygon (the oracle's exact cross-section): no silhouette lines."""
+    v = np.asarray(vertices, float)
+    return Hull(polygon=Polygon(v), vertices=v, centroid=np.asarray(centroid, float),
+                lines=np.zeros((0, 4)), line_views=np.zeros(0, int))
+
+
+def _too_few(sil: Silhouettes) -> str:
+    """Why fewer than 3 views are usable, for the one-line error."""
+    bad = [f"view {v.index}: {v.error}" for v in sil.views if v.status != "used"]
+    if bad:
+        return f"unusable: {'; '.join(bad)}"
+    return (f"the capture gave only {sil.n_captured} view(s)"
+            + (f" (capture.dataset={sil.dataset} has {sil.n_captured})" if sil.dataset else ""))
+
+
+@register("hull", "polygon")
+@dataclass
+class PolygonHull(RunStage):
+    """The visual hull: the intersection of every used view's silhouette wedge (a convex polygon)."""
+
+    name = "hull"
+
+    def __call__(self, sil: Silhouettes, ctx: RunContext) -> Hull:
+        if len(sil.cones) < 3:
+            raise StageError("hull", f"only {len(sil.cones)} usable views, need at least 3; {_too_few(sil)}")
+        hull = visual_hull(sil.cones)
+        hull.source = sil
+        return hull

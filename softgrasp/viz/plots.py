@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 
 from softgrasp.io.atomic import write_bytes  # noqa: E402
 
-__all__ = ["run_plots", "figure_png", "calibration_plot"]
+__all__ = ["plot_run", "run_plots", "figure_png", "calibration_plot"]
 
 
 def figure_png(fig) -> bytes:
@@ -21,6 +21,24 @@ def figure_png(fig) -> bytes:
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
+
+
+def plot_run(out_dir: Path, x, ctx) -> dict[str, bytes]:
+    """The run's plots from its last result ``x`` (whatever the last stage gave; the grasp and the
+    silhouettes are found up its chain), written into ``out_dir``; {} when no grasp was chosen."""
+    from softgrasp.stages.base import upstream
+    from softgrasp.stages.cones import Silhouettes
+    from softgrasp.stages.grasp_score import Grasp
+
+    g = upstream(x, Grasp)
+    if g is None:
+        return {}
+    sil = upstream(x, Silhouettes)
+    cams = np.array([] if sil is None else [v.pose.as_tuple()[:2] for v in sil.used]).reshape(-1, 2)
+    e = g.edges
+    truth = None if ctx.truth is None else np.asarray(ctx.truth.polygon, float)
+    return run_plots(out_dir, np.rad2deg(g.h_theta_rad), g.h_mm, g.choice, np.asarray(e.hull.vertices),
+                     np.asarray(e.is_real), truth, cams)
 
 
 def run_plots(out_dir: Path, theta_deg: np.ndarray, h_mm: np.ndarray, grasp, vertices: np.ndarray,

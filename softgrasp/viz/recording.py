@@ -25,13 +25,16 @@ and the curves on the ``theta_cdeg`` timeline (angle in hundredths of a degree):
 
 from __future__ import annotations
 
+from functools import singledispatch
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-__all__ = ["RunRecorder", "RERUN_VERSION", "read_entity_paths", "log_report", "release_closed_recordings"]
+__all__ = ["RunRecorder", "RERUN_VERSION", "log_result", "read_entity_paths", "log_report",
+           "release_closed_recordings"]
 
 RERUN_VERSION = rr.__version__
 _RED, _GREY, _GREEN, _BLUE, _ORANGE = (230, 40, 40), (150, 150, 150), (40, 200, 80), (60, 120, 230), (255, 160, 0)
@@ -151,7 +154,7 @@ class RunRecorder:
             self._log("world/vertices/fake", rr.Points3D(v3[~real], colors=[_GREY], radii=0.5), static=True)
 
     def grasp(self, z: float, contacts: np.ndarray, centroid: np.ndarray, tips: np.ndarray | None,
-              tip_radius: float, label: str) -> None:
+              tip_radius: float | None, label: str) -> None:
         if self.stream is None:
             return
         c3 = np.column_stack([contacts, np.full(2, z)])
@@ -159,9 +162,13 @@ class RunRecorder:
         self._log("world/grasp/line", rr.LineStrips3D([c3], colors=[_GREEN], radii=0.4), static=True)
         self._log("world/centroid", rr.Points3D([[*centroid, z]], colors=[(255, 255, 255)], radii=1.0), static=True)
         if tips is not None:
-            self._log("world/grasp/fingertips", rr.Ellipsoids3D(
-                centers=np.column_stack([tips, np.full(len(tips), z)]), half_sizes=[[tip_radius] * 3] * len(tips),
-                colors=[(200, 200, 200, 120)]), static=True)
+            self.fingertips(z, tips, float(tip_radius))
+
+    def fingertips(self, z: float, tips: np.ndarray, tip_radius: float) -> None:
+        """Where the planned fingertip centres close to, in the grasp plane."""
+        self._log("world/grasp/fingertips", rr.Ellipsoids3D(
+            centers=np.column_stack([tips, np.full(len(tips), z)]), half_sizes=[[tip_radius] * 3] * len(tips),
+            colors=[(200, 200, 200, 120)]), static=True)
 
     def curves(self, theta_deg: np.ndarray, h_mm: np.ndarray, phi_deg: np.ndarray, J: np.ndarray,
                chosen_deg: float) -> None:
@@ -243,6 +250,69 @@ class RunRecorder:
             self.stream.disconnect()
             self.stream = None
             release_closed_recordings()
+
+
+# ------------------------------------------------------- stage results, by type
+@singledispatch
+def log_result(x: Any, rec: RunRecorder, ctx) -> None:
+    """Log a stage's typed result at its entity paths; a type not known here logs nothing."""
+
+
+def _register_stage_types() -> None:
+    """The loggers of softgrasp's own result types (imported here: stages never import viz)."""
+    from softgrasp.stages.base import View
+    from softgrasp.stages.cones import Silhouettes
+    from softgrasp.stages.edge_filter import Edges
+    from softgrasp.stages.evaluate import Metrics
+    from softgrasp.stages.execute import Execution
+    from softgrasp.stages.grasp_score import Grasp
+    from softgrasp.stages.scan.circle import scan_curve_samples
+
+    @log_result.register(View)
+    def _(v: View, rec: RunRecorder, ctx) -> None:
+        if v.scan is not None:
+            rec.last_curve = scan_curve_samples(v.camera, len(v.scan.profile_theta))[1]
+        mask = None if v.segmentation is None else v.segmentation.mask
+        status = "used" if v.status == "used" else f"skipped: {v.error}"
+        rec.view(v.index, v.image, mask, getattr(rec, "last_curve", None), v.scan if v.status == "used" else None,
+                 status=status)
+        if v.status == "used" and v.cone is not None:
+            reach = 1.2 * float(ctx.capture.path.radius_mm) if ctx.capture is not None else 240.0
+            rec.cone(v.index, v.cone.apex, v.cone.dir_s, v.cone.dir_e, float(ctx.z_mm), reach)
+
+    @log_result.register(Silhouettes)
+    def _(s: Silhouettes, rec: RunRecorder, ctx) -> None:
+        cams = np.array([v.pose.as_tuple()[:2] for v in s.used]).reshape(-1, 2)
+        rec.plane(float(ctx.z_mm), cams)
+
+    @log_result.register(Edges)
+    def _(e: Edges, rec: RunRecorder, ctx) -> None:
+        rec.plane(float(ctx.z_mm), np.zeros((0, 2)), np.asarray(e.hull.vertices), np.asarray(e.is_real))
+
+    @log_result.register(Grasp)
+    def _(g: Grasp, rec: RunRecorder, ctx) -> None:
+        c = g.choice
+        rec.grasp(g.z_mm, c.contacts, c.centroid, None, None, f"θ={c.theta_deg:.1f}° J={c.J:.4f}")
+        rec.curves(np.rad2deg(g.h_theta_rad), g.h_mm, c.curve_phi_deg, c.curve_J, c.theta_deg)
+
+    @log_result.register(Execution)
+    def _(x: Execution, rec: RunRecorder, ctx) -> None:
+        rec.fingertips(float(ctx.z_mm), x.plan.tip_targets_mm, float(x.tip_radius_mm))
+        if x.trace is not None:
+            rec.trace3d(x.trace, object_section_mm=x.trace_object_mm, object_height_mm=x.trace_height_mm,
+                        tip_radius_mm=x.tip_radius_mm, force_scale_mm_per_n=FORCE_ARROW_MM_PER_N)
+        if x.outcome.get("simulated"):
+            ok = x.outcome.get("success")
+            rec.text(f"execute ({x.backend}, μ_f={x.outcome.get('friction', float('nan')):g}): "
+                     f"{'success' if ok else 'failure'}: {x.outcome.get('reason')}", "INFO" if ok else "WARN")
+
+    @log_result.register(Metrics)
+    def _(m: Metrics, rec: RunRecorder, ctx) -> None:
+        rec.plane(float(ctx.z_mm), np.zeros((0, 2)), truth=m.truth_mm, exact_hull=m.exact_hull_mm)
+
+
+FORCE_ARROW_MM_PER_N = 2.0  # contact-force arrows in run.rrd: 15 N → 30 mm
+_register_stage_types()
 
 
 def _save(stream: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint) -> None:

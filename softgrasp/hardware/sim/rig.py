@@ -63,6 +63,8 @@ class SimRig(DeviceRig):
     there).  Calibration noise perturbs the model handed to perception.
     """
 
+    needs_scene_object = True
+
     def __init__(self, capture_cfg, camera: CameraModel, obj: SceneObject | None, noise, seed: int):
         if obj is None:
             raise ConfigError("capture", "the simulated rig needs an object (object=...)")

@@ -1,19 +1,23 @@
-"""Execute: carry out the chosen grasp.
+"""The grasp's motion plan, what every execute stage shares, and the ``Execution`` it returns.
 
-``dryrun`` plans the motion (approach above the centroid, open wider than d,
-descend to the grasp plane with the closing direction along the chosen line,
-close) and checks that the open fingers clear the hull on the way down; it moves
-nothing.  ``mujoco`` runs the same plan in a physics engine (softgrasp.hardware.mujoco.hand).
+The plan: approach above the centroid, open wider than d, descend to the grasp plane with the
+closing direction along the chosen line, close, lift; the open fingers must clear the hull
+on the way down.  ``execute=dryrun`` stops there; ``execute=mujoco`` runs it in a physics
+engine (softgrasp.hardware.mujoco.hand).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from shapely.geometry import Point, Polygon
 
-__all__ = ["GraspPlan", "plan_grasp"]
+from softgrasp.errors import ConfigError
+from softgrasp.stages.base import RunContext, RunStage
+
+__all__ = ["GraspPlan", "plan_grasp", "Execution", "ExecuteStage"]
 
 
 @dataclass
@@ -63,3 +67,59 @@ def plan_grasp(contacts: np.ndarray, normals_in: np.ndarray, hull: Polygon, gras
          "tip_centre_opening_mm": float(np.linalg.norm(targets[0] - targets[1]))},
     ]
     return GraspPlan(closing, aperture, approach, grasp, targets, tips_open, bool(clear), wps)
+
+
+@dataclass
+class Execution:
+    """What an execute stage did with the chosen grasp (``source``): the plan and the outcome.
+
+    outcome: the backend's JSON-safe report (``success``, ``reason``, and with MuJoCo lift,
+    slip, rotation, forces, Ferrari–Canny ε ...); trace: the simulation's frames for the
+    recording (mm, s), or None.
+    """
+
+    source: Any  # the Grasp it executed
+    backend: str
+    plan: GraspPlan
+    outcome: dict
+    requested_backend: str | None = None  # set when the run fell back to another backend
+    trace: list[dict] | None = None
+    trace_object_mm: np.ndarray | None = None  # the object's outline in its own frame, for the trace
+    trace_height_mm: float | None = None
+    tip_radius_mm: float = 9.0
+
+
+class ExecuteStage(RunStage):
+    """Base of the execute stages: the hand's geometry decides which grasps are feasible.
+
+    Subclasses are dataclasses with at least ``tip_radius_mm``, ``open_margin_mm``,
+    ``clearance_mm``, ``lift_mm`` and ``max_aperture_mm`` (mm).
+    """
+
+    name = "execute"
+    tip_radius_mm: float
+    open_margin_mm: float
+    clearance_mm: float
+    lift_mm: float
+    max_aperture_mm: float
+
+    def check_geometry(self) -> None:
+        for key in ("open_margin_mm", "tip_radius_mm", "clearance_mm", "lift_mm", "max_aperture_mm"):
+            v = float(getattr(self, key))
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(key, f"must be a finite number >= 0, got {getattr(self, key)!r}")
+
+    def plan(self, contacts: np.ndarray, normals_in: np.ndarray, hull: Polygon, z_mm: float,
+             top_mm: float) -> GraspPlan:
+        return plan_grasp(contacts, normals_in, hull, z_mm, top_mm, self)
+
+    def feasible(self, contacts: np.ndarray, normals_in: np.ndarray, hull: Polygon, z_mm: float,
+                 top_mm: float) -> bool:
+        """Can the hand carry out a grasp at these contacts: wide enough, and a clear way down?"""
+        plan = self.plan(contacts, normals_in, hull, z_mm, top_mm)
+        # max_aperture_mm is between the tip surfaces, as the MuJoCo hand counts it
+        gap = plan.aperture_mm - 2.0 * float(self.tip_radius_mm)
+        return plan.approach_clear and gap <= float(self.max_aperture_mm)
+
+    def __call__(self, grasp, ctx: RunContext) -> Execution:  # pragma: no cover - the protocol
+        raise NotImplementedError

@@ -1,0 +1,85 @@
+"""Scan stages: a segmented view in, ``ScanResult`` (θ_s, θ_e and their pixels) out (group ``scan``).
+
+``scan=coverage`` (default), ``scan=crossing``, ``scan=binary``: one algorithm
+(:mod:`softgrasp.stages.scan.circle`) with three ways of placing an edge; docs/method.md says
+what each measures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar, List
+
+import numpy as np
+
+from softgrasp.errors import ConfigError, StageError
+from softgrasp.stages.base import View, ViewStage, register
+from softgrasp.stages.scan.circle import ScanResult, scan_curve_samples, scan_view
+
+__all__ = ["ScanResult", "CircleScan", "CoverageScan", "CrossingScan", "BinaryScan"]
+
+
+@dataclass
+class CircleScan(ViewStage):
+    """Walk the grasp plane's image curve (clockwise from image-up) and place where the object
+    enters (θ_s) and leaves (θ_e) it.  Angles in radians, pixels (u, v) in the image."""
+
+    name = "scan_circle"
+    method: ClassVar[str] = "coverage"
+    samples: int = 4096  # points on the scan curve (0.09° apart)
+    window_px: float = 1.6  # half-width over which coverage is integrated (the edge spreads ±1.5 px)
+    level_px: List[float] = field(default_factory=lambda: [1.6, 3.0])  # where object/background colours are read
+    merge_gap_deg: float = 1.0  # arcs closer than this are one (pepper noise inside the object)
+    min_arc_deg: float = 0.5  # arcs narrower than this are noise
+
+    def __post_init__(self) -> None:
+        if not 360 <= int(self.samples) <= 1 << 16:
+            raise ConfigError("samples", f"need 360 to {1 << 16} points, got {self.samples}")
+        w = float(self.window_px)
+        if not (np.isfinite(w) and 0 < w <= 20):
+            raise ConfigError("window_px", f"must be in (0, 20] px, got {self.window_px}")
+        lv = list(self.level_px)
+        if len(lv) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 30
+                                   for v in lv):
+            raise ConfigError("level_px", f"need [near, far], two numbers in [0, 30] px, got {lv!r}")
+        if not lv[0] < lv[1]:
+            raise ConfigError("level_px", f"need [near, far] with near < far, got {lv}")
+        for key in ("merge_gap_deg", "min_arc_deg"):
+            v = float(getattr(self, key))
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(key, f"must be >= 0, got {v:g}")
+
+    def curve(self, camera) -> np.ndarray:
+        """(samples, 2) pixels of the scan curve (cached per camera)."""
+        return scan_curve_samples(camera, int(self.samples))[1]
+
+    def __call__(self, view: View) -> ScanResult:
+        seg = view.segmentation
+        if seg is None:
+            raise StageError(self.name, "no segmentation of this view to scan (is a segment stage before "
+                                        "the scan in pipeline.stages?)", view.index)
+        return scan_view(seg.mask, seg.score, view.camera, self, view=view.index, image_bgr=view.image)
+
+
+@register("scan", "coverage")
+@dataclass
+class CoverageScan(CircleScan):
+    """Edges placed by integrating each pixel's object coverage (colour unmixing) across ±window_px."""
+
+    method: ClassVar[str] = "coverage"
+
+
+@register("scan", "crossing")
+@dataclass
+class CrossingScan(CircleScan):
+    """Edges at the linear 50 % crossing of the coverage."""
+
+    method: ClassVar[str] = "crossing"
+
+
+@register("scan", "binary")
+@dataclass
+class BinaryScan(CircleScan):
+    """The paper's whole-pixel scan: the first and last sample inside the binary mask."""
+
+    method: ClassVar[str] = "binary"

@@ -1,4 +1,4 @@
-"""Segment: the red object from the background.
+"""``segment=redness``: the paper's red object from the background.
 
 Two outputs: a binary mask after the paper's noise elimination (threshold,
 morphological opening and closing, small-blob removal), which says *where* the
@@ -15,16 +15,14 @@ import cv2
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-__all__ = ["Segmentation", "redness", "segment"]
+from softgrasp.errors import ConfigError
+from softgrasp.stages.base import View, ViewStage, register
+from softgrasp.stages.segment.base import Segmentation
+
+__all__ = ["RednessSegment", "Segmentation", "redness", "segment"]
 
 _REDNESS = np.array([[-0.5, -0.5, 1.0]], np.float32)  # BGR weights
 _BAND_ROWS = 64
-
-
-@dataclass
-class Segmentation:
-    mask: np.ndarray  # (H, W) uint8 {0, 1}: object after noise elimination
-    score: np.ndarray  # (H, W) float32: redness R - (G+B)/2 in 8-bit levels
 
 
 def redness(image_bgr: np.ndarray) -> np.ndarray:
@@ -127,3 +125,27 @@ def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
         _drop_small_blobs(sub, min_area)
     mask[y0:y1, x0:x1] = sub
     return Segmentation(mask=mask, score=score)
+
+
+@register("segment", "redness")
+@dataclass
+class RednessSegment(ViewStage):
+    """The paper's segmentation: redness R - (G+B)/2 (8-bit levels) above ``red_threshold`` is
+    object, then opening (``open_px``, salt), closing (``close_px``, pepper) and removal of
+    8-connected blobs under ``min_area_px`` pixels.  The score stays the continuous redness."""
+
+    name = "segment"
+    red_threshold: float = 40.0  # R - (G+B)/2 above this (8-bit levels) is object
+    open_px: int = 1  # morphological opening radius (salt removal)
+    close_px: int = 1  # closing radius (pepper removal)
+    min_area_px: int = 30  # connected components smaller than this are noise
+
+    def __post_init__(self) -> None:
+        for key in ("open_px", "close_px", "min_area_px"):
+            if int(getattr(self, key)) < 0:
+                raise ConfigError(key, f"must be >= 0, got {getattr(self, key)}")
+        if not np.isfinite(float(self.red_threshold)):
+            raise ConfigError("red_threshold", f"must be finite, got {self.red_threshold}")
+
+    def __call__(self, view: View) -> Segmentation:
+        return segment(view.image, self)

@@ -1,2 +1,0 @@
-name: camera
-oracle: false

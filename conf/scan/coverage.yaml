@@ -1,0 +1,8 @@
+# The scan circle (softgrasp/stages/scan/): edges placed by integrating each pixel's object coverage (colour unmixing): the default.
+defaults:
+  - coverage_schema
+samples: 4096          # points on the scan curve (0.09 deg apart)
+window_px: 1.6         # half-width over which coverage is integrated
+level_px: [1.6, 3.0]   # where the object / background colours are read
+merge_gap_deg: 1.0     # arcs closer than this are one
+min_arc_deg: 0.5       # arcs narrower than this are noise
