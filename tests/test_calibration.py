@@ -16,8 +16,9 @@ import yaml
 
 from softgrasp.camera.calibration import (
     FIX_FLAGS, calibrate_detections, calibrate_images, detect_corners, flags_from_fix, list_images,
-    main, read_camera_file, write_camera_file,
 )
+from softgrasp.camera.files import read_camera_file, write_camera_file
+from softgrasp.tools.calibrate import main
 from softgrasp.camera.model import CameraModel
 from softgrasp.errors import InputError
 from softgrasp.camera.refine import refine
@@ -364,6 +365,16 @@ def _cli_error(args, capsys) -> str:
     return lines[0]
 
 
+def test_cli_help(capsys):
+    """--help (or -h) prints the usage as plain text and exits 0, whatever else is given."""
+    for args in (["--help"], ["-h"], [str(MEI), "--help"]):
+        assert main(args) == 0
+        cap = capsys.readouterr()
+        assert cap.out.startswith("usage: python -m softgrasp calibrate <image folder>")
+        assert "board=COLSxROWS" in cap.out and "mirror=TYPE" in cap.out
+        assert "``" not in cap.out and ":mod:" not in cap.out and cap.err == ""
+
+
 def test_cli_bad_input(tmp_path, capsys):
     assert "no such folder" in _cli_error([str(tmp_path / "missing")], capsys)
     assert "no image folder" in _cli_error([], capsys)
@@ -419,7 +430,8 @@ def test_images_that_exclude_the_mirrors_range_get_a_warning(capsys):
     """Exact corners of a ξ = 1.4 camera (a fisheye-like unified model) with the distortion
     held, so ξ is determined: the catadioptric default stops at its bound ξ = 1, and the
     report says the images exclude [0, 1] and suggests mirror=free, which recovers 1.4."""
-    from softgrasp.camera.calibration import Detection, _xi_lines
+    from softgrasp.camera.calibration import Detection
+    from softgrasp.tools.calibrate import _xi_lines
     from tests.test_omni_refine import POSES, _project as project_board
 
     truth = CameraModel(width=1280, height=1024, fx=300.0, fy=300.0, cx=640.0, cy=512.0, xi=1.4)

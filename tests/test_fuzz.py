@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 import yaml
 
-from softgrasp.camera.calibration import read_camera_file
+from softgrasp.camera.files import read_camera_file
 from softgrasp.camera.model import CameraModel
 from softgrasp.config import validate
 from softgrasp.io.dataset import Dataset, ViewRecord, read_dataset, write_dataset

@@ -11,9 +11,9 @@ result is a :class:`~softgrasp.camera.model.CameraModel` (K, D, ξ in the camera
 frame of docs/frames.md), the RMS reprojection error, each used image's own RMS, every
 rejected image with the reason, and how well the images determine ξ.
 
-The camera file written by :func:`write_camera_file` holds a ``camera:`` block
-exactly like a dataset.yaml's (``CameraModel.to_dict``) and a ``calibration:``
-block that says where the numbers came from.
+The camera file (:mod:`softgrasp.camera.files`) holds the ``camera:`` block of the
+result and its :meth:`CalibrationResult.calibration_block`; the command line is
+:mod:`softgrasp.tools.calibrate`.
 
 On ξ (``mirror=``): with the radial distortion k1, k2 free, ξ trades off against the
 focal length and k1 along an almost flat valley of the reprojection error, with
@@ -25,35 +25,27 @@ which every central catadioptric mirror satisfies (ξ = 1: a paraboloid);
 model).  The profile of the fit along ξ (``xi_support``) is reported whatever the
 bound, and a warning says when the images exclude the mirror's range.  The
 pixel-to-ray mapping, which is all the pipeline uses, is the same along the valley.
-
-CLI: ``python -m softgrasp calibrate <image folder> board=8x6 square_mm=42
-[out=camera.yaml] [mirror=catadioptric|parabolic|free] [fix=skew]``.
 """
 
 from __future__ import annotations
 
 import math
-import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
 import cv2
 import numpy as np
-import yaml
-from tqdm import tqdm
 
 from softgrasp.camera.model import CameraModel
-from softgrasp.camera.refine import MIRRORS, XiSupport, fit_all_views, pose_from_rays, refine, refine_pose, view_rms
-from softgrasp.io.atomic import writable_reason
-from softgrasp.io.dataset import atomic_write_text, resolve_dataset, yaml_key_line
-from softgrasp.errors import InputError, SoftgraspError
+from softgrasp.camera.refine import (
+    MIRRORS, Refined, XiSupport, fit_all_views, pose_from_rays, refine, refine_pose, view_rms,
+)
+from softgrasp.errors import InputError
 
 __all__ = [
     "Detection", "RejectedImage", "CalibrationResult", "FIX_FLAGS", "DEFAULT_FIX", "DEFAULT_MIRROR", "MIRRORS",
-    "flags_from_fix", "detect_corners", "calibrate_detections", "calibrate_images",
-    "write_camera_file", "write_report_plot", "read_camera_file", "list_images", "main",
+    "flags_from_fix", "detect_corners", "calibrate_detections", "calibrate_images", "list_images",
 ]
 
 #: parameter names accepted by ``fix=``, and the cv2.omnidir flag that holds each fixed
@@ -305,18 +297,66 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
     if mirror not in MIRRORS:
         raise ValueError(f"unknown mirror {mirror!r} (known: {', '.join(MIRRORS)})")
     xi_bounds = MIRRORS[mirror]
-    if flags is None:
-        fixed = tuple(DEFAULT_FIX if fixed is None else fixed)
-        flags = flags_from_fix(fixed)
-    else:
-        flags = int(flags)
-        if fixed is None:  # name what the flags hold fixed, for the camera file
-            fixed = tuple(n for n, f in FIX_FLAGS.items() if flags & f)
-        fixed = tuple(fixed)
+    flags, fixed = _flags_and_fixed(flags, fixed)
     images = [d.path for d in detections]
     if where is None:
         parents = {str(Path(p).parent) for p in images}
         where = parents.pop() if len(parents) == 1 else "calibration images"
+    found, rejected = _usable_detections(detections)
+    if len(found) < MIN_VIEWS:
+        raise _too_few(where, len(found), "with a detected board", rejected)
+    obj = _board_points(board, square_mm)
+    start = _omnidir_start(found, obj, flags, xi_bounds, where, rejected)
+    obj3 = obj.reshape(-1, 3)
+    views = _pose_every_view(found, start, obj3, rejected)
+    fit = _drop_outliers(start.camera, obj3, views, fixed, xi_bounds, rejected)
+    # the profile along ξ (the costly part) once, on the views that stayed
+    fit, support = fit_all_views(fit.camera, obj3, [d.corners for d, _, _ in views], fit.rvecs, fit.tvecs,
+                                 fixed, xi_bounds)
+    try:
+        cam = fit.camera
+        cam.validate("camera")
+    except ValueError as e:
+        raise InputError(where, f"the calibration gave an unusable camera: {e}") from None
+    used = [d.path for d, _, _ in views]
+    order = {p: i for i, p in enumerate(images)}
+    rejected.sort(key=lambda r: order.get(r.path, len(order)))
+    return CalibrationResult(camera=cam, rms_px=fit.rms_px, per_image_rms_px=dict(zip(used, fit.per_view_rms_px)),
+                             rejected=rejected, board=tuple(board), square_mm=float(square_mm), images=images,
+                             used=used, rvecs=fit.rvecs, tvecs=fit.tvecs, fixed=fixed, flags=flags,
+                             mirror=mirror, xi_bounds=fit.xi_bounds, xi_at_bound=fit.xi_at_bound,
+                             xi_support=support, cv2_rms_px=start.rms_px,
+                             cv2_used=[found[k].path for k in start.kept])
+
+
+#: a board view with its board-to-camera pose (Rodrigues rad, mm)
+_View = tuple[Detection, np.ndarray, np.ndarray]
+
+
+@dataclass
+class _Start:
+    """cv2.omnidir.calibrate's result: the start of the joint fit."""
+
+    camera: CameraModel
+    rms_px: float  # over the kept views
+    kept: list[int]  # positions, in the usable detections, of the views it kept
+    rvecs: list[np.ndarray]  # one per kept view, in the order of ``kept``
+    tvecs: list[np.ndarray]
+
+
+def _flags_and_fixed(flags: int | None, fixed: Sequence[str] | None) -> tuple[int, tuple[str, ...]]:
+    """The cv2.omnidir flags and the names of the parameters they hold fixed, from either one."""
+    if flags is None:
+        fixed = tuple(DEFAULT_FIX if fixed is None else fixed)
+        return flags_from_fix(fixed), fixed
+    flags = int(flags)
+    if fixed is None:  # name what the flags hold fixed, for the camera file
+        fixed = tuple(n for n, f in FIX_FLAGS.items() if flags & f)
+    return flags, tuple(fixed)
+
+
+def _usable_detections(detections: Sequence[Detection]) -> tuple[list[Detection], list[RejectedImage]]:
+    """The detections with a board, all of one image size, and the rejections of the others."""
     rejected = [RejectedImage(d.path, d.reason or "no corners") for d in detections if d.corners is None]
     found = [d for d in detections if d.corners is not None]
     if found:
@@ -328,18 +368,23 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
                     d.path, f"size {d.image_size[0]}x{d.image_size[1]} differs from "
                             f"{Path(found[0].path).name}'s {size[0]}x{size[1]}"))
         found = [d for d in found if d.image_size == size]
+    return found, rejected
 
-    def too_few(stage: str) -> InputError:
-        lines = "; ".join(f"{Path(r.path).name}: {r.reason}" for r in rejected)
-        return InputError(where, f"only {n_ok} usable view(s) {stage}, need at least {MIN_VIEWS}"
-                                 + (f" (rejected: {lines})" if lines else ""))
 
-    n_ok = len(found)
-    if n_ok < MIN_VIEWS:
-        raise too_few("with a detected board")
-    obj = _board_points(board, square_mm)
+def _too_few(where: str | Path, n_ok: int, stage: str, rejected: Sequence[RejectedImage]) -> InputError:
+    """The error for fewer than MIN_VIEWS usable views at ``stage``, listing the rejections so far."""
+    lines = "; ".join(f"{Path(r.path).name}: {r.reason}" for r in rejected)
+    return InputError(where, f"only {n_ok} usable view(s) {stage}, need at least {MIN_VIEWS}"
+                             + (f" (rejected: {lines})" if lines else ""))
+
+
+def _omnidir_start(found: Sequence[Detection], obj: np.ndarray, flags: int, xi_bounds: tuple[float, float],
+                   where: str | Path, rejected: Sequence[RejectedImage]) -> _Start:
+    """cv2.omnidir.calibrate on every usable view; InputError when it fails or keeps too few."""
+    size = found[0].image_size
     obj_pts = [obj.copy() for _ in found]
     img_pts = [d.corners.reshape(1, -1, 2).astype(np.float64) for d in found]
+    # mirror=parabolic: ξ is held in cv2.omnidir's start as well as in the refinement
     cv_flags = flags | (FIX_FLAGS["xi"] if xi_bounds[0] == xi_bounds[1] == 1.0 else 0)
     try:
         rms0, K, xi, D, rvecs, tvecs, idx = cv2.omnidir.calibrate(
@@ -348,29 +393,36 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
         raise InputError(where, f"cv2.omnidir.calibrate failed: {str(e).strip().splitlines()[-1]}") from None
     idx = [] if idx is None else [int(i) for i in np.asarray(idx).ravel()]
     if len(idx) < MIN_VIEWS:
-        n_ok = len(idx)
-        raise too_few("after cv2.omnidir.calibrate's initialisation")
+        raise _too_few(where, len(idx), "after cv2.omnidir.calibrate's initialisation", rejected)
     K = np.asarray(K, float)
     xi_v = float(np.asarray(xi).ravel()[0])
     D = np.asarray(D, float).reshape(1, 4)
     if not (np.all(np.isfinite(K)) and np.isfinite(xi_v) and np.all(np.isfinite(D)) and np.isfinite(rms0)):
         raise InputError(where, "cv2.omnidir.calibrate did not converge (non-finite parameters)")
-    start = CameraModel(width=size[0], height=size[1], fx=float(K[0, 0]), fy=float(K[1, 1]),
-                        cx=float(K[0, 2]), cy=float(K[1, 2]), skew=float(K[0, 1]),
-                        dist=tuple(float(x) for x in D.ravel()), xi=min(max(xi_v, 0.0), 1.5))
-    # Every view gets a pose: omnidir's own for the views it kept; for those its
-    # linear initialisation dropped (Li et al., IROS 2013: initial error >= 100 px),
-    # one from the start camera's rays, kept when it fits.
-    obj3 = obj.reshape(-1, 3)
-    views: list[tuple[Detection, np.ndarray, np.ndarray]] = []
-    pos = {k: j for j, k in enumerate(idx)}
+    camera = CameraModel(width=size[0], height=size[1], fx=float(K[0, 0]), fy=float(K[1, 1]),
+                         cx=float(K[0, 2]), cy=float(K[1, 2]), skew=float(K[0, 1]),
+                         dist=tuple(float(x) for x in D.ravel()), xi=min(max(xi_v, 0.0), 1.5))
+    return _Start(camera, float(rms0), idx, list(rvecs), list(tvecs))
+
+
+def _pose_every_view(found: Sequence[Detection], start: _Start, obj3: np.ndarray,
+                     rejected: list[RejectedImage]) -> list[_View]:
+    """Every usable view with a pose; the views no pose fits are appended to ``rejected``.
+
+    omnidir's own pose for the views it kept; for those its linear initialisation
+    dropped (Li et al., IROS 2013: initial error >= 100 px), one from the start
+    camera's rays, kept when it fits.
+    """
+    views: list[_View] = []
+    pos = {k: j for j, k in enumerate(start.kept)}
     for k, d in enumerate(found):
         if k in pos:
-            views.append((d, np.asarray(rvecs[pos[k]], float).ravel(), np.asarray(tvecs[pos[k]], float).ravel()))
+            views.append((d, np.asarray(start.rvecs[pos[k]], float).ravel(),
+                          np.asarray(start.tvecs[pos[k]], float).ravel()))
             continue
         try:
-            rv, tv = pose_from_rays(start, obj3, d.corners)
-            rv, tv, res = refine_pose(start, obj3, d.corners, rv, tv)
+            rv, tv = pose_from_rays(start.camera, obj3, d.corners)
+            rv, tv, res = refine_pose(start.camera, obj3, d.corners, rv, tv)
             err = view_rms(res)
         except (ValueError, cv2.error, np.linalg.LinAlgError):
             err = math.inf
@@ -380,43 +432,35 @@ def calibrate_detections(detections: Sequence[Detection], board: tuple[int, int]
             rejected.append(RejectedImage(
                 d.path, f"cv2.omnidir.calibrate's initialisation dropped it and no board pose fits it with "
                         f"the other views' camera (RMS {err:.1f} px > {MAX_POSE_RMS_PX:g} px)"))
+    return views
+
+
+def _drop_outliers(start: CameraModel, obj3: np.ndarray, views: list[_View], fixed: tuple[str, ...],
+                   xi_bounds: tuple[float, float], rejected: list[RejectedImage]) -> Refined:
+    """The joint fit of ``views`` after dropping misdetected ones (popped from ``views``, added to ``rejected``).
+
+    One bad board (a corner ordering flipped, a smudge) pulls every parameter: the
+    worst view goes while its RMS exceeds both OUTLIER_MIN_PX and OUTLIER_RATIO times
+    the median of the others, one at a time with a refit, down to MIN_VIEWS.  The
+    outliers are judged on the local fit; the costly profile along ξ comes after.
+    """
     while True:
-        # outliers on the local fit; the profile along ξ (the costly part) once, at the end
         fit = refine(start, obj3, [d.corners for d, _, _ in views], [v[1] for v in views],
                      [v[2] for v in views], fixed, xi_bounds)
         errs = fit.per_view_rms_px
         worst = int(np.argmax(errs))
         rest = np.median([e for j, e in enumerate(errs) if j != worst])
         if len(views) <= MIN_VIEWS or errs[worst] <= max(OUTLIER_MIN_PX, OUTLIER_RATIO * rest):
-            break
-        # One bad board (a corner ordering flipped, a smudge) pulls every parameter: drop
-        # the worst view and refit, one at a time.
+            return fit
         rejected.append(RejectedImage(
             views[worst][0].path, f"reprojection RMS {errs[worst]:.2f} px, more than {OUTLIER_RATIO:g}x the "
                                   f"median {rest:.2f} px of the other views (a misdetected board?)"))
         views.pop(worst)
-    fit, support = fit_all_views(fit.camera, obj3, [d.corners for d, _, _ in views], fit.rvecs, fit.tvecs,
-                                 fixed, xi_bounds)
-    errs = fit.per_view_rms_px
-    try:
-        cam = fit.camera
-        cam.validate("camera")
-    except ValueError as e:
-        raise InputError(where, f"the calibration gave an unusable camera: {e}") from None
-    used = [d.path for d, _, _ in views]
-    order = {p: i for i, p in enumerate(images)}
-    rejected.sort(key=lambda r: order.get(r.path, len(order)))
-    return CalibrationResult(camera=cam, rms_px=fit.rms_px, per_image_rms_px=dict(zip(used, errs)),
-                             rejected=rejected, board=tuple(board), square_mm=float(square_mm), images=images,
-                             used=used, rvecs=fit.rvecs, tvecs=fit.tvecs, fixed=fixed, flags=flags,
-                             mirror=mirror, xi_bounds=fit.xi_bounds, xi_at_bound=fit.xi_at_bound,
-                             xi_support=support, cv2_rms_px=float(rms0),
-                             cv2_used=[found[k].path for k in idx])
 
 
 def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6), square_mm: float = 42.0,
                      flags: int | None = None, fixed: Sequence[str] | None = None,
-                     mirror: str = DEFAULT_MIRROR, progress: bool = False) -> CalibrationResult:
+                     mirror: str = DEFAULT_MIRROR) -> CalibrationResult:
     """Detect the chessboard in each image and fit the unified model (see calibrate_detections).
 
     Args:
@@ -427,8 +471,9 @@ def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6
             (``flags_from_fix(DEFAULT_FIX)``).  ``fixed`` names them instead.
         fixed: parameter names to hold fixed (keys of FIX_FLAGS); used when flags is None.
         mirror: the bounds of ξ (a key of MIRRORS; default catadioptric, 0 ≤ ξ ≤ 1).
-        progress: show a progress bar over the images on stderr (detection is ~0.35 s
-            an image at 1280×1024).
+
+    Detection is ~0.35 s an image at 1280×1024; the CLI (softgrasp.tools.calibrate)
+    shows a progress bar over it.
 
     Returns:
         CalibrationResult with the camera, the RMS and per-image errors (px) and the
@@ -439,8 +484,7 @@ def calibrate_images(paths: Sequence[str | Path], board: tuple[int, int] = (8, 6
         InputError: fewer than 3 usable views; a bad board or square size.
     """
     _check_board(board, square_mm)
-    dets = [detect_corners(p, board) for p in tqdm(list(paths), desc="corners", unit="image",
-                                                    disable=not progress, leave=False)]
+    dets = [detect_corners(p, board) for p in paths]
     return calibrate_detections(dets, board, square_mm, flags=flags, fixed=fixed, mirror=mirror)
 
 
@@ -449,173 +493,3 @@ def _check_board(board: tuple[int, int], square_mm: float) -> None:
         raise ValueError(f"board must be (cols, rows) inner corners, each >= 3, got {board}")
     if not (math.isfinite(square_mm) and square_mm > 0):
         raise ValueError(f"square_mm must be a positive length in mm, got {square_mm}")
-
-
-def write_report_plot(path: str | Path, result: CalibrationResult) -> Path:
-    """The calibration's report PNG (softgrasp.viz.plots.calibration_plot) at ``path``."""
-    from softgrasp.viz.plots import calibration_plot
-
-    sup = result.xi_support
-    calibration_plot(Path(path), result.per_image_rms_px, [r.path for r in result.rejected],
-                     [] if sup is None else sup.profile, result.camera.xi, result.xi_bounds,
-                     (result.camera.xi, result.camera.xi) if sup is None else (sup.lo, sup.hi), result.rms_px)
-    return Path(path)
-
-
-# ------------------------------------------------------------- camera file
-def write_camera_file(path: str | Path, result: CalibrationResult) -> Path:
-    """Write the camera file (atomically): ``camera:`` as in dataset.yaml, plus ``calibration:``."""
-    doc = {"camera": result.camera.to_dict(), "calibration": result.calibration_block()}
-    text = ("# softgrasp camera file: unified (Mei) model, cv2.omnidir conventions\n"
-            + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
-    path = Path(path)
-    atomic_write_text(path, text)
-    return path
-
-
-def read_camera_file(path: str | Path) -> CameraModel:
-    """Read the ``camera:`` block of a camera file (or of a dataset.yaml).
-
-    Raises:
-        InputError: missing file, bad YAML, no ``camera:`` block, or a bad camera
-            block (message names the file and, where it can, the line of the key).
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(path, "no such camera file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(path, f"cannot read: {e}") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        line = getattr(getattr(e, "problem_mark", None), "line", None)
-        raise InputError(path, f"not valid YAML: {getattr(e, 'problem', e)}",
-                         None if line is None else line + 1) from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("camera"), dict):
-        raise InputError(path, "no 'camera:' block (a mapping with model, image_size, K, D, xi)")
-    try:
-        return CameraModel.from_dict(doc["camera"], where="camera")
-    except ValueError as e:
-        raise InputError(path, str(e), yaml_key_line(text, str(e))) from None
-
-
-# -------------------------------------------------------------------- CLI
-_USAGE = ("usage: python -m softgrasp calibrate <image folder> board=8x6 square_mm=42 "
-          "[out=camera.yaml] [mirror=catadioptric|parabolic|free] [fix=skew[,k1,k2,p1,p2,xi,gamma,center]]")
-
-
-def _parse_args(argv: Sequence[str]) -> dict:
-    folder = None
-    opts = {"board": "8x6", "square_mm": "42", "out": "camera.yaml", "fix": ",".join(DEFAULT_FIX),
-            "mirror": DEFAULT_MIRROR}
-    for a in argv:
-        if "=" in a:
-            k, v = a.split("=", 1)
-            k = k.strip().lstrip("+")
-            if k not in opts:
-                raise ValueError(f"unknown option {k!r}; {_USAGE}")
-            opts[k] = v.strip()
-        elif folder is None:
-            folder = a
-        else:
-            raise ValueError(f"more than one image folder given ({folder!r}, {a!r}); {_USAGE}")
-    if folder is None:
-        raise ValueError(f"no image folder given; {_USAGE}")
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", opts["board"])
-    if not m:
-        raise ValueError(f"board={opts['board']!r}: give inner corners as COLSxROWS, e.g. board=8x6")
-    board = (int(m.group(1)), int(m.group(2)))
-    if min(board) < 3:
-        raise ValueError(f"board={opts['board']!r}: need at least 3 inner corners each way")
-    try:
-        square = float(opts["square_mm"])
-    except ValueError:
-        raise ValueError(f"square_mm={opts['square_mm']!r}: not a number") from None
-    if not (math.isfinite(square) and square > 0):
-        raise ValueError(f"square_mm={opts['square_mm']!r}: must be a positive length in mm")
-    fix = tuple(s for s in (x.strip() for x in opts["fix"].split(",")) if s)
-    flags_from_fix(fix)  # validates the names
-    mirror = opts["mirror"].lower()
-    if mirror not in MIRRORS:
-        raise ValueError(f"mirror={opts['mirror']!r}: give one of {', '.join(MIRRORS)} "
-                         f"(catadioptric: 0 <= xi <= 1; parabolic: xi = 1; free: 0 <= xi <= 1.5)")
-    return {"folder": folder, "board": board, "square_mm": square, "out": opts["out"], "fix": fix,
-            "mirror": mirror}
-
-
-def _report(result: CalibrationResult, out: Path) -> str:
-    cam = result.camera
-    n = len(result.images)
-    lines = [f"calibrated {len(result.used)} of {n} images (board {result.board[0]}x{result.board[1]}, "
-             f"{result.square_mm:g} mm squares; fixed: {', '.join(result.fixed) or 'none'})",
-             f"RMS reprojection error: {result.rms_px:.3f} px",
-             "per-image RMS (px):"]
-    lines += [f"  {Path(p).name:<28} {e:.3f}" for p, e in result.per_image_rms_px.items()]
-    if result.rejected:
-        lines.append("rejected:")
-        lines += [f"  {Path(r.path).name:<28} {r.reason}" for r in result.rejected]
-    lines.append(f"camera: fx={cam.fx:.2f} fy={cam.fy:.2f} cx={cam.cx:.2f} cy={cam.cy:.2f} "
-                 f"xi={cam.xi:.4f} D=[{', '.join(f'{x:.5f}' for x in cam.dist)}] "
-                 f"size={cam.width}x{cam.height}")
-    lines += _xi_lines(result)
-    lines.append(f"wrote {out}")
-    return "\n".join(lines)
-
-
-def _xi_lines(result: CalibrationResult) -> list[str]:
-    """What the fit says about ξ, in words: the bound, and the range the images support."""
-    lo, hi = result.xi_bounds
-    if lo == hi:
-        head = f"xi held at {lo:g} (mirror={result.mirror})" if "xi" not in result.fixed else f"xi held at {result.camera.xi:g} (fix=xi)"
-    elif result.xi_at_bound:
-        head = f"xi on its bound {result.camera.xi:g} (mirror={result.mirror}: {lo:g} <= xi <= {hi:g})"
-    else:
-        head = f"xi fitted within mirror={result.mirror}'s bounds {lo:g}..{hi:g}"
-    out = [head]
-    sup = result.xi_support
-    if sup is not None:
-        rng = (f"{'<= ' if sup.lo_open else ''}{sup.lo:.3f}" + " .. " + f"{sup.hi:.3f}{' or more' if sup.hi_open else ''}")
-        out.append(f"xi supported by these images: {rng} ({sup.level:.0%}, profile of the fit; best {sup.best_xi:.3f}); "
-                   "along that range the focal length and k1 trade off with xi and the pixel-to-ray mapping stays the same")
-        if sup.hi < lo - 1e-9 or sup.lo > hi + 1e-9:
-            out.append(f"warning: the images exclude xi in [{lo:g}, {hi:g}]: this is not a mirror={result.mirror} "
-                       "camera as modelled (try mirror=free)")
-    return out
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``calibrate`` subcommand; argv are the arguments after it.  Returns the exit code.
-
-    Bad input (no folder, no images, a board spec not like 8x6, fewer than 3
-    usable views, ...) prints one ``error:`` line on stderr and returns 2.
-    """
-    argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        args = _parse_args(argv)
-        folder = Path(args["folder"])
-        if not folder.exists():
-            # A bare name may be a folder under the repository's datasets/.
-            try:
-                folder = resolve_dataset(args["folder"])
-            except InputError:
-                raise InputError(args["folder"], "no such folder") from None
-        files = list_images(folder)
-        why = writable_reason(args["out"])
-        if why is not None:  # before the fit, not after it
-            raise InputError(f"out={args['out']}", why)
-        result = calibrate_images(files, args["board"], args["square_mm"], fixed=args["fix"],
-                                  mirror=args["mirror"], progress=sys.stderr.isatty())
-        out = write_camera_file(args["out"], result)
-        plot = write_report_plot(out.with_name(out.stem + "_report.png"), result)
-    except (SoftgraspError, ValueError, OSError) as e:
-        print(f"softgrasp: error: {e}", file=sys.stderr)
-        return 2
-    print(_report(result, out))
-    print(f"wrote {plot} (per-image errors, the profile of the fit along xi)")
-    return 0
-
-
-if __name__ == "__main__":  # python -m softgrasp.camera.calibration <folder> board=8x6 ...
-    raise SystemExit(main())
