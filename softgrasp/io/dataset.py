@@ -453,10 +453,40 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
         ValueError: inconsistent arguments (counts, sizes, ids, non-finite numbers).
     """
     root = Path(folder)
+    _check_target(root)
+    rels = _check_views(camera, grasp_plane_z_mm, views, images)
+    doc: dict[str, Any] = {"format": FORMAT, "camera": camera.to_dict(),
+                           "grasp_plane_z_mm": float(grasp_plane_z_mm)}
+    truth = _truth_block(truth_cross_section_mm, truth_object, truth_corners, truth_height_mm)
+    if truth:
+        doc["truth"] = truth
+    if provenance is not None:
+        doc["provenance"] = dict(provenance)
+    with_true = _with_true_poses(views)
+
+    old = _old_images(root) if root.is_dir() else set()
+    root.mkdir(parents=True, exist_ok=True)
+    _write_images(root, rels, images, png_params)
+    atomic_write_text(root / "poses.csv", _poses_csv(views, rels, with_true))
+    # dataset.yaml last: a folder only looks like a (new) dataset once everything is in place.
+    atomic_write_text(root / "dataset.yaml",
+                      yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
+    _remove_stale(root, old - set(rels))
+    return root
+
+
+def _check_target(root: Path) -> None:
+    """Refuse to write over anything but a missing folder, an empty one or a softgrasp dataset."""
     if root.exists() and not root.is_dir():
         raise InputError(root, "exists and is not a folder; refusing to overwrite it")
     if root.is_dir() and any(root.iterdir()) and not _is_dataset(root):
         raise InputError(root, "exists, is not empty and is not a softgrasp dataset; refusing to overwrite it")
+
+
+def _check_views(camera: CameraModel, grasp_plane_z_mm: float, views: Sequence[ViewRecord],
+                 images: Sequence[np.ndarray]) -> list[str]:
+    """The views' image paths ('/'-separated) after checking the camera, the plane height and
+    every view and image against them; ValueError naming the first problem."""
     if len(views) != len(images):
         raise ValueError(f"{len(views)} views but {len(images)} images")
     if not views:
@@ -482,41 +512,52 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
         if a.shape[:2] != (camera.height, camera.width):
             raise ValueError(f"view {v.view}: image is {a.shape[1]}x{a.shape[0]}, camera is "
                              f"{camera.width}x{camera.height}")
-    doc: dict[str, Any] = {"format": FORMAT, "camera": camera.to_dict(),
-                           "grasp_plane_z_mm": float(grasp_plane_z_mm)}
+    return rels
+
+
+def _truth_block(cross_section_mm: np.ndarray | Sequence[Sequence[float]] | None, label: str | None,
+                 corners: Sequence[bool] | None, height_mm: float | None) -> dict[str, Any]:
+    """dataset.yaml's ``truth:`` mapping (empty when nothing is known); ValueError on bad values."""
     truth: dict[str, Any] = {}
-    if truth_cross_section_mm is not None:
-        xs = np.asarray(truth_cross_section_mm, dtype=float)
+    if cross_section_mm is not None:
+        xs = np.asarray(cross_section_mm, dtype=float)
         if xs.ndim != 2 or xs.shape[1] != 2 or len(xs) < 3 or not np.all(np.isfinite(xs)):
             raise ValueError("truth_cross_section_mm must be (N >= 3, 2) finite mm")
         truth["cross_section_mm"] = [[float(x), float(y)] for x, y in xs]
-    if truth_object is not None:
-        truth["object"] = str(truth_object)
-    if truth_corners is not None:
-        if truth_cross_section_mm is None or len(truth_corners) != len(truth["cross_section_mm"]):
+    if label is not None:
+        truth["object"] = str(label)
+    if corners is not None:
+        if cross_section_mm is None or len(corners) != len(truth["cross_section_mm"]):
             raise ValueError("truth_corners needs one flag per truth_cross_section_mm vertex")
-        truth["corners"] = [bool(b) for b in truth_corners]
-    if truth_height_mm is not None:
-        if not (math.isfinite(float(truth_height_mm)) and float(truth_height_mm) > 0):
-            raise ValueError(f"truth_height_mm must be finite and > 0, got {truth_height_mm}")
-        truth["height_mm"] = float(truth_height_mm)
-    if truth:
-        doc["truth"] = truth
-    if provenance is not None:
-        doc["provenance"] = dict(provenance)
+        truth["corners"] = [bool(b) for b in corners]
+    if height_mm is not None:
+        if not (math.isfinite(float(height_mm)) and float(height_mm) > 0):
+            raise ValueError(f"truth_height_mm must be finite and > 0, got {height_mm}")
+        truth["height_mm"] = float(height_mm)
+    return truth
+
+
+def _with_true_poses(views: Sequence[ViewRecord]) -> bool:
+    """Whether poses.csv gets the true-pose columns: when every view has a true pose (all checked)."""
     with_true = all(v.true_pose is not None for v in views)
     if with_true:
         for v in views:
             if len(v.true_pose) != 4 or not all(math.isfinite(float(t)) for t in v.true_pose):
                 raise ValueError(f"view {v.view}: true_pose must be 4 finite numbers, got {v.true_pose}")
+    return with_true
 
-    old = _old_images(root) if root.is_dir() else set()
-    root.mkdir(parents=True, exist_ok=True)
+
+def _write_images(root: Path, rels: Sequence[str], images: Sequence[np.ndarray], png_params: Sequence[int]) -> None:
+    """Each image as a PNG at its path under ``root`` (atomically, one by one)."""
     for rel, img in zip(rels, images):
         ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [int(p) for p in png_params])
         if not ok:
             raise ValueError(f"cannot encode {rel} as PNG")
         atomic_write_bytes(root / rel, buf.tobytes())
+
+
+def _poses_csv(views: Sequence[ViewRecord], rels: Sequence[str], with_true: bool) -> str:
+    """The text of poses.csv: the header, then one row per view in the given order."""
     out = io.StringIO(newline="")
     w = csv.writer(out, lineterminator="\n")
     w.writerow(POSE_COLUMNS + (TRUE_POSE_COLUMNS if with_true else ()))
@@ -525,18 +566,18 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
         w.writerow([int(v.view), repr(float(v.x_mm)), repr(float(v.y_mm)), repr(float(v.z_mm)),
                     repr(float(v.yaw_deg)), rel]
                    + ([repr(float(t)) for t in v.true_pose] if with_true else []))
-    atomic_write_text(root / "poses.csv", out.getvalue())
-    # dataset.yaml last: a folder only looks like a (new) dataset once everything is in place.
-    atomic_write_text(root / "dataset.yaml",
-                      yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
-    for rel in sorted(old - set(rels)):
+    return out.getvalue()
+
+
+def _remove_stale(root: Path, stale_rels: set[str]) -> None:
+    """Remove the images a replaced dataset listed and the new one does not (never outside ``root``)."""
+    for rel in sorted(stale_rels):
         stale = root / rel
         try:
             if stale.resolve().is_relative_to(root.resolve()):
                 stale.unlink(missing_ok=True)
         except OSError:
-            pass
-    return root
+            pass  # a file that cannot be removed stays: the new dataset does not list it
 
 
 # ---------------------------------------------------------------- resolving
