@@ -659,6 +659,23 @@ def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: 
     """
     wall0 = time.perf_counter()
     cfg.validate()
+    poly, contacts, normals = _checked_inputs(cross_section_mm, height_mm, contacts_mm, grasp_plane_z_mm,
+                                              contact_normals_out)
+    plan = _plan(poly, contacts, normals, cfg)
+    scene = _Scene.compile(_build(poly, height_mm, plan, cfg))
+    p_hover, phases, t_end = _phases(plan, cfg, height_mm, grasp_plane_z_mm)
+    scene.start_at(p_hover)
+    watch = _Watch(scene, plan, grasp_plane_z_mm * _MM)
+    trace: list[TraceFrame] | None = [] if record_trace else None
+    _run(scene, phases, t_end, watch, cfg, trace)
+    return _judge(scene, watch, plan, cfg, trace, wall0)
+
+
+def _checked_inputs(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: np.ndarray,
+                    grasp_plane_z_mm: float, contact_normals_out: np.ndarray | None
+                    ) -> tuple[Polygon, np.ndarray, np.ndarray | None]:
+    """The section as a CCW polygon, the contacts and the planner's normals (or None) as
+    arrays; StageError on a bad shape, a non-finite value or a grasp plane outside the object."""
     poly = _as_polygon(cross_section_mm)
     contacts = np.asarray(contacts_mm, dtype=float)
     if contacts.shape != (2, 2) or not np.all(np.isfinite(contacts)):
@@ -675,31 +692,81 @@ def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: 
                 np.any(np.linalg.norm(normals, axis=1) < 1e-9):
             raise StageError("execute", "contact_normals_out must be a finite (2, 2) array of "
                              "non-zero vectors")
-    plan = _plan(poly, contacts, normals, cfg)
+    return poly, contacts, normals
 
-    spec = _build(poly, height_mm, plan, cfg)
-    try:
-        model = spec.compile()
-    except Exception as exc:  # MuJoCo's compiler error names the element
-        raise StageError("execute", f"MuJoCo could not build the scene: {exc}") from exc
-    data = mujoco.MjData(model)
 
-    def gid(name: str) -> int:
-        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+@dataclass
+class _Scene:
+    """The compiled scene, its state, and the ids of the bodies, geoms and joints the run reads."""
 
-    obj_bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
-    wrist_bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "wrist")
-    table_g = gid("table")
-    tip_g = (gid("tip1"), gid("tip2"))
-    finger_of = {gid("tip1"): 0, gid("link1"): 0, gid("tip2"): 1, gid("link2"): 1}
-    hand_g = set(finger_of) | {gid("palm")}
-    obj_g = {g for g in range(model.ngeom) if model.geom_bodyid[g] == obj_bid}
-    obj_mass = float(model.body_mass[obj_bid])
-    qadr = {n: model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)]
-            for n in ("arm_x", "arm_y", "arm_z", "arm_yaw", "finger1_slide", "finger2_slide")}
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    obj_bid: int
+    wrist_bid: int
+    table_g: int
+    tip_g: tuple[int, int]
+    finger_of: dict[int, int]  # tip and link geom → finger index 0/1
+    hand_g: set[int]  # every hand geom: tips, links, palm
+    obj_g: set[int]  # the object's convex pieces
+    qadr: dict[str, int]  # joint name → its qpos address
 
-    # --- the sequence, as wrist/aperture targets [x, y, z (tip centre), yaw, travel] in
-    # SI, interpolated with min-jerk between waypoints.
+    @classmethod
+    def compile(cls, spec: mujoco.MjSpec) -> "_Scene":
+        """Compile the spec and look up the ids; StageError naming MuJoCo's complaint."""
+        try:
+            model = spec.compile()
+        except Exception as exc:  # MuJoCo's compiler error names the element
+            raise StageError("execute", f"MuJoCo could not build the scene: {exc}") from exc
+
+        def gid(name: str) -> int:
+            return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+        obj_bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
+        finger_of = {gid("tip1"): 0, gid("link1"): 0, gid("tip2"): 1, gid("link2"): 1}
+        return cls(
+            model=model, data=mujoco.MjData(model), obj_bid=obj_bid,
+            wrist_bid=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "wrist"),
+            table_g=gid("table"), tip_g=(gid("tip1"), gid("tip2")), finger_of=finger_of,
+            hand_g=set(finger_of) | {gid("palm")},
+            obj_g={g for g in range(model.ngeom) if model.geom_bodyid[g] == obj_bid},
+            qadr={n: model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)]
+                  for n in ("arm_x", "arm_y", "arm_z", "arm_yaw", "finger1_slide", "finger2_slide")})
+
+    def geom_name(self, g: int) -> str:
+        return mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g)
+
+    def start_at(self, target: np.ndarray) -> None:
+        """Reset to the hand at ``target`` [x, y, z, yaw, aperture travel] (SI), servos at rest there."""
+        model, data, q = self.model, self.data, self.qadr
+        mujoco.mj_resetData(model, data)
+        data.qpos[q["arm_x"]], data.qpos[q["arm_y"]] = target[0], target[1]
+        data.qpos[q["arm_z"]], data.qpos[q["arm_yaw"]] = target[2], target[3]
+        data.qpos[q["finger1_slide"]] = data.qpos[q["finger2_slide"]] = 0.5 * target[4]
+        mujoco.mj_forward(model, data)
+
+    def aperture_travel(self) -> float:
+        """Summed travel of the two fingers from open, m."""
+        return self.data.qpos[self.qadr["finger1_slide"]] + self.data.qpos[self.qadr["finger2_slide"]]
+
+
+@dataclass(frozen=True)
+class _Phase:
+    """One segment of the sequence: targets go from ``start`` to ``target`` over [t0, t1) s."""
+
+    name: str
+    t0: float
+    t1: float
+    start: np.ndarray  # [x, y, z (tip centre), yaw, aperture travel], SI
+    target: np.ndarray
+
+
+def _phases(plan: _Plan, cfg: MujocoHandConfig, height_mm: float, grasp_plane_z_mm: float
+            ) -> tuple[np.ndarray, list[_Phase], float]:
+    """The hover pose the run starts from, the phases after it, and the sequence's end time (s).
+
+    Targets are wrist/aperture [x, y, z (tip centre), yaw, travel] in SI, interpolated
+    between waypoints: settle → open → align → descend → close → grip → lift → hold.
+    """
     r = cfg.tip_radius_mm
     hover_z = (height_mm + cfg.clearance_mm + r) * _MM
     grasp_z = grasp_plane_z_mm * _MM
@@ -722,125 +789,153 @@ def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: 
         ("lift", 0.6, np.array([org[0], org[1], grasp_z + cfg.lift_mm * _MM, plan.yaw, saturate])),
         ("hold", cfg.hold_s, np.array([org[0], org[1], grasp_z + cfg.lift_mm * _MM, plan.yaw, saturate])),
     ]
-    # Close at constant speed (a ramp, not min-jerk) so the touch speed is known.
-    linear = {"close", "grip"}
-    t_end = sum(w[1] for w in waypoints)
-    n_steps = int(math.ceil(t_end / cfg.timestep_s))
+    phases, t0, prev = [], 0.0, p_hover
+    for name, dur, target in waypoints:
+        phases.append(_Phase(name, t0, t0 + dur, prev, target))
+        t0 += dur
+        prev = target
+    return p_hover, phases, sum(w[1] for w in waypoints)
 
-    mujoco.mj_resetData(model, data)
-    data.qpos[qadr["arm_x"]], data.qpos[qadr["arm_y"]] = cen[0], cen[1]
-    data.qpos[qadr["arm_z"]], data.qpos[qadr["arm_yaw"]] = hover_z, plan.yaw
-    data.qpos[qadr["finger1_slide"]] = data.qpos[qadr["finger2_slide"]] = 0.5 * pre
-    mujoco.mj_forward(model, data)
 
-    grasp_pt_local = np.array([0.0, 0.0, grasp_z])  # object frame: section centroid, grasp plane
+# Close at constant speed (a ramp, not min-jerk) so the touch speed is known.
+_LINEAR_PHASES = frozenset({"close", "grip"})
+_BEFORE_CLOSE = frozenset({"settle", "open", "align", "descend"})
+_IN_GRASP = frozenset({"close", "grip", "lift", "hold"})
 
-    def obj_grasp_pt() -> np.ndarray:
-        return data.xpos[obj_bid] + data.xmat[obj_bid].reshape(3, 3) @ grasp_pt_local
 
-    def rel_pose() -> tuple[np.ndarray, np.ndarray]:
+def _control(phase: _Phase, t: float) -> np.ndarray:
+    """The servo targets at time t within ``phase``."""
+    s = (t - phase.t0) / max(phase.t1 - phase.t0, 1e-9)
+    s = min(max(s, 0.0), 1.0) if phase.name in _LINEAR_PHASES else _min_jerk(s)
+    return phase.start + s * (phase.target - phase.start)
+
+
+class _Watch:
+    """What the run measures as it goes: approach collisions, finger forces, tip
+    penetration, and the object's slip and turn relative to the hand from the lift on."""
+
+    def __init__(self, scene: _Scene, plan: _Plan, grasp_z: float):
+        self.scene, self.plan = scene, plan
+        self.grasp_pt_local = np.array([0.0, 0.0, grasp_z])  # object frame: section centroid, grasp plane
+        self.z_rest = float(self.obj_grasp_pt()[2])  # re-read once the object has settled, at the close
+        self.closing = False
+        self.peak = [0.0, 0.0]
+        self.max_pen = 0.0
+        self.collisions: list[str] = []
+        self.seen_pairs: set[tuple[int, int]] = set()
+        self.ref_p: np.ndarray | None = None
+        self.ref_q: np.ndarray | None = None
+        self.slip = self.rot = 0.0
+        self.closed_gap = float("nan")
+        self._f6 = np.zeros(6)
+
+    def obj_grasp_pt(self) -> np.ndarray:
+        """The object's grasp-plane centroid, world frame, m."""
+        d, b = self.scene.data, self.scene.obj_bid
+        return d.xpos[b] + d.xmat[b].reshape(3, 3) @ self.grasp_pt_local
+
+    def rel_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Object grasp point (mm) and orientation, both in the hand frame."""
-        rw = data.xmat[wrist_bid].reshape(3, 3)
-        p = rw.T @ (obj_grasp_pt() - data.xpos[wrist_bid]) / _MM
+        d, w = self.scene.data, self.scene.wrist_bid
+        rw = d.xmat[w].reshape(3, 3)
+        p = rw.T @ (self.obj_grasp_pt() - d.xpos[w]) / _MM
         q = np.empty(4)
         qw_inv = np.empty(4)
-        mujoco.mju_negQuat(qw_inv, data.xquat[wrist_bid])
-        mujoco.mju_mulQuat(q, qw_inv, data.xquat[obj_bid])
+        mujoco.mju_negQuat(qw_inv, d.xquat[w])
+        mujoco.mju_mulQuat(q, qw_inv, d.xquat[self.scene.obj_bid])
         return p, q
 
-    z_rest = float(obj_grasp_pt()[2])  # re-read once the object has settled, at the close
-    peak = [0.0, 0.0]
-    max_pen = 0.0
-    collisions: list[str] = []
-    seen_pairs: set[tuple[int, int]] = set()
-    trace: list[TraceFrame] | None = [] if record_trace else None
-    trace_every = max(1, int(round(0.02 / cfg.timestep_s)))
-    ref_p = ref_q = None
-    closing = False
-    slip = rot = 0.0
-    closed_gap = float("nan")
-    f6 = np.zeros(6)
+    def after_step(self, phase: str) -> None:
+        """Everything one step shows, in the phase it ran in."""
+        if phase == "close" and not self.closing:  # the object has settled on the table
+            self.closing = True
+            self.z_rest = float(self.obj_grasp_pt()[2])
+        self._contacts(phase)
+        if phase == "lift" and self.ref_p is None:
+            self.ref_p, self.ref_q = self.rel_pose()
+            self.closed_gap = self.plan.aperture_mm - self.scene.aperture_travel() / _MM
+        if self.ref_p is not None:
+            self._track_hold()
 
-    seg_start = 0.0
-    prev = p_hover
+    def _contacts(self, phase: str) -> None:
+        """First touches of the hand before the close; finger forces and tip sink during the grasp."""
+        sc = self.scene
+        model, data, hand_g, obj_g = sc.model, sc.data, sc.hand_g, sc.obj_g
+        before_close = phase in _BEFORE_CLOSE
+        in_grasp = phase in _IN_GRASP
+        tot = [0.0, 0.0]  # this step's total normal force on each finger (tip + link)
+        for i in range(data.ncon):
+            con = data.contact[i]
+            g1, g2 = int(con.geom1), int(con.geom2)
+            if g1 not in hand_g and g2 not in hand_g:
+                continue
+            hg, other = (g1, g2) if g1 in hand_g else (g2, g1)
+            if before_close and (other in obj_g or other == sc.table_g) and (hg, other) not in self.seen_pairs:
+                # Report each hand/obstacle pair once, at its first touch.
+                self.seen_pairs.add((hg, other))
+                p = con.pos / _MM
+                self.collisions.append(
+                    f"{phase} t={data.time:.3f} s: {sc.geom_name(hg)} touched {sc.geom_name(other)} at "
+                    f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm")
+            if in_grasp and other in obj_g and hg in sc.finger_of:
+                mujoco.mj_contactForce(model, data, i, self._f6)
+                tot[sc.finger_of[hg]] += float(self._f6[0])
+                if hg in sc.tip_g:
+                    self.max_pen = max(self.max_pen, -float(con.dist) / _MM)
+        self.peak = [max(self.peak[0], tot[0]), max(self.peak[1], tot[1])]
+
+    def _track_hold(self) -> None:
+        """The largest slip (mm) and turn (deg) of the object relative to the hand since the lift began."""
+        p, q = self.rel_pose()
+        self.slip = max(self.slip, float(np.linalg.norm(p - self.ref_p)))
+        qd = np.empty(4)
+        qinv = np.empty(4)
+        mujoco.mju_negQuat(qinv, self.ref_q)
+        mujoco.mju_mulQuat(qd, qinv, q)
+        self.rot = max(self.rot, _quat_angle_deg(qd))
+
+
+def _run(scene: _Scene, phases: list[_Phase], t_end: float, watch: _Watch, cfg: MujocoHandConfig,
+         trace: list[TraceFrame] | None) -> None:
+    """Step the whole sequence, feeding ``watch`` and ``trace``; StageError when it goes unstable.
+
+    MuJoCo reports instability through its warning callback (and otherwise prints to
+    stdout and appends to MUJOCO_LOG.TXT in the working directory): the texts are caught
+    for the error instead, and whatever handler was installed before is restored.
+    """
+    model, data = scene.model, scene.data
+    n_steps = int(math.ceil(t_end / cfg.timestep_s))
+    trace_every = max(1, int(round(0.02 / cfg.timestep_s)))  # ~50 Hz
     wi = 0
-    phase_bounds = []
-    for name, dur, target in waypoints:
-        phase_bounds.append((name, seg_start, seg_start + dur, prev, target))
-        seg_start += dur
-        prev = target
-
-    # MuJoCo reports instability through its warning callback (and otherwise prints to
-    # stdout and appends to MUJOCO_LOG.TXT in the working directory): catch the texts
-    # for the error instead, and restore whatever handler was installed before.
     messages: list[str] = []
     prev_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(messages.append)
     try:
         for step in range(n_steps):
             t = step * cfg.timestep_s  # not data.time: MuJoCo resets it on a blow-up
-            while wi < len(phase_bounds) - 1 and t >= phase_bounds[wi][2]:
+            while wi < len(phases) - 1 and t >= phases[wi].t1:
                 wi += 1
-            name, t0, t1, a, b = phase_bounds[wi]
-            s = (t - t0) / max(t1 - t0, 1e-9)
-            s = min(max(s, 0.0), 1.0) if name in linear else _min_jerk(s)
-            data.ctrl[:] = a + s * (b - a)
-
+            phase = phases[wi]
+            data.ctrl[:] = _control(phase, t)
             mujoco.mj_step(model, data)
             if messages:  # MuJoCo warned (and may have reset the data): stop now
                 _check_stable(data, t, messages)
-            if name == "close" and not closing:  # the object has settled on the table
-                closing = True
-                z_rest = float(obj_grasp_pt()[2])
-            before_close = name in ("settle", "open", "align", "descend")
-            in_grasp = name in ("close", "grip", "lift", "hold")
-
-            tot = [0.0, 0.0]  # this step's total normal force on each finger (tip + link)
-            for i in range(data.ncon):
-                con = data.contact[i]
-                g1, g2 = int(con.geom1), int(con.geom2)
-                if g1 not in hand_g and g2 not in hand_g:
-                    continue
-                hg, other = (g1, g2) if g1 in hand_g else (g2, g1)
-                if before_close and (other in obj_g or other == table_g) and (hg, other) not in seen_pairs:
-                    # Report each hand/obstacle pair once, at its first touch.
-                    seen_pairs.add((hg, other))
-                    p = con.pos / _MM
-                    collisions.append(
-                        f"{name} t={data.time:.3f} s: {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, hg)} "
-                        f"touched {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, other)} at "
-                        f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm")
-                if in_grasp and other in obj_g and hg in finger_of:
-                    mujoco.mj_contactForce(model, data, i, f6)
-                    tot[finger_of[hg]] += float(f6[0])
-                    if hg in tip_g:
-                        max_pen = max(max_pen, -float(con.dist) / _MM)
-            peak = [max(peak[0], tot[0]), max(peak[1], tot[1])]
-
-            if name == "lift" and ref_p is None:
-                ref_p, ref_q = rel_pose()
-                q1 = data.qpos[qadr["finger1_slide"]] + data.qpos[qadr["finger2_slide"]]
-                closed_gap = plan.aperture_mm - q1 / _MM
-            if ref_p is not None:
-                p, q = rel_pose()
-                slip = max(slip, float(np.linalg.norm(p - ref_p)))
-                qd = np.empty(4)
-                qinv = np.empty(4)
-                mujoco.mju_negQuat(qinv, ref_q)
-                mujoco.mju_mulQuat(qd, qinv, q)
-                rot = max(rot, _quat_angle_deg(qd))
-
+            watch.after_step(phase.name)
             if step % trace_every == 0 or step == n_steps - 1:
                 _check_stable(data, t, messages)
                 if trace is not None:
-                    trace.append(_frame(model, data, name, obj_bid, wrist_bid, tip_g, hand_g,
-                                        obj_g, table_g, qadr))
+                    trace.append(_frame(scene, phase.name))
         _check_stable(data, t_end, messages)
     finally:
         mujoco.set_mju_user_warning(prev_handler)
 
-    lift = float(obj_grasp_pt()[2]) - z_rest
+
+def _judge(scene: _Scene, watch: _Watch, plan: _Plan, cfg: MujocoHandConfig,
+           trace: list[TraceFrame] | None, wall0: float) -> GraspExecution:
+    """Lifted and held? The object must rise with the hand, and slip and turn less than the limits."""
+    lift = float(watch.obj_grasp_pt()[2]) - watch.z_rest
     lift /= _MM
+    slip, rot, peak, collisions = watch.slip, watch.rot, watch.peak, watch.collisions
     reasons = []
     if max(peak) <= 0.0:
         reasons.append("the fingers never touched the object while closing")
@@ -859,16 +954,15 @@ def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: 
         success=success, reason=reason, lift_mm=lift, slip_mm=slip, rotation_deg=rot,
         peak_contact_force_n=[float(peak[0]), float(peak[1])],
         collision_on_descent=bool(collisions), collision_detail=collisions,
-        aperture_mm=plan.aperture_mm, d_mm=plan.d_mm, closed_gap_mm=closed_gap,
+        aperture_mm=plan.aperture_mm, d_mm=plan.d_mm, closed_gap_mm=watch.closed_gap,
         finger_offset_mm=abs(plan.lateral_mm[1] - plan.lateral_mm[0]),
-        max_penetration_mm=max_pen, object_mass_kg=obj_mass, sim_time_s=float(data.time),
-        wall_time_ms=(time.perf_counter() - wall0) * 1e3, trace=trace)
+        max_penetration_mm=watch.max_pen, object_mass_kg=float(scene.model.body_mass[scene.obj_bid]),
+        sim_time_s=float(scene.data.time), wall_time_ms=(time.perf_counter() - wall0) * 1e3, trace=trace)
 
 
-
-def _frame(model: mujoco.MjModel, data: mujoco.MjData, phase: str, obj_bid: int,
-           wrist_bid: int, tip_g: tuple[int, int], hand_g: set[int], obj_g: set[int],
-           table_g: int, qadr: dict[str, int]) -> TraceFrame:
+def _frame(scene: _Scene, phase: str) -> TraceFrame:
+    """The trace sample of this instant: poses, tips, and every contact of the hand or the object."""
+    model, data, hand_g, obj_g = scene.model, scene.data, scene.hand_g, scene.obj_g
     f6 = np.zeros(6)
     contacts = []
     for i in range(data.ncon):
@@ -880,11 +974,11 @@ def _frame(model: mujoco.MjModel, data: mujoco.MjData, phase: str, obj_bid: int,
         frame = con.frame.reshape(3, 3)  # rows: normal, tangent 1, tangent 2 (world)
         contacts.append(ContactSample(
             pos_mm=con.pos / _MM, normal=frame[0].copy(), force_n=frame.T @ f6[:3],
-            geom1=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g1),
-            geom2=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g2)))
+            geom1=scene.geom_name(g1), geom2=scene.geom_name(g2)))
+    tip_g = scene.tip_g
     return TraceFrame(
         t_s=float(data.time), phase=phase,
-        object_pos_mm=data.xpos[obj_bid] / _MM, object_quat_wxyz=data.xquat[obj_bid].copy(),
+        object_pos_mm=data.xpos[scene.obj_bid] / _MM, object_quat_wxyz=data.xquat[scene.obj_bid].copy(),
         tip_pos_mm=np.stack([data.geom_xpos[tip_g[0]], data.geom_xpos[tip_g[1]]]) / _MM,
-        wrist_pos_mm=data.xpos[wrist_bid] / _MM,
-        wrist_yaw_deg=math.degrees(float(data.qpos[qadr["arm_yaw"]])), contacts=contacts)
+        wrist_pos_mm=data.xpos[scene.wrist_bid] / _MM,
+        wrist_yaw_deg=math.degrees(float(data.qpos[scene.qadr["arm_yaw"]])), contacts=contacts)
