@@ -18,10 +18,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
 
 from softgrasp.errors import ConfigError
 
-__all__ = ["ConvexPiece", "SceneObject", "build_object", "PAPER_OBJECTS"]
+__all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "PAPER_OBJECTS"]
 
 PAPER_OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
 _CURVE_SEGMENTS = 2048  # chord error 18 mm * (1 - cos(pi/2048)) = 2e-5 mm
@@ -86,13 +87,33 @@ def _ccw(poly: np.ndarray) -> np.ndarray:
     return poly if area2 > 0 else poly[::-1]
 
 
-def _convex_pieces(poly: np.ndarray) -> list[np.ndarray]:
-    """Split a simple polygon into convex CCW pieces (itself when convex)."""
-    shp = Polygon(poly)
-    if shp.convex_hull.area - shp.area <= 1e-9 * max(shp.area, 1.0):
-        return [poly]
+#: a polygon counts as convex when its convex hull is larger by at most this share of its
+#: area (and a triangle of its decomposition is kept when larger than it)
+_CONVEX_REL_TOL = 1e-9
+
+
+def convex_pieces(ring: np.ndarray) -> list[np.ndarray]:
+    """Convex CCW pieces whose union is the simple CCW polygon ``ring`` (K, 2), not closed.
+
+    ``[ring]`` itself when it is convex, else triangles: a constrained Delaunay
+    triangulation keeps every polygon edge, so the pieces tile the section exactly.
+    (Fewer, larger pieces would be faster.)  The one decomposition of a section: the
+    renderer's pieces (:func:`build_object`) and the MuJoCo hand's object meshes
+    (MuJoCo collides a mesh as its convex hull) both come from here.
+    """
+    shp = Polygon(ring)
+    # Relative to the area: for a convex polygon the hull's excess is the rounding noise
+    # of two area sums, which grows with them.  Of the two tests there were (the
+    # renderer's 1e-9 · max(area, 1 mm²), the hand's 1e-9 · area) this keeps the floor,
+    # so a section under 1 mm² is not split on rounding alone; at 1 mm² and more (every
+    # section build_object accepts, every object the hand is given) the two agree.
+    tol = _CONVEX_REL_TOL * max(shp.area, 1.0)
+    if shp.convex_hull.area - shp.area <= tol:
+        return [ring]
     tris = shapely.constrained_delaunay_triangles(shp)
-    return [_ccw(np.asarray(t.exterior.coords)[:-1]) for t in shapely.get_parts(tris)]
+    # GEOS returns the triangles clockwise; a sliver of (almost) collinear vertices has
+    # no area to contribute and would only give a piece without an inside.
+    return [np.asarray(orient(t, 1.0).exterior.coords)[:-1] for t in shapely.get_parts(tris) if t.area > tol]
 
 
 def _validate_polygon(verts: np.ndarray, key: str) -> Polygon:
@@ -141,7 +162,7 @@ def build_object(cfg) -> SceneObject:
         _validate_polygon(verts, "object.vertices_mm")
         poly = _ccw(place(verts))
         corners = np.ones(len(poly), bool)
-        pieces = [ConvexPiece(*_halfplanes(p)) for p in _convex_pieces(poly)]
+        pieces = [ConvexPiece(*_halfplanes(p)) for p in convex_pieces(poly)]
     elif kind in ("circle", "ellipse"):
         if kind == "circle":
             a = b = float(cfg.radius_mm)

@@ -50,6 +50,7 @@ from shapely.geometry.polygon import orient
 
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.grasp_quality import DEFAULT_PATCH_RADIUS_MM, soft_contact_torsion_mm
+from softgrasp.objects import convex_pieces
 
 __all__ = [
     "MujocoHandConfig",
@@ -402,22 +403,6 @@ def tip_centres_mm(contacts_mm: np.ndarray, normals_out: np.ndarray,
     return np.asarray(contacts_mm, float) + tip_radius_mm * np.asarray(normals_out, float)
 
 
-def _convex_pieces(poly: Polygon) -> list[np.ndarray]:
-    """Convex CCW pieces whose union is the polygon: itself if convex, else triangles."""
-    ring = _ring(poly)
-    if poly.convex_hull.area - poly.area <= 1e-9 * poly.area:
-        return [ring]
-    # MuJoCo collides a mesh as its convex hull, so a non-convex prism must be split.
-    # A constrained Delaunay triangulation keeps every polygon edge, so the pieces tile
-    # the section exactly; triangles are convex. (Fewer, larger pieces would be faster.)
-    tris = shapely.constrained_delaunay_triangles(Polygon(ring))
-    pieces = []
-    for tri in shapely.get_parts(tris):
-        if tri.area > 1e-9 * poly.area:
-            pieces.append(np.asarray(orient(tri, 1.0).exterior.coords)[:-1])
-    return pieces
-
-
 def _prism_mesh(ring_m: np.ndarray, height_m: float) -> tuple[list[float], list[int]]:
     """Vertices and outward-wound triangles of a convex prism over a CCW ring (metres)."""
     k = len(ring_m)
@@ -527,7 +512,7 @@ def _build(poly: Polygon, height_mm: float, plan: _Plan, cfg: MujocoHandConfig
     # --- object: the true prism, body frame at the section centroid on the table.
     obj = wb.add_body(name="object", pos=[plan.centroid[0] * _MM, plan.centroid[1] * _MM, 0.0])
     obj.add_freejoint(name="object_free")
-    for i, piece in enumerate(_convex_pieces(poly)):
+    for i, piece in enumerate(convex_pieces(_ring(poly))):
         verts, faces = _prism_mesh((piece - plan.centroid) * _MM, height_mm * _MM)
         spec.add_mesh(name=f"object_mesh{i}", uservert=verts, userface=faces)
         # Friction here only matters against the table: fingertip geoms have priority,
