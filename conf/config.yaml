@@ -30,6 +30,30 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  help:
+    app_name: softgrasp
+    header: |-
+      python -m softgrasp run [overrides]: one run of the pipeline (capture, segment, scan, cones, hull,
+      edges, grasp, execute, metrics), writing result.json, run.rrd and plots/ into its run folder.
+
+      Examples:
+        python -m softgrasp run object=tri_prism n=36 k2=0.01 noise=paper
+        python -m softgrasp run pipeline=oracle object=tri_prism k2=0.001 execute=dryrun
+        python -m softgrasp run --multirun k2=0.001,0.01 hydra/launcher=cores
+        python -m softgrasp run --cfg job        (print the composed config)
+    footer: |-
+      A stage is replaced by its _target_ (segment._target_=mylab.MySegment) or inserted in
+      pipeline.stages: docs/extending.md. Old names (perception=oracle, ...) still work, with a note.
+    template: |-
+      ${hydra.help.header}
+
+      Config groups (group=option):
+      ${softgrasp_groups:}
+
+      The composed config (override any key: key=value; add one: +key=value):
+
+      $CONFIG
+      ${hydra.help.footer}
   callbacks:
     summary:  # at the end of a multirun: summary.parquet / summary.csv in the sweep folder
       _target_: softgrasp.sweeps.callback.SummaryCallback

@@ -1,6 +1,6 @@
 """Issue 6's experiment over a range of μ_f: face–face vs vertex–face grasp in MuJoCo.
 
-Runs the full pipeline (``object=tri_prism perception=oracle execute=mujoco``) for the
+Runs the full pipeline (``object=tri_prism pipeline=oracle execute=mujoco``) for the
 face–face grasp (k2 = 0.001) and the vertex–face grasp (k2 = 0.01) at each μ_f, writes
 a plot (held/slipped, lift, slip vs μ_f) and prints a markdown table.
 
@@ -37,7 +37,7 @@ def run_all(mus: list[float]) -> dict:
         for k2 in GRASPS.values():
             for mu in mus:
                 cfg = compose("config", overrides=[
-                    "object=tri_prism", "perception=oracle", "execute=mujoco", f"k2={k2}",
+                    "object=tri_prism", "pipeline=oracle", "execute=mujoco", f"k2={k2}",
                     f"execute.friction={mu}", "recording.enabled=false", "execute.record_trace=false"])
                 res = run_pipeline(cfg, Path(tmp) / f"{k2}_{mu}", progress=False)
                 out[k2, mu] = res

@@ -1,4 +1,4 @@
-"""Command line: ``python -m softgrasp <command> [args]`` (also the ``softgrasp`` script).
+"""Command line: python -m softgrasp <command> [args]  (also the softgrasp script).
 
 Commands:
   run        one pipeline run (a Hydra app: overrides, --multirun, --cfg job, --help)
@@ -7,6 +7,8 @@ Commands:
   report     rebuild a sweep's summary table and plots
   bench      time every stage against baselines
   reproduce  the paper's results
+
+python -m softgrasp <command> --help says more about each.
 """
 
 from __future__ import annotations
@@ -157,14 +159,30 @@ def _precheck(argv: list[str]) -> None:
         GlobalHydra.instance().clear()
 
 
+def _option_list() -> str:
+    """The config groups and their options, as run --help lists them (schemas left out)."""
+    root = Path(config_dir())
+    rows = []
+    for d in sorted(p for p in root.iterdir() if p.is_dir() and p.name != "hydra"):
+        opts = sorted(f.stem for f in d.glob("*.yaml"))
+        if opts:
+            rows.append(f"  {d.name + ':':<10} {', '.join(opts)}")
+    launchers = sorted(f.stem for f in (root / "hydra" / "launcher").glob("*.yaml"))
+    rows.append(f"  {'hydra/launcher:':<10} basic (default), {', '.join(launchers)}")
+    return "\n".join(rows)
+
+
 def _run(argv: list[str]) -> int:
     import hydra
+    from omegaconf import OmegaConf
 
     from softgrasp.migrate import translate
 
     from softgrasp.config import register_configs
 
     register_configs()
+    if not OmegaConf.has_resolver("softgrasp_groups"):
+        OmegaConf.register_new_resolver("softgrasp_groups", _option_list)
     argv, notes = translate(argv)
     for note in notes:
         print(f"softgrasp: note: {note}", file=sys.stderr)

@@ -23,7 +23,10 @@ from omegaconf import OmegaConf
 from shapely.geometry import MultiPoint, Point, Polygon
 
 from softgrasp.camera.model import CameraModel
-from softgrasp.config import EdgeFilterConfig, GraspConfig, PerceptionConfig
+from softgrasp.stages.edge_filter import PivotEdges
+from softgrasp.stages.grasp_score import PaperCriterion
+from softgrasp.stages.scan import CoverageScan
+from softgrasp.stages.segment import RednessSegment
 from softgrasp.hardware.sim.render import Scene, render_view
 from softgrasp.hardware.sim.rig import apply_image_noise
 from softgrasp.objects import build_object
@@ -55,9 +58,9 @@ PHASES = (Phase.explicit, Phase.generate)
 FAST = settings(max_examples=40, deadline=None, database=None, derandomize=True, phases=PHASES)
 SLOW = settings(max_examples=6, deadline=None, database=None, derandomize=True, phases=PHASES,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-EDGES = OmegaConf.structured(EdgeFilterConfig())
-GRASP = OmegaConf.structured(GraspConfig())
-PERCEPTION = OmegaConf.structured(PerceptionConfig())
+EDGES = PivotEdges()
+GRASP = PaperCriterion()
+SEGMENT, SCAN = RednessSegment(), CoverageScan()
 # One pixel of the default camera's scan circle (r = 70 px) spans 0.82° of bearing; the scan
 # places edges to a few hundredths of a pixel (README: std 0.012°).  A quarter pixel is the
 # tolerance a silhouette line may cut into the truth.
@@ -155,8 +158,8 @@ def test_image_based_hull_contains_the_truth_up_to_the_pixel_tolerance(section, 
         pose = (200 * np.cos(ai), 200 * np.sin(ai), _Z, float(np.rad2deg(ai) + 90.0 + 180.0))
         img = apply_image_noise(render_view(_CAM, scene, pose), OmegaConf.create(
             {"blur_sigma_px": 0, "pixel_sigma": 0, "salt_pepper": 0}), rng)
-        s = segment(img, PERCEPTION.segment)
-        sc = scan_view(s.mask, s.score, _CAM, PERCEPTION.scan, view=i, image_bgr=img)
+        s = segment(img, SEGMENT)
+        sc = scan_view(s.mask, s.score, _CAM, SCAN, view=i, image_bgr=img)
         cones.append(cone_from_pixels(_CAM, pose, sc.p_s, sc.p_e, i))
         dist.append(np.hypot(*(obj.polygon - pose[:2]).T).max())
     hull = visual_hull(cones)
@@ -212,7 +215,7 @@ def test_alpha_in_range_and_chosen_J_is_the_curve_minimum(hv, k1, k2, capture):
     V, real = hv
     if k1 == 0 and k2 == 0:
         k1 = 1.0
-    cfg = OmegaConf.structured(GraspConfig(vertex_capture_mm=capture))
+    cfg = PaperCriterion(vertex_capture_mm=capture)
     g = score_grasp(V, real, k1, k2, cfg)
     assert 0.0 <= g.alpha_deg <= 90.0
     assert np.all((g.alphas_deg >= 0.0) & (g.alphas_deg <= 90.0))

@@ -193,6 +193,14 @@ def _accepted(cls, kwargs: dict) -> tuple[dict, list[str]]:
     return {k: v for k, v in kwargs.items() if k in names}, [k for k in kwargs if k not in names]
 
 
+def _params(cls) -> list[str]:
+    try:
+        return [p.name for p in inspect.signature(cls).parameters.values()
+                if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    except (TypeError, ValueError):
+        return []
+
+
 def build_stage(node: Any, key: str, kind: type = Stage, ctx: RunContext | None = None) -> Any:
     """Instantiate the stage configured at ``key`` (a config node with ``_target_``).
 
@@ -205,13 +213,21 @@ def build_stage(node: Any, key: str, kind: type = Stage, ctx: RunContext | None 
     from hydra.utils import instantiate
     from omegaconf import DictConfig, OmegaConf
 
+    schema_keys: set[str] = set()
     if isinstance(node, DictConfig):
+        schema = OmegaConf.get_type(node)
+        if dataclasses.is_dataclass(schema):
+            schema_keys = {f.name for f in dataclasses.fields(schema)}
         node = OmegaConf.to_container(node, resolve=True)
     if not isinstance(node, dict) or "_target_" not in node:
         raise ConfigError(key, f"a stage needs a config node with a '_target_', got {node!r}")
     kwargs = {k: v for k, v in node.items() if k != "_target_"}
     cls = _import_target(node["_target_"], key)
     kwargs, dropped = _accepted(cls, kwargs)
+    typos = [k for k in dropped if k not in schema_keys]
+    if typos:  # a key the user added for this class, which it does not take
+        raise ConfigError(f"{key}.{typos[0]}", f"{node['_target_']} takes no argument {typos[0]!r} "
+                                               f"(it takes: {', '.join(_params(cls)) or 'nothing'})")
     if dropped and ctx is not None:
         ctx.note(f"{key}: {node['_target_']} takes no {', '.join(dropped)} (keys of the option it replaces): "
                  "not passed")

@@ -20,7 +20,7 @@ from softgrasp.objects import build_object
 from softgrasp.stages.base import RunContext, build_stage, is_view_stage, stage_name
 from softgrasp.stages.capture import Capture
 
-__all__ = ["build_pipeline"]
+__all__ = ["build_pipeline", "build_capture"]
 
 
 def _node(cfg, entry: Any, i: int) -> tuple[str, Any]:
@@ -60,9 +60,10 @@ def build_pipeline(cfg, ctx: RunContext) -> list:
     entries = cfg.pipeline.stages
     if not entries:
         raise ConfigError("pipeline.stages", "is empty: a run needs at least one stage")
-    built = []
+    built, keys = [], []
     for i, entry in enumerate(entries):
         key, node = _node(cfg, entry, i)
+        keys.append((key, node))
         stage = _capture(cfg, node, key) or build_stage(node, key, ctx=ctx)
         if stage_name(stage, key) != getattr(stage, "name", None):
             try:
@@ -74,12 +75,24 @@ def build_pipeline(cfg, ctx: RunContext) -> list:
         ctx.scene_object = build_object(cfg.object)
     ctx.hand = next((s for s in built if callable(getattr(s, "feasible", None))), None)
     steps: list = []
-    for s in built:
+    for (key, _), s in zip(keys, built):
         if is_view_stage(s):
-            if not (steps and isinstance(steps[-1], list)):
+            if not steps or not (isinstance(steps[-1], list) or isinstance(steps[-1], Capture)):
+                raise ConfigError(key, f"{type(s).__name__} is a view stage (called once per view): in "
+                                       "pipeline.stages it must stand in the block right after the capture")
+            if not isinstance(steps[-1], list):
                 steps.append([])
             steps[-1].append(s)
         else:
             steps.append(s)
     return steps
 
+
+
+def build_capture(cfg) -> Capture:
+    """The capture stage of ``cfg.capture`` alone (for ``record``: the views without perception)."""
+    stage = _capture(cfg, cfg.capture, "capture")
+    if stage is None:
+        raise ConfigError("capture._target_", f"{cfg.capture.get('_target_')!r} is not a capture rig "
+                                              "(a softgrasp.hardware.base.CaptureRig)")
+    return stage

@@ -111,7 +111,7 @@ def _common_point(lines: np.ndarray) -> np.ndarray:
 
 
 def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResult:
-    """Label every hull vertex real or fake.  ``cfg`` is an EdgeFilterConfig.
+    """Label every hull vertex real or fake.  ``cfg`` is a PivotEdges (or anything with its fields).
 
     vertices: (m, 2) CCW hull vertices, mm; lines: (L, 4) every view's silhouette
     lines.  Consecutive vertices closer than 2·tol form one cluster (one corner).

@@ -194,7 +194,7 @@ def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
 def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float, cfg,
                 centroid: np.ndarray | None = None, face_normals: np.ndarray | None = None,
                 feasible=None) -> GraspResult:
-    """Choose the line through the centroid that minimises J.  ``cfg`` is a GraspConfig.
+    """Choose the line through the centroid that minimises J.  ``cfg`` is a PaperCriterion (or anything with normalize, grid, vertex_capture_mm).
 
     ``feasible(contacts (2, 2), normals_in (2, 2)) -> bool``, when given, rejects lines the
     hand cannot execute (too wide, or the open fingers hit the hull on the way down):

@@ -15,8 +15,9 @@ Columns (see docs/sweeps.md):
                                  corrupt (an unreadable result.json or overrides.yaml),
                                  not_started (a job of multirun.yaml that has no folder yet)
     object, n, k1, k2, seed,     the run's identity from .hydra/config.yaml (when not an
-    noise, perception, execute,  override already); ``noise``, ``perception``, ``execute``
-    execute.friction             are the group options' names
+    noise, pipeline, execute,    override already); ``noise``, ``pipeline``, ``execute``,
+    scan, segment,               ``scan``, ``segment`` are the group options' names (the last
+    execute.friction             three from .hydra/hydra.yaml's runtime choices)
     metrics.*, grasp.*, hull.*,  the scalar leaves of result.json under those keys, dotted
     edges.*, execute.*,          (``grasp.contact_kinds`` joined: ``vertex-face``)
     timings_ms.*
@@ -50,8 +51,10 @@ SUMMARY_PARQUET, SUMMARY_CSV = "summary.parquet", "summary.csv"
 OK, MISSING, CORRUPT, NOT_STARTED = "ok", "missing", "corrupt", "not_started"
 _SECTIONS = ("metrics", "grasp", "hull", "edges", "execute", "timings_ms")
 _IDENTITY = (("object", ("object", "name")), ("n", ("n",)), ("k1", ("k1",)), ("k2", ("k2",)),
-             ("seed", ("seed",)), ("noise", ("noise", "name")), ("perception", ("perception", "name")),
-             ("execute", ("execute", "name")), ("execute.friction", ("execute", "friction")))
+             ("seed", ("seed",)), ("noise", ("noise", "name")), ("pipeline", ("pipeline", "name")),
+             ("execute.friction", ("execute", "friction")))
+#: group columns whose option's name only Hydra's record of the choices holds (.hydra/hydra.yaml)
+_CHOICES = ("execute", "scan", "segment")
 _BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 
 try:  # the C loader is ~10x faster on 200 config files
@@ -178,6 +181,16 @@ def _read_job(sweep_dir: Path, job: Path) -> tuple[dict, list[str], list[str]]:
         pass
     except Exception as e:  # noqa: BLE001
         problems.append(f".hydra/config.yaml: {_first_line(e)}")
+    try:
+        choices = ((_load_yaml(job / ".hydra" / "hydra.yaml") or {}).get("hydra", {}).get("runtime", {})
+                   .get("choices", {}))
+        for k in _CHOICES:
+            if isinstance(choices.get(k), str):
+                row.setdefault(k, choices[k])
+    except FileNotFoundError:
+        pass
+    except Exception as e:  # noqa: BLE001
+        problems.append(f".hydra/hydra.yaml: {_first_line(e)}")
     res_path = job / "result.json"
     if not res_path.is_file():
         row.update(status=MISSING, error_type=None,
@@ -301,7 +314,7 @@ def collect(sweep_dir: str | Path) -> pd.DataFrame:
         raise InputError(sweep_dir, "the sweep has no jobs")
     df = pd.DataFrame(rows)
     head = ["job", "job_num", *keys, "status", "error_type", "error"]
-    ident = [c for c, _ in _IDENTITY if c not in head]
+    ident = [c for c, _ in _IDENTITY if c not in head] + [c for c in _CHOICES if c not in head]
     for c in head + ident:
         if c not in df.columns:
             df[c] = None

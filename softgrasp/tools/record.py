@@ -66,8 +66,11 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
     from softgrasp.config import validate
     from softgrasp.io.dataset import PNG_SMALL, ViewRecord, _is_dataset, write_dataset
     from softgrasp.errors import InputError, StageError
-    from softgrasp.pipeline import _needs_object, _version, build_camera, build_rig
+    from softgrasp.camera.model import build_camera
     from softgrasp.objects import build_object
+    from softgrasp.results import softgrasp_version
+    from softgrasp.stages.base import RunContext
+    from softgrasp.stages.build import build_capture
     from softgrasp.stages.capture import capture_views
 
     t0 = time.perf_counter()
@@ -81,14 +84,16 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
             raise InputError(out, "exists, is not empty and is not a softgrasp dataset; refusing to overwrite it")
         if not overwrite:
             raise InputError(out, "is already a dataset; pass overwrite=true to replace it")
-    camera = build_camera(cfg)
-    obj = build_object(cfg.object) if _needs_object(cfg) else None
-    rig = build_rig(cfg, camera, obj)
+    capture = build_capture(cfg)
+    ctx = RunContext(camera=build_camera(cfg), z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
+                     capture=cfg.capture, progress=progress)
+    if capture.needs_scene_object:
+        ctx.scene_object = build_object(cfg.object)
+    rig = capture.build_rig(ctx)
     with rig:
         caps = capture_views(rig, int(cfg.n), int(cfg.capture.retries), progress=progress)
-        true_poses = None
-        if hasattr(rig, "true_pose"):
-            true_poses = {c.view: rig.true_pose(c.view, c.frame.pose).as_tuple() for c in caps if c.frame}
+        true = {c.view: rig.true_pose(c.view, c.frame.pose) for c in caps if c.frame}
+        true_poses = {v: p.as_tuple() for v, p in true.items()} if all(p is not None for p in true.values()) else None
     kept = [c for c in caps if c.frame is not None]
     skipped = [(c.view, c.error) for c in caps if c.frame is None]
     if not kept:
@@ -98,7 +103,7 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
              for c in kept]
     truth = rig.truth
     provenance = {
-        "command": command, "backend": str(cfg.capture._target_), "softgrasp_version": _version(),
+        "command": command, "backend": str(cfg.capture._target_), "softgrasp_version": softgrasp_version(),
         "recorded_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "n_planned": int(cfg.n), "seed": int(cfg.seed), "noise": str(cfg.noise.name),
         "skipped": [{"view": int(v), "error": str(e)} for v, e in skipped],

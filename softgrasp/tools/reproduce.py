@@ -28,11 +28,10 @@ import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from softgrasp.io.atomic import write_bytes, write_json, write_text  # noqa: E402
-from softgrasp.config import GraspConfig  # noqa: E402
 from softgrasp.errors import SoftgraspError  # noqa: E402
 from softgrasp.viz.plots import figure_png  # noqa: E402
 from softgrasp.viz.recording import RunRecorder  # noqa: E402
-from softgrasp.stages.grasp_score import score_grasp  # noqa: E402
+from softgrasp.stages.grasp_score import PaperCriterion, score_grasp  # noqa: E402
 
 __all__ = ["main", "fig10", "switch_k2", "hull_figures", "rect_curves"]
 
@@ -46,7 +45,7 @@ POSE = ["object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17"]
 
 
 def _grasp(k2: float, poly: np.ndarray = TRIANGLE):
-    return score_grasp(poly, np.ones(len(poly), bool), 1.0, k2, OmegaConf.structured(GraspConfig()))
+    return score_grasp(poly, np.ones(len(poly), bool), 1.0, k2, PaperCriterion(k1=1.0, k2=k2))
 
 
 def _is_vertex_grasp(k2: float) -> bool:

@@ -17,21 +17,17 @@ import subprocess
 import sys
 
 import pytest
-from hydra import compose, initialize_config_dir
-
-import softgrasp.__main__
-import softgrasp.config
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.pipeline import run_pipeline
 from softgrasp.viz.recording import read_entity_paths
 
-BASE = ["object=tri_prism", "perception=oracle", "execute=mujoco"]
+from ..conftest import compose_cfg
+
+BASE = ["object=tri_prism", "pipeline=oracle", "execute=mujoco"]
 
 
 def cfg_for(*overrides: str):
-    softgrasp.config.register_configs()
-    with initialize_config_dir(config_dir=softgrasp.__main__.config_dir(), version_base="1.3"):
-        return compose("config", overrides=[*BASE, *overrides])
+    return compose_cfg([*BASE, *overrides])
 
 
 def run(tmp_path, *overrides: str) -> dict:
@@ -142,10 +138,11 @@ def test_collision_is_reported_and_optionally_rejected(tmp_path) -> None:
     [
         ("execute.friction=0", "execute.friction"),
         ("execute.friction=-1", "execute.friction"),
-        ("execute.clearance_mm=0", "execute.clearance_mm"),  # the hand's approach_clearance_mm
+        ("execute.clearance_mm=0", "execute.clearance_mm"),
         ("execute.condim=5", "execute.condim"),
         ("execute.solref_timeconst_s=0.003", "execute.solref_timeconst_s"),
-        ("+execute.extra.no_such_knob=1", "execute.extra.no_such_knob"),
+        ("+execute.no_such_knob=1", "execute.no_such_knob"),
+        ("+execute.extra.no_such_knob=1", "execute.no_such_knob"),  # the old spelling, translated
     ],
 )
 def test_bad_physics_input_names_the_key(tmp_path, override: str, key: str) -> None:

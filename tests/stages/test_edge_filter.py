@@ -2,14 +2,14 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from softgrasp.config import EdgeFilterConfig
+from softgrasp.stages.edge_filter import PivotEdges as EdgeFilterConfig
 from softgrasp.objects import build_object
 from softgrasp.stages.evaluate import exact_cone_hull
 from softgrasp.stages.edge_filter import filter_edges, turning_angles
 
 from ..conftest import circle_positions
 
-CFG = OmegaConf.structured(EdgeFilterConfig())
+CFG = EdgeFilterConfig()
 
 
 def obj(**kw):

@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 
-from softgrasp.config import GraspConfig
+from softgrasp.stages.grasp_score import PaperCriterion as GraspConfig
 from softgrasp.stages.grasp_score import evaluate_lines, paper_angle_deg, polar_radius, score_grasp
 
-CFG = OmegaConf.structured(GraspConfig())
+CFG = GraspConfig()
 TRI = np.array([[0.0, 0.0], [67.0, 0.0], [0.0, 67.0]])  # the paper's right isosceles triangle
 
 

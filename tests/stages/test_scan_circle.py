@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 
 from softgrasp.camera.model import CameraModel
-from softgrasp.config import ScanConfig, SegmentConfig
+from softgrasp.stages.scan import BinaryScan, CoverageScan, CrossingScan
+from softgrasp.stages.segment import RednessSegment as SegmentConfig
 from softgrasp.errors import StageError
 from softgrasp.hardware.sim.render import SUBSAMPLE_OFFSETS
 from softgrasp.stages.scan.circle import _curve_points, _fit_edge_line, _median, _unmix, find_arcs, scan_view
@@ -33,7 +33,8 @@ def sector_image(arcs_deg, colour=OBJ, r_in=40.0, r_out=110.0):
 
 def run_scan(img, **kw):
     seg = segment(img, SegmentConfig())
-    return scan_view(seg.mask, seg.score, CAM, OmegaConf.structured(ScanConfig(**kw)), view=7, image_bgr=img)
+    method = {"coverage": CoverageScan, "crossing": CrossingScan, "binary": BinaryScan}[kw.pop("method", "coverage")]
+    return scan_view(seg.mask, seg.score, CAM, method(**kw), view=7, image_bgr=img)
 
 
 @pytest.mark.parametrize("a,b", [(30.0, 47.3), (200.25, 215.0), (351.7, 8.4), (359.95, 12.0)])

@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from softgrasp.config import SegmentConfig
+from softgrasp.stages.segment import RednessSegment as SegmentConfig
 from softgrasp.stages.segment.redness import _disk, redness, segment
 
 

@@ -44,7 +44,7 @@ def plan_grasp(contacts: np.ndarray, normals_in: np.ndarray, hull: Polygon, gras
 
     The tip centres sit a tip radius out along each contact's normal, so the contact
     points themselves fall on the planned line (docs/physics.md).  ``cfg`` is an
-    ExecuteConfig (tip_radius_mm, open_margin_mm, clearance_mm, lift_mm).
+    execute stage (tip_radius_mm, open_margin_mm, clearance_mm, lift_mm).
     """
     c1, c2 = np.asarray(contacts, float)
     n1, n2 = np.asarray(normals_in, float)

@@ -94,7 +94,7 @@ def _read(cfg, keys: tuple[str, ...]) -> list:
 
 
 def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
-    """Threshold, open, close, drop small blobs.  ``cfg`` is a SegmentConfig.
+    """Threshold, open, close, drop small blobs.  ``cfg`` is a RednessSegment (or anything with its fields).
 
     >>> img = np.zeros((20, 20, 3), np.uint8); img[5:15, 5:15] = (30, 30, 200)
     >>> int(segment(img, type("C", (), dict(red_threshold=40, open_px=1, close_px=1, min_area_px=5))).mask.sum())
