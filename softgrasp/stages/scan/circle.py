@@ -393,13 +393,47 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     if obj_reach < lv0 + 1.0:
         return out
     win = int(np.ceil(p.window_px + lv1 + 1))
-    K = 2 * win + 1
     # each scan point with θ + 1e-4 (the curve's direction) and θ + 1e-6 (Newton's first step)
     qq = _curve_points(cam, theta0[:, None] + _PROBE)  # (E, 3, 2)
-    h, w = image.shape[:2]
-    rows_of, setup = [], []
-    base_y, base_x, step_y, step_x, sides = [], [], [], [], []
-    for m, ((qx, qy), (px, py), _) in enumerate(qq.tolist()):
+    setup, rows = _edge_rows(qq, into, image.shape[:2], win)
+    if not rows.where:
+        return out
+    pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach)
+    lines = {m: _fit_edge_line(*pts[m]) for m in range(E) if len(pts[m][0]) >= 3}
+    lines = {m: ln for m, ln in lines.items() if ln is not None}
+    if not lines:
+        return out
+    th, root = _curve_on_lines(cam, qq, theta0, lines, setup)
+    for m in lines:
+        if abs(th[m] - theta0[m]) <= p.window_px / max(setup[m][1] / 1e-4, 1e-9):
+            out[m] = (float(th[m]), root[m])
+    return out
+
+
+@dataclass
+class _EdgeRows:
+    """The pixel rows (or columns) read around the edges: one entry per row in each list."""
+
+    where: list[tuple[int, int, int, float]] = field(default_factory=list)  # (edge, row, first pixel, edge's x)
+    base_y: list[int] = field(default_factory=list)  # image index of the row's first pixel
+    base_x: list[int] = field(default_factory=list)
+    step_y: list[int] = field(default_factory=list)  # 0/1: along x (a row) or y (a column)
+    step_x: list[int] = field(default_factory=list)
+    sides: list[float] = field(default_factory=list)  # +1 where the object is at larger pixel index
+
+
+def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], win: int
+               ) -> tuple[list[tuple[bool, float, bool]], _EdgeRows]:
+    """Per edge (rows or columns, |dq/dθ|·1e-4 px, object to the right), and the rows around it.
+
+    Rows when the edge crosses them more squarely than columns; six of them around the
+    scan point, each centred where the edge (perpendicular to the curve) crosses it
+    and 2·win + 1 pixels long, those running off the image left out.
+    """
+    h, w = shape
+    setup: list[tuple[bool, float, bool]] = []
+    found = _EdgeRows()
+    for m, ((qx, qy), (px, py), _) in enumerate(np.asarray(qq).tolist()):
         dx, dy = px - qx, py - qy
         nd = math.hypot(dx, dy)
         tx, ty = dx / nd, dy / nd  # direction of increasing θ; the object lies at into·t
@@ -414,54 +448,75 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
             j0 = int(round(xc)) - win
             if i < 0 or i >= n_along or j0 < 0 or j0 + 2 * win >= n_across:
                 continue
-            rows_of.append((m, i, j0, xc))
-            base_y.append(i if rows else j0)
-            base_x.append(j0 if rows else i)
-            step_y.append(0 if rows else 1)
-            step_x.append(1 if rows else 0)
-            sides.append(1.0 if obj_right else -1.0)
-    if not rows_of:
-        return out
+            found.where.append((m, i, j0, xc))
+            found.base_y.append(i if rows else j0)
+            found.base_x.append(j0 if rows else i)
+            found.step_y.append(0 if rows else 1)
+            found.step_x.append(1 if rows else 0)
+            found.sides.append(1.0 if obj_right else -1.0)
+    return setup, found
+
+
+def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int, win: int,
+                   level_px: tuple[float, float], obj_reach: float) -> list[tuple[list, list]]:
+    """Per edge, the (across, along) pixel positions where its clean rows cross it.
+
+    Each row's colours are unmixed between the object's and the background's (medians
+    over the row's pixels well inside each); an edge with a row that lacks either
+    colour is not measured at all.
+    """
+    lv0, lv1 = level_px
+    K = 2 * win + 1
     ar = np.arange(K)
-    seg = image[np.array(base_y)[:, None] + np.array(step_y)[:, None] * ar,
-                np.array(base_x)[:, None] + np.array(step_x)[:, None] * ar].astype(np.float64)  # (R, K, 3)
-    _, _, j0s, xcs = zip(*rows_of)
-    near_obj = (np.array(j0s)[:, None] + ar - np.array(xcs)[:, None]) * np.array(sides)[:, None]
+    seg = image[np.array(rows.base_y)[:, None] + np.array(rows.step_y)[:, None] * ar,
+                np.array(rows.base_x)[:, None] + np.array(rows.step_x)[:, None] * ar].astype(np.float64)  # (R, K, 3)
+    _, _, j0s, xcs = zip(*rows.where)
+    near_obj = (np.array(j0s)[:, None] + ar - np.array(xcs)[:, None]) * np.array(rows.sides)[:, None]
     o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= obj_reach)
     b_sel = (-near_obj >= lv0 + 0.5) & (-near_obj <= lv1 + 1.5)
-    R = len(rows_of)
+    R = len(rows.where)
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
-    levels = lev.tolist()
-    has = (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist()
-    dead = [False] * E
-    use = []
-    for r, (m, *_) in enumerate(rows_of):
-        if has[r]:
-            o_r, b_r = levels[r], levels[R + r]
-            if math.dist(o_r, b_r) < 20 or math.hypot(*b_r) < 20:  # a row without the two colours:
-                dead[m] = True  # the edge is not measurable here
-            use.append(r)
-    use = [r for r in use if not dead[rows_of[r][0]]]
+    use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), rows.where, E)
+    pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
     if not use:
-        return out
+        return pts
     keep = near_obj[use] <= obj_reach
     c, resid = _unmix(seg[use], obj_col[use], bg_col[use])
     # a salt or pepper pixel (or another object) in a row: skip that row
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
     e = (-0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)).tolist()
-    pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
     for r, ok_r, e_r in zip(use, clean, e):
         if ok_r:
-            m, i, j0, _ = rows_of[r]
+            m, i, j0, _ = rows.where[r]
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
-    lines = {m: _fit_edge_line(*pts[m]) for m in range(E) if len(pts[m][0]) >= 3}
-    lines = {m: ln for m, ln in lines.items() if ln is not None}
-    if not lines:
-        return out
-    # Newton on: the curve point lies on the fitted edge line, all the edges at once
+    return pts
+
+
+def _measurable_rows(levels: list[list[float]], has: list[bool], where: list[tuple[int, int, int, float]],
+                     E: int) -> list[int]:
+    """The rows to unmix: those with pixels on both sides, of the edges whose every such row
+    shows two colours (at least 20 apart, the background's not black); ``levels`` are the
+    R rows' object colours, then their R background colours."""
+    R = len(where)
+    dead = [False] * E
+    use = []
+    for r, (m, *_) in enumerate(where):
+        if has[r]:
+            o_r, b_r = levels[r], levels[R + r]
+            if math.dist(o_r, b_r) < 20 or math.hypot(*b_r) < 20:  # a row without the two colours:
+                dead[m] = True  # the edge is not measurable here
+            use.append(r)
+    return [r for r in use if not dead[where[r][0]]]
+
+
+def _curve_on_lines(cam: CameraModel, qq: np.ndarray, theta0: np.ndarray, lines: dict[int, tuple[float, float]],
+                    setup: list[tuple[bool, float, bool]]) -> tuple[list[float], list[list[float] | None]]:
+    """θ where the scan curve meets each edge's fitted line (Newton, all the edges at once),
+    and the curve's pixel there (None where Newton did not settle in 8 steps)."""
+    E = len(theta0)
     todo = sorted(lines)
     th = theta0.tolist()
     root: list[list[float] | None] = [None] * E
@@ -484,10 +539,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
         todo = nxt
         if not todo:
             break
-    for m in lines:
-        if abs(th[m] - theta0[m]) <= p.window_px / max(setup[m][1] / 1e-4, 1e-9):
-            out[m] = (float(th[m]), root[m])
-    return out
+    return th, root
 
 
 def _fit_edge_line(x: list[float], y: list[float]) -> tuple[float, float] | None:
