@@ -232,7 +232,7 @@ def _check_camera(cfg) -> None:
     """The camera numbers: image size, D, tilt, and a scan curve that lies inside the image."""
     c = cfg.camera
     if c.get("file"):
-        return  # read and checked by softgrasp.camera.calibration.read_camera_file
+        return  # read and checked by softgrasp.camera.files.read_camera_file
     w, h = (int(v) for v in _numbers(cfg, "camera.image_size", 2, 16, 20000, integer=True))
     _numbers(cfg, "camera.D", 4)
     _numbers(cfg, "camera.tilt_rpy_deg", 3, -180, 180)

@@ -307,3 +307,18 @@ def test_report_on_a_half_written_sweep_says_so(basic, tmp_path, capsys):
     (d / "2" / "result.json").unlink()
     assert report.main([str(d)]) == 2
     _one_error(capsys, "no run of this sweep has finished")
+
+
+@pytest.mark.slow
+def test_the_new_groups_sweep_on_the_cores_launcher(tmp_path):
+    """pipeline=, scan=, execute= are plain groups: swept on joblib workers, named in the table."""
+    p, out = sweep(tmp_path, "sweep", ["hydra/launcher=cores", "hydra.launcher.n_jobs=2", "pipeline=oracle,camera",
+                                       "scan=binary", "object=tri_prism", "object.pose.x_mm=9", *FAST])
+    assert p.returncode == 0, p.stderr
+    df = collect(out).sort_values("pipeline")
+    assert list(df["pipeline"]) == ["camera", "oracle"] and set(df["status"]) == {"ok"}
+    assert set(df["scan"]) == {"binary"} and set(df["execute"]) == {"dryrun"}
+    cam = _result(out / df.iloc[0]["job"])
+    assert {v["scan_method"] for v in cam["views"]} == {"binary"} and cam["execute"]["backend"] == "dryrun"
+    oracle = _result(out / df.iloc[1]["job"])
+    assert oracle["views"] == [] and oracle["metrics"]["iou"] == pytest.approx(1.0, abs=1e-12)

@@ -562,7 +562,7 @@ def _fit_edge_line(x: list[float], y: list[float]) -> tuple[float, float] | None
 
 def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
               image_bgr: np.ndarray | None = None) -> ScanResult:
-    """Walk the scan curve of one view.  ``cfg`` is a ScanConfig; angles come back in radians.
+    """Walk the scan curve of one view.  ``cfg`` is a scan stage (CoverageScan, ...) or anything with its fields; angles in radians.
 
     mask and score come from ``segment``; with ``image_bgr`` the edges are placed by
     colour unmixing (shading-independent), without it by the score alone.
