@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
+
 from softgrasp.tools.bench import BASELINE_COLUMNS, STAGE_COLUMNS, main
 
 STAGES = ("render", "segment", "scan", "cones", "hull", "edge filter", "grasp score", "execute (MuJoCo)",
@@ -41,3 +43,44 @@ def test_quick_bench_writes_table_and_json(tmp_path, capsys):
 def test_bad_option_is_refused(capsys):
     assert main(["--repeats", "0"]) == 2
     assert "repeats" in capsys.readouterr().err
+
+
+def test_bench_times_the_pipelines_own_stage_objects():
+    """The bench builds its stages as a run does (build_pipeline), so the rows time the classes the
+    config names, and the grasp stage checks its lines against the run's hand (the execute stage)."""
+    from softgrasp.stages.base import RunContext
+    from softgrasp.tools.bench import POSE, ROWS, _compose, build_stages
+
+    cfg = _compose(POSE)
+    ctx = RunContext(camera=None, z_mm=float(cfg.capture.grasp_plane_z_mm), seed=0, capture=cfg.capture)
+    built = build_stages(cfg, ctx)
+    for key in ROWS:
+        cls = type(built[key])
+        assert f"{cls.__module__}.{cls.__qualname__}" == cfg[key]["_target_"], key
+    assert ctx.hand is built["execute"]
+    assert ctx.scene_object is not None
+
+
+def test_band_only_path_runs_the_same_stages_on_the_crop():
+    """perceive_band: the segment and scan stage objects on the crop give the whole image's angles."""
+    from softgrasp.baselines.band import band_crop, band_view, perceive_band, perceive_full
+    from softgrasp.hardware.sim.render import Scene, render_view
+    from softgrasp.hardware.sim.rig import circle_poses
+    from softgrasp.objects import build_object
+    from softgrasp.pipeline import build_camera
+    from softgrasp.stages.base import View, build_stage
+    from softgrasp.tools.bench import POSE, _compose
+
+    cfg = _compose(POSE)
+    seg, scan = build_stage(cfg.segment, "segment"), build_stage(cfg.scan, "scan")
+    cam = build_camera(cfg)
+    pose = circle_poses(cfg.capture.path, 12, float(cfg.capture.grasp_plane_z_mm))[3]
+    img = render_view(cam, Scene(build_object(cfg.object)), pose.as_tuple())
+    crop = band_crop(cam, scan, seg)
+    assert 0 < crop.fraction < 0.5
+    sub = band_view(View(index=3, image=img, pose=pose, camera=cam), crop)
+    assert sub.image.shape[:2] == (crop.camera.height, crop.camera.width) and sub.pose is pose
+    full_scan, full_cone = perceive_full(img, cam, pose, seg, scan, view=3)
+    band_scan, band_cone = perceive_band(img, crop, pose.as_tuple(), seg, scan, view=3)
+    assert abs(full_scan.theta_s - band_scan.theta_s) < 1e-9 and abs(full_scan.theta_e - band_scan.theta_e) < 1e-9
+    assert np.allclose(full_cone.dir_s, band_cone.dir_s, atol=1e-12) and full_cone.view == band_cone.view == 3

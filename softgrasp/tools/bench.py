@@ -14,8 +14,12 @@ image), and, in the same run, the baselines of :mod:`softgrasp.baselines`:
   cell is reported beside it);
 * the vectorised grasp score vs. a plain per-angle Python loop (checked equal).
 
-Each stage is timed over repeats (per-view stages: one repeat = one pass over the
-n views); the table gives the median per run, the spread (interquartile range) and,
+The stages timed are the run's own objects, built from the composed config by
+:func:`~softgrasp.stages.build.build_pipeline` as ``python -m softgrasp run`` builds
+them, and called as the pipeline calls them: a view stage ``stage(view)`` on each view
+(its result attached for the next), a run stage ``stage(x, ctx)``; the band-only path
+hands the same view stages the crop.  Each stage is timed over repeats (per-view
+stages: one repeat = one pass over the n views); the table gives the median per run, the spread (interquartile range) and,
 for per-view stages, the median per view.  Ratios are between medians measured in
 the same process minutes apart, so a shared, noisy machine slows both sides alike.
 bench.json is written atomically; --quick (n = 12, 640×480, 3 repeats) is a smoke test.
@@ -97,19 +101,107 @@ def scaled_camera(cam, width: int, height: int):
                             cx=(cam.cx + 0.5) * sx - 0.5, cy=(cam.cy + 0.5) * sy - 0.5)
 
 
-class _CallLog:
-    """Stands in for the RunRecorder during timing: keeps the calls to replay them later."""
+def _tot(*samples: list[float]) -> list[float]:
+    """Repeat-by-repeat sums of several stages' samples (a pipeline segment's cost per repeat)."""
+    return [sum(v) for v in zip(*samples)]
 
-    def __init__(self):
-        self.calls: list[tuple[str, tuple, dict]] = []
 
-    def __getattr__(self, name):
-        return lambda *a, **k: self.calls.append((name, a, k))
+# ------------------------------------------------------- the run's stages
+ROWS = {"segment": "segment", "scan": "scan", "cones": "cones", "hull": "hull", "edges": "edge filter",
+        "grasp": "grasp score", "execute": "execute (MuJoCo)"}  # pipeline.stages key -> the table's row
+VIEW_KEYS = ("segment", "scan", "cones")
+
+
+def build_stages(cfg, ctx) -> dict:
+    """The run's stage objects by their ``pipeline.stages`` key, built as a run builds them.
+
+    :func:`~softgrasp.stages.build.build_pipeline` also fills ``ctx`` as for a run: the scene
+    object and the hand (the execute stage, whose geometry the grasp stage checks its lines with).
+    """
+    from softgrasp.errors import ConfigError
+    from softgrasp.stages.build import build_pipeline
+
+    steps = build_pipeline(cfg, ctx)
+    flat = [s for step in steps for s in (step if isinstance(step, list) else [step])]
+    built = dict(zip((str(e) for e in cfg.pipeline.stages), flat))
+    missing = [k for k in (*ROWS, "metrics") if k not in built]
+    if missing:
+        raise ConfigError("pipeline.stages", f"the bench times the stages {list(ROWS)}; missing {missing}")
+    return built
+
+
+def _views(images, poses, cam) -> list:
+    """Fresh views as the capture hands them to the view stages (the rig's pose, the camera model)."""
+    from softgrasp.stages.base import View
+
+    return [View(index=i, image=img, pose=p, camera=cam, planned=p) for i, (img, p) in enumerate(zip(images, poses))]
+
+
+def _time_pass(stages: list, views: list, prepare=None) -> tuple[list[float], list[float], list]:
+    """One pass of the view stages over ``views``, each called as the pipeline calls it
+    (``stage(view)``, the result attached to the view for the next).
+
+    Returns each stage's summed wall and CPU time (ms) and the views with their results.
+    ``prepare`` turns a view into the one the stages see (the band-only path's crop); its
+    time counts to the first stage's, as it did when the crop was a slice before ``segment``.
+    """
+    wall, cpu, out = [0.0] * len(stages), [0.0] * len(stages), []
+    for view in views:
+        t0, c0 = time.perf_counter(), time.process_time()
+        v = view if prepare is None else prepare(view)
+        for k, st in enumerate(stages):
+            r = st(v)
+            t1, c1 = time.perf_counter(), time.process_time()
+            wall[k] += 1e3 * (t1 - t0)
+            cpu[k] += 1e3 * (c1 - c0)
+            v.attach(r)
+            t0, c0 = time.perf_counter(), time.process_time()
+        v.status = "used"
+        out.append(v)
+    return wall, cpu, out
+
+
+def _silhouettes(views: list):
+    """What the pipeline hands the hull after the view stages (every view used)."""
+    from softgrasp.stages.cones import Silhouettes
+
+    return Silhouettes(views=views, cones=[v.cone for v in views], n_captured=len(views))
+
+
+def _render_views(cam, obj, poses, noise, on_view=None) -> list[np.ndarray]:
+    """The simulator's image of each pose (noise applied as the sim rig does); ``on_view(ms, cpu_ms)``
+    gets each render's time."""
+    from softgrasp.hardware.sim.render import Scene, render_view
+    from softgrasp.hardware.sim.rig import apply_image_noise
+
+    scene, rng, images = Scene(obj), np.random.default_rng(0), []
+    for p in poses:
+        t0, c0 = time.perf_counter(), time.process_time()
+        img = render_view(cam, scene, p.as_tuple())
+        if on_view is not None:
+            on_view(_ms(t0), _cpu_ms(c0))
+        images.append(apply_image_noise(img, noise, rng))
+    return images
+
+
+def _voxel_layers(z: float, cell: float, height_mm: float, slab: int) -> tuple[np.ndarray, np.ndarray]:
+    """(every layer of the volume, the ``slab`` layers timed): z from the table to the object's top,
+    one layer exactly in the grasp plane; the timed ones spread evenly over the height, the grasp
+    plane's among them (layers are carved independently: their mean cost × the count is the volume's)."""
+    lv = np.arange(math.ceil(-z / cell), math.floor((height_mm - z) / cell) + 1)
+    levels = z + cell * lv
+    mid = int(np.flatnonzero(lv == 0)[0])
+    k = min(slab, len(levels))
+    pick = sorted(set(np.linspace(0, len(levels) - 1, k).round().astype(int).tolist()) | {mid})
+    return levels, levels[pick]
 
 
 # --------------------------------------------------------------- the bench
 class _Bench:
     def __init__(self, quick: bool, repeats: int | None, log=print):
+        from softgrasp.pipeline import build_camera
+        from softgrasp.stages.base import RunContext
+
         self.quick = quick
         self.R = repeats or (3 if quick else 7)  # cheap stages get 3R
         self.R_slow = 3  # passes over all views, carving, loops, MuJoCo, logging
@@ -118,11 +210,16 @@ class _Bench:
         self.voxel_slab = 2 if quick else 8
         self.stages: list[dict] = []
         self.baselines: list[dict] = []
-        self.saved: dict = {}  # (n, image) -> (cones, cfg), for the profiles
+        self.saved: dict = {}  # (n, image) -> the Silhouettes the hull was built from, for the profiles
         self.voxel_full = False
         self.voxel_check: dict | None = None
         self.log = log
-        self.cfg = _compose(POSE)
+        self.cfg = cfg = _compose(POSE)
+        self.ctx = RunContext(camera=build_camera(cfg), z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
+                              capture=cfg.capture, progress=False)
+        self.built = build_stages(cfg, self.ctx)
+        self.ctx.truth = self.ctx.scene_object  # what the sim rig reports after the capture
+        self.view_stages = [self.built[k] for k in VIEW_KEYS]
 
     def add(self, stage: str, n: int, image: str, samples: list[float], per_view: bool,
             cpu: list[float] | None = None, **extra) -> dict:
@@ -144,144 +241,144 @@ class _Bench:
 
     # ------------------------------------------------------------ per size
     def run_size(self, width: int, height: int) -> None:
+        """Render the largest n's views once at this image size; each n takes every (nmax/n)-th."""
         from softgrasp.baselines.band import band_crop
         from softgrasp.hardware.sim.render import Scene, render_view
-        from softgrasp.hardware.sim.rig import apply_image_noise, circle_poses
-        from softgrasp.objects import build_object
+        from softgrasp.hardware.sim.rig import circle_poses
         from softgrasp.pipeline import build_camera
 
-        cfg = self.cfg
+        cfg, ctx = self.cfg, self.ctx
         cam = scaled_camera(build_camera(cfg), width, height)
-        size = _size_str(cam)
-        obj = build_object(cfg.object)
-        scene = Scene(obj)
-        z = float(cfg.capture.grasp_plane_z_mm)
-        nmax = max(self.ns)
-        poses = [p.as_tuple() for p in circle_poses(cfg.capture.path, nmax, z)]
+        ctx.camera = cam
+        size, obj, z, nmax = _size_str(cam), ctx.scene_object, ctx.z_mm, max(self.ns)
+        poses = circle_poses(cfg.capture.path, nmax, z)
         self.log(f"bench: {size}: rendering {nmax} views")
         t0 = time.perf_counter()
-        render_view(cam, scene, poses[0])
+        render_view(cam, Scene(obj), poses[0].as_tuple())
         self.add("render setup (rays, once)", 1, size, [_ms(t0)], False)
-        images, render_ms, render_cpu = [], [], []
-        rng = np.random.default_rng(0)
-        for p in poses:
-            t0, c0 = time.perf_counter(), time.process_time()
-            img = render_view(cam, scene, p)
-            render_ms.append(_ms(t0))
-            render_cpu.append(_cpu_ms(c0))
-            images.append(apply_image_noise(img, cfg.noise, rng))
-        crop = band_crop(cam, cfg.perception.scan, cfg.perception.segment, int(cfg.perception.scan.samples))
+        render_ms, render_cpu = [], []
+        images = _render_views(cam, obj, poses, cfg.noise,
+                               on_view=lambda ms, cpu: (render_ms.append(ms), render_cpu.append(cpu)))
+        crop = band_crop(cam, self.built["scan"], self.built["segment"])
         for n in self.ns:
             idx = list(range(0, nmax, nmax // n))
-            per = [render_ms[i] for i in idx]
-            # render: each view once; a run's cost is n × the per-view median, its spread n × IQR
-            st = _stats(per)
-            self.stages.append({"stage": "render", "n": n, "image": size, "median_ms": n * st["median_ms"],
-                                "iqr_ms": n * st["iqr_ms"], "q1_ms": n * st["q1_ms"], "q3_ms": n * st["q3_ms"],
-                                "repeats": len(per), "per_view_ms": st["median_ms"],
-                                "cpu_ms": n * float(np.median([render_cpu[i] for i in idx])),
-                                "note": "per-view samples (each view rendered once), scaled by n"})
-            self.run_n(cam, obj, [images[i] for i in idx], [poses[i] for i in idx], crop, n, size, z)
+            self._render_row(n, size, [render_ms[i] for i in idx], [render_cpu[i] for i in idx])
+            self.run_n(cam, [images[i] for i in idx], [poses[i] for i in idx], crop, n, size)
 
-    def run_n(self, cam, obj, images, poses, crop, n: int, size: str, z: float) -> None:
-        from softgrasp.baselines.band import crop_image
-        from softgrasp.baselines.carving import (carve_grid_2d, carve_voxels_3d, grid_iou, make_grid, silhouette)
-        from softgrasp.baselines.grasp_loop import score_grasp_loop
-        from softgrasp.stages.cones import cone_from_pixels
-        from softgrasp.stages.edge_filter import filter_edges
-        from softgrasp.stages.grasp_score import score_grasp
-        from softgrasp.stages.hull import visual_hull
-        from softgrasp.stages.scan.circle import scan_view
-        from softgrasp.stages.segment.redness import segment
+    def _render_row(self, n: int, size: str, per: list[float], cpu: list[float]) -> None:
+        """render: each view once; a run's cost is n × the per-view median, its spread n × IQR."""
+        st = _stats(per)
+        self.stages.append({"stage": "render", "n": n, "image": size, "median_ms": n * st["median_ms"],
+                            "iqr_ms": n * st["iqr_ms"], "q1_ms": n * st["q1_ms"], "q3_ms": n * st["q3_ms"],
+                            "repeats": len(per), "per_view_ms": st["median_ms"],
+                            "cpu_ms": n * float(np.median(cpu)),
+                            "note": "per-view samples (each view rendered once), scaled by n"})
 
-        cfg, P = self.cfg, self.cfg.perception
+    def run_n(self, cam, images, poses, crop, n: int, size: str) -> None:
+        """Every measurement of one (n, image size): the stages in the pipeline's order, each
+        beside its baselines."""
         self.log(f"bench: {size} n={n}: perception")
-        # ---- perception, whole image (the pipeline's way) and band only
-        seg_s, scan_s, cone_s = [], [], []
-        bseg_s, bscan_s, bcone_s = [], [], []
-        cpu = {k: [] for k in ("seg", "scan", "cone", "bseg", "bscan", "bcone")}
-        segs = scans = cones = band_scans = None
-        for r in range(self.R_slow + 1):  # the first pass warms caches
-            ts, tb = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-            cs, cb = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-            segs, scans, cones, band_scans = [], [], [], []
-            for i, (img, pose) in enumerate(zip(images, poses)):
-                t0, c0 = time.perf_counter(), time.process_time()
-                s = segment(img, P.segment)
-                t1, c1 = time.perf_counter(), time.process_time()
-                sc = scan_view(s.mask, s.score, cam, P.scan, view=i, image_bgr=img)
-                t2, c2 = time.perf_counter(), time.process_time()
-                c = cone_from_pixels(cam, pose, sc.p_s, sc.p_e, i)
-                t3, c3 = time.perf_counter(), time.process_time()
-                for k, (dt, dc) in enumerate(((t1 - t0, c1 - c0), (t2 - t1, c2 - c1), (t3 - t2, c3 - c2))):
-                    ts[k] += dt
-                    cs[k] += dc
-                segs.append(s)
-                scans.append(sc)
-                cones.append(c)
-            for i, (img, pose) in enumerate(zip(images, poses)):
-                # the band-only path: the same stage functions on the crop (softgrasp.baselines.band)
-                t0, c0 = time.perf_counter(), time.process_time()
-                sub = crop_image(img, crop)
-                s = segment(sub, P.segment)
-                t1, c1 = time.perf_counter(), time.process_time()
-                sc = scan_view(s.mask, s.score, crop.camera, P.scan, view=i, image_bgr=sub)
-                t2, c2 = time.perf_counter(), time.process_time()
-                cone_from_pixels(crop.camera, pose, sc.p_s, sc.p_e, i)
-                t3, c3 = time.perf_counter(), time.process_time()
-                for k, (dt, dc) in enumerate(((t1 - t0, c1 - c0), (t2 - t1, c2 - c1), (t3 - t2, c3 - c2))):
-                    tb[k] += dt
-                    cb[k] += dc
-                band_scans.append(sc)
-            if r:
-                for dst, v in zip((seg_s, scan_s, cone_s, bseg_s, bscan_s, bcone_s), ts + tb):
-                    dst.append(1e3 * v)
-                for k, v in zip(cpu, cs + cb):
-                    cpu[k].append(1e3 * v)
-        def tot(*ls):
-            return [sum(v) for v in zip(*ls)]
+        views = self.perception(cam, images, poses, crop, n, size)
+        sil = _silhouettes(views)
+        self.saved[(n, size)] = sil
+        hull, edges, grasp, hull_ms = self.planning(sil, n, size)
+        self.log(f"bench: {size} n={n}: carving baselines")
+        self.carving(cam, views, hull, hull_ms, n, size)
+        self.log(f"bench: {size} n={n}: execute and logging")
+        ex = self.execute(grasp, n, size)
+        self.recording(views, [sil, hull, edges, grasp, ex], n, size)
 
-        self.add("segment", n, size, seg_s, True, cpu["seg"])
-        self.add("scan", n, size, scan_s, True, cpu["scan"])
-        self.add("cones", n, size, cone_s, True, cpu["cone"])
-        full = tot(seg_s, scan_s, cone_s)
-        self.add("perception (segment+scan+cones)", n, size, full, True, tot(cpu["seg"], cpu["scan"], cpu["cone"]))
-        self.add("segment, band only (baseline)", n, size, bseg_s, True, cpu["bseg"], crop_fraction=crop.fraction)
-        self.add("scan, band only (baseline)", n, size, bscan_s, True, cpu["bscan"])
-        band_s = tot(bseg_s, bscan_s, bcone_s)
-        self.add("perception, band only (baseline)", n, size, band_s, True, tot(cpu["bseg"], cpu["bscan"], cpu["bcone"]),
+    # ---------------------------------------------------------- perception
+    def perception(self, cam, images, poses, crop, n: int, size: str) -> list:
+        """The view stages on the whole image (the pipeline's way) and on the band only; the views
+        of the last whole-image pass, with their results."""
+        full, band, views, band_views = self._perception_passes(cam, images, poses, crop)
+        (seg_s, scan_s, cone_s), (seg_c, scan_c, cone_c) = full
+        (bseg_s, bscan_s, bcone_s), (bseg_c, bscan_c, bcone_c) = band
+        self.add("segment", n, size, seg_s, True, seg_c)
+        self.add("scan", n, size, scan_s, True, scan_c)
+        self.add("cones", n, size, cone_s, True, cone_c)
+        full_s = _tot(seg_s, scan_s, cone_s)
+        self.add("perception (segment+scan+cones)", n, size, full_s, True, _tot(seg_c, scan_c, cone_c))
+        self.add("segment, band only (baseline)", n, size, bseg_s, True, bseg_c, crop_fraction=crop.fraction)
+        self.add("scan, band only (baseline)", n, size, bscan_s, True, bscan_c)
+        band_s = _tot(bseg_s, bscan_s, bcone_s)
+        self.add("perception, band only (baseline)", n, size, band_s, True, _tot(bseg_c, bscan_c, bcone_c),
                  crop_fraction=crop.fraction)
-        dth = max(max(abs(a.theta_s - b.theta_s), abs(a.theta_e - b.theta_e)) for a, b in zip(scans, band_scans))
-        self.compare("perception: whole image vs band only", n, size, "whole image", float(np.median(full)),
+        dth = max(max(abs(a.scan.theta_s - b.scan.theta_s), abs(a.scan.theta_e - b.scan.theta_e))
+                  for a, b in zip(views, band_views))
+        self.compare("perception: whole image vs band only", n, size, "whole image", float(np.median(full_s)),
                      "band crop", float(np.median(band_s)),
                      f"crop {crop.x1 - crop.x0}x{crop.y1 - crop.y0} px ({100 * crop.fraction:.1f}% of the image)",
                      f"max |Δθ| {np.rad2deg(dth):.1e}°", note="ratio < 1: the band-only path is faster")
         self.compare("segment: whole image vs band only", n, size, "whole image", float(np.median(seg_s)),
-                     "band crop", float(np.median(bseg_s)), f"{100 * crop.fraction:.1f}% of the pixels", "same mask on the band")
-        self.saved[(n, size)] = (cones, cfg)
-        # ---- planning
-        R3 = 3 * self.R
-        hull_s, hull, hull_c = _repeat(lambda: visual_hull(cones), R3)
-        self.add("hull", n, size, hull_s, False, hull_c)
-        ef_s, ef, ef_c = _repeat(lambda: filter_edges(hull.vertices, hull.lines, P.edges), R3)
-        self.add("edge filter", n, size, ef_s, False, ef_c)
-        k1, k2 = float(cfg.k1), float(cfg.k2)
-        gs_s, g, gs_c = _repeat(lambda: score_grasp(hull.vertices, ef.is_real, k1, k2, cfg.grasp, centroid=hull.centroid,
-                                              face_normals=ef.face_normals), R3)
-        self.add("grasp score", n, size, gs_s, False, gs_c)
-        plan = [a + b + c for a, b, c in zip(hull_s, ef_s, gs_s)]
-        self.add("plan (hull+edge filter+grasp score)", n, size, plan, False,
-                 [a + b + c for a, b, c in zip(hull_c, ef_c, gs_c)])
-        # ---- grasp-score baseline: the per-angle loop, checked equal
-        loop_s, gl, loop_c = _repeat(lambda: score_grasp_loop(hull.vertices, ef.is_real, k1, k2, cfg.grasp,
-                                                      centroid=hull.centroid, face_normals=ef.face_normals),
-                             self.R_slow, warmup=0)
+                     "band crop", float(np.median(bseg_s)), f"{100 * crop.fraction:.1f}% of the pixels",
+                     "same mask on the band")
+        return views
+
+    def _perception_passes(self, cam, images, poses, crop):
+        """R_slow passes (after one that warms the caches), each over the whole images and then
+        over their band crops: per path, per view stage, the samples (wall, CPU; ms per pass);
+        and the views of the last pass of each path."""
+        from softgrasp.baselines.band import band_view
+
+        stages, k = self.view_stages, len(self.view_stages)
+        wall = {p: [[] for _ in range(k)] for p in ("full", "band")}
+        cpu = {p: [[] for _ in range(k)] for p in ("full", "band")}
+        views = band_views = None
+        for r in range(self.R_slow + 1):
+            fw, fc, views = _time_pass(stages, _views(images, poses, cam), None)
+            bw, bc, band_views = _time_pass(stages, _views(images, poses, cam), lambda v: band_view(v, crop))
+            if not r:
+                continue
+            for path, w, c in (("full", fw, fc), ("band", bw, bc)):
+                for j in range(k):
+                    wall[path][j].append(w[j])
+                    cpu[path][j].append(c[j])
+        return (wall["full"], cpu["full"]), (wall["band"], cpu["band"]), views, band_views
+
+    # ------------------------------------------------------------ planning
+    def planning(self, sil, n: int, size: str):
+        """hull → edges → grasp, each the run's stage called as the pipeline calls it (``stage(x, ctx)``);
+        then the grasp criterion's per-angle-loop baseline.  Returns the results and the hull's samples."""
+        ctx, R3 = self.ctx, 3 * self.R
+        hull_st, edges_st, grasp_st = (self.built[k] for k in ("hull", "edges", "grasp"))
+        hull_s, hull, hull_c = _repeat(lambda: hull_st(sil, ctx), R3)
+        self.add(ROWS["hull"], n, size, hull_s, False, hull_c)
+        ef_s, edges, ef_c = _repeat(lambda: edges_st(hull, ctx), R3)
+        self.add(ROWS["edges"], n, size, ef_s, False, ef_c)
+        gs_s, grasp, gs_c = _repeat(lambda: grasp_st(edges, ctx), R3)
+        self.add(ROWS["grasp"], n, size, gs_s, False, gs_c)
+        self.add("plan (hull+edge filter+grasp score)", n, size, _tot(hull_s, ef_s, gs_s), False,
+                 _tot(hull_c, ef_c, gs_c))
+        self._grasp_loop(edges, grasp, gs_s, n, size)
+        return hull, edges, grasp, hull_s
+
+    def _grasp_loop(self, edges, grasp, gs_s: list[float], n: int, size: str) -> None:
+        """The grasp criterion one angle at a time in plain Python, on the same hull, checked equal."""
+        from softgrasp.baselines.grasp_loop import score_grasp_loop
+
+        crit, hull, g = grasp.criterion, edges.hull, grasp.choice
+        loop_s, gl, loop_c = _repeat(lambda: score_grasp_loop(hull.vertices, edges.is_real, float(crit.k1),
+                                                              float(crit.k2), crit, centroid=hull.centroid,
+                                                              face_normals=edges.face_normals),
+                                     self.R_slow, warmup=0)
         self.add("grasp score, per-angle loop (baseline)", n, size, loop_s, False, loop_c)
         self.compare("grasp score: vectorised vs per-angle loop", n, size, "score_grasp", float(np.median(gs_s)),
-                     "Python loop", float(np.median(loop_s)), f"grid {int(cfg.grasp.grid)} + 2×201 + vertices",
+                     "Python loop", float(np.median(loop_s)), f"grid {int(crit.grid)} + 2×201 + vertices",
                      f"|ΔJ| {abs(gl['J'] - g.J):.1e}, |Δθ| {abs(gl['theta_deg'] - g.theta_deg):.1e}°")
-        # ---- carving baselines at equal accuracy
-        self.log(f"bench: {size} n={n}: carving baselines")
+
+    # ------------------------------------------------------------- carving
+    def carving(self, cam, views, hull, hull_ms: list[float], n: int, size: str) -> None:
+        """The polygon hull against 2-D grid and 3-D voxel carving at the cell where the grid first
+        reaches the IoU target against the polygon (equal accuracy)."""
+        cones = [v.cone for v in views]
+        grid, cell = self._grid_carving(cones, hull, hull_ms, n, size)
+        self._voxel_carving(cam, views, hull, hull_ms, grid, cell, n, size)
+
+    def _grid_carving(self, cones, hull, hull_ms: list[float], n: int, size: str):
+        from softgrasp.baselines.carving import carve_grid_2d, grid_iou, make_grid
+
         poly = hull.polygon
         cell, iou = None, 0.0
         for c in CELL_LADDER_MM:
@@ -293,22 +390,20 @@ class _Bench:
         grid = make_grid(poly.bounds, cell)
         g2_s, _, g2_c = _repeat(lambda: carve_grid_2d(cones, grid), self.R)
         self.add("2-D grid carving (baseline)", n, size, g2_s, False, g2_c, cell_mm=cell, cells=grid.nx * grid.ny)
-        self.compare("hull: polygon vs 2-D grid carving", n, size, "visual_hull", float(np.median(hull_s)),
+        self.compare("hull: polygon vs 2-D grid carving", n, size, "visual_hull", float(np.median(hull_ms)),
                      "grid carving", float(np.median(g2_s)),
                      f"cell {cell} mm ({grid.nx}x{grid.ny})", f"IoU vs polygon {iou:.4f}", cell_mm=cell,
                      iou_vs_polygon=iou)
-        sils = [silhouette(s.score, s.mask, p) for s, p in zip(segs, poses)]
-        lv = np.arange(math.ceil(-z / cell), math.floor((obj.height_mm - z) / cell) + 1)
-        levels = z + cell * lv  # one layer exactly in the grasp plane
-        mid = int(np.flatnonzero(lv == 0)[0])
-        # time k layers spread evenly over the height (the grasp plane's among them): layers are
-        # carved independently, so their mean cost times the layer count is the volume's
-        k = min(self.voxel_slab, len(levels))
-        pick = sorted(set(np.linspace(0, len(levels) - 1, k).round().astype(int).tolist()) | {mid})
-        slab = levels[pick]
+        return grid, cell
+
+    def _voxel_carving(self, cam, views, hull, hull_ms: list[float], grid, cell: float, n: int, size: str) -> None:
+        from softgrasp.baselines.carving import carve_voxels_3d, grid_iou, make_grid, silhouette
+
+        poly, z, obj = hull.polygon, self.ctx.z_mm, self.ctx.scene_object
+        sils = [silhouette(v.segmentation.score, v.segmentation.mask, v.pose.as_tuple()) for v in views]
+        levels, slab = _voxel_layers(z, cell, float(obj.height_mm), self.voxel_slab)
         vx_s, occ, vx_c = _repeat(lambda: carve_voxels_3d(sils, cam, grid, slab), self.R_slow, warmup=0)
-        layer = int(np.flatnonzero(slab == z)[0])
-        v_iou = grid_iou(occ[layer], grid, poly)
+        v_iou = grid_iou(occ[int(np.flatnonzero(slab == z)[0])], grid, poly)
         finer = make_grid(poly.bounds, cell / 2)
         v_iou_fine = grid_iou(carve_voxels_3d(sils, cam, finer, np.array([z]))[0], finer, poly)
         scale = len(levels) / len(slab)
@@ -316,7 +411,7 @@ class _Bench:
         self.add("3-D voxel carving (baseline)", n, size, vox_full, False, [v * scale for v in vx_c], cell_mm=cell,
                  voxels=grid.nx * grid.ny * len(levels), slab_layers=len(slab), layers=len(levels),
                  note=f"timed on {len(slab)} of {len(levels)} layers, scaled by the layer count")
-        self.compare("hull: polygon vs 3-D voxel carving", n, size, "visual_hull", float(np.median(hull_s)),
+        self.compare("hull: polygon vs 3-D voxel carving", n, size, "visual_hull", float(np.median(hull_ms)),
                      "voxel carving", float(np.median(vox_full)),
                      f"cell {cell} mm, {grid.nx}x{grid.ny}x{len(levels)} voxels",
                      f"grasp-plane IoU vs polygon {v_iou:.4f} ({v_iou_fine:.4f} at {cell / 2:g} mm)",
@@ -329,52 +424,41 @@ class _Bench:
             self.voxel_check = {"n": n, "image": size, "layers": len(levels), "measured_ms": _ms(t0),
                                 "extrapolated_ms": float(np.median(vox_full)),
                                 "occupied_voxels": int(full_occ.sum())}
-        layer_ms = [v / len(slab) for v in vx_s]
         self.compare("hull: polygon vs one voxel layer (grasp plane)", n, size, "visual_hull",
-                     float(np.median(hull_s)), "voxel layer", float(np.median(layer_ms)),
+                     float(np.median(hull_ms)), "voxel layer", float(np.median([v / len(slab) for v in vx_s])),
                      f"cell {cell} mm, {grid.nx}x{grid.ny} voxels", f"IoU vs polygon {v_iou:.4f}")
-        # ---- execute (MuJoCo) and rerun logging
-        self.log(f"bench: {size} n={n}: execute and logging")
-        from softgrasp.stages.execute.mujoco import run_mujoco
 
-        calls = _CallLog()
-        ex_s, ex, ex_c = _repeat(lambda: run_mujoco(cfg, g, np.asarray(hull.vertices, float), obj, z, calls),
-                           self.R_slow, warmup=0)
-        self.add("execute (MuJoCo)", n, size, ex_s, False, ex_c, success=bool(ex.get("success")))
-        trace = [c for c in calls.calls if c[0] == "trace3d"][-1:]
-        rec_s, rec_c = self._logging(cam, images, segs, scans, cones, hull, ef, g, obj, z, trace)
-        self.add("rerun logging", n, size, rec_s, False, rec_c)
+    # ---------------------------------------------------- execute, logging
+    def execute(self, grasp, n: int, size: str):
+        """The run's execute stage (MuJoCo on the true object) on the chosen grasp."""
+        ex_st = self.built["execute"]
+        ex_s, ex, ex_c = _repeat(lambda: ex_st(grasp, self.ctx), self.R_slow, warmup=0)
+        self.add(ROWS["execute"], n, size, ex_s, False, ex_c, success=bool(ex.outcome.get("success")))
+        return ex
 
-    def _logging(self, cam, images, segs, scans, cones, hull, ef, g, obj, z, trace) -> list[float]:
-        from softgrasp.viz.recording import RunRecorder
-        from softgrasp.stages.grasp_score import polar_radius
-        from softgrasp.stages.scan.circle import scan_curve_samples
+    def recording(self, views: list, results: list, n: int, size: str) -> None:
+        """A run's recording, logged as the pipeline logs it (``log_result`` of each view and each
+        stage's result, the metrics' truth among them), from opening the file to closing it."""
+        from softgrasp.viz.recording import RunRecorder, log_result
 
-        _, curve, _ = scan_curve_samples(cam, int(self.cfg.perception.scan.samples))
-        th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
-        h = polar_radius(np.asarray(hull.vertices, float), g.centroid, th)
-        reach = 1.2 * float(self.cfg.capture.path.radius_mm)
+        ctx = self.ctx
+        metrics = self.built["metrics"](results[-1], ctx)  # untimed: only its truth is logged
+        results = results + ([metrics] if metrics is not None else [])
         out, cpu = [], []
         with tempfile.TemporaryDirectory(prefix="softgrasp-bench-") as d:
             for r in range(self.R_slow):
                 path = Path(d) / f"run{r}.rrd"
                 t0, c0 = time.perf_counter(), time.process_time()
                 rec = RunRecorder(path, uuid.uuid4().hex, enabled=True, images=True)
-                for i, (img, s, sc, c) in enumerate(zip(images, segs, scans, cones)):
-                    rec.view(i, img, s.mask, curve, sc)
-                    rec.cone(i, c.apex, c.dir_s, c.dir_e, z, reach)
-                rec.plane(z, np.array([c.apex for c in cones]), np.asarray(hull.vertices), np.asarray(ef.is_real),
-                          truth=obj.polygon, exact_hull=None)
-                rec.grasp(z, g.contacts, g.centroid, g.contacts, float(self.cfg.execute.tip_radius_mm),
-                          f"θ={g.theta_deg:.1f}°")
-                rec.curves(np.rad2deg(th), h, g.curve_phi_deg, g.curve_J, g.theta_deg)
-                for name, a, k in trace:
-                    getattr(rec, name)(*a, **k)
+                for v in views:
+                    log_result(v, rec, ctx)
+                for y in results:
+                    log_result(y, rec, ctx)
                 rec.close()
                 out.append(_ms(t0))
                 cpu.append(_cpu_ms(c0))
                 path.unlink(missing_ok=True)
-        return out, cpu
+        self.add("rerun logging", n, size, out, False, cpu)
 
     # ---------------------------------------------------------------- runs
     def run_runs(self) -> dict:
@@ -422,44 +506,32 @@ class _Bench:
 
     # ------------------------------------------------------------ profiles
     def profile_perception(self, n: int = 36) -> list[dict]:
-        """cProfile of one pass of segment + scan + cones over n views at 640×480."""
-        from softgrasp.hardware.sim.render import Scene, render_view
-        from softgrasp.hardware.sim.rig import apply_image_noise, circle_poses
-        from softgrasp.objects import build_object
+        """cProfile of one pass of the run's view stages (segment, scan, cones) over n views at 640×480."""
+        from softgrasp.baselines.band import perceive
+        from softgrasp.hardware.sim.rig import circle_poses
         from softgrasp.pipeline import build_camera
-        from softgrasp.stages.cones import cone_from_pixels
-        from softgrasp.stages.scan.circle import scan_view
-        from softgrasp.stages.segment.redness import segment
 
-        cfg, P = self.cfg, self.cfg.perception
-        cam, obj = build_camera(cfg), build_object(cfg.object)
-        poses = [p.as_tuple() for p in circle_poses(cfg.capture.path, n, float(cfg.capture.grasp_plane_z_mm))]
-        rng = np.random.default_rng(0)
-        imgs = [apply_image_noise(render_view(cam, Scene(obj), p), cfg.noise, rng) for p in poses]
+        cfg = self.cfg
+        cam = build_camera(cfg)
+        poses = circle_poses(cfg.capture.path, n, self.ctx.z_mm)
+        imgs = _render_views(cam, self.ctx.scene_object, poses, cfg.noise)
+        self.ctx.camera = cam
 
         def one_pass():
-            for i, (img, p) in enumerate(zip(imgs, poses)):
-                s = segment(img, P.segment)
-                sc = scan_view(s.mask, s.score, cam, P.scan, view=i, image_bgr=img)
-                cone_from_pixels(cam, p, sc.p_s, sc.p_e, i)
+            for v in _views(imgs, poses, cam):
+                perceive(v, self.view_stages)
 
         one_pass()
         return _profile(one_pass, per=n)
 
     def profile_plan(self, n: int = 36, image: str = "640x480", loops: int = 30) -> list[dict]:
-        """cProfile of hull + edge filter + grasp score, per call."""
-        from softgrasp.stages.edge_filter import filter_edges
-        from softgrasp.stages.grasp_score import score_grasp
-        from softgrasp.stages.hull import visual_hull
-
-        cones, cfg = self.saved[(n, image)]
+        """cProfile of the run's hull, edges and grasp stages, per call."""
+        sil, ctx = self.saved[(n, image)], self.ctx
+        hull_st, edges_st, grasp_st = (self.built[k] for k in ("hull", "edges", "grasp"))
 
         def plan():
             for _ in range(loops):
-                h = visual_hull(cones)
-                ef = filter_edges(h.vertices, h.lines, cfg.perception.edges)
-                score_grasp(h.vertices, ef.is_real, float(cfg.k1), float(cfg.k2), cfg.grasp, centroid=h.centroid,
-                            face_normals=ef.face_normals)
+                grasp_st(edges_st(hull_st(sil, ctx), ctx), ctx)
 
         return _profile(plan, per=loops)
 
@@ -471,7 +543,6 @@ class _Bench:
         with tempfile.TemporaryDirectory(prefix="softgrasp-bench-prof-") as d:
             return _profile(lambda: run_pipeline(cfg, Path(d), progress=False), sort="cumtime", top=20,
                             only=("softgrasp", "matplotlib/pyplot", "rerun/"))
-
 
 def _profile(fn, per: int = 1, top: int = 12, sort: str = "tottime", only: tuple[str, ...] | None = None) -> list[dict]:
     pr = cProfile.Profile()
