@@ -256,15 +256,16 @@ def validate(cfg) -> None:
 
     The stages check their own keys when they are built (their ``__post_init__``).
     """
-    _resolve_all(cfg)
     from omegaconf import OmegaConf as _OC
 
+    # a deleted key first: the interpolations that name it (grasp.k1: ${k1}) would fail after it
     schema = {k: v for k, v in _OC.to_container(_OC.structured(Config)).items() if v != "???"}
     missing = _missing_keys(schema, _OC.to_container(cfg))
     missing += [k for k in STAGE_KEYS if k not in cfg or cfg[k] is None]
     if missing:
         raise ConfigError(missing[0], "is missing (deleted by an override '~key'?); every key of the schema "
                                       "needs a value")
+    _resolve_all(cfg)
     if int(cfg.n) < 3:
         raise ConfigError("n", f"need at least 3 views for a bounded visual hull, got n={cfg.n}")
     if int(cfg.n) > 3600:

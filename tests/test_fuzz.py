@@ -381,7 +381,7 @@ OVERRIDE_VALUES = ["-1", "0", "1", "2", "3", "0.5", "1e309", "-1e309", "nan", "i
                    "[1e9,1e9]", "[-5,5]", "4000", "360", "361", "face_center", "fixed", "dryrun", "mujoco",
                    "binary", "crossing", "elliptic"]
 STRUCTURAL = ["object=nosuch", "noise=nosuch", "object=circle", "object=ellipse", "object=pentagon",
-              "object=half_cylinder", "noise=heavy", "perception=oracle", "+newkey=1", "~k1", "k1", "=1", "k1==1",
+              "object=half_cylinder", "noise=heavy", "pipeline=oracle", "perception=oracle", "+newkey=1", "~k1", "k1", "=1", "k1==1",
               "object.pose=1", "object.colour=1", "camera.file=/nonexistent.yaml", "capture.dataset=nope",
               "n=abc", "object.vertices_mm=[[0,0],[10,0]]", "object.kind=triangle", "hydra.job.name=x"]
 
@@ -414,9 +414,18 @@ def _check_config(overrides: list[str]):
     except Exception:  # noqa: BLE001 - the CLI's precheck turns any composition failure into one line
         return "compose", None
     validate(cfg)  # ConfigError (a SoftgraspError) or pass; anything else is a bug
-    build_camera(cfg)
+    _build(cfg)
     build_object(cfg.object)
     return "valid", cfg
+
+
+def _build(cfg) -> None:
+    """What a run does before its first stage: the camera, and every stage built (each checks its keys)."""
+    from softgrasp.stages.base import RunContext
+    from softgrasp.stages.build import build_pipeline
+
+    ctx = RunContext(camera=build_camera(cfg), z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed))
+    build_pipeline(cfg, ctx)
 
 
 def test_fuzz_config_overrides(tmp_path):
@@ -441,7 +450,9 @@ def test_fuzz_config_overrides(tmp_path):
     # a sample of the valid ones through whole runs (few views, no MuJoCo, no images): each ends
     # ok or failed with a SoftgraspError, and always with a complete result.json
     for i, over in enumerate(runnable[:6 * SCALE]):
-        keep = [o for o in over if not o.split("=")[0] in ("n", "execute.backend", "recording.images")]
+        # the run is a dry run: the MuJoCo stage's keys (checked above, when it was built) do not apply
+        keep = [o for o in over if not o.split("=")[0] in ("n", "execute", "recording.images")
+                and not o.split("=")[0].lstrip("+~").startswith("execute.")]
         run_dir = tmp_path / f"run{i}"
         what = f"run {keep}"
 
@@ -503,14 +514,18 @@ def test_infinite_pose_is_one_clean_config_error(key):
     (["object.color_bgr=[[0,0],[1,1],[2,2]]"], "object.color_bgr"),  # was a TypeError in build_object
     (["camera.image_size=[[0,0],[1,1],[2,2]]"], "camera.image_size"),  # was a TypeError in build_camera
     (["camera.skew=1e9"], "camera"),  # was a RuntimeWarning (cast of inf) deep in a run
-    (["perception.scan.window_px=1000000"], "perception.scan.window_px"),  # was a scan that never ended
-    (["perception.scan.window_px=-1e309"], "perception.scan.window_px"),  # was an OverflowError in the scan
-    (["perception.scan.merge_gap_deg=-1"], "perception.scan.merge_gap_deg"),
+    (["scan.window_px=1000000"], "scan.window_px"),  # was a scan that never ended
+    (["scan.window_px=-1e309"], "scan.window_px"),  # was an OverflowError in the scan
+    (["scan.merge_gap_deg=-1"], "scan.merge_gap_deg"),
+    (["perception.scan.merge_gap_deg=-1"], "scan.merge_gap_deg"),  # the old spelling, translated
 ])
 def test_overrides_the_fuzzing_broke_are_config_errors(over, key):
-    """Regressions found by SOFTGRASP_FUZZ_SCALE=8: each is now refused by validate, naming the key."""
+    """Regressions found by SOFTGRASP_FUZZ_SCALE=8: each is now refused by validate or by the stage
+    it configures when the run builds it (before the capture), naming the key."""
     with pytest.raises(ConfigError) as ei:
-        validate(compose_cfg(over))
+        cfg = compose_cfg(over)
+        validate(cfg)
+        _build(cfg)
     assert ei.value.key == key
 
 

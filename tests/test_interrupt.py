@@ -12,8 +12,11 @@ import time
 
 import pytest
 
-import softgrasp.stages.execute.mujoco as mujoco_exec
 import softgrasp.pipeline as pipeline
+import softgrasp.stages.execute.mujoco as mujoco_exec
+import softgrasp.stages.grasp_score as grasp_score
+import softgrasp.stages.hull as hull
+import softgrasp.stages.segment.redness as redness
 from softgrasp.errors import StageError
 from softgrasp.viz.recording import read_entity_paths
 
@@ -37,7 +40,7 @@ def test_ctrl_c_in_grasp_score_keeps_result_and_recording(tmp_path, monkeypatch)
     def interrupt(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pipeline, "score_grasp", interrupt)
+    monkeypatch.setattr(grasp_score, "score_grasp", interrupt)
     with pytest.raises(KeyboardInterrupt):
         pipeline.run_pipeline(compose_cfg(FAST), tmp_path, progress=False)
     res, paths = _check_leftovers(tmp_path, "interrupted", "KeyboardInterrupt")
@@ -51,7 +54,7 @@ def test_ctrl_c_in_grasp_score_keeps_result_and_recording(tmp_path, monkeypatch)
 
 
 def test_ctrl_c_during_capture_keeps_the_views_so_far(tmp_path, monkeypatch):
-    real, calls = pipeline.segment, {"n": 0}
+    real, calls = redness.segment, {"n": 0}
 
     def segment(*a, **k):
         calls["n"] += 1
@@ -59,7 +62,7 @@ def test_ctrl_c_during_capture_keeps_the_views_so_far(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(*a, **k)
 
-    monkeypatch.setattr(pipeline, "segment", segment)
+    monkeypatch.setattr(redness, "segment", segment)
     with pytest.raises(KeyboardInterrupt):
         pipeline.run_pipeline(compose_cfg(FAST), tmp_path, progress=False)
     res, paths = _check_leftovers(tmp_path, "interrupted", "KeyboardInterrupt")
@@ -88,7 +91,7 @@ def test_exception_in_a_stage_is_recorded_as_failed(tmp_path, monkeypatch, exc, 
     def fail(*a, **k):
         raise exc
 
-    monkeypatch.setattr(pipeline, "visual_hull", fail)
+    monkeypatch.setattr(hull, "visual_hull", fail)
     with pytest.raises(type(exc)):
         pipeline.run_pipeline(compose_cfg(FAST), tmp_path, progress=False)
     res, paths = _check_leftovers(tmp_path, "failed", status_type)

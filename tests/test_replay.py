@@ -234,7 +234,7 @@ def test_a_dataset_without_truth_is_planned_not_simulated(tmp_path):
     (bare / "dataset.yaml").write_text(yaml.safe_dump(doc))
     cfg = compose_cfg(["capture=replay", f"capture.dataset={bare}", "recording.images=false",
                        "recording.plots=false"])
-    assert cfg.execute.backend == "mujoco"
+    assert cfg.execute._target_.endswith("MujocoExecute")
     res = run_pipeline(cfg, tmp_path / "run", progress=False)
     assert res["status"] == "ok"
     ex = res["execute"]

@@ -87,7 +87,7 @@ def test_basic_sweep_table_has_a_row_per_run_and_the_runs_values(basic):
         assert row[f"grasp.{k}"] == pytest.approx(res["grasp"][k], rel=1e-12)
     assert row["grasp.contact_kinds"] == "-".join(res["grasp"]["contact_kinds"])
     assert bool(row["execute.success"]) == res["execute"]["success"]
-    assert row["execute.friction"] == pytest.approx(1.0)
+    assert pd.isna(row["execute.friction"])  # a dry run has no friction (only execute=mujoco has the key)
     assert row["timings_ms.total"] == pytest.approx(res["timings_ms"]["total"])
     assert row["views.used"] == sum(v["status"] == "used" for v in res["views"])
     # the columns: the job, the overrides, status/error, identity, and result.json's scalar leaves
