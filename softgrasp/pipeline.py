@@ -36,12 +36,13 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
     res, rec = RunResult(RERUN_VERSION), None
     try:
         validate(cfg)
+        ctx = RunContext(camera=None, z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
+                         capture=cfg.capture, progress=progress)
+        res.identify(cfg, ctx)
         rec = RunRecorder(run_dir / "run.rrd", res.run_id, enabled=bool(cfg.recording.enabled),
                           images=bool(cfg.recording.images))
         with res.timed("setup"):
-            ctx = RunContext(camera=build_camera(cfg), z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
-                             capture=cfg.capture, progress=progress)
-            res.identify(cfg, ctx)
+            ctx.camera = build_camera(cfg)
             stages = build_pipeline(cfg, ctx)
         x = None
         for step in stages:
@@ -54,10 +55,8 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
     except BaseException as e:  # a SoftgraspError is the user's to fix; anything else is a bug: both recorded
         if getattr(e, "partial_result", None) is not None:  # the views taken before a fault
             res.add_view_rows(e.partial_result)
-        if isinstance(e, KeyboardInterrupt):
-            res.finish("interrupted", e, "interrupted by the user")
-        else:
-            res.finish("failed", e)
+        interrupted = isinstance(e, KeyboardInterrupt)
+        res.finish("interrupted" if interrupted else "failed", e, "interrupted by the user" if interrupted else None)
         raise
     finally:
         if rec is not None:
@@ -71,17 +70,11 @@ def _once(stage, x, ctx: RunContext, res: RunResult, rec: RunRecorder):
     """A run stage: its result (or its input, when it returns None) goes on to the next."""
     with res.timed(stage.name):
         y = stage(x, ctx)
-    y = x if y is None else y
-    res.add(y, ctx)
-    with res.timed("recording"):
-        log_result(y, rec, ctx)
-    return y
+    return _file(x if y is None else y, ctx, res, rec)
 
 
 def _per_view(stages: list, views: Views, ctx: RunContext, res: RunResult, rec: RunRecorder) -> Silhouettes:
-    """View stages, once per captured view, in order; a StageError skips that view (recorded)."""
-    if not isinstance(views, Views):
-        raise StageError(stages[0].name, "a view stage must come right after the capture in pipeline.stages")
+    """View stages, once per captured view, in order (build_pipeline puts them right after the capture)."""
     for v in views.views:
         if v.status == "captured":
             _one_view(stages, v, res)
@@ -89,13 +82,19 @@ def _per_view(stages: list, views: Views, ctx: RunContext, res: RunResult, rec: 
             log_result(v, rec, ctx)
     sil = Silhouettes(views=views.views, cones=[v.cone for v in views.views if v.status == "used"],
                       n_captured=len(views.views), dataset=views.dataset, source=views)
-    res.add(sil, ctx)
+    return _file(sil, ctx, res, rec)
+
+
+def _file(y, ctx: RunContext, res: RunResult, rec: RunRecorder):
+    """A result into result.json and run.rrd, each by its type."""
+    res.add(y, ctx)
     with res.timed("recording"):
-        log_result(sil, rec, ctx)
-    return sil
+        log_result(y, rec, ctx)
+    return y
 
 
 def _one_view(stages: list, v: View, res: RunResult) -> None:
+    """One view through the view stages; a StageError skips it, with the stage and the reason."""
     try:
         for st in stages:
             with res.timed(st.name):

@@ -238,6 +238,18 @@ def test_alpha_in_range_on_exact_cone_hulls(section, cams):
     assert g.J <= g.curve_J.min() + 1e-12
 
 
+def test_alpha_stays_within_90_deg_round_a_sharp_fake_vertex():
+    """Regression (found by the property above): a thin triangle seen from 6 views has fake vertices
+    that turn the hull by over 90°; the normal interpolated across one turned past the chord
+    (α 90.47° on the J curve)."""
+    pts = np.array([[12.0, 0.0], [38.7936738, 2.66517488e-169], [-9.0122101, 21.0175036]])
+    cams = np.array([[157.05505739, 30.55665144], [91.7032901, 266.47566933], [-109.73668209, 213.44287433],
+                     [-237.74280324, 9.44678904], [-94.21795511, -130.74957894], [139.94375558, -160.14562932]])
+    _, g = plan_on(exact_cone_hull(make_object(pts, 12.0, -3.387228787085604, 0.0), cams))
+    assert g.curve_alpha.max() == pytest.approx(90.0, abs=1e-9) and g.curve_alpha.min() >= 0.0
+    assert g.alpha_deg == pytest.approx(1.1399716497452783, abs=1e-12)  # the chosen line's: unchanged
+
+
 def test_coincident_vertices_are_refused():
     """Regression (found by the grasp property): two vertices 1e-307 mm apart passed shapely's
     validity check, and the renderer's half-planes divided 0 by 0 (a RuntimeWarning, NaN normals)."""

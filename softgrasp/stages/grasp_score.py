@@ -142,7 +142,10 @@ def _alpha(V, e, L, n_in, real, k, s, chord, capture, face_n=None):
     if face_n is not None:  # a face inferred under a cap of fake vertices
         has = np.isfinite(face_n[k, 0])
         N[has] = face_n[k[has]]
-    alpha = _angle(N, chord)
+    # an edge's own normal is within 90° of the chord that crosses it, but one interpolated towards
+    # a neighbour far round a sharp fake vertex can turn past it: the finger then meets the
+    # boundary no better than tangentially, and 90° is the worst α there is
+    alpha = np.minimum(_angle(N, chord), 90.0)
     vtx = np.where(at_start, k, np.where(at_end, k1, -1))
     on_v = vtx >= 0
     if on_v.any():

@@ -127,7 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+        print(__doc__.replace("``", ""))  # plain text: the docstring's literals are RST
         print(USAGE)
         return 0
     try:

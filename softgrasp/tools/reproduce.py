@@ -168,7 +168,7 @@ def _summary(f10: dict, hulls: dict, rect: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="softgrasp reproduce", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="softgrasp reproduce", description=__doc__.splitlines()[0].replace("``", ""))
     ap.add_argument("--out", default="outputs/reproduce", help="output folder (default outputs/reproduce)")
     args = ap.parse_args(argv)
     out = Path(args.out)
