@@ -9,6 +9,8 @@ from softgrasp.pipeline import run_pipeline
 
 from .conftest import compose_cfg
 
+pytestmark = pytest.mark.slow  # whole runs, sweeps and MuJoCo episodes in module fixtures
+
 OBJECTS = ["rect_prism", "tri_prism", "circle_column", "half_cylinder", "pentagon", "ellipse"]
 CORNERS = {"rect_prism": 4, "tri_prism": 3, "circle_column": 0, "half_cylinder": 2, "pentagon": 5, "ellipse": 0}
 

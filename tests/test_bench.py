@@ -6,6 +6,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from softgrasp.tools.bench import BASELINE_COLUMNS, STAGE_COLUMNS, main
 
@@ -15,6 +16,7 @@ COMPARISONS = ("perception: whole image vs band only", "hull: polygon vs 2-D gri
                "hull: polygon vs 3-D voxel carving", "grasp score: vectorised vs per-angle loop")
 
 
+@pytest.mark.slow
 def test_quick_bench_writes_table_and_json(tmp_path, capsys):
     out, png = tmp_path / "bench.json", tmp_path / "scaling.png"
     assert main(["--quick", "--out", str(out), "--plot", str(png)]) == 0

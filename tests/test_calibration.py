@@ -57,11 +57,13 @@ def test_mei_images_shipped():
     assert (MEI / "SOURCE.md").is_file()
 
 
+@pytest.mark.slow
 def test_mei_board_found_in_every_image(mei_detections):
     assert all(d.corners is not None and d.corners.shape == (48, 2) for d in mei_detections)
     assert all(d.image_size == (1280, 1024) for d in mei_detections)
 
 
+@pytest.mark.slow
 def test_mei_calibration_rms_below_half_pixel_on_all_ten_views(mei_cal):
     r = mei_cal
     assert r.rms_px < 0.5
@@ -79,6 +81,7 @@ def test_mei_calibration_rms_below_half_pixel_on_all_ten_views(mei_cal):
     assert abs(cam.fx / cam.fy - 1) < 2e-3
 
 
+@pytest.mark.slow
 def test_mei_xi_is_one(mei_cal, mei_free, mei_xi1):
     """The parabolic mirror's ξ = 1, three ways.
 
@@ -103,6 +106,7 @@ def test_mei_xi_is_one(mei_cal, mei_free, mei_xi1):
         assert abs(sup.best_xi - mei_free.camera.xi) < 0.01
 
 
+@pytest.mark.slow
 def test_mei_cv2_start_is_kept_on_record(mei_cal):
     assert mei_cal.cv2_rms_px < 0.5
     assert len(mei_cal.cv2_used) == 8
@@ -112,6 +116,7 @@ def _with_corners(d, corners):
     return type(d)(d.path, d.image_size, corners, d.method, d.reason)
 
 
+@pytest.mark.slow
 def test_a_misdetected_board_is_dropped_after_the_joint_fit(mei_detections, mei_cal):
     """Two corners swapped in one view (a detector mislabel): that view alone is dropped,
     with its RMS in the reason, and the others fit as before."""
@@ -126,6 +131,7 @@ def test_a_misdetected_board_is_dropped_after_the_joint_fit(mei_detections, mei_
     assert abs(r.camera.fx - mei_cal.camera.fx) < 3
 
 
+@pytest.mark.slow
 def test_a_board_no_pose_fits_is_rejected_with_the_reason(mei_detections):
     """Corners scattered at random: cv2.omnidir's initialisation drops the view, no pose
     fits it either, and the reason says both."""
@@ -138,6 +144,7 @@ def test_a_board_no_pose_fits_is_rejected_with_the_reason(mei_detections):
     assert len(r.used) == 9 and r.rms_px < 0.5
 
 
+@pytest.mark.slow
 def test_mei_pixel_to_ray_mapping_is_the_same_along_the_valley(mei_detections, mei_cal):
     """What the pipeline uses is the mapping: the fit held at ξ = 1.3 (near the far end
     of the supported range; focal length and k1 move with it) maps pixels to the same
@@ -160,6 +167,7 @@ def test_mei_pixel_to_ray_mapping_is_the_same_along_the_valley(mei_detections, m
     assert abs(a.scan_radius_px() - b.scan_radius_px()) < 0.3
 
 
+@pytest.mark.slow
 def test_per_image_errors_are_recomputed_from_the_poses(mei_cal):
     r = mei_cal
     obj = board_points(BOARD, SQUARE).reshape(1, -1, 3)
@@ -173,6 +181,7 @@ def test_per_image_errors_are_recomputed_from_the_poses(mei_cal):
 
 
 # -------------------------------------------------------------- camera file
+@pytest.mark.slow
 def test_camera_file_round_trip(tmp_path, mei_cal):
     out = write_camera_file(tmp_path / "camera.yaml", mei_cal)
     cam = read_camera_file(out)
@@ -284,6 +293,7 @@ def _sim_views(cam: CameraModel, folder: Path, scale: float, noise: float = 2.0)
 # systematic error, the calibration's own noise is far below it.
 @pytest.mark.parametrize("fx, scale, min_views", [(100.0, 1.0, 10), (66.5, 0.7, 7)],
                          ids=["fx100", "default-fx66.5"])
+@pytest.mark.slow
 def test_calibration_recovers_the_rendering_camera(tmp_path, fx, scale, min_views):
     truth = CameraModel(fx=fx, fy=fx)  # the default camera, focal length aside
     paths = _sim_views(truth, tmp_path, scale)
@@ -303,6 +313,7 @@ def test_calibration_recovers_the_rendering_camera(tmp_path, fx, scale, min_view
     assert np.max(np.linalg.norm(c.scan_curve(th) - truth.scan_curve(th), axis=1)) < 0.3
 
 
+@pytest.mark.slow
 def test_full_model_fits_as_well_but_xi_slides_along_the_valley(tmp_path):
     """With k1, k2 free (the default), renders of a distortion-free camera are fitted
     as well as by the exact model, with ξ and fx off along the (ξ, γ, k1) valley
@@ -326,6 +337,7 @@ def test_full_model_fits_as_well_but_xi_slides_along_the_valley(tmp_path):
 
 
 # ------------------------------------------------------------------ the CLI
+@pytest.mark.slow
 def test_cli_calibrates_the_mei_images(tmp_path, capsys):
     out = tmp_path / "camera.yaml"
     rc = main([str(MEI), "board=8x6", "square_mm=42", f"out={out}"])
@@ -347,6 +359,7 @@ def test_cli_calibrates_the_mei_images(tmp_path, capsys):
     assert report.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and report.stat().st_size > 20_000
 
 
+@pytest.mark.slow
 def test_cli_mirror_option(tmp_path, capsys):
     out = tmp_path / "camera.yaml"
     assert main([str(MEI), "mirror=parabolic", f"out={out}"]) == 0
@@ -399,6 +412,7 @@ def test_cli_refuses_a_bad_out_before_fitting(tmp_path, capsys):
     assert "is not a folder" in _cli_error([str(MEI), f"out={blocker}/camera.yaml"], capsys)
 
 
+@pytest.mark.slow
 def test_cli_too_few_usable_views(tmp_path, capsys):
     folder = tmp_path / "few"
     cam = CameraModel(fx=100.0, fy=100.0)
@@ -426,6 +440,7 @@ def test_calibrate_images_rejects_a_bad_board():
         calibrate_images([], board=(2, 6))
 
 
+@pytest.mark.slow
 def test_images_that_exclude_the_mirrors_range_get_a_warning(capsys):
     """Exact corners of a ξ = 1.4 camera (a fisheye-like unified model) with the distortion
     held, so ξ is determined: the catadioptric default stops at its bound ξ = 1, and the
@@ -450,6 +465,7 @@ def test_images_that_exclude_the_mirrors_range_get_a_warning(capsys):
     assert "warning" not in "\n".join(_xi_lines(free))
 
 
+@pytest.mark.slow
 def test_the_pipeline_runs_on_the_calibrated_real_camera(tmp_path, mei_cal):
     """A lab's first step after calibrating: the simulator and the whole pipeline on its
     own camera file (the Mei camera: 1280x1024, ξ = 1, k1 = -0.064).  The scan curve comes

@@ -16,6 +16,7 @@ def sh(args, cwd: Path, timeout=120):
     return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_main_command_writes_result_rrd_and_config(tmp_path):
     p = sh(RUN + ["object=rect_prism", "n=12", f"hydra.run.dir={tmp_path}/run"], tmp_path)
     assert p.returncode == 0, p.stderr
@@ -28,6 +29,7 @@ def test_main_command_writes_result_rrd_and_config(tmp_path):
     assert "IoU" in p.stdout
 
 
+@pytest.mark.slow
 def test_default_output_folder_is_outputs_date_time(tmp_path):
     p = sh(RUN + ["n=6", "execute=dryrun", "recording.images=false"], tmp_path)
     assert p.returncode == 0, p.stderr
@@ -48,6 +50,7 @@ def test_default_output_folder_is_outputs_date_time(tmp_path):
         ("capture.timeout_ms=0", "config key 'capture.timeout_ms': must be > 0"),
     ],
 )
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_non_zero(tmp_path, override, needle):
     p = sh(RUN + [override, f"hydra.run.dir={tmp_path}/run"], tmp_path)
     assert p.returncode != 0
@@ -65,6 +68,7 @@ def test_bad_input_is_one_line_and_non_zero(tmp_path, override, needle):
         (["n=6,,"], "mismatched input ','"),
     ],
 )
+@pytest.mark.slow
 def test_bad_sweep_value_is_one_line_before_any_job(tmp_path, sweep, needle):
     """Every value of every sweep is composed before Hydra starts a job (one composition
     per value, not per job): a bad one is named in one line, exit 2, no job folder."""
@@ -87,6 +91,7 @@ def test_sweep_variants_try_each_value_once():
                  ("n=8", ["k2=0.001", "object=rect_prism", "n=8", "seed=3"])]
 
 
+@pytest.mark.slow
 def test_failed_run_still_leaves_a_result(tmp_path):
     p = sh(RUN + ["object.pose.x_mm=300", f"hydra.run.dir={tmp_path}/run"], tmp_path)
     assert p.returncode == 2
@@ -94,6 +99,7 @@ def test_failed_run_still_leaves_a_result(tmp_path):
     assert res["status"] == "failed" and "object.pose" in res["error"]["message"]
 
 
+@pytest.mark.slow
 def test_multirun_k2(tmp_path):
     p = sh(RUN + ["--multirun", "k2=0.001,0.01", "n=6", "execute=dryrun", "recording.images=false",
                   f"hydra.sweep.dir={tmp_path}/sweep"], tmp_path)
@@ -102,6 +108,7 @@ def test_multirun_k2(tmp_path):
     assert [json.loads(r.read_text())["k2"] for r in results] == [0.001, 0.01]
 
 
+@pytest.mark.slow
 def test_cfg_job_and_help(tmp_path):
     p = sh(RUN + ["--cfg", "job", "object=tri_prism"], tmp_path)
     assert p.returncode == 0 and "name: tri_prism" in p.stdout
@@ -109,6 +116,7 @@ def test_cfg_job_and_help(tmp_path):
     assert p.returncode == 0 and "object: " in p.stdout
 
 
+@pytest.mark.slow
 def test_polygon_and_oracle_commands_of_the_issue(tmp_path):
     p = sh(RUN + ["object=polygon", "object.vertices_mm=[[0,0],[50,0],[25,40]]", "object.pose.yaw_deg=30",
                   "execute=dryrun", f"hydra.run.dir={tmp_path}/poly"], tmp_path)
@@ -122,6 +130,7 @@ def test_polygon_and_oracle_commands_of_the_issue(tmp_path):
     assert res["metrics"]["iou"] == pytest.approx(1.0) and res["grasp"]["d_mm"] == pytest.approx(36.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_plots_can_be_turned_off_for_big_sweeps(tmp_path):
     p = sh(RUN + ["n=6", "execute=dryrun", "recording.plots=false", f"hydra.run.dir={tmp_path}/run"], tmp_path)
     assert p.returncode == 0, p.stderr

@@ -15,6 +15,8 @@ from softgrasp.viz.recording import read_entity_paths
 from .conftest import compose_cfg
 from .helpers import angle_diff_deg, exact_limit
 
+pytestmark = pytest.mark.slow  # whole runs, sweeps and MuJoCo episodes in module fixtures
+
 POSE = ["object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17"]  # off-centre: biases show
 EXPECTED_CORNERS = {"rect_prism": 4, "tri_prism": 3, "circle_column": 0, "half_cylinder": 2}
 

@@ -428,6 +428,7 @@ def _build(cfg) -> None:
     build_pipeline(cfg, ctx)
 
 
+@pytest.mark.slow
 def test_fuzz_config_overrides(tmp_path):
     rng, outcomes, bugs = random.Random(6 + 1000 * (SCALE - 1)), {}, []
     runnable = []
@@ -473,6 +474,7 @@ CLI_CASES = [["k2=-1"], ["object=nosuch"], ["object=polygon", "object.vertices_m
              ["k1=${nosuch}"], ["camera.file=/nonexistent.yaml"]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("over", CLI_CASES, ids=lambda o: " ".join(o))
 def test_fuzz_cli_sample(tmp_path, over):
     """A sample through `python -m softgrasp run`: exit 2, one line on stderr, no traceback."""
@@ -489,6 +491,7 @@ def test_fuzz_cli_sample(tmp_path, over):
 
 @pytest.mark.parametrize("over,key", [(["k1=${nosuch}"], "k1"), (["object.pose.y_mm=${nosuch}"], "object.pose.y_mm"),
                                       (["object.name=???"], "object.name")])
+@pytest.mark.slow
 def test_bad_interpolation_is_a_config_error(over, key):
     """Regression (found by this fuzzing): an override that does not resolve used to escape validate
     as omegaconf's InterpolationKeyError, a traceback from the CLI; now it is a ConfigError naming the key."""
@@ -519,6 +522,7 @@ def test_infinite_pose_is_one_clean_config_error(key):
     (["scan.merge_gap_deg=-1"], "scan.merge_gap_deg"),
     (["perception.scan.merge_gap_deg=-1"], "scan.merge_gap_deg"),  # the old spelling, translated
 ])
+@pytest.mark.slow
 def test_overrides_the_fuzzing_broke_are_config_errors(over, key):
     """Regressions found by SOFTGRASP_FUZZ_SCALE=8: each is now refused by validate or by the stage
     it configures when the run builds it (before the capture), naming the key."""

@@ -36,6 +36,7 @@ def _check_leftovers(run_dir, status: str, error_type: str) -> tuple[dict, list[
     return res, paths
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_grasp_score_keeps_result_and_recording(tmp_path, monkeypatch):
     def interrupt(*a, **k):
         raise KeyboardInterrupt
@@ -53,6 +54,7 @@ def test_ctrl_c_in_grasp_score_keeps_result_and_recording(tmp_path, monkeypatch)
     assert res["hull"] is not None and res["grasp"] is None
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_capture_keeps_the_views_so_far(tmp_path, monkeypatch):
     real, calls = redness.segment, {"n": 0}
 
@@ -71,6 +73,7 @@ def test_ctrl_c_during_capture_keeps_the_views_so_far(tmp_path, monkeypatch):
     assert res["hull"] is None
 
 
+@pytest.mark.slow
 def test_ctrl_c_inside_mujoco(tmp_path, monkeypatch):
     def interrupt(*a, **k):
         raise KeyboardInterrupt
@@ -87,6 +90,7 @@ def test_ctrl_c_inside_mujoco(tmp_path, monkeypatch):
 @pytest.mark.parametrize("exc,status_type", [(RuntimeError("boom"), "RuntimeError"),
                                              (StageError("hull", "no common area"), "StageError"),
                                              (MemoryError(), "MemoryError")])
+@pytest.mark.slow
 def test_exception_in_a_stage_is_recorded_as_failed(tmp_path, monkeypatch, exc, status_type):
     def fail(*a, **k):
         raise exc
@@ -99,6 +103,7 @@ def test_exception_in_a_stage_is_recorded_as_failed(tmp_path, monkeypatch, exc, 
     assert res["hull"] is None and len(res["views"]) == 8
 
 
+@pytest.mark.slow
 def test_sigint_to_the_cli_leaves_an_interrupted_result(tmp_path):
     """A real Ctrl-C (SIGINT) to `python -m softgrasp run` part way through the views."""
     run = tmp_path / "run"

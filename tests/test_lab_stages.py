@@ -81,6 +81,7 @@ def test_a_stage_inserted_by_config_alone_runs_once_and_changes_nothing(builtin,
     ("edges._target_=softgrasp.stages.scan.CoverageScan", "edges", "CoverageScan is a view stage"),
     ("scan._target_=tests.lab_stages.HalfMaxScan", "scan.nosuch", "takes no argument 'nosuch' (it takes: samples)"),
 ])
+@pytest.mark.slow
 def test_a_wrong_target_is_refused_naming_the_key(override, key, says, tmp_path):
     extra = [override] + (["+scan.nosuch=1"] if "HalfMaxScan" in override else [])
     with pytest.raises(ConfigError) as e:
@@ -89,6 +90,7 @@ def test_a_wrong_target_is_refused_naming_the_key(override, key, says, tmp_path)
     assert json.loads((tmp_path / "bad" / "result.json").read_text())["status"] == "failed"
 
 
+@pytest.mark.slow
 def test_the_cli_refuses_a_wrong_target_in_one_line(tmp_path):
     p = subprocess.run([sys.executable, "-m", "softgrasp", "run", "segment._target_=mylab.Seg",
                         f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=120)

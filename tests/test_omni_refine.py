@@ -60,6 +60,7 @@ def test_jacobian_columns_are_the_intrinsics_in_order():
         assert np.allclose(num, jac[:, 6 + j], atol=1e-3 * max(1.0, np.abs(num).max())), name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("k", range(len(POSES)))
 def test_pose_from_rays_recovers_each_pose(views, k):
     (rv, tv), corners = views[0][k], views[1][k]
@@ -68,6 +69,7 @@ def test_pose_from_rays_recovers_each_pose(views, k):
     assert np.allclose(tv2, tv, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_refine_pose_from_a_rough_start(views):
     (rv, tv), corners = views[0][1], views[1][1]
     rv2, tv2, res = refine_pose(TRUTH, OBJ, corners, rv + 0.05, tv + np.array([10.0, -8.0, 20.0]))
@@ -75,6 +77,7 @@ def test_refine_pose_from_a_rough_start(views):
     assert np.allclose(rv2, rv, atol=1e-7) and np.allclose(tv2, tv, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_refine_recovers_the_camera_exactly_from_a_perturbed_start(views):
     poses, corners = views
     start = TRUTH.with_changes(fx=290.0, fy=291.0, cx=645.0, cy=515.0, xi=0.95, dist=(0.0, 0.0, 0.0, 0.0))
@@ -90,6 +93,7 @@ def test_refine_recovers_the_camera_exactly_from_a_perturbed_start(views):
     assert fit.n_params == 9 + 6 * len(POSES)
 
 
+@pytest.mark.slow
 def test_xi_stops_at_its_bound_when_the_data_want_more(views):
     """Corners of a ξ = 1.2 camera, distortion held at zero (so ξ is determined): the
     catadioptric bound holds ξ at 1, free reaches 1.2, parabolic holds 1."""
@@ -106,6 +110,7 @@ def test_xi_stops_at_its_bound_when_the_data_want_more(views):
     assert par.camera.xi == 1.0 and par.xi_at_bound
 
 
+@pytest.mark.slow
 def test_xi_support_brackets_the_truth(views):
     """With noise of 0.3 px on every corner: the 95 % range holds the true ξ; holding
     the distortion narrows it (ξ is then fixed by the image of the horizon)."""
@@ -130,6 +135,7 @@ def test_xi_support_brackets_the_truth(views):
     assert sup0.hi - sup0.lo < 0.5 * (sup.hi - sup.lo)
 
 
+@pytest.mark.slow
 def test_fit_all_views_leaves_a_shallow_local_minimum(views):
     """Started at a ξ far along the valley, the profile finds the better fit and the
     refit moves there (the fix for cv2.omnidir's ξ = 1.23 on the real images)."""
@@ -144,6 +150,7 @@ def test_fit_all_views_leaves_a_shallow_local_minimum(views):
     assert abs(fit.camera.xi - 0.9) < abs(1.3 - 0.9)
 
 
+@pytest.mark.slow
 def test_refine_refuses_bad_arguments(views):
     poses, corners = views
     rv, tv = [p[0] for p in poses], [p[1] for p in poses]

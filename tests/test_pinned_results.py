@@ -92,6 +92,7 @@ def test_result_json_unchanged(case, tmp_path):
     assert _diff(want, got) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(OLD_SPELLING))
 def test_old_spelling_composes_the_same_config(case, capsys):
     old = compose_cfg(OLD_SPELLING[case])

@@ -127,6 +127,7 @@ def test_exact_cone_hull_contains_the_truth(section, cams):
     assert hull.polygon.is_valid and Polygon(hull.vertices).exterior.is_ccw
 
 
+@pytest.mark.slow
 @FAST
 @given(convex_sections(), camera_sets(n_max=24), st.data())
 def test_adding_views_never_grows_the_hull(section, cams, data):
@@ -145,6 +146,7 @@ _CAM = CameraModel()
 _Z = 69.0
 
 
+@pytest.mark.slow
 @SLOW
 @given(convex_sections(r_min=12.0, r_max=35.0), st.integers(5, 8), st.floats(0, 360))
 def test_image_based_hull_contains_the_truth_up_to_the_pixel_tolerance(section, n, start):
@@ -179,6 +181,7 @@ def _rot(deg):
 @FAST
 @given(convex_sections(), camera_sets(n_min=8, n_max=36), st.floats(-180, 180), st.floats(-30, 30),
        st.floats(-30, 30), st.sampled_from([0.001, 0.01, 0.05]))
+@pytest.mark.slow
 def test_grasp_turns_and_moves_with_the_scene(section, cams, psi, tx, ty, k2):
     pts, (x, y, yaw) = section
     obj = make_object(pts, x, y, yaw)
@@ -209,6 +212,7 @@ def hulls_with_flags(draw):
     return pts, real
 
 
+@pytest.mark.slow
 @FAST
 @given(hulls_with_flags(), st.floats(0.0, 1.0), st.floats(0.0, 0.1), st.floats(0.0, 1.0))
 def test_alpha_in_range_and_chosen_J_is_the_curve_minimum(hv, k1, k2, capture):
@@ -228,6 +232,7 @@ def test_alpha_in_range_and_chosen_J_is_the_curve_minimum(hv, k1, k2, capture):
     assert np.all((dense["alpha"] >= 0.0) & (dense["alpha"] <= 90.0 + 1e-9))
 
 
+@pytest.mark.slow
 @FAST
 @given(convex_sections(), camera_sets(n_min=6, n_max=36))
 def test_alpha_in_range_on_exact_cone_hulls(section, cams):
@@ -263,6 +268,7 @@ def test_coincident_vertices_are_refused():
 L_SHAPE = [[-25, -25], [25, -25], [25, -5], [-5, -5], [-5, 25], [-25, 25]]
 
 
+@pytest.mark.slow
 def test_L_shape_hull_is_the_silhouettes_outer_bound(tmp_path):
     over = ["object=polygon", f"object.vertices_mm={L_SHAPE}".replace(" ", ""), "object.pose.x_mm=7",
             "object.pose.y_mm=-4", "object.pose.yaw_deg=20", "n=24", "execute=dryrun"]

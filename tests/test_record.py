@@ -23,6 +23,7 @@ def _one_error_line(capsys) -> str:
     return err[0]
 
 
+@pytest.mark.slow
 def test_record_reproduces_a_shipped_dataset(tmp_path, capsys):
     """The command in datasets/README.md writes exactly the shipped tri_prism_paper."""
     out = tmp_path / "tri"
@@ -57,6 +58,7 @@ def test_record_from_a_replay_keeps_the_truth(tmp_path, capsys):
     assert "truth: rect_prism" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_skipped_views_are_left_out_and_reported(tmp_path, capsys):
     out = tmp_path / "flaky"
     argv = ["capture=replay", "capture._target_=tests.hardware.fault_backends.FlakyReplayRig",

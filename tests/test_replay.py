@@ -53,6 +53,7 @@ def test_shipped_datasets_fit_and_are_listed():
     assert DATASETS in [r.resolve() for r in dataset_roots()]
 
 
+@pytest.mark.slow
 def test_replay_gives_the_numbers_of_the_run_that_recorded_it(tmp_path):
     """tri_prism_paper was recorded from exactly this simulated run: every number of
     result.json (hull, edges, grasp, MuJoCo execution, metrics against the truth and the
@@ -68,6 +69,7 @@ def test_replay_gives_the_numbers_of_the_run_that_recorded_it(tmp_path):
     assert "/metrics/iou_vs_exact" in b and "/execute/lift_mm" in b  # the exact-cone metrics and MuJoCo ran
 
 
+@pytest.mark.slow
 def test_a_smaller_n_takes_an_evenly_spaced_subset(tmp_path):
     ds = read_dataset(DATASETS / "rect_prism_paper")
     res = run_pipeline(compose_cfg(["capture=replay", "capture.dataset=rect_prism_paper", "n=4", "execute=dryrun"]),
@@ -78,6 +80,7 @@ def test_a_smaller_n_takes_an_evenly_spaced_subset(tmp_path):
     assert subset_indices(36, 12)[:3] == [0, 3, 6] and subset_indices(10, 3) == [0, 3, 6]
 
 
+@pytest.mark.slow
 def test_more_views_asked_than_recorded_replays_them_all(tmp_path):
     res = run_pipeline(compose_cfg(["capture=replay", "capture.dataset=rect_prism_paper", "n=36", "execute=dryrun",
                                     "capture.grasp_plane_z_mm=80"]), tmp_path, progress=False)
@@ -92,6 +95,7 @@ def test_more_views_asked_than_recorded_replays_them_all(tmp_path):
     (["capture.dataset=null"], ConfigError, "capture.dataset"),
     (["capture.extra.camera=mine"], ConfigError, "capture.extra.camera"),
 ])
+@pytest.mark.slow
 def test_replay_refuses_with_the_key(tmp_path, overrides, error, needle):
     cfg = compose_cfg(["capture=replay", "capture.dataset=rect_prism_paper", "n=8", "execute=dryrun", *overrides])
     with pytest.raises(error, match=needle):
@@ -125,6 +129,7 @@ def test_truth_object_from_the_dataset(tmp_path):
     assert truth_object(ds) is None
 
 
+@pytest.mark.slow
 def test_without_truth_there_are_no_metrics(tmp_path):
     d = tmp_path / "no_truth"
     shutil.copytree(DATASETS / "rect_prism_paper", d)
@@ -152,6 +157,7 @@ def paper_runs(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PAPER)
 def test_replayed_paper_datasets(paper_runs, name):
     """Replaying the shipped recordings (8 views, noise=paper, object off-centre).
@@ -259,6 +265,7 @@ def test_a_dataset_of_two_views_says_so(tmp_path):
     assert f"the capture gave only 2 view(s) (capture.dataset={two} has 2)" in msg
 
 
+@pytest.mark.slow
 def test_a_replayed_subset_names_the_recorded_views(tmp_path):
     """n=4 of 8: the run numbers its views 0..3; each says which recorded view it is."""
     cfg = compose_cfg(["capture=replay", "capture.dataset=rect_prism_paper", "n=4", "execute=dryrun",

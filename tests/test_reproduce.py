@@ -9,6 +9,8 @@ import pytest
 from softgrasp.viz.recording import read_entity_paths
 from softgrasp.tools.reproduce import main
 
+pytestmark = pytest.mark.slow  # whole runs, sweeps and MuJoCo episodes in module fixtures
+
 
 @pytest.fixture(scope="module")
 def repro(tmp_path_factory):

@@ -25,6 +25,8 @@ from softgrasp.sweeps.summary import collect, swept_keys
 
 from .conftest import compose_cfg
 
+pytestmark = pytest.mark.slow  # whole runs, sweeps and MuJoCo episodes in module fixtures
+
 RUN = [sys.executable, "-m", "softgrasp", "run", "--multirun"]
 FAST = ["n=6", "execute=dryrun", "recording.images=false"]
 
@@ -309,7 +311,6 @@ def test_report_on_a_half_written_sweep_says_so(basic, tmp_path, capsys):
     _one_error(capsys, "no run of this sweep has finished")
 
 
-@pytest.mark.slow
 def test_the_new_groups_sweep_on_the_cores_launcher(tmp_path):
     """pipeline=, scan=, execute= are plain groups: swept on joblib workers, named in the table."""
     p, out = sweep(tmp_path, "sweep", ["hydra/launcher=cores", "hydra.launcher.n_jobs=2", "pipeline=oracle,camera",

@@ -34,6 +34,7 @@ def clean(tmp_path_factory):
     return _result(d)
 
 
+@pytest.mark.slow
 def test_faults_within_the_retries_cost_nothing(tmp_path, clean):
     FlakyReplayRig.instances.clear()
     run_pipeline(compose_cfg([*FLAKY, "capture.retries=2", "+capture.extra.timeout_views=[2]",
@@ -46,6 +47,7 @@ def test_faults_within_the_retries_cost_nothing(tmp_path, clean):
     assert res["hull"] == clean["hull"] and res["grasp"] == clean["grasp"]
 
 
+@pytest.mark.slow
 def test_views_failing_every_retry_are_skipped_and_recorded(tmp_path, clean):
     FlakyReplayRig.instances.clear()
     run_pipeline(compose_cfg([*FLAKY, "capture.retries=1", "+capture.extra.timeout_views=[1]",
@@ -107,6 +109,7 @@ def test_an_arm_error_stops_the_run_safely(tmp_path):
     ("raise", r"hand: state before view 3: OSError: gripper serial port: no response"),
     ("closed", r"hand: not open before view 3 \(aperture 0 mm, force 4 N\)"),
 ])
+@pytest.mark.slow
 def test_a_hand_error_stops_the_run_safely(tmp_path, mode, needle):
     FailingArm.instances.clear()
     FailingHand.instances.clear()

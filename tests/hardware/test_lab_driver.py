@@ -26,6 +26,7 @@ def _iou(vertices, truth) -> float:
     return a.intersection(b).area / a.union(b).area
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", ["override", "own config file"])
 def test_an_external_rig_is_picked_up(tmp_path, how):
     LabRig.instances.clear()

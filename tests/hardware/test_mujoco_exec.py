@@ -23,6 +23,8 @@ from softgrasp.viz.recording import read_entity_paths
 
 from ..conftest import compose_cfg
 
+pytestmark = pytest.mark.slow  # whole runs, sweeps and MuJoCo episodes in module fixtures
+
 BASE = ["object=tri_prism", "pipeline=oracle", "execute=mujoco"]
 
 

@@ -58,6 +58,7 @@ def rect_video(tmp_path_factory):
 
 
 # --------------------------------------------------------------- the camera
+@pytest.mark.slow
 def test_camera_reads_frames_by_index_and_refuses_bad_ones(rect_video):
     video, ds = rect_video
     cam = OpenCVCamera(parse_source(str(video)), W, H, timeout_ms=2000)
@@ -151,6 +152,7 @@ def test_a_read_still_hung_is_waited_for_again_and_a_bad_frame_refused():
 
 
 # ------------------------------------------------------------------ arm mode
+@pytest.mark.slow
 def test_opencv_with_a_lab_arm_driver(rect_video, tmp_path):
     """capture=opencv, frames from the video, poses from the lab's arm (picked up by _target_)."""
     video, ds = rect_video
@@ -172,6 +174,7 @@ def test_opencv_with_a_lab_arm_driver(rect_video, tmp_path):
     assert res["edges"]["n_real"] == 4
 
 
+@pytest.mark.slow
 def test_arm_mode_needs_an_arm(rect_video):
     cfg = compose_cfg(["capture=opencv", f"capture.extra.source={rect_video[0]}"])
     with pytest.raises(ConfigError, match=r"capture\.extra\.arm': poses=arm needs the arm's driver"):
@@ -181,6 +184,7 @@ def test_arm_mode_needs_an_arm(rect_video):
         OpenCVRig(cfg.capture, build_camera(cfg))
 
 
+@pytest.mark.slow
 def test_a_timeout_recovered_on_retry_and_a_frame_beyond_the_video_skipped(rect_video, tmp_path, caplog):
     video, ds = rect_video
     HangingOpenCVRig.instances.clear()
@@ -216,6 +220,7 @@ def test_turntable_pose_mapping():
     assert fwd == pytest.approx(to_axis)
 
 
+@pytest.mark.slow
 def test_turntable_angles_from_a_log_a_list_or_steps(tmp_path, rect_video):
     video = rect_video[0]
     log = tmp_path / "angles.csv"
@@ -238,6 +243,7 @@ def test_turntable_angles_from_a_log_a_list_or_steps(tmp_path, rect_video):
     assert [round(p.yaw_deg, 9) for p in poses] == [0.0, -90.0, -180.0, 90.0]  # in [-180, 180) as circle_poses
 
 
+@pytest.mark.slow
 def test_turntable_video_gives_the_hull(tmp_path):
     """The object turns, the camera stays: frames rendered with the object rotated about the
     turntable axis, seen from one fixed camera (the room does not turn)."""

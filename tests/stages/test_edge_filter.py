@@ -30,6 +30,7 @@ CASES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(CASES))
 @pytest.mark.parametrize("n", [12, 36, 72])
 def test_real_corners_from_exact_cones(name, n):

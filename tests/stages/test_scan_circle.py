@@ -37,6 +37,7 @@ def run_scan(img, **kw):
     return scan_view(seg.mask, seg.score, CAM, method(**kw), view=7, image_bgr=img)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("a,b", [(30.0, 47.3), (200.25, 215.0), (351.7, 8.4), (359.95, 12.0)])
 def test_sector_edges_to_hundredths_of_a_degree(a, b):
     s = run_scan(sector_image([(a, b)]))
