@@ -82,6 +82,7 @@ class CaptureConfig:
     path: PathConfig = field(default_factory=PathConfig)
     grasp_plane_z_mm: float = 69.0
     supersample: bool = True
+    backgrounds: bool = False  # the simulator also renders the empty scene at each pose (Frame.background)
     dataset: Optional[str] = None
     retries: int = 2
     timeout_ms: int = 1000

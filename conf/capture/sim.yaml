@@ -10,4 +10,5 @@ path:
   fixed_yaw_deg: 0.0
 grasp_plane_z_mm: 69.0
 supersample: true
+backgrounds: false    # also render the empty scene at each pose (for segment=background)
 retries: 2

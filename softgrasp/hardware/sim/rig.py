@@ -9,6 +9,8 @@ before every view; on any error the arm retreats and the hand opens.
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 
@@ -110,7 +112,32 @@ class SimRig(DeviceRig):
     def capture(self, view: int, pose: Pose) -> Frame:
         self.check_hand_clear(view)
         reached = self.move_arm(view, pose)
-        img = render_view(self.true_camera, self.scene, self.true_pose(view, reached).as_tuple(),
-                          supersample=bool(self.cfg.supersample))
+        true = self.true_pose(view, reached).as_tuple()
+        img = render_view(self.true_camera, self.scene, true, supersample=bool(self.cfg.supersample))
         rng = np.random.default_rng([self.seed, 3, view])
-        return Frame(view, apply_image_noise(img, self.noise, rng), reached)
+        frame = Frame(view, apply_image_noise(img, self.noise, rng), reached)
+        if bool(self.cfg.get("backgrounds", False)):
+            frame.background = self.background(view, true)
+        return frame
+
+    def background(self, view: int, true_pose: tuple) -> np.ndarray:
+        """The empty scene (no object) from the same true pose, with its own image noise (seeded per
+        view, independent of the view's): the pass a lab records before placing the object.
+
+        The render is cached per pose (a retried view does not render it twice); the noise is not.
+        """
+        key = (tuple(float(t) for t in true_pose), bool(self.cfg.supersample))
+        cache = self.__dict__.setdefault("_bg_cache", {})
+        if key not in cache:
+            cache.clear()  # one pose at a time: the views of a run are all different
+            cache[key] = render_view(self.true_camera, self.empty_scene, true_pose,
+                                     supersample=bool(self.cfg.supersample))
+        rng = np.random.default_rng([self.seed, 4, view])
+        return apply_image_noise(cache[key], self.noise, rng)
+
+    @property
+    def empty_scene(self) -> Scene:
+        """The scene with the object taken away (a prism with no pieces: every ray misses it)."""
+        if "_empty_scene" not in self.__dict__:
+            self._empty_scene = dataclasses.replace(self.scene, obj=dataclasses.replace(self.truth, pieces=()))
+        return self._empty_scene

@@ -1,0 +1,204 @@
+"""``segment=background``: the view against the empty scene at the same pose (``view.background``).
+
+The background pass (a dataset's ``background`` column, or ``capture.backgrounds=true`` in the
+simulator) is the scene without the object, from the same pose.  Per view:
+
+1. **Exposure match.**  Pixels far from the object (farther than ``far_px`` from any pixel that
+   differs from the background by more than ``rough_levels`` after removing the median offset)
+   fit, per channel, a gain and an offset ``I ≈ g·B + o`` by least squares with two rounds of
+   trimming at 3 robust σ (MAD), so a few levels of exposure or white-balance drift between the
+   two passes cancel: ``B' = g·B + o``.  A channel whose background hardly varies (std under 4
+   levels) gets the offset only.
+2. **Noise.**  σ = 1.4826·MAD of the residual ``I - B'`` on those pixels (all channels pooled),
+   floored at ``sigma_floor`` (a noiseless render still has its 8-bit rounding).
+3. **Score** = |I - B'| (Euclidean, BGR, 8-bit levels).  A mixed pixel is (1-c)·B + c·O, so
+   |I - B| = c·|O - B|: linear in the pixel's object coverage, which the sub-pixel scan needs.
+4. **Shadows** (``shadow: true``).  A shadow the object casts scales the background's light:
+   I ≈ α·B' with α < 1, a darkening along B''s own colour direction with almost no change of
+   chromaticity.  Each candidate pixel's difference is split into the part along B'
+   (α = I·B'/|B'|², the brightness ratio) and the rest, the chromatic residual
+   ``|I - α·B'|``.  A pixel with ``shadow_min_ratio <= α < 1`` whose chromatic residual is at
+   most ``shadow_chroma``·|(1-α)·B'| + k·σ is shadow-like: its score is the chromatic residual
+   alone (over a shadowed background (1-c)·αB + c·O that residual is c·|O⊥|, still linear in
+   coverage) and it is object only if that residual exceeds k·σ + ``shadow_chroma``·|(1-α)·B'|.
+   The price: an object of the background's own hue that is darker than it by less than
+   ``1 - shadow_min_ratio`` (a dark-grey object before a light-grey wall) looks like a shadow;
+   switch the test off with ``shadow=false`` for such scenes.
+5. **Highlights.**  A specular highlight is a brightening (α > 1, usually towards white): it is
+   never taken for a shadow, so it stays object; where a highlight happens to match the
+   background, the hole it leaves inside the object's blob is filled (holes up to
+   ``fill_holes_px`` pixels, enclosed by the mask; 0 = off).
+6. **Mask** = score above k·σ (``k_sigma``), then opening, closing and small-blob removal
+   exactly as ``segment=redness`` does (its helpers).
+
+A view without a background is refused (StageError naming the view): record a background
+pass, or use ``segment=color``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from softgrasp.errors import ConfigError, StageError
+from softgrasp.stages.base import View, ViewStage, register
+from softgrasp.stages.segment.base import Segmentation
+from softgrasp.stages.segment.redness import _disk, _drop_small_blobs
+
+__all__ = ["BackgroundSegment", "clean_mask", "match_background", "matched_background", "background_score"]
+
+_MAD = 1.4826  # MAD -> σ of a normal distribution
+
+
+def clean_mask(mask: np.ndarray, open_px: int, close_px: int, min_area_px: int, fill_holes_px: int = 0) -> np.ndarray:
+    """Opening, closing, small-blob removal (segment=redness's helpers) and, optionally, hole
+    filling, on the bounding box of the mask plus the margin the morphology reads; in place."""
+    x, y, w, h = cv2.boundingRect(mask)
+    if w == 0 or not (open_px > 0 or close_px > 0 or min_area_px > 0 or fill_holes_px > 0):
+        return mask
+    margin = open_px + 2 * close_px + 2
+    y0, y1 = max(y - margin, 0), min(y + h + margin, mask.shape[0])
+    x0, x1 = max(x - margin, 0), min(x + w + margin, mask.shape[1])
+    sub = mask[y0:y1, x0:x1]
+    if open_px > 0:
+        sub = cv2.morphologyEx(sub, cv2.MORPH_OPEN, _disk(open_px))
+    if close_px > 0:
+        sub = cv2.morphologyEx(sub, cv2.MORPH_CLOSE, _disk(close_px))
+    sub = np.ascontiguousarray(sub)
+    if min_area_px > 0:
+        _drop_small_blobs(sub, min_area_px)
+    if fill_holes_px > 0:
+        contours, hier = cv2.findContours(sub, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+        if hier is not None:
+            holes = [c for c, hh in zip(contours, hier[0]) if hh[3] >= 0 and cv2.contourArea(c) <= fill_holes_px]
+            if holes:
+                cv2.drawContours(sub, holes, -1, 1, thickness=cv2.FILLED)
+    mask[y0:y1, x0:x1] = sub
+    return mask
+
+
+def match_background(image: np.ndarray, background: np.ndarray, rough_levels: float = 25.0, far_px: int = 12,
+                     stride: int = 5) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """The per-channel gain and offset taking ``background`` to ``image`` away from the object.
+
+    Returns (gain (3,), offset (3,), σ of the residual (levels, unfloored), the far-pixel mask
+    on the ``stride`` grid (bool)).  Least squares on every ``stride``-th pixel of each row and
+    column that is farther than ``far_px`` from a rough object mask, trimmed twice at 3 robust σ.
+    """
+    img = image[::stride, ::stride].astype(np.float32)
+    bg = background[::stride, ::stride].astype(np.float32)
+    d = img - bg
+    med = np.median(d.reshape(-1, 3), axis=0)
+    rough = (np.abs(d - med).max(axis=2) > rough_levels).astype(np.uint8)
+    r_far = int(np.ceil(far_px / stride))
+    far = (cv2.dilate(rough, _disk(r_far)) if r_far > 0 else rough) == 0
+    if far.sum() < 50:  # the object (or a change) everywhere: no exposure match to make
+        far = np.ones_like(far)
+    I = img[far].astype(float)  # (M, 3)
+    B = bg[far].astype(float)
+    gain, off = np.ones(3), med.astype(float).copy()
+    keep = np.ones(len(I), bool)
+    sigma = 0.0
+    for _ in range(3):
+        for ch in range(3):
+            x, y = B[keep, ch], I[keep, ch]
+            if len(x) >= 10 and x.std() >= 4.0:
+                xm, ym = x.mean(), y.mean()
+                g = float(((x - xm) * (y - ym)).sum() / ((x - xm) ** 2).sum())
+                gain[ch], off[ch] = g, ym - g * xm
+            else:
+                gain[ch], off[ch] = 1.0, float(np.median(y - x)) if len(x) else 0.0
+        r = I - (B * gain + off)
+        sigma = _MAD * float(np.median(np.abs(r - np.median(r, axis=0))))
+        keep = np.all(np.abs(r) <= max(3.0 * sigma, 1.0), axis=1)
+    return gain, off, sigma, far
+
+
+def matched_background(background: np.ndarray, gain: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """B' = gain·B + offset per channel (float32, (H, W, 3))."""
+    m = np.zeros((3, 4), np.float32)
+    m[np.arange(3), np.arange(3)] = gain
+    m[:, 3] = offset
+    return cv2.transform(background.astype(np.float32), m)
+
+
+def background_score(image: np.ndarray, matched: np.ndarray) -> np.ndarray:
+    """|I - B'| per pixel (float32, 8-bit levels): linear in the object's coverage."""
+    d = cv2.subtract(image.astype(np.float32), matched)
+    sq = cv2.transform(cv2.multiply(d, d), np.ones((1, 3), np.float32))
+    return cv2.sqrt(sq).reshape(image.shape[:2])
+
+
+@register("segment", "background")
+@dataclass
+class BackgroundSegment(ViewStage):
+    """Background difference: |I - B'| against the exposure-matched empty scene (8-bit levels),
+    object above ``k_sigma``·σ (σ the sensor noise measured per view), shadow-like darkenings
+    left out (``shadow``), then the redness stage's noise elimination.  See the module's doc."""
+
+    name = "segment"
+    k_sigma: float = 6.0  # object: score above k·σ
+    sigma_floor: float = 1.0  # σ is at least this (levels): a noiseless render still rounds to 8 bits
+    rough_levels: float = 25.0  # a first object mask (after the median offset) for choosing the far pixels
+    far_px: int = 12  # the exposure match uses pixels farther than this from that mask
+    shadow: bool = True  # leave out darkenings along the background's colour (cast shadows)
+    shadow_min_ratio: float = 0.35  # a shadow keeps at least this fraction of the background's brightness
+    shadow_chroma: float = 0.2  # chromatic residual a shadow may have, relative to its darkening
+    open_px: int = 1
+    close_px: int = 1
+    min_area_px: int = 30
+    fill_holes_px: int = 400  # holes enclosed by the object's mask up to this area are filled (highlights)
+
+    def __post_init__(self) -> None:
+        for key in ("open_px", "close_px", "min_area_px", "far_px", "fill_holes_px"):
+            if int(getattr(self, key)) < 0:
+                raise ConfigError(key, f"must be >= 0, got {getattr(self, key)}")
+        for key in ("k_sigma", "sigma_floor", "rough_levels"):
+            v = float(getattr(self, key))
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(key, f"must be finite and > 0, got {getattr(self, key)}")
+        if not 0.0 <= float(self.shadow_min_ratio) < 1.0:
+            raise ConfigError("shadow_min_ratio", f"must lie in [0, 1), got {self.shadow_min_ratio}")
+        if not (np.isfinite(float(self.shadow_chroma)) and float(self.shadow_chroma) >= 0):
+            raise ConfigError("shadow_chroma", f"must be finite and >= 0, got {self.shadow_chroma}")
+
+    def __call__(self, view: View) -> Segmentation:
+        img, bg = view.image, view.background
+        if bg is None:
+            raise StageError("segment", f"view {view.index} has no background (the empty scene at its pose): "
+                                        "record a background pass (the dataset's background column; "
+                                        "capture.backgrounds=true in the simulator) or use segment=color",
+                             view.index)
+        if img.ndim != 3 or img.shape[2] != 3 or img.size == 0:
+            raise ValueError(f"segment: need an (H, W, 3) colour image, got shape {img.shape}")
+        if bg.shape != img.shape:
+            raise StageError("segment", f"the background is {bg.shape[1]}x{bg.shape[0]}, the view "
+                                        f"{img.shape[1]}x{img.shape[0]}", view.index)
+        return self.segment(img, bg)
+
+    def segment(self, img: np.ndarray, bg: np.ndarray) -> Segmentation:
+        gain, off, sigma, _ = match_background(img, bg, float(self.rough_levels), int(self.far_px))
+        sigma = max(sigma, float(self.sigma_floor))
+        matched = matched_background(bg, gain, off)
+        score = background_score(img, matched)
+        thr = float(self.k_sigma) * sigma
+        mask = score > thr
+        if self.shadow:
+            idx = np.flatnonzero(mask)
+            if len(idx):
+                I = img.reshape(-1, 3)[idx].astype(np.float32)
+                Bp = matched.reshape(-1, 3)[idx]
+                bb = np.maximum(np.einsum("ij,ij->i", Bp, Bp), 1e-6)
+                alpha = np.einsum("ij,ij->i", I, Bp) / bb
+                chroma = np.linalg.norm(I - alpha[:, None] * Bp, axis=1)
+                dark = (1.0 - alpha) * np.sqrt(bb)  # the darkening along B', levels
+                allow = thr + float(self.shadow_chroma) * dark
+                like = (alpha >= float(self.shadow_min_ratio)) & (alpha < 1.0) & (chroma <= allow)
+                s_idx = idx[like]
+                score.reshape(-1)[s_idx] = chroma[like]
+                mask.reshape(-1)[s_idx] = False  # chroma <= allow: not object
+        mask = mask.view(np.uint8)
+        clean_mask(mask, int(self.open_px), int(self.close_px), int(self.min_area_px), int(self.fill_holes_px))
+        return Segmentation(mask=mask, score=score)
