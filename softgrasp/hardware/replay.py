@@ -18,6 +18,8 @@ view — so a replay's result.json has the same numbers as the run that recorded
   the dataset's view count; a smaller n takes an evenly spaced subset, positions
   ``floor(k * N / n)`` for k = 0..n-1 (every third view for 12 of 36; the first view
   always in), so a full circle stays a full circle.
+- backgrounds: a view whose row has a ``background`` (the empty scene at its pose) gets it
+  as ``Frame.background`` (``segment=background`` reads it); the others get None.
 """
 
 from __future__ import annotations
@@ -141,7 +143,7 @@ class ReplayRig(CaptureRig):
         recorded = self._pose(i)
         if pose != recorded:
             raise DeviceError(f"replay: view {view} was recorded at {recorded}, cannot take it from {pose}")
-        return Frame(view, self.dataset.load_image(i), recorded)
+        return Frame(view, self.dataset.load_image(i), recorded, background=self.dataset.load_background(i))
 
     def true_pose(self, view: int, pose: Pose) -> Pose | None:
         """Where the camera really was for ``view`` (the dataset's true-pose columns, when every

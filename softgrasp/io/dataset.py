@@ -33,6 +33,7 @@ dataset that loads is a dataset that replays (they are small: 36 views of
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import io
 import math
@@ -51,13 +52,14 @@ from softgrasp.camera.model import CameraModel
 from softgrasp.errors import InputError
 
 __all__ = [
-    "FORMAT", "POSE_COLUMNS", "TRUE_POSE_COLUMNS", "PNG_SMALL", "ViewRecord", "Dataset", "read_dataset", "write_dataset",
+    "FORMAT", "POSE_COLUMNS", "TRUE_POSE_COLUMNS", "BACKGROUND_COLUMN", "PNG_SMALL", "ViewRecord", "Dataset", "read_dataset", "write_dataset",
     "resolve_dataset", "dataset_roots", "atomic_write_bytes", "atomic_write_text", "yaml_key_line",
 ]
 
 FORMAT = "softgrasp-dataset/1"
 POSE_COLUMNS = ("view", "x_mm", "y_mm", "z_mm", "yaw_deg", "image")
 TRUE_POSE_COLUMNS = ("true_x_mm", "true_y_mm", "true_z_mm", "true_yaw_deg")  # optional, all or none
+BACKGROUND_COLUMN = "background"  # optional: the empty scene at the view's pose (a row may leave it empty)
 #: cv2.imencode flags of the smallest lossless PNG for noisy camera images (measured on
 #: noise=paper views of 640x480: 355 KB, against 394 KB at OpenCV's default and 401 KB at
 #: level 9: zlib's matching finds nothing in sensor noise, per-row filter choice does)
@@ -78,6 +80,8 @@ class ViewRecord:
         image: the image file, relative to the dataset folder, '/'-separated.
         true_pose: (x_mm, y_mm, z_mm, yaw_deg) where the camera really was, when
             known (a simulator's truth), else None.
+        background: the image of the empty scene at this pose (relative, like ``image``),
+            or None (the optional ``background`` column; empty in a row without one).
     """
 
     view: int
@@ -87,6 +91,7 @@ class ViewRecord:
     yaw_deg: float
     image: str
     true_pose: tuple[float, float, float, float] | None = None
+    background: str | None = None
 
 
 @dataclass
@@ -116,6 +121,7 @@ class Dataset:
     truth_height_mm: float | None = None
     provenance: dict | None = None
     _images: list[np.ndarray] | None = field(default=None, repr=False, compare=False)
+    _backgrounds: list[np.ndarray | None] | None = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.views)
@@ -135,6 +141,15 @@ class Dataset:
         # Only reached for a Dataset built by hand: no poses.csv line to name.
         return _load_checked_image(self.root, self.views[i].image, self.camera,
                                    self.root / "poses.csv", None)
+
+    def load_background(self, i: int) -> np.ndarray | None:
+        """The background (empty scene) of ``views[i]``, a copy, or None when the row has none."""
+        if self._backgrounds is not None:
+            b = self._backgrounds[i]
+            return None if b is None else b.copy()
+        rel = self.views[i].background
+        return None if rel is None else _load_checked_image(self.root, rel, self.camera, self.root / "poses.csv",
+                                                            None, what="background")
 
 
 # --------------------------------------------------------------- file writes
@@ -287,10 +302,11 @@ def _safe_relpath(rel: str) -> bool:
 
 
 def _load_checked_image(root: Path, rel: str, camera: CameraModel, csv_path: Path,
-                        line: int | None) -> np.ndarray:
-    """Decode one view's image, refusing anything but an 8-bit 3-channel PNG of the camera's size."""
+                        line: int | None, what: str = "image") -> np.ndarray:
+    """Decode one view's image (or background), refusing anything but an 8-bit 3-channel PNG of the
+    camera's size."""
     f = root / rel
-    what = f"image {rel!r}"
+    what = f"{what} {rel!r}"
     if not f.is_file():
         raise InputError(csv_path, f"{what} does not exist", line)
     data = f.read_bytes()
@@ -346,6 +362,9 @@ def _parse_poses(root: Path) -> tuple[list[ViewRecord], list[int]]:
         missing = [c for c, h in zip(TRUE_POSE_COLUMNS, has_true) if not h]
         raise InputError(path, f"true-pose columns come all four or none; missing {', '.join(missing)}", 1)
     tcol = [names.index(c) for c in TRUE_POSE_COLUMNS] if all(has_true) else None
+    if names.count(BACKGROUND_COLUMN) > 1:
+        raise InputError(path, f"column {BACKGROUND_COLUMN} appears twice in the header", 1)
+    bcol = names.index(BACKGROUND_COLUMN) if BACKGROUND_COLUMN in names else None
     views: list[ViewRecord] = []
     lines: list[int] = []
     seen: dict[int, int] = {}
@@ -375,7 +394,15 @@ def _parse_poses(root: Path) -> tuple[list[ViewRecord], list[int]]:
         true_pose = None
         if tcol is not None:
             true_pose = tuple(_finite(row[i].strip(), c, path, line) for i, c in zip(tcol, TRUE_POSE_COLUMNS))
-        views.append(ViewRecord(view, *nums, image=image.replace("\\", "/"), true_pose=true_pose))
+        background = None
+        if bcol is not None and row[bcol].strip():
+            background = row[bcol].strip()
+            if not _safe_relpath(background):
+                raise InputError(path, f"background: {background!r} must be a path relative to the dataset folder",
+                                 line)
+            background = background.replace("\\", "/")
+        views.append(ViewRecord(view, *nums, image=image.replace("\\", "/"), true_pose=true_pose,
+                                background=background))
         lines.append(line)
     if not views:
         raise InputError(path, "no views (only a header)", 1)
@@ -399,9 +426,12 @@ def read_dataset(folder: str | Path) -> Dataset:
     views, lines = _parse_poses(root)
     csv_path = root / "poses.csv"
     images = [_load_checked_image(root, v.image, camera, csv_path, ln) for v, ln in zip(views, lines)]
+    backgrounds = [None if v.background is None else
+                   _load_checked_image(root, v.background, camera, csv_path, ln, what="background")
+                   for v, ln in zip(views, lines)]
     return Dataset(root=root, camera=camera, grasp_plane_z_mm=z, views=views,
                    truth_cross_section_mm=xs, truth_object=obj, truth_corners=corners,
-                   truth_height_mm=height, provenance=prov, _images=images)
+                   truth_height_mm=height, provenance=prov, _images=images, _backgrounds=backgrounds)
 
 
 # ------------------------------------------------------------------ writing
@@ -419,7 +449,8 @@ def _old_images(folder: Path) -> set[str]:
         rows = list(csv.DictReader(io.StringIO((folder / "poses.csv").read_text(encoding="utf-8-sig"))))
     except (OSError, UnicodeDecodeError, csv.Error):
         return set()
-    return {r["image"].strip() for r in rows if r.get("image") and _safe_relpath(r["image"].strip())}
+    return {r[k].strip() for r in rows for k in ("image", BACKGROUND_COLUMN)
+            if r.get(k) and _safe_relpath(r[k].strip())}
 
 
 def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: float,
@@ -427,7 +458,8 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
                   truth_cross_section_mm: np.ndarray | Sequence[Sequence[float]] | None = None,
                   truth_object: str | None = None, truth_corners: Sequence[bool] | None = None,
                   truth_height_mm: float | None = None, provenance: dict | None = None,
-                  png_params: Sequence[int] = ()) -> Path:
+                  png_params: Sequence[int] = (),
+                  backgrounds: Sequence[np.ndarray | None] | None = None) -> Path:
     """Write a dataset folder; every file atomically (images, then poses.csv, then dataset.yaml).
 
     Args:
@@ -445,6 +477,10 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
         provenance: optional mapping written as dataset.yaml's ``provenance:``
             (plain YAML types: how the dataset was made).
         png_params: cv2.imencode flags, e.g. :data:`PNG_SMALL` (lossless either way).
+        backgrounds: optional, one per view: the empty scene at its pose ((H, W, 3) uint8 BGR, the
+            image's size) or None; written at the view's ``background`` path (default
+            ``backgrounds/<image's file name>``).  The ``background`` column is written when any view
+            has one (left empty in the others' rows).
 
     The true-pose columns are written when every view has a ``true_pose``.
 
@@ -455,6 +491,7 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
     root = Path(folder)
     _check_target(root)
     rels = _check_views(camera, grasp_plane_z_mm, views, images)
+    views, brels, bimgs = _check_backgrounds(camera, views, rels, backgrounds)
     doc: dict[str, Any] = {"format": FORMAT, "camera": camera.to_dict(),
                            "grasp_plane_z_mm": float(grasp_plane_z_mm)}
     truth = _truth_block(truth_cross_section_mm, truth_object, truth_corners, truth_height_mm)
@@ -467,11 +504,12 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
     old = _old_images(root) if root.is_dir() else set()
     root.mkdir(parents=True, exist_ok=True)
     _write_images(root, rels, images, png_params)
-    atomic_write_text(root / "poses.csv", _poses_csv(views, rels, with_true))
+    _write_images(root, [r for r in brels if r is not None], [b for b in bimgs if b is not None], png_params)
+    atomic_write_text(root / "poses.csv", _poses_csv(views, rels, with_true, brels))
     # dataset.yaml last: a folder only looks like a (new) dataset once everything is in place.
     atomic_write_text(root / "dataset.yaml",
                       yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
-    _remove_stale(root, old - set(rels))
+    _remove_stale(root, old - set(rels) - {r for r in brels if r is not None})
     return root
 
 
@@ -556,17 +594,53 @@ def _write_images(root: Path, rels: Sequence[str], images: Sequence[np.ndarray],
         atomic_write_bytes(root / rel, buf.tobytes())
 
 
-def _poses_csv(views: Sequence[ViewRecord], rels: Sequence[str], with_true: bool) -> str:
+def _poses_csv(views: Sequence[ViewRecord], rels: Sequence[str], with_true: bool,
+               brels: Sequence[str | None] | None = None) -> str:
     """The text of poses.csv: the header, then one row per view in the given order."""
+    with_bg = brels is not None and any(b is not None for b in brels)
     out = io.StringIO(newline="")
     w = csv.writer(out, lineterminator="\n")
-    w.writerow(POSE_COLUMNS + (TRUE_POSE_COLUMNS if with_true else ()))
-    for v, rel in zip(views, rels):
+    w.writerow(POSE_COLUMNS + (TRUE_POSE_COLUMNS if with_true else ()) + ((BACKGROUND_COLUMN,) if with_bg else ()))
+    for k, (v, rel) in enumerate(zip(views, rels)):
         # repr() is the shortest text that reads back as the same float: exact round trip.
         w.writerow([int(v.view), repr(float(v.x_mm)), repr(float(v.y_mm)), repr(float(v.z_mm)),
                     repr(float(v.yaw_deg)), rel]
-                   + ([repr(float(t)) for t in v.true_pose] if with_true else []))
+                   + ([repr(float(t)) for t in v.true_pose] if with_true else [])
+                   + ([brels[k] or ""] if with_bg else []))
     return out.getvalue()
+
+
+def _check_backgrounds(camera: CameraModel, views: Sequence[ViewRecord], rels: Sequence[str],
+                       backgrounds: Sequence[np.ndarray | None] | None
+                       ) -> tuple[list[ViewRecord], list[str | None], list[np.ndarray | None]]:
+    """The views with their background paths set, the paths ('/'-separated or None) and the images;
+    ValueError naming the first problem (a count, a path, a size, a path shared with another file)."""
+    n = len(views)
+    if backgrounds is None:
+        backgrounds = [None] * n
+    if len(backgrounds) != n:
+        raise ValueError(f"{n} views but {len(backgrounds)} backgrounds")
+    out_views, brels = [], []
+    for v, rel, b in zip(views, rels, backgrounds):
+        if b is None:
+            out_views.append(dataclasses.replace(v, background=None))
+            brels.append(None)
+            continue
+        br = (v.background or f"backgrounds/{PurePosixPath(rel).name}").replace("\\", "/")
+        if not _safe_relpath(br) or not br.lower().endswith(".png"):
+            raise ValueError(f"view {v.view}: background {v.background!r} must be a relative .png path")
+        a = np.asarray(b)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+            raise ValueError(f"view {v.view}: background must be (H, W, 3) uint8 BGR, got {a.dtype} {a.shape}")
+        if a.shape[:2] != (camera.height, camera.width):
+            raise ValueError(f"view {v.view}: background is {a.shape[1]}x{a.shape[0]}, camera is "
+                             f"{camera.width}x{camera.height}")
+        out_views.append(dataclasses.replace(v, background=br))
+        brels.append(br)
+    used = [r for r in brels if r is not None]
+    if len(set(used)) != len(used) or set(used) & set(rels):
+        raise ValueError("a background shares its file with another background or an image")
+    return out_views, brels, list(backgrounds)
 
 
 def _remove_stale(root: Path, stale_rels: set[str]) -> None:

@@ -115,7 +115,9 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
                   truth_object=None if truth is None else truth.name,
                   truth_corners=None if truth is None else [bool(b) for b in truth.corners],
                   truth_height_mm=None if truth is None else float(truth.height_mm),
-                  provenance=provenance, png_params=PNG_SMALL)
+                  provenance=provenance, png_params=PNG_SMALL,
+                  backgrounds=[c.frame.background for c in kept] if any(c.frame.background is not None for c in kept)
+                  else None)
     return {"out": out, "views": len(kept), "skipped": skipped, "truth": None if truth is None else truth.name,
             "seconds": time.perf_counter() - t0}
 
