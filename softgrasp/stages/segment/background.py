@@ -87,6 +87,7 @@ def match_background(image: np.ndarray, background: np.ndarray, rough_levels: fl
     on the ``stride`` grid (bool)).  Least squares on every ``stride``-th pixel of each row and
     column that is farther than ``far_px`` from a rough object mask, trimmed twice at 3 robust σ.
     """
+    stride = max(1, min(int(stride), min(image.shape[:2]) // 120))  # a small image: every pixel
     img = image[::stride, ::stride].astype(np.float32)
     bg = background[::stride, ::stride].astype(np.float32)
     d = img - bg
@@ -94,8 +95,11 @@ def match_background(image: np.ndarray, background: np.ndarray, rough_levels: fl
     rough = (np.abs(d - med).max(axis=2) > rough_levels).astype(np.uint8)
     r_far = int(np.ceil(far_px / stride))
     far = (cv2.dilate(rough, _disk(r_far)) if r_far > 0 else rough) == 0
-    if far.sum() < 50:  # the object (or a change) everywhere: no exposure match to make
-        far = np.ones_like(far)
+    if far.sum() < 50:  # the object (or a change) near everything: the pixels outside the rough mask
+        far = rough == 0
+    if far.sum() < 50:  # a change everywhere: nothing to match against
+        r = d - med
+        return np.ones(3), med.astype(float), _MAD * float(np.median(np.abs(r - np.median(r, axis=0)))), far
     I = img[far].astype(float)  # (M, 3)
     B = bg[far].astype(float)
     gain, off = np.ones(3), med.astype(float).copy()
