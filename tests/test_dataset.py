@@ -394,3 +394,62 @@ def test_dataset_roots_is_the_repository_datasets_folder():
     repo = Path(__file__).resolve().parents[1] / "datasets"
     assert repo in roots
     assert resolve_dataset("mei-parabolic-calib") == repo / "mei-parabolic-calib"
+
+
+# ----------------------------------------------------------------- backgrounds
+def _with_backgrounds(tmp_path):
+    root = tmp_path / "bg"
+    bgs = [img[::-1].copy() if i in (0, 2) else None for i, img in enumerate(_images())]
+    write_dataset(root, _camera(), 69.0, _views(), _images(), backgrounds=bgs)
+    return root, bgs
+
+
+def test_backgrounds_for_some_views_round_trip(tmp_path):
+    root, bgs = _with_backgrounds(tmp_path)
+    lines = _lines(root / "poses.csv")
+    assert lines[0].endswith(",background")
+    assert lines[1].endswith(",backgrounds/000.png") and lines[2].endswith(",")  # view 1: none, field left empty
+    d = read_dataset(root)
+    assert [v.background for v in d.views] == ["backgrounds/000.png", None, "backgrounds/002.png", None]
+    for i, b in enumerate(bgs):
+        got = d.load_background(i)
+        assert (got is None) if b is None else np.array_equal(got, b)
+    # rewritten without backgrounds: no column, the old background files removed
+    write_dataset(root, _camera(), 69.0, _views(), _images())
+    assert "background" not in _lines(root / "poses.csv")[0] and not (root / "backgrounds/000.png").exists()
+
+
+def test_replay_gives_the_backgrounds(tmp_path):
+    from omegaconf import OmegaConf
+    from softgrasp.hardware.replay import ReplayRig
+
+    root, bgs = _with_backgrounds(tmp_path)
+    rig = ReplayRig(OmegaConf.create({"dataset": str(root), "extra": {}}))
+    poses = rig.planned_poses(4)
+    frames = [rig.capture(i, p) for i, p in enumerate(poses)]
+    assert frames[1].background is None and frames[3].background is None
+    assert np.array_equal(frames[0].background, bgs[0]) and np.array_equal(frames[2].background, bgs[2])
+
+
+@pytest.mark.parametrize("damage, needle", [
+    ("missing", "background 'backgrounds/002.png' does not exist"),
+    ("garbage", "background 'backgrounds/002.png' is not a PNG file"),
+    ("size", "background 'backgrounds/002.png' is 32x48"),
+])
+def test_a_bad_background_is_refused_naming_file_and_line(tmp_path, damage, needle):
+    root, _ = _with_backgrounds(tmp_path)
+    f = root / "backgrounds/002.png"
+    if damage == "missing":
+        f.unlink()
+    elif damage == "garbage":
+        f.write_bytes(b"not a png")
+    else:
+        cv2.imwrite(str(f), np.zeros((H, W // 2, 3), np.uint8))
+    _refused(root, needle, file="poses.csv", line=4)
+
+
+def test_a_background_path_outside_the_folder_is_refused(tmp_path):
+    root, _ = _with_backgrounds(tmp_path)
+    p = root / "poses.csv"
+    _set_line(p, 2, _lines(p)[1].rsplit(",", 1)[0] + ",../x.png")
+    _refused(root, "background: '../x.png' must be a path relative", file="poses.csv", line=2)
