@@ -10,6 +10,7 @@ defaults:
   - scan: coverage
   - cones: silhouette
   - hull: polygon
+  - checks: views
   - edges: pivot
   - grasp: paper
   - execute: mujoco

@@ -120,7 +120,7 @@ class PipelineConfig:
 
 
 #: the stage nodes of the root config, each chosen from its config group (conf/<key>/)
-STAGE_KEYS = ("capture", "segment", "scan", "cones", "hull", "edges", "grasp", "execute", "metrics")
+STAGE_KEYS = ("capture", "segment", "scan", "cones", "hull", "checks", "edges", "grasp", "execute", "metrics")
 
 
 @dataclass
@@ -139,6 +139,7 @@ class Config:
     scan: Any = MISSING
     cones: Any = MISSING
     hull: Any = MISSING
+    checks: Any = MISSING
     edges: Any = MISSING
     grasp: Any = MISSING
     execute: Any = MISSING
@@ -149,7 +150,8 @@ class Config:
 
 #: the modules whose stage classes register a schema (imported by register_configs)
 _STAGE_MODULES = ("softgrasp.stages.segment", "softgrasp.stages.scan", "softgrasp.stages.cones",
-                  "softgrasp.stages.hull", "softgrasp.stages.edge_filter", "softgrasp.stages.grasp_score",
+                  "softgrasp.stages.hull", "softgrasp.stages.checks", "softgrasp.stages.edge_filter",
+                  "softgrasp.stages.grasp_score",
                   "softgrasp.stages.execute.dryrun", "softgrasp.stages.execute.mujoco",
                   "softgrasp.stages.evaluate", "softgrasp.stages.oracle")
 

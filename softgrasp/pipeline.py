@@ -33,7 +33,7 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    res, rec = RunResult(RERUN_VERSION), None
+    res, rec, ctx = RunResult(RERUN_VERSION), None, None
     try:
         validate(cfg)
         ctx = RunContext(camera=None, z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
@@ -53,8 +53,8 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                     rec.image(f"plots/{name}", png)
         res.finish("ok")
     except BaseException as e:  # a SoftgraspError is the user's to fix; anything else is a bug: both recorded
-        if getattr(e, "partial_result", None) is not None:  # the views taken before a fault
-            res.add_view_rows(e.partial_result)
+        if getattr(e, "partial_result", None) is not None:  # what the failing stage had done
+            res.add_partial(e.partial_result, ctx)
         interrupted = isinstance(e, KeyboardInterrupt)
         res.finish("interrupted" if interrupted else "failed", e, "interrupted by the user" if interrupted else None)
         raise

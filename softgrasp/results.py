@@ -20,6 +20,7 @@ import numpy as np
 from softgrasp.io.atomic import write_json
 from softgrasp.stages.base import RunContext, View
 from softgrasp.stages.capture import Views
+from softgrasp.stages.checks import ViewConsistency
 from softgrasp.stages.cones import Silhouettes
 from softgrasp.stages.edge_filter import Edges
 from softgrasp.stages.evaluate import Metrics
@@ -118,6 +119,18 @@ class RunResult:
                            status="used", scan_method=v.scan.method, arcs=len(v.scan.arcs_deg))
             elif v.status == "skipped" and v.image is not None:  # a view a per-view stage refused
                 row.update(status="skipped", error=v.error)
+
+    @add.register
+    def _(self, x: ViewConsistency, ctx: RunContext) -> None:
+        self.data["consistency"] = x.report
+
+    def add_partial(self, x: Any, ctx: RunContext) -> None:
+        """What a failing stage had done (its exception's ``partial_result``): the views taken before
+        an arm fault, the consistency report of views that do not support a hull."""
+        if isinstance(x, Views):
+            self.add_view_rows(x)
+        else:
+            self.add(x, ctx)
 
     @add.register
     def _(self, x: Edges, ctx: RunContext) -> None:

@@ -64,7 +64,7 @@ def test_a_labs_scan_method_replaces_the_builtin_one(builtin, tmp_path):
 def test_a_stage_inserted_by_config_alone_runs_once_and_changes_nothing(builtin, tmp_path):
     log = tmp_path / "areas.txt"
     stages = ("[capture,segment,{_target_:tests.lab_stages.DropView,view:3},scan,cones,hull,"
-              f"{{_target_:tests.lab_stages.HullLogger,path:'{log}'}},edges,grasp,execute,metrics]")
+              f"{{_target_:tests.lab_stages.HullLogger,path:'{log}'}},checks,edges,grasp,execute,metrics]")
     res = _run(tmp_path, "lab", [f"pipeline.stages={stages}"])
     areas = [float(x) for x in log.read_text().split()]
     assert len(areas) == 1 and areas[0] == pytest.approx(res["hull"]["area_mm2"], rel=1e-9)

@@ -50,6 +50,38 @@ def _renamed(want: dict) -> dict:
     return want
 
 
+# What later issues changed on purpose, each checked exactly by its own test below; everything
+# else stays as the references hold it.
+#: keys added to result.json since the references
+ADDED_KEYS = {"consistency": "issue 12: how consistent the views were (softgrasp/stages/checks.py)"}
+#: (case, dotted key) -> the value now, changed since the references
+CHANGED = {
+    # issue 12: each skip reason once, with its count and what to try, instead of one clause a view
+    ("failed_replay", "error.message"):
+        "hull: only 0 usable views, need at least 3; no object on the scan circle (nothing red at the grasp "
+        "plane's height in this view) in 8 of 8 views: is the object what the segmentation looks for "
+        "(segment=redness finds a red object)? try segment=background with a background pass, or segment=color",
+}
+
+
+def _later_changes(case: str, want: dict, got: dict) -> list[str]:
+    """Check and take out of ``got`` what later issues changed; returns the mismatches."""
+    bad = []
+    for (c, key), value in CHANGED.items():
+        if c != case:
+            continue
+        *path, last = key.split(".")
+        w, g = want, got
+        for k in path:
+            w, g = w[k], g[k]
+        if g[last] != value:
+            bad.append(f"{key}: {g[last]!r} != {value!r}")
+        g[last] = w[last]
+    for key in ADDED_KEYS:
+        got.pop(key, None)
+    return bad
+
+
 def _strip(r: dict) -> dict:
     r = json.loads(json.dumps(r))  # numpy → plain JSON, as result.json holds it
     r.pop("timings_ms", None)
@@ -89,6 +121,7 @@ def test_result_json_unchanged(case, tmp_path):
     except SoftgraspError:
         assert want["status"] == "failed"
     got = _strip(json.loads((tmp_path / "result.json").read_text()))
+    assert _later_changes(case, want, got) == []
     assert _diff(want, got) == []
 
 

@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from softgrasp.errors import ConfigError
-from softgrasp.stages.base import RunContext, RunStage, register
+from softgrasp.errors import StageError
+from softgrasp.stages.base import RunContext, RunStage, register, upstream
 
 __all__ = ["Edges", "PivotEdges", "VertexEvidence", "EdgeFilterResult", "filter_edges", "line_distances",
            "turning_angles"]
@@ -245,7 +246,12 @@ class PivotEdges(RunStage):
         if int(self.min_lines) < 2:
             raise ConfigError("min_lines", "must be >= 2 (every hull vertex has 2 lines)")
 
-    def __call__(self, hull, ctx: RunContext) -> Edges:
+    def __call__(self, x, ctx: RunContext) -> Edges:
+        from softgrasp.stages.hull import Hull
+
+        hull = upstream(x, Hull)
+        if hull is None:
+            raise StageError(self.name, "no hull before the edge filter in pipeline.stages")
         ef = filter_edges(hull.vertices, hull.lines, self)
         return Edges(hull=hull, is_real=ef.is_real, real_points=ef.real_points, evidence=ef.evidence,
                      face_normals=ef.face_normals)

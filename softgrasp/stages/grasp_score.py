@@ -26,7 +26,7 @@ from shapely.geometry import Polygon
 from typing import Any
 
 from softgrasp.errors import ConfigError, StageError
-from softgrasp.stages.base import RunContext, RunStage, register
+from softgrasp.stages.base import RunContext, RunStage, register, upstream
 
 __all__ = ["Grasp", "PaperCriterion", "GraspResult", "evaluate_lines", "score_grasp", "polar_radius"]
 
@@ -314,7 +314,13 @@ class PaperCriterion(RunStage):
         if float(self.k1) == 0 and float(self.k2) == 0:
             raise ConfigError("k1", "k1 and k2 are both 0: the criterion J would be constant")
 
-    def __call__(self, edges, ctx: RunContext) -> Grasp:
+    def __call__(self, x, ctx: RunContext) -> Grasp:
+        from softgrasp.stages.edge_filter import Edges
+
+        edges = upstream(x, Edges)
+        if edges is None:
+            raise StageError(self.name, "no real/fake vertex decision (edges, or the oracle) before the grasp "
+                                        "score in pipeline.stages")
         hull = edges.hull
         z = float(ctx.z_mm)
         top = float(ctx.truth.height_mm) if ctx.truth is not None else 2 * z

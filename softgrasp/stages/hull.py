@@ -84,11 +84,54 @@ def hull_of_shape(vertices: np.ndarray, centroid: np.ndarray) -> Hull:
                 lines=np.zeros((0, 4)), line_views=np.zeros(0, int))
 
 
+def skip_reasons(sil: Silhouettes) -> list[tuple[str, list[int]]]:
+    """The skipped views grouped by reason (the stage's message without its "stage, view i: "),
+    most common first: [(reason, [view, ...]), ...]."""
+    groups: dict[str, list[int]] = {}
+    for v in sil.views:
+        if v.status == "used":
+            continue
+        why = str(v.error or "skipped")
+        head = f", view {v.index}: "
+        groups.setdefault(why.split(head, 1)[-1] if head in why else why, []).append(v.index)
+    return sorted(groups.items(), key=lambda kv: -len(kv[1]))
+
+
+#: what to try when no view shows an object on the scan circle
+NO_OBJECT_HINT = ("is the object what the segmentation looks for (segment=redness finds a red object)? "
+                  "try segment=background with a background pass, or segment=color")
+
+
+def describe_skips(sil: Silhouettes) -> str:
+    """The skipped views in one clause: each reason once, with how many of the views it hit."""
+    n = len(sil.views)
+    parts = []
+    for why, views in skip_reasons(sil):
+        which = "" if len(views) == n else f" (view{'s' if len(views) > 1 else ''} {_ranges(views)})"
+        parts.append(f"{why} in {len(views)} of {n} views{which}")
+    text = "; ".join(parts)
+    if any(why.startswith("no object on the scan circle") for why, _ in skip_reasons(sil)):
+        text += f": {NO_OBJECT_HINT}"
+    return text
+
+
+def _ranges(views: list[int]) -> str:
+    """[0, 1, 2, 5, 7, 8] -> '0-2, 5, 7, 8' (runs of three or more as ranges)."""
+    runs, run = [], [views[0]]
+    for v in views[1:]:
+        if v == run[-1] + 1:
+            run.append(v)
+        else:
+            runs.append(run)
+            run = [v]
+    runs.append(run)
+    return ", ".join(f"{r[0]}-{r[-1]}" if len(r) > 2 else ", ".join(map(str, r)) for r in runs)
+
+
 def _too_few(sil: Silhouettes) -> str:
     """Why fewer than 3 views are usable, for the one-line error."""
-    bad = [f"view {v.index}: {v.error}" for v in sil.views if v.status != "used"]
-    if bad:
-        return f"unusable: {'; '.join(bad)}"
+    if any(v.status != "used" for v in sil.views):
+        return describe_skips(sil)
     return (f"the capture gave only {sil.n_captured} view(s)"
             + (f" (capture.dataset={sil.dataset} has {sil.n_captured})" if sil.dataset else ""))
 

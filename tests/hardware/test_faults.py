@@ -71,12 +71,13 @@ def test_fewer_than_three_usable_views_fail_naming_them(tmp_path):
                        "+capture.extra.bad_views=[6,7]"])
     with pytest.raises(StageError, match="only 2 usable views, need at least 3") as e:
         run_pipeline(cfg, tmp_path, progress=False)
-    for v in (0, 1, 2, 3, 6, 7):
-        assert f"view {v}: " in str(e.value)
-    assert "view 4:" not in str(e.value) and "view 5:" not in str(e.value)
+    # each reason once, with the views it hit (4 and 5 were used)
+    assert str(e.value) == ("hull: only 2 usable views, need at least 3; fake camera: no frame within 50 ms "
+                            "(attempt 1) in 4 of 8 views (views 0-3); frame is 640x479, the camera model says "
+                            "640x480 in 2 of 8 views (views 6, 7)")
     on_disk = _result(tmp_path)
     assert on_disk["status"] == "failed" and on_disk["error"]["type"] == "StageError"
-    assert "view 6: frame is 640x479" in on_disk["error"]["message"]
+    assert on_disk["error"]["message"] == str(e.value)
     assert [v["status"] for v in on_disk["views"]] == ["skipped"] * 4 + ["used"] * 2 + ["skipped"] * 2
 
 

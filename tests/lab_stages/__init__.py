@@ -112,3 +112,18 @@ class NotAStage:
 
     def __init__(self, **kw):
         self.kw = kw
+
+
+class KeepFirst:
+    """A view stage that refuses every view from ``n`` on (a lab's filter gone wrong, say)."""
+
+    per_view = True
+    name = "keep_first"
+
+    def __init__(self, n: int = 4):
+        self.n = int(n)
+
+    def __call__(self, view):
+        if view.index >= self.n:
+            raise StageError(self.name, "refused by the filter", view.index)
+        return None

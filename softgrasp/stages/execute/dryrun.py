@@ -24,7 +24,8 @@ class DryRunExecute(ExecuteStage):
     def __post_init__(self) -> None:
         self.check_geometry()
 
-    def __call__(self, grasp, ctx: RunContext) -> Execution:
+    def __call__(self, x, ctx: RunContext) -> Execution:
+        grasp = self.grasp_of(x)
         plan = grasp.plan_with(self, ctx)
         reason = ("dry run: the plan is feasible" if plan.approach_clear
                   else "dry run: the open fingers would hit the hull on the way down")

@@ -78,7 +78,8 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
 
         return MujocoHandConfig(**{f.name: getattr(self, f.name) for f in fields(MujocoHandConfig)})
 
-    def __call__(self, grasp, ctx: RunContext) -> Execution:
+    def __call__(self, x, ctx: RunContext) -> Execution:
+        grasp = self.grasp_of(x)
         truth = ctx.truth
         if truth is None:
             # a real rig (or a dataset recorded without truth) gives the shape to find, not one

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from shapely.geometry import Point, Polygon
 
-from softgrasp.errors import ConfigError
-from softgrasp.stages.base import RunContext, RunStage
+from softgrasp.errors import ConfigError, StageError
+from softgrasp.stages.base import RunContext, RunStage, upstream
 
 __all__ = ["GraspPlan", "plan_grasp", "Execution", "ExecuteStage"]
 
@@ -121,5 +121,14 @@ class ExecuteStage(RunStage):
         gap = plan.aperture_mm - 2.0 * float(self.tip_radius_mm)
         return plan.approach_clear and gap <= float(self.max_aperture_mm)
 
-    def __call__(self, grasp, ctx: RunContext) -> Execution:  # pragma: no cover - the protocol
+    def grasp_of(self, x):
+        """The chosen grasp: ``x`` or the nearest one up its chain."""
+        from softgrasp.stages.grasp_score import Grasp
+
+        grasp = upstream(x, Grasp)
+        if grasp is None:
+            raise StageError(self.name, "no grasp before the execute stage in pipeline.stages")
+        return grasp
+
+    def __call__(self, x, ctx: RunContext) -> Execution:  # pragma: no cover - the protocol
         raise NotImplementedError

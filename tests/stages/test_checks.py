@@ -1,0 +1,96 @@
+"""checks=views: a hull the views do not support fails in one line; result.json says how consistent they were."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from softgrasp.errors import StageError
+from softgrasp.hardware.base import Pose
+from softgrasp.pipeline import run_pipeline
+from softgrasp.stages.base import RunContext, View
+from softgrasp.stages.checks import ViewChecks, surround
+from softgrasp.stages.cones import Silhouettes, cone_from_bearings
+from softgrasp.stages.hull import visual_hull
+
+from ..conftest import circle_positions, compose_cfg
+
+FAST = ["object=rect_prism", "object.pose.x_mm=11", "object.pose.y_mm=-6", "n=8", "execute=dryrun",
+        "recording.enabled=false", "recording.plots=false"]
+
+
+def test_surround_is_a_gap_under_180_degrees():
+    ring = circle_positions(6)
+    assert surround(ring, np.zeros(2)) and surround(ring, np.array([150.0, 0.0]))
+    assert not surround(ring, np.array([400.0, 0.0]))  # outside the ring: all on one side
+    half = ring[ring[:, 1] <= 1e-9]  # a half ring: a 180° gap
+    assert not surround(half, np.zeros(2))
+    assert not surround(ring[:2], np.zeros(2))
+
+
+def _silhouettes_aimed_at(target: np.ndarray, half_width_deg: float = 1.0) -> Silhouettes:
+    """Six cameras on the 200 mm ring, each cone a thin wedge about the bearing to ``target``."""
+    views, cones = [], []
+    for i, c in enumerate(circle_positions(6)):
+        b = np.arctan2(*(target - c)[::-1])
+        w = np.deg2rad(half_width_deg)
+        cones.append(cone_from_bearings(c, b + w, b - w, view=i))
+        views.append(View(index=i, image=None, pose=Pose(c[0], c[1], 69.0, 0.0), camera=None, status="used"))
+        views[-1].cone = cones[-1]
+    return Silhouettes(views=views, cones=cones, n_captured=6)
+
+
+def _hull_of(sil: Silhouettes):
+    h = visual_hull(sil.cones)
+    h.source = sil
+    return h
+
+
+def test_a_hull_outside_the_ring_of_cameras_fails_naming_where_it_lies():
+    far = np.array([430.0, 160.0])  # 459 mm from the ring's centre
+    hull = _hull_of(_silhouettes_aimed_at(far))
+    assert np.linalg.norm(hull.centroid - far) < 20  # the wedges do agree on a spot, out there
+    with pytest.raises(StageError) as e:
+        ViewChecks()(hull, RunContext(camera=None, z_mm=69.0, seed=0))
+    assert str(e.value).startswith("checks: the hull lies outside the ring of cameras (its centroid is 4")
+    assert e.value.partial_result.report["hull_inside_cameras"] is False
+
+
+def test_a_hull_inside_the_ring_passes_and_is_reported():
+    hull = _hull_of(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0))
+    out = ViewChecks()(hull, RunContext(camera=None, z_mm=69.0, seed=0))
+    assert out.source is hull
+    assert out.report == {"views_taken": 6, "views_used": 6, "used_fraction": 1.0, "skipped": {},
+                          "cameras_surround": True, "hull_inside_cameras": True,
+                          "hull_centroid_from_cameras_mm": pytest.approx(np.hypot(12.0, -5.0), abs=1.0)}
+
+
+@pytest.mark.slow
+def test_too_few_views_with_an_object_fail_in_one_line_and_report_it(tmp_path):
+    stages = "[capture,segment,{_target_:tests.lab_stages.KeepFirst,n:3},scan,cones,hull,checks,edges,grasp,execute]"
+    with pytest.raises(StageError) as e:
+        run_pipeline(compose_cfg(FAST + [f"pipeline.stages={stages}"]), tmp_path, progress=False)
+    assert str(e.value) == ("checks: only 3 of 8 views show an object (refused by the filter in 5 of 8 views "
+                            "(views 3-7)); a hull from so few is not to be trusted (checks.min_used_fraction=0.5)")
+    res = json.loads((tmp_path / "result.json").read_text())
+    assert res["status"] == "failed" and res["consistency"]["views_used"] == 3
+    assert res["consistency"]["skipped"] == {"refused by the filter": 5}
+
+
+@pytest.mark.slow
+def test_a_blue_object_under_the_red_segmentation_says_what_to_try(tmp_path):
+    with pytest.raises(StageError) as e:
+        run_pipeline(compose_cfg(FAST + ["object.color_bgr=[200,60,40]"]), tmp_path, progress=False)
+    assert "no object on the scan circle" in str(e.value) and "in 8 of 8 views" in str(e.value)
+    assert str(e.value).endswith("try segment=background with a background pass, or segment=color")
+
+
+@pytest.mark.slow
+def test_a_good_run_reports_its_views_consistent(tmp_path):
+    res = run_pipeline(compose_cfg(FAST), tmp_path, progress=False)
+    c = res["consistency"]
+    assert (c["views_taken"], c["views_used"], c["hull_inside_cameras"], c["skipped"]) == (8, 8, True, {})
+    # the object sits 12.5 mm off the ring's centre; its hull's centroid about there
+    assert c["hull_centroid_from_cameras_mm"] == pytest.approx(np.hypot(11, -6), abs=3.0)
