@@ -521,6 +521,16 @@ def _check_target(root: Path) -> None:
         raise InputError(root, "exists, is not empty and is not a softgrasp dataset; refusing to overwrite it")
 
 
+def _check_pixels(img, what: str, view: int, camera: CameraModel) -> None:
+    """An image (or background) to write: (H, W, 3) uint8 BGR of the camera's size, else ValueError."""
+    a = np.asarray(img)
+    if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+        raise ValueError(f"view {view}: {what} must be (H, W, 3) uint8 BGR, got {a.dtype} {a.shape}")
+    if a.shape[:2] != (camera.height, camera.width):
+        raise ValueError(f"view {view}: {what} is {a.shape[1]}x{a.shape[0]}, camera is "
+                         f"{camera.width}x{camera.height}")
+
+
 def _check_views(camera: CameraModel, grasp_plane_z_mm: float, views: Sequence[ViewRecord],
                  images: Sequence[np.ndarray]) -> list[str]:
     """The views' image paths ('/'-separated) after checking the camera, the plane height and
@@ -544,12 +554,7 @@ def _check_views(camera: CameraModel, grasp_plane_z_mm: float, views: Sequence[V
         for name in ("x_mm", "y_mm", "z_mm", "yaw_deg"):
             if not math.isfinite(float(getattr(v, name))):
                 raise ValueError(f"view {v.view}: {name} is not finite")
-        a = np.asarray(img)
-        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
-            raise ValueError(f"view {v.view}: image must be (H, W, 3) uint8 BGR, got {a.dtype} {a.shape}")
-        if a.shape[:2] != (camera.height, camera.width):
-            raise ValueError(f"view {v.view}: image is {a.shape[1]}x{a.shape[0]}, camera is "
-                             f"{camera.width}x{camera.height}")
+        _check_pixels(img, "image", v.view, camera)
     return rels
 
 
@@ -629,12 +634,7 @@ def _check_backgrounds(camera: CameraModel, views: Sequence[ViewRecord], rels: S
         br = (v.background or f"backgrounds/{PurePosixPath(rel).name}").replace("\\", "/")
         if not _safe_relpath(br) or not br.lower().endswith(".png"):
             raise ValueError(f"view {v.view}: background {v.background!r} must be a relative .png path")
-        a = np.asarray(b)
-        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
-            raise ValueError(f"view {v.view}: background must be (H, W, 3) uint8 BGR, got {a.dtype} {a.shape}")
-        if a.shape[:2] != (camera.height, camera.width):
-            raise ValueError(f"view {v.view}: background is {a.shape[1]}x{a.shape[0]}, camera is "
-                             f"{camera.width}x{camera.height}")
+        _check_pixels(b, "background", v.view, camera)
         out_views.append(dataclasses.replace(v, background=br))
         brels.append(br)
     used = [r for r in brels if r is not None]

@@ -45,38 +45,11 @@ import numpy as np
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.stages.base import View, ViewStage, register
 from softgrasp.stages.segment.base import Segmentation
-from softgrasp.stages.segment.redness import _disk, _drop_small_blobs
+from softgrasp.stages.segment.redness import _disk, clean_mask
 
-__all__ = ["BackgroundSegment", "clean_mask", "match_background", "matched_background", "background_score"]
+__all__ = ["BackgroundSegment", "match_background", "matched_background", "background_score"]
 
 _MAD = 1.4826  # MAD -> σ of a normal distribution
-
-
-def clean_mask(mask: np.ndarray, open_px: int, close_px: int, min_area_px: int, fill_holes_px: int = 0) -> np.ndarray:
-    """Opening, closing, small-blob removal (segment=redness's helpers) and, optionally, hole
-    filling, on the bounding box of the mask plus the margin the morphology reads; in place."""
-    x, y, w, h = cv2.boundingRect(mask)
-    if w == 0 or not (open_px > 0 or close_px > 0 or min_area_px > 0 or fill_holes_px > 0):
-        return mask
-    margin = open_px + 2 * close_px + 2
-    y0, y1 = max(y - margin, 0), min(y + h + margin, mask.shape[0])
-    x0, x1 = max(x - margin, 0), min(x + w + margin, mask.shape[1])
-    sub = mask[y0:y1, x0:x1]
-    if open_px > 0:
-        sub = cv2.morphologyEx(sub, cv2.MORPH_OPEN, _disk(open_px))
-    if close_px > 0:
-        sub = cv2.morphologyEx(sub, cv2.MORPH_CLOSE, _disk(close_px))
-    sub = np.ascontiguousarray(sub)
-    if min_area_px > 0:
-        _drop_small_blobs(sub, min_area_px)
-    if fill_holes_px > 0:
-        contours, hier = cv2.findContours(sub, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
-        if hier is not None:
-            holes = [c for c, hh in zip(contours, hier[0]) if hh[3] >= 0 and cv2.contourArea(c) <= fill_holes_px]
-            if holes:
-                cv2.drawContours(sub, holes, -1, 1, thickness=cv2.FILLED)
-    mask[y0:y1, x0:x1] = sub
-    return mask
 
 
 def match_background(image: np.ndarray, background: np.ndarray, rough_levels: float = 25.0, far_px: int = 12,

@@ -39,9 +39,8 @@ import numpy as np
 
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.stages.base import View, ViewStage, register
-from softgrasp.stages.segment.background import clean_mask
 from softgrasp.stages.segment.base import Segmentation
-from softgrasp.stages.segment.redness import _disk
+from softgrasp.stages.segment.redness import _disk, clean_mask
 
 __all__ = ["ColorSegment", "lab", "model_from_color", "model_from_image"]
 

@@ -19,7 +19,7 @@ from softgrasp.errors import ConfigError
 from softgrasp.stages.base import View, ViewStage, register
 from softgrasp.stages.segment.base import Segmentation
 
-__all__ = ["RednessSegment", "Segmentation", "redness", "segment"]
+__all__ = ["RednessSegment", "Segmentation", "clean_mask", "redness", "segment"]
 
 _REDNESS = np.array([[-0.5, -0.5, 1.0]], np.float32)  # BGR weights
 _BAND_ROWS = 64
@@ -84,6 +84,37 @@ def _drop_small_blobs(mask: np.ndarray, min_area: int) -> None:
             box[lab == k] = 0
 
 
+def clean_mask(mask: np.ndarray, open_px: int, close_px: int, min_area_px: int, fill_holes_px: int = 0) -> np.ndarray:
+    """Opening, closing, small-blob removal and, optionally, filling holes up to ``fill_holes_px`` pixels,
+    in place.  Every segmentation cleans its mask this way.
+
+    The steps only ever act near object pixels: they run on the mask's bounding box and a margin in
+    which they read zeros whole-image or cropped alike (the closing grows the mask by close_px, and
+    its erosion reads close_px further)."""
+    x, y, w, h = cv2.boundingRect(mask)
+    if w == 0 or not (open_px > 0 or close_px > 0 or min_area_px > 0 or fill_holes_px > 0):
+        return mask
+    margin = open_px + 2 * close_px + 2
+    y0, y1 = max(y - margin, 0), min(y + h + margin, mask.shape[0])
+    x0, x1 = max(x - margin, 0), min(x + w + margin, mask.shape[1])
+    sub = mask[y0:y1, x0:x1]
+    if open_px > 0:
+        sub = cv2.morphologyEx(sub, cv2.MORPH_OPEN, _disk(open_px))
+    if close_px > 0:
+        sub = cv2.morphologyEx(sub, cv2.MORPH_CLOSE, _disk(close_px))
+    sub = np.ascontiguousarray(sub)
+    if min_area_px > 0:
+        _drop_small_blobs(sub, min_area_px)
+    if fill_holes_px > 0:
+        contours, hier = cv2.findContours(sub, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+        if hier is not None:
+            holes = [c for c, hh in zip(contours, hier[0]) if hh[3] >= 0 and cv2.contourArea(c) <= fill_holes_px]
+            if holes:
+                cv2.drawContours(sub, holes, -1, 1, thickness=cv2.FILLED)
+    mask[y0:y1, x0:x1] = sub
+    return mask
+
+
 def _read(cfg, keys: tuple[str, ...]) -> list:
     """The config's values at ``keys``: an OmegaConf node converted once (each attribute read
     costs ~10-20 µs, as much as a morphology pass), a plain object read by attribute."""
@@ -106,25 +137,7 @@ def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
     threshold, open_px, close_px, min_area = float(c[0]), int(c[1]), int(c[2]), int(c[3])
     score = redness(image_bgr)
     mask = (score > threshold).view(np.uint8)  # a bool array's bytes are 0 and 1
-    # the rest of the stage only ever acts near object pixels: run it on their bounding box
-    # and a margin in which it reads zeros whole-image or cropped alike (the closing grows
-    # the mask by close_px, and its erosion reads close_px further)
-    x, y, w, h = cv2.boundingRect(mask)
-    if w == 0 or not (open_px > 0 or close_px > 0 or min_area > 0):
-        return Segmentation(mask=mask, score=score)
-    margin = open_px + 2 * close_px + 2
-    y0, y1 = max(y - margin, 0), min(y + h + margin, mask.shape[0])
-    x0, x1 = max(x - margin, 0), min(x + w + margin, mask.shape[1])
-    sub = mask[y0:y1, x0:x1]
-    if open_px > 0:
-        sub = cv2.morphologyEx(sub, cv2.MORPH_OPEN, _disk(open_px))
-    if close_px > 0:
-        sub = cv2.morphologyEx(sub, cv2.MORPH_CLOSE, _disk(close_px))
-    if min_area > 0:
-        sub = np.ascontiguousarray(sub)
-        _drop_small_blobs(sub, min_area)
-    mask[y0:y1, x0:x1] = sub
-    return Segmentation(mask=mask, score=score)
+    return Segmentation(mask=clean_mask(mask, open_px, close_px, min_area), score=score)
 
 
 @register("segment", "redness")
