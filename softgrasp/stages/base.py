@@ -181,24 +181,23 @@ def _import_target(target: Any, key: str):
                                              f"{str(cause).splitlines()[0] if str(cause) else ''}") from None
 
 
-def _accepted(cls, kwargs: dict) -> tuple[dict, list[str]]:
-    """The keys ``cls`` takes (all of them when it takes ``**kwargs``) and the ones it does not."""
+def _params(cls) -> list[str] | None:
+    """The keyword arguments ``cls`` takes; None when it takes any (``**kwargs``) or cannot be read."""
     try:
         params = inspect.signature(cls).parameters.values()
     except (TypeError, ValueError):
-        return kwargs, []
+        return None
     if any(p.kind == p.VAR_KEYWORD for p in params):
+        return None
+    return [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+
+
+def _accepted(cls, kwargs: dict) -> tuple[dict, list[str]]:
+    """The keys ``cls`` takes (all of them when it takes ``**kwargs``) and the ones it does not."""
+    names = _params(cls)
+    if names is None:
         return kwargs, []
-    names = {p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
     return {k: v for k, v in kwargs.items() if k in names}, [k for k in kwargs if k not in names]
-
-
-def _params(cls) -> list[str]:
-    try:
-        return [p.name for p in inspect.signature(cls).parameters.values()
-                if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
-    except (TypeError, ValueError):
-        return []
 
 
 def build_stage(node: Any, key: str, kind: type = Stage, ctx: RunContext | None = None) -> Any:
@@ -227,7 +226,7 @@ def build_stage(node: Any, key: str, kind: type = Stage, ctx: RunContext | None 
     typos = [k for k in dropped if k not in schema_keys]
     if typos:  # a key the user added for this class, which it does not take
         raise ConfigError(f"{key}.{typos[0]}", f"{node['_target_']} takes no argument {typos[0]!r} "
-                                               f"(it takes: {', '.join(_params(cls)) or 'nothing'})")
+                                               f"(it takes: {', '.join(_params(cls) or []) or 'nothing'})")
     if dropped and ctx is not None:
         ctx.note(f"{key}: {node['_target_']} takes no {', '.join(dropped)} (keys of the option it replaces): "
                  "not passed")

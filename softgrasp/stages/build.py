@@ -65,11 +65,10 @@ def build_pipeline(cfg, ctx: RunContext) -> list:
         key, node = _node(cfg, entry, i)
         keys.append((key, node))
         stage = _capture(cfg, node, key) or build_stage(node, key, ctx=ctx)
-        if stage_name(stage, key) != getattr(stage, "name", None):
-            try:
-                stage.name = stage_name(stage, key)
-            except AttributeError:  # a frozen lab class: timed under its key
-                pass
+        try:  # its key in timings_ms: the class's name, else the config key (a lab's class may have none)
+            stage.name = stage_name(stage, key)
+        except AttributeError:  # pragma: no cover - a class that forbids new attributes
+            pass
         built.append(stage)
     if any(getattr(s, "needs_scene_object", False) for s in built):
         ctx.scene_object = build_object(cfg.object)

@@ -68,6 +68,7 @@ class RunRecorder:
 
     def __init__(self, path: Path | None, recording_id: str, enabled: bool = True, images: bool = True):
         self.enabled = enabled and path is not None
+        self.last_curve: np.ndarray | None = None  # the scan curve, kept for views that were not scanned
         self.images = images
         self.path = Path(path) if path is not None else None
         self.stream = None
@@ -274,7 +275,7 @@ def _register_stage_types() -> None:
             rec.last_curve = scan_curve_samples(v.camera, len(v.scan.profile_theta))[1]
         mask = None if v.segmentation is None else v.segmentation.mask
         status = "used" if v.status == "used" else f"skipped: {v.error}"
-        rec.view(v.index, v.image, mask, getattr(rec, "last_curve", None), v.scan if v.status == "used" else None,
+        rec.view(v.index, v.image, mask, rec.last_curve, v.scan if v.status == "used" else None,
                  status=status)
         if v.status == "used" and v.cone is not None:
             reach = 1.2 * float(ctx.capture.path.radius_mm) if ctx.capture is not None else 240.0
