@@ -40,6 +40,8 @@ class ObjectConfig:
     height_mm: float = 138.0
     pose: PoseConfig = field(default_factory=PoseConfig)
     color_bgr: List[int] = field(default_factory=lambda: [40, 40, 200])
+    texture: Optional[str] = None  # capture=mujoco: wood | checker | print painted over color_bgr
+    specular: float = 0.3  # capture=mujoco: strength of the object's highlights, 0..1
 
 
 @dataclass
@@ -74,6 +76,22 @@ class PathConfig:
 
 
 @dataclass
+class MujocoWorldConfig:
+    """``capture.world`` of ``capture=mujoco`` (softgrasp/hardware/mujoco/rig.py)."""
+
+    wall: str = "plain"  # plain | stripes | checker
+    wall_bgr: List[int] = field(default_factory=lambda: [150, 165, 175])
+    shadows: bool = True  # the key light casts shadows
+    clutter: int = 0  # boxes and cylinders on the table outside the camera circle
+    hand_in_view: bool = True  # the hand, its fingers and the arm's last link are rendered
+    face_px: int = 384  # texels across each cube face's 90°
+    band_deg: float = 12.0  # height of the finely rendered band about the horizon
+    band_px_per_deg: float = 20.0  # texels per degree in that band
+    rays_per_px: int = 16  # rays averaged per output pixel
+    offsamples: int = 8  # MuJoCo's multisampling
+
+
+@dataclass
 class CaptureConfig:
     """Where the views come from; ``_target_`` names the rig class (see softgrasp/hardware)."""
 
@@ -87,6 +105,7 @@ class CaptureConfig:
     retries: int = 2
     timeout_ms: int = 1000
     extra: Dict[str, Any] = field(default_factory=dict)  # a lab backend's own options
+    world: Optional[MujocoWorldConfig] = None  # capture=mujoco: the room and the render's resolution
 
 
 @dataclass

@@ -133,6 +133,10 @@ def _validate_polygon(verts: np.ndarray, key: str) -> Polygon:
     return shp
 
 
+#: object textures a renderer can paint on the object's faces (``object.texture``)
+TEXTURES = ("wood", "checker", "print")
+
+
 def build_object(cfg) -> SceneObject:
     """Build a SceneObject from an ``object`` config node.
 
@@ -192,5 +196,18 @@ def build_object(cfg) -> SceneObject:
     else:
         raise ConfigError("object.kind", f"unknown kind {kind!r} (polygon, circle, ellipse, half_disk)")
     color = tuple(int(c) for c in cfg.get("color_bgr", (40, 40, 200)))
+    if len(color) != 3 or not all(0 <= c <= 255 for c in color):
+        raise ConfigError("object.color_bgr", f"need [B, G, R] in 0..255, got {list(color)}")
+    # what a renderer other than the project's own needs (capture=mujoco); the ray caster paints color_bgr
+    meta = {}
+    texture = cfg.get("texture")
+    if texture is not None:
+        if str(texture) not in TEXTURES:
+            raise ConfigError("object.texture", f"need null or one of {', '.join(TEXTURES)}, got {texture!r}")
+        meta["texture"] = str(texture)
+    specular = float(cfg.get("specular", 0.3))
+    if not 0.0 <= specular <= 1.0:
+        raise ConfigError("object.specular", f"must lie in [0, 1], got {specular:g}")
+    meta["specular"] = specular
     return SceneObject(name=str(cfg.name), polygon=poly, corners=corners, pieces=tuple(pieces),
-                       height_mm=height, color_bgr=color)
+                       height_mm=height, color_bgr=color, meta=meta)

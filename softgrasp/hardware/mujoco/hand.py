@@ -50,6 +50,7 @@ from shapely.geometry.polygon import orient
 
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.grasp_quality import DEFAULT_PATCH_RADIUS_MM, soft_contact_torsion_mm
+from softgrasp.hardware.mujoco import world
 from softgrasp.objects import convex_pieces
 
 __all__ = [
@@ -403,20 +404,6 @@ def tip_centres_mm(contacts_mm: np.ndarray, normals_out: np.ndarray,
     return np.asarray(contacts_mm, float) + tip_radius_mm * np.asarray(normals_out, float)
 
 
-def _prism_mesh(ring_m: np.ndarray, height_m: float) -> tuple[list[float], list[int]]:
-    """Vertices and outward-wound triangles of a convex prism over a CCW ring (metres)."""
-    k = len(ring_m)
-    verts = np.concatenate([np.c_[ring_m, np.zeros(k)], np.c_[ring_m, np.full(k, height_m)]])
-    faces: list[int] = []
-    for i in range(1, k - 1):
-        faces += [0, i + 1, i]  # bottom cap, facing down
-        faces += [k, k + i, k + i + 1]  # top cap, facing up
-    for i in range(k):
-        j = (i + 1) % k
-        faces += [i, j, k + j, i, k + j, k + i]  # side quad, normal = edge × z (outward)
-    return verts.ravel().tolist(), faces
-
-
 # ------------------------------------------------------------------------ scene build
 
 
@@ -506,20 +493,11 @@ def _build(poly: Polygon, height_mm: float, plan: _Plan, cfg: MujocoHandConfig
     m_hand = _PALM_MASS_KG + 2 * m_finger
 
     wb = spec.worldbody
-    wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.0, 1.0, 0.01],
-                friction=[cfg.table_friction, 0.005, 0.0001], rgba=[0.6, 0.6, 0.6, 1])
-
-    # --- object: the true prism, body frame at the section centroid on the table.
-    obj = wb.add_body(name="object", pos=[plan.centroid[0] * _MM, plan.centroid[1] * _MM, 0.0])
-    obj.add_freejoint(name="object_free")
-    for i, piece in enumerate(convex_pieces(_ring(poly))):
-        verts, faces = _prism_mesh((piece - plan.centroid) * _MM, height_mm * _MM)
-        spec.add_mesh(name=f"object_mesh{i}", uservert=verts, userface=faces)
-        # Friction here only matters against the table: fingertip geoms have priority,
-        # so tip–object contacts use exactly the tip's μ_f, condim and solref.
-        obj.add_geom(name=f"object{i}", type=mujoco.mjtGeom.mjGEOM_MESH,
-                     meshname=f"object_mesh{i}", density=cfg.density_kg_m3,
-                     friction=[cfg.table_friction, 0.005, 0.0001], rgba=[0.8, 0.1, 0.1, 1])
+    # --- the table and the true prism, body frame at the section centroid on the table: the
+    # same builder as the MuJoCo camera's world (softgrasp/hardware/mujoco/world.py)
+    world.add_table(spec, cfg.table_friction)
+    world.add_object(spec, convex_pieces(_ring(poly)), height_mm, plan.centroid, density=cfg.density_kg_m3,
+                     friction=cfg.table_friction)
 
     # --- hand: wrist with x, y, z slides and a yaw hinge, each with a position servo.
     wrist = wb.add_body(name="wrist", gravcomp=1.0)

@@ -113,7 +113,7 @@ class SimRig(DeviceRig):
         self.check_hand_clear(view)
         reached = self.move_arm(view, pose)
         true = self.true_pose(view, reached).as_tuple()
-        img = render_view(self.true_camera, self.scene, true, supersample=bool(self.cfg.supersample))
+        img = self.render(true)
         rng = np.random.default_rng([self.seed, 3, view])
         frame = Frame(view, apply_image_noise(img, self.noise, rng), reached)
         if bool(self.cfg.get("backgrounds", False)):
@@ -130,10 +130,15 @@ class SimRig(DeviceRig):
         cache = self.__dict__.setdefault("_bg_cache", {})
         if key not in cache:
             cache.clear()  # one pose at a time: the views of a run are all different
-            cache[key] = render_view(self.true_camera, self.empty_scene, true_pose,
-                                     supersample=bool(self.cfg.supersample))
+            cache[key] = self.render(true_pose, empty=True)
         rng = np.random.default_rng([self.seed, 4, view])
         return apply_image_noise(cache[key], self.noise, rng)
+
+    def render(self, true_pose: tuple, empty: bool = False) -> np.ndarray:
+        """The noise-free view (H, W, 3) float32 BGR 0..255 from ``true_pose`` (x, y, z mm, yaw deg);
+        ``empty``: without the object.  A rig with another renderer overrides this."""
+        scene = self.empty_scene if empty else self.scene
+        return render_view(self.true_camera, scene, true_pose, supersample=bool(self.cfg.supersample))
 
     @property
     def empty_scene(self) -> Scene:
