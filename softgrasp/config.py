@@ -76,10 +76,11 @@ class PathConfig:
 
 
 @dataclass
-class MujocoWorldConfig:
-    """``capture.world`` of ``capture=mujoco`` (softgrasp/hardware/mujoco/rig.py)."""
+class WorldConfig:
+    """``capture.world``: the scene a simulated capture renders.  ``capture=sim`` paints ``wall``
+    (plain or stripes); the rest is ``capture=mujoco``'s (softgrasp/hardware/mujoco/rig.py)."""
 
-    wall: str = "plain"  # plain | stripes | checker
+    wall: str = "plain"  # plain | stripes | checker (checker: capture=mujoco only)
     wall_bgr: List[int] = field(default_factory=lambda: [150, 165, 175])
     shadows: bool = True  # the key light casts shadows
     clutter: int = 0  # boxes and cylinders on the table outside the camera circle
@@ -105,7 +106,7 @@ class CaptureConfig:
     retries: int = 2
     timeout_ms: int = 1000
     extra: Dict[str, Any] = field(default_factory=dict)  # a lab backend's own options
-    world: Optional[MujocoWorldConfig] = None  # capture=mujoco: the room and the render's resolution
+    world: WorldConfig = field(default_factory=WorldConfig)  # the simulated scene (walls, ...; render resolution)
 
 
 @dataclass

@@ -12,3 +12,5 @@ grasp_plane_z_mm: 69.0
 supersample: true
 backgrounds: false    # also render the empty scene at each pose (for segment=background)
 retries: 2
+world:
+  wall: plain         # plain (a smoothly painted wall) | stripes (hard colour edges every 15°)

@@ -33,7 +33,7 @@ import numpy as np
 from softgrasp.camera.model import CameraModel, camera_to_world
 from softgrasp.hardware.sim.render import SUBSAMPLE_OFFSETS
 
-__all__ = ["OmniSettings", "CubeMaps", "FACES", "add_cube_cameras", "face_pixels"]
+__all__ = ["OmniSettings", "CubeMaps", "CubeRenderer", "FACES", "add_cube_cameras", "face_pixels"]
 
 # Cube faces by the hand-frame axis they look along, each with its up vector.
 FACES = (("px", (1, 0, 0), (0, 0, 1)), ("nx", (-1, 0, 0), (0, 0, 1)), ("py", (0, 1, 0), (0, 0, 1)),
@@ -161,6 +161,48 @@ class CubeMaps:
         img = np.ascontiguousarray(img)
         img[~self.valid] = 0.0
         return img
+
+
+class CubeRenderer:
+    """The ten renders of one view into the atlas, resampled into the omnidirectional image.
+
+    ``model`` holds the cameras of :func:`add_cube_cameras` on the mocap body ``body`` (the
+    camera centre).  Needs an offscreen GL context (``MUJOCO_GL=egl``); :meth:`close` frees it.
+    """
+
+    def __init__(self, model: mujoco.MjModel, maps: CubeMaps, body: str = "hand"):
+        self.model, self.maps = model, maps
+        self.data = mujoco.MjData(model)
+        self.mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)])
+        self.face = mujoco.Renderer(model, *maps.face_size)
+        self.band = mujoco.Renderer(model, *maps.band_size)
+        cam = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, n)  # noqa: E731
+        self.cams = [cam(f"cube_{f[0]}") for f in FACES], [cam(f"band_{f[0]}") for f in _BAND_FACES]
+
+    def render(self, centre_m: np.ndarray, yaw_rad: float, hidden_groups: tuple[int, ...] = ()) -> np.ndarray:
+        """The view (H, W, 3) float32 BGR 0..255 from ``centre_m`` (world, metres) at ``yaw_rad``,
+        with the geom groups ``hidden_groups`` left out (the object's, for the background pass)."""
+        self.data.mocap_pos[self.mocap] = centre_m
+        self.data.mocap_quat[self.mocap] = [math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)]
+        mujoco.mj_forward(self.model, self.data)
+        opt = mujoco.MjvOption()
+        for g in hidden_groups:
+            opt.geomgroup[g] = 0
+        m = self.maps
+        atlas = np.zeros(m.atlas_shape, np.uint8)
+        n = m.face_size[0]
+        bh, bw = m.band_size
+        for f, cid in enumerate(self.cams[0]):
+            self.face.update_scene(self.data, camera=cid, scene_option=opt)
+            atlas[:n, f * n:(f + 1) * n] = self.face.render()
+        for f, cid in enumerate(self.cams[1]):
+            self.band.update_scene(self.data, camera=cid, scene_option=opt)
+            atlas[n:n + bh, f * bw:(f + 1) * bw] = self.band.render()
+        return m.resample(atlas)
+
+    def close(self) -> None:
+        self.face.close()
+        self.band.close()
 
 
 def _offsets(k: int) -> np.ndarray:

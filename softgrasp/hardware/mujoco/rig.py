@@ -8,7 +8,8 @@ Everything else is :class:`~softgrasp.hardware.sim.rig.SimRig`'s: the circle of 
 arm's pose error, the image noise presets, the calibration error, the background pass (the
 same render with the object's geom group hidden: shadows and highlights go with it).
 
-Rendering is offscreen (``MUJOCO_GL=egl`` is set when nothing else is; software GL works)
+Rendering is offscreen (``MUJOCO_GL=egl`` on a headless Linux machine, set by softgrasp's
+``__init__`` unless the user set it; software GL works)
 through a cube map (softgrasp/hardware/mujoco/omni.py).  The GL context is made on the first
 view and released when the rig is left.
 """
@@ -16,12 +17,11 @@ view and released when the rig is left.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 from softgrasp.camera.model import CameraModel
-from softgrasp.config import MujocoWorldConfig
+from softgrasp.config import WorldConfig
 from softgrasp.errors import ConfigError, DeviceError
 from softgrasp.hardware.sim.rig import SimRig
 from softgrasp.objects import SceneObject, convex_pieces
@@ -109,7 +109,7 @@ class MujocoRig(SimRig):
 
     def __init__(self, capture_cfg, camera: CameraModel, obj: SceneObject | None, noise, seed: int):
         super().__init__(capture_cfg, camera, obj, noise, seed)
-        self.world_cfg = capture_cfg.get("world") or MujocoWorldConfig()
+        self.world_cfg = capture_cfg.get("world") or WorldConfig()
         _look(self.world_cfg)
         _settings(self.world_cfg)
         meta = dict(obj.meta or {})
@@ -118,60 +118,31 @@ class MujocoRig(SimRig):
         self._gl = None
 
     def _open(self):
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        import mujoco
-
         from softgrasp.hardware.mujoco import omni
         keep_out = float(self.cfg.path.radius_mm) + 60.0
         try:
-            spec = build_capture_world(self.truth, self.world_cfg, keep_out, self.object_look)
-            model = spec.compile()
+            model = build_capture_world(self.truth, self.world_cfg, keep_out, self.object_look).compile()
         except ValueError as e:
             raise ConfigError("object", f"MuJoCo could not build the scene: {e}") from e
-        s = _settings(self.world_cfg)
+        maps = _cube_maps(self.true_camera, _settings(self.world_cfg))
         try:
-            maps = _cube_maps(self.true_camera, s)
-            face = mujoco.Renderer(model, *maps.face_size)
-            band = mujoco.Renderer(model, *maps.band_size)
+            self._gl = omni.CubeRenderer(model, maps)
         except Exception as e:  # noqa: BLE001 - no GL: say what to try
             raise DeviceError(f"capture: MuJoCo cannot render offscreen ({type(e).__name__}: {e}); "
                               "set MUJOCO_GL=egl (or osmesa) and check that libEGL / libOSMesa is installed") from e
-        data = mujoco.MjData(model)
-        cams = {name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
-                for name in [f"cube_{f[0]}" for f in omni.FACES] + [f"band_{f[0]}" for f in omni.FACES[:4]]}
-        self._gl = (model, data, face, band, maps, cams)
         return self._gl
 
     def disconnect(self) -> None:
         gl, self._gl = self._gl, None
         if gl is not None:
-            gl[2].close()
-            gl[3].close()
+            gl.close()
         super().disconnect()
 
     def render(self, true_pose: tuple, empty: bool = False) -> np.ndarray:
-        import mujoco
-
-        from softgrasp.hardware.mujoco import omni
         from softgrasp.hardware.mujoco.world import MM, OBJECT_GROUP
-        model, data, face, band, maps, cams = self._gl or self._open()
         x, y, z, yaw = true_pose
-        data.mocap_pos[0] = [x * MM, y * MM, z * MM]
-        a = math.radians(yaw)
-        data.mocap_quat[0] = [math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)]
-        mujoco.mj_forward(model, data)
-        opt = mujoco.MjvOption()
-        opt.geomgroup[OBJECT_GROUP] = 0 if empty else 1
-        atlas = np.zeros(maps.atlas_shape, np.uint8)
-        n = maps.face_size[0]
-        bh, bw = maps.band_size
-        for f, (name, _, _) in enumerate(omni.FACES):
-            face.update_scene(data, camera=cams[f"cube_{name}"], scene_option=opt)
-            atlas[:n, f * n:(f + 1) * n] = face.render()
-        for f, (name, _, _) in enumerate(omni.FACES[:4]):
-            band.update_scene(data, camera=cams[f"band_{name}"], scene_option=opt)
-            atlas[n:n + bh, f * bw:(f + 1) * bw] = band.render()
-        return maps.resample(atlas)
+        gl = self._gl or self._open()
+        return gl.render(np.array([x, y, z]) * MM, math.radians(yaw), (OBJECT_GROUP,) if empty else ())
 
 
 _MAPS: dict = {}

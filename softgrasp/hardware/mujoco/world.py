@@ -173,8 +173,10 @@ def add_room(spec: mujoco.MjSpec, look: WorldLook, keep_out_mm: float) -> None:
         q = [math.cos(math.radians(yaw) / 2), 0, 0, math.sin(math.radians(yaw) / 2)]
         wb.add_geom(name=f"wall{k}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[x, y, floor_z + h], quat=q,
                     size=[R, 0.01, h], material=wall, **vis)
+    ceiling = _material(spec, "ceiling", texture_image("flat", (225, 225, 225)))
+    spec.material(ceiling).emission = 0.5  # a lit ceiling: the lights below it cannot reach it
     wb.add_geom(name="ceiling", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, ceil_z], size=[R, R, 0.01],
-                rgba=[0.88, 0.88, 0.88, 1], **vis)
+                material=ceiling, **vis)
     # a key light from above and to one side (shadows), a fill light, dim ambient
     spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
     spec.visual.headlight.diffuse = [0.0, 0.0, 0.0]

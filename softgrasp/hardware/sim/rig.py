@@ -72,7 +72,11 @@ class SimRig(DeviceRig):
             raise ConfigError("capture", "the simulated rig needs an object (object=...)")
         self.cfg, self.true_camera, self.truth, self.noise, self.seed = capture_cfg, camera, obj, noise, int(seed)
         self.grasp_plane_z_mm = float(capture_cfg.grasp_plane_z_mm)
-        self.scene = Scene(obj)
+        wall = str((capture_cfg.get("world") or {}).get("wall", "plain"))
+        if wall not in ("plain", "stripes") and type(self) is SimRig:
+            raise ConfigError("capture.world.wall", f"the project's renderer paints plain or stripes, got {wall!r} "
+                                                    "(checker: capture=mujoco)")
+        self.scene = Scene(obj, wall_stripes=wall == "stripes")
         rng = np.random.default_rng([self.seed, 1])
         dc = rng.normal(0.0, float(noise.calib_center_px), 2)
         dxi = rng.normal(0.0, float(noise.calib_xi))
