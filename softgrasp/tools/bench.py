@@ -265,6 +265,41 @@ class _Bench:
             self._render_row(n, size, [render_ms[i] for i in idx], [render_cpu[i] for i in idx])
             self.run_n(cam, [images[i] for i in idx], [poses[i] for i in idx], crop, n, size)
 
+    def mujoco_render(self, views: int = 5) -> None:
+        """capture=mujoco's cost a view (ten renders + the resample), with and without the background
+        pass, beside the project's ray caster on the same poses (640x480)."""
+        from softgrasp.compose import compose_config
+        from softgrasp.hardware.mujoco.rig import MujocoRig
+        from softgrasp.hardware.sim.rig import SimRig
+        from softgrasp.objects import build_object
+        from softgrasp.pipeline import build_camera
+
+        cfg = compose_config([*POSE, "capture=mujoco"])
+        cam, obj = build_camera(cfg), build_object(cfg.object)
+        self.log(f"bench: capture=mujoco: {views} views")
+        rows = {}
+        for name, rig_cls in (("sim", SimRig), ("mujoco", MujocoRig)):
+            rig = rig_cls(cfg.capture, cam, obj, cfg.noise, 0)
+            with rig:
+                poses = [p.as_tuple() for p in rig.planned_poses(views)]
+                t0 = time.perf_counter()
+                rig.render(poses[0])
+                setup = _ms(t0)
+                per, bg = [], []
+                for p in poses[1:]:
+                    t0 = time.perf_counter()
+                    rig.render(p)
+                    per.append(_ms(t0))
+                    t0 = time.perf_counter()
+                    rig.render(p, empty=True)
+                    bg.append(_ms(t0))
+            rows[name] = per
+            label = "render (capture=sim, ray caster)" if name == "sim" else "render (capture=mujoco, cube map)"
+            self.add(label, 1, "640x480", per, True, note=f"first view (set-up) {setup:.0f} ms")
+            self.add(label.replace("render", "render + background pass"), 1, "640x480", _tot(per, bg), True)
+        self.compare("renderer", 1, "640x480", "capture=sim", float(np.median(rows["sim"])), "capture=mujoco",
+                     float(np.median(rows["mujoco"])), "16 rays a pixel in the band", "IoU vs exact: README")
+
     def _render_row(self, n: int, size: str, per: list[float], cpu: list[float]) -> None:
         """render: each view once; a run's cost is n × the per-view median, its spread n × IQR."""
         st = _stats(per)
@@ -696,6 +731,8 @@ def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = T
     b.voxel_full = voxel_full
     for w, h in b.sizes:
         b.run_size(w, h)
+    if not quick:
+        b.mujoco_render()
     log("bench: whole runs")
     run = b.run_runs()
     targets = _targets(b, run)
