@@ -15,3 +15,5 @@ open_px: 1              # opening radius (salt)
 close_px: 1             # closing radius (pepper)
 min_area_px: 30         # smaller 8-connected blobs are noise
 fill_holes_px: 400      # enclosed holes up to this area are filled (a highlight matching the background); 0: off
+max_changed_fraction: 0.5  # a background differing from the view over more of the image's lit part is refused
+                           # (another pose's? re-record it); 1: no check

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -12,6 +13,7 @@ from shapely.geometry import Polygon
 from softgrasp.errors import StageError
 from softgrasp.stages.base import RunContext, RunStage, register
 from softgrasp.stages.cones import Cone, Silhouettes, wedge_polygon
+from softgrasp.stages.segment.redness import NO_RED_HINT
 
 __all__ = ["Hull", "PolygonHull", "visual_hull", "ccw_vertices", "hull_of_shape"]
 
@@ -84,35 +86,72 @@ def hull_of_shape(vertices: np.ndarray, centroid: np.ndarray) -> Hull:
                 lines=np.zeros((0, 4)), line_views=np.zeros(0, int))
 
 
+_NUMBER = re.compile(r"\d+(?:\.\d+)?")
+
+
 def skip_reasons(sil: Silhouettes) -> list[tuple[str, list[int]]]:
     """The skipped views grouped by reason (the stage's message without its "stage, view i: "),
-    most common first: [(reason, [view, ...]), ...]."""
-    groups: dict[str, list[int]] = {}
+    most common first: [(reason, [view, ...]), ...].
+
+    Reasons that differ only in their numbers (what a stage measured in each view: "over 95 % of
+    the image", "over 97 % ...") are one reason, each number given as its range over the views
+    ("over 95–97 % ...")."""
+    groups: dict[str, list[tuple[int, list[str]]]] = {}
     for v in sil.views:
         if v.status == "used":
             continue
         why = str(v.error or "skipped")
         head = f", view {v.index}: "
-        groups.setdefault(why.split(head, 1)[-1] if head in why else why, []).append(v.index)
-    return sorted(groups.items(), key=lambda kv: -len(kv[1]))
+        why = why.split(head, 1)[-1] if head in why else why
+        groups.setdefault(_NUMBER.sub("\0", why), []).append((v.index, _NUMBER.findall(why)))
+    out = []
+    for template, items in groups.items():
+        pieces = template.split("\0")
+        text = pieces[0]
+        for k, piece in enumerate(pieces[1:]):
+            text += _span([nums[k] for _, nums in items]) + piece
+        out.append((text, [i for i, _ in items]))
+    return sorted(out, key=lambda kv: -len(kv[1]))
 
 
-#: what to try when no view shows an object on the scan circle
-NO_OBJECT_HINT = ("is the object what the segmentation looks for (segment=redness finds a red object)? "
-                  "try segment=background with a background pass, or segment=color")
+def _span(numbers: list[str]) -> str:
+    """'95' for ['95', '95'], '95–97' for ['97', '95', '96'] (as written, smallest to largest)."""
+    if len(set(numbers)) == 1:
+        return numbers[0]
+    values = [float(x) for x in numbers]
+    return f"{numbers[values.index(min(values))]}–{numbers[values.index(max(values))]}"
+
+
+#: what to try when no view shows an object on the scan circle (segment=redness's; each
+#: segmentation says its own: ``Segmentation.no_object_hint``)
+NO_OBJECT_HINT = NO_RED_HINT
 
 
 def describe_skips(sil: Silhouettes) -> str:
-    """The skipped views in one clause: each reason once, with how many of the views it hit."""
+    """The skipped views in one clause: each reason once, with how many of the views it hit, then
+    what to try (the reason's own advice after its ": ", or the segmentation's when no view shows
+    an object)."""
     n = len(sil.views)
     parts = []
     for why, views in skip_reasons(sil):
         which = "" if len(views) == n else f" (view{'s' if len(views) > 1 else ''} {_ranges(views)})"
-        parts.append(f"{why} in {len(views)} of {n} views{which}")
+        what, advice = _split_advice(why)
+        parts.append(f"{what} in {len(views)} of {n} views{which}" + (f": {advice}" if advice else ""))
     text = "; ".join(parts)
-    if any(why.startswith("no object on the scan circle") for why, _ in skip_reasons(sil)):
-        text += f": {NO_OBJECT_HINT}"
+    blind = [v for v in sil.views if v.status != "used" and "no object on the scan circle" in str(v.error or "")]
+    if blind:
+        text += ": " + (getattr(blind[0].segmentation, "no_object_hint", None) or NO_OBJECT_HINT)
     return text
+
+
+def _split_advice(why: str) -> tuple[str, str]:
+    """A reason's finding and its advice: split at the first ": " outside parentheses."""
+    depth = 0
+    for i, ch in enumerate(why):
+        depth += (ch == "(") - (ch == ")")
+        if depth == 0 and why.startswith(": ", i):
+            return why[:i], why[i + 2:]
+    return why, ""
 
 
 def _ranges(views: list[int]) -> str:

@@ -13,7 +13,8 @@ from softgrasp.pipeline import run_pipeline
 from softgrasp.stages.base import RunContext, View
 from softgrasp.stages.checks import ViewChecks, surround
 from softgrasp.stages.cones import Silhouettes, cone_from_bearings
-from softgrasp.stages.hull import visual_hull
+from softgrasp.stages.hull import describe_skips, skip_reasons, visual_hull
+from softgrasp.stages.segment import Segmentation
 
 from ..conftest import circle_positions, compose_cfg
 
@@ -40,6 +41,40 @@ def _silhouettes_aimed_at(target: np.ndarray, half_width_deg: float = 1.0) -> Si
         views.append(View(index=i, image=None, pose=Pose(c[0], c[1], 69.0, 0.0), camera=None, status="used"))
         views[-1].cone = cones[-1]
     return Silhouettes(views=views, cones=cones, n_captured=6)
+
+
+def _skipped(errors: dict[int, str], n: int = 8, segmentation=None) -> Silhouettes:
+    """n views, those in ``errors`` skipped with that message, the others used."""
+    views = [View(index=i, image=None, pose=None, camera=None, status="skipped" if i in errors else "used",
+                  error=errors.get(i), segmentation=segmentation) for i in range(n)]
+    return Silhouettes(views=views, cones=[], n_captured=n)
+
+
+def test_reasons_that_differ_only_in_their_numbers_are_one_with_their_ranges():
+    msg = "segment, view {}: the background differs over {} % (σ {} levels): is it another pose's? re-record it"
+    sil = _skipped({0: msg.format(0, 95, "1.5"), 1: msg.format(1, 97, "1.5"), 2: msg.format(2, 93, "1.4"),
+                    5: "scan_circle, view 5: the object covers the whole scan circle"})
+    assert skip_reasons(sil) == [
+        ("the background differs over 93–97 % (σ 1.4–1.5 levels): is it another pose's? re-record it", [0, 1, 2]),
+        ("the object covers the whole scan circle", [5])]
+    # each reason once, its count before its advice
+    assert describe_skips(sil) == ("the background differs over 93–97 % (σ 1.4–1.5 levels) in 3 of 8 views "
+                                   "(views 0-2): is it another pose's? re-record it; the object covers the whole "
+                                   "scan circle in 1 of 8 views (view 5)")
+
+
+def test_no_object_in_any_view_says_what_the_segmentation_would_try():
+    blind = {i: f"scan_circle, view {i}: no object on the scan circle (nothing differs from the background at the "
+                "grasp plane's height in this view)" for i in range(4)}
+    seg = Segmentation(mask=None, score=None, no_object="nothing differs from the background",
+                       no_object_hint="is the object in front of the cameras?")
+    assert describe_skips(_skipped(blind, n=4, segmentation=seg)) == (
+        "no object on the scan circle (nothing differs from the background at the grasp plane's height in this "
+        "view) in 4 of 4 views: is the object in front of the cameras?")
+    # a view without a segmentation (a lab's stage that returns something else): redness's advice, as before
+    assert describe_skips(_skipped(blind, n=4)).endswith(
+        "in 4 of 4 views: is the object what the segmentation looks for (segment=redness finds a red object)? "
+        "try segment=background with a background pass, or segment=color")
 
 
 def _hull_of(sil: Silhouettes):

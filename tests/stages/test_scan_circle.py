@@ -74,6 +74,25 @@ def test_empty_mask_is_a_clear_error():
         run_scan(sector_image([]))
 
 
+def test_an_empty_mask_says_what_the_segmentation_found_instead():
+    from softgrasp.stages.base import View
+    from softgrasp.stages.segment import BackgroundSegment, Segmentation
+
+    img = sector_image([])
+    bg = BackgroundSegment().segment(img, img.copy())  # the view is its own background: nothing differs
+    v = View(index=2, image=img, pose=None, camera=CAM, segmentation=bg)
+    with pytest.raises(StageError) as e:
+        CoverageScan()(v)
+    assert str(e.value) == ("scan_circle, view 2: no object on the scan circle (nothing differs from the background "
+                            "at the grasp plane's height in this view)")
+    v.segmentation = segment(img, SegmentConfig())  # redness: as before
+    with pytest.raises(StageError, match=r"\(nothing red at the grasp plane's height in this view\)$"):
+        CoverageScan()(v)
+    v.segmentation = Segmentation(mask=bg.mask, score=bg.score)  # a lab's segmentation that says nothing
+    with pytest.raises(StageError, match=r"\(nothing in the segmentation's mask at the grasp plane's height"):
+        CoverageScan()(v)
+
+
 def test_object_covering_the_whole_circle_is_a_clear_error():
     img = sector_image([(0.0, 359.999)])
     with pytest.raises(StageError, match="covers the whole scan circle"):

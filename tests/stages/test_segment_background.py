@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from softgrasp.errors import StageError
+from softgrasp.errors import ConfigError, StageError
 from softgrasp.pipeline import run_pipeline
 from softgrasp.stages.base import View
 from softgrasp.stages.segment import BackgroundSegment, ColorSegment
@@ -100,6 +100,57 @@ def test_no_background_is_refused_naming_the_view():
     img = _u8(_background())
     with pytest.raises(StageError, match=r"view 3.*record a background pass.*segment=color"):
         BackgroundSegment()(View(index=3, image=img, pose=None, camera=None, background=None))
+
+
+def _changed(bg_u8: np.ndarray, cols: slice, levels: int = 60) -> np.ndarray:
+    """The view: ``bg_u8`` with the pixels of columns ``cols`` changed by ±(levels, -levels, levels), the
+    sign alternating pixel by pixel: a change of colour (no shadow), and no exposure change (the
+    median difference stays 0)."""
+    img = bg_u8.astype(int)
+    sign = np.where((np.add.outer(np.arange(H), np.arange(W)) % 2) == 0, 1, -1)
+    img[:, cols] += levels * sign[:, cols, None] * np.array([1, -1, 1])
+    return img.astype(np.uint8)
+
+
+def test_a_background_that_differs_over_most_of_the_image_is_refused_in_one_line():
+    bg = _u8(_background(4))
+    img = _changed(bg, slice(0, 48))  # 48 of 80 columns: 60 % of the image differs, by 60·√3 = 104 levels
+    with pytest.raises(StageError) as e:
+        BackgroundSegment()(View(index=5, image=img, pose=None, camera=None, background=bg))
+    assert str(e.value) == ("segment, view 5: the background differs from the view over 60 % of the lit image (by "
+                            "104 levels in the median there; the sensor noise σ is 1.0 levels): is it from another "
+                            "pose? re-record the background pass at this pose (segment.max_changed_fraction=0.5)")
+    # 40 % is an object (a large one): segmented, not refused, unless the limit is lower
+    img = _changed(bg, slice(0, 32))
+    seg = BackgroundSegment()(_view(img, bg))
+    assert seg.mask[:, :31].all() and not seg.mask[:, 33:].any()
+    with pytest.raises(StageError, match=r"over 40 % of the lit image .*max_changed_fraction=0.3\)$"):
+        BackgroundSegment(max_changed_fraction=0.3)(_view(img, bg))
+
+
+@pytest.mark.parametrize("value", [0.0, -0.1, 1.5])
+def test_max_changed_fraction_is_a_fraction(value):
+    with pytest.raises(ConfigError, match=r"'max_changed_fraction': is a fraction of the image, in \(0, 1\]"):
+        BackgroundSegment(max_changed_fraction=value)
+
+
+def test_the_black_outside_the_mirror_does_not_count():
+    bg = _u8(_background(5))
+    bg[:, 60:] = 0  # 20 columns black in the view and the background alike (no light there)
+    img = _changed(bg, slice(0, 36))  # 45 % of the image, 60 % of its lit part
+    img[:, 60:] = 0
+    with pytest.raises(StageError, match=r"over 60 % of the lit image"):
+        BackgroundSegment()(_view(img, bg))
+
+
+def test_the_empty_scene_is_nothing_and_says_so():
+    bg = _background(6)
+    rng = np.random.default_rng(7)
+    view, again = (_u8(bg + rng.normal(0, 2.0, bg.shape)) for _ in range(2))  # two noisy takes of one scene
+    seg = BackgroundSegment()(_view(view, again))
+    assert seg.mask.sum() == 0
+    assert seg.no_object == "nothing differs from the background"
+    assert seg.no_object_hint.startswith("is the object in front of the cameras")
 
 
 def test_color_score_is_linear_in_coverage():

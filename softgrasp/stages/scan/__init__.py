@@ -15,6 +15,7 @@ import numpy as np
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.stages.base import View, ViewStage, register
 from softgrasp.stages.scan.circle import ScanResult, scan_curve_samples, scan_view
+from softgrasp.stages.segment.base import NO_OBJECT
 
 __all__ = ["ScanResult", "CircleScan", "CoverageScan", "CrossingScan", "BinaryScan"]
 
@@ -58,7 +59,8 @@ class CircleScan(ViewStage):
         if seg is None:
             raise StageError(self.name, "no segmentation of this view to scan (is a segment stage before "
                                         "the scan in pipeline.stages?)", view.index)
-        return scan_view(seg.mask, seg.score, view.camera, self, view=view.index, image_bgr=view.image)
+        return scan_view(seg.mask, seg.score, view.camera, self, view=view.index, image_bgr=view.image,
+                         no_object=getattr(seg, "no_object", NO_OBJECT))
 
 
 @register("scan", "coverage")

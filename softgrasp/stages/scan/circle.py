@@ -561,11 +561,13 @@ def _fit_edge_line(x: list[float], y: list[float]) -> tuple[float, float] | None
 
 
 def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
-              image_bgr: np.ndarray | None = None) -> ScanResult:
+              image_bgr: np.ndarray | None = None, no_object: str = "nothing red") -> ScanResult:
     """Walk the scan curve of one view.  ``cfg`` is a scan stage (CoverageScan, ...) or anything with its fields; angles in radians.
 
     mask and score come from ``segment``; with ``image_bgr`` the edges are placed by
-    colour unmixing (shading-independent), without it by the score alone.
+    colour unmixing (shading-independent), without it by the score alone.  ``no_object``: what
+    the error says was found when no object crosses the curve (the segmentation's
+    ``Segmentation.no_object``: "nothing red", "nothing differs from the background", ...).
     """
     p = _Params.of(cfg)
     th, pts, step_px = scan_curve_samples(cam, p.samples)
@@ -587,7 +589,7 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     arcs = _merge_arcs(find_arcs(inside), n, int(round(p.merge_gap_deg / deg)),
                        max(1, int(round(p.min_arc_deg / deg))))
     if not arcs:
-        raise StageError("scan_circle", "no object on the scan circle (nothing red at the "
+        raise StageError("scan_circle", f"no object on the scan circle ({no_object} at the "
                          "grasp plane's height in this view)", view)
     if len(arcs) == 1 and (arcs[0][1] - arcs[0][0]) % n + 1 >= n - 1:
         raise StageError("scan_circle", "the object covers the whole scan circle", view)

@@ -30,6 +30,17 @@ simulator) is the scene without the object, from the same pose.  Per view:
    ``fill_holes_px`` pixels, enclosed by the mask; 0 = off).
 6. **Mask** = score above k·σ (``k_sigma``), then opening, closing and small-blob removal
    exactly as ``segment=redness`` does (its helpers).
+7. **Is it this pose's background?**  An object covers part of the image; a background from
+   another pose (or another scene) differs from the view almost everywhere.  Over the lit part of
+   the image (the background's pixels with a channel of at least 20 levels: the black outside an
+   omnidirectional camera's mirror says nothing) the share of pixels whose score exceeds k·σ is
+   measured on the exposure match's grid; above ``max_changed_fraction`` the view is refused, in
+   one line giving that share, the median difference there and σ.  Measured in the simulator
+   (noise=paper): 3-4 % for the rectangular prism 10 mm off the ring's centre, 32 % for it as
+   close to a camera as the rig allows (23 mm), 93-99 % against the background of the next or
+   the previous pose at n=12 (30° away); a pose only 10° away (n=36) differs over 32-64 %, and 20
+   of 36 such views pass the default 0.5 (that run ends ok, its IoU against the exact-cone hull
+   0.975 instead of 0.995, the 16 others listed as skipped for this reason).
 
 A view without a background is refused (StageError naming the view): record a background
 pass, or use ``segment=color``.
@@ -47,9 +58,18 @@ from softgrasp.stages.base import View, ViewStage, register
 from softgrasp.stages.segment.base import Segmentation
 from softgrasp.stages.segment.redness import _disk, clean_mask
 
-__all__ = ["BackgroundSegment", "match_background", "matched_background", "background_score"]
+__all__ = ["BackgroundSegment", "match_background", "matched_background", "background_score", "changed_fraction"]
 
 _MAD = 1.4826  # MAD -> σ of a normal distribution
+_DARK = 20  # levels: a background pixel with every channel below this is black (no evidence of a match)
+#: what the scan found when no object crosses its circle, and what to try (the one-line error)
+NO_CHANGE = "nothing differs from the background"
+NO_CHANGE_HINT = "is the object in front of the cameras, and was the background pass taken without it?"
+
+
+def _grid(shape: tuple[int, ...], stride: int) -> int:
+    """The step of the sampling grid: ``stride``, or every pixel of a small image."""
+    return max(1, min(int(stride), min(shape[:2]) // 120))
 
 
 def match_background(image: np.ndarray, background: np.ndarray, rough_levels: float = 25.0, far_px: int = 12,
@@ -60,7 +80,7 @@ def match_background(image: np.ndarray, background: np.ndarray, rough_levels: fl
     on the ``stride`` grid (bool)).  Least squares on every ``stride``-th pixel of each row and
     column that is farther than ``far_px`` from a rough object mask, trimmed twice at 3 robust σ.
     """
-    stride = max(1, min(int(stride), min(image.shape[:2]) // 120))  # a small image: every pixel
+    stride = _grid(image.shape, stride)
     img = image[::stride, ::stride].astype(np.float32)
     bg = background[::stride, ::stride].astype(np.float32)
     d = img - bg
@@ -108,6 +128,20 @@ def background_score(image: np.ndarray, matched: np.ndarray) -> np.ndarray:
     return cv2.sqrt(sq).reshape(image.shape[:2])
 
 
+def changed_fraction(background: np.ndarray, score: np.ndarray, threshold: float,
+                     stride: int = 5) -> tuple[float, np.ndarray, int]:
+    """How much of the image differs from the background: the share of the background's lit pixels
+    (a channel at least 20 levels) whose score exceeds ``threshold``, the scores of those pixels and
+    the number of lit pixels looked at, on every ``stride``-th pixel of each row and column (the
+    exposure match's grid)."""
+    st = _grid(background.shape, stride)
+    b = background[::st, ::st]
+    lit = np.maximum(np.maximum(b[..., 0], b[..., 1]), b[..., 2]) >= _DARK  # (a strided .max(axis=2): 20x slower)
+    s = score[::st, ::st][lit]
+    over = s[s > threshold]
+    return (over.size / s.size if s.size else 0.0), over, int(s.size)
+
+
 @register("segment", "background")
 @dataclass
 class BackgroundSegment(ViewStage):
@@ -127,6 +161,7 @@ class BackgroundSegment(ViewStage):
     close_px: int = 1
     min_area_px: int = 30
     fill_holes_px: int = 400  # holes enclosed by the object's mask up to this area are filled (highlights)
+    max_changed_fraction: float = 0.5  # a background differing from the view over more of its lit part is refused
 
     def __post_init__(self) -> None:
         for key in ("open_px", "close_px", "min_area_px", "far_px", "fill_holes_px"):
@@ -140,11 +175,14 @@ class BackgroundSegment(ViewStage):
             raise ConfigError("shadow_min_ratio", f"must lie in [0, 1), got {self.shadow_min_ratio}")
         if not (np.isfinite(float(self.shadow_chroma)) and float(self.shadow_chroma) >= 0):
             raise ConfigError("shadow_chroma", f"must be finite and >= 0, got {self.shadow_chroma}")
+        if not 0.0 < float(self.max_changed_fraction) <= 1.0:
+            raise ConfigError("max_changed_fraction", f"is a fraction of the image, in (0, 1] (1: no check), "
+                                                      f"got {self.max_changed_fraction}")
 
     def __call__(self, view: View) -> Segmentation:
         img, bg = view.image, view.background
         if bg is None:
-            raise StageError("segment", f"view {view.index} has no background (the empty scene at its pose): "
+            raise StageError("segment", "the view has no background (the empty scene at its pose): "
                                         "record a background pass (the dataset's background column; "
                                         "capture.backgrounds=true in the simulator) or use segment=color",
                              view.index)
@@ -153,14 +191,23 @@ class BackgroundSegment(ViewStage):
         if bg.shape != img.shape:
             raise StageError("segment", f"the background is {bg.shape[1]}x{bg.shape[0]}, the view "
                                         f"{img.shape[1]}x{img.shape[0]}", view.index)
-        return self.segment(img, bg)
+        return self.segment(img, bg, view.index)
 
-    def segment(self, img: np.ndarray, bg: np.ndarray) -> Segmentation:
+    def segment(self, img: np.ndarray, bg: np.ndarray, view: int | None = None) -> Segmentation:
+        """The segmentation of ``img`` against ``bg``; StageError (naming ``view``) when ``bg`` is not
+        the empty scene at the view's pose (it differs over more than ``max_changed_fraction``)."""
         gain, off, sigma, _ = match_background(img, bg, float(self.rough_levels), int(self.far_px))
         sigma = max(sigma, float(self.sigma_floor))
         matched = matched_background(bg, gain, off)
         score = background_score(img, matched)
         thr = float(self.k_sigma) * sigma
+        changed, over, n_lit = changed_fraction(bg, score, thr)
+        if n_lit >= 100 and changed > float(self.max_changed_fraction):
+            raise StageError("segment", f"the background differs from the view over {100 * changed:.0f} % of the lit "
+                                        f"image (by {np.median(over):.0f} levels in the median there; the sensor "
+                                        f"noise σ is {sigma:.1f} levels): is it from another pose? re-record the "
+                                        f"background pass at this pose (segment.max_changed_fraction="
+                                        f"{float(self.max_changed_fraction):g})", view)
         mask = score > thr
         if self.shadow:
             idx = np.flatnonzero(mask)
@@ -178,4 +225,4 @@ class BackgroundSegment(ViewStage):
                 mask.reshape(-1)[s_idx] = False  # chroma <= allow: not object
         mask = mask.view(np.uint8)
         clean_mask(mask, int(self.open_px), int(self.close_px), int(self.min_area_px), int(self.fill_holes_px))
-        return Segmentation(mask=mask, score=score)
+        return Segmentation(mask=mask, score=score, no_object=NO_CHANGE, no_object_hint=NO_CHANGE_HINT)

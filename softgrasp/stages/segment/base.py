@@ -6,7 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Segmentation"]
+__all__ = ["Segmentation", "NO_OBJECT", "NO_OBJECT_HINT"]
+
+#: what a segmentation that does not say otherwise found where the scan saw no object
+NO_OBJECT = "nothing in the segmentation's mask"
+#: and what to try then
+NO_OBJECT_HINT = ("check what the segmentation finds (the recording's segment/mask), or try segment=background "
+                  "with a background pass")
 
 
 @dataclass
@@ -16,7 +22,12 @@ class Segmentation:
     mask: (H, W) uint8 in {0, 1}, the object after noise elimination: says *where* it is;
     score: (H, W) float32, a continuous object score linear in the fraction of a pixel the
     object covers (for redness: R - (G+B)/2 in 8-bit levels): the sub-pixel scan reads it.
+
+    Optional, for the one-line error when no view shows an object: ``no_object``, what the
+    scan says it found instead ("nothing red"), and ``no_object_hint``, what to try.
     """
 
     mask: np.ndarray
     score: np.ndarray
+    no_object: str = NO_OBJECT
+    no_object_hint: str = NO_OBJECT_HINT

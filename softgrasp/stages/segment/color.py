@@ -44,6 +44,11 @@ from softgrasp.stages.segment.redness import _disk, clean_mask
 
 __all__ = ["ColorSegment", "lab", "model_from_color", "model_from_image"]
 
+#: what the scan found when no object crosses its circle, and what to try (the one-line error)
+NO_COLOR = "nothing of the object's colour"
+NO_COLOR_HINT = ("is segment.color_bgr the object's colour (null: learned from the first view)? "
+                 "try segment=background with a background pass")
+
 
 def lab(bgr: np.ndarray) -> np.ndarray:
     """Lab (float32; L 0..100, a, b about -128..127) of BGR uint8 or float 0..255 colours (..., 3)."""
@@ -148,7 +153,7 @@ class ColorSegment(ViewStage):
         valid = cv2.transform(img, np.ones((1, 3), np.float32)) > 0  # outside the mirror the image is black
         core = ((d2 <= float(self.max_mahalanobis) ** 2) & valid.reshape(h, w)).view(np.uint8)
         if cv2.countNonZero(core) == 0:
-            return Segmentation(mask=core, score=np.zeros((h, w), np.float32))
+            return _result(core, np.zeros((h, w), np.float32))
         core = clean_mask(core.copy(), 1, 0, 0)  # the core's colour levels without salt
         ring = cv2.dilate(core, _disk(int(self.ring_px))) & ~core & 1
         valid = valid.reshape(h, w)
@@ -159,7 +164,7 @@ class ColorSegment(ViewStage):
         u = o - b
         con = float(np.linalg.norm(u))
         if con < 1e-6:
-            return Segmentation(mask=np.zeros((h, w), np.uint8), score=np.zeros((h, w), np.float32))
+            return _result(np.zeros((h, w), np.uint8), np.zeros((h, w), np.float32))
         u = (u / con).astype(np.float32)
         score = cv2.transform(img.astype(np.float32), np.append(u, -np.float32(b @ u))[None, :].astype(np.float32))
         score = score.reshape(h, w)
@@ -169,4 +174,8 @@ class ColorSegment(ViewStage):
             mask = (near.astype(bool) & (score >= 0.5 * con)).view(np.uint8) | core
         mask = np.ascontiguousarray(mask)
         clean_mask(mask, int(self.open_px), int(self.close_px), int(self.min_area_px))
-        return Segmentation(mask=mask, score=score.astype(np.float32))
+        return _result(mask, score.astype(np.float32))
+
+
+def _result(mask: np.ndarray, score: np.ndarray) -> Segmentation:
+    return Segmentation(mask=mask, score=score, no_object=NO_COLOR, no_object_hint=NO_COLOR_HINT)

@@ -22,6 +22,10 @@ from softgrasp.stages.segment.base import Segmentation
 __all__ = ["RednessSegment", "Segmentation", "clean_mask", "redness", "segment"]
 
 _REDNESS = np.array([[-0.5, -0.5, 1.0]], np.float32)  # BGR weights
+#: what the scan found when no object crosses its circle, and what to try (the one-line error)
+NO_RED = "nothing red"
+NO_RED_HINT = ("is the object what the segmentation looks for (segment=redness finds a red object)? "
+               "try segment=background with a background pass, or segment=color")
 _BAND_ROWS = 64
 
 
@@ -137,7 +141,8 @@ def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
     threshold, open_px, close_px, min_area = float(c[0]), int(c[1]), int(c[2]), int(c[3])
     score = redness(image_bgr)
     mask = (score > threshold).view(np.uint8)  # a bool array's bytes are 0 and 1
-    return Segmentation(mask=clean_mask(mask, open_px, close_px, min_area), score=score)
+    return Segmentation(mask=clean_mask(mask, open_px, close_px, min_area), score=score, no_object=NO_RED,
+                        no_object_hint=NO_RED_HINT)
 
 
 @register("segment", "redness")

@@ -1,0 +1,147 @@
+"""Issue 12: what the segmentation cannot see fails in one line naming the stage and what to try.
+
+One recording (a blue prism, 8 views, noise=paper, with its background pass) and three datasets
+made from it, each with a known answer:
+
+* the blue prism under ``segment=redness``: nothing red anywhere;
+* the empty scene: the background pass as the views, and a second take of it (its own noise,
+  as a lab's second pass would have) as their backgrounds: no object under any segmentation,
+  and under ``segment=background`` the sensor noise must not become one;
+* each view given the background of the next pose (45° on): refused by ``segment=background``;
+  and the same for most views only: the few left do not make a hull.
+
+And the correct backgrounds: the mismatch check keeps quiet and the hull is as accurate as ever.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from softgrasp.camera.model import build_camera
+from softgrasp.errors import StageError
+from softgrasp.hardware.sim.rig import SimRig
+from softgrasp.io.dataset import read_dataset, write_dataset
+from softgrasp.objects import build_object
+from softgrasp.pipeline import run_pipeline
+from softgrasp.tools.record import record
+
+from .conftest import compose_cfg
+
+N = 8
+SCENE = ["object=rect_prism", "object.pose.x_mm=10", "object.color_bgr=[200,80,40]", "noise=paper", f"n={N}",
+         "capture.backgrounds=true"]
+REPLAY = ["execute=dryrun", "recording.enabled=false", "recording.plots=false", f"n={N}"]
+REDNESS_HINT = ("is the object what the segmentation looks for (segment=redness finds a red object)? try "
+                "segment=background with a background pass, or segment=color")
+
+
+def _copy(ds, out: Path, images=None, backgrounds=None) -> Path:
+    """``ds`` written to ``out`` with other images and/or backgrounds (same poses, camera, truth)."""
+    n = len(ds)
+    write_dataset(out, ds.camera, ds.grasp_plane_z_mm, ds.views,
+                  images if images is not None else [ds.load_image(i) for i in range(n)],
+                  truth_cross_section_mm=ds.truth_cross_section_mm, truth_object=ds.truth_object,
+                  truth_corners=ds.truth_corners, truth_height_mm=ds.truth_height_mm,
+                  backgrounds=backgrounds if backgrounds is not None else [ds.load_background(i) for i in range(n)])
+    return out
+
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("silhouettes")
+    cfg = compose_cfg(SCENE)
+    record(cfg, root / "blue", progress=False)
+    ds = read_dataset(root / "blue")
+    bgs = [ds.load_background(i) for i in range(N)]
+    # a second take of the empty scene from the same true poses, with noise of its own (another seed)
+    again = SimRig(cfg.capture, build_camera(cfg), build_object(cfg.object), cfg.noise, int(cfg.seed) + 1)
+    second = [again.background(i, ds.views[i].true_pose) for i in range(N)]
+    shifted = bgs[1:] + bgs[:1]  # view i gets the background of pose i + 1
+    return {"blue": root / "blue",
+            "empty": _copy(ds, root / "empty", images=bgs, backgrounds=second),
+            "shifted": _copy(ds, root / "shifted", backgrounds=shifted),
+            # views 3, 5, 7 keep theirs: three views around the object, fewer than half
+            "mostly_shifted": _copy(ds, root / "mostly_shifted",
+                                    backgrounds=[bgs[i] if i in (3, 5, 7) else shifted[i] for i in range(N)])}
+
+
+def _fails(tmp_path, dataset: Path, extra: list[str]) -> tuple[str, dict]:
+    """Replay ``dataset``; the StageError's message and result.json."""
+    with pytest.raises(StageError) as e:
+        run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={dataset}"] + REPLAY + extra), tmp_path,
+                     progress=False)
+    res = json.loads((tmp_path / "result.json").read_text())
+    assert res["status"] == "failed" and res["error"] == {"type": "StageError", "message": str(e.value)}
+    return str(e.value), res
+
+
+@pytest.mark.slow
+def test_a_blue_prism_under_the_red_segmentation_fails_saying_what_to_try(datasets, tmp_path):
+    msg, res = _fails(tmp_path, datasets["blue"], [])
+    assert msg == ("hull: only 0 usable views, need at least 3; no object on the scan circle (nothing red at the "
+                   f"grasp plane's height in this view) in {N} of {N} views: {REDNESS_HINT}")
+    assert [v["error"] for v in res["views"]] == [
+        f"scan_circle, view {i}: no object on the scan circle (nothing red at the grasp plane's height in this view)"
+        for i in range(N)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("segment, nothing, hint", [
+    ("redness", "nothing red", REDNESS_HINT),
+    ("background", "nothing differs from the background",
+     "is the object in front of the cameras, and was the background pass taken without it?"),
+], ids=["redness", "background"])
+def test_the_empty_scene_fails_saying_nothing_is_there(datasets, tmp_path, segment, nothing, hint):
+    msg, res = _fails(tmp_path, datasets["empty"], [f"segment={segment}"])
+    assert msg == (f"hull: only 0 usable views, need at least 3; no object on the scan circle ({nothing} at the "
+                   f"grasp plane's height in this view) in {N} of {N} views: {hint}")
+    assert all(v["status"] == "skipped" and "no object on the scan circle" in v["error"] for v in res["views"])
+
+
+_MISMATCH = (r"the background differs from the view over (\d+)(?:–(\d+))? % of the lit image \(by \d+(?:–\d+)? "
+             r"levels in the median there; the sensor noise σ is [\d.]+(?:–[\d.]+)? levels\)")
+_MISMATCH_ADVICE = ": is it from another pose? re-record the background pass at this pose " \
+                   "(segment.max_changed_fraction=0.5)"
+
+
+@pytest.mark.slow
+def test_the_background_of_another_pose_fails_in_one_line_on_the_command_line(datasets, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "softgrasp", "run", "capture=replay",
+                        f"capture.dataset={datasets['shifted']}", "segment=background", *REPLAY,
+                        f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2
+    errors = [ln for ln in re.split(r"[\r\n]+", p.stderr) if ln.startswith("softgrasp: error:")]
+    assert len(errors) == 1, p.stderr
+    m = re.fullmatch(r"softgrasp: error: hull: only 0 usable views, need at least 3; " + _MISMATCH
+                     + f" in {N} of {N} views" + re.escape(_MISMATCH_ADVICE), errors[0])
+    assert m, errors[0]
+    assert int(m.group(1)) > 50  # the smallest share refused: above segment.max_changed_fraction
+    res = json.loads((tmp_path / "result.json").read_text())
+    assert res["status"] == "failed"
+    for i, v in enumerate(res["views"]):
+        assert re.fullmatch(rf"segment, view {i}: " + _MISMATCH + re.escape(_MISMATCH_ADVICE), v["error"]), v["error"]
+
+
+@pytest.mark.slow
+def test_most_views_refused_fail_the_run_in_one_line(datasets, tmp_path):
+    msg, res = _fails(tmp_path, datasets["mostly_shifted"], ["segment=background"])
+    assert re.fullmatch(rf"checks: only 3 of {N} views show an object \(" + _MISMATCH
+                        + rf" in 5 of {N} views \(views 0-2, 4, 6\)" + re.escape(_MISMATCH_ADVICE)
+                        + r"\); a hull from so few is not to be trusted \(checks.min_used_fraction=0.5\)", msg), msg
+    assert [v["status"] for v in res["views"]] == ["used" if i in (3, 5, 7) else "skipped" for i in range(N)]
+    assert res["consistency"]["views_used"] == 3
+
+
+@pytest.mark.slow
+def test_the_right_backgrounds_are_not_refused(datasets, tmp_path):
+    res = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={datasets['blue']}", "segment=background"]
+                                   + REPLAY), tmp_path, progress=False)
+    assert res["status"] == "ok" and all(v["status"] == "used" for v in res["views"])
+    # the bar test_segment_background.py sets for a blue prism by background difference at noise=paper
+    assert res["metrics"]["iou_vs_exact"] >= 0.99, res["metrics"]["iou_vs_exact"]
