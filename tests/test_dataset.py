@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -453,3 +454,81 @@ def test_a_background_path_outside_the_folder_is_refused(tmp_path):
     p = root / "poses.csv"
     _set_line(p, 2, _lines(p)[1].rsplit(",", 1)[0] + ",../x.png")
     _refused(root, "background: '../x.png' must be a path relative", file="poses.csv", line=2)
+
+
+# ------------------------------------------------------------------- JPEG
+def _jpeg_views(n: int = 4, suffix: str = "jpg") -> list[ViewRecord]:
+    return [dataclasses.replace(v, image=f"images/{v.view:03d}.{suffix}") for v in _views(n)]
+
+
+def _cv2_jpeg(img: np.ndarray, quality: int, sampling) -> np.ndarray:
+    """What OpenCV's own JPEG round trip gives: the answer a dataset's JPEG must decode to."""
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling])
+    assert ok
+    return cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+
+
+@pytest.mark.parametrize("suffix", ["jpg", "jpeg", "JPG"])
+def test_jpeg_images_and_backgrounds_round_trip(tmp_path, suffix):
+    imgs = _images()
+    bgs = [img[::-1].copy() for img in imgs]
+    root = write_dataset(tmp_path / "j", _camera(), 69.0, _jpeg_views(suffix=suffix), imgs, backgrounds=bgs,
+                         jpeg_quality=80)
+    assert (root / f"images/000.{suffix}").read_bytes()[:3] == b"\xff\xd8\xff"  # a JPEG, as the name says
+    assert _lines(root / "poses.csv")[1].endswith(f",images/000.{suffix},backgrounds/000.{suffix}")
+    d = read_dataset(root)
+    for i in range(4):  # 80, chroma 4:2:2 (the default): exactly OpenCV's round trip, not the originals
+        assert np.array_equal(d.load_image(i), _cv2_jpeg(imgs[i], 80, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_422))
+        assert np.array_equal(d.load_background(i), _cv2_jpeg(bgs[i], 80, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_422))
+        assert not np.array_equal(d.load_image(i), imgs[i])  # lossy
+    write_dataset(root, _camera(), 69.0, _jpeg_views(suffix=suffix), imgs, jpeg_quality=95, jpeg_sampling="420")
+    d = read_dataset(root)
+    assert np.array_equal(d.load_image(2), _cv2_jpeg(imgs[2], 95, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420))
+    assert not (root / f"backgrounds/000.{suffix}").exists()
+
+
+def test_png_and_jpeg_views_in_one_dataset(tmp_path):
+    views = [dataclasses.replace(v, image=f"images/{v.view:03d}.{'png' if v.view % 2 else 'jpg'}") for v in _views()]
+    d = read_dataset(write_dataset(tmp_path / "mixed", _camera(), 69.0, views, _images(), jpeg_sampling="444"))
+    assert np.array_equal(d.load_image(1), _images()[1])  # the PNG: lossless
+    assert np.array_equal(d.load_image(0), _cv2_jpeg(_images()[0], 95, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444))
+
+
+@pytest.fixture
+def jds(tmp_path) -> Path:
+    return write_dataset(tmp_path / "jds", _camera(), 69.0, _jpeg_views(), _images())
+
+
+def test_truncated_jpeg(jds):
+    p = jds / "images" / "001.jpg"
+    p.write_bytes(p.read_bytes()[:-300])
+    _refused(jds, "images/001.jpg", "truncated or corrupt (no JPEG end-of-image marker", file="poses.csv", line=3)
+
+
+def test_a_png_named_jpg_is_not_a_jpeg(jds):
+    ok, png = cv2.imencode(".png", _images(1)[0])
+    (jds / "images" / "002.jpg").write_bytes(png.tobytes())
+    _refused(jds, "images/002.jpg", "is not a JPEG file", file="poses.csv", line=4)
+
+
+def test_a_jpeg_without_its_image_does_not_decode(jds):
+    (jds / "images" / "000.jpg").write_bytes(b"\xff\xd8\xff" + bytes(20) + b"\xff\xd9")
+    _refused(jds, "images/000.jpg", "does not decode (corrupt JPEG)", file="poses.csv", line=2)
+
+
+def test_a_grey_jpeg_is_refused(jds):
+    ok, grey = cv2.imencode(".jpg", _images(1)[0][..., 0])
+    (jds / "images" / "003.jpg").write_bytes(grey.tobytes())
+    _refused(jds, "images/003.jpg", "is 8-bit 1-channel; need 8-bit 3-channel colour", file="poses.csv", line=5)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"jpeg_quality": 0}, "jpeg_quality must be an integer in 1..100, got 0"),
+    ({"jpeg_quality": 80.5}, "jpeg_quality must be an integer"),
+    ({"jpeg_sampling": "411"}, "jpeg_sampling must be one of 420, 422, 444, got '411'"),
+    ({"views": [ViewRecord(0, 0, 0, 69, 0, "a.bmp")], "images": _images(1)}, "must be a relative .png or .jpg path"),
+])
+def test_write_refuses_bad_jpeg_arguments(tmp_path, kw, match):
+    args = {"views": _jpeg_views(), "images": _images()} | kw
+    with pytest.raises(ValueError, match=match):
+        write_dataset(tmp_path / "x", _camera(), 69.0, **args)

@@ -6,12 +6,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import yaml
 
 from softgrasp.io.dataset import read_dataset
+from softgrasp.pipeline import run_pipeline
 from softgrasp.tools.record import main
+
+from .conftest import compose_cfg
 
 DATASETS = Path(__file__).resolve().parent.parent / "datasets"
 
@@ -58,6 +62,36 @@ def test_record_from_a_replay_keeps_the_truth(tmp_path, capsys):
     assert "truth: rect_prism" in capsys.readouterr().out
 
 
+def test_record_writes_jpegs_on_request(tmp_path, capsys):
+    out = tmp_path / "jpg"
+    assert main(["capture=replay", "capture.dataset=rect_prism_paper", "n=4", "image_format=jpg",
+                 "jpeg_quality=80", "jpeg_sampling=420", f"out={out}"]) == 0
+    new, old = read_dataset(out), read_dataset(DATASETS / "rect_prism_paper")
+    assert [v.image for v in new.views] == [f"images/{i:03d}.jpg" for i in range(4)]
+    assert new.provenance["images"] == "JPEG, quality 80, chroma 4:2:0"
+    for v, i in zip(new.views, [0, 2, 4, 6]):  # each image OpenCV's JPEG of the recorded one, nothing else
+        ok, buf = cv2.imencode(".jpg", old.load_image(i), [cv2.IMWRITE_JPEG_QUALITY, 80,
+                                                           cv2.IMWRITE_JPEG_SAMPLING_FACTOR,
+                                                           cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420])
+        assert (out / v.image).read_bytes() == buf.tobytes()
+
+
+@pytest.mark.slow
+def test_a_jpeg_80_recording_replays_with_iou_0_98_against_the_exact_cones(tmp_path):
+    """Issue 12: what an MJPG webcam gives (quality 80, chroma 4:2:2).  Measured on this scene: IoU
+    against the exact-cone hull 0.9856 (lossless PNG: 0.9965; with OpenCV's 4:2:0 chroma 0.978, below
+    the bar: the object's red bleeds into its neighbours' chroma at half resolution both ways)."""
+    out = tmp_path / "mjpg"
+    assert main(["capture=sim", "object=rect_prism", "object.pose.x_mm=10", "noise=paper", "n=12",
+                 "image_format=jpg", "jpeg_quality=80", f"out={out}"]) == 0
+    assert read_dataset(out).provenance["images"] == "JPEG, quality 80, chroma 4:2:2"
+    res = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={out}", "execute=dryrun",
+                                    "recording.enabled=false", "recording.plots=false"]), tmp_path / "run",
+                       progress=False)
+    assert res["status"] == "ok" and res["n"] == 12
+    assert res["metrics"]["iou_vs_exact"] >= 0.98, res["metrics"]["iou_vs_exact"]
+
+
 @pytest.mark.slow
 def test_skipped_views_are_left_out_and_reported(tmp_path, capsys):
     out = tmp_path / "flaky"
@@ -87,6 +121,11 @@ def test_skipped_views_are_left_out_and_reported(tmp_path, capsys):
     (["capture=replay", "capture.dataset=nope", "out=x"], "no such dataset folder"),
     (["overwrite=maybe", "out=x"], "overwrite=maybe: must be true or false"),
     (["--bogus", "out=x"], "unknown option '--bogus'"),
+    (["image_format=gif", "out=x"], "image_format=gif: must be png or jpg"),
+    (["image_format=jpg", "jpeg_quality=0", "out=x"], "jpeg_quality=0: must be an integer from 1 to 100"),
+    (["image_format=jpg", "jpeg_quality=high", "out=x"], "jpeg_quality=high: must be an integer from 1 to 100"),
+    (["image_format=jpg", "jpeg_sampling=411", "out=x"], "jpeg_sampling=411: must be 422, 420 or 444"),
+    (["jpeg_quality=80", "out=x"], "jpeg_quality=80 needs image_format=jpg"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, argv, needle):
     monkeypatch.chdir(tmp_path)
@@ -125,4 +164,4 @@ def test_the_cli_dispatches_record(tmp_path):
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [
         "softgrasp: error: out=<folder> is required; usage: python -m softgrasp record [overrides] out=<folder> "
-        "[overwrite=true]"]
+        "[overwrite=true] [image_format=png|jpg] [jpeg_quality=95] [jpeg_sampling=422|420|444]"]

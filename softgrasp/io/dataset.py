@@ -4,7 +4,7 @@ A dataset is a folder::
 
     dataset.yaml      format, camera block, grasp plane height, optional truth
     poses.csv         view,x_mm,y_mm,z_mm,yaw_deg,image  (one row per view)
-    images/000.png    8-bit 3-channel PNG, BGR as cv2.imwrite writes it
+    images/000.png    8-bit 3-channel PNG (or JPEG: images/000.jpg), BGR as cv2.imwrite writes it
 
 Two optional extensions of the format, both ground truth that only a simulator (or
 a motion-capture system) knows, and both ignored by a reader that does not know
@@ -53,7 +53,8 @@ from softgrasp.errors import InputError
 
 __all__ = [
     "FORMAT", "POSE_COLUMNS", "TRUE_POSE_COLUMNS", "BACKGROUND_COLUMN", "PNG_SMALL", "ViewRecord", "Dataset", "read_dataset", "write_dataset",
-    "resolve_dataset", "dataset_roots", "atomic_write_bytes", "atomic_write_text", "yaml_key_line",
+    "resolve_dataset", "dataset_roots", "atomic_write_bytes", "atomic_write_text", "yaml_key_line", "IMAGE_SUFFIXES",
+    "JPEG_SAMPLING",
 ]
 
 FORMAT = "softgrasp-dataset/1"
@@ -67,6 +68,19 @@ PNG_SMALL = (cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_ALL_FILTERS,
              cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY)
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+_JPEG_SOI, _JPEG_SOS, _JPEG_EOI = b"\xff\xd8\xff", b"\xff\xda", b"\xff\xd9"
+#: the image files a dataset may hold, by their name's ending (the ending says the format)
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+#: JPEG chroma subsampling (Y:Cb:Cr) -> OpenCV's sampling-factor flag.  4:2:2 (half the horizontal
+#: chroma resolution) is what a USB webcam's MJPG stream usually is (ffmpeg: yuvj422p); 4:2:0 (half
+#: in both directions) OpenCV's own default and most JPEG files'; 4:4:4 none
+JPEG_SAMPLING = {"420": getattr(cv2, "IMWRITE_JPEG_SAMPLING_FACTOR_420", None),
+                 "422": getattr(cv2, "IMWRITE_JPEG_SAMPLING_FACTOR_422", None),
+                 "444": getattr(cv2, "IMWRITE_JPEG_SAMPLING_FACTOR_444", None)}
+
+
+def _is_jpeg_name(rel: str) -> bool:
+    return rel.lower().endswith((".jpg", ".jpeg"))
 
 
 @dataclass
@@ -303,24 +317,36 @@ def _safe_relpath(rel: str) -> bool:
 
 def _load_checked_image(root: Path, rel: str, camera: CameraModel, csv_path: Path,
                         line: int | None, what: str = "image") -> np.ndarray:
-    """Decode one view's image (or background), refusing anything but an 8-bit 3-channel PNG of the
-    camera's size."""
+    """Decode one view's image (or background), refusing anything but an 8-bit 3-channel image of the
+    camera's size: a PNG, or a JPEG when its name ends in .jpg or .jpeg (the name says the format)."""
     f = root / rel
+    kind = "JPEG" if _is_jpeg_name(rel) else "PNG"
     what = f"{what} {rel!r}"
     if not f.is_file():
         raise InputError(csv_path, f"{what} does not exist", line)
     data = f.read_bytes()
     if len(data) == 0:
         raise InputError(csv_path, f"{what} is an empty file (0 bytes)", line)
-    if not data.startswith(_PNG_SIGNATURE):
-        raise InputError(csv_path, f"{what} is not a PNG file", line)
-    # A PNG ends with its IEND chunk; decoders may return a partial image from a
-    # truncated file, so look for it explicitly (some writers pad after it).
-    if data.rfind(_PNG_IEND) == -1:
-        raise InputError(csv_path, f"{what} is truncated or corrupt (no PNG end chunk)", line)
+    if kind == "PNG":
+        if not data.startswith(_PNG_SIGNATURE):
+            raise InputError(csv_path, f"{what} is not a PNG file", line)
+        # A PNG ends with its IEND chunk; decoders may return a partial image from a
+        # truncated file, so look for it explicitly (some writers pad after it).
+        if data.rfind(_PNG_IEND) == -1:
+            raise InputError(csv_path, f"{what} is truncated or corrupt (no PNG end chunk)", line)
+    else:
+        if not data.startswith(_JPEG_SOI):
+            raise InputError(csv_path, f"{what} is not a JPEG file", line)
+        # libjpeg fills a truncated scan with grey and only warns: the end-of-image marker must
+        # follow the last start-of-scan (markers are never byte-stuffed, so neither occurs inside
+        # the compressed data; an EXIF thumbnail's end marker comes before the main scan)
+        if data.rfind(_JPEG_EOI) < data.rfind(_JPEG_SOS):
+            raise InputError(csv_path, f"{what} is truncated or corrupt (no JPEG end-of-image marker after "
+                                       "its last scan)", line)
+    # IMREAD_UNCHANGED: the pixels as recorded (a JPEG's EXIF orientation is not applied)
     img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
-        raise InputError(csv_path, f"{what} does not decode (corrupt PNG)", line)
+        raise InputError(csv_path, f"{what} does not decode (corrupt {kind})", line)
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
         ch = 1 if img.ndim == 2 else img.shape[2]
         bits = img.dtype.itemsize * 8
@@ -416,8 +442,9 @@ def read_dataset(folder: str | Path) -> Dataset:
         InputError: naming the file and line of the first problem found — a missing
             dataset.yaml or poses.csv, an unknown ``format``, a bad camera block, a
             missing column, a non-numeric or non-finite number, a duplicate view id,
-            or an image that is missing, empty, not a PNG, truncated, corrupt, not
-            8-bit 3-channel, or of another size than ``camera.image_size``.
+            or an image that is missing, empty, not a PNG (not a JPEG, for a name ending in
+            .jpg or .jpeg), truncated, corrupt, not 8-bit 3-channel, or of another size than
+            ``camera.image_size``.
     """
     root = Path(folder)
     if not root.is_dir():
@@ -459,7 +486,8 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
                   truth_object: str | None = None, truth_corners: Sequence[bool] | None = None,
                   truth_height_mm: float | None = None, provenance: dict | None = None,
                   png_params: Sequence[int] = (),
-                  backgrounds: Sequence[np.ndarray | None] | None = None) -> Path:
+                  backgrounds: Sequence[np.ndarray | None] | None = None, jpeg_quality: int = 95,
+                  jpeg_sampling: str = "422") -> Path:
     """Write a dataset folder; every file atomically (images, then poses.csv, then dataset.yaml).
 
     Args:
@@ -468,7 +496,8 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
             the new one does not are removed).
         camera: the camera model of every view.
         grasp_plane_z_mm: camera centre height above the table, mm (> 0).
-        views: one per image; ``image`` is the path written, relative to ``folder``.
+        views: one per image; ``image`` is the path written, relative to ``folder``; its ending
+            says the format: ``.png`` (lossless), ``.jpg`` or ``.jpeg`` (lossy, ``jpeg_quality``).
         images: (H, W, 3) uint8 BGR, H×W = camera.image_size.
         truth_cross_section_mm: optional (N, 2) world mm, CCW.
         truth_object: optional label.
@@ -476,11 +505,15 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
         truth_height_mm: optional object height, mm (> 0).
         provenance: optional mapping written as dataset.yaml's ``provenance:``
             (plain YAML types: how the dataset was made).
-        png_params: cv2.imencode flags, e.g. :data:`PNG_SMALL` (lossless either way).
+        png_params: cv2.imencode flags of the PNGs, e.g. :data:`PNG_SMALL` (lossless either way).
         backgrounds: optional, one per view: the empty scene at its pose ((H, W, 3) uint8 BGR, the
             image's size) or None; written at the view's ``background`` path (default
             ``backgrounds/<image's file name>``).  The ``background`` column is written when any view
             has one (left empty in the others' rows).
+        jpeg_quality: the JPEG quality (1-100, OpenCV's scale) of the images and backgrounds
+            written as .jpg/.jpeg: about 80 is what an MJPG webcam gives, 95 OpenCV's default.
+        jpeg_sampling: their chroma subsampling, ``"422"`` (a USB webcam's MJPG), ``"420"``
+            (OpenCV's default) or ``"444"`` (none): :data:`JPEG_SAMPLING`.
 
     The true-pose columns are written when every view has a ``true_pose``.
 
@@ -490,6 +523,10 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
     """
     root = Path(folder)
     _check_target(root)
+    if isinstance(jpeg_quality, bool) or not (isinstance(jpeg_quality, (int, np.integer)) and 1 <= jpeg_quality <= 100):
+        raise ValueError(f"jpeg_quality must be an integer in 1..100, got {jpeg_quality!r}")
+    if str(jpeg_sampling) not in JPEG_SAMPLING:
+        raise ValueError(f"jpeg_sampling must be one of {', '.join(JPEG_SAMPLING)}, got {jpeg_sampling!r}")
     rels = _check_views(camera, grasp_plane_z_mm, views, images)
     views, brels, bimgs = _check_backgrounds(camera, views, rels, backgrounds)
     doc: dict[str, Any] = {"format": FORMAT, "camera": camera.to_dict(),
@@ -503,8 +540,9 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
 
     old = _old_images(root) if root.is_dir() else set()
     root.mkdir(parents=True, exist_ok=True)
-    _write_images(root, rels, images, png_params)
-    _write_images(root, [r for r in brels if r is not None], [b for b in bimgs if b is not None], png_params)
+    jpeg = (int(jpeg_quality), str(jpeg_sampling))
+    _write_images(root, rels, images, png_params, jpeg)
+    _write_images(root, [r for r in brels if r is not None], [b for b in bimgs if b is not None], png_params, jpeg)
     atomic_write_text(root / "poses.csv", _poses_csv(views, rels, with_true, brels))
     # dataset.yaml last: a folder only looks like a (new) dataset once everything is in place.
     atomic_write_text(root / "dataset.yaml",
@@ -549,8 +587,8 @@ def _check_views(camera: CameraModel, grasp_plane_z_mm: float, views: Sequence[V
     if len(set(rels)) != len(rels):
         raise ValueError("two views share an image file")
     for v, rel, img in zip(views, rels, images):
-        if not _safe_relpath(rel) or not rel.lower().endswith(".png"):
-            raise ValueError(f"view {v.view}: image {v.image!r} must be a relative .png path")
+        if not _safe_relpath(rel) or not rel.lower().endswith(IMAGE_SUFFIXES):
+            raise ValueError(f"view {v.view}: image {v.image!r} must be a relative .png or .jpg path")
         for name in ("x_mm", "y_mm", "z_mm", "yaw_deg"):
             if not math.isfinite(float(getattr(v, name))):
                 raise ValueError(f"view {v.view}: {name} is not finite")
@@ -590,12 +628,24 @@ def _with_true_poses(views: Sequence[ViewRecord]) -> bool:
     return with_true
 
 
-def _write_images(root: Path, rels: Sequence[str], images: Sequence[np.ndarray], png_params: Sequence[int]) -> None:
-    """Each image as a PNG at its path under ``root`` (atomically, one by one)."""
+def _write_images(root: Path, rels: Sequence[str], images: Sequence[np.ndarray], png_params: Sequence[int],
+                  jpeg_params: tuple[int, str] = (95, "422")) -> None:
+    """Each image at its path under ``root``, as a PNG or (.jpg, .jpeg) a JPEG of (quality, chroma
+    subsampling) ``jpeg_params`` (atomically, one by one)."""
+    quality, sampling = jpeg_params
     for rel, img in zip(rels, images):
-        ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [int(p) for p in png_params])
+        jpeg = _is_jpeg_name(rel)
+        if jpeg:
+            params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+            if JPEG_SAMPLING[sampling] is None:
+                raise ValueError(f"this OpenCV ({cv2.__version__}) cannot choose a JPEG's chroma subsampling "
+                                 f"(jpeg_sampling={sampling})")
+            params += [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, int(JPEG_SAMPLING[sampling])]
+        else:
+            params = [int(p) for p in png_params]
+        ok, buf = cv2.imencode(".jpg" if jpeg else ".png", np.ascontiguousarray(img), params)
         if not ok:
-            raise ValueError(f"cannot encode {rel} as PNG")
+            raise ValueError(f"cannot encode {rel} as {'JPEG' if jpeg else 'PNG'}")
         atomic_write_bytes(root / rel, buf.tobytes())
 
 
@@ -632,8 +682,8 @@ def _check_backgrounds(camera: CameraModel, views: Sequence[ViewRecord], rels: S
             brels.append(None)
             continue
         br = (v.background or f"backgrounds/{PurePosixPath(rel).name}").replace("\\", "/")
-        if not _safe_relpath(br) or not br.lower().endswith(".png"):
-            raise ValueError(f"view {v.view}: background {v.background!r} must be a relative .png path")
+        if not _safe_relpath(br) or not br.lower().endswith(IMAGE_SUFFIXES):
+            raise ValueError(f"view {v.view}: background {v.background!r} must be a relative .png or .jpg path")
         _check_pixels(b, "background", v.view, camera)
         out_views.append(dataclasses.replace(v, background=br))
         brels.append(br)

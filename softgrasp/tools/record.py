@@ -9,13 +9,17 @@ and the dataset written atomically (softgrasp/io/dataset.py, docs/formats.md):
 - the camera model the rig hands to perception (for the simulator: the calibrated
   model, with its injected calibration error), the grasp plane's height;
 - each view's reported pose and image (PNGs in the smallest lossless encoding,
-  :data:`softgrasp.io.dataset.PNG_SMALL`);
+  :data:`softgrasp.io.dataset.PNG_SMALL`; or JPEGs with ``image_format=jpg``);
 - the truth when the backend knows it: the cross-section, its corners, the object's
   label (``truth.object``) and height, and the true camera poses (simulator);
 - ``provenance:`` the exact command, the backend, the softgrasp version, the skipped views.
 
 Arguments besides the overrides: ``out=<folder>`` (required; an existing folder must
-be empty or a dataset, and a dataset is replaced only with ``overwrite=true``).
+be empty or a dataset, and a dataset is replaced only with ``overwrite=true``);
+``image_format=png`` (default, lossless) or ``image_format=jpg``: the images and backgrounds as
+JPEGs, to replay what a compressing camera delivers, of ``jpeg_quality=<1-100>`` (default 95;
+about 80 is an MJPG webcam's) and ``jpeg_sampling=422`` (default: a USB webcam's MJPG, half
+the horizontal chroma resolution), ``420`` (OpenCV's default, half in both directions) or ``444``.
 Errors are one line on stderr and exit code 2.
 """
 
@@ -30,11 +34,14 @@ from softgrasp.compose import compose_config
 
 __all__ = ["main", "record"]
 
-USAGE = "usage: python -m softgrasp record [overrides] out=<folder> [overwrite=true]"
+USAGE = ("usage: python -m softgrasp record [overrides] out=<folder> [overwrite=true] "
+         "[image_format=png|jpg] [jpeg_quality=95] [jpeg_sampling=422|420|444]")
+IMAGE_FORMATS = ("png", "jpg")
 
 
-def _parse(argv: list[str]) -> tuple[list[str], Path, bool]:
-    out, overwrite, rest = None, False, []
+def _parse(argv: list[str]) -> tuple[list[str], Path, bool, str, dict]:
+    """(overrides, out, overwrite, image_format, the JPEG's {quality, sampling} given) from the arguments."""
+    out, overwrite, rest, fmt, jpeg = None, False, [], "png", {}
     for a in argv:
         if a.startswith("out="):
             out = a[4:]
@@ -43,17 +50,38 @@ def _parse(argv: list[str]) -> tuple[list[str], Path, bool]:
             if v not in ("true", "false"):
                 raise ValueError(f"overwrite={a.split('=', 1)[1]}: must be true or false")
             overwrite = v == "true"
+        elif a.startswith("image_format="):
+            fmt = a.split("=", 1)[1].lower()
+            fmt = "jpg" if fmt == "jpeg" else fmt
+            if fmt not in IMAGE_FORMATS:
+                raise ValueError(f"{a}: must be png or jpg")
+        elif a.startswith("jpeg_quality="):
+            v = a.split("=", 1)[1]
+            if not (v.isdigit() and 1 <= int(v) <= 100):
+                raise ValueError(f"{a}: must be an integer from 1 to 100")
+            jpeg["jpeg_quality"] = int(v)
+        elif a.startswith("jpeg_sampling="):
+            v = a.split("=", 1)[1].replace(":", "")
+            if v not in ("422", "420", "444"):
+                raise ValueError(f"{a}: must be 422, 420 or 444")
+            jpeg["jpeg_sampling"] = v
         elif a.startswith("-"):
             raise ValueError(f"unknown option {a!r}; {USAGE}")
         else:
             rest.append(a)
     if not out:
         raise ValueError(f"out=<folder> is required; {USAGE}")
-    return rest, Path(out).expanduser(), overwrite
+    if jpeg and fmt != "jpg":
+        raise ValueError(f"{' and '.join(f'{k}={v}' for k, v in jpeg.items())} need{'s' if len(jpeg) == 1 else ''} "
+                         "image_format=jpg")
+    return rest, Path(out).expanduser(), overwrite, fmt, jpeg
 
 
-def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, command: str | None = None) -> dict:
-    """Capture ``cfg.n`` views with ``cfg.capture``'s rig and write them to ``out``.
+def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, command: str | None = None,
+           image_format: str = "png", jpeg_quality: int = 95, jpeg_sampling: str = "422") -> dict:
+    """Capture ``cfg.n`` views with ``cfg.capture``'s rig and write them to ``out``, the images (and
+    backgrounds) as PNGs or, with ``image_format="jpg"``, as JPEGs of ``jpeg_quality`` and chroma
+    subsampling ``jpeg_sampling`` (``"422"``, ``"420"``, ``"444"``).
 
     Returns a summary: ``out``, ``views`` (written), ``skipped`` ([(view, error)]),
     ``truth`` (the object label or None), ``seconds``.
@@ -74,6 +102,11 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
     from softgrasp.stages.capture import capture_views
 
     t0 = time.perf_counter()
+    if image_format not in ("png", "jpg"):  # before the capture: on a real rig that is minutes of work
+        raise ValueError(f"image_format must be png or jpg, got {image_format!r}")
+    if not (1 <= int(jpeg_quality) <= 100 and str(jpeg_sampling) in ("422", "420", "444")):
+        raise ValueError(f"need jpeg_quality in 1..100 and jpeg_sampling 422, 420 or 444, got {jpeg_quality!r}, "
+                         f"{jpeg_sampling!r}")
     validate(cfg)
     out = Path(out)
     why = writable_reason(out, folder=True)
@@ -98,7 +131,7 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
     skipped = [(c.view, c.error) for c in caps if c.frame is None]
     if not kept:
         raise StageError("capture", "every view was skipped: " + "; ".join(f"view {v}: {e}" for v, e in skipped))
-    views = [ViewRecord(c.view, *c.frame.pose.as_tuple(), image=f"images/{c.view:03d}.png",
+    views = [ViewRecord(c.view, *c.frame.pose.as_tuple(), image=f"images/{c.view:03d}.{image_format}",
                         true_pose=None if true_poses is None else tuple(float(t) for t in true_poses[c.view]))
              for c in kept]
     truth = rig.truth
@@ -108,6 +141,8 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
         "n_planned": int(cfg.n), "seed": int(cfg.seed), "noise": str(cfg.noise.name),
         "skipped": [{"view": int(v), "error": str(e)} for v, e in skipped],
     }
+    if image_format == "jpg":  # lossy: say so (a PNG dataset's provenance is as before)
+        provenance["images"] = f"JPEG, quality {int(jpeg_quality)}, chroma 4:{jpeg_sampling[1]}:{jpeg_sampling[2]}"
     if command is None:
         del provenance["command"]
     write_dataset(out, rig.camera_model, float(rig.grasp_plane_z_mm), views, [c.frame.image for c in kept],
@@ -115,7 +150,8 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
                   truth_object=None if truth is None else truth.name,
                   truth_corners=None if truth is None else [bool(b) for b in truth.corners],
                   truth_height_mm=None if truth is None else float(truth.height_mm),
-                  provenance=provenance, png_params=PNG_SMALL,
+                  provenance=provenance, png_params=PNG_SMALL, jpeg_quality=int(jpeg_quality),
+                  jpeg_sampling=str(jpeg_sampling),
                   backgrounds=[c.frame.background for c in kept] if any(c.frame.background is not None for c in kept)
                   else None)
     return {"out": out, "views": len(kept), "skipped": skipped, "truth": None if truth is None else truth.name,
@@ -133,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(USAGE)
         return 0
     try:
-        overrides, out, overwrite = _parse(argv)
+        overrides, out, overwrite, image_format, jpeg = _parse(argv)
     except ValueError as e:
         print(f"softgrasp: error: {e}", file=sys.stderr)
         return 2
@@ -144,7 +180,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     command = "python -m softgrasp record " + " ".join(argv)
     try:
-        s = record(cfg, out, overwrite=overwrite, progress=sys.stderr.isatty(), command=command)
+        s = record(cfg, out, overwrite=overwrite, progress=sys.stderr.isatty(), command=command,
+                   image_format=image_format, **jpeg)
     except SoftgraspError as e:
         print(f"softgrasp: error: {e}", file=sys.stderr)
         return 2
