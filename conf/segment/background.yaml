@@ -10,7 +10,7 @@ rough_levels: 25.0      # first object mask, for choosing the pixels of the expo
 far_px: 12              # the exposure match uses pixels this far from it
 shadow: true            # darkenings along the background's own colour are shadows, not object
 shadow_min_ratio: 0.35  # a shadow keeps at least this fraction of the brightness
-shadow_chroma: 0.2      # chromatic change a shadow may carry, relative to its darkening
+shadow_chroma: 0.2      # chromatic change a shadow may carry, relative to min(its darkening, its brightness)
 open_px: 1              # opening radius (salt)
 close_px: 1             # closing radius (pepper)
 min_area_px: 30         # smaller 8-connected blobs are noise

@@ -60,7 +60,8 @@ class CircleScan(ViewStage):
             raise StageError(self.name, "no segmentation of this view to scan (is a segment stage before "
                                         "the scan in pipeline.stages?)", view.index)
         return scan_view(seg.mask, seg.score, view.camera, self, view=view.index, image_bgr=view.image,
-                         no_object=getattr(seg, "no_object", NO_OBJECT))
+                         no_object=getattr(seg, "no_object", NO_OBJECT),
+                         background_bgr=getattr(seg, "background", None))
 
 
 @register("scan", "coverage")

@@ -203,7 +203,7 @@ def _coverage(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray) -> np
 
 
 def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray,
-           resid: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+           resid: bool = True, clip: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Coverage and the unmixing residual in 8-bit levels (large: not a mix of the two).
 
     ``colors`` (..., K, 3) are BGR samples, ``obj_col`` and ``bg_col`` (..., 3) the colours
@@ -215,7 +215,9 @@ def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray,
     That is the solution ``np.linalg.lstsq`` gives, to rounding, in one matrix product for
     all the samples.  The few per-stack vectors are worked out in Python floats (cheaper than
     numpy calls on 3-vectors).  Colours (nearly) parallel, with no colour to unmix by, get
-    ``lstsq``'s minimum-norm answer instead.
+    ``lstsq``'s minimum-norm answer instead.  ``clip``: coverage clipped to [0, 1]; unclipped,
+    it stays unbiased under the noise of a per-sample background colour (clipping a noisy
+    zero up is a bias towards the object).
     """
     colors = np.asarray(colors, float)
     lead = colors.shape[:-2]
@@ -240,30 +242,32 @@ def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray,
     a = np.array(vecs).reshape(lead + (8,))
     # (P - B)·v = P·v - B·v; B·v is -1 and B·n 0 up to rounding, so nothing cancels
     r = colors @ a[..., :6].reshape(lead + (2, 3)).swapaxes(-1, -2) - a[..., None, 6:]  # (..., K, 2)
-    c = np.minimum(np.maximum(r[..., 0], 0.0), 1.0)
+    c = np.minimum(np.maximum(r[..., 0], 0.0), 1.0) if clip else r[..., 0]
     res = np.abs(r[..., 1]) if resid else None
     if degenerate:
         c, res = c.reshape(-1, colors.shape[-2]), None if res is None else res.reshape(-1, colors.shape[-2])
         flat_c, flat_o, flat_b = colors.reshape(-1, *colors.shape[-2:]), obj_col.reshape(-1, 3), bg_col.reshape(-1, 3)
         for s in degenerate:
-            c[s], r_s = _unmix_lstsq(flat_c[s], flat_o[s], flat_b[s])
+            c[s], r_s = _unmix_lstsq(flat_c[s], flat_o[s], flat_b[s], clip)
             if res is not None:
                 res[s] = r_s
         c, res = c.reshape(lead + c.shape[-1:]), None if res is None else res.reshape(lead + res.shape[-1:])
     return c, res
 
 
-def _unmix_lstsq(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _unmix_lstsq(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray, clip: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """``_unmix`` of one stack (K, 3) by ``np.linalg.lstsq`` (the degenerate case)."""
     o = obj_col / max(float(np.linalg.norm(obj_col)), 1e-9)
     M = np.stack([o, -bg_col], axis=1)  # (3, 2)
     rhs = (colors - bg_col).T
     sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
-    return np.clip(sol[1], 0.0, 1.0), np.linalg.norm(M @ sol - rhs, axis=0)
+    return np.clip(sol[1], 0.0, 1.0) if clip else sol[1], np.linalg.norm(M @ sol - rhs, axis=0)
 
 
 def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, into: np.ndarray, p: _Params,
-           step_px: float, arc_len: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           step_px: float, arc_len: int, bg_colors: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sub-pixel positions (in samples, may be fractional / outside [0, n)) of arc ends.
 
     ``j_edge`` (E,) are the end samples inside the mask's arc, ``into`` (E,) +1 where the
@@ -275,7 +279,9 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
     each side of the current estimate, the coverage is integrated over ±window_px,
     and the estimate is refined twice: a background that changes colour 2 px away
     (a wall's stripe) then does not leak in.  The ends are independent; each step
-    reads, sorts and unmixes the samples of all of them in the same numpy calls.
+    reads, sorts and unmixes the samples of all of them in the same numpy calls.  With
+    ``bg_colors`` (n, 3), each sample's own background colour, a sample is unmixed against it
+    rather than against the background's median beside the edge.
     """
     n = len(score)
     j_edge = [int(j) for j in j_edge]
@@ -318,8 +324,15 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
                 pos[i], ok[i] = float(j_edge[i]), False
                 continue
             if colors is not None and math.hypot(*bg_c) > 20.0:
-                if cov is None:  # all the ends' windows at once
+                if cov is None and bg_colors is None:  # all the ends' windows at once
                     cov = _unmix(d[:, ki + kb:, :3], lev[:, 0, :3], lev[:, 1, :3], resid=False)[0]
+                elif cov is None:  # every sample against its own background colour
+                    idx = (np.array(e)[:, None] + offs[act if len(act) < E else slice(None), ki + kb:]) % n
+                    win_c, win_b = d[:, ki + kb:, :3], bg_colors[idx]
+                    K = win_c.shape[1]
+                    obj = np.repeat(lev[:, 0, :3], K, axis=0)
+                    cov = _unmix(win_c.reshape(-1, 1, 3), obj, win_b.reshape(-1, 3), resid=False,
+                                 clip=False)[0].reshape(-1, K)
                 c = cov[r]
             else:  # a black background carries no colour to unmix against: use the score
                 c = np.clip((d[r, ki + kb:, -1].astype(score.dtype) - f32(s_bg)) / f32(con), 0.0, 1.0)
@@ -369,7 +382,8 @@ def _step(c: np.ndarray, flip: bool, idx0: int, pos: float, w: float, method: st
 
 
 def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np.ndarray, p: _Params,
-               max_obj_px: float = np.inf) -> list[tuple[float, list[float] | None] | None]:
+               max_obj_px: float = np.inf, background: np.ndarray | None = None
+               ) -> list[tuple[float, list[float] | None] | None]:
     """Place silhouette edges exactly where the pixels' coverage says, in 2-D.
 
     Integrating the coverage along the scan curve through bilinear interpolation is
@@ -384,6 +398,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     edge (the object at larger θ), -1 for a leaving one; the rows of all the edges are
     read, sorted and unmixed together.  Returns, for each, the refined θ (rad) and its
     pixel on the curve (None if Newton did not settle), or None where it cannot be measured.
+    ``background`` (H, W, 3): each pixel's own background colour, when known.
     """
     theta0 = np.asarray(theta0, float)
     E = len(theta0)
@@ -398,7 +413,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     setup, rows = _edge_rows(qq, into, image.shape[:2], win)
     if not rows.where:
         return out
-    pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach)
+    pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background)
     lines = {m: _fit_edge_line(*pts[m]) for m in range(E) if len(pts[m][0]) >= 3}
     lines = {m: ln for m, ln in lines.items() if ln is not None}
     if not lines:
@@ -458,18 +473,20 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
 
 
 def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int, win: int,
-                   level_px: tuple[float, float], obj_reach: float) -> list[tuple[list, list]]:
+                   level_px: tuple[float, float], obj_reach: float, background: np.ndarray | None = None
+                   ) -> list[tuple[list, list]]:
     """Per edge, the (across, along) pixel positions where its clean rows cross it.
 
     Each row's colours are unmixed between the object's and the background's (medians
-    over the row's pixels well inside each); an edge with a row that lacks either
-    colour is not measured at all.
+    over the row's pixels well inside each; with ``background``, each pixel's own
+    background colour); an edge with a row that lacks either colour is not measured at all.
     """
     lv0, lv1 = level_px
     K = 2 * win + 1
     ar = np.arange(K)
-    seg = image[np.array(rows.base_y)[:, None] + np.array(rows.step_y)[:, None] * ar,
-                np.array(rows.base_x)[:, None] + np.array(rows.step_x)[:, None] * ar].astype(np.float64)  # (R, K, 3)
+    ry = np.array(rows.base_y)[:, None] + np.array(rows.step_y)[:, None] * ar
+    rx = np.array(rows.base_x)[:, None] + np.array(rows.step_x)[:, None] * ar
+    seg = image[ry, rx].astype(np.float64)  # (R, K, 3)
     _, _, j0s, xcs = zip(*rows.where)
     near_obj = (np.array(j0s)[:, None] + ar - np.array(xcs)[:, None]) * np.array(rows.sides)[:, None]
     o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= obj_reach)
@@ -482,7 +499,14 @@ def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, f
     if not use:
         return pts
     keep = near_obj[use] <= obj_reach
-    c, resid = _unmix(seg[use], obj_col[use], bg_col[use])
+    if background is None:
+        c, resid = _unmix(seg[use], obj_col[use], bg_col[use])
+    else:  # every pixel against its own background colour
+        bgs = np.asarray(background, np.float64)[ry[use], rx[use]]  # (U, K, 3)
+        U = len(use)
+        c, resid = _unmix(seg[use].reshape(-1, 1, 3), np.repeat(obj_col[use], K, axis=0), bgs.reshape(-1, 3),
+                          clip=False)
+        c, resid = c.reshape(U, K), resid.reshape(U, K)
     # a salt or pepper pixel (or another object) in a row: skip that row
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
@@ -561,13 +585,16 @@ def _fit_edge_line(x: list[float], y: list[float]) -> tuple[float, float] | None
 
 
 def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
-              image_bgr: np.ndarray | None = None, no_object: str = "nothing red") -> ScanResult:
+              image_bgr: np.ndarray | None = None, no_object: str = "nothing red",
+              background_bgr: np.ndarray | None = None) -> ScanResult:
     """Walk the scan curve of one view.  ``cfg`` is a scan stage (CoverageScan, ...) or anything with its fields; angles in radians.
 
     mask and score come from ``segment``; with ``image_bgr`` the edges are placed by
     colour unmixing (shading-independent), without it by the score alone.  ``no_object``: what
     the error says was found when no object crosses the curve (the segmentation's
     ``Segmentation.no_object``: "nothing red", "nothing differs from the background", ...).
+    ``background_bgr`` (H, W, 3): each pixel's colour without the object, when known
+    (segment=background): then every sample is unmixed against its own background colour.
     """
     p = _Params.of(cfg)
     th, pts, step_px = scan_curve_samples(cam, p.samples)
@@ -580,6 +607,10 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     if image_bgr is not None:
         colors = cv2.remap(image_bgr[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
+    bg_colors = None
+    if image_bgr is not None and background_bgr is not None:
+        bg_colors = cv2.remap(np.asarray(background_bgr, np.float32)[y0:y1, x0:x1], mx, my, cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
     inside = cv2.remap(mask[y0:y1, x0:x1].astype(np.uint8), mx, my, cv2.INTER_NEAREST,
                        borderMode=cv2.BORDER_CONSTANT)[0] > 0
     if inside.all():
@@ -602,7 +633,7 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     if method == "binary":
         pos_s, pos_e, cs, ce = float(f), float(l), 0.0, 0.0
     else:
-        pos, con, ok = _edges(s, colors, np.array([f, l]), np.array([+1, -1]), p, step_px, arc_len)
+        pos, con, ok = _edges(s, colors, np.array([f, l]), np.array([+1, -1]), p, step_px, arc_len, bg_colors)
         pos_s, pos_e = float(pos[0]), float(pos[1])
         cs, ce = float(con[0]), float(con[1])
         if not ok.all():
@@ -613,7 +644,8 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     p_se = None
     if method == "coverage" and image_bgr is not None:
         half_px = 0.5 * arc_len * step_px
-        rs, re_ = _refine_2d(image_bgr, cam, np.array([theta_s, theta_e]), np.array([+1, -1]), p, half_px)
+        rs, re_ = _refine_2d(image_bgr, cam, np.array([theta_s, theta_e]), np.array([+1, -1]), p, half_px,
+                             background_bgr)
         # an end the rows cannot measure (a narrow arc, a noisy row) keeps its curve estimate
         if rs is not None:
             theta_s = rs[0] % _TWO_PI

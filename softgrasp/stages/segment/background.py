@@ -18,9 +18,10 @@ simulator) is the scene without the object, from the same pose.  Per view:
    chromaticity.  Each candidate pixel's difference is split into the part along B'
    (α = I·B'/|B'|², the brightness ratio) and the rest, the chromatic residual
    ``|I - α·B'|``.  A pixel with ``shadow_min_ratio <= α < 1`` whose chromatic residual is at
-   most ``shadow_chroma``·|(1-α)·B'| + k·σ is shadow-like: its score is the chromatic residual
+   most ``shadow_chroma``·min(1-α, α)·|B'| + k·σ (a fraction of the darkening and of the shadowed
+   brightness: a dark object face of the wall's own hue is not a shadow) is shadow-like: its score is the chromatic residual
    alone (over a shadowed background (1-c)·αB + c·O that residual is c·|O⊥|, still linear in
-   coverage) and it is object only if that residual exceeds k·σ + ``shadow_chroma``·|(1-α)·B'|.
+   coverage) and it is object only if that residual exceeds that bound.
    The price: an object of the background's own hue that is darker than it by less than
    ``1 - shadow_min_ratio`` (a dark-grey object before a light-grey wall) looks like a shadow;
    switch the test off with ``shadow=false`` for such scenes.
@@ -156,7 +157,7 @@ class BackgroundSegment(ViewStage):
     far_px: int = 12  # the exposure match uses pixels farther than this from that mask
     shadow: bool = True  # leave out darkenings along the background's colour (cast shadows)
     shadow_min_ratio: float = 0.35  # a shadow keeps at least this fraction of the background's brightness
-    shadow_chroma: float = 0.2  # chromatic residual a shadow may have, relative to its darkening
+    shadow_chroma: float = 0.2  # chromatic residual a shadow may have, relative to min(darkening, brightness)
     open_px: int = 1
     close_px: int = 1
     min_area_px: int = 30
@@ -217,12 +218,14 @@ class BackgroundSegment(ViewStage):
                 bb = np.maximum(np.einsum("ij,ij->i", Bp, Bp), 1e-6)
                 alpha = np.einsum("ij,ij->i", I, Bp) / bb
                 chroma = np.linalg.norm(I - alpha[:, None] * Bp, axis=1)
-                dark = (1.0 - alpha) * np.sqrt(bb)  # the darkening along B', levels
-                allow = thr + float(self.shadow_chroma) * dark
+                # the chromatic change a shadow may carry: a fraction of the darkening (1-α)|B'|, and of
+                # the shadowed brightness α|B'| (else a dark object face of the wall's hue passes as shadow)
+                allow = thr + float(self.shadow_chroma) * np.minimum(1.0 - alpha, alpha) * np.sqrt(bb)
                 like = (alpha >= float(self.shadow_min_ratio)) & (alpha < 1.0) & (chroma <= allow)
                 s_idx = idx[like]
                 score.reshape(-1)[s_idx] = chroma[like]
                 mask.reshape(-1)[s_idx] = False  # chroma <= allow: not object
         mask = mask.view(np.uint8)
         clean_mask(mask, int(self.open_px), int(self.close_px), int(self.min_area_px), int(self.fill_holes_px))
-        return Segmentation(mask=mask, score=score, no_object=NO_CHANGE, no_object_hint=NO_CHANGE_HINT)
+        return Segmentation(mask=mask, score=score, no_object=NO_CHANGE, no_object_hint=NO_CHANGE_HINT,
+                            background=matched)

@@ -25,9 +25,14 @@ class Segmentation:
 
     Optional, for the one-line error when no view shows an object: ``no_object``, what the
     scan says it found instead ("nothing red"), and ``no_object_hint``, what to try.
+
+    ``background``: (H, W, 3) float32 BGR, the colour each pixel would have without the object
+    (segment=background's exposure-matched empty scene), or None.  With it the scan unmixes each
+    pixel against its own background colour instead of one read beside the edge (a striped wall).
     """
 
     mask: np.ndarray
     score: np.ndarray
     no_object: str = NO_OBJECT
     no_object_hint: str = NO_OBJECT_HINT
+    background: np.ndarray | None = None
