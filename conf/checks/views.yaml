@@ -3,3 +3,5 @@ defaults:
   - views_schema
 min_used_fraction: 0.5      # at least this share of the views taken must give a silhouette
 hull_inside_cameras: true   # cameras that surround a region must see the object inside it
+max_edge_gap_deg: 1.5       # a silhouette ray farther than this from the hull disagrees with the other views
+max_gap_fraction: 0.1       # more than this share of the rays disagreeing fails the run

@@ -7,7 +7,13 @@ line saying what it saw and what to try, when
 
 * far fewer views gave a silhouette than were taken (``min_used_fraction``), or
 * the cameras surround a region and the hull's centroid lies outside it: the silhouettes are
-  not of one object in front of the cameras.
+  not of one object in front of the cameras, or
+* the views disagree: every silhouette ray of a convex object touches the object, which lies in
+  the hull, so each ray must touch the hull; a ray that other views leave far outside the hull
+  (its *gap*, the angle from the ray to the hull seen from that camera, above
+  ``max_edge_gap_deg``) saw something the others did not.  More than ``max_gap_fraction`` of
+  the rays with such a gap fails the run (a segmentation that cut part of the object in some
+  views, or took a background edge for the object's).
 
 Either way it reports how consistent the views were (result.json ``consistency``): views
 taken and used, the skip reasons with their counts, and where the hull lies.
@@ -24,9 +30,9 @@ from shapely.geometry import MultiPoint, Point
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 from softgrasp.stages.cones import Silhouettes
-from softgrasp.stages.hull import Hull, describe_skips, skip_reasons
+from softgrasp.stages.hull import Hull, _ranges, describe_skips, skip_reasons
 
-__all__ = ["ViewChecks", "ViewConsistency", "surround"]
+__all__ = ["ViewChecks", "ViewConsistency", "surround", "edge_gaps_deg"]
 
 
 @dataclass
@@ -47,6 +53,26 @@ def surround(points: np.ndarray, p: np.ndarray) -> bool:
     return bool(gaps.max() < np.pi)
 
 
+def edge_gaps_deg(cones: list, vertices: np.ndarray) -> np.ndarray:
+    """(len(cones), 2): per cone, the angle (degrees) from its entering and its leaving ray inwards
+    to the nearest vertex of the hull (``vertices`` (k, 2), world mm), seen from its apex.
+
+    0 where the ray touches the hull; a hull inside every wedge gives gaps >= 0 (to rounding).
+    """
+    out = np.zeros((len(cones), 2))
+    V = np.asarray(vertices, float)
+    for i, c in enumerate(cones):
+        d = V - np.asarray(c.apex, float)
+        a = np.arctan2(d[:, 1], d[:, 0])
+        a_s = np.arctan2(c.dir_s[1], c.dir_s[0])
+        a_e = np.arctan2(c.dir_e[1], c.dir_e[0])
+        # the wedge runs clockwise from dir_s to dir_e: clockwise angles from dir_s, to dir_e
+        from_s = (a_s - a + np.pi) % (2 * np.pi) - np.pi
+        to_e = (a - a_e + np.pi) % (2 * np.pi) - np.pi
+        out[i] = np.rad2deg([from_s.min(), to_e.min()])
+    return out
+
+
 @register("checks", "views")
 @dataclass
 class ViewChecks(RunStage):
@@ -55,11 +81,17 @@ class ViewChecks(RunStage):
     name = "checks"
     min_used_fraction: float = 0.5  # at least this share of the views taken must give a silhouette
     hull_inside_cameras: bool = True  # cameras that surround a region must see the object inside it
+    max_edge_gap_deg: float = 1.5  # a silhouette ray farther than this from the hull disagrees with the others
+    max_gap_fraction: float = 0.1  # more than this share of the rays disagreeing fails the run
 
     def __post_init__(self) -> None:
         f = float(self.min_used_fraction)
         if not 0.0 <= f <= 1.0:
             raise ConfigError("min_used_fraction", f"is a fraction of the views, in [0, 1], got {f:g}")
+        if not float(self.max_edge_gap_deg) > 0:
+            raise ConfigError("max_edge_gap_deg", f"must be > 0, got {self.max_edge_gap_deg}")
+        if not 0.0 <= float(self.max_gap_fraction) <= 1.0:
+            raise ConfigError("max_gap_fraction", f"is a fraction of the rays, in [0, 1], got {self.max_gap_fraction}")
 
     def __call__(self, x: Any, ctx: RunContext) -> ViewConsistency | None:
         hull, sil = upstream(x, Hull), upstream(x, Silhouettes)
@@ -75,6 +107,11 @@ class ViewChecks(RunStage):
                   "cameras_surround": around, "hull_inside_cameras": inside,
                   "hull_centroid_from_cameras_mm": float(np.linalg.norm(hull.centroid - cams.mean(axis=0)))
                   if len(cams) else None}
+        gaps = edge_gaps_deg(sil.cones, hull.vertices) if len(sil.cones) and len(hull.vertices) else np.zeros((0, 2))
+        far = gaps > float(self.max_edge_gap_deg)
+        report.update(edge_gap_median_deg=float(np.median(gaps)) if gaps.size else None,
+                      edge_gap_max_deg=float(gaps.max()) if gaps.size else None,
+                      edges_disagreeing=int(far.sum()))
         result = ViewConsistency(report=report, source=hull)
         if used < float(self.min_used_fraction) * n:
             err = StageError(self.name, f"only {used} of {n} views show an object ({describe_skips(sil)}); "
@@ -88,6 +125,21 @@ class ViewChecks(RunStage):
                                         "silhouettes are not of one object in front of the cameras; check what the "
                                         "segmentation finds (the recording's segment/mask), or try segment=background "
                                         "or segment=color")
+            err.partial_result = result
+            raise err
+        if gaps.size and float(np.median(gaps)) > 0.25 * float(self.max_edge_gap_deg):
+            ctx.note(f"checks: the views agree only to {np.median(gaps):.2f}° (the median gap between a "
+                     "silhouette edge and the hull; a clean run's is a few hundredths): the hull is less accurate "
+                     "than the views' number suggests")
+        if gaps.size and far.sum() > float(self.max_gap_fraction) * gaps.size:
+            views = sorted({int(c.view) for c, row in zip(sil.cones, far) if row.any()})
+            err = StageError(self.name, f"the views disagree: {int(far.sum())} of {gaps.size} silhouette edges lie "
+                                        f"more than {float(self.max_edge_gap_deg):g}° outside the hull the other "
+                                        f"views allow (up to {gaps.max():.1f}°; views {_ranges(views)}): the "
+                                        "segmentation does not find the same object in every view; check the "
+                                        "recording's segment/mask, try another segmentation, or a plainer or more "
+                                        f"contrasting background (checks.max_edge_gap_deg="
+                                        f"{float(self.max_edge_gap_deg):g})")
             err.partial_result = result
             raise err
         return result

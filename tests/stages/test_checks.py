@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -99,7 +100,43 @@ def test_a_hull_inside_the_ring_passes_and_is_reported():
     assert out.source is hull
     assert out.report == {"views_taken": 6, "views_used": 6, "used_fraction": 1.0, "skipped": {},
                           "cameras_surround": True, "hull_inside_cameras": True,
-                          "hull_centroid_from_cameras_mm": pytest.approx(np.hypot(12.0, -5.0), abs=1.0)}
+                          "hull_centroid_from_cameras_mm": pytest.approx(np.hypot(12.0, -5.0), abs=1.0),
+                          # every ray is tangent to one circle (the wedges' common disc): each touches the hull
+                          "edge_gap_median_deg": pytest.approx(0.0, abs=0.01),
+                          "edge_gap_max_deg": pytest.approx(0.0, abs=0.01), "edges_disagreeing": 0}
+
+
+def _widened(sil: Silhouettes, views: list[int], by_deg: float) -> Silhouettes:
+    """The same silhouettes with the entering ray of ``views`` turned outwards by ``by_deg``."""
+    a = np.deg2rad(by_deg)
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])  # CCW: dir_s is the wedge's CCW side
+    for i in views:
+        c = sil.cones[i]
+        sil.cones[i] = sil.views[i].cone = dataclasses.replace(c, dir_s=R @ c.dir_s)
+    return sil
+
+
+def test_the_gap_is_the_angle_from_a_ray_to_the_hull_seen_from_its_camera():
+    from softgrasp.stages.checks import edge_gaps_deg
+    square = np.array([[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]])
+    apex = np.array([0.0, -200.0])
+    # the hull's extreme directions from the apex: to (-10, -10) on the left (CCW side), (10, -10) on the right
+    left, right = np.arctan2(190.0, -10.0), np.arctan2(190.0, 10.0)
+    cone = cone_from_bearings(apex, left + np.deg2rad(2.0), right - np.deg2rad(0.5))
+    np.testing.assert_allclose(edge_gaps_deg([cone], square), [[2.0, 0.5]], atol=1e-9)
+    touching = cone_from_bearings(apex, left, right)
+    np.testing.assert_allclose(edge_gaps_deg([touching], square), [[0.0, 0.0]], atol=1e-9)
+
+
+def test_views_that_disagree_fail_in_one_line():
+    # two views' entering rays turned 10° outwards: the other views leave them far from the hull
+    hull = _hull_of(_widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1, 4], 10.0))
+    with pytest.raises(StageError) as e:
+        ViewChecks()(hull, RunContext(camera=None, z_mm=69.0, seed=0))
+    msg = str(e.value)
+    assert msg.startswith("checks: the views disagree: 2 of 12 silhouette edges lie more than 1.5° outside the hull")
+    assert "views 1, 4" in msg and "\n" not in msg
+    assert e.value.partial_result.report["edges_disagreeing"] == 2
 
 
 @pytest.mark.slow
