@@ -1,6 +1,6 @@
 # Background difference (softgrasp/stages/segment/background.py): |I - B'| against the empty scene at the
 # same pose (view.background), B' the background after a per-channel gain/offset fitted far from the object;
-# object above k_sigma times the sensor noise; cast shadows left out; then the redness stage's noise elimination.
+# object above k_sigma times the sensor noise; cast shadows left out with shadow=true (off: safer, see the doc); then the redness stage's noise elimination.
 # Needs a background per view: a dataset's background column, or capture.backgrounds=true in the simulator.
 defaults:
   - background_schema
@@ -8,7 +8,7 @@ k_sigma: 6.0            # object: score above k·σ (σ: MAD of the residual far
 sigma_floor: 1.0        # levels: σ is at least this (8-bit rounding)
 rough_levels: 25.0      # first object mask, for choosing the pixels of the exposure match
 far_px: 12              # the exposure match uses pixels this far from it
-shadow: true            # darkenings along the background's own colour are shadows, not object
+shadow: false           # true: darkenings along the background's own colour are shadows, not object (see the doc)
 shadow_min_ratio: 0.35  # a shadow keeps at least this fraction of the brightness
 shadow_chroma: 0.2      # chromatic change a shadow may carry, relative to min(its darkening, its brightness)
 open_px: 1              # opening radius (salt)

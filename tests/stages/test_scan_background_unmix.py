@@ -41,6 +41,6 @@ def test_a_dark_face_of_the_walls_hue_is_object_not_shadow():
     img[20:60, 40:50] = (190, 80, 40)  # the lit face
     img[60:75, 20:60] = (96, 84, 69)  # a real shadow on the table: 0.6 x the background
     noisy = [np.clip(np.rint(a + rng.normal(0, 1.5, a.shape)), 0, 255).astype(np.uint8) for a in (img, clean)]
-    seg = BackgroundSegment().segment(*noisy)
+    seg = BackgroundSegment(shadow=True).segment(*noisy)
     assert seg.mask[21:59, 31:49].all()
     assert not seg.mask[62:73, 22:58].any()

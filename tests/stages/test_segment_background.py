@@ -88,7 +88,7 @@ def test_a_cast_shadow_is_not_object():
     shade = np.ones((H, W))
     shade[15:45, 30:55] = 0.55  # the object's shadow on the wall: the light scaled by 0.55
     img = _scene(cov, bg * shade[..., None])
-    seg = BackgroundSegment()(_view(_u8(img), _u8(bg)))
+    seg = BackgroundSegment(shadow=True)(_view(_u8(img), _u8(bg)))
     assert seg.mask[15:45, 30:55].sum() == 0
     assert seg.mask[cov > 0.9].all()
     # switched off, the shadow is object

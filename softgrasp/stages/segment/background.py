@@ -24,7 +24,13 @@ simulator) is the scene without the object, from the same pose.  Per view:
    coverage) and it is object only if that residual exceeds that bound.
    The price: an object of the background's own hue that is darker than it by less than
    ``1 - shadow_min_ratio`` (a dark-grey object before a light-grey wall) looks like a shadow;
-   switch the test off with ``shadow=false`` for such scenes.
+   switch the test off with ``shadow=false`` for such scenes.  **Off by default**: by colour alone a
+   cast shadow and a dark face of the wall's own hue are the same (a wooden prism before a beige
+   wall, measured on capture=mujoco: the test cut its shaded face and the views' cones had no
+   common area), and the two mistakes are not equal: a shadow kept as object widens a silhouette
+   (the visual hull stays an outer bound, and a shadow in some views only is caught by
+   ``checks``' gap test), a face taken for shadow cuts the object.  Turn it on where the object's
+   shadow falls on the scan band (a low light) and the object's colour differs from the wall's.
 5. **Highlights.**  A specular highlight is a brightening (α > 1, usually towards white): it is
    never taken for a shadow, so it stays object; where a highlight happens to match the
    background, the hole it leaves inside the object's blob is filled (holes up to
@@ -155,7 +161,7 @@ class BackgroundSegment(ViewStage):
     sigma_floor: float = 1.0  # σ is at least this (levels): a noiseless render still rounds to 8 bits
     rough_levels: float = 25.0  # a first object mask (after the median offset) for choosing the far pixels
     far_px: int = 12  # the exposure match uses pixels farther than this from that mask
-    shadow: bool = True  # leave out darkenings along the background's colour (cast shadows)
+    shadow: bool = False  # leave out darkenings along the background's colour (cast shadows); off: see the doc
     shadow_min_ratio: float = 0.35  # a shadow keeps at least this fraction of the background's brightness
     shadow_chroma: float = 0.2  # chromatic residual a shadow may have, relative to min(darkening, brightness)
     open_px: int = 1
