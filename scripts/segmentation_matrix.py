@@ -3,7 +3,7 @@
 For each renderer (softgrasp's ray caster ``capture=sim``, MuJoCo's ``capture=mujoco``), each
 object look and each wall, one dataset is recorded (n views, noise=paper, with its background
 pass), then replayed with each segmentation; a JPEG-80 copy of the MuJoCo datasets (what an
-MJPG webcam gives) is replayed too.  Prints a markdown table of IoU against the exact-cone
+MJPG webcam gives, with 4:2:2 and with 4:2:0 chroma) is replayed too.  Prints a markdown table of IoU against the exact-cone
 hull, real corners found / true corners, J-regret and the run's status.
 
     MUJOCO_GL=egl python scripts/segmentation_matrix.py --out /tmp/segmatrix [--n 36]
@@ -40,14 +40,19 @@ def sh(args: list[str], log: Path) -> int:
         return subprocess.run([sys.executable, "-m", "softgrasp", *args], stdout=f, stderr=subprocess.STDOUT).returncode
 
 
-def jpeg_copy(src: Path, dst: Path, quality: int = 80) -> None:
+#: JPEG chroma subsampling: 4:2:2 is what USB webcams stream as MJPG, 4:2:0 OpenCV's default
+SAMPLING = {"422": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_422, "420": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420}
+
+
+def jpeg_copy(src: Path, dst: Path, quality: int = 80, sampling: str = "422") -> None:
     """The dataset with every image and background re-encoded as JPEG ``quality`` (read back as PNG)."""
     if dst.exists():
         return
     shutil.copytree(src, dst)
     for png in sorted(dst.rglob("*.png")):
         img = cv2.imread(str(png), cv2.IMREAD_COLOR)
-        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality,
+                                             cv2.IMWRITE_JPEG_SAMPLING_FACTOR, SAMPLING[sampling]])
         cv2.imwrite(str(png), cv2.imdecode(buf, cv2.IMREAD_COLOR))  # lossy once, stored losslessly
 
 
@@ -85,8 +90,10 @@ def main() -> None:
                         continue
                 sets = [("png", ds)]
                 if renderer == "mujoco":
-                    jpeg_copy(ds, a.out / "datasets" / f"{name}_jpeg80")
-                    sets.append(("jpeg80", a.out / "datasets" / f"{name}_jpeg80"))
+                    for sampling in SAMPLING:
+                        jpeg = a.out / "datasets" / f"{name}_jpeg80_{sampling}"
+                        jpeg_copy(ds, jpeg, sampling=sampling)
+                        sets.append((f"jpeg80 {sampling[0]}:{sampling[1]}:{sampling[2]}", jpeg))
                 for enc, path in sets:
                     for seg in SEGMENTS:
                         run = a.out / "runs" / f"{name}_{enc}_{seg}"

@@ -34,7 +34,7 @@ def _paper_camera() -> CameraModel:
     return build_camera(compose_cfg([]))
 
 
-def _ball_world(ball_m: np.ndarray, settings: omni.OmniSettings) -> mujoco.MjModel:
+def _ball_world(balls_m: list[np.ndarray], settings: omni.OmniSettings) -> mujoco.MjModel:
     spec = mujoco.MjSpec()
     spec.visual.headlight.ambient = [0, 0, 0]
     spec.visual.headlight.diffuse = [0, 0, 0]
@@ -44,50 +44,52 @@ def _ball_world(ball_m: np.ndarray, settings: omni.OmniSettings) -> mujoco.MjMod
     spec.visual.quality.offsamples = settings.offsamples
     spec.visual.map.znear = 0.001
     mat = spec.add_material(name="glow", emission=1.0, rgba=[1, 1, 1, 1])
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.0015, 0, 0], pos=ball_m.tolist(),
-                            material=mat.name, contype=0, conaffinity=0)
+    for ball in balls_m:
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.0015, 0, 0], pos=ball.tolist(),
+                                material=mat.name, contype=0, conaffinity=0)
     hand = spec.worldbody.add_body(name="hand", mocap=True)
     omni.add_cube_cameras(hand, settings)
     return spec.compile()
 
 
-# (azimuth, elevation) of the ball and how close its image must be.  On the horizon the band's render
+# (azimuth, elevation) of each ball and how close its image must be.  On the horizon the band's render
 # (0.05° a texel) is read: 0.03 px of the scan circle is 0.025° of bearing, 0.09 mm at 200 mm.  Off the
 # band a cube face (0.23° a texel, 4.6x coarser, on purpose: nothing there is measured) allows 0.1 px.
-@pytest.mark.parametrize("azimuth_deg, elevation_deg, tol_px", [(7.0, 0.0, 0.03), (45.0, 0.5, 0.03),
-                                                                (-20.0, 30.0, 0.1), (135.0, -30.0, 0.1),
-                                                                (45.0, 38.0, 0.1)])
-def test_a_ball_images_where_the_camera_model_projects_it(azimuth_deg, elevation_deg, tol_px):
+BALLS = [(7.0, 0.0, 0.03), (45.0, 0.5, 0.03), (-20.0, 30.0, 0.1), (135.0, -30.0, 0.1), (75.0, 38.0, 0.1),
+         (-135.0, 0.0, 0.03)]
+
+
+def test_balls_image_where_the_camera_model_projects_them():
     cam = _paper_camera()
     s = omni.OmniSettings()
     yaw = 23.0  # the hand's yaw: the cube turns with it
     centre = np.array([0.05, -0.2, 0.069])
-    a, e = math.radians(azimuth_deg + yaw), math.radians(elevation_deg)  # azimuth CCW from the hand's x
-    direction = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
-    ball = centre + 0.2 * direction  # 1.5 mm radius at 200 mm: 0.43° wide
-    r = omni.CubeRenderer(_ball_world(ball, s), omni.CubeMaps(cam, s))
+    dirs = []
+    for azimuth_deg, elevation_deg, _ in BALLS:
+        a, e = math.radians(azimuth_deg + yaw), math.radians(elevation_deg)  # azimuth CCW from the hand's x
+        dirs.append(np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)]))
+    r = omni.CubeRenderer(_ball_world([centre + 0.2 * d for d in dirs], s), omni.CubeMaps(cam, s))
     try:
-        img = r.render(centre, math.radians(yaw)).mean(axis=2)
+        img = r.render(centre, math.radians(yaw)).mean(axis=2)  # 1.5 mm balls at 200 mm: 0.43° wide
     finally:
         r.close()
-    # the reference, independent of the cube: the ball's coverage of each pixel near the unified model's
-    # projection of its centre, by 24 x 24 rays a pixel (lift) tested against the ball
     R = camera_to_world(math.radians(yaw), cam.tilt)
-    u0, v0 = cam.project((R.T @ direction)[None])[0]
+    jj, ii = np.meshgrid(np.arange(img.shape[1]), np.arange(img.shape[0]))
     win = np.arange(-4, 5)
     sub = (np.arange(24) + 0.5) / 24 - 0.5
-    px = np.stack(np.meshgrid(np.round(u0) + win, np.round(v0) + win), axis=-1).reshape(-1, 1, 1, 2)
-    pts = px + np.stack(np.meshgrid(sub, sub), axis=-1)[None]
-    rays = cam.lift(pts) @ R.T
-    cover = (rays @ direction > math.cos(math.asin(0.0015 / 0.2))).mean(axis=(1, 2))
-    ref = (cover[:, None] * px[:, 0, 0]).sum(axis=0) / cover.sum()
-    assert cover.sum() > 0.2
-    jj, ii = np.meshgrid(np.arange(img.shape[1]), np.arange(img.shape[0]))
-    near = (np.abs(jj - u0) <= 6) & (np.abs(ii - v0) <= 6)
-    w = img * near
-    assert w.sum() > 0, "the ball is not in the image"
-    got = np.array([(w * jj).sum(), (w * ii).sum()]) / w.sum()
-    assert np.hypot(*(got - ref)) < tol_px, (got, ref)
+    for (azimuth_deg, elevation_deg, tol_px), direction in zip(BALLS, dirs):
+        # the reference, independent of the cube: the ball's coverage of each pixel near the unified model's
+        # projection of its centre, by 24 x 24 rays a pixel (lift) tested against the ball
+        u0, v0 = cam.project((R.T @ direction)[None])[0]
+        px = np.stack(np.meshgrid(np.round(u0) + win, np.round(v0) + win), axis=-1).reshape(-1, 1, 1, 2)
+        rays = cam.lift(px + np.stack(np.meshgrid(sub, sub), axis=-1)[None]) @ R.T
+        cover = (rays @ direction > math.cos(math.asin(0.0015 / 0.2))).mean(axis=(1, 2))
+        ref = (cover[:, None] * px[:, 0, 0]).sum(axis=0) / cover.sum()
+        assert cover.sum() > 0.2
+        w = img * ((np.abs(jj - u0) <= 6) & (np.abs(ii - v0) <= 6))
+        assert w.sum() > 0, f"the ball at {azimuth_deg}°, {elevation_deg}° is not in the image"
+        got = np.array([(w * jj).sum(), (w * ii).sum()]) / w.sum()
+        assert np.hypot(*(got - ref)) < tol_px, (azimuth_deg, elevation_deg, got, ref)
 
 
 def test_face_pixels_follows_opengls_pixel_centres():
@@ -169,20 +171,21 @@ def test_a_jpeg80_copy_still_reaches_098(blue_dataset, tmp_path):
     assert r["metrics"]["iou_vs_exact"] >= 0.98
 
 
-def test_capture_mujoco_grasps_in_its_world_and_its_recording_replays_the_same(tmp_path):
-    """capture=mujoco end to end with execute=mujoco; record of the same config replays to the same result."""
+def test_capture_mujoco_grasps_in_its_world_and_its_recording_replays_the_same(blue_dataset, tmp_path):
+    """capture=mujoco end to end with execute=mujoco; the recording of the same scene replays to the
+    same hull, edges, grasp and metrics."""
     from softgrasp.pipeline import run_pipeline
-    red = [o for o in SCENE if not o.startswith(("n=", "execute="))] + ["n=8", "execute=mujoco"]
-    direct = run_pipeline(compose_cfg(red), tmp_path / "direct", progress=False)
+    scene = [o for o in SCENE if not o.startswith("execute=")] + BLUE + ["segment=background", "execute=mujoco"]
+    direct = run_pipeline(compose_cfg(scene), tmp_path / "direct", progress=False)
     assert direct["status"] == "ok", direct.get("error")
-    # segment=redness on the red prism, same scene (issue 12 asks 0.985; n = 8 measures 0.981: see the README)
-    assert direct["metrics"]["iou_vs_exact"] >= 0.98
+    assert direct["metrics"]["iou_vs_exact"] >= 0.985
     assert direct["execute"]["success"] is True
-    ds = _record(tmp_path / "ds", red)
-    replay = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={ds}", "execute=mujoco"]),
-                          tmp_path / "replay", progress=False)
-    for key in ("hull", "edges", "grasp", "metrics"):
-        assert json.dumps(replay[key], sort_keys=True) == json.dumps(direct[key], sort_keys=True), key
-    assert replay["execute"]["success"] is True
+    replay = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={blue_dataset}", "segment=background",
+                                       "execute=mujoco"]), tmp_path / "replay", progress=False)
+    direct, replay = (json.loads((tmp_path / k / "result.json").read_text()) for k in ("direct", "replay"))
+    for key in ("hull", "edges", "grasp", "metrics", "execute"):
+        d, r = dict(direct[key]), dict(replay[key])
+        d.pop("wall_time_ms", None), r.pop("wall_time_ms", None)
+        assert json.dumps(r, sort_keys=True) == json.dumps(d, sort_keys=True), key
     # the rendered views are in the recording
     assert (tmp_path / "direct" / "run.rrd").stat().st_size > 100_000
