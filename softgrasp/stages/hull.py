@@ -144,13 +144,20 @@ def describe_skips(sil: Silhouettes) -> str:
     return text
 
 
+_ADVICE = ("try ", "check ", "use ", "re-record", "record ", "set ", "is ", "are ", "was ")
+
+
 def _split_advice(why: str) -> tuple[str, str]:
-    """A reason's finding and its advice: split at the first ": " outside parentheses."""
+    """A reason's finding and its advice: split at the first ": " outside parentheses that starts
+    advice (a question, or "try ...", "check ...", ...); "fake camera: no frame within 50 ms" is
+    one finding (a device and what it said), not a finding and advice."""
     depth = 0
     for i, ch in enumerate(why):
         depth += (ch == "(") - (ch == ")")
         if depth == 0 and why.startswith(": ", i):
-            return why[:i], why[i + 2:]
+            tail = why[i + 2:]
+            if tail.startswith(_ADVICE) or "?" in tail.split(";")[0]:
+                return why[:i], tail
     return why, ""
 
 

@@ -140,9 +140,9 @@ def test_background_segmentation_of_a_blue_prism_before_stripes(blue_dataset, tm
     assert r["consistency"]["views_used"] == 12
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met yet: segment=color before stripes measures "
-                   "0.962 (no background to unmix against: the wall's colour is read beside the edge, where a "
-                   "stripe's edge can be)")
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met at n=12: segment=color before stripes measures "
+                   "0.962 here (0.985 at n=36, README): with no background to unmix against, the wall's colour is "
+                   "read beside the edge, where a stripe's edge can be")
 def test_color_segmentation_of_a_blue_prism_before_stripes(blue_dataset, tmp_path):
     r = _replay(blue_dataset, tmp_path, "segment=color")
     assert r["status"] == "ok", r.get("error")
@@ -158,8 +158,9 @@ def test_redness_on_a_blue_prism_fails_in_one_line(blue_dataset, tmp_path):
     assert "segment=background" in msg and "segment=color" in msg
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met yet: JPEG-80 measures 0.972 (4:2:0 chroma "
-                   "subsampling halves the colour resolution the unmixing reads)")
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met on MuJoCo's scenes: JPEG-80 artefacts beside "
+                   "the object pass segment=background's k·σ (σ is estimated low: the black outside the mirror is "
+                   "pooled), masks widen and the views disagree (README: 9-34 of 72 edges at n=36)")
 def test_a_jpeg80_copy_still_reaches_098(blue_dataset, tmp_path):
     jpg = tmp_path / "jpeg80"
     shutil.copytree(blue_dataset, jpg)
