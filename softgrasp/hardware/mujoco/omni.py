@@ -178,6 +178,7 @@ class CubeRenderer:
         self.band = mujoco.Renderer(model, *maps.band_size)
         cam = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, n)  # noqa: E731
         self.cams = [cam(f"cube_{f[0]}") for f in FACES], [cam(f"band_{f[0]}") for f in _BAND_FACES]
+        self.atlas = np.zeros(maps.atlas_shape, np.uint8)  # every render overwrites its own tile
 
     def render(self, centre_m: np.ndarray, yaw_rad: float, hidden_groups: tuple[int, ...] = ()) -> np.ndarray:
         """The view (H, W, 3) float32 BGR 0..255 from ``centre_m`` (world, metres) at ``yaw_rad``,
@@ -188,8 +189,7 @@ class CubeRenderer:
         opt = mujoco.MjvOption()
         for g in hidden_groups:
             opt.geomgroup[g] = 0
-        m = self.maps
-        atlas = np.zeros(m.atlas_shape, np.uint8)
+        m, atlas = self.maps, self.atlas
         n = m.face_size[0]
         bh, bw = m.band_size
         for f, cid in enumerate(self.cams[0]):

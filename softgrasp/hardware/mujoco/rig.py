@@ -37,19 +37,20 @@ def _look(w) -> "world.WorldLook":  # noqa: F821 - imported lazily with mujoco
                            clutter=int(w.clutter))
 
 
-def build_capture_world(obj: SceneObject, w, keep_out_mm: float, object_look: dict):
-    """(MjSpec) the world of ``capture=mujoco`` with the camera hand as a mocap body ``hand``."""
+def build_capture_world(obj: SceneObject, w, keep_out_mm: float, object_look: dict, look=None, settings=None):
+    """(MjSpec) the world of ``capture=mujoco`` with the camera hand as a mocap body ``hand``;
+    ``look`` and ``settings`` are those of ``w`` (``capture.world``), passed when already made."""
     import mujoco
 
     from softgrasp.hardware.mujoco import omni, world
 
-    look = _look(w)
+    look = look or _look(w)
     spec = world.new_spec("softgrasp_capture")
     world.add_table(spec, friction=0.5, look=look)
     world.add_object(spec, convex_pieces(np.asarray(obj.polygon, float)), obj.height_mm, obj.centroid,
                      density=500.0, friction=0.5, free=False, look=True, **object_look)
     world.add_room(spec, look, keep_out_mm)
-    settings = _settings(w)
+    settings = settings or _settings(w)
     hand = spec.worldbody.add_body(name="hand", mocap=True)
     omni.add_cube_cameras(hand, settings)
     if bool(w.hand_in_view):
@@ -107,11 +108,12 @@ class MujocoRig(SimRig):
     ``object.specular``).
     """
 
+    walls = ("plain", "stripes", "checker")
+
     def __init__(self, capture_cfg, camera: CameraModel, obj: SceneObject | None, noise, seed: int):
         super().__init__(capture_cfg, camera, obj, noise, seed)
         self.world_cfg = capture_cfg.get("world") or WorldConfig()
-        _look(self.world_cfg)
-        _settings(self.world_cfg)
+        self.look, self.settings = _look(self.world_cfg), _settings(self.world_cfg)  # checked before any view
         meta = dict(obj.meta or {})
         self.object_look = {"color_bgr": tuple(int(c) for c in obj.color_bgr), "texture": meta.get("texture"),
                             "specular": float(meta.get("specular", 0.3))}
@@ -121,10 +123,11 @@ class MujocoRig(SimRig):
         from softgrasp.hardware.mujoco import omni
         keep_out = float(self.cfg.path.radius_mm) + 60.0
         try:
-            model = build_capture_world(self.truth, self.world_cfg, keep_out, self.object_look).compile()
+            model = build_capture_world(self.truth, self.world_cfg, keep_out, self.object_look, self.look,
+                                        self.settings).compile()
         except ValueError as e:
             raise ConfigError("object", f"MuJoCo could not build the scene: {e}") from e
-        maps = _cube_maps(self.true_camera, _settings(self.world_cfg))
+        maps = _cube_maps(self.true_camera, self.settings)
         try:
             self._gl = omni.CubeRenderer(model, maps)
         except Exception as e:  # noqa: BLE001 - no GL: say what to try

@@ -66,6 +66,7 @@ class SimRig(DeviceRig):
     """
 
     needs_scene_object = True
+    walls: tuple[str, ...] = ("plain", "stripes")  # what capture.world.wall may be for this renderer
 
     def __init__(self, capture_cfg, camera: CameraModel, obj: SceneObject | None, noise, seed: int):
         if obj is None:
@@ -73,9 +74,9 @@ class SimRig(DeviceRig):
         self.cfg, self.true_camera, self.truth, self.noise, self.seed = capture_cfg, camera, obj, noise, int(seed)
         self.grasp_plane_z_mm = float(capture_cfg.grasp_plane_z_mm)
         wall = str((capture_cfg.get("world") or {}).get("wall", "plain"))
-        if wall not in ("plain", "stripes") and type(self) is SimRig:
-            raise ConfigError("capture.world.wall", f"the project's renderer paints plain or stripes, got {wall!r} "
-                                                    "(checker: capture=mujoco)")
+        if wall not in self.walls:
+            raise ConfigError("capture.world.wall", f"this renderer paints {' or '.join(self.walls)}, got {wall!r}"
+                                                    + ("" if "checker" in self.walls else " (checker: capture=mujoco)"))
         self.scene = Scene(obj, wall_stripes=wall == "stripes")
         rng = np.random.default_rng([self.seed, 1])
         dc = rng.normal(0.0, float(noise.calib_center_px), 2)

@@ -308,7 +308,8 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
     f32 = score.dtype.type
     for _ in range(3):
         e = [int(round(pos[i])) for i in act]
-        d = data[(np.array(e)[:, None] + (offs if len(act) == E else offs[act])) % n]  # (m, ki + kb + K, C)
+        at = (np.array(e)[:, None] + (offs if len(act) == E else offs[act])) % n  # (m, ki + kb + K) samples
+        d = data[at]  # (m, ki + kb + K, C)
         if ki == kb:
             lev = _median(d[:, :2 * ki].reshape(len(act), 2, ki, -1))  # (m, 2, C): object, background
         else:
@@ -327,8 +328,7 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
                 if cov is None and bg_colors is None:  # all the ends' windows at once
                     cov = _unmix(d[:, ki + kb:, :3], lev[:, 0, :3], lev[:, 1, :3], resid=False)[0]
                 elif cov is None:  # every sample against its own background colour
-                    idx = (np.array(e)[:, None] + offs[act if len(act) < E else slice(None), ki + kb:]) % n
-                    win_c, win_b = d[:, ki + kb:, :3], bg_colors[idx]
+                    win_c, win_b = d[:, ki + kb:, :3], bg_colors[at[:, ki + kb:]]
                     K = win_c.shape[1]
                     obj = np.repeat(lev[:, 0, :3], K, axis=0)
                     cov = _unmix(win_c.reshape(-1, 1, 3), obj, win_b.reshape(-1, 3), resid=False,
