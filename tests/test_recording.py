@@ -38,13 +38,14 @@ def test_closed_recordings_free_their_threads_and_memory(tmp_path):
 
 
 def test_every_file_carries_its_default_blueprint(tmp_path):
-    """The blueprint goes through a stream of our own (softgrasp.viz.recording._save): each
-    run's file still holds one, not only the first in the process."""
+    """The blueprints go through a stream of our own (softgrasp.viz.recording._blueprint_storage):
+    each run's file still holds its two (the layout it starts with, what an interrupted run keeps,
+    and the framed one close() sends), not only the first file in the process."""
     from rerun.chunk import RrdReader
 
     for k in range(3):
         _one_run(tmp_path / f"run{k}.rrd", k)
     for k in range(3):
         reader = RrdReader(str(tmp_path / f"run{k}.rrd"))
-        assert len(list(reader.blueprints())) == 1
+        assert len(list(reader.blueprints())) == 2
         assert [r.recording_id for r in reader.recordings()] == [f"leak-test-{k}"]

@@ -19,8 +19,18 @@ The grasp plane is a 3-D space in world millimetres, z up (true coordinates):
     world/truth              the true cross-section, world/exact_hull the exact-cone hull
     world/grasp/*            chosen contacts, closing line, fingertips
 
-and the curves on the ``theta_cdeg`` timeline (angle in hundredths of a degree):
-``curves/h`` (h(θ), mm) and ``curves/J``.
+The curves h(θ) and J(θ) twice: drawn as static 2-D plots (``plots2d/h``, ``plots2d/J``: x the
+angle in degrees, the value scaled into a 360 × 180 box with its own tick labels), so that they show
+whatever the timeline; and as scalars on the ``theta_cdeg`` timeline (angle in hundredths of a degree,
+``curves/h`` in mm and ``curves/J``) for hovering.  ``summary`` is the outcome as text.
+
+The blueprint opens on the answer: the ``view`` timeline, following to the last view; the image with
+its mask and scan; the grasp plane seen from above, framed on the hull (the camera ring and the cones
+are in the recording but hidden: tick them on in the panel's entity list); h(θ) and J(θ) with the
+chosen angle; the MuJoCo execution (scrub ``sim_time`` to play it; at the last view it shows the
+end state); and in a second tab the PNG plots and the log.  The framing needs the hull, which is known
+only at the end, so the file starts with the same layout unframed (what an interrupted run keeps) and
+:meth:`RunRecorder.close` sends the framed one, made active.
 """
 
 from __future__ import annotations
@@ -33,30 +43,96 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-__all__ = ["RunRecorder", "RERUN_VERSION", "log_result", "read_entity_paths", "log_report",
+__all__ = ["RunRecorder", "RERUN_VERSION", "log_result", "read_entity_paths", "read_blueprint", "log_report",
            "release_closed_recordings"]
 
 RERUN_VERSION = rr.__version__
 _RED, _GREY, _GREEN, _BLUE, _ORANGE = (230, 40, 40), (150, 150, 150), (40, 200, 80), (60, 120, 230), (255, 160, 0)
+_MAGENTA, _CYAN, _WOOD = (220, 50, 220), (0, 200, 220), (150, 110, 60)
+#: the grasp plane's colours, one per kind of geometry (the legend the panel's labels repeat)
+LEGEND = {"truth": _GREEN, "exact-cone hull": _GREY, "hull": _RED, "real vertex": _ORANGE, "fake vertex": _CYAN,
+          "grasp": _MAGENTA, "cameras": _BLUE}
+_SUMMARY_ORDER = ["execute", "grasp", "metrics", "edges"]  # the "result" panel: the outcome first
+_PLOT_W, _PLOT_H = 360.0, 180.0  # the static 2-D plots' box (x: degrees)
 
 
-def _blueprint() -> rrb.Blueprint:
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial2DView(name="view: image, mask, scan", origin="/",
-                                  contents=["capture/**", "segment/**", "scan_circle/**"]),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="h(θ) [mm]", origin="/curves/h"),
-                    rrb.TimeSeriesView(name="J(θ)", origin="/curves/J"),
-                ),
-                row_shares=[3, 2],
+def _blueprint(frame: tuple[float, float, float, float] | None = None, plots: list[str] | None = None,
+               sim: bool = False) -> rrb.Blueprint:
+    """The run's layout.  ``frame`` (x, y, z, half-extent, world mm): the grasp plane's panel looks
+    straight down on that square (with a margin); None leaves the viewer's own framing.  ``plots``:
+    the PNG plots' names for the second tab; ``sim``: a MuJoCo execution to show."""
+    hidden = rrb.EntityBehavior(visible=False)
+    eye = None
+    if frame is not None:
+        x, y, z, half = frame
+        # rerun's 3-D eye has a vertical field of view of ~60°: at 2.6 half-extents the square fills
+        # ~80 % of the panel's height
+        eye = rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[x, y, z + 2.6 * half], look_target=[x, y, z],
+                                eye_up=[0.0, 1.0, 0.0])
+    plane = rrb.Spatial3DView(name="grasp plane, from above (world mm)", origin="/world",
+                              contents=["+ /world/**", "- /world/sim/**"], eye_controls=eye,
+                              overrides={"/world/cones": hidden, "/world/cameras": hidden},
+                              line_grid=rrb.LineGrid3D(visible=False))
+    right: rrb.Container | rrb.View = plane
+    if sim:
+        right = rrb.Vertical(plane, rrb.Spatial3DView(name="execution (MuJoCo; sim_time plays it)", origin="/world",
+                                                      contents=["/world/sim/**", "/world/truth"]),
+                             row_shares=[3, 2])
+    run = rrb.Horizontal(
+        rrb.Vertical(
+            rrb.Spatial2DView(name="view: image, mask, scan", origin="/",
+                              contents=["capture/**", "segment/**", "scan_circle/**"]),
+            rrb.Horizontal(
+                rrb.Spatial2DView(name="h(θ) [mm] vs θ [deg]", origin="/plots2d/h", visual_bounds=_plot_bounds()),
+                rrb.Spatial2DView(name="J(θ) vs θ [deg]", origin="/plots2d/J", visual_bounds=_plot_bounds()),
             ),
-            rrb.Spatial3DView(name="grasp plane (world mm)", origin="/world"),
-            column_shares=[1, 1],
+            rrb.TextDocumentView(name="result", origin="/summary"),
+            row_shares=[6, 3, 2],
         ),
-        collapse_panels=False,
+        right,
+        column_shares=[1, 1],
+        name="run",
     )
+    extra: list[rrb.Container | rrb.View] = []
+    if plots:
+        extra.append(rrb.Grid(*[rrb.Spatial2DView(name=n, origin=f"/plots/{n}") for n in plots], name="plots"))
+    extra.append(rrb.TextLogView(name="log", origin="/log"))
+    extra.append(rrb.Horizontal(rrb.TimeSeriesView(name="h(θ) [mm] (theta_cdeg timeline)", origin="/curves/h"),
+                                rrb.TimeSeriesView(name="J(θ) (theta_cdeg timeline)", origin="/curves/J"),
+                                name="curves on θ"))
+    return rrb.Blueprint(rrb.Tabs(run, *extra, active_tab=0),
+                         rrb.TimePanel(timeline="view", play_state="following"),
+                         collapse_panels=False)
+
+
+def _plot_bounds() -> rrb.VisualBounds2D:
+    return rrb.VisualBounds2D(x_range=[-70.0, _PLOT_W + 20.0], y_range=[-22.0, _PLOT_H + 42.0])
+
+
+def _frame(points: list[np.ndarray], z: float, margin: float = 1.15) -> tuple[float, float, float, float] | None:
+    """The square (centre x, y, z, half-extent) holding every point, with a margin; None without points."""
+    pts = [np.asarray(p, float).reshape(-1, 2) for p in points if p is not None and len(p)]
+    if not pts:
+        return None
+    p = np.vstack(pts)
+    p = p[np.isfinite(p).all(axis=1)]
+    if not len(p):
+        return None
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    c = (lo + hi) / 2
+    half = max(float((hi - lo).max()) / 2 * margin, 5.0)
+    return float(c[0]), float(c[1]), float(z), half
+
+
+def _nice_ticks(lo: float, hi: float, n: int = 4) -> list[float]:
+    """Round tick values covering [lo, hi] (about n of them)."""
+    if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
+        return [lo]
+    raw = (hi - lo) / n
+    mag = 10 ** np.floor(np.log10(raw))
+    step = min((m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw), default=10 * mag)
+    first = np.ceil(lo / step) * step
+    return [float(v) for v in np.arange(first, hi + 1e-9 * step, step)]
 
 
 class RunRecorder:
@@ -72,9 +148,14 @@ class RunRecorder:
         self.images = images
         self.path = Path(path) if path is not None else None
         self.stream = None
+        self._framed: list[np.ndarray] = []  # grasp-plane points the final framing holds (world mm)
+        self._z = 0.0
+        self._plots: list[str] = []
+        self._sim = False
+        self._summary: dict[str, str] = {}  # the outcome, by topic, for the "result" panel
         if self.enabled:
             self.stream = rr.RecordingStream("softgrasp", recording_id=recording_id)
-            _save(self.stream, self.path, _blueprint())
+            _save(self.stream, self.path, _blueprint())  # unframed: what an interrupted run keeps
             self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
             self.stream.log("segment/mask", rr.AnnotationContext(
                 [(0, "background", (0, 0, 0, 0)), (1, "object", (255, 255, 0, 110))]), static=True)
@@ -130,8 +211,13 @@ class RunRecorder:
 
     def plane(self, z: float, cameras: np.ndarray, hull_vertices: np.ndarray | None = None,
               is_real: np.ndarray | None = None, truth: np.ndarray | None = None,
-              exact_hull: np.ndarray | None = None) -> None:
-        """The grasp-plane geometry, static (it is the run's outcome, not a view's)."""
+              exact_hull: np.ndarray | None = None, real_points: np.ndarray | None = None) -> None:
+        """The grasp-plane geometry, static (it is the run's outcome, not a view's).
+
+        ``is_real`` (m,) flags the hull's vertices that belong to a real corner; ``real_points``
+        (r, 2) one vertex per corner (several hull vertices a fraction of a mm apart can make one
+        corner): the corners are drawn once each, at ``real_points`` (``is_real``'s own where not given).
+        """
         if self.stream is None:
             return
 
@@ -139,34 +225,50 @@ class RunRecorder:
             p = np.asarray(p, float)
             return [np.column_stack([np.vstack([p, p[:1]]), np.full(len(p) + 1, z)])]
 
+        self._z = float(z)
         if len(cameras):
             self._log("world/cameras", rr.Points3D(np.column_stack([cameras, np.full(len(cameras), z)]),
-                                                   colors=[_BLUE], radii=2.0,
+                                                   colors=[LEGEND["cameras"]], radii=2.0,
                                                    labels=[str(i) for i in range(len(cameras))]), static=True)
         if truth is not None:
-            self._log("world/truth", rr.LineStrips3D(ring(truth), colors=[_GREEN], radii=0.4), static=True)
+            self._framed.append(np.asarray(truth, float))
+            self._log("world/truth", rr.LineStrips3D(ring(truth), colors=[LEGEND["truth"]], radii=0.4),
+                      static=True)
         if exact_hull is not None:
-            self._log("world/exact_hull", rr.LineStrips3D(ring(exact_hull), colors=[_GREY], radii=0.25), static=True)
+            self._framed.append(np.asarray(exact_hull, float))
+            self._log("world/exact_hull", rr.LineStrips3D(ring(exact_hull), colors=[LEGEND["exact-cone hull"]],
+                                                          radii=0.25), static=True)
         if hull_vertices is not None:
-            self._log("world/hull", rr.LineStrips3D(ring(hull_vertices), colors=[_RED], radii=0.3), static=True)
+            self._framed.append(np.asarray(hull_vertices, float))
+            self._log("world/hull", rr.LineStrips3D(ring(hull_vertices), colors=[LEGEND["hull"]], radii=0.3),
+                      static=True)
             real = np.zeros(len(hull_vertices), bool) if is_real is None else np.asarray(is_real, bool)
-            v3 = np.column_stack([hull_vertices, np.full(len(hull_vertices), z)])
-            self._log("world/vertices/real", rr.Points3D(v3[real], colors=[_ORANGE], radii=1.2), static=True)
-            self._log("world/vertices/fake", rr.Points3D(v3[~real], colors=[_GREY], radii=0.5), static=True)
+            hv = np.asarray(hull_vertices, float)
+            corners = hv[real] if real_points is None else np.asarray(real_points, float).reshape(-1, 2)
+            self._log("world/vertices/real", rr.Points3D(np.column_stack([corners, np.full(len(corners), z)]),
+                                                         colors=[LEGEND["real vertex"]], radii=1.6), static=True)
+            self._log("world/vertices/fake", rr.Points3D(np.column_stack([hv[~real], np.full(int((~real).sum()), z)]),
+                                                         colors=[LEGEND["fake vertex"]], radii=0.9), static=True)
+            self.summary("edges", f"**{len(corners)} real corner{'s' if len(corners) != 1 else ''}**, "
+                                  f"{int((~real).sum())} fake vertices of the hull's {len(hv)}")
 
     def grasp(self, z: float, contacts: np.ndarray, centroid: np.ndarray, tips: np.ndarray | None,
               tip_radius: float | None, label: str) -> None:
         if self.stream is None:
             return
         c3 = np.column_stack([contacts, np.full(2, z)])
-        self._log("world/grasp/contacts", rr.Points3D(c3, colors=[_GREEN], radii=1.5, labels=[label, ""]), static=True)
-        self._log("world/grasp/line", rr.LineStrips3D([c3], colors=[_GREEN], radii=0.4), static=True)
+        self._framed.append(np.asarray(contacts, float))
+        self._log("world/grasp/contacts", rr.Points3D(c3, colors=[LEGEND["grasp"]], radii=1.5, labels=[label, ""]),
+                  static=True)
+        self._log("world/grasp/line", rr.LineStrips3D([c3], colors=[LEGEND["grasp"]], radii=0.4), static=True)
         self._log("world/centroid", rr.Points3D([[*centroid, z]], colors=[(255, 255, 255)], radii=1.0), static=True)
         if tips is not None:
             self.fingertips(z, tips, float(tip_radius))
 
     def fingertips(self, z: float, tips: np.ndarray, tip_radius: float) -> None:
         """Where the planned fingertip centres close to, in the grasp plane."""
+        tips = np.asarray(tips, float)
+        self._framed.append(np.vstack([tips[:, :2] + tip_radius, tips[:, :2] - tip_radius]))
         self._log("world/grasp/fingertips", rr.Ellipsoids3D(
             centers=np.column_stack([tips, np.full(len(tips), z)]), half_sizes=[[tip_radius] * 3] * len(tips),
             colors=[(200, 200, 200, 120)]), static=True)
@@ -183,9 +285,58 @@ class RunRecorder:
             self.stream.send_columns(path, indexes=[rr.TimeColumn("theta_cdeg", sequence=seq)],
                                      columns=rr.Scalars.columns(scalars=np.asarray(y, float)[keep]))
         self._log("curves/J_chosen", rr.TextLog(f"chosen grasp θ = {chosen_deg:.3f}°"), static=True)
+        self.plot2d("plots2d/h", theta_deg, h_mm, None, "θ [deg]", "h [mm]", _RED)
+        self.plot2d("plots2d/J", phi_deg, J, chosen_deg, "θ [deg]", "J", _BLUE)
+
+    def plot2d(self, path: str, x: np.ndarray, y: np.ndarray, mark_x: float | None, x_label: str, y_label: str,
+               color: tuple[int, int, int]) -> None:
+        """A static line plot at ``path`` (a 2-D space): the curve scaled into the 360 × 180 box,
+        with its frame, tick labels and, at ``mark_x``, a marked vertical line.  Static, so it shows
+        whatever the timeline (a time series only shows on its own timeline)."""
+        if self.stream is None:
+            return
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        ok = np.isfinite(x) & np.isfinite(y)
+        if ok.sum() < 2:
+            return
+        x, y = x[ok], y[ok]
+        order = np.argsort(x, kind="stable")
+        x, y = x[order], y[order]
+        x0, x1 = float(x.min()), float(x.max())
+        y0, y1 = float(y.min()), float(y.max())
+        if y1 - y0 < 1e-12 * max(1.0, abs(y1)):
+            y0, y1 = y0 - 1.0, y1 + 1.0
+        pad = 0.05 * (y1 - y0)
+        y0, y1 = y0 - pad, y1 + pad
+        sx = _PLOT_W / max(x1 - x0, 1e-12)
+
+        def to(px, py):  # data -> box; image y grows downwards, so the value is flipped
+            return np.column_stack([(np.asarray(px) - x0) * sx, _PLOT_H - (np.asarray(py) - y0) / (y1 - y0) * _PLOT_H])
+
+        self._log(f"{path}/curve", rr.LineStrips2D([to(x, y)], colors=[color], radii=0.8), static=True)
+        box = np.array([[0, 0], [_PLOT_W, 0], [_PLOT_W, _PLOT_H], [0, _PLOT_H], [0, 0]], float)
+        self._log(f"{path}/frame", rr.LineStrips2D([box], colors=[_GREY], radii=0.4), static=True)
+        xt, yt = _nice_ticks(x0, x1), _nice_ticks(y0, y1)
+        pts = np.vstack([to(xt, [y0] * len(xt)) + [0.0, 8.0], to([x0] * len(yt), yt) - [24.0, 0.0]])
+        labels = [f"{v:g}" for v in xt] + [f"{v:.3g}" for v in yt]
+        pts = np.vstack([pts, [[_PLOT_W / 2, _PLOT_H + 26.0], [-30.0, -12.0]]])
+        labels += [x_label, y_label]
+        self._log(f"{path}/ticks", rr.Points2D(pts, radii=0.01, colors=[(200, 200, 200)], labels=labels,
+                                               show_labels=True), static=True)
+        if mark_x is not None and np.isfinite(mark_x):
+            m = to([mark_x, mark_x], [y0, y1])
+            self._log(f"{path}/chosen", rr.LineStrips2D([m], colors=[_MAGENTA], radii=0.6,
+                                                        labels=[f"chosen θ = {mark_x:.2f}°"], show_labels=True),
+                      static=True)
 
     def image(self, path: str, png_bytes: bytes) -> None:
+        if path.startswith("plots/"):
+            self._plots.append(path.split("/", 1)[1])
         self._log(path, rr.EncodedImage(contents=png_bytes, media_type="image/png"), static=True)
+
+    def summary(self, topic: str, line: str) -> None:
+        """One line of the outcome (the "result" panel), by topic: a later line on a topic replaces it."""
+        self._summary[topic] = line
 
     def trace3d(self, frames: list[dict], object_section_mm: np.ndarray | None = None,
                 object_height_mm: float | None = None, tip_radius_mm: float | None = None,
@@ -207,12 +358,13 @@ class RunRecorder:
         """
         if self.stream is None:
             return
+        self._sim = True
         if object_section_mm is not None and object_height_mm is not None:
             p = np.asarray(object_section_mm, float)
             lo = np.column_stack([np.vstack([p, p[:1]]), np.zeros(len(p) + 1)])
             hi = lo + [0.0, 0.0, float(object_height_mm)]
             strips = [lo, hi] + [np.stack([a, b]) for a, b in zip(lo[:-1], hi[:-1])]
-            self._log("world/sim/object/prism", rr.LineStrips3D(strips, colors=[_RED], radii=0.5), static=True)
+            self._log("world/sim/object/prism", rr.LineStrips3D(strips, colors=[_WOOD], radii=0.5), static=True)
         phase = None
         for f in frames:
             self.stream.set_time("sim_time", duration=float(f["t"]))
@@ -226,7 +378,7 @@ class RunRecorder:
                         translation=np.asarray(f["object_pos_mm"], float),
                         quaternion=rr.Quaternion(xyzw=[x, y, z, w])))
                 else:
-                    self._log("world/sim/object", rr.Points3D([f["object_pos_mm"]], colors=[_RED], radii=2.0))
+                    self._log("world/sim/object", rr.Points3D([f["object_pos_mm"]], colors=[_WOOD], radii=2.0))
             if "tips_mm" in f:
                 tips = np.asarray(f["tips_mm"], float)
                 if tip_radius_mm is not None:
@@ -245,9 +397,30 @@ class RunRecorder:
                 self._log("world/sim/contacts", rr.Clear(recursive=False))
                 self._log("world/sim/forces", rr.Clear(recursive=False))
 
+    def _legend(self, frame: tuple[float, float, float, float]) -> None:
+        """The grasp plane's legend: a column of coloured dots with their names (``world/legend``),
+        beside the framed square (the panel is wider than it is tall, so that strip is in view)."""
+        x, y, z, half = frame
+        names = [n for n in LEGEND if n != "cameras"]
+        step = 2 * half / 12
+        pts = [[x + 1.05 * half, y + half - (k + 0.5) * step, z] for k in range(len(names))]
+        self._log("world/legend", rr.Points3D(pts, colors=[LEGEND[n] for n in names], radii=0.12 * step,
+                                              labels=names, show_labels=True), static=True)
+
     def close(self) -> None:
+        """The outcome text and the framed layout (made active), then the file is finished."""
         if self.stream is not None:
-            self.stream.flush()
+            try:
+                frame = _frame(self._framed, self._z)
+                if frame is not None:
+                    self._legend(frame)
+                if self._summary:
+                    order = sorted(self._summary, key=lambda t: _SUMMARY_ORDER.index(t) if t in _SUMMARY_ORDER else 99)
+                    self._log("summary", rr.TextDocument("\n\n".join(self._summary[t] for t in order),
+                                                         media_type=rr.MediaType.MARKDOWN), static=True)
+                _send_blueprint(self.stream, _blueprint(frame, self._plots, self._sim))
+            finally:
+                self.stream.flush()
             self.stream.disconnect()
             self.stream = None
             release_closed_recordings()
@@ -288,13 +461,16 @@ def _register_stage_types() -> None:
 
     @log_result.register(Edges)
     def _(e: Edges, rec: RunRecorder, ctx) -> None:
-        rec.plane(float(ctx.z_mm), np.zeros((0, 2)), np.asarray(e.hull.vertices), np.asarray(e.is_real))
+        rec.plane(float(ctx.z_mm), np.zeros((0, 2)), np.asarray(e.hull.vertices), np.asarray(e.is_real),
+                  real_points=np.asarray(e.real_points))
 
     @log_result.register(Grasp)
     def _(g: Grasp, rec: RunRecorder, ctx) -> None:
         c = g.choice
         rec.grasp(g.z_mm, c.contacts, c.centroid, None, None, f"θ={c.theta_deg:.1f}° J={c.J:.4f}")
         rec.curves(np.rad2deg(g.h_theta_rad), g.h_mm, c.curve_phi_deg, c.curve_J, c.theta_deg)
+        rec.summary("grasp", f"**grasp θ = {c.theta_deg:.2f}°**, J = {c.J:.4f}, d = {c.d_mm:.1f} mm, "
+                             f"α = {c.alpha_deg:.1f}° ({'–'.join(c.contact_kinds)} contacts)")
 
     @log_result.register(Execution)
     def _(x: Execution, rec: RunRecorder, ctx) -> None:
@@ -306,26 +482,35 @@ def _register_stage_types() -> None:
             ok = x.outcome.get("success")
             rec.text(f"execute ({x.backend}, μ_f={x.outcome.get('friction', float('nan')):g}): "
                      f"{'success' if ok else 'failure'}: {x.outcome.get('reason')}", "INFO" if ok else "WARN")
+            rec.summary("execute", f"**execution ({x.backend}): {'held' if ok else 'FAILED'}** — {x.outcome.get('reason')}")
+        else:
+            rec.summary("execute", f"execution: not simulated ({x.backend})")
 
     @log_result.register(Metrics)
     def _(m: Metrics, rec: RunRecorder, ctx) -> None:
         rec.plane(float(ctx.z_mm), np.zeros((0, 2)), truth=m.truth_mm, exact_hull=m.exact_hull_mm)
+        v = m.values
+        parts = [f"IoU {v['iou']:.3f} vs truth" if "iou" in v else None,
+                 f"{v['iou_vs_exact']:.3f} vs the exact-cone hull" if "iou_vs_exact" in v else None,
+                 f"J-regret {v['J_regret']:.4f}" if "J_regret" in v else None,
+                 f"grasp angle error {v['grasp_theta_error_deg']:.2f}°" if "grasp_theta_error_deg" in v else None]
+        if any(parts):
+            rec.summary("metrics", "against the truth: " + ", ".join(p for p in parts if p))
 
 
 FORCE_ARROW_MM_PER_N = 2.0  # contact-force arrows in run.rrd: 15 N → 30 mm
 _register_stage_types()
 
 
-def _save(stream: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint) -> None:
-    """Start ``stream``'s file sink at ``path`` with ``blueprint`` as the default layout.
+def _blueprint_storage(stream: rr.RecordingStream, blueprint: rrb.Blueprint, use):
+    """Build ``blueprint`` in a stream of its own and hand its contents to ``use`` (storage -> None).
 
-    ``RecordingStream.save(default_blueprint=...)`` builds the blueprint in a
-    hidden stream of its own that nothing ever disconnects: in rerun-sdk 0.41 each
-    call leaves two threads and its buffers behind (a sweep worker running 100 jobs
-    held 200 threads).  So the blueprint stream is built here, exactly as
-    ``rerun.blueprint.api.create_in_memory_blueprint`` does, and disconnected once
-    the file sink holds its contents.  Those are internal rerun calls (rerun-sdk is
-    pinned); if they change, the public call is used.
+    rerun's public calls (``RecordingStream.save(default_blueprint=...)``, ``send_blueprint``) build
+    the blueprint in a hidden stream that nothing ever disconnects: in rerun-sdk 0.41 each call
+    leaves two threads and its buffers behind (a sweep worker running 100 jobs held 200 threads).
+    So the blueprint stream is built here, exactly as ``rerun.blueprint.api.create_in_memory_blueprint``
+    does, and disconnected once ``use`` has taken its contents.  Those are internal rerun calls
+    (rerun-sdk is pinned); returns False where they are missing (another release).
     """
     try:
         import rerun_bindings as bindings
@@ -335,17 +520,33 @@ def _save(stream: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint) -> N
             application_id=stream.get_application_id(), make_default=False, make_thread_default=False,
             default_enabled=True))
     except (ImportError, AttributeError, TypeError):  # pragma: no cover - another rerun release
-        stream.save(str(path), default_blueprint=blueprint)
-        return
+        return False
     try:
         bp_stream.set_time("blueprint", sequence=0)
         blueprint.to_blueprint()._log_to_stream(bp_stream)
-        memory = bp_stream.memory_recording()
-        bindings.save(path=str(path), default_blueprint=memory.storage, recording=stream.to_native(),
-                      write_footer=True)
+        use(bp_stream.memory_recording().storage)
     finally:
         bp_stream.flush()
         bp_stream.disconnect()
+    return True
+
+
+def _save(stream: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint) -> None:
+    """Start ``stream``'s file sink at ``path`` with ``blueprint`` as the default layout."""
+    import rerun_bindings as bindings
+
+    if not _blueprint_storage(stream, blueprint, lambda storage: bindings.save(
+            path=str(path), default_blueprint=storage, recording=stream.to_native(), write_footer=True)):
+        stream.save(str(path), default_blueprint=blueprint)  # pragma: no cover - another rerun release
+
+
+def _send_blueprint(stream: rr.RecordingStream, blueprint: rrb.Blueprint) -> None:
+    """Send ``blueprint`` into ``stream``'s sinks as the active and default layout."""
+    import rerun_bindings as bindings
+
+    if not _blueprint_storage(stream, blueprint, lambda storage: bindings.send_blueprint(
+            storage, True, True, recording=stream.to_native())):
+        stream.send_blueprint(blueprint, make_active=True, make_default=True)  # pragma: no cover
 
 
 def release_closed_recordings() -> None:
@@ -373,6 +574,30 @@ def read_entity_paths(path: Path) -> tuple[list[str], list[str]]:
     reader = RrdReader(str(path))
     ids = [r.recording_id for r in reader.recordings()]
     return list(reader.store().schema().entity_paths()), ids
+
+
+def read_blueprint(path: Path) -> dict[str, dict[str, Any]]:
+    """The layout an .rrd opens with (its last blueprint), read back with rerun's own reader:
+    ``{blueprint entity path: {component column: value}}`` (the last row's value; e.g.
+    ``"/time_panel": {"TimePanelBlueprint:timeline": ["view"], ...}``).  {} if it holds none."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    latest: tuple[Any, dict[str, dict[str, Any]]] | None = None
+    for bp in reader.blueprints():  # the reader's order is not the order they were sent in: log_time is
+        out: dict[str, dict[str, Any]] = {}
+        sent = None
+        for chunk in reader.store(store=bp).stream():
+            cols = chunk.to_record_batch().to_pydict()
+            row = out.setdefault(str(chunk.entity_path), {})
+            for name, values in cols.items():
+                if ":" in name and values:
+                    row[name] = values[-1]
+            times = [t for t in cols.get("log_time", []) if t is not None]
+            sent = max([sent, *times]) if sent is not None else max(times, default=None)
+        if latest is None or (sent is not None and (latest[0] is None or sent > latest[0])):
+            latest = (sent, out)
+    return {} if latest is None else latest[1]
 
 
 def log_report(path: Path, pngs: dict[str, bytes], table_text: str, recording_id: str) -> None:
