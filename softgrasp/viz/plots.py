@@ -1,8 +1,15 @@
-"""PNG plots: one run's h(θ), J(θ) and grasp plane (hull, truth, grasp); a calibration's report."""
+"""PNG plots: one run's h(θ), J(θ) and grasp plane (hull, truth, grasp); a calibration's report.
+
+Every run plot's title names the run (object, views, noise or dataset, k1/k2) and what came of it
+(IoU vs the truth and vs the exact-cone hull, held / slipped / dry run): a PNG copied out of its run
+folder still says what it shows.  The ``*_figure`` functions return the matplotlib Figure (the
+tests read titles, labels and artists off it); ``run_plots`` / ``plot_run`` write the PNGs.
+"""
 
 from __future__ import annotations
 
 import io
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -13,7 +20,12 @@ import numpy as np  # noqa: E402
 
 from softgrasp.io.atomic import write_bytes  # noqa: E402
 
-__all__ = ["plot_run", "run_plots", "figure_png", "calibration_plot"]
+__all__ = ["RunInfo", "plot_run", "run_plots", "run_figures", "h_figure", "J_figure", "plane_figure",
+           "corner_windows", "outcome_words", "figure_png", "calibration_plot", "LEGEND_OUTSIDE"]
+
+#: a legend beside the axes, never over the data
+LEGEND_OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+_CORNER_COLOR, _CHOSEN_COLOR = "tab:orange", "tab:green"
 
 
 def figure_png(fig) -> bytes:
@@ -23,60 +35,259 @@ def figure_png(fig) -> bytes:
     return buf.getvalue()
 
 
-def plot_run(out_dir: Path, x, ctx) -> dict[str, bytes]:
-    """The run's plots from its last result ``x`` (whatever the last stage gave; the grasp and the
-    silhouettes are found up its chain), written into ``out_dir``; {} when no grasp was chosen."""
+def outcome_words(outcome: dict | None) -> str | None:
+    """What the execution did, in a few words: held (lift, slip) / slipped / collided / dry run (the
+    words of softgrasp.sweeps.summary.grasp_outcome)."""
+    if not outcome:
+        return None
+    if not outcome.get("simulated", False):
+        return "dry run: plan feasible" if outcome.get("success") else "dry run: plan NOT feasible"
+    lift, slip = outcome.get("lift_mm"), outcome.get("slip_mm")
+    how = ", ".join(s for s in ((f"lift {lift:.0f} mm" if lift is not None else ""),
+                                (f"slip {slip:.1f} mm" if slip is not None else "")) if s)
+    how = f" ({how})" if how else ""
+    if outcome.get("success"):
+        return "held" + how
+    if outcome.get("rejected_for_collision") or outcome.get("collision_on_descent"):
+        return "collided on the approach" + how
+    return "slipped" + how
+
+
+@dataclass
+class RunInfo:
+    """What a plot's title says about the run; any field may be unknown (None)."""
+
+    object: str = "unknown object"
+    n: int | None = None  # views used
+    n_asked: int | None = None
+    source: str | None = None  # "noise=paper" or "dataset my_tri"
+    k1: float | None = None
+    k2: float | None = None
+    iou: float | None = None  # vs the truth
+    iou_vs_exact: float | None = None  # vs the exact-cone hull
+    outcome: str | None = None  # outcome_words(...)
+
+    def identity(self) -> str:
+        n = None if self.n is None else (f"n = {self.n}" if self.n_asked in (None, self.n)
+                                         else f"n = {self.n} of {self.n_asked} views used")
+        k = ", ".join(f"{name} = {v:g}" for name, v in (("k1", self.k1), ("k2", self.k2)) if v is not None)
+        return ", ".join(s for s in (self.object, n, self.source, k) if s)
+
+    def result(self) -> str:
+        iou = "; ".join(f"IoU {v:.3f} vs {ref}" for v, ref in ((self.iou, "truth"), (self.iou_vs_exact, "exact cones"))
+                        if v is not None)
+        return " · ".join(s for s in (iou, self.outcome) if s)
+
+    def title(self, what: str) -> str:
+        return "\n".join(s for s in (f"{what}: {self.identity()}", self.result()) if s)
+
+
+# ------------------------------------------------------------------------------ a run's plots
+def _noise_name(ctx) -> str | None:
+    """The run's noise preset: a sibling of the capture node in the run's config (ctx.capture)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    node = getattr(ctx, "capture", None)
+    if not isinstance(node, DictConfig):
+        return None
+    name = OmegaConf.select(node._get_root(), "noise.name", default=None)
+    return None if name is None else str(name)
+
+
+def _info(x, ctx, g) -> RunInfo:
     from softgrasp.stages.base import upstream
+    from softgrasp.stages.capture import Views
     from softgrasp.stages.cones import Silhouettes
+    from softgrasp.stages.evaluate import Metrics
+    from softgrasp.stages.execute.plan import Execution
+
+    sil, views = upstream(x, Silhouettes), upstream(x, Views)
+    met, ex = upstream(x, Metrics), upstream(x, Execution)
+    dataset = (sil.dataset if sil is not None else None) or (views.dataset if views is not None else None)
+    noise = _noise_name(ctx)
+    vals = met.values if met is not None else {}
+    crit = g.criterion
+    return RunInfo(object=ctx.truth.name if ctx.truth is not None else (dataset or "unknown object"),
+                   n=None if sil is None else len(sil.used),
+                   n_asked=views.n_asked if views is not None else (None if sil is None else sil.n_captured),
+                   source=(f"dataset {dataset}" if dataset else "the exact shape, no views" if sil is None and views is None
+                           else None if noise is None else f"noise={noise}"),
+                   k1=None if crit is None else float(crit.k1), k2=None if crit is None else float(crit.k2),
+                   iou=vals.get("iou"), iou_vs_exact=vals.get("iou_vs_exact"),
+                   outcome=outcome_words(ex.outcome if ex is not None else None))
+
+
+def plot_run(out_dir: Path, x, ctx, info: RunInfo | None = None) -> dict[str, bytes]:
+    """The run's plots from its last result ``x`` (whatever the last stage gave; the grasp, the
+    silhouettes, the metrics and the execution are found up its chain), written into ``out_dir``;
+    {} when no grasp was chosen.  ``info``: the title's run identity (default: read off the chain
+    and ``ctx``)."""
+    from softgrasp.stages.base import upstream
+    from softgrasp.stages.evaluate import Metrics
     from softgrasp.stages.grasp_score import Grasp
 
     g = upstream(x, Grasp)
     if g is None:
         return {}
-    sil = upstream(x, Silhouettes)
-    cams = np.array([] if sil is None else [v.pose.as_tuple()[:2] for v in sil.used]).reshape(-1, 2)
-    e = g.edges
-    truth = None if ctx.truth is None else np.asarray(ctx.truth.polygon, float)
+    e, met = g.edges, upstream(x, Metrics)
+    truth = (met.truth_mm if met is not None and met.truth_mm is not None
+             else None if ctx.truth is None else np.asarray(ctx.truth.polygon, float))
     return run_plots(out_dir, np.rad2deg(g.h_theta_rad), g.h_mm, g.choice, np.asarray(e.hull.vertices),
-                     np.asarray(e.is_real), truth, cams)
+                     np.asarray(e.is_real), truth, real_points=np.asarray(e.real_points, float),
+                     exact_hull=None if met is None else met.exact_hull_mm,
+                     info=info if info is not None else _info(x, ctx, g))
+
+
+def run_figures(theta_deg: np.ndarray, h_mm: np.ndarray, grasp, vertices: np.ndarray, is_real: np.ndarray,
+                truth: np.ndarray | None, real_points: np.ndarray | None = None,
+                exact_hull: np.ndarray | None = None, info: RunInfo | None = None) -> dict:
+    """{"h_theta", "J_theta", "plane": Figure} of one run (see the ``*_figure`` functions)."""
+    info = info or RunInfo()
+    return {"h_theta": h_figure(theta_deg, h_mm, grasp, info),
+            "J_theta": J_figure(grasp, vertices, is_real, real_points, info),
+            "plane": plane_figure(grasp, vertices, is_real, truth, real_points, exact_hull, info)}
 
 
 def run_plots(out_dir: Path, theta_deg: np.ndarray, h_mm: np.ndarray, grasp, vertices: np.ndarray,
-              is_real: np.ndarray, truth: np.ndarray | None, cameras: np.ndarray) -> dict[str, bytes]:
+              is_real: np.ndarray, truth: np.ndarray | None, real_points: np.ndarray | None = None,
+              exact_hull: np.ndarray | None = None, info: RunInfo | None = None) -> dict[str, bytes]:
     """Write h_theta.png, J_theta.png and plane.png into out_dir; return their bytes by name."""
-    out: dict[str, bytes] = {}
-    fig, ax = plt.subplots(figsize=(5, 3))
-    ax.plot(theta_deg, h_mm, color="tab:red")
-    ax.set(xlabel="θ [deg, CCW from +x]", ylabel="h(θ) [mm]", title="polar form of the hull about p_g")
-    ax.grid(alpha=0.3)
-    out["h_theta"] = figure_png(fig)
-
-    fig, ax = plt.subplots(figsize=(5, 3))
-    ax.plot(grasp.curve_phi_deg, grasp.curve_J, color="tab:blue", lw=1)
-    ax.axvline(grasp.theta_deg, color="tab:green", ls="--", label=f"chosen {grasp.theta_deg:.1f}°")
-    ax.set(xlabel="closing line θ [deg, CCW from +x]", ylabel="J", title="J(θ) = k1·d + k2·α")
-    ax.legend(loc="best")
-    ax.grid(alpha=0.3)
-    out["J_theta"] = figure_png(fig)
-
-    fig, ax = plt.subplots(figsize=(5, 5))
-    if truth is not None:
-        t = np.vstack([truth, truth[:1]])
-        ax.plot(t[:, 0], t[:, 1], color="tab:green", lw=1.5, label="true cross-section")
-    v = np.vstack([vertices, vertices[:1]])
-    ax.plot(v[:, 0], v[:, 1], color="tab:red", lw=1, label="visual hull")
-    ax.plot(vertices[~is_real, 0], vertices[~is_real, 1], ".", color="grey", ms=3, label="fake vertex")
-    ax.plot(vertices[is_real, 0], vertices[is_real, 1], "o", color="tab:orange", ms=6, mfc="none", label="real vertex")
-    c = grasp.contacts
-    ax.plot(c[:, 0], c[:, 1], "-o", color="black", lw=2, label=f"grasp θ={grasp.theta_deg:.1f}°")
-    ax.set_aspect("equal")
-    ax.set(xlabel="x [mm]", ylabel="y [mm]", title="grasp plane")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
-    out["plane"] = figure_png(fig)
-
+    figs = run_figures(theta_deg, h_mm, grasp, vertices, is_real, truth, real_points, exact_hull, info)
+    out = {name: figure_png(fig) for name, fig in figs.items()}
     for name, data in out.items():
         write_bytes(Path(out_dir) / f"{name}.png", data)
     return out
+
+
+def _real_points(vertices: np.ndarray, is_real: np.ndarray, real_points: np.ndarray | None) -> np.ndarray:
+    """One point per real corner: the edge filter's (a noisy corner is several hull vertices, all flagged
+    real, but one corner); without them every real vertex is its own corner."""
+    if real_points is not None:
+        return np.asarray(real_points, float).reshape(-1, 2)
+    return np.asarray(vertices, float)[np.asarray(is_real, bool)].reshape(-1, 2)
+
+
+def corner_windows(vertices: np.ndarray, is_real: np.ndarray, real_points: np.ndarray | None,
+                   centroid: np.ndarray) -> list[tuple[float, float]]:
+    """[(lo, hi)] line directions (deg, [0, 180), lo ≤ hi, hi may pass 180) through ``centroid`` that meet
+    each real corner: the hull vertices of one corner (each flagged real vertex goes to its nearest
+    corner point) span a small arc of directions; a corner of one vertex gives lo = hi."""
+    V = np.asarray(vertices, float)
+    real = np.flatnonzero(np.asarray(is_real, bool))
+    pts = _real_points(V, is_real, real_points)
+    if not len(real) or not len(pts):
+        return []
+    owner = np.argmin(np.linalg.norm(V[real, None, :] - pts[None], axis=2), axis=1)
+    p = np.asarray(centroid, float)
+    out = []
+    for k in range(len(pts)):
+        members = np.vstack([V[real[owner == k]], pts[k:k + 1]])
+        a = np.rad2deg(np.arctan2(members[:, 1] - p[1], members[:, 0] - p[0])) % 180.0
+        ref = a[-1]  # unwrap around the corner point's own direction
+        rel = (a - ref + 90.0) % 180.0 - 90.0
+        out.append((float((ref + rel.min()) % 180.0), float((ref + rel.min()) % 180.0 + np.ptp(rel))))
+    return sorted(out)
+
+
+def _in_windows(phi: np.ndarray, windows: list[tuple[float, float]], eps: float = 1e-9) -> np.ndarray:
+    m = np.zeros(len(phi), bool)
+    for lo, hi in windows:
+        rel = (phi - lo) % 180.0
+        m |= (rel <= hi - lo + eps) | (rel >= 180.0 - eps)
+    return m
+
+
+def h_figure(theta_deg: np.ndarray, h_mm: np.ndarray, grasp, info: RunInfo | None = None):
+    """h(θ) about the centroid, the chosen closing line's two directions marked."""
+    info = info or RunInfo()
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    ax.plot(theta_deg, h_mm, color="tab:red", lw=1.2, label="h(θ): centroid to hull boundary")
+    for i, t in enumerate((grasp.theta_deg, grasp.theta_deg + 180.0)):
+        ax.axvline(t % 360.0, color=_CHOSEN_COLOR, ls="--", lw=1.2,
+                   label=f"chosen closing line θ = {grasp.theta_deg:.1f}° (and + 180°)" if i == 0 else None)
+    ax.set(xlabel="θ [deg, CCW from +x]", ylabel="h(θ) [mm]", xlim=(0, 360))
+    ax.set_xticks(np.arange(0, 361, 45))
+    ax.set_title(info.title("polar form h(θ) of the hull"), fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, **LEGEND_OUTSIDE)
+    return fig
+
+
+def J_figure(grasp, vertices: np.ndarray, is_real: np.ndarray, real_points: np.ndarray | None = None,
+             info: RunInfo | None = None):
+    """J(θ) over the closing lines, the chosen θ marked.
+
+    J drops sharply where the line meets a real corner (the finger envelops it: α is the angle left
+    outside the corner's normal interval, 0 when the chord lies inside it).  With noise a corner is
+    a cluster of hull vertices a fraction of a degree wide, so on the θ axis the drop is a thin
+    spike: those lines are drawn apart (orange, their span shaded), not joined into the curve.
+    """
+    info = info or RunInfo()
+    phi, J = np.asarray(grasp.curve_phi_deg, float), np.asarray(grasp.curve_J, float)
+    windows = corner_windows(vertices, is_real, real_points, grasp.centroid)
+    corner = _in_windows(phi, windows)
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    line = np.where(corner, np.nan, J)  # the curve is broken, not bridged, across a corner's lines
+    ax.plot(phi, line, color="tab:blue", lw=1.2, label="J: contacts on faces")
+    for i, (lo, hi) in enumerate(windows):
+        mid, w = 0.5 * (lo + hi), max(hi - lo, 0.8)  # a span too narrow to see is drawn 0.8° wide
+        for shift in (0.0, -180.0):
+            ax.axvspan(mid + shift - w / 2, mid + shift + w / 2, color=_CORNER_COLOR, alpha=0.18, lw=0,
+                       label="θ where the line meets a real corner" if i == 0 and shift == 0.0 else None)
+    if corner.any():
+        ax.plot(phi[corner], J[corner], ".", color=_CORNER_COLOR, ms=4,
+                label="J: a contact on a real corner (α drops)")
+    ax.axvline(grasp.theta_deg, color=_CHOSEN_COLOR, ls="--", lw=1)
+    ax.plot([grasp.theta_deg], [grasp.J], "*", color=_CHOSEN_COLOR, ms=12, mec="black", mew=0.6,
+            label=f"chosen θ = {grasp.theta_deg:.1f}°, J = {grasp.J:.3f}")
+    scale = float(getattr(grasp, "scale_mm", 1.0))
+    ylabel = (f"J [–]  (d in units of R = {scale:.1f} mm, α in deg)" if scale != 1.0
+              else "J  (d in mm, α in deg)")
+    ax.set(xlabel="closing line θ [deg, CCW from +x]", ylabel=ylabel, xlim=(0, 180))
+    ax.set_xticks(np.arange(0, 181, 30))
+    ax.set_title(info.title("J(θ) = k1·d + k2·α"), fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, **LEGEND_OUTSIDE)
+    return fig
+
+
+def plane_figure(grasp, vertices: np.ndarray, is_real: np.ndarray, truth: np.ndarray | None,
+                 real_points: np.ndarray | None = None, exact_hull: np.ndarray | None = None,
+                 info: RunInfo | None = None):
+    """The grasp plane: truth, exact-cone hull, visual hull, real corners (one ring each), fake
+    vertices, the centroid and the chosen grasp; framed on the hull, the legend beside it."""
+    info = info or RunInfo()
+    V, real = np.asarray(vertices, float), np.asarray(is_real, bool)
+    corners = _real_points(V, real, real_points)
+    fig, ax = plt.subplots(figsize=(6.4, 5))
+
+    def ring(P, **kw):
+        P = np.asarray(P, float)
+        p = np.vstack([P, P[:1]])
+        ax.plot(p[:, 0], p[:, 1], **kw)
+
+    if truth is not None:
+        ring(truth, color="tab:green", lw=1.6, label="true cross-section")
+    ring(V, color="tab:red", lw=1.1, label=f"visual hull ({len(V)} vertices)")
+    if exact_hull is not None and len(exact_hull) >= 3:  # over the hull: the two nearly coincide
+        ring(exact_hull, color="tab:purple", lw=1, ls=(0, (3, 3)), label="exact-cone hull (the method's limit)")
+    ax.plot(V[~real, 0], V[~real, 1], "o", color="0.6", mec="0.1", mew=0.7, ms=5, ls="none",
+            label=f"fake vertex ({int((~real).sum())})")
+    ax.plot(corners[:, 0], corners[:, 1], "o", color=_CORNER_COLOR, mfc="none", mew=1.8, ms=10, ls="none",
+            label=f"real corner ({len(corners)})")
+    c = np.asarray(grasp.contacts, float)
+    ax.plot(c[:, 0], c[:, 1], "-o", color="black", lw=2, ms=5,
+            label=f"grasp θ = {grasp.theta_deg:.1f}°, d = {grasp.d_mm:.1f} mm, α = {grasp.alpha_deg:.1f}°"
+                  + (f" ({'–'.join(grasp.contact_kinds)})" if getattr(grasp, "contact_kinds", None) else ""))
+    if getattr(grasp, "centroid", None) is not None:
+        ax.plot(*np.asarray(grasp.centroid, float), "+", color="black", ms=9, ls="none", label="centroid p_g")
+    ax.set_aspect("equal")
+    ax.margins(0.08)
+    ax.set(xlabel="x [mm] (world)", ylabel="y [mm] (world)")
+    ax.set_title(info.title("grasp plane"), fontsize=8)
+    ax.grid(alpha=0.2)
+    ax.legend(fontsize=7, **LEGEND_OUTSIDE)
+    return fig
 
 
 def calibration_plot(path: Path, per_image_rms_px: dict[str, float], rejected: list[str],
