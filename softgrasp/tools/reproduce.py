@@ -33,7 +33,7 @@ from softgrasp.viz.plots import figure_png  # noqa: E402
 from softgrasp.viz.recording import RunRecorder  # noqa: E402
 from softgrasp.stages.grasp_score import PaperCriterion, score_grasp  # noqa: E402
 
-__all__ = ["main", "fig10", "switch_k2", "hull_figures", "rect_curves"]
+__all__ = ["main", "fig10", "fig10_figure", "switch_k2", "hull_figures", "hull_figure", "rect_curves"]
 
 PAPER_K2_SWITCH = 0.006
 PAPER_RECT_THETA_DEG = 150.0  # the paper's Fig. 17, its own image frame
@@ -42,6 +42,19 @@ TRIANGLE = np.array([[0.0, 0.0], [np.sqrt(2.0), 0.0], [0.0, np.sqrt(2.0)]])
 OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
 # off-centre so no bias hides in 36 identical views (docs/accuracy.md)
 POSE = ["object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17"]
+
+
+HELP = """The paper's results, item by item, next to ours:
+
+  Fig. 10       the right triangle (circumradius 1, k1 = 1): the optimal grasp vs k2 and the
+                k2 where it switches from face-face to vertex-face (the paper: 0.006)
+  Figs. 12-15   the visual hulls of rect_prism, tri_prism, circle_column, half_cylinder from
+                36 simulated views (noise=paper), with the truth and the exact-cone hull
+  Figs. 16-17   h(theta) and J(theta) of the rectangular prism and its grasp angle
+
+Writes into the output folder: the figures (PNG), reproduce.rrd, summary.md and
+reproduce.json.  Takes a few minutes (five pipeline runs).  Exit status 0; 2 on an error
+(one line on stderr)."""
 
 
 def _grasp(k2: float, poly: np.ndarray = TRIANGLE):
@@ -62,28 +75,68 @@ def switch_k2(lo: float = 1e-4, hi: float = 0.1, iters: int = 40) -> float:
     return float(np.sqrt(lo * hi))
 
 
+def _spans(x: np.ndarray, flag: np.ndarray) -> list[tuple[float, float]]:
+    """[(x0, x1)] of the runs of ``flag`` along sorted ``x``, each edge halfway (geometrically) to the
+    neighbouring sample."""
+    out, i, n = [], 0, len(x)
+    while i < n:
+        if not flag[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and flag[j + 1]:
+            j += 1
+        lo = x[i] if i == 0 else np.sqrt(x[i - 1] * x[i])
+        hi = x[j] if j == n - 1 else np.sqrt(x[j] * x[j + 1])
+        out.append((float(lo), float(hi)))
+        i = j + 1
+    return out
+
+
+def fig10_figure(k2s: np.ndarray, J: np.ndarray, vertex: np.ndarray, k2_star: float, p1, p2):
+    """Fig. 10's Figure: left the triangle with P1 and P2; right the optimum's J vs k2, the k2 where the
+    optimum is the vertex–face grasp P2 shaded (not a 0/1 curve on the J axis), the switch marked."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.4))
+    t = np.vstack([TRIANGLE, TRIANGLE[:1]])
+    a.plot(t[:, 0], t[:, 1], "k-", label="triangle (all corners real)")
+    for g, name, col in ((p1, "P1 face–face", "tab:red"), (p2, "P2 vertex–face", "tab:blue")):
+        a.plot(g.contacts[:, 0], g.contacts[:, 1], "-o", color=col,
+               label=f"{name}: θ = {g.theta_deg:.1f}°, d = {g.d:.3f}, α = {g.alpha_deg:.1f}°")
+    a.plot(*TRIANGLE.mean(0), "k+", ms=10, ls="none", label="centroid p_g")
+    a.set_aspect("equal")
+    a.set(xlabel="x [circumradius]", ylabel="y [circumradius]")
+    a.set_title("right isosceles triangle, circumradius 1, k1 = 1", fontsize=9)
+    a.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1)
+    k2s, J, vertex = np.asarray(k2s, float), np.asarray(J, float), np.asarray(vertex, bool)
+    for i, (lo, hi) in enumerate(_spans(k2s, vertex)):
+        b.axvspan(lo, hi, color="tab:blue", alpha=0.12, lw=0,
+                  label="optimum is P2 (vertex–face)" if i == 0 else None)
+    for i, (lo, hi) in enumerate(_spans(k2s, ~vertex)):
+        b.axvspan(lo, hi, color="tab:red", alpha=0.08, lw=0,
+                  label="optimum is P1 (face–face)" if i == 0 else None)
+    b.semilogx(k2s, J, "k-", lw=1.5, label="J of the optimum")
+    b.semilogx(k2s, p1.d + p1.alpha_deg * k2s, color="tab:red", ls=":", lw=1,
+               label=f"J of P1 = {p1.d:.3f} + {p1.alpha_deg:.1f}°·k2")
+    b.axvline(k2_star, color="tab:green", ls="--", label=f"switch, ours: k2 = {k2_star:.5f}")
+    b.axvline(PAPER_K2_SWITCH, color="grey", ls=":", label=f"switch, paper: k2 = {PAPER_K2_SWITCH}")
+    b.set_xlim(k2s.min(), k2s.max())
+    b.set_ylim(min(J.min(), p1.d) - 0.05, max(J.max(), 1.0) + 0.05)
+    b.set(xlabel="k2 [1/deg] (k1 = 1)", ylabel="J = k1·d + k2·α [–] (d in circumradii)")
+    b.set_title("the optimal grasp's J vs k2", fontsize=9)
+    b.grid(alpha=0.3, which="both")
+    b.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
+    fig.suptitle("Fig. 10: the optimum switches from a face–face to a vertex–face grasp as k2 grows", fontsize=10)
+    return fig
+
+
 def fig10(out: Path) -> tuple[dict, dict[str, bytes]]:
     """Fig. 10: the optimum vs k2 and the switch, with P1 and P2 drawn."""
     k2s = np.geomspace(1e-4, 0.05, 80)
     gs = [_grasp(k) for k in k2s]
     k2_star = switch_k2()
     p1, p2 = _grasp(0.5 * k2_star), _grasp(2.0 * k2_star)
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
-    t = np.vstack([TRIANGLE, TRIANGLE[:1]])
-    a.plot(t[:, 0], t[:, 1], "k-")
-    for g, name, col in ((p1, "P1 face–face", "tab:red"), (p2, "P2 vertex–face", "tab:blue")):
-        a.plot(g.contacts[:, 0], g.contacts[:, 1], "-o", color=col, label=f"{name}: d={g.d:.3f}, α={g.alpha_deg:.1f}°")
-    a.plot(*TRIANGLE.mean(0), "k+", ms=10)
-    a.set_aspect("equal")
-    a.legend(fontsize=7, loc="upper right")
-    a.set_title("Fig. 10: right triangle, circumradius 1")
-    b.semilogx(k2s, [g.J for g in gs], "k-", label="min J")
-    b.semilogx(k2s, [1.0 if "vertex" in g.contact_kinds else 0.0 for g in gs], "tab:blue", lw=1,
-               label="1 = vertex–face")
-    b.axvline(k2_star, color="tab:green", ls="--", label=f"switch k2 = {k2_star:.5f}")
-    b.axvline(PAPER_K2_SWITCH, color="grey", ls=":", label="paper: 0.006")
-    b.set(xlabel="k2 (k1 = 1)", ylabel="J of the optimum")
-    b.legend(fontsize=7)
+    fig = fig10_figure(k2s, np.array([g.J for g in gs]), np.array(["vertex" in g.contact_kinds for g in gs]),
+                       k2_star, p1, p2)
     png = figure_png(fig)
     write_bytes(out / "fig10_triangle_k2.png", png)
     nums = {"k2_switch": k2_star, "paper_k2_switch": PAPER_K2_SWITCH,
@@ -92,45 +145,81 @@ def fig10(out: Path) -> tuple[dict, dict[str, bytes]]:
     return nums, {"fig10_triangle_k2": png}
 
 
-def _run(name: str, run_dir: Path, extra: list[str]) -> tuple[dict, np.ndarray]:
-    """One pipeline run of an object; returns its result and the true cross-section."""
+def _run(name: str, run_dir: Path, extra: list[str]) -> tuple[dict, np.ndarray, np.ndarray | None]:
+    """One pipeline run of an object; returns its result, the true cross-section and the exact-cone hull
+    of its used views (at the poses the run reports: they differ from the true ones by the arm's noise,
+    σ 0.05 mm with noise=paper, far below a line's width)."""
     from softgrasp.compose import compose_config
     from softgrasp.objects import build_object
     from softgrasp.pipeline import run_pipeline
+    from softgrasp.stages.evaluate import exact_cone_hull
 
     cfg = compose_config([f"object={name}", "n=36", *POSE, *extra])
     res = run_pipeline(cfg, run_dir, progress=False)
     write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
-    return res, build_object(cfg.object).polygon
+    obj = build_object(cfg.object)
+    used = np.array([[v["x_mm"], v["y_mm"]] for v in res.get("views", []) if v.get("status") == "used"]).reshape(-1, 2)
+    exact = np.asarray(exact_cone_hull(obj, used).vertices, float) if len(used) >= 3 else None
+    return res, obj.polygon, exact
+
+
+def hull_figure(panels: list[dict], noise: str):
+    """Figs. 12–15's Figure: one panel per object with keys ``name``, ``figure`` (its number), ``truth``,
+    ``hull``, ``is_real`` (per hull vertex), ``real`` (one point per real corner), ``exact`` (the
+    exact-cone hull or None), ``iou``, ``iou_vs_exact``, ``exact_iou``; the legend below the panels."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 4.4), squeeze=False)
+    for ax, p in zip(axes[0], panels):
+        def ring(P, **kw):
+            P = np.asarray(P, float)
+            q = np.vstack([P, P[:1]])
+            ax.plot(q[:, 0], q[:, 1], **kw)
+
+        ring(p["truth"], color="tab:green", lw=1.4, label="true cross-section")
+        hv, is_real = np.asarray(p["hull"], float), np.asarray(p["is_real"], bool)
+        ring(hv, color="tab:red", lw=1.1, label="visual hull")
+        if p.get("exact") is not None:
+            ring(p["exact"], color="tab:purple", lw=1, ls=(0, (3, 3)), label="exact-cone hull (the limit)")
+        ax.plot(hv[~is_real, 0], hv[~is_real, 1], "o", color="0.6", mec="0.1", mew=0.6, ms=4, ls="none",
+                label="fake vertex")
+        real = np.asarray(p["real"], float).reshape(-1, 2)
+        ax.plot(real[:, 0], real[:, 1], "o", mfc="none", color="tab:orange", mew=1.6, ms=9, ls="none",
+                label="real corner")
+        ax.set_aspect("equal")
+        ax.margins(0.08)
+        ax.set(xlabel="x [mm]", ylabel="y [mm]")
+        ax.grid(alpha=0.2)
+        ax.set_title(f"Fig. {p['figure']}: {p['name']}, {len(real)} real corners\nIoU vs truth {p['iou']:.3f} "
+                     f"(limit {p['exact_iou']:.3f}), vs exact cones {p['iou_vs_exact']:.3f}", fontsize=8)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.02), ncol=len(labels), fontsize=8)
+    fig.suptitle(f"Figs. 12–15: visual hulls from n = 36 simulated views, noise={noise}, "
+                 "objects at x 13 mm, y −8 mm, yaw 17°", fontsize=10)
+    fig.tight_layout()
+    return fig
 
 
 def hull_figures(out: Path, noise: str = "paper") -> tuple[dict, dict[str, bytes]]:
     """Figs. 12–15: each object's hull with the truth and the exact-cone hull over it."""
-    fig, axes = plt.subplots(1, 4, figsize=(14, 3.8))
     nums: dict = {}
-    for ax, name, figno in zip(axes, OBJECTS, (12, 13, 14, 15)):
-        res, truth = _run(name, out / "runs" / name, [f"noise={noise}", "execute=dryrun"])
+    panels = []
+    for name, figno in zip(OBJECTS, (12, 13, 14, 15)):
+        res, truth, exact = _run(name, out / "runs" / name, [f"noise={noise}", "execute=dryrun"])
         m = res["metrics"]
         nums[name] = {"figure": figno, "iou": m["iou"], "iou_vs_exact": m["iou_vs_exact"],
                       "exact_iou": m["exact_iou"], "hausdorff_mm": m["hausdorff_mm"],
                       "n_real": res["edges"]["n_real"]}
-        hv = np.asarray(res["hull"]["vertices_mm"])
-        for poly, style, label in ((truth, "g-", "truth"), (hv, "r-", "visual hull")):
-            p = np.vstack([poly, poly[:1]])
-            ax.plot(p[:, 0], p[:, 1], style, lw=1.2, label=label)
-        real = np.asarray(res["edges"]["real_vertices_mm"]).reshape(-1, 2)
-        ax.plot(real[:, 0], real[:, 1], "o", mfc="none", color="tab:orange", label="real vertex")
-        ax.set_aspect("equal")
-        ax.set_title(f"Fig. {figno}: {name}\nIoU {m['iou']:.3f} (exact cones {m['exact_iou']:.3f})", fontsize=9)
-    axes[0].legend(fontsize=7)
-    png = figure_png(fig)
+        panels.append({"name": name, "figure": figno, "truth": truth, "hull": res["hull"]["vertices_mm"],
+                       "is_real": res["edges"]["is_real"], "real": res["edges"]["real_vertices_mm"],
+                       "exact": exact, "iou": m["iou"], "iou_vs_exact": m["iou_vs_exact"],
+                       "exact_iou": m["exact_iou"]})
+    png = figure_png(hull_figure(panels, noise))
     write_bytes(out / "figs12-15_hulls.png", png)
     return nums, {"figs12-15_hulls": png}
 
 
 def rect_curves(out: Path) -> tuple[dict, dict[str, bytes]]:
     """Figs. 16–17: h(θ) and J(θ) of the rectangular prism and the chosen grasp angle."""
-    res, _ = _run("rect_prism", out / "runs" / "rect_prism_curves", ["noise=paper", "execute=dryrun"])
+    res, _, _ = _run("rect_prism", out / "runs" / "rect_prism_curves", ["noise=paper", "execute=dryrun"])
     g = res["grasp"]
     yaw = 17.0  # the object's yaw in this set-up: its short side's normal is at 90° + 17°
     pngs = {}
@@ -168,7 +257,8 @@ def _summary(f10: dict, hulls: dict, rect: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="softgrasp reproduce", description=__doc__.splitlines()[0].replace("``", ""))
+    ap = argparse.ArgumentParser(prog="softgrasp reproduce", description=HELP,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="outputs/reproduce", help="output folder (default outputs/reproduce)")
     args = ap.parse_args(argv)
     out = Path(args.out)
