@@ -7,8 +7,9 @@ Commands:
   report     rebuild a sweep's summary table and plots
   bench      time every stage against baselines
   reproduce  the paper's results
+  view       serve a recording in the web viewer on 127.0.0.1
 
-python -m softgrasp <command> --help says more about each.
+python -m softgrasp <command> --help (or python -m softgrasp help <command>) says more about each.
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ __all__ = ["main", "config_dir"]
 
 from softgrasp.compose import config_dir  # noqa: E402  (re-exported: older scripts import it from here)
 
-_COMMANDS = ("run", "calibrate", "record", "report", "bench", "reproduce")
+_COMMANDS = ("run", "calibrate", "record", "report", "bench", "reproduce", "view")
 # each command other than run is a module with main(argv) -> exit code
 _MODULES = {"calibrate": ".tools.calibrate", "record": ".tools.record", "report": ".sweeps.report",
-            "bench": ".tools.bench", "reproduce": ".tools.reproduce"}
+            "bench": ".tools.bench", "reproduce": ".tools.reproduce", "view": ".tools.view"}
 
 
 def _task(cfg) -> dict:
@@ -172,6 +173,35 @@ def _option_list() -> str:
     return "\n".join(rows)
 
 
+_HELP_FLAGS = ("-h", "--help")
+
+
+def _run_help(argv: list[str]) -> str:
+    """``run --help``: conf/config.yaml's hydra.help template, filled in by softgrasp.
+
+    Hydra's own --help would list every config group of its search path first (seconds of
+    composition, thrown away: the template does not show them); this composes once.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf, open_dict
+
+    overrides = [a for a in argv if not a.startswith("-")]
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
+    except Exception as e:  # noqa: BLE001 - any composition failure is the user's override
+        print(f"softgrasp: error: {_one_line(e)}", file=sys.stderr)
+        raise SystemExit(2) from None
+    finally:
+        GlobalHydra.instance().clear()
+    template = str(cfg.hydra.help.template)
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return template.replace("$CONFIG", OmegaConf.to_yaml(cfg))
+
+
 def _run(argv: list[str]) -> int:
     import hydra
     from omegaconf import OmegaConf
@@ -186,6 +216,9 @@ def _run(argv: list[str]) -> int:
     argv, notes = translate(argv)
     for note in notes:
         print(f"softgrasp: note: {note}", file=sys.stderr)
+    if any(a in _HELP_FLAGS for a in argv):
+        print(_run_help(argv))
+        return 0
     _precheck(argv)
     from softgrasp.sweeps import callback as sweep_callback
 
@@ -200,10 +233,20 @@ def _run(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; returns the exit code.
+
+    No arguments: the usage on stderr, exit 2.  ``--help`` / ``-h`` / ``help``: the usage on
+    stdout, exit 0; ``help <command>`` is ``<command> --help``.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help", "help"):
-        print(__doc__)
-        return 0 if argv else 2
+    if not argv:
+        print(__doc__.strip(), file=sys.stderr)
+        return 2
+    if argv[0] == "help" and len(argv) > 1 and argv[1] in _COMMANDS:
+        argv = [argv[1], "--help"]
+    if argv[0] in ("-h", "--help", "help"):
+        print(__doc__.strip())
+        return 0
     cmd, rest = argv[0], argv[1:]
     if cmd == "run":
         return _run(rest)
@@ -211,7 +254,10 @@ def main(argv: list[str] | None = None) -> int:
         import importlib
 
         module = importlib.import_module(_MODULES[cmd], __package__)
-        return int(module.main(rest) or 0)
+        try:
+            return int(module.main(rest) or 0)
+        except SystemExit as e:  # argparse's --help and usage errors exit: the same code, returned
+            return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     print(f"softgrasp: error: unknown command {cmd!r}; commands: {', '.join(_COMMANDS)}", file=sys.stderr)
     return 2
 

@@ -761,8 +761,24 @@ def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = T
     }
 
 
+# printed by --help: plain text, as a terminal shows it (the module docstring is for the code)
+_DESCRIPTION = """\
+Time every stage of a run (render, segment, scan, cones, hull, edge filter, grasp score,
+execute in MuJoCo, rerun logging) for n = 12, 36, 72 views and images of 640x480 and
+1280x1024, with, in the same process, the baselines (softgrasp/baselines/):
+
+  - perception on the whole image (the paper's way) vs. on the scan curve's band only;
+  - the polygon intersection vs. 2-D occupancy-grid and 3-D voxel carving, each at the
+    cell where the grid first reaches IoU 0.99 against the polygon hull;
+  - the vectorised grasp score vs. a plain per-angle Python loop (checked equal).
+
+Prints a table (median per run, interquartile range, median per view) and writes bench.json
+atomically; docs/bench.md explains the numbers. --quick is a smoke test."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="softgrasp bench", description=__doc__.split("\n\n")[1])
+    ap = argparse.ArgumentParser(prog="python -m softgrasp bench", description=_DESCRIPTION,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="smoke test: n=12, 640x480, 3 repeats")
     ap.add_argument("--out", default="bench.json", help="where to write the JSON (default bench.json)")
     ap.add_argument("--plot", default=None, help="also write the scaling plot (PNG) there")

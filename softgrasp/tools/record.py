@@ -38,6 +38,38 @@ USAGE = ("usage: python -m softgrasp record [overrides] out=<folder> [overwrite=
          "[image_format=png|jpg] [jpeg_quality=95] [jpeg_sampling=422|420|444]")
 IMAGE_FORMATS = ("png", "jpg")
 
+# printed by --help: plain text, as a terminal shows it (the module docstring is for the code)
+_HELP = f"""{USAGE}
+
+Write a dataset (the folder capture=replay reads: docs/formats.md) from any capture backend.
+
+The run config is composed exactly as python -m softgrasp run composes it, from the same
+overrides (capture=sim object=tri_prism n=36 noise=paper ...); the rig capture._target_
+names is built and entered as a run would, its n views captured (a bad frame retried
+capture.retries times, then skipped and left out of the dataset), and the dataset written
+atomically:
+
+  - the camera model the rig hands to perception (for the simulator: the calibrated model,
+    with its injected calibration error) and the grasp plane's height;
+  - each view's reported pose and image (PNGs, lossless; or JPEGs with image_format=jpg);
+  - the truth when the backend knows it: the cross-section, its corners, the object's label
+    and height, and the true camera poses (the simulator);
+  - provenance: the exact command, the backend, the softgrasp version, the skipped views.
+
+arguments besides the overrides:
+  out=FOLDER          required; an existing folder must be empty or a dataset
+  overwrite=true      replace an existing dataset (default false)
+  image_format=png    png (default, lossless) or jpg: the images and backgrounds as JPEGs,
+                      to replay what a compressing camera delivers
+  jpeg_quality=Q      1-100 (default 95; an MJPG webcam's is about 80)
+  jpeg_sampling=S     422 (default: a USB webcam's MJPG, half the horizontal chroma
+                      resolution), 420 (OpenCV's default, half both ways) or 444
+
+example:
+  python -m softgrasp record capture=sim object=tri_prism n=36 noise=paper out=datasets/my_tri
+
+Bad input prints one error line on stderr and exits with code 2."""
+
 
 def _parse(argv: list[str]) -> tuple[list[str], Path, bool, str, dict]:
     """(overrides, out, overwrite, image_format, the JPEG's {quality, sampling} given) from the arguments."""
@@ -165,8 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
-        print(__doc__.replace("``", ""))  # plain text: the docstring's literals are RST
-        print(USAGE)
+        print(_HELP)
         return 0
     try:
         overrides, out, overwrite, image_format, jpeg = _parse(argv)
