@@ -17,6 +17,7 @@ defaults:
   - metrics: truth
   - oracle: exact
   - _self_
+  - override hydra/job_logging: softgrasp  # warnings on stderr, run.log only when something is logged
 
 k1: 1.0      # weight of the contact distance d (normalised by the hull's enclosing radius)
 k2: 0.01     # weight of the contact angle α [deg]; the triangle's switch to a vertex grasp is at ≈0.006

@@ -28,6 +28,16 @@ _MODULES = {"calibrate": ".tools.calibrate", "record": ".tools.record", "report"
             "bench": ".tools.bench", "reproduce": ".tools.reproduce", "view": ".tools.view"}
 
 
+class LogFormatter(logging.Formatter):
+    """A log record on the console as the commands print their lines: ``softgrasp: warning: ...``.
+
+    One line a record: a traceback goes to the run's log file only (conf/hydra/job_logging/).
+    """
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"softgrasp: {record.levelname.lower()}: {record.getMessage()}"
+
+
 def _task(cfg) -> dict:
     """The Hydra task: one run into Hydra's output folder."""
     from hydra.core.hydra_config import HydraConfig
@@ -41,22 +51,23 @@ def _task(cfg) -> dict:
     run_dir = Path(hc.runtime.output_dir)
     log = logging.getLogger("softgrasp")
     try:
-        res = run_pipeline(cfg, run_dir, progress=single)
+        res = run_pipeline(cfg, run_dir, progress=single)  # a bar only on a terminal (run_pipeline)
     except KeyboardInterrupt:
         # result.json already says "interrupted" and run.rrd holds what was logged
         print(f"softgrasp: interrupted; {run_dir / 'result.json'} records it", file=sys.stderr)
         raise SystemExit(130) from None
     except SoftgraspError as e:
-        print(f"softgrasp: error: {e}", file=sys.stderr)
         if single:
+            print(f"softgrasp: error: {e}", file=sys.stderr)
             raise SystemExit(2) from None
-        log.error("run failed: %s", e)
+        # one message: the console handler prints it ("softgrasp: error: job 3: ..."), run.log keeps it
+        log.error("job %s: %s", hc.job.num, e)
         return {"status": "failed", "error": str(e)}
     except Exception as e:  # noqa: BLE001 - one bad job must not take a sweep down
         if single:
             raise
-        log.exception("run failed with an unexpected error")
-        print(f"softgrasp: job {hc.job.num} failed: {type(e).__name__}: {e}", file=sys.stderr)
+        # one line on the console; the traceback goes to the job's run.log
+        log.exception("job %s failed: %s: %s", hc.job.num, type(e).__name__, e)
         return {"status": "failed", "error": str(e)}
     g, m = res["grasp"], res["metrics"]
     parts = [f"{res['object']} n={res['n']}"]

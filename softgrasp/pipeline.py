@@ -9,6 +9,7 @@ its type.  Whatever happens, result.json says how the run ended and run.rrd keep
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from softgrasp.camera.model import build_camera
@@ -30,6 +31,8 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
 
     Returns what result.json holds.  A SoftgraspError or an interruption is recorded in
     result.json (``status`` failed / interrupted) and then re-raised; so is a bug.
+    ``progress`` shows a bar over the views only when stderr is a terminal: captured or
+    redirected, a bar is kilobytes of ``\\r`` frames and no information.
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -37,7 +40,7 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
     try:
         validate(cfg)
         ctx = RunContext(camera=None, z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
-                         capture=cfg.capture, progress=progress)
+                         capture=cfg.capture, progress=bool(progress) and _is_terminal(sys.stderr))
         res.identify(cfg, ctx)
         rec = RunRecorder(run_dir / "run.rrd", res.run_id, enabled=bool(cfg.recording.enabled),
                           images=bool(cfg.recording.images))
@@ -64,6 +67,13 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                 rec.close()
         res.write(run_dir)
     return res.data
+
+
+def _is_terminal(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no stream, or a closed one
+        return False
 
 
 def _once(stage, x, ctx: RunContext, res: RunResult, rec: RunRecorder):
