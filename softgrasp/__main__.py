@@ -38,6 +38,68 @@ class LogFormatter(logging.Formatter):
         return f"softgrasp: {record.levelname.lower()}: {record.getMessage()}"
 
 
+def _plural(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
+
+
+def _iou_text(m: dict) -> str | None:
+    """Each IoU with what it is measured against: "IoU 0.922 vs truth, 0.995 vs exact cones"."""
+    parts = []
+    if m.get("iou") is not None:
+        parts.append(f"{m['iou']:.3f} vs truth")
+    if m.get("iou_vs_exact") is not None:
+        parts.append(f"{m['iou_vs_exact']:.3f} vs exact cones")
+    return "IoU " + ", ".join(parts) if parts else None
+
+
+def execution_text(ex: dict | None, lift_target_mm: float | None = None) -> str:
+    """What the execution did, in words and with result.json's numbers, e.g.
+
+    "held in MuJoCo (object rose 49.9 of the hand's 50 mm, slip 0.67 mm)",
+    "slipped in MuJoCo (object rose -46.6 of the hand's 50 mm, slip 92.7 mm, turn 42.1°)",
+    "collided on the way down in MuJoCo (...)", "not executed (dry run: the plan is feasible)".
+    The word is :func:`softgrasp.sweeps.summary.grasp_outcome`'s (the sweep's count uses it too).
+    """
+    from softgrasp.sweeps.summary import COLLIDED, HELD, NOT_EXECUTED, grasp_outcome
+
+    outcome = grasp_outcome(ex)
+    if outcome == NOT_EXECUTED:
+        reason = (ex or {}).get("reason")
+        return f"not executed ({reason})" if reason else "not executed (no execute stage)"
+    nums = []
+    if ex.get("lift_mm") is not None:
+        of = f" of the hand's {lift_target_mm:g}" if lift_target_mm is not None else ""
+        nums.append(f"object rose {ex['lift_mm']:.1f}{of} mm")
+    if ex.get("slip_mm") is not None:
+        nums.append(f"slip {ex['slip_mm']:.{2 if ex['slip_mm'] < 10 else 1}f} mm")
+    if outcome != HELD and ex.get("rotation_deg") is not None:
+        nums.append(f"turn {ex['rotation_deg']:.1f}°")
+    where = f" in {'MuJoCo' if ex.get('backend') == 'mujoco' else ex.get('backend', 'the simulator')}"
+    if outcome == COLLIDED:
+        head = "collided on the way down" + where + (" (rejected: reject_colliding)"
+                                                     if ex.get("rejected_for_collision") else "")
+    else:
+        head = outcome + where + (", the approach collided" if ex.get("collision_on_descent") else "")
+    return head + (f" ({', '.join(nums)})" if nums else "")
+
+
+def outcome_line(res: dict, lift_target_mm: float | None = None) -> str:
+    """The line ``run`` prints: the object, each IoU, the corners, the grasp, and what its execution did."""
+    g, m, edges = res.get("grasp"), res.get("metrics") or {}, res.get("edges")
+    parts = [f"{res['object']} n={res['n']}"]
+    iou = _iou_text(m)
+    if iou:
+        parts.append(iou)
+    if edges:
+        parts.append(_plural(int(edges["n_real"]), "real vertex", "real vertices"))
+    if g:  # a lab's pipeline may end before a grasp
+        grasp = f"grasp θ={g['theta_deg']:.2f}° d={g['d_mm']:.1f} mm α={g['alpha_deg']:.1f}° J={g['J']:.4f}"
+        if m.get("grasp_theta_error_deg") is not None:
+            grasp += f" (angle error {m['grasp_theta_error_deg']:.2f}°)"
+        parts.append(grasp)
+    return "softgrasp: " + ", ".join(parts) + ": " + execution_text(res.get("execute"), lift_target_mm)
+
+
 def _task(cfg) -> dict:
     """The Hydra task: one run into Hydra's output folder."""
     from hydra.core.hydra_config import HydraConfig
@@ -69,15 +131,8 @@ def _task(cfg) -> dict:
         # one line on the console; the traceback goes to the job's run.log
         log.exception("job %s failed: %s: %s", hc.job.num, type(e).__name__, e)
         return {"status": "failed", "error": str(e)}
-    g, m = res["grasp"], res["metrics"]
-    parts = [f"{res['object']} n={res['n']}"]
-    if "iou" in m:
-        parts.append(f"IoU {m['iou']:.3f}" + (f" (vs exact cones {m['iou_vs_exact']:.3f})" if "iou_vs_exact" in m else ""))
-    parts.append(f"{res['edges']['n_real']} real vertices")
-    parts.append(f"grasp θ={g['theta_deg']:.2f}° d={g['d_mm']:.1f} mm α={g['alpha_deg']:.1f}° J={g['J']:.4f}")
-    if "grasp_theta_error_deg" in m:
-        parts.append(f"angle error {m['grasp_theta_error_deg']:.2f}°")
-    print("softgrasp: " + ", ".join(parts))
+    lift = cfg.get("execute", {}).get("lift_mm") if cfg.get("execute") is not None else None
+    print(outcome_line(res, None if lift is None else float(lift)))
     for note in res["notes"]:
         print(f"softgrasp: note: {note}")
     print(f"softgrasp: wrote {run_dir / 'result.json'} and {run_dir / 'run.rrd'}")

@@ -7,7 +7,9 @@ writes ``summary.parquet`` and ``summary.csv`` into the sweep folder.
 
 ``python -m softgrasp run --multirun ...`` ends non-zero only if every run failed:
 the callback records the sweep's :class:`SweepOutcome` here and the CLI reads it
-with :func:`last_outcome` after the Hydra app returns.
+with :func:`last_outcome` after the Hydra app returns.  A grasp that slipped or collided
+is not a failed run: the printed line counts the grasps of the ok runs apart
+(``4 ok, 0 failed; grasps: 3 held, 1 slipped``) and names the jobs whose grasp failed.
 
 In each job's process ``on_job_start``/``on_job_end`` write ``worker.json`` into the
 job folder (host, pid, job id, start and end time), so the table says which worker
@@ -39,6 +41,7 @@ class SweepOutcome:
 
     sweep_dir: str
     counts: dict[str, int] = field(default_factory=dict)
+    grasps: dict[str, int] = field(default_factory=dict)  # the ok runs' grasps: held, slipped, ...
     summary: str | None = None
     error: str | None = None  # the summary could not be written
 
@@ -109,7 +112,8 @@ class SummaryCallback(Callback):
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
         global _OUTCOME
         from softgrasp.errors import SoftgraspError
-        from softgrasp.sweeps.summary import collect, status_counts, write_summary
+        from softgrasp.sweeps.summary import HELD, NOT_EXECUTED, OK, collect, grasp_counts, grasp_outcome, \
+            status_counts, write_summary
 
         sweep_dir = Path(str(config.hydra.sweep.dir))
         if not sweep_dir.is_absolute():
@@ -121,11 +125,12 @@ class SummaryCallback(Callback):
             _OUTCOME = SweepOutcome(str(sweep_dir), error=str(e))
             print(f"softgrasp: error: cannot write the sweep's summary: {e}", file=sys.stderr)
             return
-        _OUTCOME = out = SweepOutcome(str(sweep_dir), status_counts(df), summary=str(pq))
-        bad = df[df["status"] != "ok"]
-        other = {s: n for s, n in out.counts.items() if s not in ("ok", "failed")}
+        _OUTCOME = out = SweepOutcome(str(sweep_dir), status_counts(df), grasp_counts(df), summary=str(pq))
+        bad = df[df["status"] != OK]
+        other = {s: n for s, n in out.counts.items() if s not in (OK, "failed")}
         detail = f" ({', '.join(f'{n} {s}' for s, n in other.items())})" if other else ""
-        print(f"softgrasp: sweep of {out.n_runs} runs: {out.n_ok} ok, {len(bad)} failed{detail}; "
+        grasps = f"; grasps: {', '.join(f'{n} {k}' for k, n in out.grasps.items())}" if out.grasps else ""
+        print(f"softgrasp: sweep of {out.n_runs} runs: {out.n_ok} ok, {len(bad)} failed{detail}{grasps}; "
               f"table: {pq} (and summary.csv)")
         for _, r in bad.head(_MAX_LISTED).iterrows():
             err = r["error"] if isinstance(r["error"], str) else ""
@@ -133,5 +138,13 @@ class SummaryCallback(Callback):
             print(f"softgrasp:   job {r['job']}: {r['status']}: {first}")
         if len(bad) > _MAX_LISTED:
             print(f"softgrasp:   ... and {len(bad) - _MAX_LISTED} more (see the table's status and error columns)")
+        cols = [c for c in df.columns if c.startswith("execute.")]
+        dropped = [(r["job"], kind, r.get("execute.reason")) for _, r in df[df["status"] == OK].iterrows()
+                   if (kind := grasp_outcome({c[len("execute."):]: r[c] for c in cols})) not in (HELD, NOT_EXECUTED)]
+        for job, kind, reason in dropped[:_MAX_LISTED]:
+            print(f"softgrasp:   job {job}: ok, the grasp {kind}" + (f": {reason}" if isinstance(reason, str) else ""))
+        if len(dropped) > _MAX_LISTED:
+            print(f"softgrasp:   ... and {len(dropped) - _MAX_LISTED} more grasps not held "
+                  "(see the table's execute.success and execute.reason columns)")
         if out.all_failed:
             print(f"softgrasp: error: every run of the sweep failed ({len(bad)} of {out.n_runs})", file=sys.stderr)

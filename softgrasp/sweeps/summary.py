@@ -19,12 +19,16 @@ Columns (see docs/sweeps.md):
     scan, segment,               ``scan``, ``segment`` are the group options' names (the last
     execute.friction             three from .hydra/hydra.yaml's runtime choices)
     metrics.*, grasp.*, hull.*,  the scalar leaves of result.json under those keys, dotted
-    edges.*, execute.*,          (``grasp.contact_kinds`` joined: ``vertex-face``)
-    timings_ms.*
+    edges.*, execute.*,          (``grasp.contact_kinds`` joined: ``edge-edge``, ``edge-vertex``,
+    timings_ms.*                 ``vertex-edge``, ``vertex-vertex``: c1's kind first)
     views.used, views.skipped    how many views were used / skipped
     run_id, softgrasp_version    from result.json
     worker.*                     host, pid, job_id, start/end time of the job's process
                                  (worker.json, written by the callback)
+
+A run that ended ok may still have dropped its object: :func:`grasp_outcome` says what the
+grasp did (held, slipped, collided, not executed) and :func:`grasp_counts` counts it over the
+ok runs, apart from the runs that failed.
 
 Degenerate input: a folder that does not exist, is empty, or is not a sweep (no
 ``multirun.yaml`` and no job folder) raises :class:`~softgrasp.errors.InputError`.
@@ -44,11 +48,14 @@ import yaml
 from softgrasp.io.atomic import write_bytes, write_text
 from softgrasp.errors import InputError
 
-__all__ = ["collect", "write_summary", "swept_keys", "job_dirs", "status_counts",
-           "SUMMARY_PARQUET", "SUMMARY_CSV", "OK", "MISSING", "CORRUPT", "NOT_STARTED"]
+__all__ = ["collect", "write_summary", "swept_keys", "job_dirs", "status_counts", "grasp_outcome", "grasp_counts",
+           "SUMMARY_PARQUET", "SUMMARY_CSV", "OK", "MISSING", "CORRUPT", "NOT_STARTED",
+           "HELD", "SLIPPED", "COLLIDED", "NOT_EXECUTED"]
 
 SUMMARY_PARQUET, SUMMARY_CSV = "summary.parquet", "summary.csv"
 OK, MISSING, CORRUPT, NOT_STARTED = "ok", "missing", "corrupt", "not_started"
+#: what a run's grasp did (:func:`grasp_outcome`)
+HELD, SLIPPED, COLLIDED, NOT_EXECUTED = "held", "slipped", "collided", "not executed"
 _SECTIONS = ("metrics", "grasp", "hull", "edges", "execute", "timings_ms")
 _IDENTITY = (("object", ("object", "name")), ("n", ("n",)), ("k1", ("k1",)), ("k2", ("k2",)),
              ("seed", ("seed",)), ("noise", ("noise", "name")), ("pipeline", ("pipeline", "name")),
@@ -335,6 +342,41 @@ def swept_keys(df: pd.DataFrame) -> list[str]:
     """The override columns that take more than one value in the table."""
     keys = df.attrs.get("override_keys") or []
     return [k for k in keys if k in df.columns and df[k].dropna().astype(str).nunique() > 1]
+
+
+def _true(v) -> bool:
+    """A flag of result.json or of the table (where a missing value is NaN or pandas.NA)."""
+    try:
+        return v is not None and not pd.isna(v) and bool(v)
+    except (TypeError, ValueError):  # an array-like: not a flag
+        return False
+
+
+def grasp_outcome(execute) -> str:
+    """What the grasp of one run did, from its ``execute`` block (result.json's, or a table
+    row's ``execute.*`` columns with the prefix dropped):
+
+    ``held`` (simulated, and the execution's ``success``), ``collided`` (simulated, not
+    held, and the hand touched the object or the table on the way down), ``slipped`` (simulated
+    and not held otherwise: the object dropped, slid or turned in the fingers), ``not executed``
+    (a dry run, a capture without the true shape for the simulator, no execute stage).
+    """
+    if not execute or not _true(execute.get("simulated")):
+        return NOT_EXECUTED
+    if _true(execute.get("success")):
+        return HELD
+    if _true(execute.get("collision_on_descent")) or _true(execute.get("rejected_for_collision")):
+        return COLLIDED
+    return SLIPPED
+
+
+def grasp_counts(df: pd.DataFrame) -> dict[str, int]:
+    """{outcome: number of runs} over the runs that ended ok (a failed run has no grasp), in
+    the order held, slipped, collided, not executed; outcomes no run had are left out."""
+    ok = df[df["status"] == OK] if "status" in df.columns else df.iloc[0:0]
+    cols = [c for c in df.columns if c.startswith("execute.")]
+    c = Counter(grasp_outcome({k[len("execute."):]: row[k] for k in cols}) for _, row in ok.iterrows())
+    return {k: c[k] for k in (HELD, SLIPPED, COLLIDED, NOT_EXECUTED) if c[k]}
 
 
 def write_summary(sweep_dir: str | Path, df: pd.DataFrame) -> tuple[Path, Path]:
