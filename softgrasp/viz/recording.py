@@ -600,22 +600,26 @@ def read_blueprint(path: Path) -> dict[str, dict[str, Any]]:
     return {} if latest is None else latest[1]
 
 
-def log_report(path: Path, pngs: dict[str, bytes], table_text: str, recording_id: str) -> None:
-    """A sweep report's plots and summary text as one recording at ``path`` (``report.rrd``).
+def log_report(path: Path, pngs: dict[str, bytes], table_text: str, recording_id: str, root: str = "report",
+               application_id: str = "softgrasp_report", markdown: bool = False) -> None:
+    """A set of figures and a text as one recording at ``path`` (``report.rrd``, ``reproduce.rrd``).
 
-    Its own RecordingStream with an explicit ``recording_id``, the file sink started
-    before anything is logged; entities ``report/summary`` (text) and
-    ``report/plots/<name>`` (PNG), all static.
+    Its own RecordingStream with an explicit ``recording_id``, the file sink started before
+    anything is logged; entities ``<root>/summary`` (text) and ``<root>/plots/<name>`` (PNG), all
+    static, and nothing else (no run entities).  The layout: the summary beside a grid of the
+    figures, each panel named after its figure.
     """
     names = list(pngs)
-    stream = rr.RecordingStream("softgrasp_report", recording_id=recording_id)
-    views = [rrb.TextDocumentView(name="summary", origin="/report/summary")]
-    views += [rrb.Spatial2DView(name=n, origin=f"/report/plots/{n}") for n in names]
-    _save(stream, path, rrb.Blueprint(rrb.Grid(*views), collapse_panels=True))
+    stream = rr.RecordingStream(application_id, recording_id=recording_id)
+    views: list[rrb.View] = [rrb.TextDocumentView(name="summary", origin=f"/{root}/summary")]
+    views += [rrb.Spatial2DView(name=n, origin=f"/{root}/plots/{n}") for n in names]
+    _save(stream, path, rrb.Blueprint(rrb.Horizontal(views[0], rrb.Grid(*views[1:]), column_shares=[1, 3])
+                                      if len(views) > 1 else views[0], collapse_panels=True))
     try:
-        stream.log("report/summary", rr.TextDocument(table_text, media_type=rr.MediaType.TEXT), static=True)
+        stream.log(f"{root}/summary", rr.TextDocument(
+            table_text, media_type=rr.MediaType.MARKDOWN if markdown else rr.MediaType.TEXT), static=True)
         for n in names:
-            stream.log(f"report/plots/{n}", rr.EncodedImage(contents=pngs[n], media_type="image/png"), static=True)
+            stream.log(f"{root}/plots/{n}", rr.EncodedImage(contents=pngs[n], media_type="image/png"), static=True)
     finally:
         stream.flush()
         stream.disconnect()
