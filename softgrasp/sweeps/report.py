@@ -1,18 +1,21 @@
 """``python -m softgrasp report <sweep folder>``: the sweep's table, grouped summary and plots.
 
 Rebuilds ``summary.parquet`` / ``summary.csv`` from the job folders, prints the mean
-and spread (std) of the main outcomes per swept key, writes the plots the swept keys
-allow into the sweep folder and logs them, with the summary text, to ``report.rrd``:
+and spread (std) of the main outcomes per swept key and what the grasps did (held, slipped,
+collided: a run whose grasp failed is an ok run, counted apart), writes the plots the swept
+keys allow into the sweep folder and logs them, with the summary text, to ``report.rrd``:
 
     iou_hausdorff_vs_n.png   IoU and Hausdorff distance vs n, one line per object and noise
-    j_regret_vs_k2.png       J-regret vs k2, per object (and noise)
-    grasp_theta_vs_k2.png    the chosen grasp angle vs k2, per object (and noise)
-    success_vs_k2.png        the success rate vs k2 (runs whose execute ran physics), per
-                             object (and friction)
+                             (mean ± std over the runs that share a point: seeds, other keys)
+    j_regret_vs_k2.png       J-regret vs k2, per object (and noise), mean ± std
+    grasp_theta_vs_k2.png    the chosen grasp angle vs k2: every run a point, one series per
+                             object (and noise) and contact kind; never a mean (two grasps of one
+                             kind, 22.5° and 67.5°, do not average to a grasp)
+    success_vs_k2.png        the rate of held grasps vs k2 (runs whose execute ran physics), one
+                             panel per object (a series per friction / noise), each point "held/runs"
 
-Each point is the mean over the runs that share it (seeds, other keys), the error bar
-their standard deviation.  Bad input (no such folder, empty, not a sweep, no finished
-run) is one line on stderr and exit 2.
+Each plot's title names the sweep and what its runs share.  Bad input (no such folder,
+empty, not a sweep, no finished run) is one line on stderr and exit 2.
 """
 
 from __future__ import annotations
@@ -25,16 +28,27 @@ import numpy as np
 import pandas as pd
 
 from softgrasp.errors import InputError, SoftgraspError
-from softgrasp.sweeps.summary import MISSING, NOT_STARTED, OK, collect, status_counts, swept_keys, write_summary
+from softgrasp.sweeps.summary import (COLLIDED, HELD, MISSING, NOT_STARTED, OK, SLIPPED, collect, grasp_counts,
+                                      grasp_outcome, status_counts, swept_keys, write_summary)
 
-__all__ = ["main", "build_report", "PLOT_NAMES"]
+__all__ = ["main", "build_report", "make_plots", "make_figures", "theta_series", "success_series", "contact_kind",
+           "sweep_identity", "grasp_line", "PLOT_NAMES"]
 
 USAGE = "usage: softgrasp report <sweep folder>   (the folder of a --multirun: multirun.yaml and one folder per job)"
+HELP = USAGE + """
+
+Rebuilds the sweep's summary.parquet / summary.csv, prints the mean ± std of the outcomes per
+swept key and what the grasps did (held / slipped / collided: counted apart from failed runs),
+writes iou_hausdorff_vs_n.png, j_regret_vs_k2.png, grasp_theta_vs_k2.png, success_vs_k2.png
+(those the swept keys allow) and report.rrd into the sweep folder.
+
+Exit status: 0 done; 2 bad input (no such folder, not a sweep, no finished run), on stderr."""
 PLOT_NAMES = ("iou_hausdorff_vs_n", "j_regret_vs_k2", "grasp_theta_vs_k2", "success_vs_k2")
-# (column, header, format) of the grouped summary, when the column is in the table
+# (column, header, format) of the grouped summary, when the column is in the table; no mean of the grasp
+# angle θ: the runs of one group may hold different grasps (22.5° and 67.5° are two, not a 45° one)
 _OUTCOMES = (("metrics.iou", "IoU", ".4f"), ("metrics.hausdorff_mm", "Hausdorff mm", ".3g"),
              ("metrics.J_regret", "J-regret", ".3g"), ("metrics.grasp_theta_error_deg", "θ error °", ".3g"),
-             ("grasp.theta_deg", "θ °", ".4g"), ("execute.success", "success", ".2f"),
+             ("execute.success", "success", ".2f"),
              ("timings_ms.total", "time s", ".3g"))
 
 
@@ -64,10 +78,31 @@ def _value(v) -> np.ndarray:
     return _num(v)
 
 
+def _grasp_outcomes(rows: pd.DataFrame) -> list[str]:
+    """Each row's grasp outcome (summary.grasp_outcome: held, slipped, collided, not executed)."""
+    cols = [c for c in rows.columns if c.startswith("execute.")]
+    return [grasp_outcome({c[len("execute."):]: r[c] for c in cols}) for _, r in rows.iterrows()]
+
+
+def grasp_line(df: pd.DataFrame) -> str:
+    """What the grasps of the ok runs did, in one line: a grasp that failed is an ok run, counted here."""
+    c = grasp_counts(df)
+    if not c:
+        return "grasps: none (no run ended ok)"
+    failed = c.get(SLIPPED, 0) + c.get(COLLIDED, 0)
+    executed = sum(n for k, n in c.items() if k != "not executed")
+    words = ", ".join(f"{n} {k}" for k, n in c.items())
+    if not executed:
+        return f"grasps: {words} (dry runs: planned and checked only)"
+    return f"grasps: {words}; {failed} of the {executed} executed with physics failed"
+
+
 def grouped_summary(df: pd.DataFrame) -> str:
-    """Per swept key: runs, ok, and mean ± std of the outcomes over the ok runs, as text."""
+    """Per swept key: runs, ok, the grasps held and failed (where any run executed with physics),
+    and mean ± std of the outcomes over the ok runs, as text."""
     ok = df[df["status"] == OK]
     cols = _outcome_columns(ok)
+    physics = any(o != "not executed" for o in _grasp_outcomes(ok))
     keys = swept_keys(df)
     blocks = []
     for key in [None, *keys]:
@@ -81,6 +116,10 @@ def grouped_summary(df: pd.DataFrame) -> str:
         for val, g in groups:
             gok = g[g["status"] == OK]
             row = {key or "runs of": val, "runs": len(g), "ok": len(gok)}
+            if physics:
+                outs = _grasp_outcomes(gok)
+                row["held"] = outs.count(HELD)
+                row["grasp failed"] = outs.count(SLIPPED) + outs.count(COLLIDED)
             for c, head, fmt in cols:
                 row[head] = _mean_std(_value(gok[c]), fmt) if c != "timings_ms.total" else \
                     _mean_std(_num(gok[c]) / 1e3, fmt)
@@ -93,6 +132,11 @@ def grouped_summary(df: pd.DataFrame) -> str:
 
 
 # ------------------------------------------------------------------------------ plots
+_K2_LABEL = "k2 [1/deg] (weight of α in J)"
+_MARKERS = {"edge-edge": "s", "edge-vertex": "^", "vertex-vertex": "D"}
+_IDENTITY_KEYS = ("object", "noise", "n", "k1", "k2", "execute", "execute.friction", "pipeline", "scan", "segment")
+
+
 def _series(ok: pd.DataFrame, x: str, y: str, by: list[str]):
     """[(label, xs, mean, std, raw x, raw y)] of y against x, one series per combination of ``by``."""
     by = [b for b in by if b in ok.columns and ok[b].notna().any()]
@@ -111,21 +155,22 @@ def _varies(ok: pd.DataFrame, col: str) -> bool:
     return col in ok.columns and len(set(_num(ok[col])[np.isfinite(_num(ok[col]))])) > 1
 
 
-def _draw(ax, series, xlabel: str, ylabel: str, by: list[str], logx: bool, runs: bool = False,
-          legend: bool = True) -> None:
-    """Mean ± std per x; with ``runs`` the individual runs as faint dots and the mean as a line."""
+def _legend(ax, title: str = "") -> None:
+    if ax.get_legend_handles_labels()[1]:
+        ax.legend(title=title or None, fontsize=7, title_fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                  borderaxespad=0.0)
+
+
+def _draw(ax, series, xlabel: str, ylabel: str, by: list[str], logx: bool, legend: bool = True) -> None:
+    """Mean ± std per x, one line per series."""
     for label, xs, m, s, rx, ry in series:
-        if runs:
-            (line,) = ax.plot(xs, m, marker="o", ms=4, lw=1.2, label=label or None)
-            ax.plot(rx, ry, ".", color=line.get_color(), alpha=0.35, ms=5)
-        else:
-            ax.errorbar(xs, m, yerr=s, marker="o", ms=4, capsize=3, lw=1.2, label=label or None)
+        ax.errorbar(xs, m, yerr=s, marker="o", ms=4, capsize=3, lw=1.2, label=label or None)
     if logx:
         ax.set_xscale("log")
     ax.set(xlabel=xlabel, ylabel=ylabel)
     ax.grid(alpha=0.3)
-    if legend and any(lbl for lbl, *_ in series):
-        ax.legend(title=" / ".join(by), fontsize=7, title_fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    if legend:
+        _legend(ax, " / ".join(by))
 
 
 def _logx(xs: np.ndarray) -> bool:
@@ -133,17 +178,140 @@ def _logx(xs: np.ndarray) -> bool:
     return bool(len(xs) and xs.min() > 0 and xs.max() / xs.min() >= 10)
 
 
-def make_plots(df: pd.DataFrame) -> tuple[dict[str, bytes], list[str]]:
-    """({name: PNG bytes}, [why a plot was left out]) of the plots the sweep's swept keys allow."""
+def contact_kind(kinds) -> str:
+    """A run's contact kinds as one name, c1 and c2 in either order: ``edge-vertex`` for ``vertex-edge``."""
+    if not isinstance(kinds, str) or not kinds:
+        return "unknown"
+    return "-".join(sorted(kinds.split("-")))
+
+
+def sweep_identity(df: pd.DataFrame, name: str | None = None) -> str:
+    """The sweep in a few words: its name, how many runs, what every run shares."""
+    fixed = []
+    for k in _IDENTITY_KEYS:
+        if k in df.columns:
+            v = df[k].dropna().astype(str).unique()
+            if len(v) == 1:
+                fixed.append(f"{k}={v[0]}")
+    head = f"sweep {name}: " if name else ""
+    return head + f"{len(df)} runs" + (f", all {', '.join(fixed)}" if fixed else "")
+
+
+def _title(ax_or_fig, what: str, ident: str) -> None:
+    (ax_or_fig.suptitle if hasattr(ax_or_fig, "suptitle") else ax_or_fig.set_title)(f"{what}\n{ident}", fontsize=8)
+
+
+def _offsets(n: int, logx: bool, xs: np.ndarray) -> np.ndarray:
+    """Small x offsets that keep n series at one x apart (multiplicative on a log axis)."""
+    if n <= 1:
+        return np.ones(1) if logx else np.zeros(1)
+    u = np.unique(xs[np.isfinite(xs)])
+    if logx:
+        step = np.min(np.diff(np.log10(u))) if len(u) > 1 else 1.0
+        return 10 ** (np.linspace(-0.12, 0.12, n) * step)
+    step = np.min(np.diff(u)) if len(u) > 1 else 1.0
+    return np.linspace(-0.12, 0.12, n) * step
+
+
+def theta_series(ok: pd.DataFrame, by: list[str]) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """[(group label, contact kind, k2 of each run, θ of each run)]: one series per object (and noise)
+    and contact kind, every run its own point."""
+    by = [b for b in by if b in ok.columns and ok[b].notna().any()]
+    kinds = (ok["grasp.contact_kinds"] if "grasp.contact_kinds" in ok.columns
+             else pd.Series(["unknown"] * len(ok), index=ok.index)).map(contact_kind)
+    d = pd.DataFrame({"x": _num(ok["k2"]), "y": _num(ok["grasp.theta_deg"]), "kind": kinds.to_numpy(),
+                      "group": ok[by].astype(str).agg(" / ".join, axis=1).to_numpy() if by else ""})
+    d = d[np.isfinite(d["x"]) & np.isfinite(d["y"])]
+    return [(str(gname), str(kind), g["x"].to_numpy(float), g["y"].to_numpy(float))
+            for (gname, kind), g in d.groupby(["group", "kind"], sort=True)]
+
+
+def _theta_figure(plt, ok: pd.DataFrame, by: list[str], logx: bool, ident: str):
+    series = theta_series(ok, by)
+    groups = sorted({g for g, *_ in series})
+    colors = {g: f"C{i % 10}" for i, g in enumerate(groups)}
+    off = _offsets(len(series), logx, _num(ok["k2"]))
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    for i, (group, kind, x, y) in enumerate(series):
+        xs = x * off[i] if logx else x + off[i]
+        label = " / ".join(s for s in (group, kind) if s)
+        ax.plot(xs, y, _MARKERS.get(kind, "o"), color=colors[group], ms=6, mfc="none" if kind == "edge-edge" else None,
+                mew=1.3, ls="none", alpha=0.85, label=label)
+        pts, count = np.unique(np.round(np.stack([xs, y], 1), 6), axis=0, return_counts=True)
+        for (px, py), c in zip(pts, count):  # runs that fall on one point: how many
+            if c > 1:
+                ax.annotate(f"×{c}", (px, py), textcoords="offset points", xytext=(4, 3), fontsize=6,
+                            color=colors[group])
+    if logx:
+        ax.set_xscale("log")
+    ax.set(xlabel=_K2_LABEL, ylabel="grasp angle θ [deg, CCW from +x]", ylim=(-5, 185))
+    ax.set_yticks(np.arange(0, 181, 30))
+    ax.grid(alpha=0.3)
+    _legend(ax, " / ".join([*[b for b in by if b in ok.columns], "contact kind"]))
+    _title(ax, "chosen grasp angle vs k2: every run a point, by contact kind (no mean)", ident)
+    return fig
+
+
+def success_series(sim: pd.DataFrame, by: list[str]) -> dict[str, list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]]:
+    """{object: [(label, k2, runs held, runs)]}: one panel per object, one series per value of ``by``
+    (friction, noise) within it, labelled by those values (by the object when ``by`` is empty)."""
+    obj = sim["object"].astype(str) if "object" in sim.columns else pd.Series(["?"] * len(sim), index=sim.index)
+    by = [b for b in by if b in sim.columns and sim[b].notna().any()]
+    d = pd.DataFrame({"object": obj.to_numpy(), "x": _num(sim["k2"]),
+                      "held": [o == HELD for o in _grasp_outcomes(sim)],
+                      "series": sim[by].astype(str).agg(" / ".join, axis=1).to_numpy() if by else ""})
+    d = d[np.isfinite(d["x"])]
+    out: dict = {}
+    for o, g in d.groupby("object", sort=True):
+        for lbl, h in g.groupby("series", sort=True):
+            a = h.groupby("x")["held"].agg(["sum", "count"]).sort_index()
+            label = ", ".join(f"{b}={v}" for b, v in zip(by, str(lbl).split(" / "))) if by else str(o)
+            out.setdefault(str(o), []).append((label, a.index.to_numpy(float), a["sum"].to_numpy(int),
+                                               a["count"].to_numpy(int)))
+    return out
+
+
+def _success_figure(plt, sim: pd.DataFrame, by: list[str], logx: bool, ident: str):
+    panels = success_series(sim, by)
+    cols = 2 if len(panels) == 4 else min(len(panels), 3)
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols + (1.8 if by else 0.4), 3.0 * rows + 0.6), sharey=True,
+                             squeeze=False)
+    axes = axes.ravel()
+    for ax in axes[len(panels):]:
+        ax.set_visible(False)
+    for j, (ax, (obj, series)) in enumerate(zip(axes, panels.items())):
+        for i, (label, x, held, runs) in enumerate(series):
+            (line,) = ax.plot(x, held / runs, marker="os^Dv"[i % 5], ms=5, lw=1.2, label=label,
+                              color=f"C{(i if by else j) % 10}")
+            for xi, h, n in zip(x, held, runs):
+                ax.annotate(f"{h}/{n}", (xi, h / n), textcoords="offset points", xytext=(0, 6), ha="center",
+                            fontsize=6, color=line.get_color())
+        if logx:
+            ax.set_xscale("log")
+        ax.set(xlabel=_K2_LABEL, ylim=(-0.08, 1.15))
+        if j % cols == 0:
+            ax.set_ylabel("held (lift and hold)\n[fraction of runs]")
+        ax.set_title(obj, fontsize=8)
+        ax.grid(alpha=0.3)
+        if by and j == cols - 1 or by and len(panels) < cols and j == len(panels) - 1:
+            _legend(ax, "")  # the series are the same in every panel: one legend, beside the top row
+    _title(fig, "grasps held vs k2, one panel per object (labels: held / runs executed with physics)", ident)
+    fig.tight_layout()
+    return fig
+
+
+def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[str]]:
+    """({name: matplotlib Figure}, [why a plot was left out]) of the plots the sweep's swept keys allow;
+    ``name``: the sweep's, for the titles."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from softgrasp.viz.plots import figure_png
-
     ok = df[df["status"] == OK]
-    pngs: dict[str, bytes] = {}
+    ident = sweep_identity(df, name)
+    figs: dict = {}
     skipped: list[str] = []
     have = [c for c in ("metrics.iou", "metrics.hausdorff_mm") if c in ok.columns and ok[c].notna().any()]
     if not _varies(ok, "n"):
@@ -151,46 +319,51 @@ def make_plots(df: pd.DataFrame) -> tuple[dict[str, bytes], list[str]]:
     elif not have:
         skipped.append("iou_hausdorff_vs_n: no run knows its truth (metrics.iou)")
     else:
-        fig, axes = plt.subplots(1, len(have), figsize=(5.2 * len(have), 3.6), squeeze=False)
-        labels = {"metrics.iou": "IoU vs truth", "metrics.hausdorff_mm": "Hausdorff vs truth [mm]"}
+        fig, axes = plt.subplots(1, len(have), figsize=(5.2 * len(have) + 1.5, 3.6), squeeze=False)
+        labels = {"metrics.iou": "IoU vs truth [–]", "metrics.hausdorff_mm": "Hausdorff distance vs truth [mm]"}
         ns = np.unique(_num(ok["n"])[np.isfinite(_num(ok["n"]))])
         for i, (ax, col) in enumerate(zip(axes[0], have)):
             series, by = _series(ok, "n", col, ["object", "noise"])
-            _draw(ax, series, "n (views)", labels[col], by, logx=False, legend=i == len(have) - 1)
+            _draw(ax, series, "n [views]", labels[col], by, logx=False, legend=i == len(have) - 1)
             if len(ns) <= 12:
                 ax.set_xticks(ns)
-        fig.suptitle("hull accuracy vs number of views (mean ± std over the other keys)", fontsize=9)
-        pngs["iou_hausdorff_vs_n"] = figure_png(fig)
+        _title(fig, "hull accuracy vs number of views (mean ± std over the other keys)", ident)
+        fig.tight_layout()
+        figs["iou_hausdorff_vs_n"] = fig
 
     k2_varies = _varies(ok, "k2")
     logx = k2_varies and _logx(_num(ok["k2"]))
     by_k2 = ["object", "noise"] if "noise" in swept_keys(df) else ["object"]
-    for name, col, ylab in (("j_regret_vs_k2", "metrics.J_regret", "J-regret (true J: chosen − optimum)"),
-                            ("grasp_theta_vs_k2", "grasp.theta_deg", "grasp angle θ [deg, CCW from +x]")):
+    for plot, col in (("j_regret_vs_k2", "metrics.J_regret"), ("grasp_theta_vs_k2", "grasp.theta_deg")):
         if not k2_varies:
-            skipped.append(f"{name}: k2 takes one value")
+            skipped.append(f"{plot}: k2 takes one value")
         elif col not in ok.columns or not ok[col].notna().any():
-            skipped.append(f"{name}: no run has {col}")
+            skipped.append(f"{plot}: no run has {col}")
+        elif plot == "grasp_theta_vs_k2":
+            figs[plot] = _theta_figure(plt, ok, by_k2, logx, ident)
         else:
-            fig, ax = plt.subplots(figsize=(5.2, 3.6))
+            fig, ax = plt.subplots(figsize=(6.4, 3.8))
             series, by = _series(ok, "k2", col, by_k2)
-            _draw(ax, series, "k2 (weight of α)", ylab, by, logx, runs=name == "grasp_theta_vs_k2")
-            ax.set_title("mean over runs (dots: each run)" if name == "grasp_theta_vs_k2"
-                         else "mean ± std over the other keys", fontsize=9)
-            pngs[name] = figure_png(fig)
+            _draw(ax, series, _K2_LABEL, "J-regret [–] (true J: chosen − optimum)", by, logx)
+            _title(ax, "J-regret vs k2 (mean ± std over the other keys)", ident)
+            figs[plot] = fig
     sim = ok[ok["execute.simulated"].fillna(False).astype(bool)] if "execute.simulated" in ok.columns else ok.iloc[:0]
     if not k2_varies:
         skipped.append("success_vs_k2: k2 takes one value")
     elif not len(sim) or "execute.success" not in sim.columns:
         skipped.append("success_vs_k2: no run executed with physics (execute=mujoco)")
     else:
-        fig, ax = plt.subplots(figsize=(5.2, 3.6))
-        by = ["object"] + [k for k in ("execute.friction", "noise") if k in swept_keys(df)]
-        series, by = _series(sim, "k2", "execute.success", by)
-        _draw(ax, series, "k2 (weight of α)", "success rate (lift and hold)", by, logx)
-        ax.set_ylim(-0.05, 1.05)
-        pngs["success_vs_k2"] = figure_png(fig)
-    return pngs, skipped
+        by = [k for k in ("execute.friction", "noise") if k in swept_keys(df)]
+        figs["success_vs_k2"] = _success_figure(plt, sim, by, logx, ident)
+    return figs, skipped
+
+
+def make_plots(df: pd.DataFrame, name: str | None = None) -> tuple[dict[str, bytes], list[str]]:
+    """({name: PNG bytes}, [why a plot was left out]) of the plots the sweep's swept keys allow."""
+    from softgrasp.viz.plots import figure_png
+
+    figs, skipped = make_figures(df, name)
+    return {k: figure_png(f) for k, f in figs.items()}, skipped
 
 
 # ------------------------------------------------------------------------------ command
@@ -224,9 +397,9 @@ def build_report(sweep_dir: str | Path, out=None, err=None) -> dict:
               + "; the summary covers the finished runs", file=err)
     head = (f"sweep {sweep_dir}: {len(df)} runs: " + ", ".join(f"{n} {s}" for s, n in counts.items())
             + f"; swept: {', '.join(swept_keys(df)) or 'nothing'}")
-    text = head + "\n\n" + grouped_summary(df)
+    text = head + "\n" + grasp_line(df) + "\n\n" + grouped_summary(df)
     print(text, file=out)
-    pngs, skipped = make_plots(df)
+    pngs, skipped = make_plots(df, f"{sweep_dir.parent.name}/{sweep_dir.name}")
     for name in PLOT_NAMES:  # a plot this sweep no longer allows must not linger from an older report
         stale = sweep_dir / f"{name}.png"
         if name not in pngs and stale.is_file():
@@ -246,7 +419,7 @@ def build_report(sweep_dir: str | Path, out=None, err=None) -> dict:
 def main(argv: list[str]) -> int:
     argv = list(argv)
     if argv and argv[0] in ("-h", "--help"):
-        print(USAGE)
+        print(HELP)
         return 0
     if len(argv) != 1:
         print(f"softgrasp: error: {USAGE}", file=sys.stderr)
