@@ -20,6 +20,10 @@ handlers:
     formatter: file
     filename: ${hydra.runtime.output_dir}/run.log
     delay: true
+loggers:
+  hydra.utils:  # logs each import error of a _target_ it then raises: softgrasp says that in one line
+    handlers: [file]
+    propagate: false
 root:
   level: INFO
   handlers: [console, file]
