@@ -54,4 +54,6 @@ def test_outputs(repro):
               "fig17_rect_J_theta.png"):
         assert (out / f).stat().st_size > 1000
     paths, _ = read_entity_paths(out / "reproduce.rrd")
-    assert "/reproduce/fig10_triangle_k2" in paths
+    assert {"/reproduce/summary", "/reproduce/plots/fig10_triangle_k2", "/reproduce/plots/figs12-15_hulls"} <= set(paths)
+    # the figures and the summary only: no run's entities (a stray /segment/mask and /world before)
+    assert all(p.startswith("/reproduce/") or p.startswith("/__") for p in paths), paths

@@ -30,7 +30,7 @@ from omegaconf import OmegaConf  # noqa: E402
 from softgrasp.io.atomic import write_bytes, write_json, write_text  # noqa: E402
 from softgrasp.errors import SoftgraspError  # noqa: E402
 from softgrasp.viz.plots import figure_png  # noqa: E402
-from softgrasp.viz.recording import RunRecorder  # noqa: E402
+from softgrasp.viz.recording import log_report  # noqa: E402
 from softgrasp.stages.grasp_score import PaperCriterion, score_grasp  # noqa: E402
 
 __all__ = ["main", "fig10", "fig10_figure", "switch_k2", "hull_figures", "hull_figure", "rect_curves"]
@@ -272,11 +272,9 @@ def main(argv: list[str] | None = None) -> int:
     nums = {"fig10": f10, "hulls": hulls, "rect": rect}
     write_json(out / "reproduce.json", nums)
     write_text(out / "summary.md", _summary(f10, hulls, rect))
-    rec = RunRecorder(out / "reproduce.rrd", uuid.uuid4().hex)
-    for name, png in {**p1, **p2, **p3}.items():
-        rec.image(f"reproduce/{name}", png)
-    rec.text(_summary(f10, hulls, rect))
-    rec.close()
+    # the figures and the summary alone: no run entities (a run's layout would show empty panels)
+    log_report(out / "reproduce.rrd", {**p1, **p2, **p3}, _summary(f10, hulls, rect), uuid.uuid4().hex,
+               root="reproduce", application_id="softgrasp_reproduce", markdown=True)
     print(_summary(f10, hulls, rect))
     print(f"softgrasp: wrote {out}/summary.md, reproduce.json, reproduce.rrd and the figures")
     return 0
