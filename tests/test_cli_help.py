@@ -15,8 +15,7 @@ import pytest
 
 from softgrasp.__main__ import _COMMANDS, main
 
-# a command under construction is left out until its module exists
-_IN_PROCESS = [c for c in _COMMANDS if c not in ("run", "view")]
+_IN_PROCESS = [c for c in _COMMANDS if c != "run"]
 # what a terminal should never show: RST roles and literals, Hydra's own banner
 _MARKUP = re.compile(r"``|:(mod|func|class|data|meth|attr):`|powered by Hydra")
 

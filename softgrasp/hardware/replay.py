@@ -125,7 +125,8 @@ class ReplayRig(CaptureRig):
     def planned_poses(self, n: int) -> list[Pose]:
         N = len(self.dataset)
         if n > N:  # the run asks for more views than were recorded: replay them all (the result says so)
-            log.warning("replay: n=%d, but %s has %d views: replaying all %d", n, self.dataset.root, N, N)
+            # the run's note says it on screen (capture: "n=... asked, ... available"): run.log keeps the detail
+            log.info("replay: n=%d, but %s has %d views: replaying all %d", n, self.dataset.root, N, N)
             n = N
         self._index = subset_indices(N, int(n))
         if n < N:

@@ -2,12 +2,15 @@
 
 Serves a recording in rerun's web viewer on 127.0.0.1 only (rerun binds every interface unless
 told otherwise), for a machine without a display: open the printed address in a browser on the same
-machine, or forward the two ports over ssh (``ssh -L 9090:127.0.0.1:9090 -L 9877:127.0.0.1:9877
-host``).  The viewer is the rerun-sdk softgrasp pins (its ``rerun`` command), so the recording opens
+machine, or forward the two ports over ssh:
+
+    ssh -L 9090:127.0.0.1:9090 -L 9877:127.0.0.1:9877 <host>
+
+The viewer is the one of the rerun-sdk softgrasp pins (its `rerun` command), so the recording opens
 in the release that wrote it.  Ctrl-C stops it.
 
-A run folder stands for its ``run.rrd`` (a sweep's or report's folder for its ``report.rrd``, the
-reproduce folder for ``reproduce.rrd``).
+A run folder stands for its run.rrd (a sweep's folder for its report.rrd, the reproduce folder for
+reproduce.rrd).
 """
 
 from __future__ import annotations
