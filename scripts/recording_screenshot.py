@@ -92,6 +92,22 @@ class _WebSocket:
                 return msg.get("result", {})
 
 
+def _stop_group(p: subprocess.Popen) -> None:
+    """SIGTERM to the process group ``p`` leads (it and every child), SIGKILL after 10 s."""
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(p.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            p.wait(10)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -114,7 +130,10 @@ def screenshot(rrd: Path, out: Path, chromium: str, size: tuple[int, int] = (160
                fragment: str = "") -> None:
     """Serve ``rrd``, load it in headless Chromium, wait ``wait_s`` seconds, write the PNG ``out``."""
     port, grpc, dbg = _free_port(), _free_port(), _free_port()
-    server = subprocess.Popen(viewer_command(rrd, port, grpc), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # its own process group: `rerun` on PATH is a Python wrapper around the viewer's binary, and
+    # terminating the wrapper alone left the binary serving (and spending a core) after the script
+    server = subprocess.Popen(viewer_command(rrd, port, grpc), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
     profile = tempfile.mkdtemp(prefix="sg_chromium_")
     browser = None
     try:
@@ -124,7 +143,7 @@ def screenshot(rrd: Path, out: Path, chromium: str, size: tuple[int, int] = (160
              "--ignore-gpu-blocklist", "--enable-webgl", f"--window-size={size[0]},{size[1]}",
              f"--remote-debugging-port={dbg}", "--remote-debugging-address=127.0.0.1",
              f"--user-data-dir={profile}", "--no-first-run", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         _wait_http(f"http://127.0.0.1:{dbg}/json/version", 30)
         with urllib.request.urlopen(f"http://127.0.0.1:{dbg}/json/list", timeout=5) as r:
             page = next(t for t in json.load(r) if t.get("type") == "page")
@@ -140,11 +159,7 @@ def screenshot(rrd: Path, out: Path, chromium: str, size: tuple[int, int] = (160
     finally:
         for p in (browser, server):
             if p is not None:
-                p.terminate()
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+                _stop_group(p)
         shutil.rmtree(profile, ignore_errors=True)
 
 

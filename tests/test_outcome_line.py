@@ -179,3 +179,17 @@ def test_a_slipping_grasp_is_named_and_the_run_still_ends_0(tmp_path):
     assert "\r" not in p.stderr + p.stdout
     logs = [f for f in run.iterdir() if f.suffix == ".log"]
     assert all(f.stat().st_size > 0 for f in logs) and not (run / "__main__.log").exists()
+
+
+@pytest.mark.slow
+def test_a_replay_of_fewer_views_than_asked_says_so_once(tmp_path):
+    """The default n=36 on an 8-view dataset: one note on screen (it was a Hydra-format WARNING and
+    a note), the replay's detail in run.log."""
+    p = subprocess.run(RUN + ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun",
+                              "recording.enabled=false", "recording.plots=false", f"hydra.run.dir={tmp_path}/r"],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    screen = p.stdout + p.stderr
+    assert screen.count("n=36 asked, 8 views available") == 1, screen
+    assert "replaying all 8" not in screen
+    assert "replaying all 8" in (tmp_path / "r" / "run.log").read_text()

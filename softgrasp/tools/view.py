@@ -16,6 +16,7 @@ reproduce.rrd).
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -56,9 +57,23 @@ def viewer_url(port: int, grpc_port: int) -> str:
     return f"http://127.0.0.1:{port}/?url=" + quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
 
 
+def _viewer_binary() -> str:
+    """The viewer that came with the pinned rerun-sdk: rerun_cli's binary itself (the ``rerun`` on PATH
+    is a wrapper that runs it as a child, which outlives the wrapper when that is killed), else PATH's."""
+    try:
+        import rerun_cli
+
+        exe = Path(rerun_cli.__file__).with_name("rerun")
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return str(exe)
+    except ImportError:  # pragma: no cover - rerun-sdk without its CLI package
+        pass
+    return shutil.which("rerun") or "rerun"
+
+
 def viewer_command(rrd: Path, port: int, grpc_port: int) -> list[str]:
     """The ``rerun`` command line serving ``rrd`` on 127.0.0.1."""
-    exe = shutil.which("rerun") or "rerun"
+    exe = _viewer_binary()
     return [exe, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(port), "--port", str(grpc_port),
             str(rrd)]
 
@@ -82,14 +97,16 @@ def main(argv: list[str] | None = None) -> int:
         print(url)
         print(" ".join(cmd))
         return 0
-    if shutil.which(cmd[0]) is None:
+    if shutil.which(cmd[0]) is None and not Path(cmd[0]).is_file():
         print("softgrasp view: error: the `rerun` command is not on PATH (it comes with rerun-sdk: is the "
               "environment softgrasp was installed in active?)", file=sys.stderr)
         return 2
     print(f"softgrasp: serving {rrd} on 127.0.0.1; open {url}  (Ctrl-C stops)", flush=True)
-    try:
-        return subprocess.call(cmd, stdout=subprocess.DEVNULL)
-    except KeyboardInterrupt:
+    if os.name == "posix":  # become the viewer: no child left serving if this process is killed
+        os.execv(cmd[0], cmd)
+    try:  # pragma: no cover - Windows
+        return subprocess.call(cmd)
+    except KeyboardInterrupt:  # pragma: no cover
         return 0
 
 
