@@ -13,7 +13,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from softgrasp.errors import ConfigError
+from softgrasp.errors import ConfigError, StageError
 from softgrasp.objects import SceneObject
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 from softgrasp.stages.cones import Cone, Silhouettes, cone_from_bearings
@@ -171,8 +171,9 @@ class TruthMetrics(RunStage):
     corner_tol_mm: float = 1.0  # a hull vertex within this of a true corner is that corner
 
     def __post_init__(self) -> None:
-        if not np.isfinite(float(self.corner_tol_mm)):
-            raise ConfigError("corner_tol_mm", f"must be finite, got {self.corner_tol_mm}")
+        v = float(self.corner_tol_mm)
+        if not (np.isfinite(v) and v >= 0):
+            raise ConfigError("corner_tol_mm", f"is a distance in mm, finite and >= 0, got {self.corner_tol_mm}")
 
     def __call__(self, x: Any, ctx: RunContext) -> Metrics | None:
         obj = ctx.truth
@@ -182,7 +183,17 @@ class TruthMetrics(RunStage):
         edges = grasp.edges
         hull_poly, tol, crit = edges.hull.polygon, float(self.corner_tol_mm), grasp.criterion
         m = shape_metrics(hull_poly, obj.shape)
-        m.update(grasp_metrics(grasp.choice, obj, float(crit.k1), float(crit.k2), crit, tol))
+        left_out = "the grasp is not compared with the truth's optimum (J_regret, grasp_theta_error_deg left out)"
+        if not obj.shape.contains(shapely.Point(*obj.centroid)):
+            # the criterion's lines pass through the centroid: a concave truth (an L) can have it outside.
+            # The run's own result stands; only this comparison is left out
+            ctx.note(f"metrics: {left_out}: the true cross-section's centroid lies outside it (a concave object), "
+                     "so the criterion's lines through the centroid are not defined on it")
+        else:
+            try:
+                m.update(grasp_metrics(grasp.choice, obj, float(crit.k1), float(crit.k2), crit, tol))
+            except StageError as e:
+                ctx.note(f"metrics: {left_out}: the criterion failed on the true cross-section ({e})")
         m.update(edge_metrics(edges.real_points, obj, tol))
         sil = upstream(x, Silhouettes)
         exact, per_view = None, {}
