@@ -22,7 +22,7 @@ from shapely.geometry.polygon import orient
 
 from softgrasp.errors import ConfigError
 
-__all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "PAPER_OBJECTS"]
+__all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "polygon_corners", "PAPER_OBJECTS"]
 
 PAPER_OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
 _CURVE_SEGMENTS = 2048  # chord error 18 mm * (1 - cos(pi/2048)) = 2e-5 mm
@@ -79,6 +79,25 @@ def _halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = np.stack([e[:, 1], -e[:, 0]], axis=1)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     return n, np.einsum("ij,ij->i", n, poly)
+
+
+#: a polygon vertex whose edges turn by less than this is no corner (a point listed along a straight face)
+COLLINEAR_TURN_DEG = 0.01
+
+
+def polygon_corners(poly: np.ndarray) -> np.ndarray:
+    """(K,) bool: which vertices of a polygon are corners, i.e. all but those where the boundary goes
+    straight on (turns by less than ``COLLINEAR_TURN_DEG``): a vertex listed in the middle of a face
+    is not an edge a finger could hold.
+
+    >>> polygon_corners(np.array([[0, 0], [20, 0], [40, 0], [40, 40], [0, 40]], float)).tolist()
+    [True, False, True, True, True]
+    """
+    p = np.asarray(poly, float)
+    a = p - np.roll(p, 1, axis=0)  # the edge into each vertex
+    b = np.roll(p, -1, axis=0) - p  # the edge out of it
+    turn = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(axis=1))
+    return np.abs(np.rad2deg(turn)) >= COLLINEAR_TURN_DEG
 
 
 def _ccw(poly: np.ndarray) -> np.ndarray:
@@ -165,7 +184,7 @@ def build_object(cfg) -> SceneObject:
             raise ConfigError("object.vertices_mm", f"need a list of [x, y] numbers in mm, got {cfg.vertices_mm}") from None
         _validate_polygon(verts, "object.vertices_mm")
         poly = _ccw(place(verts))
-        corners = np.ones(len(poly), bool)
+        corners = polygon_corners(poly)
         pieces = [ConvexPiece(*_halfplanes(p)) for p in convex_pieces(poly)]
     elif kind in ("circle", "ellipse"):
         if kind == "circle":

@@ -44,3 +44,27 @@ def test_a_concave_truth_keeps_the_run_and_leaves_out_the_grasp_comparison(tmp_p
 def test_a_negative_or_non_finite_corner_tolerance_is_refused(bad):
     with pytest.raises(ConfigError, match="corner_tol_mm"):
         TruthMetrics(corner_tol_mm=bad)
+
+
+def test_a_vertex_listed_along_a_straight_face_is_no_true_corner():
+    from softgrasp.objects import polygon_corners
+
+    sq = np.array([[0, 0], [20, 0], [40, 0], [40, 40], [0, 40]], float)  # (20, 0) lies on the bottom face
+    assert polygon_corners(sq).tolist() == [True, False, True, True, True]
+    # a reflex corner (the L's inner one) and a 179° bend are corners; rounding of a listed point is not
+    assert polygon_corners(np.array(L_SHAPE, float)).all()
+    bent = np.array([[0, 0], [20, -20 * np.tan(np.deg2rad(1.0))], [40, 0], [40, 40], [0, 40]])
+    assert polygon_corners(bent)[1]
+    assert not polygon_corners(np.array([[0, 0], [20, 1e-7], [40, 0], [40, 40], [0, 40]]))[1]
+
+
+@pytest.mark.slow
+def test_collinear_truth_vertices_do_not_lower_the_corner_recall(tmp_path):
+    """Issue 14: a rectangle listed with a point on a face counted 5 true corners (recall 0.8 for a
+    right answer)."""
+    ov = ["object=polygon", "object.vertices_mm=[[0,0],[30,0],[60,0],[60,30],[0,30]]", "object.pose.x_mm=7",
+          "object.pose.yaw_deg=20", "n=24", "execute=dryrun", "recording.enabled=false", "recording.plots=false"]
+    res = run_pipeline(compose_cfg(ov), tmp_path, progress=False)
+    m = res["metrics"]
+    assert m["true_corners"] == 4
+    assert m["real_vertices_found"] == 4 and m["edge_recall"] == 1.0 and m["edge_precision"] == 1.0
