@@ -131,7 +131,8 @@ def _task(cfg) -> dict:
         # one line on the console; the traceback goes to the job's run.log
         log.exception("job %s failed: %s: %s", hc.job.num, type(e).__name__, e)
         return {"status": "failed", "error": str(e)}
-    lift = cfg.get("execute", {}).get("lift_mm") if cfg.get("execute") is not None else None
+    ex = cfg.get("execute")
+    lift = None if ex is None else ex.get("lift_mm")
     print(outcome_line(res, None if lift is None else float(lift)))
     for note in res["notes"]:
         print(f"softgrasp: note: {note}")

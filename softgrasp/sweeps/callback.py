@@ -112,7 +112,7 @@ class SummaryCallback(Callback):
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
         global _OUTCOME
         from softgrasp.errors import SoftgraspError
-        from softgrasp.sweeps.summary import HELD, NOT_EXECUTED, OK, collect, grasp_counts, grasp_outcome, \
+        from softgrasp.sweeps.summary import HELD, NOT_EXECUTED, OK, collect, grasp_counts, row_outcomes, \
             status_counts, write_summary
 
         sweep_dir = Path(str(config.hydra.sweep.dir))
@@ -138,9 +138,9 @@ class SummaryCallback(Callback):
             print(f"softgrasp:   job {r['job']}: {r['status']}: {first}")
         if len(bad) > _MAX_LISTED:
             print(f"softgrasp:   ... and {len(bad) - _MAX_LISTED} more (see the table's status and error columns)")
-        cols = [c for c in df.columns if c.startswith("execute.")]
-        dropped = [(r["job"], kind, r.get("execute.reason")) for _, r in df[df["status"] == OK].iterrows()
-                   if (kind := grasp_outcome({c[len("execute."):]: r[c] for c in cols})) not in (HELD, NOT_EXECUTED)]
+        ok = df[df["status"] == OK]
+        dropped = [(r["job"], kind, r.get("execute.reason")) for (_, r), kind in zip(ok.iterrows(), row_outcomes(ok))
+                   if kind not in (HELD, NOT_EXECUTED)]
         for job, kind, reason in dropped[:_MAX_LISTED]:
             print(f"softgrasp:   job {job}: ok, the grasp {kind}" + (f": {reason}" if isinstance(reason, str) else ""))
         if len(dropped) > _MAX_LISTED:

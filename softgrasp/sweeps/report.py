@@ -28,8 +28,8 @@ import numpy as np
 import pandas as pd
 
 from softgrasp.errors import InputError, SoftgraspError
-from softgrasp.sweeps.summary import (COLLIDED, HELD, MISSING, NOT_STARTED, OK, SLIPPED, collect, grasp_counts,
-                                      grasp_outcome, status_counts, swept_keys, write_summary)
+from softgrasp.sweeps.summary import (COLLIDED, HELD, MISSING, NOT_EXECUTED, NOT_STARTED, OK, SLIPPED, collect,
+                                      grasp_counts, row_outcomes, status_counts, swept_keys, write_summary)
 
 __all__ = ["main", "build_report", "make_plots", "make_figures", "theta_series", "success_series", "contact_kind",
            "sweep_identity", "grasp_line", "PLOT_NAMES"]
@@ -78,19 +78,13 @@ def _value(v) -> np.ndarray:
     return _num(v)
 
 
-def _grasp_outcomes(rows: pd.DataFrame) -> list[str]:
-    """Each row's grasp outcome (summary.grasp_outcome: held, slipped, collided, not executed)."""
-    cols = [c for c in rows.columns if c.startswith("execute.")]
-    return [grasp_outcome({c[len("execute."):]: r[c] for c in cols}) for _, r in rows.iterrows()]
-
-
 def grasp_line(df: pd.DataFrame) -> str:
     """What the grasps of the ok runs did, in one line: a grasp that failed is an ok run, counted here."""
     c = grasp_counts(df)
     if not c:
         return "grasps: none (no run ended ok)"
     failed = c.get(SLIPPED, 0) + c.get(COLLIDED, 0)
-    executed = sum(n for k, n in c.items() if k != "not executed")
+    executed = sum(n for k, n in c.items() if k != NOT_EXECUTED)
     words = ", ".join(f"{n} {k}" for k, n in c.items())
     if not executed:
         return f"grasps: {words} (dry runs: planned and checked only)"
@@ -102,7 +96,7 @@ def grouped_summary(df: pd.DataFrame) -> str:
     and mean ± std of the outcomes over the ok runs, as text."""
     ok = df[df["status"] == OK]
     cols = _outcome_columns(ok)
-    physics = any(o != "not executed" for o in _grasp_outcomes(ok))
+    physics = any(o != NOT_EXECUTED for o in row_outcomes(ok))
     keys = swept_keys(df)
     blocks = []
     for key in [None, *keys]:
@@ -117,7 +111,7 @@ def grouped_summary(df: pd.DataFrame) -> str:
             gok = g[g["status"] == OK]
             row = {key or "runs of": val, "runs": len(g), "ok": len(gok)}
             if physics:
-                outs = _grasp_outcomes(gok)
+                outs = row_outcomes(gok)
                 row["held"] = outs.count(HELD)
                 row["grasp failed"] = outs.count(SLIPPED) + outs.count(COLLIDED)
             for c, head, fmt in cols:
@@ -258,7 +252,7 @@ def success_series(sim: pd.DataFrame, by: list[str]) -> dict[str, list[tuple[str
     obj = sim["object"].astype(str) if "object" in sim.columns else pd.Series(["?"] * len(sim), index=sim.index)
     by = [b for b in by if b in sim.columns and sim[b].notna().any()]
     d = pd.DataFrame({"object": obj.to_numpy(), "x": _num(sim["k2"]),
-                      "held": [o == HELD for o in _grasp_outcomes(sim)],
+                      "held": [o == HELD for o in row_outcomes(sim)],
                       "series": sim[by].astype(str).agg(" / ".join, axis=1).to_numpy() if by else ""})
     d = d[np.isfinite(d["x"])]
     out: dict = {}

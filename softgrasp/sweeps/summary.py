@@ -370,12 +370,17 @@ def grasp_outcome(execute) -> str:
     return SLIPPED
 
 
+def row_outcomes(rows: pd.DataFrame) -> list[str]:
+    """:func:`grasp_outcome` of each table row, from its ``execute.*`` columns."""
+    cols = [c for c in rows.columns if c.startswith("execute.")]
+    return [grasp_outcome({c[len("execute."):]: r[c] for c in cols}) for _, r in rows.iterrows()]
+
+
 def grasp_counts(df: pd.DataFrame) -> dict[str, int]:
     """{outcome: number of runs} over the runs that ended ok (a failed run has no grasp), in
     the order held, slipped, collided, not executed; outcomes no run had are left out."""
     ok = df[df["status"] == OK] if "status" in df.columns else df.iloc[0:0]
-    cols = [c for c in df.columns if c.startswith("execute.")]
-    c = Counter(grasp_outcome({k[len("execute."):]: row[k] for k in cols}) for _, row in ok.iterrows())
+    c = Counter(row_outcomes(ok))
     return {k: c[k] for k in (HELD, SLIPPED, COLLIDED, NOT_EXECUTED) if c[k]}
 
 

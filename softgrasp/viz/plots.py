@@ -38,19 +38,18 @@ def figure_png(fig) -> bytes:
 def outcome_words(outcome: dict | None) -> str | None:
     """What the execution did, in a few words: held (lift, slip) / slipped / collided / dry run (the
     words of softgrasp.sweeps.summary.grasp_outcome)."""
+    from softgrasp.sweeps.summary import COLLIDED, NOT_EXECUTED, grasp_outcome
+
     if not outcome:
         return None
-    if not outcome.get("simulated", False):
+    kind = grasp_outcome(outcome)
+    if kind == NOT_EXECUTED:
         return "dry run: plan feasible" if outcome.get("success") else "dry run: plan NOT feasible"
     lift, slip = outcome.get("lift_mm"), outcome.get("slip_mm")
     how = ", ".join(s for s in ((f"lift {lift:.0f} mm" if lift is not None else ""),
                                 (f"slip {slip:.1f} mm" if slip is not None else "")) if s)
     how = f" ({how})" if how else ""
-    if outcome.get("success"):
-        return "held" + how
-    if outcome.get("rejected_for_collision") or outcome.get("collision_on_descent"):
-        return "collided on the approach" + how
-    return "slipped" + how
+    return ("collided on the approach" if kind == COLLIDED else kind) + how
 
 
 @dataclass
