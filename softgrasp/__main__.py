@@ -108,16 +108,25 @@ def _task(cfg) -> dict:
     from softgrasp.errors import SoftgraspError
     from softgrasp.pipeline import run_pipeline
 
+    from softgrasp.sweeps import signals
+
     hc = HydraConfig.get()
     single = hc.mode == RunMode.RUN
     run_dir = Path(hc.runtime.output_dir)
     log = logging.getLogger("softgrasp")
+    if not signals.installed():  # a job process of its own (a submitit task): SIGTERM cuts the run too
+        signals.install("worker")
     try:
         res = run_pipeline(cfg, run_dir, progress=single)  # a bar only on a terminal (run_pipeline)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM (signals.Terminated)
         # result.json already says "interrupted" and run.rrd holds what was logged
-        print(f"softgrasp: interrupted; {run_dir / 'result.json'} records it", file=sys.stderr)
-        raise SystemExit(130) from None
+        if signals.role() != "main":  # a worker: the launcher gets its result; the sweep's summary lists it
+            log.warning("job %s: %s; %s records it", hc.job.num, signals.reason(e), run_dir / "result.json")
+            return {"status": "interrupted"}
+        print(f"softgrasp: {signals.reason(e)}; {run_dir / 'result.json'} records it", file=sys.stderr)
+        if single:
+            raise SystemExit(signals.exit_code(e)) from None
+        raise  # the basic launcher's sweep stops here: _run writes its summary
     except SoftgraspError as e:
         if single:
             print(f"softgrasp: error: {e}", file=sys.stderr)
@@ -137,6 +146,8 @@ def _task(cfg) -> dict:
     for note in res["notes"]:
         print(f"softgrasp: note: {note}")
     print(f"softgrasp: wrote {run_dir / 'result.json'} and {run_dir / 'run.rrd'}")
+    if signals.role() == "main":
+        signals.raise_pending()  # a signal while result.json was written: stop now (a worker's skips its next job)
     return {"status": res["status"]}
 
 
@@ -288,11 +299,21 @@ def _run(argv: list[str]) -> int:
         return 0
     _precheck(argv)
     from softgrasp.sweeps import callback as sweep_callback
+    from softgrasp.sweeps import signals
 
     app = hydra.main(version_base="1.3", config_path=config_dir(), config_name="config")(_task)
     sys.argv = ["softgrasp run", *argv]
     sweep_callback.reset()
-    app()
+    before = signals.install("main")  # SIGTERM ends a run as Ctrl-C does: result.json says interrupted
+    try:
+        app()
+    except KeyboardInterrupt as e:  # a sweep cut in this process (the basic launcher, or a second Ctrl-C)
+        sweep_callback.summarise_interrupted(e)
+        return signals.exit_code(e)
+    finally:
+        signals.restore(before)  # main() called from Python (tests) gets its own handlers back
+    if signals.seen() is not None:  # the cores launcher's sweep ended early, its summary written
+        return signals.exit_code(signals.seen())
     outcome = sweep_callback.last_outcome()  # set by the callback at the end of a multirun
     if outcome is not None and (outcome.all_failed or outcome.error):
         return 1

@@ -20,6 +20,7 @@ from softgrasp.stages.base import RunContext, View
 from softgrasp.stages.build import build_pipeline
 from softgrasp.stages.capture import Views
 from softgrasp.stages.cones import Silhouettes
+from softgrasp.sweeps import signals
 from softgrasp.viz import plots
 from softgrasp.viz.recording import RERUN_VERSION, RunRecorder, log_result
 
@@ -29,43 +30,46 @@ __all__ = ["run_pipeline", "build_camera"]
 def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
     """Run the stages of ``cfg`` (a composed config); write run_dir/{result.json, run.rrd, plots/}.
 
-    Returns what result.json holds.  A SoftgraspError or an interruption is recorded in
-    result.json (``status`` failed / interrupted) and then re-raised; so is a bug.
+    Returns what result.json holds.  A SoftgraspError or an interruption (Ctrl-C, or SIGTERM where
+    :mod:`softgrasp.sweeps.signals` handles it) is recorded in result.json (``status`` failed /
+    interrupted) and then re-raised; so is a bug.
     ``progress`` shows a bar over the views only when stderr is a terminal: captured or
     redirected, a bar is kilobytes of ``\\r`` frames and no information.
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     res, rec, ctx = RunResult(RERUN_VERSION), None, None
-    try:
-        validate(cfg)
-        ctx = RunContext(camera=None, z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
-                         capture=cfg.capture, progress=bool(progress) and _is_terminal(sys.stderr))
-        res.identify(cfg, ctx)
-        rec = RunRecorder(run_dir / "run.rrd", res.run_id, enabled=bool(cfg.recording.enabled),
-                          images=bool(cfg.recording.images))
-        with res.timed("setup"):
-            ctx.camera = build_camera(cfg)
-            stages = build_pipeline(cfg, ctx)
-        x = None
-        for step in stages:
-            x = _per_view(step, x, ctx, res, rec) if isinstance(step, list) else _once(step, x, ctx, res, rec)
-        if cfg.recording.plots:
-            with res.timed("plots"):
-                for name, png in plots.plot_run(run_dir / "plots", x, ctx).items():
-                    rec.image(f"plots/{name}", png)
-        res.finish("ok")
-    except BaseException as e:  # a SoftgraspError is the user's to fix; anything else is a bug: both recorded
-        if getattr(e, "partial_result", None) is not None:  # what the failing stage had done
-            res.add_partial(e.partial_result, ctx)
-        interrupted = isinstance(e, KeyboardInterrupt)
-        res.finish("interrupted" if interrupted else "failed", e, "interrupted by the user" if interrupted else None)
-        raise
-    finally:
-        if rec is not None:
-            with res.timed("recording"):
-                rec.close()
-        res.write(run_dir)
+    with signals.in_run():  # SIGINT / SIGTERM raise only among the stages: never while result.json is written
+        try:
+            with signals.catching():
+                validate(cfg)
+                ctx = RunContext(camera=None, z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
+                                 capture=cfg.capture, progress=bool(progress) and _is_terminal(sys.stderr))
+                res.identify(cfg, ctx)
+                rec = RunRecorder(run_dir / "run.rrd", res.run_id, enabled=bool(cfg.recording.enabled),
+                                  images=bool(cfg.recording.images))
+                with res.timed("setup"):
+                    ctx.camera = build_camera(cfg)
+                    stages = build_pipeline(cfg, ctx)
+                x = None
+                for step in stages:
+                    x = _per_view(step, x, ctx, res, rec) if isinstance(step, list) else _once(step, x, ctx, res, rec)
+                if cfg.recording.plots:
+                    with res.timed("plots"):
+                        for name, png in plots.plot_run(run_dir / "plots", x, ctx).items():
+                            rec.image(f"plots/{name}", png)
+            res.finish("ok")
+        except BaseException as e:  # a SoftgraspError is the user's to fix; anything else is a bug: both recorded
+            if getattr(e, "partial_result", None) is not None:  # what the failing stage had done
+                res.add_partial(e.partial_result, ctx)
+            interrupted = isinstance(e, KeyboardInterrupt)  # SIGINT, or SIGTERM as signals.Terminated
+            res.finish("interrupted" if interrupted else "failed", e, signals.reason(e) if interrupted else None)
+            raise
+        finally:
+            if rec is not None:
+                with res.timed("recording"):
+                    rec.close()
+            res.write(run_dir)
     return res.data
 
 

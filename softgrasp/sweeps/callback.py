@@ -29,7 +29,7 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
-__all__ = ["SummaryCallback", "SweepOutcome", "last_outcome", "reset"]
+__all__ = ["SummaryCallback", "SweepOutcome", "last_outcome", "reset", "summarise", "summarise_interrupted"]
 
 log = logging.getLogger("softgrasp")
 _MAX_LISTED = 5
@@ -68,8 +68,8 @@ def last_outcome() -> SweepOutcome | None:
 
 
 def reset() -> None:
-    global _OUTCOME
-    _OUTCOME = None
+    global _OUTCOME, _SWEEP_DIR
+    _OUTCOME = _SWEEP_DIR = None
 
 
 def _is_multirun() -> bool:
@@ -109,42 +109,81 @@ class SummaryCallback(Callback):
             log.warning("could not write worker.json: %s", e)
 
     # ------------------------------------------------------------ in the launching process
-    def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
-        global _OUTCOME
-        from softgrasp.errors import SoftgraspError
-        from softgrasp.sweeps.summary import HELD, NOT_EXECUTED, OK, collect, grasp_counts, row_outcomes, \
-            status_counts, write_summary
+    def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
+        global _SWEEP_DIR
+        from softgrasp.sweeps.launcher import use_for_joblib
 
-        sweep_dir = Path(str(config.hydra.sweep.dir))
-        if not sweep_dir.is_absolute():
-            sweep_dir = Path.cwd() / sweep_dir
-        try:
-            df = collect(sweep_dir)
-            pq, _ = write_summary(sweep_dir, df)
-        except (SoftgraspError, OSError, ValueError) as e:
-            _OUTCOME = SweepOutcome(str(sweep_dir), error=str(e))
-            print(f"softgrasp: error: cannot write the sweep's summary: {e}", file=sys.stderr)
-            return
-        _OUTCOME = out = SweepOutcome(str(sweep_dir), status_counts(df), grasp_counts(df), summary=str(pq))
-        bad = df[df["status"] != OK]
-        other = {s: n for s, n in out.counts.items() if s not in (OK, "failed")}
-        detail = f" ({', '.join(f'{n} {s}' for s, n in other.items())})" if other else ""
-        grasps = f"; grasps: {', '.join(f'{n} {k}' for k, n in out.grasps.items())}" if out.grasps else ""
-        print(f"softgrasp: sweep of {out.n_runs} runs: {out.n_ok} ok, {len(bad)} failed{detail}{grasps}; "
-              f"table: {pq} (and summary.csv)")
-        for _, r in bad.head(_MAX_LISTED).iterrows():
-            err = r["error"] if isinstance(r["error"], str) else ""
-            first = err.strip().splitlines()[0] if err.strip() else ""
-            print(f"softgrasp:   job {r['job']}: {r['status']}: {first}")
-        if len(bad) > _MAX_LISTED:
-            print(f"softgrasp:   ... and {len(bad) - _MAX_LISTED} more (see the table's status and error columns)")
-        ok = df[df["status"] == OK]
-        dropped = [(r["job"], kind, r.get("execute.reason")) for (_, r), kind in zip(ok.iterrows(), row_outcomes(ok))
-                   if kind not in (HELD, NOT_EXECUTED)]
-        for job, kind, reason in dropped[:_MAX_LISTED]:
-            print(f"softgrasp:   job {job}: ok, the grasp {kind}" + (f": {reason}" if isinstance(reason, str) else ""))
-        if len(dropped) > _MAX_LISTED:
-            print(f"softgrasp:   ... and {len(dropped) - _MAX_LISTED} more grasps not held "
-                  "(see the table's execute.success and execute.reason columns)")
-        if out.all_failed:
-            print(f"softgrasp: error: every run of the sweep failed ({len(bad)} of {out.n_runs})", file=sys.stderr)
+        _SWEEP_DIR = _sweep_dir(config)
+        use_for_joblib(config)  # Ctrl-C / SIGTERM then stop a joblib sweep cleanly (sweeps/launcher.py)
+
+    def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+        summarise(_sweep_dir(config))
+
+
+def _sweep_dir(config: Any) -> Path:
+    sweep_dir = Path(str(config.hydra.sweep.dir))
+    return sweep_dir if sweep_dir.is_absolute() else Path.cwd() / sweep_dir
+
+
+_SWEEP_DIR: Path | None = None  # the sweep this process launches (on_multirun_start)
+
+
+def summarise_interrupted(e: BaseException) -> None:
+    """The summary of a sweep a signal cut in the launching process (the basic launcher runs its jobs
+    there; a second Ctrl-C stops the cores launcher's wait): what ran, what was cut, what never began."""
+    from softgrasp.sweeps import signals
+
+    if _SWEEP_DIR is None:  # a single run, or a sweep stopped before its first job
+        return
+    print(f"softgrasp: the sweep was {signals.reason(e)}", file=sys.stderr)
+    summarise(_SWEEP_DIR)
+
+
+def _job_name(r) -> str:
+    if isinstance(r["job"], str):
+        return f"job {r['job']}"
+    return "a job" if r.get("job_num") is None or r["job_num"] != r["job_num"] else f"job #{int(r['job_num'])}"
+
+
+def summarise(sweep_dir: Path) -> SweepOutcome:
+    """Write the sweep's summary.parquet / summary.csv and print its line: runs per status, the grasps
+    of the ok runs, and the jobs that did not end ok (failed, interrupted, not started ...)."""
+    global _OUTCOME
+    from softgrasp.errors import SoftgraspError
+    from softgrasp.sweeps.summary import HELD, NOT_EXECUTED, OK, collect, grasp_counts, row_outcomes, \
+        status_counts, write_summary
+
+    try:
+        df = collect(sweep_dir)
+        pq, _ = write_summary(sweep_dir, df)
+    except (SoftgraspError, OSError, ValueError) as e:
+        _OUTCOME = SweepOutcome(str(sweep_dir), error=str(e))
+        print(f"softgrasp: error: cannot write the sweep's summary: {e}", file=sys.stderr)
+        return _OUTCOME
+    for problem in df.attrs.get("problems", []):
+        print(f"softgrasp: warning: {problem}", file=sys.stderr)
+    _OUTCOME = out = SweepOutcome(str(sweep_dir), status_counts(df), grasp_counts(df), summary=str(pq))
+    bad = df[df["status"] != OK]
+    # failed runs, then each other status by name: an interrupted or unstarted run is not a failed one
+    other = "".join(f", {n} {s.replace('_', ' ')}" for s, n in out.counts.items() if s not in (OK, "failed"))
+    grasps = f"; grasps: {', '.join(f'{n} {k}' for k, n in out.grasps.items())}" if out.grasps else ""
+    print(f"softgrasp: sweep of {out.n_runs} runs: {out.n_ok} ok, {out.counts.get('failed', 0)} failed{other}"
+          f"{grasps}; table: {pq} (and summary.csv)")
+    for _, r in bad.head(_MAX_LISTED).iterrows():
+        err = r["error"] if isinstance(r["error"], str) else ""
+        first = err.strip().splitlines()[0] if err.strip() else ""
+        print(f"softgrasp:   {_job_name(r)}: {r['status']}: {first}")
+    if len(bad) > _MAX_LISTED:
+        print(f"softgrasp:   ... and {len(bad) - _MAX_LISTED} more (see the table's status and error columns)")
+    ok = df[df["status"] == OK]
+    dropped = [(r["job"], kind, r.get("execute.reason")) for (_, r), kind in zip(ok.iterrows(), row_outcomes(ok))
+               if kind not in (HELD, NOT_EXECUTED)]
+    for job, kind, reason in dropped[:_MAX_LISTED]:
+        print(f"softgrasp:   job {job}: ok, the grasp {kind}" + (f": {reason}" if isinstance(reason, str) else ""))
+    if len(dropped) > _MAX_LISTED:
+        print(f"softgrasp:   ... and {len(dropped) - _MAX_LISTED} more grasps not held "
+              "(see the table's execute.success and execute.reason columns)")
+    cut = out.counts.get("interrupted", 0) + out.counts.get("not_started", 0)
+    if out.all_failed and not cut:  # a sweep stopped by a signal has failed nothing: its exit code says why
+        print(f"softgrasp: error: every run of the sweep failed ({len(bad)} of {out.n_runs})", file=sys.stderr)
+    return out

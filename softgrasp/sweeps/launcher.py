@@ -1,0 +1,105 @@
+"""The joblib launcher (``hydra/launcher=cores``, or ``joblib``), stopped cleanly by Ctrl-C or SIGTERM.
+
+The plugin's own launch, on a signal, lets joblib kill its loky workers with SIGKILL while
+they are writing result.json (the cut jobs were left "missing"), and prints joblib's traceback
+and the leaked-semaphore warnings of the killed workers.  :func:`launch` differs only in that:
+
+- each worker handles SIGINT / SIGTERM (:mod:`softgrasp.sweeps.signals`, from loky's initializer):
+  the run it is doing ends ``interrupted`` with result.json and run.rrd written, and returns;
+- the parent, at the first signal, raises nothing: it writes the stop marker into the sweep
+  folder and passes the signal on to its workers (a ``kill`` of the parent alone reaches
+  them too); a job not yet begun is then skipped without a folder (``not_started`` in the
+  summary), so the sweep ends in seconds, through the summary callback as usual;
+- a second signal stops waiting (joblib then kills the workers, as before).
+
+Hydra instantiates launchers only from the ``hydra_plugins`` package, so this is not a launcher
+class of its own: the summary callback's ``on_multirun_start`` (in the launching process, before
+any job) puts :func:`launch` in place of the plugin's ``_core.launch``, which the plugin's
+``JoblibLauncher.launch`` looks up at each call (:func:`use_for_joblib`).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import uuid
+from pathlib import Path
+from typing import Any, Sequence
+
+from hydra.core.singleton import Singleton
+from hydra.core.utils import JobReturn, JobStatus, configure_log, filter_overrides, setup_globals
+from hydra_plugins.hydra_joblib_launcher import _core
+from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
+
+from softgrasp.sweeps import signals
+
+__all__ = ["launch", "use_for_joblib", "NOT_RUN"]
+
+log = logging.getLogger(__name__)
+NOT_RUN = {"status": "not_started"}  # a skipped job's return value (it has no folder)
+
+
+def _init_worker() -> None:
+    signals.install("worker")
+
+
+def _execute_job(token: str, sweep_dir: str, idx: int, overrides: Sequence[str], *args: Any) -> JobReturn:
+    """In a worker: the plugin's execute_job, unless the sweep was asked to stop."""
+    signals.begin_sweep_job(token)
+    if signals.stop_requested(sweep_dir):
+        return JobReturn(overrides=list(overrides), status=JobStatus.COMPLETED, _return_value=dict(NOT_RUN))
+    return _core.execute_job(idx, overrides, *args)
+
+
+def _forward(signum: int) -> None:
+    """Pass a stop signal on to this process's children (the loky workers), which handle it."""
+    try:
+        import psutil
+    except ImportError:  # pragma: no cover - psutil is joblib's optional dependency
+        return
+    for child in psutil.Process(os.getpid()).children():
+        try:
+            child.send_signal(signum)
+        except psutil.Error:  # gone already
+            pass
+
+
+def launch(launcher: Any, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
+    """The plugin's ``_core.launch``, stopped cleanly by a signal (see the module docstring)."""
+    setup_globals()
+    assert launcher.config is not None and launcher.task_function is not None and launcher.hydra_context is not None
+    configure_log(launcher.config.hydra.hydra_logging, launcher.config.hydra.verbose)
+    sweep_dir = Path(str(launcher.config.hydra.sweep.dir))
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    token = getattr(launcher, "_softgrasp_token", None)
+    if token is None:  # this sweep, for workers reused from an earlier one
+        token = launcher._softgrasp_token = uuid.uuid4().hex
+        signals.clear_marker(sweep_dir)  # a new sweep into an old folder: its stop is not ours
+    cfg = dict(launcher.joblib)
+    cfg["backend"] = "loky"  # as the plugin: threads are incompatible with Hydra
+    _core.process_joblib_cfg(cfg)
+    log.info("Joblib.Parallel({}) is launching {} jobs".format(",".join(f"{k}={v}" for k, v in cfg.items()),
+                                                               len(job_overrides)))
+    log.info(f"Launching jobs, sweep output dir : {sweep_dir}")
+    for idx, overrides in enumerate(job_overrides):
+        log.info("\t#{} : {}".format(idx, " ".join(filter_overrides(overrides))))
+    from joblib import Parallel, delayed
+
+    state = Singleton.get_state()
+    with signals.waiting_for_workers(sweep_dir, forward=_forward):
+        runs = Parallel(**cfg, initializer=_init_worker)(
+            delayed(_execute_job)(token, str(sweep_dir), initial_job_idx + idx, overrides,
+                                  launcher.hydra_context, launcher.config, launcher.task_function, state)
+            for idx, overrides in enumerate(job_overrides))
+    assert all(isinstance(r, JobReturn) for r in runs)
+    return runs
+
+
+def use_for_joblib(config: Any) -> bool:
+    """Make the joblib plugin launch with :func:`launch` when ``config``'s launcher is the plugin's;
+    True if it does."""
+    target = str(((config.get("hydra") or {}).get("launcher") or {}).get("_target_", ""))
+    if not target.startswith("hydra_plugins.hydra_joblib_launcher."):
+        return False
+    _core.launch = launch
+    return True
