@@ -28,8 +28,9 @@ import numpy as np
 import pandas as pd
 
 from softgrasp.errors import InputError, SoftgraspError
-from softgrasp.sweeps.summary import (COLLIDED, HELD, MISSING, NOT_EXECUTED, NOT_STARTED, OK, SLIPPED, collect,
-                                      grasp_counts, row_outcomes, status_counts, swept_keys, write_summary)
+from softgrasp.sweeps.summary import (AXIAL_COLUMNS, COLLIDED, CORRUPT, HELD, INTERRUPTED, MISSING, NOT_EXECUTED,
+                                      NOT_STARTED, OK, SLIPPED, axial_mean_std, collect, grasp_counts, row_outcomes,
+                                      status_counts, swept_keys, write_summary)
 
 __all__ = ["main", "build_report", "make_plots", "make_figures", "theta_series", "success_series", "contact_kind",
            "sweep_identity", "grasp_line", "PLOT_NAMES"]
@@ -44,12 +45,20 @@ writes iou_hausdorff_vs_n.png, j_regret_vs_k2.png, grasp_theta_vs_k2.png, succes
 
 Exit status: 0 done; 2 bad input (no such folder, not a sweep, no finished run), on stderr."""
 PLOT_NAMES = ("iou_hausdorff_vs_n", "j_regret_vs_k2", "grasp_theta_vs_k2", "success_vs_k2")
-# (column, header, format) of the grouped summary, when the column is in the table; no mean of the grasp
-# angle θ: the runs of one group may hold different grasps (22.5° and 67.5° are two, not a 45° one)
+# (column, header, format) of the grouped summary, when the column is in the table.  The grasp angle θ
+# is a line's direction (θ and θ + 180° are one grasp): its mean is axial (summary.axial_mean_std: 0.06°
+# and 179.99° are one grasp near 0°, not a 90° one), and shown only where the group's runs agree on one
+# grasp (see _THETA_AGREE_DEG); runs that hold different grasps (22.5° and 67.5° are two, not a 45° one)
+# show their spread alone
 _OUTCOMES = (("metrics.iou", "IoU", ".4f"), ("metrics.hausdorff_mm", "Hausdorff mm", ".3g"),
-             ("metrics.J_regret", "J-regret", ".3g"), ("metrics.grasp_theta_error_deg", "θ error °", ".3g"),
+             ("metrics.J_regret", "J-regret", ".3g"), ("grasp.theta_deg", "θ axial °", ".2f"),
+             ("metrics.grasp_theta_error_deg", "θ error °", ".3g"),
              ("execute.success", "success", ".2f"),
              ("timings_ms.total", "time s", ".3g"))
+# Above this circular std the runs of a group chose different grasps: distinct grasps of a polygon lie tens
+# of degrees apart (a triangle's two face-face grasps: 45°, std 24° over an even mix), while one grasp
+# under the paper's noise moves by about a degree from seed to seed.
+_THETA_AGREE_DEG = 10.0
 
 
 def _num(s: pd.Series) -> np.ndarray:
@@ -63,6 +72,20 @@ def _mean_std(v: np.ndarray, fmt: str) -> str:
     if len(v) == 1:
         return format(float(v[0]), fmt)
     return f"{format(float(v.mean()), fmt)} ± {float(v.std(ddof=1)):.2g}"
+
+
+def _axial_cell(v: np.ndarray, fmt: str) -> str:
+    """An angle mod 180° of a group's runs: the axial mean ± the circular std, or only the spread when
+    the runs chose different grasps."""
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return "-"
+    mean, std = axial_mean_std(v)
+    if len(v) == 1:
+        return format(mean, fmt)
+    if not std <= _THETA_AGREE_DEG:  # also nan / inf: grasps that cancel have no mean
+        return f"differ (±{std:.2g})" if np.isfinite(std) else "differ"
+    return f"{format(mean, fmt)} ± {std:.2g}"
 
 
 def _outcome_columns(ok: pd.DataFrame) -> list[tuple[str, str, str]]:
@@ -115,8 +138,12 @@ def grouped_summary(df: pd.DataFrame) -> str:
                 row["held"] = outs.count(HELD)
                 row["grasp failed"] = outs.count(SLIPPED) + outs.count(COLLIDED)
             for c, head, fmt in cols:
-                row[head] = _mean_std(_value(gok[c]), fmt) if c != "timings_ms.total" else \
-                    _mean_std(_num(gok[c]) / 1e3, fmt)
+                if c in AXIAL_COLUMNS:
+                    row[head] = _axial_cell(_num(gok[c]), fmt)
+                elif c == "timings_ms.total":
+                    row[head] = _mean_std(_num(gok[c]) / 1e3, fmt)
+                else:
+                    row[head] = _mean_std(_value(gok[c]), fmt)
             rows.append(row)
         title = "whole sweep" if key is None else f"by {key}"
         blocks.append(f"{title}:\n" + pd.DataFrame(rows).to_string(index=False))
@@ -382,9 +409,16 @@ def build_report(sweep_dir: str | Path, out=None, err=None) -> dict:
         raise InputError(sweep_dir, f"no run of this sweep has finished: {len(df)} jobs, "
                          + ", ".join(f"{n} {s}" for s, n in counts.items()))
     pq, csv = write_summary(sweep_dir, df)
-    unfinished = {s: n for s, n in counts.items() if s in (MISSING, NOT_STARTED, "corrupt")}
+    problems = df.attrs.get("problems", [])
+    for problem in problems:  # a damaged .hydra/overrides.yaml: its own warning, naming the file
+        print(f"softgrasp: warning: {problem}", file=err)
+    # every run that did not end (ok or failed): cut by a signal, killed, never begun, unreadable
+    explained = {p.split(": unreadable", 1)[0] for p in problems}
+    rest = df[[not (isinstance(j, str) and str(sweep_dir / j / ".hydra" / "overrides.yaml") in explained)
+               for j in df["job"]]]
+    unfinished = {s: n for s, n in status_counts(rest).items() if s in (INTERRUPTED, MISSING, NOT_STARTED, CORRUPT)}
     if unfinished:
-        jobs = df[df["status"].isin(list(unfinished))]["job"].dropna().astype(str).tolist()
+        jobs = rest[rest["status"].isin(list(unfinished))]["job"].dropna().astype(str).tolist()
         listed = f" (job folders {', '.join(jobs[:8])}{', ...' if len(jobs) > 8 else ''})" if jobs else ""
         print(f"softgrasp: warning: {sweep_dir}: half-written sweep: "
               + ", ".join(f"{n} of {len(df)} runs {s}" for s, n in unfinished.items()) + listed

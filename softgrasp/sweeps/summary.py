@@ -42,6 +42,7 @@ import math
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import yaml
 
@@ -49,11 +50,15 @@ from softgrasp.io.atomic import write_bytes, write_text
 from softgrasp.errors import InputError
 
 __all__ = ["collect", "write_summary", "swept_keys", "job_dirs", "status_counts", "grasp_outcome", "grasp_counts",
+           "axial_mean_std", "AXIAL_COLUMNS", "INTERRUPTED",
            "SUMMARY_PARQUET", "SUMMARY_CSV", "OK", "MISSING", "CORRUPT", "NOT_STARTED",
            "HELD", "SLIPPED", "COLLIDED", "NOT_EXECUTED"]
 
 SUMMARY_PARQUET, SUMMARY_CSV = "summary.parquet", "summary.csv"
 OK, MISSING, CORRUPT, NOT_STARTED = "ok", "missing", "corrupt", "not_started"
+INTERRUPTED = "interrupted"  # result.json's status of a run cut by Ctrl-C or SIGTERM
+#: the table's angles that are equal mod 180° (a closing line): aggregate them with axial_mean_std
+AXIAL_COLUMNS = ("grasp.theta_deg", "grasp.theta_paper_deg", "metrics.theta_true_optimum_deg")
 #: what a run's grasp did (:func:`grasp_outcome`)
 HELD, SLIPPED, COLLIDED, NOT_EXECUTED = "held", "slipped", "collided", "not executed"
 _SECTIONS = ("metrics", "grasp", "hull", "edges", "execute", "timings_ms")
@@ -164,22 +169,23 @@ def _identity(cfg: dict) -> dict:
     return out
 
 
-def _read_job(sweep_dir: Path, job: Path) -> tuple[dict, list[str], list[str]]:
-    """(row, override keys, override strings) of one job folder."""
+def _read_job(sweep_dir: Path, job: Path) -> tuple[dict, list[str], list[str] | None]:
+    """(row, override keys, override strings or None when .hydra/overrides.yaml is unreadable) of one job folder."""
     rel = job.relative_to(sweep_dir).as_posix()
     row: dict = {"job": rel, "job_num": int(rel) if rel.isdigit() else None}
     problems = []
-    lines: list[str] = []
+    lines: list[str] | None = None
     keys: list[str] = []
     try:
-        lines = _load_yaml(job / ".hydra" / "overrides.yaml") or []
-        if not isinstance(lines, list):
+        loaded = _load_yaml(job / ".hydra" / "overrides.yaml") or []
+        if not isinstance(loaded, list):
             raise ValueError("not a list of overrides")
-        ov = _parse_overrides(lines)
-        keys = list(ov)
+        ov = _parse_overrides(loaded)
+        lines, keys = [str(x) for x in loaded], list(ov)
         row.update(ov)
     except Exception as e:  # noqa: BLE001 - a damaged file is a row, not a crash
         problems.append(f".hydra/overrides.yaml: {_first_line(e)}")
+        row["_bad_overrides"] = _first_line(e)  # for collect's warning (popped there)
     try:
         cfg = _load_yaml(job / ".hydra" / "config.yaml")
         for k, v in _identity(cfg if isinstance(cfg, dict) else {}).items():
@@ -223,7 +229,7 @@ def _read_job(sweep_dir: Path, job: Path) -> tuple[dict, list[str], list[str]]:
                 row[f"worker.{k}"] = v
     except Exception:  # noqa: BLE001 - optional metadata
         pass
-    return row, keys, [str(s) for s in lines]
+    return row, keys, lines
 
 
 def _first_line(e: BaseException) -> str:
@@ -275,8 +281,12 @@ def collect(sweep_dir: str | Path) -> pd.DataFrame:
 
     Robust to a half-written sweep: a job folder without result.json is a row with
     status ``missing``, an unreadable one ``corrupt``; a job that multirun.yaml's
-    basic sweep lists but that has no folder is ``not_started``.  ``df.attrs`` holds
-    ``override_keys`` (the override columns, in order) and ``sweep_dir``.
+    basic sweep lists but that has no folder is ``not_started`` (its ``job_num`` the number Hydra
+    would have given it).  A job folder whose ``.hydra/overrides.yaml`` is unreadable is counted
+    ``corrupt`` and stands for multirun.yaml's job of its number (its override columns read from
+    there), and the file is named in ``df.attrs["problems"]`` (one line a damaged file, for a
+    warning).  ``df.attrs`` also holds ``override_keys`` (the override columns, in order) and
+    ``sweep_dir``.
 
     Raises:
         InputError: ``sweep_dir`` does not exist, is empty, is one run's folder, or holds
@@ -297,18 +307,34 @@ def collect(sweep_dir: str | Path) -> pd.DataFrame:
     expected = _expected_jobs(sweep_dir)
     if not jobs and expected is None:
         raise InputError(sweep_dir, "not a sweep: no multirun.yaml and no job folder (<job>/.hydra/overrides.yaml)")
-    rows, keys = [], []
-    seen: Counter = Counter()
+    rows, keys, problems = [], [], []
+    read = []
     for job in jobs:
         row, k, lines = _read_job(sweep_dir, job)
         rows.append(row)
         keys += [x for x in k if x not in keys]
-        seen[tuple(lines)] += 1
-    for lines in expected or []:
-        if seen[tuple(lines)] > 0:
-            seen[tuple(lines)] -= 1
+        read.append((job, row, lines))
+    taken = _match_expected(read, expected or [])
+    for job, row, lines in read:
+        if lines is not None:
             continue
-        row = {"job": None, "job_num": None}
+        # the job's own record of its overrides is damaged: one warning naming the file, and the
+        # job's row (not a phantom not_started one) stands for multirun.yaml's job of its number
+        where = job / ".hydra" / "overrides.yaml"
+        head = f"{where}: unreadable ({row.pop('_bad_overrides')}); job {row['job']} is counted {row['status']}"
+        i = row["job_num"]
+        if expected is not None and i is not None and i < len(expected) and taken.get(i) is row:
+            ov = _parse_overrides(expected[i])
+            for key, v in ov.items():
+                row.setdefault(key, v)
+            keys += [x for x in ov if x not in keys]
+            head += ", its overrides read from multirun.yaml"
+        problems.append(head)
+    for i, lines in enumerate(expected or []):
+        if i in taken:
+            continue
+        # Hydra's basic sweeper numbers its jobs in multirun.yaml's order: the job this would have been
+        row = {"job": None, "job_num": i}
         try:
             ov = _parse_overrides(lines)
         except Exception:  # noqa: BLE001
@@ -329,7 +355,60 @@ def collect(sweep_dir: str | Path) -> pd.DataFrame:
     df = _normalise(df[head + ident + rest].copy())
     df.attrs["override_keys"] = list(keys)
     df.attrs["sweep_dir"] = str(sweep_dir)
+    df.attrs["problems"] = problems
     return df
+
+
+def _match_expected(read: list, expected: list[list[str]]) -> dict[int, dict]:
+    """{index in multirun.yaml's jobs: the row of the job folder that ran it}.
+
+    A folder whose overrides were read takes the expected job with the same overrides (its own
+    number first, when two jobs share overrides); a folder whose overrides.yaml is unreadable
+    takes the job of its number, if no folder claimed it.
+    """
+    taken: dict[int, dict] = {}
+    free: dict[tuple, list[int]] = {}
+    for i, lines in enumerate(expected):
+        free.setdefault(tuple(lines), []).append(i)
+    for _, row, lines in read:
+        if lines is None:
+            continue
+        idx = free.get(tuple(lines), [])
+        if not idx:
+            continue
+        i = row["job_num"] if row["job_num"] in idx else idx[0]
+        idx.remove(i)
+        taken[i] = row
+    for _, row, lines in read:
+        i = row["job_num"]
+        if lines is None and i is not None and 0 <= i < len(expected) and i not in taken:
+            taken[i] = row
+    return taken
+
+
+def axial_mean_std(deg) -> tuple[float, float]:
+    """Mean and spread of angles that are equal mod 180° (a grasp's closing line: θ and θ + 180° are one).
+
+    ``deg`` : (N,) array-like, degrees; non-finite values are left out.  Returns (mean in
+    [0, 180), circular std) in degrees: the angles are doubled onto the circle, averaged as unit
+    vectors and halved back, and the std is sqrt(-2 ln R) / 2 of the mean vector's length R.
+    An arithmetic mean across the wrap is wrong: 0.06°, 179.99°, 179.99°, 0.01° are four nearly
+    equal grasps, not a 90° one.  No finite angle: (nan, nan); angles that cancel (R = 0): (nan, inf).
+
+    >>> m, s = axial_mean_std([0.06, 179.99, 179.99, 0.01])
+    >>> round(m, 4), round(s, 3)
+    (0.0125, 0.029)
+    """
+    a = np.asarray(deg, dtype=float).ravel()
+    a = a[np.isfinite(a)]
+    if not len(a):
+        return math.nan, math.nan
+    z = np.exp(2j * np.deg2rad(a)).mean()
+    r = min(abs(z), 1.0)  # rounding can put R a hair above 1
+    if r < 1e-12:
+        return math.nan, math.inf
+    mean = float(np.rad2deg(np.angle(z)) / 2.0) % 180.0
+    return (0.0 if mean >= 180.0 else mean), float(np.rad2deg(math.sqrt(max(-2.0 * math.log(r), 0.0))) / 2.0)
 
 
 def status_counts(df: pd.DataFrame) -> dict[str, int]:
