@@ -251,12 +251,88 @@ def _numbers(cfg, key: str, count: int, lo: float | None = None, hi: float | Non
     return out
 
 
+# ------------------------------------------------------------------ limits
+# Bounds of the root's cost-bearing keys, each derived from what the key costs (README "Limits").
+#: seeds: numpy's SeedSequence takes integers >= 0; 2**32 of them cover any sweep and stay exact
+#: in every table column (int64) and in JSON
+SEED_MAX = 2**32 - 1
+#: views: the hull gains nothing past a view every 0.1° (the bearings' own noise, ~0.02°, is
+#: already below the spacing of 36 views); each view costs a render (~0.4 s) and its logging
+N_MAX = 3600
+#: pixels a side: an image larger than 8192 px a side is beyond any omnidirectional camera and
+#: beyond what OpenCV's remap (the scan) and the GL renderers take
+IMAGE_SIDE_MAX = 8192
+#: pixels a view: ~25 MP (a 6000x4000 sensor): a view's float copies (BGR, score, mask, the
+#: renderer's cached rays at 24 bytes a pixel) then stay under ~1 GB
+IMAGE_PIXELS_MAX = 25_000_000
+#: pixels a simulated run renders (n x width x height): the renderer does ~2 MP a second on one
+#: core here (0.4 s for a 640x480 view, 1.3 s for 1920x1440), so 1.2e8 is about a minute; a
+#: dataset or a real camera is not rendered and has no such bound
+RENDER_PIXELS_MAX = 120_000_000
+#: object height (mm): the hand hovers over the object's top and descends to the grasp plane in
+#: a fixed 0.6 s (min-jerk, peak speed 1.875 x distance / 0.6 s: 3 m/s for 1 m), and the
+#: simulated arm reaches 800 mm high
+OBJECT_HEIGHT_MAX_MM = 1000.0
+
+
+def _in_range(cfg, key: str, lo: float, hi: float, why: str, lo_open: bool = False) -> float:
+    """A finite number in [lo, hi] (lo excluded with ``lo_open``); ConfigError naming key, value, range."""
+    v = _finite(cfg, key)
+    if (v <= lo if lo_open else v < lo) or v > hi:
+        raise ConfigError(key, f"must lie in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {v:g} ({why})")
+    return v
+
+
+def _simulated(cfg) -> bool:
+    """The capture renders the scene (capture=sim, capture=mujoco or a subclass of their rig)."""
+    target = str(cfg.capture.get("_target_") or "")
+    if target in ("softgrasp.hardware.sim.rig.SimRig", "softgrasp.hardware.mujoco.rig.MujocoRig"):
+        return True
+    try:
+        from hydra.utils import get_class
+
+        from softgrasp.hardware.sim.rig import SimRig
+
+        return issubclass(get_class(target), SimRig)
+    except Exception:  # noqa: BLE001 - a target that does not import is refused when the rig is built
+        return False
+
+
+def _check_noise(cfg) -> None:
+    """Bounds of the noise terms, past which a term only costs (blur) or means nothing more."""
+    w, h = _numbers(cfg, "camera.image_size", 2, 16, IMAGE_SIDE_MAX, integer=True) if not cfg.camera.get("file") \
+        else (IMAGE_SIDE_MAX, IMAGE_SIDE_MAX)
+    # OpenCV's Gaussian kernel on a float image spans 8σ + 1 px (and the border it pads is
+    # half that on each side): a kernel wider than the image only averages it to one colour,
+    # at a cost growing with σ (σ = 1e6 asked for terabytes)
+    _in_range(cfg, "noise.blur_sigma_px", 0.0, (min(w, h) - 1) / 8.0,
+              f"OpenCV's kernel spans 8σ+1 px and must fit the {int(w)}x{int(h)} image")
+    _in_range(cfg, "noise.pixel_sigma", 0.0, 255.0, "8-bit levels: past 255 every pixel is clipped to 0 or 255")
+    _in_range(cfg, "noise.pose_yaw_deg", 0.0, 180.0, "a yaw error of σ 180° is already a random heading")
+    r = _finite(cfg, "capture.path.radius_mm", 0.0, strict=True)
+    for key in ("pose_xy_mm", "pose_z_mm"):
+        _in_range(cfg, f"noise.{key}", 0.0, r, "an arm error as large as the camera circle's radius "
+                  "(capture.path.radius_mm) leaves nothing to measure")
+    _in_range(cfg, "noise.calib_center_px", 0.0, min(w, h) / 4.0, "a calibrated centre that far off moves "
+              "the scan curve out of the image")
+    _in_range(cfg, "noise.calib_xi", 0.0, 0.5, "ξ of a real omnidirectional camera lies in (0, 1.5]: an error "
+              "of σ 0.5 spans that range")
+
+
 def _check_camera(cfg) -> None:
     """The camera numbers: image size, D, tilt, and a scan curve that lies inside the image."""
     c = cfg.camera
     if c.get("file"):
         return  # read and checked by softgrasp.camera.files.read_camera_file
-    w, h = (int(v) for v in _numbers(cfg, "camera.image_size", 2, 16, 20000, integer=True))
+    w, h = (int(v) for v in _numbers(cfg, "camera.image_size", 2, 16, IMAGE_SIDE_MAX, integer=True))
+    if w * h > IMAGE_PIXELS_MAX:
+        raise ConfigError("camera.image_size", f"{w}x{h} is {w * h / 1e6:.1f} MP, above the {IMAGE_PIXELS_MAX / 1e6:g} MP "
+                                               "a view may have (its float copies would pass ~1 GB)")
+    if _simulated(cfg) and int(cfg.n) * w * h > RENDER_PIXELS_MAX:
+        raise ConfigError("camera.image_size", f"n={int(cfg.n)} simulated views of {w}x{h} are "
+                                               f"{int(cfg.n) * w * h / 1e6:.0f} MP to render, above the "
+                                               f"{RENDER_PIXELS_MAX / 1e6:g} MP (~1 minute at ~2 MP/s) a run may render: "
+                                               "use fewer views (n) or a smaller image")
     _numbers(cfg, "camera.D", 4)
     _numbers(cfg, "camera.tilt_rpy_deg", 3, -180, 180)
     for key in ("fx", "fy"):
@@ -291,8 +367,10 @@ def validate(cfg) -> None:
     _resolve_all(cfg)
     if int(cfg.n) < 3:
         raise ConfigError("n", f"need at least 3 views for a bounded visual hull, got n={cfg.n}")
-    if int(cfg.n) > 3600:
-        raise ConfigError("n", f"at most 3600 views, got n={cfg.n}")
+    if int(cfg.n) > N_MAX:
+        raise ConfigError("n", f"at most {N_MAX} views, got n={cfg.n}")
+    if not 0 <= int(cfg.seed) <= SEED_MAX:
+        raise ConfigError("seed", f"must lie in [0, {SEED_MAX}] (numpy seeds are integers >= 0), got {cfg.seed}")
     k1 = _finite(cfg, "k1", 0.0)
     k2 = _finite(cfg, "k2", 0.0)
     if k1 == 0 and k2 == 0:
@@ -302,11 +380,19 @@ def validate(cfg) -> None:
         _finite(cfg, f"noise.{key}", 0.0)
     if float(cfg.noise.salt_pepper) > 0.5:
         raise ConfigError("noise.salt_pepper", "is a fraction of pixels, at most 0.5")
+    _check_noise(cfg)
     path = cfg.capture.path
     _finite(cfg, "capture.path.radius_mm", 0.0, strict=True)
     arc = _finite(cfg, "capture.path.arc_deg", 0.0, strict=True)
     if arc > 360:
         raise ConfigError("capture.path.arc_deg", f"at most 360, got {arc:g}")
+    for key in ("start_deg", "fixed_yaw_deg"):
+        _finite(cfg, f"capture.path.{key}")
+    _finite(cfg, "capture.grasp_plane_z_mm")
+    h = cfg.object.get("height_mm")
+    if h is not None:
+        _in_range(cfg, "object.height_mm", 0.0, OBJECT_HEIGHT_MAX_MM, "the hand descends from over the top to the "
+                  "grasp plane in a fixed 0.6 s; the simulated arm reaches 800 mm high", lo_open=True)
     if path.yaw_mode not in ("face_center", "fixed"):
         raise ConfigError("capture.path.yaw_mode", f"unknown {path.yaw_mode!r} (face_center, fixed)")
     if int(cfg.capture.retries) < 0:
