@@ -289,6 +289,13 @@ class Grasp:
         return hand.plan(g.contacts, g.normals_in, self.edges.hull.polygon, self.z_mm, self.top_mm)
 
 
+#: the finest grid: 0.005° apart, four times finer than the bearings' noise (σ ≈ 0.02°); J is
+#: refined between grid neighbours and evaluated exactly at every vertex direction, so a finer grid
+#: finds nothing new, and the cost is grid × hull vertices (36 000 × 72 lines: ~0.2 s; 10⁹ asked
+#: for gigabytes)
+GRID_MAX = 36_000
+
+
 @register("grasp", "paper")
 @dataclass
 class PaperCriterion(RunStage):
@@ -298,12 +305,14 @@ class PaperCriterion(RunStage):
     k1: float = 1.0  # weight of the contact distance d
     k2: float = 0.01  # weight of the contact angle α [deg]
     normalize: bool = True  # divide d by the radius of the hull's smallest enclosing circle
-    grid: int = 3600  # line directions over [0, 180°) besides the exact vertex directions
+    grid: int = 3600  # line directions over [0, 180°) besides the exact vertex directions (36..GRID_MAX)
     vertex_capture_mm: float = 0.0  # a contact this close to a real vertex holds the vertex
 
     def __post_init__(self) -> None:
-        if int(self.grid) < 36:
-            raise ConfigError("grid", f"need at least 36 directions, got {self.grid}")
+        if not 36 <= int(self.grid) <= GRID_MAX:
+            raise ConfigError("grid", f"must lie in [36, {GRID_MAX}] directions, got {self.grid} (past {GRID_MAX}, "
+                                      "0.005° apart, a finer grid finds nothing: the minimum is refined between "
+                                      "neighbours and every vertex direction is exact; each costs a line per hull vertex)")
         v = float(self.vertex_capture_mm)
         if not (np.isfinite(v) and v >= 0):
             raise ConfigError("vertex_capture_mm", f"must be >= 0, got {v:g}")

@@ -20,6 +20,11 @@ from softgrasp.stages.segment.base import NO_OBJECT
 __all__ = ["ScanResult", "CircleScan", "CoverageScan", "CrossingScan", "BinaryScan"]
 
 
+#: points on the scan curve: cv2.remap (which samples the curve) asserts fewer than SHRT_MAX
+#: (32767) points a row; the paper camera's curve is ~440 px long, so 32 000 is ~70 a pixel
+SAMPLES_MAX = 32_000
+
+
 @dataclass
 class CircleScan(ViewStage):
     """Walk the grasp plane's image curve (clockwise from image-up) and place where the object
@@ -34,8 +39,9 @@ class CircleScan(ViewStage):
     min_arc_deg: float = 0.5  # arcs narrower than this are noise
 
     def __post_init__(self) -> None:
-        if not 360 <= int(self.samples) <= 1 << 16:
-            raise ConfigError("samples", f"need 360 to {1 << 16} points, got {self.samples}")
+        if not 360 <= int(self.samples) <= SAMPLES_MAX:
+            raise ConfigError("samples", f"must lie in [360, {SAMPLES_MAX}] points, got {self.samples} (the curve is "
+                                         "sampled with cv2.remap, which takes fewer than 32767 points a row)")
         w = float(self.window_px)
         if not (np.isfinite(w) and 0 < w <= 20):
             raise ConfigError("window_px", f"must be in (0, 20] px, got {self.window_px}")

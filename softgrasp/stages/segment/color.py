@@ -40,7 +40,7 @@ import numpy as np
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.stages.base import View, ViewStage, register
 from softgrasp.stages.segment.base import Segmentation
-from softgrasp.stages.segment.redness import _disk, clean_mask
+from softgrasp.stages.segment.redness import _disk, check_cleaning, clean_mask
 
 __all__ = ["ColorSegment", "lab", "model_from_color", "model_from_image"]
 
@@ -108,7 +108,8 @@ class ColorSegment(ViewStage):
             c = list(self.color_bgr)
             if len(c) != 3 or not all(isinstance(v, (int, float)) and 0 <= v <= 255 for v in c):
                 raise ConfigError("color_bgr", f"need 3 numbers in [0, 255] (B, G, R) or null, got {self.color_bgr}")
-        for key in ("open_px", "close_px", "min_area_px", "edge_px"):
+        check_cleaning(self)
+        for key in ("edge_px",):
             if int(getattr(self, key)) < 0:
                 raise ConfigError(key, f"must be >= 0, got {getattr(self, key)}")
         if int(self.ring_px) < 1:

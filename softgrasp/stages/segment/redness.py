@@ -88,6 +88,25 @@ def _drop_small_blobs(mask: np.ndarray, min_area: int) -> None:
             box[lab == k] = 0
 
 
+#: the largest opening / closing radius (px): the disk kernel costs (2r+1)² operations a pixel of
+#: the object's box (r = 64: 16 641) and an opening wider than the paper camera's ~70 px scan
+#: circle erases the silhouette it crosses (r = 100 000 asked for 40 GB)
+MORPH_MAX_PX = 64
+
+
+def check_cleaning(cfg) -> None:
+    """The mask-cleaning keys of a segment stage: 0 <= open_px, close_px <= MORPH_MAX_PX, min_area_px >= 0."""
+    for key in ("open_px", "close_px", "min_area_px"):
+        if not hasattr(cfg, key):
+            continue
+        v = int(getattr(cfg, key))
+        hi = MORPH_MAX_PX if key != "min_area_px" else None
+        if v < 0 or (hi is not None and v > hi):
+            rng = f"[0, {hi}] px (a disk of radius r costs (2r+1)² operations a pixel)" if hi else ">= 0"
+            raise ConfigError(key, f"must lie in {rng}, got {getattr(cfg, key)}" if hi else
+                              f"must be >= 0, got {getattr(cfg, key)}")
+
+
 def clean_mask(mask: np.ndarray, open_px: int, close_px: int, min_area_px: int, fill_holes_px: int = 0) -> np.ndarray:
     """Opening, closing, small-blob removal and, optionally, filling holes up to ``fill_holes_px`` pixels,
     in place.  Every segmentation cleans its mask this way.
@@ -159,9 +178,7 @@ class RednessSegment(ViewStage):
     min_area_px: int = 30  # connected components smaller than this are noise
 
     def __post_init__(self) -> None:
-        for key in ("open_px", "close_px", "min_area_px"):
-            if int(getattr(self, key)) < 0:
-                raise ConfigError(key, f"must be >= 0, got {getattr(self, key)}")
+        check_cleaning(self)
         if not np.isfinite(float(self.red_threshold)):
             raise ConfigError("red_threshold", f"must be finite, got {self.red_threshold}")
 
