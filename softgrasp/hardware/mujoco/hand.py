@@ -91,6 +91,19 @@ _GRIP_SQUEEZE_MM = 12.0  # closing target goes this far past the planned contact
 #                         finger, before it steps on to the saturating target
 _CLOSE_SPEED_MM_S = 60.0  # per finger: a gentle touch (a real gripper closes this slow)
 
+#: the sequence's phases besides close and hold (settle 0.15, open 0.2, align 0.3, descend 0.6,
+#: grip 0.3, lift 0.6 s: see _phases)
+_FIXED_PHASES_S = 2.15
+#: the physics' step budget: (sequence + hold_s) / timestep_s.  A step with the fingers on the
+#: object (elliptic cones, noslip) costs ~1 ms here (a 30 s hold, 16 000 steps, took 25 s), so
+#: 20 000 steps is ~20-30 s of a run's 60 s; the default is ~1 800 (1 s hold, 2 ms steps)
+MAX_STEPS = 20_000
+#: object densities of real solids, kg/m³: aerogel (~0.16) to osmium (22 590); below ~1e-6 kg
+#: MuJoCo refuses the body ("mass and inertia ... larger than mjMINVAL")
+DENSITY_RANGE = (0.1, 25_000.0)
+#: noslip passes a step: 10 remove the creep (§7); MuJoCo's main solver defaults to 100 iterations
+NOSLIP_MAX = 100
+
 _WARNINGS_FATAL = (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -133,9 +146,10 @@ class MujocoHandConfig:
     the torsional friction limit; noslip removes that creep and leaves Coulomb
     friction (tests/hardware/test_mujoco_hand.py shows both)."""
     timestep_s: float = 0.002
-    """Integration step."""
+    """Integration step, in (0, 0.005] s; with ``hold_s`` within the step budget
+    (:data:`MAX_STEPS`: (2.15 s + close + hold_s) / timestep_s ≤ 20 000)."""
     density_kg_m3: float = 500.0
-    """Object density. 500 kg/m³ is dry softwood or a dense foam block: the 67 mm
+    """Object density, in [0.1, 25 000] kg/m³ (real solids). 500 kg/m³ is dry softwood or a dense foam block: the 67 mm
     triangular prism then weighs 0.155 kg, so weight/(2·grip) = 0.05, the §7 prototype's
     low-friction limit of the vertex grasp; a solid plastic (1200) would triple it."""
     torsional_patch_radius_mm: float = DEFAULT_PATCH_RADIUS_MM
@@ -148,7 +162,8 @@ class MujocoHandConfig:
     lift_mm: float = 50.0
     """How far the wrist lifts after closing."""
     hold_s: float = 1.0
-    """How long the lifted object is held before success is judged."""
+    """How long the lifted object is held before success is judged; within the step budget
+    (:data:`MAX_STEPS`), ~37 s at the default 2 ms step."""
     clearance_mm: float = 30.0
     """Fingertips hover this far above the object's top before descending."""
     max_aperture_mm: float = 150.0
@@ -164,6 +179,15 @@ class MujocoHandConfig:
     contact_tol_mm: float = 1.0
     """A planned contact must lie this close to the object's boundary when its normal
     is taken from the cross-section."""
+
+    def duration_s(self) -> float:
+        """The simulated sequence's length, s: the fixed phases, the close and the hold."""
+        return _FIXED_PHASES_S + (self.open_margin_mm + _GRIP_SQUEEZE_MM) / _CLOSE_SPEED_MM_S + self.hold_s
+
+    def steps(self) -> float:
+        """Physics steps the sequence takes (checked against :data:`MAX_STEPS`)."""
+        n = self.duration_s() / self.timestep_s
+        return math.ceil(n) if n < 1e15 else n
 
     def validate(self) -> "MujocoHandConfig":
         """Raise :class:`ConfigError` (key ``execute.<field>``) on an unusable value."""
@@ -200,9 +224,13 @@ class MujocoHandConfig:
         need(self.impratio >= 1, "impratio", f"must be ≥ 1, got {self.impratio}")
         need(self.cone in ("elliptic", "pyramidal"), "cone",
              f"must be 'elliptic' or 'pyramidal', got {self.cone!r}")
-        need(isinstance(self.noslip_iterations, int) and self.noslip_iterations >= 0,
-             "noslip_iterations", f"must be an integer ≥ 0, got {self.noslip_iterations!r}")
-        need(self.density_kg_m3 > 0, "density_kg_m3", f"must be > 0, got {self.density_kg_m3}")
+        # each noslip iteration is a pass over the contacts in every step: 10 removes the creep
+        # (§7), MuJoCo's own solver defaults to 100 iterations; 1e9 would never finish a step
+        need(isinstance(self.noslip_iterations, int) and 0 <= self.noslip_iterations <= NOSLIP_MAX,
+             "noslip_iterations", f"must be an integer in [0, {NOSLIP_MAX}], got {self.noslip_iterations!r}")
+        lo, hi = DENSITY_RANGE
+        need(lo <= self.density_kg_m3 <= hi, "density_kg_m3",
+             f"must lie in [{lo:g}, {hi:g}] kg/m³ (real solids, aerogel to osmium), got {self.density_kg_m3:g}")
         need(self.torsional_patch_radius_mm >= 0, "torsional_patch_radius_mm",
              f"must be ≥ 0, got {self.torsional_patch_radius_mm}")
         need(self.table_friction > 0, "table_friction", f"must be > 0, got {self.table_friction}")
@@ -211,6 +239,18 @@ class MujocoHandConfig:
              f"must exceed max_slip_mm = {self.max_slip_mm} (else a dropped object "
              f"passes), got {self.lift_mm}")
         need(self.hold_s >= 0, "hold_s", f"must be ≥ 0, got {self.hold_s}")
+        steps = self.steps()
+        if steps > MAX_STEPS:
+            # blame the key whose default would restore the budget
+            close_s = self.duration_s() - self.hold_s - _FIXED_PHASES_S
+            if self.duration_s() / 0.002 <= MAX_STEPS:
+                key = "timestep_s"
+            else:
+                key = "hold_s" if self.hold_s >= close_s else "open_margin_mm"
+            need(False, key, f"the simulation would take {steps:.3g} steps ((fixed phases {_FIXED_PHASES_S:g} s + close "
+                             f"{close_s:.3g} s (execute.open_margin_mm) + hold_s {self.hold_s:g} s) / timestep_s "
+                             f"{self.timestep_s:g} s), above the budget of {MAX_STEPS} (~1 ms a step): raise "
+                             f"execute.timestep_s or shorten execute.{key if key != 'timestep_s' else 'hold_s'}")
         need(self.clearance_mm > 0, "clearance_mm",
              f"must be > 0, got {self.clearance_mm}")
         need(self.max_aperture_mm > 0, "max_aperture_mm", f"must be > 0, got {self.max_aperture_mm}")
@@ -578,7 +618,8 @@ def _check_stable(data: mujoco.MjData, t: float, messages: list[str] | None = No
     it detects a bad acceleration, so ``data.time`` itself cannot be trusted then);
     ``messages`` are MuJoCo warning texts caught since the last check.
     """
-    hint = "; try a smaller timestep_s, a larger solref_timeconst_s or a smaller grip_force_n"
+    hint = ("; try a smaller execute.timestep_s, a larger execute.solref_timeconst_s or a smaller "
+            "execute.grip_force_n, or check the object's mass (execute.density_kg_m3, object.height_mm)")
     for w in _WARNINGS_FATAL:
         if data.warning[w].number > 0:
             raise StageError("execute", f"the simulation became unstable at t ≈ {t:.3f} s "
@@ -679,7 +720,10 @@ class _Scene:
         try:
             model = spec.compile()
         except Exception as exc:  # MuJoCo's compiler error names the element
-            raise StageError("execute", f"MuJoCo could not build the scene: {exc}") from exc
+            text = " ".join(str(exc).split())
+            if "mass and inertia" in text:
+                text += " (the object is too light: execute.density_kg_m3, or the object's size)"
+            raise StageError("execute", f"MuJoCo could not build the scene: {text}") from exc
 
         def gid(name: str) -> int:
             return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
@@ -752,6 +796,7 @@ def _phases(plan: _Plan, cfg: MujocoHandConfig, height_mm: float, grasp_plane_z_
         ("lift", 0.6, np.array([org[0], org[1], grasp_z + cfg.lift_mm * _MM, plan.yaw, saturate])),
         ("hold", cfg.hold_s, np.array([org[0], org[1], grasp_z + cfg.lift_mm * _MM, plan.yaw, saturate])),
     ]
+    assert abs(sum(w[1] for w in waypoints) - (cfg.duration_s())) < 1e-9  # the step budget counts these
     phases, t0, prev = [], 0.0, p_hover
     for name, dur, target in waypoints:
         phases.append(_Phase(name, t0, t0 + dur, prev, target))
