@@ -218,7 +218,8 @@ def build_object(cfg) -> SceneObject:
     if len(color) != 3 or not all(0 <= c <= 255 for c in color):
         raise ConfigError("object.color_bgr", f"need [B, G, R] in 0..255, got {list(color)}")
     # what a renderer other than the project's own needs (capture=mujoco); the ray caster paints color_bgr
-    meta = {}
+    meta = {"size_key": {"polygon": "object.vertices_mm", "circle": "object.radius_mm", "ellipse": "object.axes_mm",
+                         "half_disk": "object.radius_mm"}[kind]}  # the key that sets its size
     texture = cfg.get("texture")
     if texture is not None:
         if str(texture) not in TEXTURES:

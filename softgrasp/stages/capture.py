@@ -120,6 +120,8 @@ class Capture(RunStage):
                 e.partial_result = self._views(getattr(e, "partial_captures", []), rig)
                 raise
         ctx.truth, ctx.z_mm, ctx.camera = rig.truth, float(rig.grasp_plane_z_mm), rig.camera_model
+        for note in getattr(rig, "notes", None) or ():  # what the rig says about its scene (a thin object)
+            ctx.note(str(note))
         true = [rig.true_pose(c.view, c.planned) for c in caps]
         ctx.true_poses = ({c.view: p for c, p in zip(caps, true)} if all(p is not None for p in true) else None)
         if len(caps) != self.n:

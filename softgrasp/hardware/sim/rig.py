@@ -25,6 +25,40 @@ from softgrasp.hardware.sim.render import Scene, render_view
 __all__ = ["SimRig", "circle_poses", "apply_image_noise"]
 
 
+#: the smallest object a simulated run accepts: its largest width, in pixels of the scan curve at
+#: its far side from the camera (below one, no view sees more than a pixel of it)
+MIN_SIZE_PX = 1.0
+#: below this IoU of the exact-cone hull of the planned views against the object, the run says in a
+#: note that the views cannot resolve the object (a thin sliver: the view spacing sets its hull)
+RESOLVABLE_IOU = 0.5
+
+
+def _widths(poly: np.ndarray) -> list[float]:
+    """Caliper widths (mm) of a polygon (K, 2) across each edge direction of its convex hull."""
+    from shapely.geometry import MultiPoint
+
+    hull = np.asarray(MultiPoint([tuple(p) for p in np.asarray(poly, float)]).convex_hull.exterior.coords)[:-1]
+    out = []
+    for i in range(len(hull)):
+        e = hull[(i + 1) % len(hull)] - hull[i]
+        ln = float(np.hypot(*e))
+        if ln > 0:
+            proj = (hull - hull[i]) @ (np.array([-e[1], e[0]]) / ln)
+            out.append(float(proj.max() - proj.min()))
+    return out or [0.0]
+
+
+def min_width_mm(poly: np.ndarray) -> float:
+    """The smallest caliper width (mm) of a polygon (K, 2)."""
+    return min(_widths(poly))
+
+
+def max_width_mm(poly: np.ndarray) -> float:
+    """The largest width (mm) of a polygon (K, 2): its diameter."""
+    p = np.asarray(poly, float)
+    return float(np.max(np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1)))) if len(p) else 0.0
+
+
 def circle_poses(path, n: int, z_mm: float) -> list[Pose]:
     """n poses on the path circle; yaw faces the centre (as an arm circling it would) or is fixed."""
     cx, cy = (float(v) for v in path.center_mm)
@@ -72,6 +106,7 @@ class SimRig(DeviceRig):
         if obj is None:
             raise ConfigError("capture", "the simulated rig needs an object (object=...)")
         self.cfg, self.true_camera, self.truth, self.noise, self.seed = capture_cfg, camera, obj, noise, int(seed)
+        self.notes: list[str] = []  # what result.json should say about the scene (the capture stage copies them)
         self.grasp_plane_z_mm = float(capture_cfg.grasp_plane_z_mm)
         wall = str((capture_cfg.get("world") or {}).get("wall", "plain"))
         if wall not in self.walls:
@@ -86,6 +121,8 @@ class SimRig(DeviceRig):
         extra = capture_cfg.get("extra") or {}
         self.arm = device_from_config(extra, "arm", Arm, SimArm)
         self.hand = device_from_config(extra, "hand", Hand, SimHand)
+        self._check_reach()
+        self._check_width()
 
     def _check_scene(self) -> None:
         path = self.cfg.path
@@ -104,8 +141,112 @@ class SimRig(DeviceRig):
                               f"{self.grasp_plane_z_mm:g} mm must lie between the table and the object's "
                               f"top ({self.truth.height_mm:g} mm)")
 
+
+    def _check_reach(self) -> None:
+        """The camera circle inside the workspace of an arm that states one (SimArm's reach_mm, min_z_mm,
+        max_z_mm): refused before the first view, naming the path's keys, not mid-capture by the arm."""
+        reach = getattr(self.arm, "reach_mm", None)
+        if reach is None:
+            return
+        path = self.cfg.path
+        off = getattr(self.arm, "camera_offset", None)
+        off_mm = float(np.hypot(off.x_mm, off.y_mm)) if off is not None else 0.0
+        far = float(np.hypot(*np.asarray(path.center_mm, float))) + float(path.radius_mm) + off_mm
+        if far > float(reach):
+            raise ConfigError("capture.path.radius_mm",
+                              f"the camera circle reaches {far:.0f} mm from the arm's base axis (radius "
+                              f"{float(path.radius_mm):g} + |capture.path.center_mm|), beyond the arm's reach of "
+                              f"{float(reach):g} mm")
+        lo, hi = getattr(self.arm, "min_z_mm", None), getattr(self.arm, "max_z_mm", None)
+        z = self.grasp_plane_z_mm - (off.z_mm if off is not None else 0.0)
+        if lo is not None and hi is not None and not float(lo) <= z <= float(hi):
+            raise ConfigError("capture.grasp_plane_z_mm", f"puts the hand at {z:g} mm, outside the arm's heights "
+                                                          f"[{float(lo):g}, {float(hi):g}] mm")
+
+    def _pixel_mm(self) -> tuple[float, float] | None:
+        """(one pixel of the scan curve in mm at the object's far side, that distance in mm), or None.
+
+        A pixel of the grasp plane's image curve spans 360° / (the curve's length in px) of
+        bearing; at the distance d of the object's far side from the camera it spans d·Δθ mm.
+        """
+        with np.errstate(all="ignore"):
+            pts = self.true_camera.scan_curve(np.linspace(0.0, 2 * np.pi, 721))
+        length_px = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+        if not np.isfinite(length_px) or length_px <= 0:
+            return None
+        c = np.asarray(self.cfg.path.center_mm, float)
+        dist = float(self.cfg.path.radius_mm) + float(np.hypot(*(self.truth.polygon - c).T).max())
+        return dist * 2 * np.pi / length_px, dist
+
+    def _size_key(self) -> str:
+        return str((getattr(self.truth, "meta", None) or {}).get("size_key", "object"))
+
+    def _check_width(self) -> None:
+        """Refuse an object no view can see: smaller than one pixel of the scan curve across in every
+        direction (its largest caliper width, at its far side from the camera: see _pixel_mm)."""
+        px = self._pixel_mm()
+        if px is None:
+            return
+        px_mm, dist = px
+        size = max_width_mm(self.truth.polygon)
+        if size < MIN_SIZE_PX * px_mm:
+            raise ConfigError(self._size_key(), f"the object is {size:.3g} mm across at its widest, below what the "
+                                                f"views can resolve: a pixel of the scan curve spans {px_mm:.2f} mm "
+                                                f"at {dist:.0f} mm from the camera (or bring the camera closer: "
+                                                "capture.path.radius_mm)")
+
+    def _note_resolution(self, poses: list[Pose]) -> None:
+        """A note when even exact silhouettes from these poses cannot resolve the object.
+
+        A view that sees the object less than one pixel of the scan curve wide gives no silhouette
+        to measure; for a sliver (an ellipse 30 x 0.01 mm) those are exactly the views along it,
+        the only ones that bound its width, so the hull of the rest is far wider than the object
+        however well they are measured (it ended ``ok`` with IoU 0.004 and no word).  The exact-cone
+        hull of the planned poses that see the object at least a pixel wide is computed here
+        (n wedges, shapely) and a note says so when its IoU against the object is below
+        :data:`RESOLVABLE_IOU`.
+        """
+        from shapely.geometry import Polygon as _P
+
+        poly = _P(self.truth.polygon)
+        if not poly.is_valid or poly.area <= 0 or not poses:
+            return
+        hull_pts = np.asarray(poly.convex_hull.exterior.coords)[:-1]
+        far = 1e3 * (float(self.cfg.path.radius_mm) + float(np.hypot(*hull_pts.T).max()))
+        px = self._pixel_mm()
+        if px is None:
+            return
+        px_rad = px[0] / px[1]  # one pixel of the scan curve, as a bearing (rad)
+        hull, seen = None, 0
+        for p in poses:
+            c = np.array([p.x_mm, p.y_mm])
+            d = hull_pts - c
+            if not np.all(np.isfinite(d)) or np.hypot(*d.T).min() <= 0:
+                return
+            ang = np.arctan2(d[:, 1], d[:, 0])
+            mid = np.arctan2(*np.sum(d / np.hypot(*d.T)[:, None], axis=0)[::-1])
+            rel = (ang - mid + np.pi) % (2 * np.pi) - np.pi
+            lo, hi = mid + rel.min(), mid + rel.max()
+            if hi - lo < px_rad:
+                continue  # under a pixel wide from here: this view gives no silhouette to measure
+            seen += 1
+            wedge = _P([tuple(c), tuple(c + far * np.array([np.cos(lo), np.sin(lo)])),
+                        tuple(c + far * np.array([np.cos(hi), np.sin(hi)]))])
+            hull = wedge if hull is None else hull.intersection(wedge)
+        iou = 0.0 if hull is None or hull.is_empty or seen < 3 else \
+            float(poly.intersection(hull).area / poly.union(hull).area)
+        if iou < RESOLVABLE_IOU:
+            thin = min_width_mm(self.truth.polygon)
+            self.notes.append(f"{self._size_key()}: the object is {thin:.3g} mm across at its thinnest "
+                              f"({thin / px[0]:.2g} px of the scan curve at {px[1]:.0f} mm): {len(poses) - seen} of "
+                              f"{len(poses)} views see it less than a pixel wide, and exact silhouettes from the "
+                              f"others give a hull with IoU {iou:.3f} against it: below what the views can resolve "
+                              "(a closer camera, capture.path.radius_mm, resolves more)")
+
     def planned_poses(self, n: int) -> list[Pose]:
-        return circle_poses(self.cfg.path, n, self.grasp_plane_z_mm)
+        poses = circle_poses(self.cfg.path, n, self.grasp_plane_z_mm)
+        self._note_resolution(poses)
+        return poses
 
     def true_pose(self, view: int, pose: Pose) -> Pose:
         """Where the arm really is when commanded to ``pose`` (seeded per view)."""
