@@ -114,6 +114,22 @@ def test_sigterm_to_a_basic_sweep_stops_it_with_a_summary(tmp_path):
     assert "0 ok, 0 failed, 1 interrupted, 2 not started" in stdout
 
 
+@pytest.mark.slow
+def test_sigterm_to_a_submitit_local_sweep(tmp_path):
+    """submitit's local executor (the code path of the SLURM launcher): SIGTERM to the launcher alone
+    reaches each job's process through its submitit controller."""
+    out = tmp_path / "sweep"
+    p = _start(["--multirun", "hydra/launcher=slurm_local", "seed=0,1", *SLOW_RUN, "recording.images=false",
+                f"hydra.sweep.dir={out}"], tmp_path)
+    stdout, err = _cut(p, lambda: len(list(out.glob("*/run.rrd"))) == 2, signal.SIGTERM, group=False)
+    assert p.returncode == 143 and "Traceback" not in err, err
+    df = pd.read_parquet(out / "summary.parquet")
+    assert list(df["status"]) == ["interrupted", "interrupted"] and df["worker.pid"].nunique() == 2
+    for job in df["job"]:
+        _check_cut_run(out / job, "Terminated")
+    assert "0 ok, 0 failed, 2 interrupted" in stdout
+
+
 # ------------------------------------------------------------------------------ item 10, on a made sweep
 THETAS = (0.06, 179.99, 179.99, 0.01)  # the issue's four runs, one grasp either side of the 0/180° wrap
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import uuid
 from pathlib import Path
 from typing import Any, Sequence
@@ -95,11 +96,38 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]], initial_job_id
     return runs
 
 
+def _forward_sigterm(signum: int) -> None:  # noqa: ARG001 - any stop signal: see _submitit_local_launch
+    _forward(signal.SIGTERM)
+
+
+def _submitit_local_launch(original):
+    """submitit's LocalLauncher.launch, waiting through the first signal as :func:`launch` does.
+
+    Its jobs are processes of their own, each under a submitit controller; the controller passes
+    SIGTERM on to its task and keeps waiting (a SIGINT makes it kill the task after 1 s), so the
+    parent passes on SIGTERM whatever it got.  The tasks record their cut runs (the handlers of
+    :func:`softgrasp.__main__._task`) and return, and the sweep ends through the summary callback.
+    """
+    def launch_(self, job_overrides, initial_job_idx):
+        with signals.waiting_for_workers(Path(str(self.config.hydra.sweep.dir)), forward=_forward_sigterm):
+            return original(self, job_overrides, initial_job_idx)
+
+    launch_._softgrasp = True
+    return launch_
+
+
 def use_for_joblib(config: Any) -> bool:
-    """Make the joblib plugin launch with :func:`launch` when ``config``'s launcher is the plugin's;
-    True if it does."""
+    """Make the launcher of ``config`` stop cleanly on a signal: the joblib plugin's launches with
+    :func:`launch`, submitit's local one waits through the first signal; True if either applies.
+    (The SLURM launcher's jobs run on the cluster: a Ctrl-C of the login node's process stays Hydra's.)"""
     target = str(((config.get("hydra") or {}).get("launcher") or {}).get("_target_", ""))
-    if not target.startswith("hydra_plugins.hydra_joblib_launcher."):
-        return False
-    _core.launch = launch
-    return True
+    if target.startswith("hydra_plugins.hydra_joblib_launcher."):
+        _core.launch = launch
+        return True
+    if target == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher":
+        from hydra_plugins.hydra_submitit_launcher.submitit_launcher import LocalLauncher
+
+        if not getattr(LocalLauncher.launch, "_softgrasp", False):
+            LocalLauncher.launch = _submitit_local_launch(LocalLauncher.launch)
+        return True
+    return False
