@@ -14,6 +14,11 @@ is not a failed run: the printed line counts the grasps of the ok runs apart
 In each job's process ``on_job_start``/``on_job_end`` write ``worker.json`` into the
 job folder (host, pid, job id, start and end time), so the table says which worker
 ran which job.
+
+A sweep cut by Ctrl-C or SIGTERM (:mod:`softgrasp.sweeps.signals`) still writes its table and
+line: the runs cut are ``interrupted`` (their result.json says so), the jobs never begun
+``not_started``, and the CLI exits 130 / 143.  ``on_multirun_start`` records the sweep folder
+for that and makes the local launchers stop cleanly (:mod:`softgrasp.sweeps.launcher`).
 """
 
 from __future__ import annotations
@@ -111,10 +116,10 @@ class SummaryCallback(Callback):
     # ------------------------------------------------------------ in the launching process
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
         global _SWEEP_DIR
-        from softgrasp.sweeps.launcher import use_for_joblib
+        from softgrasp.sweeps.launcher import make_interruptible
 
         _SWEEP_DIR = _sweep_dir(config)
-        use_for_joblib(config)  # Ctrl-C / SIGTERM then stop a joblib sweep cleanly (sweeps/launcher.py)
+        make_interruptible(config)  # Ctrl-C / SIGTERM then stop a local sweep cleanly (sweeps/launcher.py)
 
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
         summarise(_sweep_dir(config))

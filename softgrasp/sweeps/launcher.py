@@ -1,4 +1,5 @@
-"""The joblib launcher (``hydra/launcher=cores``, or ``joblib``), stopped cleanly by Ctrl-C or SIGTERM.
+"""Local sweeps stopped cleanly by Ctrl-C or SIGTERM: the joblib launcher (``hydra/launcher=cores`` or
+``joblib``) and submitit's local one (``slurm_local``).
 
 The plugin's own launch, on a signal, lets joblib kill its loky workers with SIGKILL while
 they are writing result.json (the cut jobs were left "missing"), and prints joblib's traceback
@@ -15,7 +16,7 @@ and the leaked-semaphore warnings of the killed workers.  :func:`launch` differs
 Hydra instantiates launchers only from the ``hydra_plugins`` package, so this is not a launcher
 class of its own: the summary callback's ``on_multirun_start`` (in the launching process, before
 any job) puts :func:`launch` in place of the plugin's ``_core.launch``, which the plugin's
-``JoblibLauncher.launch`` looks up at each call (:func:`use_for_joblib`).
+``JoblibLauncher.launch`` looks up at each call, and wraps submitit's local launch (:func:`make_interruptible`).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
 
 from softgrasp.sweeps import signals
 
-__all__ = ["launch", "use_for_joblib", "NOT_RUN"]
+__all__ = ["launch", "make_interruptible", "NOT_RUN"]
 
 log = logging.getLogger(__name__)
 NOT_RUN = {"status": "not_started"}  # a skipped job's return value (it has no folder)
@@ -116,7 +117,7 @@ def _submitit_local_launch(original):
     return launch_
 
 
-def use_for_joblib(config: Any) -> bool:
+def make_interruptible(config: Any) -> bool:
     """Make the launcher of ``config`` stop cleanly on a signal: the joblib plugin's launches with
     :func:`launch`, submitit's local one waits through the first signal; True if either applies.
     (The SLURM launcher's jobs run on the cluster: a Ctrl-C of the login node's process stays Hydra's.)"""
