@@ -17,9 +17,14 @@ import pandas as pd
 import pytest
 import yaml
 
-from softgrasp.sweeps import report
+import softgrasp.stages.hull as hull
+from softgrasp.pipeline import run_pipeline
+from softgrasp.results import RunResult
+from softgrasp.sweeps import report, signals
 from softgrasp.sweeps.summary import axial_mean_std, collect
 from softgrasp.viz.recording import read_entity_paths
+
+from .conftest import compose_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
 # the run's subprocess imports this checkout's softgrasp wherever the test runs it from
@@ -68,6 +73,48 @@ def test_sigterm_to_a_run_leaves_an_interrupted_result(tmp_path):
     res = _check_cut_run(run, "Terminated")
     assert "SIGTERM" in res["error"]["message"]
     assert "Traceback" not in err and f"softgrasp: stopped by SIGTERM" in err and "records it" in err
+
+
+FAST = ["object=tri_prism", "n=8", "execute=dryrun", "object.pose.x_mm=5", "recording.images=false"]
+
+
+@pytest.fixture
+def main_handlers():
+    """SIGINT / SIGTERM handled in this process as `python -m softgrasp run` does (restored after)."""
+    before = signals.install("main")
+    yield
+    signals.restore(before)
+
+
+@pytest.mark.slow
+def test_sigterm_among_the_stages_is_recorded(tmp_path, monkeypatch, main_handlers):
+    real = hull.visual_hull
+
+    def visual_hull(*a, **k):
+        os.kill(os.getpid(), signal.SIGTERM)  # delivered here, between two bytecodes of this stage
+        return real(*a, **k)
+
+    monkeypatch.setattr(hull, "visual_hull", visual_hull)
+    with pytest.raises(signals.Terminated):
+        run_pipeline(compose_cfg(FAST), tmp_path, progress=False)
+    res = _check_cut_run(tmp_path, "Terminated")
+    assert res["hull"] is None and [v["status"] for v in res["views"]] == ["used"] * 8
+
+
+@pytest.mark.slow
+def test_a_signal_while_result_json_is_written_waits_for_the_file(tmp_path, monkeypatch, main_handlers):
+    real = RunResult.write
+
+    def write(self, run_dir):
+        os.kill(os.getpid(), signal.SIGTERM)  # must not cut the write: it is acted on after the run
+        return real(self, run_dir)
+
+    monkeypatch.setattr(RunResult, "write", write)
+    res = run_pipeline(compose_cfg(FAST), tmp_path, progress=False)
+    assert res["status"] == "ok" and json.loads((tmp_path / "result.json").read_text())["status"] == "ok"
+    assert signals.pending() == signal.SIGTERM
+    with pytest.raises(signals.Terminated):  # what the CLI then does between runs
+        signals.raise_pending()
 
 
 def _sweep_rows(out: Path) -> pd.DataFrame:
