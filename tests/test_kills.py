@@ -72,7 +72,7 @@ def test_sigterm_to_a_run_leaves_an_interrupted_result(tmp_path):
                     signal.SIGTERM, group=False)
     res = _check_cut_run(run, "Terminated")
     assert "SIGTERM" in res["error"]["message"]
-    assert "Traceback" not in err and f"softgrasp: stopped by SIGTERM" in err and "records it" in err
+    assert "Traceback" not in err and "softgrasp: stopped by SIGTERM" in err and "records it" in err
 
 
 FAST = ["object=tri_prism", "n=8", "execute=dryrun", "object.pose.x_mm=5", "recording.images=false"]
