@@ -42,6 +42,9 @@ class Terminated(KeyboardInterrupt):
         self.signum = int(signum)
         super().__init__(f"stopped by {signal.Signals(self.signum).name}")
 
+    def __reduce__(self):  # pickled by its signal (a worker's exception travels to the launcher)
+        return type(self), (self.signum,)
+
 
 _role = "worker"
 _catching = False  # inside catching(): a signal raises
