@@ -26,7 +26,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from softgrasp.errors import ConfigError
-from softgrasp.grasp_quality import ferrari_canny_epsilon, soft_contact_torsion_mm
+from softgrasp.grasp_quality import ferrari_canny_epsilon, soft_contact_torsion_mm, torque_scale_mm
 from softgrasp.hardware.mujoco.hand import GraspExecution, MujocoHandConfig, simulate_grasp
 from softgrasp.stages.base import RunContext, register
 from softgrasp.stages.execute.dryrun import DryRunExecute
@@ -101,8 +101,12 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
                              hand, record_trace=bool(self.record_trace), contact_normals_out=normals_out)
         mu_t = soft_contact_torsion_mm(hand.friction, hand.torsional_patch_radius_mm)
         centroid = np.asarray(g.centroid, float)
-        eps3 = ferrari_canny_epsilon(contacts, -normals_out, hand.friction, mu_t, centroid_mm=centroid)
-        eps2 = ferrari_canny_epsilon(contacts, -normals_out, hand.friction, planar=True, centroid_mm=centroid)
+        # one torque scale per object: the hull the grasp was planned on, its largest centroid–vertex distance
+        L = torque_scale_mm(grasp.edges.hull.vertices, centroid)
+        eps3 = ferrari_canny_epsilon(contacts, -normals_out, hand.friction, mu_t, centroid_mm=centroid,
+                                     length_scale_mm=L)
+        eps2 = ferrari_canny_epsilon(contacts, -normals_out, hand.friction, planar=True, centroid_mm=centroid,
+                                     length_scale_mm=L)
         out = res.to_dict()
         held = bool(res.success)
         rejected = bool(self.reject_colliding) and res.collision_on_descent
@@ -114,10 +118,11 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
             simulated=True, held=held, reject_colliding=bool(self.reject_colliding),
             rejected_for_collision=bool(rejected), friction=float(hand.friction),
             ferrari_canny_eps=float(eps3),
-            ferrari_canny_model=(f"3-D soft finger: L1 grasp wrench space, 8-edge inscribed Coulomb "
-                                 f"cones (mu={hand.friction:g}), torsion ±{mu_t:.3f} mm·f_n "
-                                 f"((3π/16)·mu·a, a={hand.torsional_patch_radius_mm:g} mm); torques "
-                                 "about the hull centroid / the farthest contact; hull inward normals"),
+            ferrari_canny_model=(f"3-D soft finger: L1 grasp wrench space, exact limit surface "
+                                 f"(f_t/mu)^2 + (tau_n/mu_t)^2 <= f_n^2 (mu={hand.friction:g}, "
+                                 f"mu_t={mu_t:.3f} mm = (3π/16)·mu·a, a={hand.torsional_patch_radius_mm:g} mm); "
+                                 f"torques about the hull centroid / L={L:.3f} mm, the hull's largest "
+                                 "centroid-vertex distance; hull inward normals"),
             ferrari_canny_eps_2d=float(eps2),
             contact_normals_out=normals_out.tolist(),
             contact_model=_contact_model(hand),
