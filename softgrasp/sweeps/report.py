@@ -1,9 +1,12 @@
 """``python -m softgrasp report <sweep folder>``: the sweep's table, grouped summary and plots.
 
 Rebuilds ``summary.parquet`` / ``summary.csv`` from the job folders, prints the mean
-and spread (std) of the main outcomes per swept key and what the grasps did (held, slipped,
-collided: a run whose grasp failed is an ok run, counted apart), writes the plots the swept
-keys allow into the sweep folder and logs them, with the summary text, to ``report.rrd``:
+and spread (std) of the main outcomes per swept key (the grasp angle θ as an axis: its axial
+mean and circular std, and only where the runs agree on one grasp) and what the grasps did
+(held, slipped, collided: a run whose grasp failed is an ok run, counted apart), writes the
+plots the swept keys allow into the sweep folder and logs them, with the summary text, to
+``report.rrd``.  A sweep cut short (runs interrupted, missing, not started, unreadable) is one
+warning line, and each damaged ``.hydra/overrides.yaml`` one more, naming the file:
 
     iou_hausdorff_vs_n.png   IoU and Hausdorff distance vs n, one line per object and noise
                              (mean ± std over the runs that share a point: seeds, other keys)
