@@ -211,9 +211,12 @@ class Worker:
         return json.loads(line)
 
     def stop(self):
-        if self.p is not None and self.p.poll() is None:
-            self.p.kill()  # our own child, by its handle
-            self.p.wait()
+        if self.p is not None:
+            if self.p.poll() is None:
+                self.p.kill()  # our own child, by its handle
+                self.p.wait()
+            for f in (self.p.stdin, self.p.stdout):
+                f.close()
         self.p = None
 
 

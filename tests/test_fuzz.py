@@ -536,3 +536,20 @@ def test_overrides_the_fuzzing_broke_are_config_errors(over, key):
 def test_zz_fuzz_total():
     total = sum(COUNTS.values())
     print(f"\nfuzz: {total} cases in all ({', '.join(f'{k}: {v}' for k, v in COUNTS.items())})")
+
+
+@pytest.mark.slow
+def test_fuzz_keys_script_on_the_keys_issue_14_named(tmp_path):
+    """scripts/fuzz_keys.py (every numeric key at 0, -0, -1, 1e9, 1e-9, nan, inf through a whole run; the
+    full pass takes about an hour) on the keys issue 14 found unbounded: no traceback, no run over
+    60 s, no missing result.json, every refusal one line."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("fuzz_keys", Path(__file__).parents[1] / "scripts" / "fuzz_keys.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    keys = "seed,noise.blur_sigma_px,segment.open_px,grasp.grid,scan.samples,execute.hold_s,execute.timestep_s"
+    assert mod.main(["--keys", keys, "--values=-1,1e9", "--cli", "1", "--out", str(tmp_path / "f.jsonl")]) == 0
+    lines = (tmp_path / "f.jsonl").read_text().splitlines()
+    COUNTS["fuzz_keys sample"] = len(lines)
+    assert len(lines) == 7 * 2
