@@ -269,6 +269,10 @@ IMAGE_PIXELS_MAX = 25_000_000
 #: core here (0.4 s for a 640x480 view, 1.3 s for 1920x1440), so 1.2e8 is about a minute; a
 #: dataset or a real camera is not rendered and has no such bound
 RENDER_PIXELS_MAX = 120_000_000
+#: a frame's read timeout (ms) and the reads of a view: a device silent for a minute is not
+#: coming back, and a view waits at most (retries + 1) x timeout_ms
+TIMEOUT_MS_MAX = 60_000
+RETRIES_MAX = 10
 #: object height (mm): the hand hovers over the object's top and descends to the grasp plane in
 #: a fixed 0.6 s (min-jerk, peak speed 1.875 x distance / 0.6 s: 3 m/s for 1 m), and the
 #: simulated arm reaches 800 mm high
@@ -397,8 +401,15 @@ def validate(cfg) -> None:
         raise ConfigError("capture.path.yaw_mode", f"unknown {path.yaw_mode!r} (face_center, fixed)")
     if int(cfg.capture.retries) < 0:
         raise ConfigError("capture.retries", "must be >= 0")
+    if int(cfg.capture.retries) > RETRIES_MAX:
+        raise ConfigError("capture.retries", f"must lie in [0, {RETRIES_MAX}], got {cfg.capture.retries} (each retry of a "
+                                             "view waits up to capture.timeout_ms)")
     if int(cfg.capture.timeout_ms) <= 0:
         raise ConfigError("capture.timeout_ms", f"must be > 0 (a frame's read timeout, ms), got {cfg.capture.timeout_ms}")
+    if int(cfg.capture.timeout_ms) > TIMEOUT_MS_MAX:
+        raise ConfigError("capture.timeout_ms", f"must lie in (0, {TIMEOUT_MS_MAX}] ms, got {cfg.capture.timeout_ms} "
+                                                "(a device silent for a minute is not coming back; a stalled read would "
+                                                "hold the run that long per retry)")
     # list-valued keys (a typed List accepts nested lists), whose absurd values used to surface
     # as TypeErrors or overflows
     _numbers(cfg, "object.color_bgr", 3, 0, 255, integer=True)

@@ -101,6 +101,8 @@ MAX_STEPS = 20_000
 #: object densities of real solids, kg/m³: aerogel (~0.16) to osmium (22 590); below ~1e-6 kg
 #: MuJoCo refuses the body ("mass and inertia ... larger than mjMINVAL")
 DENSITY_RANGE = (0.1, 25_000.0)
+#: the longest move of a fixed-duration phase (lift, clearance over the object's top), mm
+TRAVEL_MAX_MM = 1000.0
 #: noslip passes a step: 10 remove the creep (§7); MuJoCo's main solver defaults to 100 iterations
 NOSLIP_MAX = 100
 
@@ -253,6 +255,12 @@ class MujocoHandConfig:
                              f"execute.timestep_s or shorten execute.{key if key != 'timestep_s' else 'hold_s'}")
         need(self.clearance_mm > 0, "clearance_mm",
              f"must be > 0, got {self.clearance_mm}")
+        # the lift and the descent from above the object are fixed 0.6 s phases (min-jerk: peak
+        # speed 1.875 x distance / 0.6 s, 3 m/s for 1 m): farther than TRAVEL_MAX_MM, the servos
+        # chase targets no arm follows and the simulation goes unstable
+        for key in ("lift_mm", "clearance_mm"):
+            need(getattr(self, key) <= TRAVEL_MAX_MM, key,
+                 f"must be at most {TRAVEL_MAX_MM:g} mm (a fixed 0.6 s move: 3 m/s at 1 m), got {getattr(self, key):g}")
         need(self.max_aperture_mm > 0, "max_aperture_mm", f"must be > 0, got {self.max_aperture_mm}")
         need(self.finger_length_mm > self.tip_radius_mm, "finger_length_mm",
              f"must exceed tip_radius_mm = {self.tip_radius_mm}, got {self.finger_length_mm}")
