@@ -55,11 +55,13 @@ def _cut(p: subprocess.Popen, started, sig: int, group: bool, settle_s: float = 
             p.communicate()
 
 
-def _check_cut_run(run: Path, error_type: str) -> dict:
+def _check_cut_run(run: Path, error_type: str, recording: bool = True) -> dict:
+    """A cut run's leftovers; ``recording=False``: a job cut before its recording began may have none."""
     res = json.loads((run / "result.json").read_text())
     assert res["status"] == "interrupted" and res["error"]["type"] == error_type
-    _, ids = read_entity_paths(run / "run.rrd")
-    assert ids == [res["run_id"]]  # the recording reads back, the run's own
+    if recording or (run / "run.rrd").exists():
+        _, ids = read_entity_paths(run / "run.rrd")
+        assert ids == [res["run_id"]]  # the recording reads back, the run's own
     assert not [f.name for f in run.iterdir() if f.name.endswith(".tmp")]
     return res
 
@@ -132,14 +134,18 @@ def test_a_cut_cores_sweep_records_the_cut_jobs_and_writes_its_summary(tmp_path,
     out = tmp_path / "sweep"
     p = _start(["--multirun", "hydra/launcher=cores", "hydra.launcher.n_jobs=2", "seed=0,1,2,3", *SLOW_RUN,
                 "recording.images=false", f"hydra.sweep.dir={out}"], tmp_path)
-    stdout, err = _cut(p, lambda: any(out.glob("*/run.rrd")), sig, group)
+    recording = []
+    stdout, err = _cut(p, lambda: recording.extend(out.glob("*/run.rrd")) or recording, sig, group)
     assert p.returncode == code
     assert "Traceback" not in err and "leaked semaphore" not in err, err
     df = _sweep_rows(out)
     cut = df[df["status"] == "interrupted"]
     assert len(cut) >= 1 and set(df["status"]) <= {"ok", "interrupted", "not_started"}
+    # the job seen recording was cut and its run.rrd reads back; the other worker's job may have been
+    # cut in its set-up, before its recording began
+    assert recording[0].parent.name in set(cut["job"])
     for job in cut["job"]:
-        _check_cut_run(out / job, error_type)
+        _check_cut_run(out / job, error_type, recording=out / job == recording[0].parent)
     # jobs not begun were skipped without a folder; the table still names them by their overrides
     rest = df[df["status"] == "not_started"]
     assert rest["job"].isna().all() and sorted(df["seed"]) == [0, 1, 2, 3]
