@@ -54,6 +54,13 @@ def _refused(over: list[str]) -> ConfigError:
      "MP to render"),  # 36 views of 12 MP ran > 120 s
     (["execute.hold_s=1e6"], "execute.hold_s", "budget of 20000"),  # never finished
     (["execute.timestep_s=1e-7"], "execute.timestep_s", "budget of 20000"),  # never finished
+    # the same bounds on the other keys that cost time or memory
+    (["execute.open_margin_mm=1e9"], "execute.open_margin_mm", "budget of 20000"),  # closes at 60 mm/s
+    (["execute.noslip_iterations=1000000000"], "execute.noslip_iterations", "[0, 100]"),
+    (["execute.lift_mm=1e9"], "execute.lift_mm", "at most 1000"),
+    (["capture.timeout_ms=1000000000"], "capture.timeout_ms", "(0, 60000]"),
+    (["capture.retries=1000000000"], "capture.retries", "[0, 10]"),
+    (["noise.pixel_sigma=1e9"], "noise.pixel_sigma", "[0, 255]"),
 ])
 def test_cost_bearing_keys_are_bounded(over, key, words):
     e = _refused(over)
