@@ -17,11 +17,11 @@ from softgrasp.errors import ConfigError, StageError
 from softgrasp.objects import SceneObject
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 from softgrasp.stages.cones import Cone, Silhouettes, cone_from_bearings
-from softgrasp.stages.grasp_score import Grasp, GraspResult, evaluate_lines, score_grasp
+from softgrasp.stages.grasp_score import Grasp, GraspResult, evaluate_lines
 from softgrasp.stages.hull import Hull, visual_hull
 
 __all__ = ["Metrics", "TruthMetrics", "exact_cones", "exact_cone_hull", "shape_metrics",
-           "grasp_metrics", "edge_metrics", "bearing_errors"]
+           "grasp_metrics", "truth_lines", "edge_metrics", "bearing_errors"]
 
 
 # ----------------------------------------------------------------- exact cones
@@ -61,44 +61,121 @@ def shape_metrics(hull: Polygon, ref: Polygon) -> dict:
     }
 
 
-def _optimal_set(V, real, p, k1, k2, scale, capture, grid=3600, tol=1e-4):
-    phi = np.concatenate([np.arange(grid) * np.pi / grid, np.arctan2(V[:, 1] - p[1], V[:, 0] - p[0]) % np.pi])
-    J = evaluate_lines(V, real, p, phi, k1, k2, scale, capture)["J"]
-    return phi[J <= J.min() + tol], float(J.min())
+def truth_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,
+                scale: float, corner_tol_mm: float) -> dict:
+    """J on the true cross-section under the metrics' one rule, for lines through p at directions phi (rad).
+
+    The rule: a contact within ``corner_tol_mm`` of a true corner holds that corner — its α is
+    the corner's (0 when the chord lies inside the corner's normal interval), and it touches the
+    corner itself, so d is measured from the corner. A soft fingertip (9 mm radius) that misses a
+    corner by a fraction of a millimetre still envelops it; measuring d to the point on the face
+    instead would let the tolerance shorten d, and move the optimum to the edge of the tolerance.
+
+    V: (m, 2) CCW true polygon, world mm; real: (m,) its true corners; p: (2,) the true
+    centroid, mm; scale: what d is divided by (the truth's smallest enclosing circle's radius, mm).
+    Returns :func:`~softgrasp.stages.grasp_score.evaluate_lines`' arrays, with c1, c2, d_mm and J
+    for the snapped contacts.
+    """
+    ev = evaluate_lines(V, real, p, phi, k1, k2, scale, corner_tol_mm)
+    corners = V[np.asarray(real, bool)]
+    for i, key in enumerate(("c1", "c2")):
+        held = ev["vertex"][:, i]
+        if held.any() and len(corners):
+            c = ev[key][held]
+            near = np.argmin(np.linalg.norm(c[:, None, :] - corners[None, :, :], axis=2), axis=1)
+            ev[key] = ev[key].copy()
+            ev[key][held] = corners[near]
+    ev["d_mm"] = np.linalg.norm(ev["c1"] - ev["c2"], axis=1)
+    ev["J"] = k1 * ev["d_mm"] / scale + k2 * ev["alpha"]
+    return ev
+
+
+def _truth_directions(V: np.ndarray, real: np.ndarray, p: np.ndarray, corner_tol_mm: float,
+                      grid: int = 3600) -> np.ndarray:
+    """Directions (rad, [0, π)) where J on the truth can have its minimum: a grid, every vertex
+    direction, and both ends of each true corner's tolerance (J jumps there)."""
+    m = len(V)
+    dirs = [np.arange(grid) * np.pi / grid, np.arctan2(V[:, 1] - p[1], V[:, 0] - p[0])]
+    if corner_tol_mm > 0:
+        for j in np.flatnonzero(real):
+            for q in (V[(j - 1) % m], V[(j + 1) % m]):
+                e = q - V[j]
+                t = min(corner_tol_mm, float(np.linalg.norm(e))) * (1 - 1e-9)  # just inside
+                end = V[j] + t * e / np.linalg.norm(e)
+                dirs.append(np.atleast_1d(np.arctan2(end[1] - p[1], end[0] - p[0])))
+    return np.concatenate(dirs) % np.pi
 
 
 def grasp_metrics(grasp: GraspResult, truth: SceneObject, k1: float, k2: float, grasp_cfg,
-                  corner_tol_mm: float) -> dict:
+                  corner_tol_mm: float, tol_J: float = 1e-6) -> dict:
     """Compare the chosen grasp with the criterion's optimum on the true cross-section.
 
-    grasp_theta_error_deg: angle (mod 180°) to the nearest truly optimal direction of
-    the exact criterion (directions whose true J is within 1e-4 of the minimum count
-    as optimal, so symmetric optima are equal).  J_regret: the true J of the chosen closing line
-    (the world line through the chosen contacts, met with the true boundary) minus
-    the true optimum over lines through the true centroid; both with a contact within
-    ``corner_tol_mm`` of a true corner counted as holding it — a soft fingertip
-    (9 mm radius) envelops an edge it misses by a fraction of a millimetre.
+    One rule and one scale for every number here (:func:`truth_lines`): a contact within
+    ``corner_tol_mm`` of a true corner holds it, and d is divided by the radius of the *truth's*
+    smallest enclosing circle (when the criterion normalises). The optimum is taken over one
+    evaluated set of directions — a 3600-direction grid, the vertex directions, both ends of
+    every corner's tolerance (where J jumps), and the neighbourhood of every grid minimum near
+    the least J refined twice to 1/200 of a step — and J_true_optimum, theta_true_optimum_deg and
+    grasp_theta_error_deg all come from it. The optima are the separate minima whose J is within
+    ``tol_J`` of the least (the refined optima of a symmetric object agree to ~1e-8), each at its
+    own least J:
+
+    * J_true_optimum: the least J.
+    * theta_true_optimum_deg: the optimum nearest the chosen direction (deg, [0, 180)); its J is
+      within ``tol_J`` of J_true_optimum.
+    * grasp_theta_error_deg: the angle (mod 180°) between the chosen direction and that one.
+    * J_true_chosen: the chosen closing line (the world line through the chosen contacts, met
+      with the true boundary) under the same rule; J_regret = J_true_chosen − J_true_optimum,
+      0 when the chosen chord, off the true centroid, scores below every line through it.
     """
-    V, real = truth.polygon, truth.corners
+    V, real = np.asarray(truth.polygon, float), np.asarray(truth.corners, bool)
     p = truth.centroid
     scale = float(shapely.minimum_bounding_radius(truth.shape)) if grasp_cfg.normalize else 1.0
-    opt, _ = _optimal_set(V, real, p, k1, k2, scale, 0.0)  # the criterion's own optima
-    _, Jmin = _optimal_set(V, real, p, k1, k2, scale, corner_tol_mm)
+    tol = float(corner_tol_mm)
+
+    def J_of(phi):
+        return truth_lines(V, real, p, phi, k1, k2, scale, tol)["J"]
+
+    G = 3600
+    phi = _truth_directions(V, real, p, tol, G)
+    J = J_of(phi)
+    # the continuous minimum between grid neighbours, at every grid minimum that could hold the
+    # least J (within the grid's largest step in J of it: a symmetric object has several), refined
+    # twice, to 1/200 of a step each time
+    Jg = J[:G]
+    slack = float(np.max(np.abs(Jg - np.roll(Jg, 1))))
+    local = (Jg <= np.roll(Jg, 1)) & (Jg <= np.roll(Jg, -1)) & (Jg <= J.min() + slack)
+    seeds = [float(phi[int(np.argmin(J))])] + list(phi[:G][local][np.argsort(Jg[local])][:16])
+    for best in seeds:
+        w = np.pi / G
+        for _ in range(2):
+            fine = np.linspace(best - w, best + w, 201) % np.pi
+            Jf = J_of(fine)
+            phi, J = np.concatenate([phi, fine]), np.concatenate([J, Jf])
+            best, w = float(fine[np.argmin(Jf)]), w / 100
+    Jmin = float(J.min())
+    # the optima: each separate minimum (directions within tol_J of the least J, split where they
+    # are more than a grid step apart, mod π) at its own least J
+    near = np.flatnonzero(J <= Jmin + tol_J)
+    near = near[np.argsort(phi[near])]
+    gaps = np.diff(np.r_[phi[near], phi[near[0]] + np.pi]) > np.pi / G
+    groups = np.split(near, np.flatnonzero(gaps[:-1]) + 1)
+    if len(groups) > 1 and not gaps[-1]:  # the last group wraps round to the first
+        groups = [np.r_[groups[-1], groups[0]]] + groups[1:-1]
+    opt = np.array([phi[g[np.argmin(J[g])]] for g in groups])
     th = np.deg2rad(grasp.theta_deg)
     diff = np.abs((opt - th + np.pi / 2) % np.pi - np.pi / 2)
+    nearest = int(np.argmin(diff))
     # the fingers close along the chosen chord in the world: evaluate that very line on the truth
     mid = np.mean(grasp.contacts, axis=0)
     through = mid if truth.shape.contains(shapely.Point(*mid)) else p
-    Jc = float(evaluate_lines(V, real, through, np.array([th]), k1, k2, scale, corner_tol_mm)["J"][0])
-    best = score_grasp(V, real, k1, k2, grasp_cfg)
+    Jc = float(truth_lines(V, real, through, np.array([th]), k1, k2, scale, tol)["J"][0])
     return {
-        "grasp_theta_error_deg": float(np.rad2deg(diff.min())),
-        # a chosen chord off the true centroid can score below every line through it (assumption (1)
-        # of the paper admits only those): no regret then
+        "grasp_theta_error_deg": float(np.rad2deg(diff[nearest])),
         "J_regret": max(0.0, Jc - Jmin),
         "J_true_chosen": Jc,
         "J_true_optimum": Jmin,
-        "theta_true_optimum_deg": best.theta_deg,
+        "theta_true_optimum_deg": float(np.rad2deg(opt[nearest])) % 180.0,
     }
 
 
