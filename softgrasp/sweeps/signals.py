@@ -92,6 +92,10 @@ def _handler(signum, frame):  # noqa: ARG001 - the signal module's signature
             _write_marker(signum)
             if _forward is not None:
                 _forward(signum)
+            # os.write, not print: a print here could re-enter a write of the main thread's stderr
+            os.write(2, f"softgrasp: {signal.Signals(signum).name}: stopping the sweep: the runs under way "
+                        "record that they were cut, the others are skipped (a second signal kills them)\n"
+                        .encode())
             return
         raise interruption(signum)  # a second signal: stop waiting
     if _role == "main" and not _in_run:
