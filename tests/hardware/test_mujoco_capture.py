@@ -158,9 +158,10 @@ def test_redness_on_a_blue_prism_fails_in_one_line(blue_dataset, tmp_path):
     assert "segment=background" in msg and "segment=color" in msg
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met on MuJoCo's scenes: JPEG-80 artefacts beside "
-                   "the object pass segment=background's k·σ (σ is estimated low: the black outside the mirror is "
-                   "pooled), masks widen and the views disagree (README: 9-34 of 72 edges at n=36)")
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met on MuJoCo's scenes: the run is ok now (σ on the lit "
+                   "pixels, the mask on a 3x3 average, an end restarted inside a ringing fringe) but JPEG's chroma "
+                   "subsampling biases the colour unmixing: 0.971 here (n=12, 4:2:0), 0.977 at n=36 4:2:2, 0.980 "
+                   "at 4:4:4")
 def test_a_jpeg80_copy_still_reaches_098(blue_dataset, tmp_path):
     jpg = tmp_path / "jpeg80"
     shutil.copytree(blue_dataset, jpg)

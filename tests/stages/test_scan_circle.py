@@ -198,3 +198,24 @@ def test_curve_points_are_the_models_scan_curve():
     th = np.random.default_rng(4).uniform(0, 2 * np.pi, (5, 3))
     for cam in (CAM, CameraModel(tilt_rpy_deg=(1.0, -2.0, 3.0), dist=(0.01, -0.002, 0.001, 0.0005), skew=0.3)):
         np.testing.assert_allclose(_curve_points(cam, th), cam.scan_curve(th), rtol=0, atol=1e-12)
+
+
+def test_a_faint_fringe_beside_an_edge_does_not_demote_the_view_to_the_whole_pixel_scan():
+    """A band a few pixels wide, 8 levels off the wall, beside the object's entering edge (what
+    JPEG ringing leaves there) passes segment=background's threshold, so the mask's edge lies at
+    the band's far side, where the coverage scan reads no object colour.  The end starts again
+    where the score reaches half the arc's, inside the band, and is placed at the object's edge:
+    not at the band's (4° out), and the view keeps its sub-pixel ends."""
+    from softgrasp.stages.segment.background import BackgroundSegment
+    wall = sector_image([])
+    obj = sector_image([(30.0, 47.3)])
+    img = obj.astype(int)
+    for k, a in enumerate((26.0, 28.0)):  # 26-30°, ~5 px on the scan curve: ±8 levels, as ringing
+        img += sector_image([(a, a + 2.0)], colour=BG + (8.0 if k % 2 else -8.0)).astype(int) - wall
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    seg = BackgroundSegment().segment(img, wall)
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
+    assert s.arcs_deg[0][0] == pytest.approx(26.0, abs=1.0)  # the mask takes the band in
+    assert s.method == "coverage"
+    assert np.rad2deg(s.theta_s) == pytest.approx(30.0, abs=0.15)
+    assert np.rad2deg(s.theta_e) == pytest.approx(47.3, abs=0.03)

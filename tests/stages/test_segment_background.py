@@ -104,10 +104,12 @@ def test_no_background_is_refused_naming_the_view():
 
 def _changed(bg_u8: np.ndarray, cols: slice, levels: int = 60) -> np.ndarray:
     """The view: ``bg_u8`` with the pixels of columns ``cols`` changed by ±(levels, -levels, levels), the
-    sign alternating pixel by pixel: a change of colour (no shadow), and no exposure change (the
-    median difference stays 0)."""
+    sign alternating in 4x4 blocks: a change of colour (no shadow), and no exposure change (the
+    median difference stays 0).  Blocks, not single pixels: a pattern alternating pixel by pixel
+    averages to nothing over the segmentation's 3x3 box (which is how it tells JPEG ringing from
+    object), and no scene changes that way."""
     img = bg_u8.astype(int)
-    sign = np.where((np.add.outer(np.arange(H), np.arange(W)) % 2) == 0, 1, -1)
+    sign = np.where((np.add.outer(np.arange(H) // 4, np.arange(W) // 4) % 2) == 0, 1, -1)
     img[:, cols] += levels * sign[:, cols, None] * np.array([1, -1, 1])
     return img.astype(np.uint8)
 
@@ -197,3 +199,18 @@ def test_color_on_the_red_prism_matches_redness(tmp_path):
         assert abs(col["metrics"]["iou_vs_exact"] - red["metrics"]["iou_vs_exact"]) <= 2e-3
         a, b = np.array(col["hull"]["vertices_mm"]), np.array(red["hull"]["vertices_mm"])
         assert a.shape == b.shape and np.abs(a - b).max() <= 0.2
+
+
+def test_sigma_is_the_lit_images_noise_not_pooled_with_the_black_outside_the_mirror():
+    """Half the image is the black outside an omnidirectional camera's mirror, where the sensor's
+    noise is clipped at 0: pooled with it, σ came out below the lit half's (and k·σ let JPEG
+    ringing through as object).  σ is measured on the lit pixels only."""
+    from softgrasp.stages.segment.background import match_background
+    rng = np.random.default_rng(1)
+    clean = np.zeros((240, 320, 3), float)
+    clean[:, 160:] = (150, 140, 120)
+    bg, img = (np.clip(np.rint(clean + rng.normal(0, s, clean.shape)), 0, 255).astype(np.uint8) for s in (3.0, 3.0))
+    _, _, sigma, _, pooled = match_background(img, bg)
+    # the residual I - B' of two independent draws has σ·√2 per channel
+    assert sigma == pytest.approx(3.0 * np.sqrt(2), rel=0.1)
+    assert pooled < 0.8 * sigma  # what it was: the pose check keeps that one (see match_background)

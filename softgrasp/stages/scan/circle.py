@@ -584,6 +584,33 @@ def _fit_edge_line(x: list[float], y: list[float]) -> tuple[float, float] | None
     return None
 
 
+def _retry_inside(s, colors, ends, pos, con, ok, p, step_px, arc_len, bg_colors):
+    """An end whose mask edge lies in a faint fringe (JPEG ringing beside a strong edge) read
+    no contrast there: start it again from the first sample inward where the score reaches half
+    the arc's median, if that is at most ``FRINGE_PX`` inside the mask's edge."""
+    f, l = ends
+    n = len(s)
+    idx = (f + np.arange(arc_len)) % n
+    level = float(np.median(s[idx]))
+    strong = np.flatnonzero(s[idx] >= 0.5 * level)
+    if level < 20.0 or len(strong) == 0:
+        return pos, con, ok
+    max_k = int(np.ceil(FRINGE_PX / step_px))
+    pos, con, ok = pos.copy(), con.copy(), ok.copy()
+    for e, (k, sgn) in enumerate(((int(strong[0]), +1), (arc_len - 1 - int(strong[-1]), -1))):
+        if ok[e] or k == 0 or k > max_k:
+            continue
+        j = (f + k) % n if sgn > 0 else (l - k) % n
+        p2, c2, o2 = _edges(s, colors, np.array([j]), np.array([sgn]), p, step_px, arc_len - k, bg_colors)
+        if o2[0]:
+            pos[e], con[e], ok[e] = p2[0] + (0 if sgn > 0 else 0), c2[0], True
+    return pos, con, ok
+
+
+#: px: the widest faint fringe an end may start again inside of (a JPEG block's ringing: 8 px)
+FRINGE_PX = 8.0
+
+
 def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
               image_bgr: np.ndarray | None = None, no_object: str = "nothing red",
               background_bgr: np.ndarray | None = None) -> ScanResult:
@@ -634,6 +661,8 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
         pos_s, pos_e, cs, ce = float(f), float(l), 0.0, 0.0
     else:
         pos, con, ok = _edges(s, colors, np.array([f, l]), np.array([+1, -1]), p, step_px, arc_len, bg_colors)
+        if not ok.all():
+            pos, con, ok = _retry_inside(s, colors, (f, l), pos, con, ok, p, step_px, arc_len, bg_colors)
         pos_s, pos_e = float(pos[0]), float(pos[1])
         cs, ce = float(con[0]), float(con[1])
         if not ok.all():

@@ -9,8 +9,11 @@ simulator) is the scene without the object, from the same pose.  Per view:
    trimming at 3 robust σ (MAD), so a few levels of exposure or white-balance drift between the
    two passes cancel: ``B' = g·B + o``.  A channel whose background hardly varies (std under 4
    levels) gets the offset only.
-2. **Noise.**  σ = 1.4826·MAD of the residual ``I - B'`` on those pixels (all channels pooled),
-   floored at ``sigma_floor`` (a noiseless render still has its 8-bit rounding).
+2. **Noise.**  σ = 1.4826·MAD of the residual ``I - B'`` on those of them that are lit (all
+   channels pooled), floored at ``sigma_floor`` (a noiseless render still has its 8-bit
+   rounding).  The black outside an omnidirectional camera's mirror is left out: its noise is
+   clipped at 0 (a JPEG leaves it flat), and pooled it halved σ (1.48 for 2.96 on capture=mujoco's
+   views at noise=paper).
 3. **Score** = |I - B'| (Euclidean, BGR, 8-bit levels).  A mixed pixel is (1-c)·B + c·O, so
    |I - B| = c·|O - B|: linear in the pixel's object coverage, which the sub-pixel scan needs.
 4. **Shadows** (``shadow: true``).  A shadow the object casts scales the background's light:
@@ -35,13 +38,21 @@ simulator) is the scene without the object, from the same pose.  Per view:
    never taken for a shadow, so it stays object; where a highlight happens to match the
    background, the hole it leaves inside the object's blob is filled (holes up to
    ``fill_holes_px`` pixels, enclosed by the mask; 0 = off).
-6. **Mask** = score above k·σ (``k_sigma``), then opening, closing and small-blob removal
-   exactly as ``segment=redness`` does (its helpers).
+6. **Mask**: the signed difference I - B' averaged over a (2·``smooth_px``+1)² box above
+   ``k_sigma`` times that average's own σ (measured on the same far pixels), and each pixel's
+   score above ``k_sigma_pixel``·σ; then opening, closing and small-blob removal exactly as
+   ``segment=redness`` does (its helpers).  The average keeps a face a few σ from the wall (a white
+   prism's shaded face) and averages out what oscillates about the background (JPEG ringing beside
+   a strong edge, which the per-pixel test at 6σ let through as object and the views disagreed);
+   the per-pixel test keeps the mask from growing by the box beside a strong edge.
+   ``smooth_px=0``: score above ``k_sigma``·σ alone, as before.
 7. **Is it this pose's background?**  An object covers part of the image; a background from
    another pose (or another scene) differs from the view almost everywhere.  Over the lit part of
    the image (the background's pixels with a channel of at least 20 levels: the black outside an
    omnidirectional camera's mirror says nothing) the share of pixels whose score exceeds k·σ is
-   measured on the exposure match's grid; above ``max_changed_fraction`` the view is refused, in
+   measured on the exposure match's grid, against k·σ with σ pooled over all the far pixels, black
+   ones included (a wrong background inflates the lit pixels' σ by its own mismatch, which would
+   hide it; the black pixels keep that σ at the noise); above ``max_changed_fraction`` the view is refused, in
    one line giving that share, the median difference there and σ.  Measured in the simulator
    (noise=paper): 3-4 % for the rectangular prism 10 mm off the ring's centre, 32 % for it as
    close to a camera as the rig allows (23 mm), 93-99 % against the background of the next or
@@ -80,11 +91,13 @@ def _grid(shape: tuple[int, ...], stride: int) -> int:
 
 
 def match_background(image: np.ndarray, background: np.ndarray, rough_levels: float = 25.0, far_px: int = 12,
-                     stride: int = 5) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+                     stride: int = 5) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, float]:
     """The per-channel gain and offset taking ``background`` to ``image`` away from the object.
 
-    Returns (gain (3,), offset (3,), σ of the residual (levels, unfloored), the far-pixel mask
-    on the ``stride`` grid (bool)).  Least squares on every ``stride``-th pixel of each row and
+    Returns (gain (3,), offset (3,), σ of the residual on the lit far pixels (levels, unfloored),
+    those pixels' mask on the ``stride`` grid (bool), σ pooled over every far pixel, black ones
+    included (what the pose check is calibrated on: a background from another pose inflates the
+    lit pixels' σ, not the black's)).  Least squares on every ``stride``-th pixel of each row and
     column that is farther than ``far_px`` from a rough object mask, trimmed twice at 3 robust σ.
     """
     stride = _grid(image.shape, stride)
@@ -99,7 +112,8 @@ def match_background(image: np.ndarray, background: np.ndarray, rough_levels: fl
         far = rough == 0
     if far.sum() < 50:  # a change everywhere: nothing to match against
         r = d - med
-        return np.ones(3), med.astype(float), _MAD * float(np.median(np.abs(r - np.median(r, axis=0)))), far
+        sig = _MAD * float(np.median(np.abs(r - np.median(r, axis=0))))
+        return np.ones(3), med.astype(float), sig, far, sig
     I = img[far].astype(float)  # (M, 3)
     B = bg[far].astype(float)
     gain, off = np.ones(3), med.astype(float).copy()
@@ -117,7 +131,16 @@ def match_background(image: np.ndarray, background: np.ndarray, rough_levels: fl
         r = I - (B * gain + off)
         sigma = _MAD * float(np.median(np.abs(r - np.median(r, axis=0))))
         keep = np.all(np.abs(r) <= max(3.0 * sigma, 1.0), axis=1)
-    return gain, off, sigma, far
+    # σ of the sensor: on the lit far pixels only.  The black outside an omnidirectional camera's
+    # mirror has its noise clipped at 0 (and a JPEG leaves it flat): pooled, it halved σ on
+    # capture=mujoco's views (1.48 for 2.96) and put k·σ under JPEG's ringing
+    lit = B.max(axis=1) >= _DARK
+    if lit.sum() >= 50:
+        r = I[lit] - (B[lit] * gain + off)
+        far = far.copy()
+        far[far] = lit
+        return gain, off, _MAD * float(np.median(np.abs(r - np.median(r, axis=0)))), far, sigma
+    return gain, off, sigma, far, sigma
 
 
 def matched_background(background: np.ndarray, gain: np.ndarray, offset: np.ndarray) -> np.ndarray:
@@ -135,17 +158,17 @@ def background_score(image: np.ndarray, matched: np.ndarray) -> np.ndarray:
     return cv2.sqrt(sq).reshape(image.shape[:2])
 
 
-def changed_fraction(background: np.ndarray, score: np.ndarray, threshold: float,
+def changed_fraction(background: np.ndarray, score: np.ndarray, changed: np.ndarray,
                      stride: int = 5) -> tuple[float, np.ndarray, int]:
     """How much of the image differs from the background: the share of the background's lit pixels
-    (a channel at least 20 levels) whose score exceeds ``threshold``, the scores of those pixels and
-    the number of lit pixels looked at, on every ``stride``-th pixel of each row and column (the
-    exposure match's grid)."""
+    (a channel at least 20 levels) that ``changed`` (bool, (H, W): the detection) marks, the scores
+    of those pixels and the number of lit pixels looked at, on every ``stride``-th pixel of each row
+    and column (the exposure match's grid)."""
     st = _grid(background.shape, stride)
     b = background[::st, ::st]
     lit = np.maximum(np.maximum(b[..., 0], b[..., 1]), b[..., 2]) >= _DARK  # (a strided .max(axis=2): 20x slower)
     s = score[::st, ::st][lit]
-    over = s[s > threshold]
+    over = s[changed[::st, ::st][lit]]
     return (over.size / s.size if s.size else 0.0), over, int(s.size)
 
 
@@ -169,12 +192,17 @@ class BackgroundSegment(ViewStage):
     min_area_px: int = 30
     fill_holes_px: int = 400  # holes enclosed by the object's mask up to this area are filled (highlights)
     max_changed_fraction: float = 0.5  # a background differing from the view over more of its lit part is refused
+    smooth_px: int = 1  # the mask is found on I - B' averaged over a (2r+1)² box (0: per pixel); see _detect
+    k_sigma_pixel: float = 3.0  # ... and each of its pixels differs by more than this many σ (smooth_px > 0)
 
     def __post_init__(self) -> None:
-        for key in ("open_px", "close_px", "min_area_px", "far_px", "fill_holes_px"):
+        for key in ("open_px", "close_px", "min_area_px", "far_px", "fill_holes_px", "smooth_px"):
             if int(getattr(self, key)) < 0:
                 raise ConfigError(key, f"must be >= 0, got {getattr(self, key)}")
-        for key in ("k_sigma", "sigma_floor", "rough_levels"):
+        if int(self.smooth_px) > 10:
+            raise ConfigError("smooth_px", f"must lie in [0, 10] px (a box wider than 21 px merges the object with "
+                                           f"what is beside it), got {self.smooth_px}")
+        for key in ("k_sigma", "k_sigma_pixel", "sigma_floor", "rough_levels"):
             v = float(getattr(self, key))
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(key, f"must be finite and > 0, got {getattr(self, key)}")
@@ -200,22 +228,49 @@ class BackgroundSegment(ViewStage):
                                         f"{img.shape[1]}x{img.shape[0]}", view.index)
         return self.segment(img, bg, view.index)
 
+    def _detect(self, img: np.ndarray, matched: np.ndarray, far: np.ndarray, score: np.ndarray,
+                sigma: float) -> np.ndarray:
+        """The object's pixels: the difference I - B' averaged per channel over a (2·smooth_px + 1)²
+        box above ``k_sigma``·σ of that average (measured on the far pixels, so a sensor's
+        correlated noise is measured as it is), and the pixel's own |I - B'| above
+        ``k_sigma_pixel``·σ (``sigma``: the residual's, per pixel).
+
+        Averaging the signed difference keeps a face that differs from the wall by a few σ of one
+        pixel (a white prism's shaded face before an off-white wall: ~10 levels, σ ≈ 3) and shrinks
+        what oscillates about the background (a JPEG block's ringing beside a strong edge); the
+        pixel's own test keeps the mask from growing by the box's half-width beside a strong edge.
+        smooth_px = 0: |I - B'| > k_sigma·σ alone."""
+        r = int(self.smooth_px)
+        if r == 0:
+            return score > float(self.k_sigma) * sigma
+        d = cv2.blur(cv2.subtract(img.astype(np.float32), matched), (2 * r + 1, 2 * r + 1))
+        st = _grid(img.shape, 5)  # match_background's grid, on which ``far`` is given
+        res = d[::st, ::st][far] if far.any() else d.reshape(-1, 3)
+        sigma_avg = _MAD * float(np.median(np.abs(res - np.median(res, axis=0))))
+        sig_avg = max(sigma_avg, float(self.sigma_floor) / (2 * r + 1))  # 8-bit rounding, averaged
+        return (background_score(d, np.zeros_like(d)) > float(self.k_sigma) * sig_avg) & (
+            score > float(self.k_sigma_pixel) * sigma)
+
     def segment(self, img: np.ndarray, bg: np.ndarray, view: int | None = None) -> Segmentation:
         """The segmentation of ``img`` against ``bg``; StageError (naming ``view``) when ``bg`` is not
         the empty scene at the view's pose (it differs over more than ``max_changed_fraction``)."""
-        gain, off, sigma, _ = match_background(img, bg, float(self.rough_levels), int(self.far_px))
+        gain, off, sigma, far, sigma_pooled = match_background(img, bg, float(self.rough_levels), int(self.far_px))
         sigma = max(sigma, float(self.sigma_floor))
         matched = matched_background(bg, gain, off)
         score = background_score(img, matched)
         thr = float(self.k_sigma) * sigma
-        changed, over, n_lit = changed_fraction(bg, score, thr)
+        # is it this pose's background? on the pooled σ: a wrong background inflates the lit pixels'
+        # σ (its own mismatch is the residual) and would hide itself
+        thr_pose = float(self.k_sigma) * max(sigma_pooled, float(self.sigma_floor))
+        changed, over, n_lit = changed_fraction(bg, score, score > thr_pose)
         if n_lit >= 100 and changed > float(self.max_changed_fraction):
             raise StageError("segment", f"the background differs from the view over {100 * changed:.0f} % of the lit "
                                         f"image (by {np.median(over):.0f} levels in the median there; the sensor "
-                                        f"noise σ is {sigma:.1f} levels): is it from another pose? re-record the "
+                                        f"noise σ is {max(sigma_pooled, float(self.sigma_floor)):.1f} levels): is it "
+                                        f"from another pose? re-record the "
                                         f"background pass at this pose (segment.max_changed_fraction="
                                         f"{float(self.max_changed_fraction):g})", view)
-        mask = score > thr
+        mask = self._detect(img, matched, far, score, sigma)
         if self.shadow:
             idx = np.flatnonzero(mask)
             if len(idx):
