@@ -269,6 +269,9 @@ IMAGE_PIXELS_MAX = 25_000_000
 #: core here (0.4 s for a 640x480 view, 1.3 s for 1920x1440), so 1.2e8 is about a minute; a
 #: dataset or a real camera is not rendered and has no such bound
 RENDER_PIXELS_MAX = 120_000_000
+#: how far (degrees) a ray of the camera's field may turn when projected and lifted back: the
+#: distortion must be invertible where the camera sees (1e-4° is ~1e-4 px on the paper camera)
+ROUND_TRIP_DEG = 1e-4
 #: a frame's read timeout (ms) and the reads of a view: a device silent for a minute is not
 #: coming back, and a view waits at most (retries + 1) x timeout_ms
 TIMEOUT_MS_MAX = 60_000
@@ -352,6 +355,28 @@ def _check_camera(cfg) -> None:
             or pts[:, 0].max() > w - 1 or pts[:, 1].max() > h - 1:
         raise ConfigError("camera", f"the grasp plane's image curve leaves the {w}x{h} image with these "
                                     "intrinsics (fx, fy, cx, cy, skew, D, xi, tilt)")
+    if any(float(v) != 0.0 for v in c.D):
+        # the renderer and the scan lift pixels through the distortion's Newton inverse (20 steps at
+        # most): a D that is no lens over the camera's field (not invertible there) leaves it not
+        # converging on millions of rays (D = [0, 0, 0, -1] ran past 60 s) and the rays wrong.  The
+        # field: from min_depression_deg below the horizon to max_elevation_deg above it (camera
+        # frame: the optical axis points down), where it images inside the picture
+        el = np.deg2rad(np.linspace(-float(c.min_depression_deg), float(c.max_elevation_deg), 27))
+        az = np.linspace(0.0, 2 * np.pi, 48, endpoint=False)
+        E, A = np.meshgrid(el, az)
+        rays = np.stack([np.cos(E) * np.sin(A), -np.cos(E) * np.cos(A), -np.sin(E)], axis=-1).reshape(-1, 3)
+        with np.errstate(all="ignore"):
+            px = cam.project(rays)
+            inside = np.all(np.isfinite(px), axis=1) & (px[:, 0] >= 0) & (px[:, 0] <= w - 1) \
+                & (px[:, 1] >= 0) & (px[:, 1] <= h - 1)
+            back = cam.lift(px[inside])
+        cosang = np.sum(back * rays[inside], axis=1)
+        err = float(np.degrees(np.arccos(np.clip(np.nanmin(cosang), -1, 1)))) if inside.any() and \
+            np.all(np.isfinite(cosang)) else (0.0 if not inside.any() else float("inf"))
+        if not err < ROUND_TRIP_DEG:
+            raise ConfigError("camera.D", f"the distortion {list(map(float, c.D))} does not invert over the camera's "
+                                          f"field (a ray projected and lifted back turns by {err:.3g}°, more than "
+                                          f"{ROUND_TRIP_DEG:g}°): not a lens's (k1, k2, p1, p2)")
 
 
 def validate(cfg) -> None:

@@ -61,17 +61,20 @@ def _refused(over: list[str]) -> ConfigError:
     (["capture.timeout_ms=1000000000"], "capture.timeout_ms", "(0, 60000]"),
     (["capture.retries=1000000000"], "capture.retries", "[0, 10]"),
     (["noise.pixel_sigma=1e9"], "noise.pixel_sigma", "[0, 255]"),
+    # found by scripts/fuzz_keys.py: a D that is no lens ran past 60 s (Newton's inverse on every ray)
+    (["camera.D=[0.0,0.0,0.0,-1]"], "camera.D", "does not invert"),
 ])
 def test_cost_bearing_keys_are_bounded(over, key, words):
     e = _refused(over)
     assert e.key == key and words in str(e), str(e)
-    assert any(w in str(e) for w in ("got ", "MP", "steps")), str(e)  # the value asked for, or what it costs
+    assert any(w in str(e) for w in ("got ", "MP", "steps", "the distortion [")), str(e)  # the value asked for, or what it costs
 
 
 @pytest.mark.parametrize("over", [
     ["seed=4294967295"], ["noise.blur_sigma_px=59.875"], ["segment.open_px=64"], ["grasp.grid=36000"],
     ["scan.samples=32000"], ["execute.hold_s=30"], ["execute.timestep_s=0.0002"],
     ["camera.image_size=[8192,3000]", "camera.cx=4095.5", "camera.cy=1499.5", "n=4"],
+    ["camera.D=[-0.3,0.1,0.001,0.001]"], ["camera.D=[-0.01,0.0,0.0,0.0]"],
 ])
 def test_the_bounds_themselves_are_accepted(over):
     _build(compose_cfg(over))
@@ -164,3 +167,10 @@ def test_the_sliver_runs_to_the_end_with_the_note(tmp_path):
                                     "recording.enabled=false", "recording.plots=false"]), tmp_path, progress=False)
     assert res["status"] == "ok"
     assert any("below what the views can resolve" in n for n in res["notes"])
+
+
+@pytest.mark.parametrize("key", ["calib_center_px", "calib_xi"])
+def test_a_noise_sigma_of_minus_zero_is_zero(key):
+    """Found by scripts/fuzz_keys.py: noise.calib_center_px=-0.0 passed the checks (it is not < 0) and then
+    was numpy's "ValueError: scale < 0" in the rig."""
+    _rig([f"noise.{key}=-0.0"])

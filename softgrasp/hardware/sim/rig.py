@@ -114,8 +114,9 @@ class SimRig(DeviceRig):
                                                     + ("" if "checker" in self.walls else " (checker: capture=mujoco)"))
         self.scene = Scene(obj, wall_stripes=wall == "stripes")
         rng = np.random.default_rng([self.seed, 1])
-        dc = rng.normal(0.0, float(noise.calib_center_px), 2)
-        dxi = rng.normal(0.0, float(noise.calib_xi))
+        # abs: a σ of -0.0 (which the config's checks accept as 0) is "scale < 0" to numpy
+        dc = rng.normal(0.0, abs(float(noise.calib_center_px)), 2)
+        dxi = rng.normal(0.0, abs(float(noise.calib_xi)))
         self.camera_model = camera.with_changes(cx=camera.cx + dc[0], cy=camera.cy + dc[1], xi=camera.xi + dxi)
         self._check_scene()
         extra = capture_cfg.get("extra") or {}
