@@ -63,6 +63,7 @@ def _refused(over: list[str]) -> ConfigError:
     (["noise.pixel_sigma=1e9"], "noise.pixel_sigma", "[0, 255]"),
     # found by scripts/fuzz_keys.py: a D that is no lens ran past 60 s (Newton's inverse on every ray)
     (["camera.D=[0.0,0.0,0.0,-1]"], "camera.D", "does not invert"),
+    (["execute.tip_radius_mm=1e-9"], "execute.tip_radius_mm", ">= 1 mm"),  # was MuJoCo's mjMINVAL on 'finger1'
 ])
 def test_cost_bearing_keys_are_bounded(over, key, words):
     e = _refused(over)

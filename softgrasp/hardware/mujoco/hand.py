@@ -101,6 +101,8 @@ MAX_STEPS = 20_000
 #: object densities of real solids, kg/m³: aerogel (~0.16) to osmium (22 590); below ~1e-6 kg
 #: MuJoCo refuses the body ("mass and inertia ... larger than mjMINVAL")
 DENSITY_RANGE = (0.1, 25_000.0)
+#: the smallest fingertip, mm (a soft gel tip; MuJoCo needs the tip's inertia above mjMINVAL)
+TIP_RADIUS_MIN_MM = 1.0
 #: the longest move of a fixed-duration phase (lift, clearance over the object's top), mm
 TRAVEL_MAX_MM = 1000.0
 #: noslip passes a step: 10 remove the creep (§7); MuJoCo's main solver defaults to 100 iterations
@@ -210,7 +212,10 @@ class MujocoHandConfig:
                  f"must be a finite number, got {v!r}")
         need(self.friction > 0, "friction",
              f"μ_f must be > 0 (a frictionless finger cannot lift anything), got {self.friction}")
-        need(self.tip_radius_mm > 0, "tip_radius_mm", f"must be > 0, got {self.tip_radius_mm}")
+        # a 0.02 kg tip sphere's inertia 0.4·m·r² must exceed MuJoCo's mjMINVAL (1e-15): r > ~1e-4 mm;
+        # a gel fingertip under 1 mm is no soft finger (tip_radius_mm=1e-9 was MuJoCo's build error)
+        need(self.tip_radius_mm >= TIP_RADIUS_MIN_MM, "tip_radius_mm",
+             f"must be >= {TIP_RADIUS_MIN_MM:g} mm, got {self.tip_radius_mm}")
         need(self.grip_force_n > 0, "grip_force_n", f"must be > 0, got {self.grip_force_n}")
         # Above 5 ms the capped servos get too soft to track the sequence.
         need(0 < self.timestep_s <= 0.005, "timestep_s",
@@ -626,8 +631,8 @@ def _check_stable(data: mujoco.MjData, t: float, messages: list[str] | None = No
     it detects a bad acceleration, so ``data.time`` itself cannot be trusted then);
     ``messages`` are MuJoCo warning texts caught since the last check.
     """
-    hint = ("; try a smaller execute.timestep_s, a larger execute.solref_timeconst_s or a smaller "
-            "execute.grip_force_n, or check the object's mass (execute.density_kg_m3, object.height_mm)")
+    hint = ("; try a smaller execute.timestep_s, a larger execute.solref_timeconst_s or execute.solref_dampratio, "
+            "a smaller execute.grip_force_n, or check the object's mass (execute.density_kg_m3, object.height_mm)")
     for w in _WARNINGS_FATAL:
         if data.warning[w].number > 0:
             raise StageError("execute", f"the simulation became unstable at t ≈ {t:.3f} s "
@@ -730,7 +735,8 @@ class _Scene:
         except Exception as exc:  # MuJoCo's compiler error names the element
             text = " ".join(str(exc).split())
             if "mass and inertia" in text:
-                text += " (the object is too light: execute.density_kg_m3, or the object's size)"
+                text += (" (the object is too light: execute.density_kg_m3, or the object's size)" if "'object'" in text
+                         else " (a part of the hand is too small: execute.tip_radius_mm)")
             raise StageError("execute", f"MuJoCo could not build the scene: {text}") from exc
 
         def gid(name: str) -> int:
