@@ -7,6 +7,7 @@ both fits reuse the detections.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -347,6 +348,10 @@ def test_cli_calibrates_the_mei_images(tmp_path, capsys):
     assert "calibrated 10 of 10 images" in text and "img_para_003.png" in text and "wrote" in text
     assert "rejected:" not in text
     assert "xi on its bound 1 (mirror=catadioptric" in text and "xi supported by these images: 0.9" in text
+    # two near-equal minima of the profile (issue 14.11): both reported, neither claimed as the answer
+    m = re.search(r"the profile has 2 minima the images do not choose between: xi (1\.0\d\d) \(delta chi2 0\.00\), "
+                  r"xi (1\.2\d\d) \(delta chi2 (0\.\d\d)\)", text)
+    assert m and float(m.group(3)) < 1.0, text
     rms = float(text.split("RMS reprojection error:")[1].split()[0])
     assert rms < 0.5
     cam = read_camera_file(out)
@@ -354,6 +359,8 @@ def test_cli_calibrates_the_mei_images(tmp_path, capsys):
     cal = yaml.safe_load(out.read_text())["calibration"]
     assert cal["mirror"] == "catadioptric" and cal["xi_at_bound"] is True
     assert cal["xi_supported_range"]["lo"] < 1 < cal["xi_supported_range"]["hi"]
+    minima = cal["xi_supported_range"]["minima"]
+    assert [round(mm["xi"], 1) for mm in minima[:2]] == [1.0, 1.2] and minima[0]["delta_chi2"] == 0.0
     report = tmp_path / "camera_report.png"
     assert f"wrote {report}" in text
     assert report.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and report.stat().st_size > 20_000
@@ -485,3 +492,13 @@ def test_the_pipeline_runs_on_the_calibrated_real_camera(tmp_path, mei_cal):
     assert m["iou_vs_exact"] > 0.995
     assert m["bearing_error_std_deg"] < 0.01
     assert res["edges"]["n_real"] == 4
+
+
+def test_profile_minima_are_every_local_minimum_lowest_first():
+    """A profile with a side minimum 0.25 σ̂² above the best, and a falling end cut by the limit."""
+    from softgrasp.camera.refine import profile_minima
+    xi = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
+    sse = [2.0, 2.5, 1.0, 3.0, 1.5, 4.0]
+    assert profile_minima(xi, sse, 2.0) == [(0.2, 0.0), (0.4, 0.25), (0.0, 0.5)]
+    assert profile_minima([1.0], [3.0], 1.0) == [(1.0, 0.0)]
+    assert profile_minima([], [], 1.0) == []

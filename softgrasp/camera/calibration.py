@@ -170,7 +170,9 @@ class CalibrationResult:
             "xi_at_bound": bool(self.xi_at_bound),
             "xi_supported_range": None if sup is None else {
                 "lo": round(sup.lo, 4), "hi": round(sup.hi, 4), "lo_open": sup.lo_open, "hi_open": sup.hi_open,
-                "best_xi": round(sup.best_xi, 4), "level": sup.level},
+                "best_xi": round(sup.best_xi, 4), "level": sup.level,
+                # every local minimum of the profile: near-equal ones are answers the images do not choose between
+                "minima": [{"xi": round(x, 4), "delta_chi2": round(d, 3)} for x, d in sup.minima]},
             "cv2_start": {"rms_px": float(self.cv2_rms_px), "images": [Path(p).name for p in self.cv2_used]},
             "per_image_rms_px": {Path(p).name: float(e) for p, e in self.per_image_rms_px.items()},
             "rejected": [{"image": Path(r.path).name, "reason": r.reason} for r in self.rejected],

@@ -278,6 +278,11 @@ class XiSupport:
         level: the confidence level.
         profile: (ξ, RMS px) of every point evaluated, sorted by ξ.
         fits: the fit of each profile point, in the same order.
+        minima: every local minimum of the profile as (ξ, Δχ²): its sum of squares above the
+            lowest one's in units of σ̂² (the best point's residual variance), lowest first.
+            Two minima a fraction of a unit apart are two answers the images do not choose
+            between: which one a solver reports depends on its start and on the corner
+            detector, so only the supported range [lo, hi] is the result.
     """
 
     lo: float
@@ -288,6 +293,26 @@ class XiSupport:
     level: float
     profile: list[tuple[float, float]]
     fits: list[Refined] = field(default_factory=list, repr=False)
+    minima: list[tuple[float, float]] = field(default_factory=list)
+
+
+def profile_minima(xi: Sequence[float], sse: Sequence[float], sigma2: float) -> list[tuple[float, float]]:
+    """The local minima of a profile (ξ sorted ascending, its sums of squares) as (ξ, Δχ²), lowest
+    first; Δχ² = (SSE − min SSE)/σ̂².  An end point counts when it is below its one neighbour (the
+    profile may be cut by the model's limit there).
+
+    >>> profile_minima([0.9, 1.0, 1.1, 1.2, 1.3], [5.0, 1.0, 3.0, 1.5, 4.0], 2.0)
+    [(1.0, 0.0), (1.2, 0.25)]
+    """
+    x, y = np.asarray(xi, float), np.asarray(sse, float)
+    if len(x) == 0:
+        return []
+    lower_left = np.r_[True, y[1:] < y[:-1]]
+    lower_right = np.r_[y[:-1] < y[1:], True]
+    idx = np.flatnonzero(lower_left & lower_right) if len(x) > 1 else np.array([0])
+    best = float(y.min())
+    out = [(float(x[i]), float((y[i] - best) / sigma2)) for i in idx]
+    return sorted(out, key=lambda m: m[1])
 
 
 def xi_support(fit: Refined, obj: np.ndarray, corners: Sequence[np.ndarray], fixed: Sequence[str] = ("skew",),
@@ -360,9 +385,10 @@ def xi_support(fit: Refined, obj: np.ndarray, corners: Sequence[np.ndarray], fix
         # optimum) and measured its first crossings against it: walk again from the optimum.
         start = best
     keys = sorted(points)
+    minima = profile_minima(keys, [points[k].sse for k in keys], best.sse / dof)
     return XiSupport(lo=float(ends[0]), hi=float(ends[1]), lo_open=open_[0], hi_open=open_[1],
                      best_xi=float(best.camera.xi), level=level, profile=[(k, points[k].rms_px) for k in keys],
-                     fits=[points[k] for k in keys])
+                     fits=[points[k] for k in keys], minima=minima)
 
 
 def fit_all_views(cam: CameraModel, obj: np.ndarray, corners: Sequence[np.ndarray], rvecs: Sequence[np.ndarray],

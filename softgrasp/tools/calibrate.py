@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from scipy.stats import chi2
 from tqdm import tqdm
 
 from softgrasp.camera.calibration import (
@@ -179,6 +180,12 @@ def _xi_lines(result: CalibrationResult) -> list[str]:
         rng = (f"{'<= ' if sup.lo_open else ''}{sup.lo:.3f}" + " .. " + f"{sup.hi:.3f}{' or more' if sup.hi_open else ''}")
         out.append(f"xi supported by these images: {rng} ({sup.level:.0%}, profile of the fit; best {sup.best_xi:.3f}); "
                    "along that range the focal length and k1 trade off with xi and the pixel-to-ray mapping stays the same")
+        close = [(x, d) for x, d in sup.minima if d < chi2.ppf(sup.level, 1)]
+        if len(close) > 1:
+            out.append("the profile has " + str(len(close)) + " minima the images do not choose between: "
+                       + ", ".join(f"xi {x:.3f} (delta chi2 {d:.2f})" for x, d in close)
+                       + "; which one a fit ends in depends on its start and on the corner detector: "
+                         "take the supported range as the result, not one xi")
         if sup.hi < lo - 1e-9 or sup.lo > hi + 1e-9:
             out.append(f"warning: the images exclude xi in [{lo:g}, {hi:g}]: this is not a mirror={result.mirror} "
                        "camera as modelled (try mirror=free)")
