@@ -7,8 +7,9 @@ Two views of it are kept:
 * ``polygon`` — the cross-section as a CCW polygon in the world frame (curves
   densified finely enough that the chord error is far below a micrometre), with a
   flag per vertex saying whether it is a true corner (an edge of the prism);
-* ``pieces`` — convex pieces described exactly (half-planes, optionally one
-  ellipse) for the renderer's ray casting, so a circle renders as a circle.
+* ``pieces`` — convex pieces (half-planes, optionally one ellipse) for the renderer's
+  ray casting: a circle's exactly, so it renders as a circle; a polygon's within
+  ``SECTION_TOL_MM`` (:func:`convex_pieces`: a 1000-gon renders as ~150 half-planes).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from shapely.geometry.polygon import orient
 
 from softgrasp.errors import ConfigError
 
-__all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "polygon_corners", "PAPER_OBJECTS"]
+__all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "convex_dent_mm", "polygon_corners",
+           "PAPER_OBJECTS", "CONVEX_TOL_MM", "SECTION_TOL_MM"]
 
 PAPER_OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
 _CURVE_SEGMENTS = 2048  # chord error 18 mm * (1 - cos(pi/2048)) = 2e-5 mm
@@ -106,33 +108,78 @@ def _ccw(poly: np.ndarray) -> np.ndarray:
     return poly if area2 > 0 else poly[::-1]
 
 
-#: a polygon counts as convex when its convex hull is larger by at most this share of its
-#: area (and a triangle of its decomposition is kept when larger than it)
-_CONVEX_REL_TOL = 1e-9
+#: a polygon counts as convex when no vertex lies more than this inside its convex hull, mm.
+#: Vertices written to 0.001 mm (three decimals, a CAD export's usual precision) move by at most
+#: 0.0005·√2 ≈ 0.0007 mm across any line, so a convex polygon so written has dents of at most
+#: twice that, 0.0014 mm (a 1000-gon of radius 30 mm has 0.00007 mm, a 20 000-gon 0.0012 mm);
+#: 0.002 mm accepts every such polygon and is 1/5 of SECTION_TOL_MM: below what any camera or
+#: fingertip of softgrasp can tell.  A triangle of a non-convex decomposition thinner than
+#: this is dropped too (a sliver of (almost) collinear vertices, with no inside).
+CONVEX_TOL_MM = 2e-3
+#: the cross-section a renderer or MuJoCo gets (:func:`convex_pieces`) lies within this of the
+#: exact one (Hausdorff distance), mm.  The closest a camera may come to the object is 20 mm
+#: (capture=sim's check); there the paper camera's finest pixel on the grasp plane's image
+#: (0.77°, 74 px/rad) spans 0.27 mm, so 0.01 mm is 0.037 px (< 1/20 px, under the 1/16 px of the
+#: 16 rays a pixel), 0.004 px from the 200 mm camera circle (tests/test_many_vertices.py).
+#: A 1000-gon of radius 30 mm becomes ~150 edges.  Metrics use the exact ``SceneObject.polygon``.
+SECTION_TOL_MM = 1e-2
+
+
+def convex_dent_mm(ring: np.ndarray) -> float:
+    """How far the vertex deepest inside the convex hull of the ring (K, 2) lies from the hull's
+    boundary, mm (0 for a convex polygon).
+
+    >>> convex_dent_mm(np.array([[0, 0], [4, 0], [4, 4], [2, 3], [0, 4]], float))
+    1.0
+    """
+    shp = Polygon(ring)
+    return float(shapely.distance(shp.convex_hull.exterior, shapely.points(np.asarray(ring, float))).max())
+
+
+def _simplified(ring: np.ndarray, tol_mm: float) -> np.ndarray:
+    """The ring with the vertices shapely's topology-preserving Douglas-Peucker drops at
+    ``tol_mm``; ``ring`` itself (the same array) when it drops none.  Every dropped vertex lies
+    within tol of the chord that replaces it, so the result is within tol of the ring (Hausdorff:
+    the ring's chain between two kept vertices projects onto their whole chord)."""
+    if len(ring) <= 3 or tol_mm <= 0:
+        return ring
+    simp = Polygon(ring).simplify(tol_mm, preserve_topology=True)
+    pts = np.asarray(simp.exterior.coords)[:-1]
+    if len(pts) == len(ring) or len(pts) < 3:
+        return ring
+    return _ccw(pts)
 
 
 def convex_pieces(ring: np.ndarray) -> list[np.ndarray]:
-    """Convex CCW pieces whose union is the simple CCW polygon ``ring`` (K, 2), not closed.
+    """Convex CCW pieces whose union is the simple CCW polygon ``ring`` (K, 2), not closed, to
+    within ``SECTION_TOL_MM``: what renderers and MuJoCo get (metrics keep the exact polygon).
 
-    ``[ring]`` itself when it is convex, else triangles: a constrained Delaunay
-    triangulation keeps every polygon edge, so the pieces tile the section exactly.
-    (Fewer, larger pieces would be faster.)  The one decomposition of a section: the
-    renderer's pieces (:func:`build_object`) and the MuJoCo hand's object meshes
-    (MuJoCo collides a mesh as its convex hull) both come from here.
+    A convex ring (no vertex more than ``CONVEX_TOL_MM`` inside its hull) gives one piece: its
+    hull, simplified; else the simplified ring is cut into triangles: a constrained Delaunay
+    triangulation keeps every polygon edge, so the pieces tile it exactly.  (Fewer, larger
+    pieces would be faster.)  A ring that nothing simplifies comes back as ``[ring]`` itself
+    (the paper's polygons render bit for bit as before).  The one decomposition of a section:
+    the renderer's pieces (:func:`build_object`), the MuJoCo hand's object meshes (MuJoCo
+    collides a mesh as its convex hull) and the MuJoCo camera's object all come from here.
     """
+    ring = np.asarray(ring, float)
     shp = Polygon(ring)
-    # Relative to the area: for a convex polygon the hull's excess is the rounding noise
-    # of two area sums, which grows with them.  Of the two tests there were (the
-    # renderer's 1e-9 · max(area, 1 mm²), the hand's 1e-9 · area) this keeps the floor,
-    # so a section under 1 mm² is not split on rounding alone; at 1 mm² and more (every
-    # section build_object accepts, every object the hand is given) the two agree.
-    tol = _CONVEX_REL_TOL * max(shp.area, 1.0)
-    if shp.convex_hull.area - shp.area <= tol:
-        return [ring]
-    tris = shapely.constrained_delaunay_triangles(shp)
-    # GEOS returns the triangles clockwise; a sliver of (almost) collinear vertices has
-    # no area to contribute and would only give a piece without an inside.
-    return [np.asarray(orient(t, 1.0).exterior.coords)[:-1] for t in shapely.get_parts(tris) if t.area > tol]
+    dent = convex_dent_mm(ring)
+    if dent <= CONVEX_TOL_MM:
+        hull = shp.convex_hull
+        if len(hull.exterior.coords) - 1 < len(ring):  # dented or collinear vertices: the hull's
+            ring = _ccw(np.asarray(hull.exterior.coords)[:-1])  # within dent of the ring
+        return [_simplified(ring, SECTION_TOL_MM - dent)]
+    simp = _simplified(ring, SECTION_TOL_MM)
+    tris = shapely.constrained_delaunay_triangles(Polygon(simp))
+    # GEOS returns the triangles clockwise
+    out = []
+    for t in shapely.get_parts(tris):
+        tri = np.asarray(orient(t, 1.0).exterior.coords)[:-1]
+        longest = np.linalg.norm(tri - np.roll(tri, 1, axis=0), axis=1).max()
+        if 2.0 * t.area / longest > CONVEX_TOL_MM:
+            out.append(tri)
+    return out
 
 
 def _validate_polygon(verts: np.ndarray, key: str) -> Polygon:
