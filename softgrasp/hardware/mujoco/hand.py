@@ -112,10 +112,10 @@ _WARNINGS_FATAL = (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_CONTACTFULL,
-    mujoco.mjtWarning.mjWARN_CNSTRFULL,
     mujoco.mjtWarning.mjWARN_INERTIA,
 )
+#: MuJoCo's arena (contacts and constraints) overflowed: data.warning[w].number counts it
+_WARNINGS_ARENA = (mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL)
 
 
 @dataclass
@@ -624,8 +624,9 @@ def _quat_angle_deg(q_rel: np.ndarray) -> float:
     return math.degrees(2 * math.acos(min(1.0, abs(float(q_rel[0])))))
 
 
-def _check_stable(data: mujoco.MjData, t: float, messages: list[str] | None = None) -> None:
-    """Raise StageError if MuJoCo flagged instability or the state is not finite.
+def _check_stable(model: mujoco.MjModel, data: mujoco.MjData, t: float, messages: list[str] | None = None) -> None:
+    """Raise StageError if MuJoCo flagged instability or the state is not finite; a full arena
+    (too many contacts: an object of many convex pieces) is named as such, not as instability.
 
     ``t`` is the time the caller expects (MuJoCo resets the data, time included, when
     it detects a bad acceleration, so ``data.time`` itself cannot be trusted then);
@@ -633,6 +634,13 @@ def _check_stable(data: mujoco.MjData, t: float, messages: list[str] | None = No
     """
     hint = ("; try a smaller execute.timestep_s, a larger execute.solref_timeconst_s or execute.solref_dampratio, "
             "a smaller execute.grip_force_n, or check the object's mass (execute.density_kg_m3, object.height_mm)")
+    for w in _WARNINGS_ARENA:  # not an instability: too many contacts for MuJoCo's memory
+        if data.warning[w].number > 0:
+            n_obj = sum(1 for g in range(model.ngeom) if model.geom_bodyid[g] == model.body("object").id)
+            raise StageError("execute", f"MuJoCo's arena ({data.narena / 2**20:.0f} MB) is full at t ≈ {t:.3f} s "
+                             f"({w.name}, not an instability: {data.ncon} contacts, the object's {n_obj} convex "
+                             "pieces on the table): give the object fewer concave vertices (object.vertices_mm; "
+                             "a convex section is one piece)")
     for w in _WARNINGS_FATAL:
         if data.warning[w].number > 0:
             raise StageError("execute", f"the simulation became unstable at t ≈ {t:.3f} s "
@@ -763,7 +771,14 @@ class _Scene:
         data.qpos[q["arm_x"]], data.qpos[q["arm_y"]] = target[0], target[1]
         data.qpos[q["arm_z"]], data.qpos[q["arm_yaw"]] = target[2], target[3]
         data.qpos[q["finger1_slide"]] = data.qpos[q["finger2_slide"]] = 0.5 * target[4]
-        mujoco.mj_forward(model, data)
+        messages: list[str] = []  # MuJoCo's warnings (a full arena already here) go to the error, not stdout
+        prev_handler = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(messages.append)
+        try:
+            mujoco.mj_forward(model, data)
+        finally:
+            mujoco.set_mju_user_warning(prev_handler)
+        _check_stable(model, data, 0.0, messages)
 
     def aperture_travel(self) -> float:
         """Summed travel of the two fingers from open, m."""
@@ -941,13 +956,13 @@ def _run(scene: _Scene, phases: list[_Phase], t_end: float, watch: _Watch, cfg: 
             data.ctrl[:] = _control(phase, t)
             mujoco.mj_step(model, data)
             if messages:  # MuJoCo warned (and may have reset the data): stop now
-                _check_stable(data, t, messages)
+                _check_stable(model, data, t, messages)
             watch.after_step(phase.name)
             if step % trace_every == 0 or step == n_steps - 1:
-                _check_stable(data, t, messages)
+                _check_stable(model, data, t, messages)
                 if trace is not None:
                     trace.append(_frame(scene, phase.name))
-        _check_stable(data, t_end, messages)
+        _check_stable(model, data, t_end, messages)
     finally:
         mujoco.set_mju_user_warning(prev_handler)
 
