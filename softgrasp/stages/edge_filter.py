@@ -253,6 +253,11 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
     # (at most tol_mm): exact lines leave no room for a third line crossing two by coincidence
     scatter = _line_scatter(fits, lines, centre, min_lines + 1, edge_r)
     tol_mm, tol = tol, float(np.clip(4.0 * scatter, TOL_FLOOR_MM, tol)) if scatter is not None else tol
+    if scatter is not None and tol < tol_mm:  # once more on the lines that pass within that: the scatter
+        again = [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, tol) for c in ids]
+        s2 = _line_scatter(again, lines, centre, min_lines + 1, edge_r)  # of lines through the corners only
+        if s2 is not None:
+            scatter, tol = s2, float(np.clip(4.0 * s2, TOL_FLOOR_MM, tol_mm))
     tol_why = (f"{tol:.3f} mm, 4 × the lines' measured scatter" if scatter is not None and tol < tol_mm
                else f"edges.tol_mm, {tol:g} mm" + ("" if scatter is not None
                                                      else ": no corner to measure the scatter at"))
