@@ -73,6 +73,22 @@ def edge_gaps_deg(cones: list, vertices: np.ndarray) -> np.ndarray:
     return out
 
 
+def low_contrast_edges(views: list, below: float) -> list[tuple[int, list[str]]]:
+    """(view index, the ends ``"s"``/``"e"``) of the used views whose scan placed an end where the
+    object's score exceeded the background's by less than ``below`` (``ScanResult.contrast``).  A
+    scan that measured no contrast (``scan=binary``: (0, 0)) is left out."""
+    out = []
+    for v in views:
+        sc = getattr(v, "scan", None)
+        con = getattr(sc, "contrast", None)
+        if con is None or (sc.method == "binary" and tuple(con) == (0.0, 0.0)):
+            continue
+        ends = [end for end, c in zip("se", con) if c < below]
+        if ends:
+            out.append((int(v.index), ends))
+    return out
+
+
 @register("checks", "views")
 @dataclass
 class ViewChecks(RunStage):
@@ -83,6 +99,7 @@ class ViewChecks(RunStage):
     hull_inside_cameras: bool = True  # cameras that surround a region must see the object inside it
     max_edge_gap_deg: float = 1.5  # a silhouette ray farther than this from the hull disagrees with the others
     max_gap_fraction: float = 0.1  # more than this share of the rays disagreeing fails the run
+    low_contrast: float = 20.0  # an edge placed where object and background differ by less (score units) is noted
 
     def __post_init__(self) -> None:
         f = float(self.min_used_fraction)
@@ -90,6 +107,8 @@ class ViewChecks(RunStage):
             raise ConfigError("min_used_fraction", f"is a fraction of the views, in [0, 1], got {f:g}")
         if not float(self.max_edge_gap_deg) > 0:
             raise ConfigError("max_edge_gap_deg", f"must be > 0, got {self.max_edge_gap_deg}")
+        if not (np.isfinite(float(self.low_contrast)) and float(self.low_contrast) >= 0):
+            raise ConfigError("low_contrast", f"must be finite and >= 0 (0: no note), got {self.low_contrast}")
         if not 0.0 <= float(self.max_gap_fraction) <= 1.0:
             raise ConfigError("max_gap_fraction", f"is a fraction of the rays, in [0, 1], got {self.max_gap_fraction}")
 
@@ -112,6 +131,8 @@ class ViewChecks(RunStage):
         report.update(edge_gap_median_deg=float(np.median(gaps)) if gaps.size else None,
                       edge_gap_max_deg=float(gaps.max()) if gaps.size else None,
                       edges_disagreeing=int(far.sum()))
+        weak = low_contrast_edges(sil.used, float(self.low_contrast))
+        report["edges_low_contrast"] = sum(len(w) for _, w in weak)
         result = ViewConsistency(report=report, source=hull)
         if used < float(self.min_used_fraction) * n:
             err = StageError(self.name, f"only {used} of {n} views show an object ({describe_skips(sil)}); "
@@ -127,6 +148,13 @@ class ViewChecks(RunStage):
                                         "or segment=color")
             err.partial_result = result
             raise err
+        if weak:
+            k = report["edges_low_contrast"]
+            ctx.note(f"checks: {k} of {2 * used} silhouette edges were placed where the object differs from the "
+                     f"background by less than {float(self.low_contrast):g} (the score's units; views "
+                     f"{_ranges([v for v, _ in weak])}): a face that close to the background's colour can be missed, "
+                     "and the hull then cuts the object there; a more contrasting background or light is safer "
+                     f"(checks.low_contrast={float(self.low_contrast):g})")
         if gaps.size and float(np.median(gaps)) > 0.25 * float(self.max_edge_gap_deg):
             ctx.note(f"checks: the views agree only to {np.median(gaps):.2f}° (the median gap between a "
                      "silhouette edge and the hull; a clean run's is a few hundredths): the hull is less accurate "

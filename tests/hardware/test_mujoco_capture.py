@@ -138,6 +138,7 @@ def test_background_segmentation_of_a_blue_prism_before_stripes(blue_dataset, tm
     assert m["iou_vs_exact"] >= 0.985
     assert (m["real_vertices_found"], m["true_corners"]) == (4, 4)
     assert r["consistency"]["views_used"] == 12
+    assert r["consistency"]["edges_low_contrast"] == 0  # blue before grey-blue stripes: every end placed at contrast
 
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met at n=12: segment=color before stripes measures "

@@ -103,7 +103,8 @@ def test_a_hull_inside_the_ring_passes_and_is_reported():
                           "hull_centroid_from_cameras_mm": pytest.approx(np.hypot(12.0, -5.0), abs=1.0),
                           # every ray is tangent to one circle (the wedges' common disc): each touches the hull
                           "edge_gap_median_deg": pytest.approx(0.0, abs=0.01),
-                          "edge_gap_max_deg": pytest.approx(0.0, abs=0.01), "edges_disagreeing": 0}
+                          "edge_gap_max_deg": pytest.approx(0.0, abs=0.01), "edges_disagreeing": 0,
+                          "edges_low_contrast": 0}  # views without a scan: no contrast to judge
 
 
 def _widened(sil: Silhouettes, views: list[int], by_deg: float) -> Silhouettes:
@@ -166,3 +167,18 @@ def test_a_good_run_reports_its_views_consistent(tmp_path):
     assert (c["views_taken"], c["views_used"], c["hull_inside_cameras"], c["skipped"]) == (8, 8, True, {})
     # the object sits 12.5 mm off the ring's centre; its hull's centroid about there
     assert c["hull_centroid_from_cameras_mm"] == pytest.approx(np.hypot(11, -6), abs=3.0)
+
+
+def test_low_contrast_edges_are_the_ends_placed_where_object_and_background_barely_differ():
+    """A white prism's shaded face before an off-white wall: its ends are placed at a contrast of
+    7-18 score levels (measured on capture=mujoco), a blue prism's at 50-200.  The ends under the
+    limit are listed per view; a whole-pixel scan, which measures no contrast, is not judged."""
+    from types import SimpleNamespace as NS
+    from softgrasp.stages.checks import low_contrast_edges
+    views = [NS(index=0, scan=NS(method="coverage", contrast=(118.4, 93.3))),
+             NS(index=3, scan=NS(method="coverage-mixed", contrast=(53.8, 14.5))),
+             NS(index=4, scan=NS(method="binary", contrast=(7.2, 72.7))),  # the coverage scan gave up there
+             NS(index=5, scan=NS(method="binary", contrast=(0.0, 0.0))),  # scan=binary: nothing measured
+             NS(index=6, scan=NS(method="coverage", contrast=(14.1, 19.99)))]
+    assert low_contrast_edges(views, 20.0) == [(3, ["e"]), (4, ["s"]), (6, ["s", "e"])]
+    assert low_contrast_edges(views, 0.0) == []
