@@ -24,7 +24,7 @@ from shapely.geometry.polygon import orient
 from softgrasp.errors import ConfigError
 
 __all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "convex_dent_mm", "polygon_corners",
-           "PAPER_OBJECTS", "CONVEX_TOL_MM", "SECTION_TOL_MM"]
+           "PAPER_OBJECTS", "CONVEX_TOL_MM", "SECTION_TOL_MM", "CONTACT_TOL_MM"]
 
 PAPER_OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
 _CURVE_SEGMENTS = 2048  # chord error 18 mm * (1 - cos(pi/2048)) = 2e-5 mm
@@ -123,6 +123,12 @@ CONVEX_TOL_MM = 2e-3
 #: 16 rays a pixel), 0.004 px from the 200 mm camera circle (tests/test_many_vertices.py).
 #: A 1000-gon of radius 30 mm becomes ~150 edges.  Metrics use the exact ``SceneObject.polygon``.
 SECTION_TOL_MM = 1e-2
+#: the same for the MuJoCo hand's object (execute=mujoco), mm: there a facet's normal is the
+#: contact normal, and a facet of a curve of radius r within tol of it turns by at most
+#: sqrt(8·tol/r): 0.001 mm keeps the 18 mm column's facets within 0.6° (shapely gives it 257
+#: vertices, 0.7° apart; 0.01 mm gave 65, 2.8° apart, and dropped the half-cylinder held across
+#: its arc at μ = 0.5, 1.6° inside the friction cone, that the exact section holds).
+CONTACT_TOL_MM = 1e-3
 
 
 def convex_dent_mm(ring: np.ndarray) -> float:
@@ -150,9 +156,10 @@ def _simplified(ring: np.ndarray, tol_mm: float) -> np.ndarray:
     return _ccw(pts)
 
 
-def convex_pieces(ring: np.ndarray) -> list[np.ndarray]:
+def convex_pieces(ring: np.ndarray, tol_mm: float = SECTION_TOL_MM) -> list[np.ndarray]:
     """Convex CCW pieces whose union is the simple CCW polygon ``ring`` (K, 2), not closed, to
-    within ``SECTION_TOL_MM``: what renderers and MuJoCo get (metrics keep the exact polygon).
+    within ``tol_mm`` (or the ring's dent, at most ``CONVEX_TOL_MM``, if larger): what renderers
+    (``SECTION_TOL_MM``) and the MuJoCo hand (``CONTACT_TOL_MM``) get; metrics keep the exact polygon.
 
     A convex ring (no vertex more than ``CONVEX_TOL_MM`` inside its hull) gives one piece: its
     hull, simplified; else the simplified ring is cut into triangles: a constrained Delaunay
@@ -169,8 +176,8 @@ def convex_pieces(ring: np.ndarray) -> list[np.ndarray]:
         hull = shp.convex_hull
         if len(hull.exterior.coords) - 1 < len(ring):  # dented or collinear vertices: the hull's
             ring = _ccw(np.asarray(hull.exterior.coords)[:-1])  # within dent of the ring
-        return [_simplified(ring, SECTION_TOL_MM - dent)]
-    simp = _simplified(ring, SECTION_TOL_MM)
+        return [_simplified(ring, tol_mm - dent)]
+    simp = _simplified(ring, tol_mm)
     tris = shapely.constrained_delaunay_triangles(Polygon(simp))
     # GEOS returns the triangles clockwise
     out = []

@@ -18,7 +18,7 @@ from shapely.geometry import Polygon
 from softgrasp.camera.model import build_camera
 from softgrasp.errors import StageError
 from softgrasp.hardware.mujoco.hand import MujocoHandConfig, simulate_grasp
-from softgrasp.objects import CONVEX_TOL_MM, SECTION_TOL_MM, build_object, convex_dent_mm, convex_pieces
+from softgrasp.objects import CONTACT_TOL_MM, CONVEX_TOL_MM, SECTION_TOL_MM, build_object, convex_dent_mm, convex_pieces
 from softgrasp.pipeline import run_pipeline
 
 from .conftest import compose_cfg
@@ -83,8 +83,9 @@ def test_a_dent_beyond_the_tolerance_is_not_convex() -> None:
 def test_few_vertex_polygons_are_given_unchanged(name: str) -> None:
     # the paper's objects render bit for bit as before: nothing to simplify, the ring itself
     obj = build_object(compose_cfg([f"object={name}"]).object)
-    (ring,) = convex_pieces(obj.polygon)
-    assert np.array_equal(ring, obj.polygon)
+    for tol in (SECTION_TOL_MM, CONTACT_TOL_MM):  # the renderers', the hand's
+        (ring,) = convex_pieces(obj.polygon, tol)
+        assert np.array_equal(ring, obj.polygon)
 
 
 def test_a_full_arena_is_named_not_blamed_on_the_timestep() -> None:
@@ -112,3 +113,16 @@ def test_a_run_of_the_1000_gon_measures_it_and_holds_it(tmp_path) -> None:
     assert res["metrics"]["iou"] == pytest.approx(iou, abs=1e-9)
     ex = res["execute"]
     assert ex["held"] or "arena" in ex["reason"], ex["reason"]
+
+
+def test_the_hands_object_keeps_its_facets_fine_enough_for_a_grasp_at_the_friction_limit() -> None:
+    # across the half-cylinder's arc at its centroid the faces tilt 25° (asin(7.6/18)), 1.6° inside
+    # μ = 0.5's cone: the exact section holds it, so must the hand's simplified one (CONTACT_TOL_MM;
+    # SECTION_TOL_MM's 65 facets, 2.8° apart, let it squeeze out)
+    from shapely.geometry import LineString
+
+    obj = build_object(compose_cfg(["object=half_cylinder"]).object)
+    assert len(convex_pieces(obj.polygon, CONTACT_TOL_MM)[0]) < len(obj.polygon) / 2
+    line = LineString([obj.centroid - [200.0, 0.0], obj.centroid + [200.0, 0.0]]).intersection(obj.shape)
+    res = simulate_grasp(obj.polygon, obj.height_mm, np.array(line.coords), 69.0, MujocoHandConfig(friction=0.5))
+    assert res.success, res.reason

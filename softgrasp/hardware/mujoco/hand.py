@@ -51,7 +51,7 @@ from shapely.geometry.polygon import orient
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.grasp_quality import DEFAULT_PATCH_RADIUS_MM, soft_contact_torsion_mm
 from softgrasp.hardware.mujoco import world
-from softgrasp.objects import convex_pieces
+from softgrasp.objects import CONTACT_TOL_MM, convex_pieces
 
 __all__ = [
     "MujocoHandConfig",
@@ -549,7 +549,7 @@ def _build(poly: Polygon, height_mm: float, plan: _Plan, cfg: MujocoHandConfig
     # --- the table and the true prism, body frame at the section centroid on the table: the
     # same builder as the MuJoCo camera's world (softgrasp/hardware/mujoco/world.py)
     world.add_table(spec, cfg.table_friction)
-    world.add_object(spec, convex_pieces(_ring(poly)), height_mm, plan.centroid, density=cfg.density_kg_m3,
+    world.add_object(spec, convex_pieces(_ring(poly), CONTACT_TOL_MM), height_mm, plan.centroid, density=cfg.density_kg_m3,
                      friction=cfg.table_friction)
 
     # --- hand: wrist with x, y, z slides and a yaw hinge, each with a position servo.
