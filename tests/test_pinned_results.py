@@ -72,6 +72,28 @@ CHANGED.update({("sim_paper", f"edges.evidence[{i}].{k}"): v for i, k, v in [
     (8, "span_deg", 78.794), (9, "n_lines", 10), (11, "n_lines", 15), (11, "span_deg", 84.812),
     (12, "n_lines", 15), (12, "span_deg", 84.812)]})
 
+# issue 14.1: the soft-finger ε on the exact limit surface, torques over one scale per object (the hull's
+# largest centroid-to-vertex distance); issue 14.2: one J rule on the truth (a contact within corner_tol_mm
+# of a true corner holds it and is measured from it), the optimum refined from one evaluated set
+_EPS_MODEL = ("3-D soft finger: L1 grasp wrench space, exact limit surface (f_t/mu)^2 + (tau_n/mu_t)^2 <= f_n^2 "
+              "(mu=1, mu_t=2.356 mm = (3π/16)·mu·a, a=4 mm); torques about the hull centroid / L={L} mm, the "
+              "hull's largest centroid-vertex distance; hull inward normals")
+CHANGED.update({
+    # the old 0.0242° was the grid's resolution: the optimum is now refined onto the chosen line
+    ("oracle_tri", "metrics.grasp_theta_error_deg"): pytest.approx(0.0, abs=1e-9),
+    ("oracle_tri", "metrics.J_true_optimum"): 0.8935329010479102,
+    ("oracle_tri", "execute.ferrari_canny_eps"): 0.03966495202605308,
+    ("oracle_tri", "execute.ferrari_canny_eps_2d"): 0.16744683375432268,
+    ("oracle_tri", "execute.ferrari_canny_model"): _EPS_MODEL.format(L="49.939"),
+    # the 1 mm corner rule no longer lets the optimum slide a contact down a face
+    ("replay_tri", "metrics.J_true_optimum"): 1.0,
+    ("replay_tri", "metrics.J_regret"): 0.025816685486188096,
+    ("replay_tri", "metrics.J_true_chosen"): 1.025816685486188,
+    ("sim_paper", "execute.ferrari_canny_eps"): 0.06297171961101049,
+    ("sim_paper", "execute.ferrari_canny_eps_2d"): 0.38661913309711493,
+    ("sim_paper", "execute.ferrari_canny_model"): _EPS_MODEL.format(L="37.417"),
+})
+
 
 def _step(d, k: str):
     """d[k] for a dotted key's part, "name" or "name[i]"."""
