@@ -120,7 +120,9 @@ def add_object(spec: mujoco.MjSpec, pieces_mm: Sequence[np.ndarray], height_mm: 
                texture: str | None = None, specular: float = 0.3, look: bool = False) -> mujoco.MjsBody:
     """The object: one body at the cross-section's centroid on the table, a convex mesh per piece.
 
-    ``pieces_mm`` are CCW convex rings in world mm (the cross-section's convex decomposition).
+    ``pieces_mm`` are CCW convex rings in world mm (the cross-section's convex decomposition,
+    :func:`softgrasp.objects.convex_pieces`: simplified within a stated tolerance, so a polygon of
+    many vertices is few mesh vertices; a piece per triangle of a non-convex one).
     With ``look`` the pieces get a material (``color_bgr``, ``texture``: None, ``"wood"``,
     ``"checker"`` or ``"print"``, ``specular`` highlights) and texture coordinates; the physics
     (mesh, density, friction) is the same either way.
