@@ -41,7 +41,8 @@ simulator) is the scene without the object, from the same pose.  Per view:
 6. **Mask**: the signed difference I - B' averaged over a (2·``smooth_px``+1)² box above
    ``k_sigma`` times that average's own σ (measured on the same far pixels), and each pixel's
    score above ``k_sigma_pixel``·σ; then opening, closing and small-blob removal exactly as
-   ``segment=redness`` does (its helpers).  The average keeps a face a few σ from the wall (a white
+   ``segment=redness`` does (its helpers; a thin silhouette the opening removed on the scan band is
+   kept).  The average keeps a face a few σ from the wall (a white
    prism's shaded face) and averages out what oscillates about the background (JPEG ringing beside
    a strong edge, which the per-pixel test at 6σ let through as object and the views disagreed);
    the per-pixel test keeps the mask from growing by the box beside a strong edge.
@@ -74,7 +75,7 @@ import numpy as np
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.stages.base import View, ViewStage, register
 from softgrasp.stages.segment.base import Segmentation
-from softgrasp.stages.segment.redness import _disk, clean_mask
+from softgrasp.stages.segment.redness import _disk, clean_mask, scan_band
 
 __all__ = ["BackgroundSegment", "match_background", "matched_background", "background_score", "changed_fraction"]
 
@@ -226,7 +227,7 @@ class BackgroundSegment(ViewStage):
         if bg.shape != img.shape:
             raise StageError("segment", f"the background is {bg.shape[1]}x{bg.shape[0]}, the view "
                                         f"{img.shape[1]}x{img.shape[0]}", view.index)
-        return self.segment(img, bg, view.index)
+        return self.segment(img, bg, view.index, scan_band(view.camera, img.shape))
 
     def _detect(self, img: np.ndarray, matched: np.ndarray, far: np.ndarray, score: np.ndarray,
                 sigma: float) -> np.ndarray:
@@ -251,9 +252,11 @@ class BackgroundSegment(ViewStage):
         return (background_score(d, np.zeros_like(d)) > float(self.k_sigma) * sig_avg) & (
             score > float(self.k_sigma_pixel) * sigma)
 
-    def segment(self, img: np.ndarray, bg: np.ndarray, view: int | None = None) -> Segmentation:
+    def segment(self, img: np.ndarray, bg: np.ndarray, view: int | None = None,
+                band: np.ndarray | None = None) -> Segmentation:
         """The segmentation of ``img`` against ``bg``; StageError (naming ``view``) when ``bg`` is not
-        the empty scene at the view's pose (it differs over more than ``max_changed_fraction``)."""
+        the empty scene at the view's pose (it differs over more than ``max_changed_fraction``).
+        ``band``: the pixels the scan reads (clean_mask keeps a thin silhouette there)."""
         gain, off, sigma, far, sigma_pooled = match_background(img, bg, float(self.rough_levels), int(self.far_px))
         sigma = max(sigma, float(self.sigma_floor))
         matched = matched_background(bg, gain, off)
@@ -287,6 +290,7 @@ class BackgroundSegment(ViewStage):
                 score.reshape(-1)[s_idx] = chroma[like]
                 mask.reshape(-1)[s_idx] = False  # chroma <= allow: not object
         mask = mask.view(np.uint8)
-        clean_mask(mask, int(self.open_px), int(self.close_px), int(self.min_area_px), int(self.fill_holes_px))
+        clean_mask(mask, int(self.open_px), int(self.close_px), int(self.min_area_px), int(self.fill_holes_px),
+                   band=band)
         return Segmentation(mask=mask, score=score, no_object=NO_CHANGE, no_object_hint=NO_CHANGE_HINT,
                             background=matched)

@@ -17,7 +17,8 @@
 
 **The mask**: Mahalanobis distance to the model at most ``max_mahalanobis`` (the object's core),
 then the object's side of the score's 50 % level next to that core (``edge_px``), then the
-redness stage's opening, closing and small-blob removal.
+redness stage's opening, closing and small-blob removal (keeping, on the scan band, a thin silhouette
+the opening removed: see ``clean_mask``).
 
 **The score** (8-bit levels): the projection of each pixel's BGR colour onto the direction from the
 background's typical colour to the object's, ``s = (I - b)·(o - b)/|o - b|``, with b the median
@@ -40,7 +41,7 @@ import numpy as np
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.stages.base import View, ViewStage, register
 from softgrasp.stages.segment.base import Segmentation
-from softgrasp.stages.segment.redness import _disk, check_cleaning, clean_mask
+from softgrasp.stages.segment.redness import _disk, check_cleaning, clean_mask, scan_band
 
 __all__ = ["ColorSegment", "lab", "model_from_color", "model_from_image"]
 
@@ -134,9 +135,11 @@ class ColorSegment(ViewStage):
             if self._model is None:
                 raise StageError("segment", f"no saturated blob (Lab chroma > {float(self.learn_chroma):g}) to learn "
                                             "the object's colour from: give segment.color_bgr", view.index)
-        return self.segment(img)
+        return self.segment(img, scan_band(view.camera, img.shape))
 
-    def segment(self, img: np.ndarray) -> Segmentation:
+    def segment(self, img: np.ndarray, band: np.ndarray | None = None) -> Segmentation:
+        """The segmentation of ``img``; ``band``: the pixels the scan reads (clean_mask keeps a thin
+        silhouette there)."""
         mean, cov = self._model
         h, w = img.shape[:2]
         # the Mahalanobis distance is only needed where the colour can be near the model: a box
@@ -174,7 +177,7 @@ class ColorSegment(ViewStage):
             near = cv2.dilate(core, _disk(int(self.edge_px)))
             mask = (near.astype(bool) & (score >= 0.5 * con)).view(np.uint8) | core
         mask = np.ascontiguousarray(mask)
-        clean_mask(mask, int(self.open_px), int(self.close_px), int(self.min_area_px))
+        clean_mask(mask, int(self.open_px), int(self.close_px), int(self.min_area_px), band=band)
         return _result(mask, score.astype(np.float32))
 
 

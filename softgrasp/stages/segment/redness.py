@@ -19,7 +19,7 @@ from softgrasp.errors import ConfigError
 from softgrasp.stages.base import View, ViewStage, register
 from softgrasp.stages.segment.base import Segmentation
 
-__all__ = ["RednessSegment", "Segmentation", "clean_mask", "redness", "segment"]
+__all__ = ["RednessSegment", "Segmentation", "clean_mask", "redness", "scan_band", "segment"]
 
 _REDNESS = np.array([[-0.5, -0.5, 1.0]], np.float32)  # BGR weights
 #: what the scan found when no object crosses its circle, and what to try (the one-line error)
@@ -107,9 +107,78 @@ def check_cleaning(cfg) -> None:
                               f"must be >= 0, got {getattr(cfg, key)}")
 
 
-def clean_mask(mask: np.ndarray, open_px: int, close_px: int, min_area_px: int, fill_holes_px: int = 0) -> np.ndarray:
+#: samples of the scan curve that :func:`scan_band` marks: the scan's default (scan.samples), on the same
+#: θ grid, so the band holds exactly the pixels its mask is read at
+_BAND_SAMPLES = 4096
+_BANDS: dict = {}
+
+
+def scan_band(cam, shape: tuple[int, int]) -> np.ndarray | None:
+    """uint8 (H, W) in {0, 1}: the pixels the scan reads the mask at on ``cam``'s images (the nearest
+    pixel, rounded half to even as cv2.remap does, of each of 4096 points of the grasp plane's image
+    curve), or None without a camera.  Cached per camera and image size."""
+    if cam is None or not hasattr(cam, "scan_curve") or not hasattr(cam, "key"):
+        return None
+    key = (cam.key(), tuple(shape[:2]))
+    if key not in _BANDS:
+        h, w = shape[:2]
+        with np.errstate(all="ignore"):
+            pts = np.asarray(cam.scan_curve(np.arange(_BAND_SAMPLES) * (2 * np.pi / _BAND_SAMPLES)), float)
+        pts = pts[np.isfinite(pts).all(axis=1) & (np.abs(pts) < 2**30).all(axis=1)]
+        band = np.zeros((h, w), np.uint8)
+        x, y = np.rint(pts[:, 0]).astype(np.int64), np.rint(pts[:, 1]).astype(np.int64)
+        ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        band[y[ok], x[ok]] = 1
+        _BANDS[key] = band
+        if len(_BANDS) > 16:
+            _BANDS.pop(next(iter(_BANDS)))
+    return _BANDS[key]
+
+
+def _restore_thin(raw: np.ndarray, opened: np.ndarray, band: np.ndarray, open_px: int, min_area_px: int) -> np.ndarray:
+    """``opened`` with what the opening erased from the scan curve put back, where it is no salt.
+
+    The opening removes whatever is narrower than its disk: salt, a spur of noise on an edge, but
+    also a silhouette only 2-3 px wide where the curve crosses it (a 6 mm sliver seen end-on, an
+    8 mm cube at 200 mm), which the continuous score still places to a fraction of a pixel.  Each
+    crossing of the curve by the unopened mask (an 8-connected piece of ``raw`` on ``band``) of which
+    the opening kept no pixel would leave the scan no arc: the pieces the opening removed there
+    (8-connected pieces of ``raw`` and not ``opened`` meeting the crossing) are put back when the
+    unopened blob they belong to holds at least max(min_area_px, (2·open_px + 1)²) pixels, more than
+    a blob the small-blob step removes and than the opening's own disk: not a speck but an object
+    seen narrowly.  A crossing the opening only shortened keeps its arc and is left as the paper's
+    cleaning made it, so where no crossing was erased ``opened`` is returned unchanged."""
+    on = cv2.bitwise_and(raw, band)
+    if not cv2.countNonZero(on):
+        return opened
+    nc, cross = cv2.connectedComponents(on, connectivity=8)
+    kept = np.unique(cross[(opened > 0) & (on > 0)])
+    erased = np.setdiff1d(np.arange(1, nc), kept)
+    if not len(erased):
+        return opened
+    need = max(int(min_area_px), (2 * int(open_px) + 1) ** 2)
+    _, blob, stats, _ = cv2.connectedComponentsWithStats(raw, connectivity=8)
+    _, piece = cv2.connectedComponents(cv2.subtract(raw, opened), connectivity=8)
+    at = np.isin(cross, erased)
+    big = stats[blob[at], cv2.CC_STAT_AREA] >= need
+    put = np.unique(piece[at][big])
+    put = put[put > 0]
+    if not len(put):
+        return opened
+    out = opened.copy()
+    out[np.isin(piece, put)] = 1
+    return out
+
+
+def clean_mask(mask: np.ndarray, open_px: int, close_px: int, min_area_px: int, fill_holes_px: int = 0,
+               band: np.ndarray | None = None) -> np.ndarray:
     """Opening, closing, small-blob removal and, optionally, filling holes up to ``fill_holes_px`` pixels,
     in place.  Every segmentation cleans its mask this way.
+
+    ``band`` (H, W uint8, :func:`scan_band`): the pixels the scan reads.  A piece the opening removed
+    there is put back before the closing when it is a thin silhouette rather than salt (see
+    :func:`_restore_thin`); without ``band`` (or where no such piece was removed) the paper's
+    cleaning is unchanged.
 
     The steps only ever act near object pixels: they run on the mask's bounding box and a margin in
     which they read zeros whole-image or cropped alike (the closing grows the mask by close_px, and
@@ -122,7 +191,10 @@ def clean_mask(mask: np.ndarray, open_px: int, close_px: int, min_area_px: int, 
     x0, x1 = max(x - margin, 0), min(x + w + margin, mask.shape[1])
     sub = mask[y0:y1, x0:x1]
     if open_px > 0:
+        raw = sub
         sub = cv2.morphologyEx(sub, cv2.MORPH_OPEN, _disk(open_px))
+        if band is not None and band.shape == mask.shape:
+            sub = _restore_thin(raw, sub, band[y0:y1, x0:x1], open_px, min_area_px)
     if close_px > 0:
         sub = cv2.morphologyEx(sub, cv2.MORPH_CLOSE, _disk(close_px))
     sub = np.ascontiguousarray(sub)
@@ -147,8 +219,9 @@ def _read(cfg, keys: tuple[str, ...]) -> list:
     return [getattr(cfg, k) for k in keys]
 
 
-def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
-    """Threshold, open, close, drop small blobs.  ``cfg`` is a RednessSegment (or anything with its fields).
+def segment(image_bgr: np.ndarray, cfg, band: np.ndarray | None = None) -> Segmentation:
+    """Threshold, open, close, drop small blobs.  ``cfg`` is a RednessSegment (or anything with its fields);
+    ``band``: the pixels the scan reads, where a thin silhouette the opening removed is kept (clean_mask).
 
     >>> img = np.zeros((20, 20, 3), np.uint8); img[5:15, 5:15] = (30, 30, 200)
     >>> int(segment(img, type("C", (), dict(red_threshold=40, open_px=1, close_px=1, min_area_px=5))).mask.sum())
@@ -160,7 +233,7 @@ def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
     threshold, open_px, close_px, min_area = float(c[0]), int(c[1]), int(c[2]), int(c[3])
     score = redness(image_bgr)
     mask = (score > threshold).view(np.uint8)  # a bool array's bytes are 0 and 1
-    return Segmentation(mask=clean_mask(mask, open_px, close_px, min_area), score=score, no_object=NO_RED,
+    return Segmentation(mask=clean_mask(mask, open_px, close_px, min_area, band=band), score=score, no_object=NO_RED,
                         no_object_hint=NO_RED_HINT)
 
 
@@ -169,7 +242,8 @@ def segment(image_bgr: np.ndarray, cfg) -> Segmentation:
 class RednessSegment(ViewStage):
     """The paper's segmentation: redness R - (G+B)/2 (8-bit levels) above ``red_threshold`` is
     object, then opening (``open_px``, salt), closing (``close_px``, pepper) and removal of
-    8-connected blobs under ``min_area_px`` pixels.  The score stays the continuous redness."""
+    8-connected blobs under ``min_area_px`` pixels; on the scan band a thin silhouette the opening
+    removed is kept (clean_mask).  The score stays the continuous redness."""
 
     name = "segment"
     red_threshold: float = 40.0  # R - (G+B)/2 above this (8-bit levels) is object
@@ -183,4 +257,4 @@ class RednessSegment(ViewStage):
             raise ConfigError("red_threshold", f"must be finite, got {self.red_threshold}")
 
     def __call__(self, view: View) -> Segmentation:
-        return segment(view.image, self)
+        return segment(view.image, self, scan_band(view.camera, view.image.shape))
