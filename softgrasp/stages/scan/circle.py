@@ -603,7 +603,7 @@ def _retry_inside(s, colors, ends, pos, con, ok, p, step_px, arc_len, bg_colors)
         j = (f + k) % n if sgn > 0 else (l - k) % n
         p2, c2, o2 = _edges(s, colors, np.array([j]), np.array([sgn]), p, step_px, arc_len - k, bg_colors)
         if o2[0]:
-            pos[e], con[e], ok[e] = p2[0] + (0 if sgn > 0 else 0), c2[0], True
+            pos[e], con[e], ok[e] = p2[0], c2[0], True
     return pos, con, ok
 
 
@@ -644,8 +644,14 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
         raise StageError("scan_circle", "the object covers the whole scan circle "
                          "(is the camera inside or touching the object?)", view)
     deg = np.rad2deg(_TWO_PI / n)
-    arcs = _merge_arcs(find_arcs(inside), n, int(round(p.merge_gap_deg / deg)),
-                       max(1, int(round(p.min_arc_deg / deg))))
+    min_len = max(1, int(round(p.min_arc_deg / deg)))
+    found = _merge_arcs(find_arcs(inside), n, int(round(p.merge_gap_deg / deg)), 1)
+    arcs = [a for a in found if (a[1] - a[0]) % n + 1 >= min_len]
+    if not arcs and found:
+        # the mask crosses the curve, only more narrowly than the scan measures: say so, not "nothing"
+        widest = max((l - f) % n + 1 for f, l in found) * deg
+        raise StageError("scan_circle", f"the object spans {widest:.3g}° on the scan circle in this view, below "
+                         f"scan.min_arc_deg={p.min_arc_deg:g} (narrower arcs are taken for noise)", view)
     if not arcs:
         raise StageError("scan_circle", f"no object on the scan circle ({no_object} at the "
                          "grasp plane's height in this view)", view)
