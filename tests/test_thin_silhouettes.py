@@ -144,3 +144,14 @@ def test_a_sliver_below_min_arc_deg_says_so(tmp_path):
                          r"below scan.min_arc_deg=2.5 \(narrower arcs are taken for noise\)", err)
         assert m, err
         assert abs(float(m.group(1)) - exact) < 0.82  # within a pixel of the curve
+
+
+@pytest.mark.slow
+def test_the_sliver_under_paper_noise_keeps_its_end_on_views(tmp_path):
+    # measured: 36 views, IoU 0.847 vs the truth (before: 34, 0.572), 0.923 vs the exact-cone hull of
+    # all 36 poses.  The end-on views' ends read 0.07-0.1° wide: after the 0.5 px blur no pixel of a
+    # 2 px arc shows the object's full colour, so its coverage reads high (the hull stays an outer bound)
+    r = _run(tmp_path, SLIVER, ["noise=paper"])
+    assert r["status"] == "ok", r["error"]
+    assert [v["view"] for v in r["views"] if v["status"] != "used"] == []
+    assert r["metrics"]["iou"] >= 0.80 and r["metrics"]["iou_vs_exact"] >= 0.90
