@@ -54,8 +54,6 @@ def _renamed(want: dict) -> dict:
 # else stays as the references hold it.
 #: keys added to result.json since the references
 ADDED_KEYS = {"consistency": "issue 12: how consistent the views were (softgrasp/stages/checks.py)"}
-#: fields added to every item of a list since the references: (list's dotted key, field) -> why
-ADDED_ITEM_FIELDS = {("edges.evidence", "reason"): "issue 14.4: why a vertex is fake ('' when real)"}
 #: (case, dotted key) -> the value now, changed since the references
 CHANGED = {
     # issue 12: each skip reason once, with its count and what to try, instead of one clause a view
@@ -64,14 +62,6 @@ CHANGED = {
         "plane's height in this view) in 8 of 8 views: is the object what the segmentation looks for "
         "(segment=redness finds a red object)? try segment=background with a background pass, or segment=color",
 }
-# issue 14.4: a line is evidence for the corner it passes nearest: lines along a rectangle's face, through
-# its neighbouring corner, are no longer counted at this one (every real/fake decision and point is as pinned)
-CHANGED.update({("sim_paper", f"edges.evidence[{i}].{k}"): v for i, k, v in [
-    (3, "n_lines", 17), (3, "span_deg", 84.839), (4, "n_lines", 15), (4, "span_deg", 81.137),
-    (5, "n_lines", 8), (5, "span_deg", 37.146), (6, "n_lines", 3), (7, "n_lines", 3), (8, "n_lines", 10),
-    (8, "span_deg", 78.794), (9, "n_lines", 10), (11, "n_lines", 15), (11, "span_deg", 84.812),
-    (12, "n_lines", 15), (12, "span_deg", 84.812)]})
-
 # issue 14.1: the soft-finger ε on the exact limit surface, torques over one scale per object (the hull's
 # largest centroid-to-vertex distance); issue 14.2: one J rule on the truth (a contact within corner_tol_mm
 # of a true corner holds it and is measured from it), the optimum refined from one evaluated set
@@ -112,18 +102,12 @@ def _later_changes(case: str, want: dict, got: dict) -> list[str]:
         *path, last = key.split(".")
         w, g = want, got
         for k in path:
-            w, g = _step(w, k), _step(g, k)
+            w, g = w[k], g[k]
         if g[last] != value:
             bad.append(f"{key}: {g[last]!r} != {value!r}")
         g[last] = w[last]
     for key in ADDED_KEYS:
         got.pop(key, None)
-    for (key, name), _ in ADDED_ITEM_FIELDS.items():
-        items = got
-        for k in key.split("."):
-            items = items.get(k) if isinstance(items, dict) else None
-        for item in items or []:
-            item.pop(name)
     return bad
 
 
