@@ -584,6 +584,10 @@ def _fit_edge_line(x: list[float], y: list[float]) -> tuple[float, float] | None
     return None
 
 
+#: px: the widest faint fringe an end may start again inside of (a JPEG block's ringing: 8 px)
+FRINGE_PX = 8.0
+
+
 def _retry_inside(s, colors, ends, pos, con, ok, p, step_px, arc_len, bg_colors):
     """An end whose mask edge lies in a faint fringe (JPEG ringing beside a strong edge) read
     no contrast there: start it again from the first sample inward where the score reaches half
@@ -605,10 +609,6 @@ def _retry_inside(s, colors, ends, pos, con, ok, p, step_px, arc_len, bg_colors)
         if o2[0]:
             pos[e], con[e], ok[e] = p2[0], c2[0], True
     return pos, con, ok
-
-
-#: px: the widest faint fringe an end may start again inside of (a JPEG block's ringing: 8 px)
-FRINGE_PX = 8.0
 
 
 def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
