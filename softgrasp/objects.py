@@ -24,7 +24,8 @@ from shapely.geometry.polygon import orient
 from softgrasp.errors import ConfigError
 
 __all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "convex_dent_mm", "polygon_corners",
-           "PAPER_OBJECTS", "CONVEX_TOL_MM", "SECTION_TOL_MM", "CONTACT_TOL_MM"]
+           "turn_deg", "PAPER_OBJECTS", "CONVEX_TOL_MM", "SECTION_TOL_MM", "CONTACT_TOL_MM",
+           "MIN_CORNER_TURN_DEG"]
 
 PAPER_OBJECTS = ("rect_prism", "tri_prism", "circle_column", "half_cylinder")
 _CURVE_SEGMENTS = 2048  # chord error 18 mm * (1 - cos(pi/2048)) = 2e-5 mm
@@ -83,25 +84,6 @@ def _halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return n, np.einsum("ij,ij->i", n, poly)
 
 
-#: a polygon vertex whose edges turn by less than this is no corner (a point listed along a straight face)
-COLLINEAR_TURN_DEG = 0.01
-
-
-def polygon_corners(poly: np.ndarray) -> np.ndarray:
-    """(K,) bool: which vertices of a polygon are corners, i.e. all but those where the boundary goes
-    straight on (turns by less than ``COLLINEAR_TURN_DEG``): a vertex listed in the middle of a face
-    is not an edge a finger could hold.
-
-    >>> polygon_corners(np.array([[0, 0], [20, 0], [40, 0], [40, 40], [0, 40]], float)).tolist()
-    [True, False, True, True, True]
-    """
-    p = np.asarray(poly, float)
-    a = p - np.roll(p, 1, axis=0)  # the edge into each vertex
-    b = np.roll(p, -1, axis=0) - p  # the edge out of it
-    turn = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(axis=1))
-    return np.abs(np.rad2deg(turn)) >= COLLINEAR_TURN_DEG
-
-
 def _ccw(poly: np.ndarray) -> np.ndarray:
     x, y = poly[:, 0], poly[:, 1]
     area2 = np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)
@@ -129,6 +111,55 @@ SECTION_TOL_MM = 1e-2
 #: vertices, 0.7° apart; 0.01 mm gave 65, 2.8° apart, and dropped the half-cylinder held across
 #: its arc at μ = 0.5, 1.6° inside the friction cone, that the exact section holds).
 CONTACT_TOL_MM = 1e-3
+
+
+#: a polygon vertex whose edges turn by less than this is no corner (a point listed along a straight face)
+COLLINEAR_TURN_DEG = 0.01
+#: a true corner turns the boundary by at least this, degrees (on the section simplified within
+#: ``SECTION_TOL_MM``: :func:`polygon_corners`).  Why 10°: a curve of radius r written as finely as
+#: one likes, simplified within tol, turns by at most sqrt(8·tol/r) per vertex, under 10° for every
+#: r >= 8·0.01/(10°)² = 2.6 mm, so a curve curving nowhere tighter (a circle, the ellipse object, a
+#: 1000-gon of radius 30 mm: 2.9°) has no corners however many vertices it is written with; every regular polygon of up to 35 sides (the
+#: 12-gon 30°, the 16-gon 22.5°) keeps all of them.  It is 2 view spacings at n = 72 (the least a
+#: corner needs to send the corner filter three views' lines) and below the filter's own
+#: ``edges.min_turn_deg`` (15°): a turn the filter may call real is a true corner.
+MIN_CORNER_TURN_DEG = 10.0
+
+
+def turn_deg(poly: np.ndarray) -> np.ndarray:
+    """(K,) signed turn of a closed polygon's boundary at each vertex, degrees (CCW positive)."""
+    p = np.asarray(poly, float)
+    a = p - np.roll(p, 1, axis=0)  # the edge into each vertex
+    b = np.roll(p, -1, axis=0) - p  # the edge out of it
+    return np.rad2deg(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(axis=1)))
+
+
+def polygon_corners(poly: np.ndarray, min_turn_deg: float = MIN_CORNER_TURN_DEG,
+                    tol_mm: float = SECTION_TOL_MM) -> np.ndarray:
+    """(K,) bool: which vertices of a polygon are true corners (edges of the prism a finger holds
+    as an edge): the vertices the section simplified within ``tol_mm`` keeps (Douglas-Peucker,
+    topology preserved: a vertex listed along a face, or one of the many of a curve, goes) at which
+    that simplified boundary turns by at least ``min_turn_deg`` (:data:`MIN_CORNER_TURN_DEG`).
+    Simplifying first makes the answer independent of how finely a shape is written: a corner
+    written as a bevel of a few vertices within tol is one corner with the whole turn, and a
+    1000-gon of radius 30 mm (0.36° a vertex, 2.9° once simplified) has none.
+
+    >>> polygon_corners(np.array([[0, 0], [20, 0], [40, 0], [40, 40], [0, 40]], float)).tolist()
+    [True, False, True, True, True]
+    """
+    p = np.asarray(poly, float)
+    keep = np.arange(len(p))
+    if len(p) > 3 and tol_mm > 0:
+        simp = np.asarray(Polygon(p).simplify(tol_mm, preserve_topology=True).exterior.coords)[:-1]
+        if 3 <= len(simp) < len(p):  # Douglas-Peucker keeps a subset of the vertices, coordinates exact
+            index = {(float(x), float(y)): i for i, (x, y) in enumerate(p)}
+            found = [index.get((float(x), float(y))) for x, y in simp]
+            if None not in found:
+                keep = np.sort(np.asarray(found))
+    out = np.zeros(len(p), bool)
+    turn = np.abs(turn_deg(p[keep]))
+    out[keep] = (turn >= COLLINEAR_TURN_DEG) & (turn >= float(min_turn_deg))
+    return out
 
 
 def convex_dent_mm(ring: np.ndarray) -> float:

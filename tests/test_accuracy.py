@@ -51,4 +51,6 @@ def test_noise_paper_stays_within_003(results, name):
 def test_real_corners(results, name, noise):
     r = results[name, noise]
     assert r["edges"]["n_real"] == CORNERS[name]
-    assert r["metrics"]["edge_precision"] == 1.0 and r["metrics"]["edge_recall"] == 1.0
+    # no true corner and none found (circle, ellipse): both ratios undefined, null (issue 14.9)
+    want = 1.0 if CORNERS[name] else None
+    assert r["metrics"]["edge_precision"] == want and r["metrics"]["edge_recall"] == want

@@ -49,7 +49,8 @@ def test_real_corners_and_grasp(runs, name):
     cfg, _, res, lim = runs[name]
     m = res["metrics"]
     assert res["edges"]["n_real"] == EXPECTED_CORNERS[name]
-    assert m["edge_precision"] == 1.0 and m["edge_recall"] == 1.0
+    want = 1.0 if EXPECTED_CORNERS[name] else None  # the column: no true corner, none found (issue 14.9)
+    assert m["edge_precision"] == want and m["edge_recall"] == want
     # the grasp is as good as the one planned on the exact-cone hull: its angle error
     # against the criterion's optimum on the truth is the method's own (the hull's centroid
     # is not the object's), plus at most half a degree

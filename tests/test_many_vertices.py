@@ -4,7 +4,9 @@ It was called non-convex (a tolerance of 1e-9 · area), rendered as 998 triangle
 half-plane tests a ray, 4.5 s a view) and failed in MuJoCo with "unstable … timestep_s" when
 MuJoCo's arena was full.  Now: convex within CONVEX_TOL_MM, what the renderer and MuJoCo get is
 within SECTION_TOL_MM of it (~150 edges), the metrics keep the exact polygon, and a full arena
-is named as such.
+is named as such.  Its true corners (what the corner metrics count) are those of the section
+simplified within SECTION_TOL_MM that turn by at least MIN_CORNER_TURN_DEG: none, where every one
+of its 1000 vertices counted (recall 0 on a shape no soft finger holds by an edge).
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from shapely.geometry import Polygon
 from softgrasp.camera.model import build_camera
 from softgrasp.errors import StageError
 from softgrasp.hardware.mujoco.hand import MujocoHandConfig, simulate_grasp
-from softgrasp.objects import CONTACT_TOL_MM, CONVEX_TOL_MM, SECTION_TOL_MM, build_object, convex_dent_mm, convex_pieces
+from softgrasp.objects import (CONTACT_TOL_MM, CONVEX_TOL_MM, MIN_CORNER_TURN_DEG, SECTION_TOL_MM, build_object,
+                               convex_dent_mm, convex_pieces, polygon_corners)
 from softgrasp.pipeline import run_pipeline
 
 from .conftest import compose_cfg
@@ -113,6 +116,58 @@ def test_a_run_of_the_1000_gon_measures_it_and_holds_it(tmp_path) -> None:
     assert res["metrics"]["iou"] == pytest.approx(iou, abs=1e-9)
     ex = res["execute"]
     assert ex["held"] or "arena" in ex["reason"], ex["reason"]
+    # no true corners: the hull's vertices are not scored against 1000 "corners" (recall was 0)
+    m = res["metrics"]
+    assert m["true_corners"] == 0 and m["edge_recall"] is None
+    assert any(n.startswith("metrics: edge_recall is null") or n.startswith("metrics: edge_precision and edge_recall")
+               for n in res["notes"])
+
+
+def _regular(k: int, r: float = 30.0) -> np.ndarray:
+    a = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
+    return r * np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def test_the_1000_gon_has_no_true_corners() -> None:
+    turn = 360.0 / 1000  # 0.36° a vertex, 2.9° where the section simplified within 0.01 mm keeps one
+    assert turn < MIN_CORNER_TURN_DEG
+    assert _polygon(GON_1000).corners.sum() == 0
+    assert polygon_corners(GON_1000).sum() == 0
+
+
+@pytest.mark.parametrize("r", [3.0, 9.0, 18.0, 30.0, 100.0])
+@pytest.mark.parametrize("k", [100, 1000, 5000])
+def test_a_curve_has_no_true_corners_however_finely_it_is_written(r: float, k: int) -> None:
+    # simplified within tol, a curve of radius r turns by <= sqrt(8·tol/r) a vertex: < 10° from 2.6 mm
+    assert np.degrees(np.sqrt(8 * SECTION_TOL_MM / r)) < MIN_CORNER_TURN_DEG
+    assert polygon_corners(np.round(_regular(k, r), 3)).sum() == 0
+
+
+@pytest.mark.parametrize("k", list(range(3, 36)))
+def test_a_regular_polygon_of_up_to_35_sides_keeps_every_vertex_as_a_corner(k: int) -> None:
+    assert polygon_corners(_regular(k)).all()
+
+
+@pytest.mark.parametrize("name, n", [("rect_prism", 4), ("tri_prism", 3), ("pentagon", 5), ("polygon", 4)])
+def test_the_shipped_polygons_keep_exactly_their_vertices(name: str, n: int) -> None:
+    obj = build_object(compose_cfg([f"object={name}"]).object)
+    assert len(obj.polygon) == n and obj.corners.all()
+
+
+def test_the_curved_objects_flags_agree_with_the_rule() -> None:
+    # circle, ellipse and half-disk set their flags by kind; the polygon rule gives the same on their sections
+    for name, n in (("circle_column", 0), ("circle", 0), ("ellipse", 0), ("half_cylinder", 2)):
+        obj = build_object(compose_cfg([f"object={name}"]).object)
+        assert obj.corners.sum() == n
+        assert np.array_equal(polygon_corners(obj.polygon), obj.corners), name
+
+
+def test_a_corner_written_as_a_tiny_bevel_is_one_corner() -> None:
+    # a 40 mm square whose corner (40, 40) is cut 0.004 mm deep: two 45° vertices 0.006 mm apart,
+    # one corner for anything that sees the section within SECTION_TOL_MM
+    sq = np.array([[0, 0], [40, 0], [40, 39.996], [39.996, 40], [0, 40]], float)
+    assert polygon_corners(sq).sum() == 4
+    assert polygon_corners(sq)[[0, 1, 4]].all()
 
 
 def test_the_hands_object_keeps_its_facets_fine_enough_for_a_grasp_at_the_friction_limit() -> None:

@@ -187,7 +187,8 @@ def test_replayed_paper_datasets(paper_runs, name):
     assert m["exact_iou"] == pytest.approx(lim["iou"], abs=1e-9)
     assert m["iou"] >= lim["iou"] - 0.02
     assert m["iou_vs_exact"] >= 0.98
-    assert m["edge_recall"] == 1.0
+    # the column has no true corner: its recall is undefined (null, issue 14.9)
+    assert m["edge_recall"] == (None if name == "circle_column" else 1.0)
     if name in ("rect_prism", "tri_prism"):
         assert res["edges"]["n_real"] == {"rect_prism": 4, "tri_prism": 3}[name]
         assert m["edge_precision"] == 1.0

@@ -10,7 +10,7 @@ view — so a replay's result.json has the same numbers as the run that recorded
   ``camera`` config with ``capture.extra.camera: config`` (replay old images with a new
   calibration; the image size must match).
 - truth: a :class:`~softgrasp.objects.SceneObject` from ``truth.cross_section_mm``
-  (and ``truth.corners``; without them every vertex is a corner), its height from
+  (and ``truth.corners``; without them :func:`~softgrasp.objects.polygon_corners` decides), its height from
   ``truth.height_mm``, else ``capture.extra.truth_height_mm``, else twice the grasp
   plane's height (the paper's set-up: the camera at mid-height).  With the optional
   true-pose columns the rig also answers ``true_pose`` (the exact-cone metrics).

@@ -14,14 +14,14 @@ import shapely
 from shapely.geometry import Polygon
 
 from softgrasp.errors import ConfigError, StageError
-from softgrasp.objects import SceneObject
+from softgrasp.objects import MIN_CORNER_TURN_DEG, SECTION_TOL_MM, SceneObject
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 from softgrasp.stages.cones import Cone, Silhouettes, cone_from_bearings
 from softgrasp.stages.grasp_score import Grasp, GraspResult, evaluate_lines
 from softgrasp.stages.hull import Hull, visual_hull
 
 __all__ = ["Metrics", "TruthMetrics", "exact_cones", "exact_cone_hull", "shape_metrics",
-           "grasp_metrics", "truth_lines", "edge_metrics", "bearing_errors"]
+           "grasp_metrics", "truth_lines", "edge_metrics", "edge_metrics_note", "bearing_errors"]
 
 
 # ----------------------------------------------------------------- exact cones
@@ -180,7 +180,12 @@ def grasp_metrics(grasp: GraspResult, truth: SceneObject, k1: float, k2: float, 
 
 
 def edge_metrics(real_points: np.ndarray, truth: SceneObject, tol_mm: float) -> dict:
-    """Precision/recall of the real-vertex decision against the true corners (within tol_mm)."""
+    """Precision/recall of the real-vertex decision against the true corners (within tol_mm).
+
+    A ratio with nothing to count is undefined, not perfect and not failed: ``edge_recall`` is
+    None when the truth has no corners (a circle, a 1000-gon: :func:`softgrasp.objects.polygon_corners`),
+    ``edge_precision`` None when no vertex was called real; :func:`edge_metrics_note` says so.
+    """
     corners = truth.corner_points()
     matched = np.zeros(len(corners), bool)
     tp = 0
@@ -195,11 +200,29 @@ def edge_metrics(real_points: np.ndarray, truth: SceneObject, tol_mm: float) -> 
             tp += 1
     n_pred = len(np.asarray(real_points).reshape(-1, 2))
     return {
-        "edge_precision": tp / n_pred if n_pred else 1.0,
-        "edge_recall": tp / len(corners) if len(corners) else 1.0,
+        "edge_precision": tp / n_pred if n_pred else None,
+        "edge_recall": tp / len(corners) if len(corners) else None,
         "real_vertices_found": n_pred,
         "true_corners": int(len(corners)),
     }
+
+
+def edge_metrics_note(m: dict) -> str | None:
+    """The note for result.json when ``edge_metrics`` left a ratio undefined (None when both are defined)."""
+    none_true, none_found = m["true_corners"] == 0, m["real_vertices_found"] == 0
+    no_corners = (f"the truth marks no vertex as a corner (the rule: the section, simplified within "
+                  f"{SECTION_TOL_MM:g} mm, turns there by >= {MIN_CORNER_TURN_DEG:g}°; a curve or a finely "
+                  "faceted one has none)")
+    if none_true and none_found:
+        return (f"metrics: edge_precision and edge_recall are null: {no_corners} and no hull vertex was called "
+                "real, so there is nothing to match (the right answer)")
+    if none_true:
+        return (f"metrics: edge_recall is null: {no_corners}; the {m['real_vertices_found']} vertices called real "
+                "match none (edge_precision 0)")
+    if none_found:
+        return (f"metrics: edge_precision is null: no hull vertex was called real (edge_recall 0 of "
+                f"{m['true_corners']} true corners)")
+    return None
 
 
 def bearing_errors(cones: list[Cone], exact: list[Cone]) -> tuple[dict, dict]:
@@ -272,6 +295,8 @@ class TruthMetrics(RunStage):
             except StageError as e:
                 ctx.note(f"metrics: {left_out}: the criterion failed on the true cross-section ({e})")
         m.update(edge_metrics(edges.real_points, obj, tol))
+        if (note := edge_metrics_note(m)) is not None:
+            ctx.note(note)
         sil = upstream(x, Silhouettes)
         exact, per_view = None, {}
         if ctx.true_poses is not None and sil is not None:

@@ -47,15 +47,61 @@ def test_a_negative_or_non_finite_corner_tolerance_is_refused(bad):
 
 
 def test_a_vertex_listed_along_a_straight_face_is_no_true_corner():
-    from softgrasp.objects import polygon_corners
+    from softgrasp.objects import MIN_CORNER_TURN_DEG, polygon_corners
 
     sq = np.array([[0, 0], [20, 0], [40, 0], [40, 40], [0, 40]], float)  # (20, 0) lies on the bottom face
     assert polygon_corners(sq).tolist() == [True, False, True, True, True]
-    # a reflex corner (the L's inner one) and a 179° bend are corners; rounding of a listed point is not
+    # a reflex corner (the L's inner one) is a corner; a bend is one from MIN_CORNER_TURN_DEG (10°) on
+    # (issue 14.9: a 2° bend was one, and so was every vertex of a 1000-gon), rounding of a listed point is not
     assert polygon_corners(np.array(L_SHAPE, float)).all()
-    bent = np.array([[0, 0], [20, -20 * np.tan(np.deg2rad(1.0))], [40, 0], [40, 40], [0, 40]])
-    assert polygon_corners(bent)[1]
+    for turn, corner in ((2.0, False), (MIN_CORNER_TURN_DEG - 0.5, False), (MIN_CORNER_TURN_DEG + 0.5, True),
+                         (30.0, True)):
+        bent = np.array([[0, 0], [20, -20 * np.tan(np.deg2rad(turn / 2))], [40, 0], [40, 40], [0, 40]])
+        assert polygon_corners(bent)[1] is np.bool_(corner), turn
     assert not polygon_corners(np.array([[0, 0], [20, 1e-7], [40, 0], [40, 40], [0, 40]]))[1]
+
+
+def _truth(vertices) -> object:
+    from omegaconf import OmegaConf
+
+    from softgrasp.objects import build_object
+
+    return build_object(OmegaConf.create({"name": "p", "kind": "polygon", "vertices_mm": np.asarray(vertices).tolist(),
+                                          "height_mm": 100.0, "pose": {"x_mm": 0.0, "y_mm": 0.0, "yaw_deg": 0.0}}))
+
+
+def test_a_ratio_with_nothing_to_count_is_null_with_a_note_not_0_or_1():
+    """Issue 14.9: a truth without corners (a 1000-gon, a circle) gave recall 1 by 0/0 (and recall 0
+    while its 1000 vertices counted as corners); no real vertex found gave precision 1."""
+    from softgrasp.stages.evaluate import edge_metrics, edge_metrics_note
+
+    th = np.linspace(0, 2 * np.pi, 1000, endpoint=False)
+    gon = _truth(np.round(30 * np.c_[np.cos(th), np.sin(th)], 3))
+    square = _truth([[0, 0], [40, 0], [40, 40], [0, 40]])
+    # the smooth truth, a hull with 3 false corners: recall undefined, precision 0
+    m = edge_metrics(np.array([[30.0, 0.0], [0.0, 30.0], [-30.0, 0.0]]), gon, 1.0)
+    assert m == {"edge_precision": 0.0, "edge_recall": None, "real_vertices_found": 3, "true_corners": 0}
+    assert "edge_recall is null" in edge_metrics_note(m) and "no vertex as a corner" in edge_metrics_note(m)
+    # ... and none found: both undefined, and said to be the right answer
+    m = edge_metrics(np.zeros((0, 2)), gon, 1.0)
+    assert m["edge_precision"] is None and m["edge_recall"] is None
+    assert "edge_precision and edge_recall are null" in edge_metrics_note(m)
+    # corners, none found: precision undefined, recall 0
+    m = edge_metrics(np.zeros((0, 2)), square, 1.0)
+    assert m["edge_precision"] is None and m["edge_recall"] == 0.0 and m["true_corners"] == 4
+    assert "edge_precision is null" in edge_metrics_note(m)
+    # both defined: no note
+    m = edge_metrics(np.array([[0.2, 0.1], [40.0, 40.0]]), square, 1.0)
+    assert (m["edge_precision"], m["edge_recall"]) == (1.0, 0.5) and edge_metrics_note(m) is None
+
+
+def test_an_oracle_run_on_a_circle_says_its_corner_ratios_are_undefined(tmp_path):
+    # the exact section (pipeline=oracle): no true corner, none called real
+    res = run_pipeline(compose_cfg(["object=circle_column", "pipeline=oracle", "execute=dryrun",
+                                    "recording.enabled=false", "recording.plots=false"]), tmp_path, progress=False)
+    m = res["metrics"]
+    assert (m["true_corners"], m["real_vertices_found"], m["edge_precision"], m["edge_recall"]) == (0, 0, None, None)
+    assert sum("edge_precision and edge_recall are null" in n for n in res["notes"]) == 1
 
 
 @pytest.mark.slow
