@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from softgrasp.compose import compose_config
-from softgrasp.objects import build_object, polygon_corners
+from softgrasp.objects import COLLINEAR_TURN_DEG, build_object, turn_deg
 from softgrasp.pipeline import run_pipeline
 from softgrasp.stages import edge_filter
 from softgrasp.stages.evaluate import edge_metrics
@@ -66,7 +66,9 @@ def family(rng: np.random.Generator) -> list[tuple[str, np.ndarray]]:
             from shapely.geometry import MultiPoint
 
             hull = np.asarray(MultiPoint(p).convex_hull.exterior.coords)[:-1]
-            if len(hull) >= 4 and polygon_corners(hull).all():
+            # every hull vertex a vertex that turns (the rule the family was drawn with: the same shapes
+            # as before polygon_corners's 10° minimum, which 3 of their vertices, 3-10°, fall below)
+            if len(hull) >= 4 and (np.abs(turn_deg(hull)) >= COLLINEAR_TURN_DEG).all():
                 break
         shapes.append((f"random {i}", hull[::-1] if _area2(hull) < 0 else hull))
     return shapes
@@ -213,14 +215,14 @@ def measure(jobs, hulls: dict, refilter: bool) -> tuple[dict, collections.Counte
         else:
             real = h["pipeline_real"]
         m = edge_metrics(real, truth, 1.0)
-        tp = m["edge_precision"] * m["real_vertices_found"]
+        tp = (m["edge_precision"] or 0.0) * m["real_vertices_found"]  # None: none found
         turn = edge_filter.turning_angles(truth.polygon)
         holdable = truth.polygon[truth.corners & (turn >= 2 * 360.0 / n)]  # resolvable: 3 lines or more
         mh = edge_metrics(real, _Corners(holdable), 1.0)
         r["tp"] += tp
         r["pred"] += m["real_vertices_found"]
         r["true"] += m["true_corners"]
-        r["tp_h"] += mh["edge_recall"] * len(holdable)
+        r["tp_h"] += (mh["edge_recall"] or 0.0) * len(holdable)  # None: no such corner
         r["true_h"] += len(holdable)
         if m["real_vertices_found"] != len(holdable) or tp < m["real_vertices_found"]:
             r["bad"].append(f"{name} ({m['real_vertices_found']}/{len(holdable)})")

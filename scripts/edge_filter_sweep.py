@@ -44,13 +44,13 @@ def main() -> None:
             cfg = compose(config_name="config", overrides=[f"object={o}", f"n={n}", f"noise={z}", "execute=dryrun",
                                                            "recording.enabled=false", *pose(o)])
             m = run_pipeline(cfg, Path(tmp) / f"{o}_{n}_{z}", progress=False)["metrics"]
-            tp = m["edge_precision"] * m["real_vertices_found"]
+            tp = (m["edge_precision"] or 0.0) * m["real_vertices_found"]  # None: none found
             r = rows.setdefault((z, n), [0.0, 0, 0, [], []])
             r[0] += tp
             r[1] += m["real_vertices_found"]
             r[2] += m["true_corners"]
             r[3].append(m["iou_vs_exact"])
-            r[4].append(o if m["real_vertices_found"] != m["true_corners"] or m["edge_precision"] < 1 else None)
+            r[4].append(o if m["real_vertices_found"] != m["true_corners"] or tp < m["real_vertices_found"] else None)
     GlobalHydra.instance().clear()
     print("| noise | n | precision | recall | IoU vs exact (min) | objects with a wrong count |")
     print("|---|---|---|---|---|---|")
