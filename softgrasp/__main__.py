@@ -209,7 +209,9 @@ def _precheck(argv: list[str]) -> None:
 
     A single run is composed once; a multirun once per value of each sweep (see
     _sweep_variants), so ``n=6,abc`` is refused before any job starts instead of
-    with Hydra's multi-line message.
+    with Hydra's multi-line message.  The first composition includes Hydra's own overrides
+    (``hydra/launcher=cores hydra.launcher.n_jobs=0``): a multirun's launcher keys are
+    checked against their bounds (:func:`softgrasp.sweeps.launcher_bounds.check_launcher`).
     """
     flags = [a for a in argv if a.startswith("-")]
     multirun = any(a in _MULTIRUN_FLAGS for a in flags)
@@ -217,19 +219,44 @@ def _precheck(argv: list[str]) -> None:
         return  # --help, --cfg, extra search paths ... are Hydra's own business
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    overrides = [a for a in argv if not a.startswith("-") and not a.startswith("hydra.")
-                 and not a.startswith("hydra/")]
+    def is_hydra(a: str) -> bool:
+        return a.startswith("hydra.") or a.startswith("hydra/")
+
+    overrides = [a for a in argv if not a.startswith("-") and not is_hydra(a)]
+    hydra_overrides = [a for a in argv if not a.startswith("-") and is_hydra(a)]
     try:
         variants = _sweep_variants(overrides) if multirun else [(None, overrides)]
     except Exception as e:  # noqa: BLE001 - a sweep Hydra's parser cannot read
         print(f"softgrasp: error: {_one_line(e)}", file=sys.stderr)
         raise SystemExit(2) from None
+    from softgrasp.errors import ConfigError
+    from softgrasp.sweeps.launcher_bounds import check_launcher
+
+    try:
+        swept = [o.input_line for o in OverridesParser.create().parse_overrides(hydra_overrides)
+                 if o.is_sweep_override()]
+    except Exception as e:  # noqa: BLE001 - a Hydra override its parser cannot read
+        print(f"softgrasp: error: {_one_line(e)}", file=sys.stderr)
+        raise SystemExit(2) from None
+    if swept:
+        print(f"softgrasp: error: Hydra's own keys cannot be swept ({swept[0]}): one launcher and one sweep folder "
+              "run the whole sweep", file=sys.stderr)
+        raise SystemExit(2)
     try:
         with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
             for tried, ovs in variants:
                 try:
-                    compose(config_name="config", overrides=ovs)
+                    if tried is None:  # the base also with Hydra's own overrides: the launcher's keys
+                        cfg = compose(config_name="config", overrides=ovs + hydra_overrides, return_hydra_config=True)
+                        if multirun:
+                            check_launcher(cfg.hydra.get("launcher"))
+                    else:
+                        compose(config_name="config", overrides=ovs)
+                except ConfigError as e:
+                    print(f"softgrasp: error: {e}", file=sys.stderr)
+                    raise SystemExit(2) from None
                 except Exception as e:  # noqa: BLE001 - any composition failure is the user's override
                     where = "" if tried is None else f"in the sweep, {tried}: "
                     print(f"softgrasp: error: {where}{_one_line(e)}", file=sys.stderr)

@@ -553,3 +553,110 @@ def test_fuzz_keys_script_on_the_keys_issue_14_named(tmp_path):
     lines = (tmp_path / "f.jsonl").read_text().splitlines()
     COUNTS["fuzz_keys sample"] = len(lines)
     assert len(lines) == 7 * 2
+
+
+# ------------------------------------------------------------------ sweeps (issue 14: the sweep half)
+def _launcher(target: str, **keys):
+    from omegaconf import OmegaConf
+
+    base = {"joblib": {"_target_": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher",
+                       "n_jobs": -1, "verbose": 0, "timeout": None, "batch_size": "1", "pre_dispatch": "2*n_jobs"},
+            "local": {"_target_": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher",
+                      "timeout_min": 20, "cpus_per_task": 1, "gpus_per_node": None, "tasks_per_node": 1,
+                      "mem_gb": 2, "nodes": 1},
+            "slurm": {"_target_": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
+                      "timeout_min": 20, "cpus_per_task": 1, "gpus_per_node": None, "tasks_per_node": 1,
+                      "mem_gb": 2, "nodes": 1, "array_parallelism": 64, "max_num_timeout": 0}}[target]
+    return OmegaConf.create({**base, **keys})
+
+
+# each exact case scripts/fuzz_sweeps.py found: a launcher's traceback and no table (n_jobs=0,
+# batch_size=0, timeout=1e-9; submitit's tasks_per_node=0, nodes=2, timeout_min=0), a process per
+# unit asked for (n_jobs=1e9), or every run started twice (tasks_per_node=2)
+@pytest.mark.parametrize("target,key,value", [
+    ("joblib", "n_jobs", 0), ("joblib", "n_jobs", 1_000_000_000), ("joblib", "n_jobs", -3),
+    ("joblib", "batch_size", 0), ("joblib", "batch_size", "0"), ("joblib", "batch_size", -1),
+    ("joblib", "batch_size", "nan"), ("joblib", "timeout", 1e-9), ("joblib", "timeout", 0.0),
+    ("joblib", "timeout", -1.0), ("joblib", "timeout", float("nan")), ("joblib", "timeout", float("inf")),
+    ("local", "timeout_min", 0), ("local", "timeout_min", -1), ("local", "tasks_per_node", 0),
+    ("local", "tasks_per_node", 2), ("local", "tasks_per_node", 1_000_000_000), ("local", "nodes", 0),
+    ("local", "nodes", 2), ("local", "cpus_per_task", 0), ("local", "mem_gb", 0), ("local", "mem_gb", -1),
+    ("slurm", "nodes", 2), ("slurm", "array_parallelism", 0), ("slurm", "max_num_timeout", -1),
+])
+def test_launcher_keys_out_of_bounds_are_config_errors_naming_the_key(target, key, value):
+    from softgrasp.sweeps.launcher_bounds import check_launcher
+
+    with pytest.raises(ConfigError) as ei:
+        check_launcher(_launcher(target, **{key: value}))
+    assert ei.value.key == f"hydra.launcher.{key}"
+    assert "\n" not in str(ei.value)
+
+
+@pytest.mark.parametrize("target,keys", [
+    ("joblib", {}), ("joblib", {"n_jobs": 2}), ("joblib", {"n_jobs": -1}), ("joblib", {"n_jobs": None}),
+    ("joblib", {"batch_size": "auto"}), ("joblib", {"batch_size": 4}), ("joblib", {"verbose": -1}),
+    ("joblib", {"timeout": 3600.0}), ("local", {}), ("local", {"mem_gb": None, "cpus_per_task": None}),
+    ("slurm", {}), ("slurm", {"timeout_min": 1_000_000_000}),
+])
+def test_launcher_keys_in_bounds_pass(target, keys):
+    from softgrasp.sweeps.launcher_bounds import check_launcher
+
+    check_launcher(_launcher(target, **keys))
+    check_launcher(None)  # the basic launcher has no keys
+
+
+@pytest.mark.parametrize("argv,says", [
+    (["hydra/launcher=cores", "hydra.launcher.n_jobs=0", "seed=0,1"], "config key 'hydra.launcher.n_jobs'"),
+    (["hydra/launcher=cores", "hydra.launcher.n_jobs=nan", "seed=0,1"], "hydra.launcher.n_jobs=nan"),
+    (["hydra/launcher=slurm_local", "hydra.launcher.tasks_per_node=0", "seed=0,1"],
+     "config key 'hydra.launcher.tasks_per_node'"),
+    (["hydra/launcher=cores", "hydra.launcher.n_jobs=1,2", "seed=0,1"], "Hydra's own keys cannot be swept"),
+])
+def test_multirun_precheck_refuses_launcher_keys_in_one_line(argv, says, capsys):
+    """The CLI's precheck composes Hydra's own overrides too: a bad launcher key is one line, exit 2,
+    before any job (a sweep ended in joblib's or submitit's traceback with no table)."""
+    from softgrasp.__main__ import _precheck
+    from softgrasp.config import register_configs
+
+    register_configs()
+    with pytest.raises(SystemExit) as ei:
+        _precheck(["--multirun", "n=4", *argv])
+    assert ei.value.code == 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("softgrasp: error:") and says in lines[0], lines
+
+
+def test_multirun_precheck_passes_good_launcher_keys(capsys):
+    from softgrasp.__main__ import _precheck
+    from softgrasp.config import register_configs
+
+    register_configs()
+    _precheck(["--multirun", "n=4", "hydra/launcher=cores", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=/tmp/x",
+               "seed=0,1"])
+    _precheck(["n=4", "hydra.run.dir=/tmp/x"])  # a single run's Hydra overrides compose as before
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.slow
+def test_fuzz_sweeps_script_on_a_few_keys(tmp_path):
+    """scripts/fuzz_sweeps.py (every numeric key at absurd values inside real CLI sweeps; see its
+    docstring) on two keys and one launcher case: no traceback, no job over 60 s, a complete
+    result.json in every job folder, the default job ok after the bad ones, a row a job in the
+    summary with its status, and refusals in one line with exit 2."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("fuzz_sweeps", Path(__file__).parents[1] / "scripts" / "fuzz_sweeps.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "s.jsonl"
+    # seed under the basic launcher, grasp.grid under cores; nan is refused before the sweep (int keys)
+    assert mod.main(["--keys", "seed,grasp.grid", "--values=-1,nan", "--cores-every", "2",
+                     "--cases", "cores hydra.launcher.n_jobs=0", "--out", str(out)]) == 0
+    answers = [json.loads(ln) for ln in out.read_text().splitlines()]
+    COUNTS["fuzz_sweeps sample"] = len(answers)
+    keyed = {(a["key"], a["value"], a.get("launcher")): a["verdict"] for a in answers if "key" in a}
+    assert keyed == {("seed", "nan", None): "refused", ("seed", "-1", "basic"): "refused",
+                     ("seed", "default", "basic"): "ok", ("grasp.grid", "nan", None): "refused",
+                     ("grasp.grid", "-1", "cores"): "refused", ("grasp.grid", "default", "cores"): "ok"}, keyed
+    case = [a for a in answers if "case" in a]
+    assert [c["verdict"] for c in case] == ["refused"], case
