@@ -125,6 +125,21 @@ def overrides_for(key: str, value: str) -> list[str]:
     return base + [override(key, value)]
 
 
+def refused_where(data: dict, message: str | None) -> str | None:
+    """Where a failed run's result.json says it was refused before any view was taken (a config
+    refusal: ``validate/build`` before the first stage, ``rig`` by the capture rig before its
+    first view), or None when a stage ran.  Shared with scripts/fuzz_sweeps.py."""
+    if data.get("status") != "failed":
+        return None
+    ran = [k for k in (data.get("timings_ms") or {}) if k not in ("setup", "total", "recording")]
+    if not ran:
+        return "validate/build"
+    views = [v for v in (data.get("views") or []) if isinstance(v, dict) and v.get("status") != "skipped"]
+    if str(message or "").startswith("config key") and not views:
+        return "rig"
+    return None
+
+
 # ------------------------------------------------------------------ worker
 def worker(mem_gb: float) -> None:
     """Read one JSON case a line on stdin; answer one JSON line on stdout."""
@@ -169,12 +184,9 @@ def worker(mem_gb: float) -> None:
                 try:
                     data = json.loads(rj.read_text())
                     ans["result_status"] = data.get("status")
-                    ran = [k for k in (data.get("timings_ms") or {}) if k not in ("setup", "total", "recording")]
-                    views = [v for v in (data.get("views") or []) if v.get("status") != "skipped"]
-                    if ans["outcome"] == "failed" and (not ran or (str(ans.get("message") or "").startswith(
-                            "config key") and not views)):
-                        ans["outcome"] = "refused"  # before any view was taken: a config refusal
-                        ans["where"] = "validate/build" if not ran else "rig"
+                    where = refused_where(data, ans.get("message"))
+                    if ans["outcome"] == "failed" and where:
+                        ans["outcome"], ans["where"] = "refused", where
                 except ValueError:
                     ans["no_result"] = True
         ans["seconds"] = round(time.perf_counter() - t0, 2)
