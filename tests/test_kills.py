@@ -183,6 +183,66 @@ def test_sigterm_to_a_submitit_local_sweep(tmp_path):
     assert "0 ok, 0 failed, 2 interrupted" in stdout
 
 
+# a submitit task as softgrasp's: it starts (SIGINT ignored and blocked as its controller left it), waits
+# for the word, installs the handlers a job's _task installs, and records what cut its "run"
+_TASK = """
+import os, sys, time
+from pathlib import Path
+d = Path(sys.argv[1])
+(d / "pid").write_text(str(os.getpid()))
+while not (d / "go").exists():
+    time.sleep(0.01)
+from softgrasp.sweeps import signals
+signals.install("worker")
+try:
+    with signals.in_run(), signals.catching():
+        time.sleep(30)
+    (d / "cut").write_text("not cut")
+except KeyboardInterrupt as e:
+    (d / "cut").write_text(type(e).__name__)
+"""
+
+
+def test_ctrl_c_reaches_a_submitit_local_job_through_its_task_alone(tmp_path, capfd):
+    """Issue 14.8's follow-up: a Ctrl-C of a ``slurm_local`` sweep printed one KeyboardInterrupt traceback
+    a job, from submitit's controllers (a terminal signals the whole process group), which then killed
+    their tasks a second later.  The controllers are now started deaf to SIGINT, their tasks keep it
+    pending until softgrasp's handlers are in place, and only the task acts on it.  Here: a real
+    submitit controller and a stand-in task, each sent SIGINT as the terminal would, the task still
+    starting (the hardest case: the signal must wait for its handler, not be lost)."""
+    from submitit.local import local
+
+    from softgrasp.sweeps import launcher
+
+    d = tmp_path / "task"
+    d.mkdir()
+    (d / "task.py").write_text(_TASK)
+    handler = signal.getsignal(signal.SIGINT)
+    start = launcher._start_controller_deaf_to_sigint(local.start_controller)
+    controller = start(tmp_path / "submitit", command=f"{sys.executable} {d / 'task.py'} {d}", timeout_min=1)
+    try:
+        # this process has its own handler back, and SIGINT unblocked
+        assert signal.getsignal(signal.SIGINT) is handler
+        assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
+        t0 = time.monotonic()
+        while not (d / "pid").exists() and time.monotonic() - t0 < 15:
+            time.sleep(0.01)
+        time.sleep(0.05)  # the pid written
+        for pid in (controller.pid, int((d / "pid").read_text())):  # the terminal's Ctrl-C
+            os.kill(pid, signal.SIGINT)
+        time.sleep(0.2)  # what the controller did with it (it used to die at once)
+        assert controller.poll() is None
+        (d / "go").write_text("")
+        assert controller.wait(timeout=15) == 0  # it waited for its task, which ended on its own
+    finally:
+        if controller.poll() is None:
+            controller.kill()
+    assert (d / "cut").read_text() == "KeyboardInterrupt"  # the run was cut by that Ctrl-C, after starting
+    assert "Traceback" not in capfd.readouterr().err
+    assert launcher._controllers[-1] is controller
+    launcher._controllers.clear()
+
+
 # ------------------------------------------------------------------------------ item 10, on a made sweep
 THETAS = (0.06, 179.99, 179.99, 0.01)  # the issue's four runs, one grasp either side of the 0/180° wrap
 

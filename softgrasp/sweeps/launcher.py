@@ -24,6 +24,7 @@ from __future__ import annotations
 import logging
 import os
 import signal
+import threading
 import uuid
 from pathlib import Path
 from typing import Any, Sequence
@@ -96,21 +97,93 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]], initial_job_id
     return runs
 
 
-def _forward_sigterm(signum: int) -> None:  # noqa: ARG001 - any stop signal: see _submitit_local_launch
-    _forward(signal.SIGTERM)
+_controllers: list = []  # the submitit controllers this process started (their Popen objects)
+
+
+def _job_processes(tasks: bool = True) -> list:
+    """The live processes of the submitit jobs this process started: each controller and, with
+    ``tasks``, its descendants (the job's task)."""
+    import psutil
+
+    out = []
+    for c in _controllers:
+        if c.poll() is not None:
+            continue
+        try:
+            proc = psutil.Process(c.pid)
+            out += [proc, *(proc.children(recursive=True) if tasks else [])]
+        except psutil.Error:  # gone already
+            pass
+    return out
+
+
+def _signal_all(procs, signum: int) -> None:
+    import psutil
+
+    for p in procs:
+        try:
+            p.send_signal(signum)
+        except psutil.Error:  # gone already
+            pass
+
+
+def _forward_submitit(signum: int) -> None:
+    """The first signal, passed on to the submitit jobs.  SIGINT to all their processes: the
+    controllers ignore it, each task records its cut run (a ``kill -INT`` of the launcher alone
+    reaches them as a terminal's Ctrl-C does).  Another signal as SIGTERM to the controllers,
+    which pass it on to their tasks."""
+    if signum == signal.SIGINT:
+        _signal_all(_job_processes(), signal.SIGINT)
+    else:
+        _signal_all(_job_processes(tasks=False), signal.SIGTERM)
+
+
+def _start_controller_deaf_to_sigint(original):
+    """submitit's ``start_controller`` (one process a job, which starts the job's task and waits for
+    it), the controller started with SIGINT ignored and blocked; both pass through exec to it and its
+    task.  A terminal's Ctrl-C reaches the whole process group: the controller, at its default
+    handler, died of a KeyboardInterrupt (its traceback on the terminal, one a job) and killed its task
+    a second later (SIGKILL: a run cut in result.json's writing; no result for the launcher, then
+    submitit's UncompletedJobError).  Now only the task acts on it: :func:`softgrasp.sweeps.signals.install`
+    gives it softgrasp's handlers and unblocks SIGINT, so a Ctrl-C that came while the task was
+    starting is delivered then and cuts the run at its first stage.  The parent blocks SIGINT while it
+    starts a controller (the handler it has back after, the signal is delivered then, not lost)."""
+    def start(*args, **kwargs):
+        if threading.current_thread() is not threading.main_thread():
+            return original(*args, **kwargs)
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            proc = original(*args, **kwargs)
+        finally:
+            signal.signal(signal.SIGINT, handler)
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        _controllers.append(proc)
+        return proc
+
+    start._softgrasp = True
+    return start
 
 
 def _submitit_local_launch(original):
     """submitit's LocalLauncher.launch, waiting through the first signal as :func:`launch` does.
 
-    Its jobs are processes of their own, each under a submitit controller; the controller passes
-    SIGTERM on to its task and keeps waiting (a SIGINT makes it kill the task after 1 s), so the
-    parent passes on SIGTERM whatever it got.  The tasks record their cut runs (the handlers of
-    :func:`softgrasp.__main__._task`) and return, and the sweep ends through the summary callback.
+    Its jobs are processes of their own, each a task under a submitit controller started deaf to
+    SIGINT (:func:`_start_controller_deaf_to_sigint`).  At the first signal the parent writes the
+    stop marker and passes the signal on (:func:`_forward_submitit`); the tasks record their cut
+    runs (the handlers of :func:`softgrasp.__main__._task`) and return, and the sweep ends through
+    the summary callback with the one-line stop message.  A second signal stops the wait and kills
+    every process of the jobs (SIGINT no longer would: they ignore it).
     """
     def launch_(self, job_overrides, initial_job_idx):
-        with signals.waiting_for_workers(Path(str(self.config.hydra.sweep.dir)), forward=_forward_sigterm):
-            return original(self, job_overrides, initial_job_idx)
+        with signals.waiting_for_workers(Path(str(self.config.hydra.sweep.dir)), forward=_forward_submitit):
+            try:
+                return original(self, job_overrides, initial_job_idx)
+            except BaseException:  # the second signal, or the launcher's own failure: leave no job running
+                _signal_all(_job_processes(), signal.SIGKILL)
+                raise
+            finally:
+                _controllers.clear()
 
     launch_._softgrasp = True
     return launch_
@@ -127,7 +200,11 @@ def make_interruptible(config: Any) -> bool:
     if target == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher":
         from hydra_plugins.hydra_submitit_launcher.submitit_launcher import LocalLauncher
 
+        from submitit.local import local as submitit_local
+
         if not getattr(LocalLauncher.launch, "_softgrasp", False):
             LocalLauncher.launch = _submitit_local_launch(LocalLauncher.launch)
+        if not getattr(submitit_local.start_controller, "_softgrasp", False):
+            submitit_local.start_controller = _start_controller_deaf_to_sigint(submitit_local.start_controller)
         return True
     return False

@@ -122,7 +122,8 @@ def install(role: str) -> dict:
     """Handle SIGINT and SIGTERM in this process as ``role`` does (see the module docstring);
     returns the handlers it replaced (for :func:`restore`).
 
-    Only the main thread can set handlers: elsewhere (a thread of a test) nothing changes.
+    Only the main thread can set handlers: elsewhere (a thread of a test) nothing changes.  The two
+    signals are unblocked: one that arrived while they were blocked is handled as it returns.
     """
     global _role
     if threading.current_thread() is not threading.main_thread():
@@ -132,6 +133,9 @@ def install(role: str) -> dict:
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     for s in before:
         signal.signal(s, _handler)
+    # a process may start with them blocked (a submitit task: launcher._start_controller_deaf_to_sigint):
+    # one that came while it started is delivered now, to the handler
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, set(before))
     return before
 
 
