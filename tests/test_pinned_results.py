@@ -1,4 +1,4 @@
-"""result.json is frozen: every key and every number of five fixed-seed runs, to 1e-9.
+"""result.json is frozen: every key and every number of five fixed-seed runs, to 1e-9 (what MuJoCo measures, 1e-6 too).
 
 The references in tests/data/pinned/ were written by softgrasp before the stage redesign
 (commit 2dcfe09) with the old override names; each case here runs with today's names.
@@ -103,7 +103,7 @@ def _later_changes(case: str, want: dict, got: dict) -> list[str]:
         w, g = want, got
         for k in path:
             w, g = w[k], g[k]
-        if g[last] != value:
+        if _diff(value, g[last]):  # numbers to 1e-9, as everything else (an LP solver differs by ulps)
             bad.append(f"{key}: {g[last]!r} != {value!r}")
         g[last] = w[last]
     for key in ADDED_KEYS:
@@ -120,8 +120,16 @@ def _strip(r: dict) -> dict:
     return r
 
 
+#: what MuJoCo measures while it simulates the grasp: its steps are reproducible only on one build and
+#: one CPU (its docs), and the smallest of these, the object's turn (0.0016° in oracle_tri), differs in
+#: its 5th digit between machines (1.3e-8° here), so these hold to 1e-6 in their unit (mm, °, N) as well
+MEASURED_BY_PHYSICS = {".execute.rotation_deg", ".execute.slip_mm", ".execute.lift_mm", ".execute.closed_gap_mm",
+                       ".execute.max_penetration_mm", ".execute.peak_contact_force_n"}
+
+
 def _diff(a, b, path: str = "") -> list[str]:
-    """Every place where ``a`` and ``b`` differ: a missing or extra key, a type, a number beyond 1e-9."""
+    """Every place where ``a`` and ``b`` differ: a missing or extra key, a type, a number beyond 1e-9
+    (relative; and 1e-6 absolute for what MuJoCo measures, MEASURED_BY_PHYSICS)."""
     if isinstance(a, dict) and isinstance(b, dict):
         out = [f"{path}.{k}: missing" for k in a.keys() - b.keys()]
         out += [f"{path}.{k}: extra" for k in b.keys() - a.keys()]
@@ -136,7 +144,8 @@ def _diff(a, b, path: str = "") -> list[str]:
             and not isinstance(b, bool):
         if math.isnan(a) and math.isnan(b):
             return []
-        return [] if abs(a - b) <= 1e-9 * max(1.0, abs(a)) else [f"{path}: {a!r} != {b!r}"]
+        tol = max(1e-9 * max(1.0, abs(a)), 1e-6 if path.split("[")[0] in MEASURED_BY_PHYSICS else 0.0)
+        return [] if abs(a - b) <= tol else [f"{path}: {a!r} != {b!r}"]
     return [] if a == b else [f"{path}: {a!r} != {b!r}"]
 
 
