@@ -30,7 +30,7 @@ and the sweep as a whole: its exit code (0 when a job ended ok, 1 when none did,
 refusal), no ``Traceback`` on stderr, and a refusal in one line on stderr with no job run.
 
     python scripts/fuzz_sweeps.py                       # every key, 2 values each (~45 min here)
-    python scripts/fuzz_sweeps.py --every 2             # every other key (~25 min)
+    python scripts/fuzz_sweeps.py --every 2             # every other key (~20 min); --offset 1: the others
     python scripts/fuzz_sweeps.py --values-per-key 7    # every value of every key (~2 h)
     python scripts/fuzz_sweeps.py --keys seed,grasp.grid --values nan,1e9 --no-cases
     python scripts/fuzz_sweeps.py --only-cases --out /tmp/sweeps.jsonl
@@ -377,7 +377,9 @@ def fuzz_key(i: int, key: str, default, values: list[str], tmp: Path, sg_errors:
             todo = todo[1:]
         else:
             shutil.rmtree(sweep_dir, ignore_errors=True)
-    shutil.rmtree(tmp / f"k{i}_1", ignore_errors=True) if not any(_bad(a) for a in answers) else None
+    if not any(_bad(a) for a in answers):  # a clean key's sweep folders are not kept
+        for d in tmp.glob(f"k{i}_*"):
+            shutil.rmtree(d, ignore_errors=True)
     return answers
 
 
@@ -421,6 +423,7 @@ def main(argv=None) -> int:
                     help="values a key (rotated over the keys); the keys issue 14 named get every value")
     ap.add_argument("--every", type=int, default=1,
                     help="every k-th key only (the keys issue 14 named always): a sample for a shared machine")
+    ap.add_argument("--offset", type=int, default=0, help="with --every k: the keys j with j %% k == offset")
     ap.add_argument("--cores-every", type=int, default=3,
                     help="every k-th key's sweep runs under hydra/launcher=cores (0: none)")
     ap.add_argument("--no-cases", action="store_true", help="only the key sweeps")
@@ -435,7 +438,8 @@ def main(argv=None) -> int:
         want = args.keys.split(",")
         keys = [k for k in keys if k in want or k.split("[")[0] in want]
     if args.every > 1:
-        keys = [k for j, k in enumerate(keys) if j % args.every == 0 or k in NAMED_KEYS]
+        keys = [k for j, k in enumerate(keys) if j % args.every == args.offset % args.every
+                or (k in NAMED_KEYS and args.offset % args.every == 0)]
     if args.only_cases:
         keys = []
     values = args.values.split(",")

@@ -640,7 +640,7 @@ def test_multirun_precheck_passes_good_launcher_keys(capsys):
 @pytest.mark.slow
 def test_fuzz_sweeps_script_on_a_few_keys(tmp_path):
     """scripts/fuzz_sweeps.py (every numeric key at absurd values inside real CLI sweeps; see its
-    docstring) on two keys and one launcher case: no traceback, no job over 60 s, a complete
+    docstring) on two keys and one launcher case (the whole pass: ~45 min here): no traceback, no job over 60 s, a complete
     result.json in every job folder, the default job ok after the bad ones, a row a job in the
     summary with its status, and refusals in one line with exit 2."""
     import importlib.util
@@ -649,14 +649,15 @@ def test_fuzz_sweeps_script_on_a_few_keys(tmp_path):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     out = tmp_path / "s.jsonl"
-    # seed under the basic launcher, grasp.grid under cores; nan is refused before the sweep (int keys)
-    assert mod.main(["--keys", "seed,grasp.grid", "--values=-1,nan", "--cores-every", "2",
+    # two sweeps under the basic launcher (the cores launcher's loky start alone is ~10 s: its sweeps are
+    # tests/test_sweeps.py's and test_kills.py's); nan is refused before the sweep (int keys)
+    assert mod.main(["--keys", "seed,grasp.grid", "--values=-1,nan", "--cores-every", "0",
                      "--cases", "cores hydra.launcher.n_jobs=0", "--out", str(out)]) == 0
     answers = [json.loads(ln) for ln in out.read_text().splitlines()]
     COUNTS["fuzz_sweeps sample"] = len(answers)
     keyed = {(a["key"], a["value"], a.get("launcher")): a["verdict"] for a in answers if "key" in a}
     assert keyed == {("seed", "nan", None): "refused", ("seed", "-1", "basic"): "refused",
                      ("seed", "default", "basic"): "ok", ("grasp.grid", "nan", None): "refused",
-                     ("grasp.grid", "-1", "cores"): "refused", ("grasp.grid", "default", "cores"): "ok"}, keyed
+                     ("grasp.grid", "-1", "basic"): "refused", ("grasp.grid", "default", "basic"): "ok"}, keyed
     case = [a for a in answers if "case" in a]
     assert [c["verdict"] for c in case] == ["refused"], case
