@@ -54,6 +54,8 @@ def _renamed(want: dict) -> dict:
 # else stays as the references hold it.
 #: keys added to result.json since the references
 ADDED_KEYS = {"consistency": "issue 12: how consistent the views were (softgrasp/stages/checks.py)"}
+#: fields added to every item of a list since the references: (list's dotted key, field) -> why
+ADDED_ITEM_FIELDS = {("edges.evidence", "reason"): "issue 14.4: why a vertex is fake ('' when real)"}
 #: (case, dotted key) -> the value now, changed since the references
 CHANGED = {
     # issue 12: each skip reason once, with its count and what to try, instead of one clause a view
@@ -79,10 +81,12 @@ CHANGED.update({
     ("replay_tri", "metrics.J_true_optimum"): 1.0,
     ("replay_tri", "metrics.J_regret"): 0.025816685486188096,
     ("replay_tri", "metrics.J_true_chosen"): 1.025816685486188,
-    ("sim_paper", "execute.ferrari_canny_eps"): 0.06297171961101049,
-    ("sim_paper", "execute.ferrari_canny_eps_2d"): 0.38661913309711493,
-    ("sim_paper", "execute.ferrari_canny_model"): _EPS_MODEL.format(L="37.417"),
 })
+# issue 14.4: the corner filter decides from what the views resolve.  On sim_paper it changes which hull
+# vertices of each corner's cluster are marked real (3 more: a corner split by noise now counts its whole
+# turn), so the grasp's contact moves by 0.03 mm: this case is re-pinned on the result after it, and
+# test_what_issue_14_4_changed_in_sim_paper holds the two references to what that change may move
+REPINNED = {"sim_paper": "sim_paper_issue14_4.json"}
 
 
 def _step(d, k: str):
@@ -102,12 +106,18 @@ def _later_changes(case: str, want: dict, got: dict) -> list[str]:
         *path, last = key.split(".")
         w, g = want, got
         for k in path:
-            w, g = w[k], g[k]
+            w, g = _step(w, k), _step(g, k)
         if _diff(value, g[last]):  # numbers to 1e-9, as everything else (an LP solver differs by ulps)
             bad.append(f"{key}: {g[last]!r} != {value!r}")
         g[last] = w[last]
     for key in ADDED_KEYS:
         got.pop(key, None)
+    for (key, name), _ in ADDED_ITEM_FIELDS.items():
+        items = got
+        for k in key.split("."):
+            items = items.get(k) if isinstance(items, dict) else None
+        for item in items or []:
+            item.pop(name)
     return bad
 
 
@@ -152,15 +162,33 @@ def _diff(a, b, path: str = "") -> list[str]:
 @pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_result_json_unchanged(case, tmp_path):
-    want = _renamed(json.loads((PINNED / f"{case}.json").read_text()))
+    want = _renamed(json.loads((PINNED / REPINNED.get(case, f"{case}.json")).read_text()))
     cfg = compose_cfg(CASES[case])
     try:
         run_pipeline(cfg, tmp_path, progress=False)
     except SoftgraspError:
         assert want["status"] == "failed"
     got = _strip(json.loads((tmp_path / "result.json").read_text()))
-    assert _later_changes(case, want, got) == []
+    if case not in REPINNED:  # a re-pinned reference already holds what later issues changed
+        assert _later_changes(case, want, got) == []
     assert _diff(want, got) == []
+
+
+def test_what_issue_14_4_changed_in_sim_paper():
+    """The re-pinned sim_paper against the original reference: the same four real corners, to 1e-9;
+    every vertex the original called real still real, and 3 more of the same corners' clusters; the
+    contacts within 0.05 mm and the grasp angle within 0.2°, J within 0.002; still held.  Besides
+    those, only what issues 12-14 added or changed on purpose differs."""
+    old = _renamed(json.loads((PINNED / "sim_paper.json").read_text()))
+    new = json.loads((PINNED / REPINNED["sim_paper"]).read_text())
+    oe, ne = old["edges"], new["edges"]
+    assert _diff(oe["real_vertices_mm"], ne["real_vertices_mm"]) == [] and oe["n_real"] == ne["n_real"] == 4
+    assert all(b for a, b in zip(oe["is_real"], ne["is_real"]) if a) and sum(ne["is_real"]) == sum(oe["is_real"]) + 3
+    og, ng = old["grasp"], new["grasp"]
+    gap = [math.dist(a, b) for a, b in zip(og["contacts_mm"], ng["contacts_mm"])]
+    assert max(gap) < 0.05 and abs(og["theta_deg"] - ng["theta_deg"]) < 0.2 and abs(og["J"] - ng["J"]) < 0.002
+    assert old["execute"]["held"] and new["execute"]["held"]
+    assert old.keys() | ADDED_KEYS.keys() == new.keys()
 
 
 @pytest.mark.slow

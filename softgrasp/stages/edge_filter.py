@@ -3,25 +3,43 @@
 n views give up to 2n hull vertices.  A fake vertex is where two silhouette lines
 of neighbouring tangents cross; a real corner is where the silhouette lines of
 *many* viewpoints pivot: every view that sees the corner on its silhouette sends
-a line through it, and those lines turn by the corner's exterior angle.  So a
-vertex (or a tight cluster of vertices: with noise a corner splits into several)
-is real when
+a line through it, and those lines turn by the corner's exterior angle.  What the
+views can resolve decides, not a fixed angle.  A vertex (or a tight cluster of
+vertices: with noise a corner splits into several) is real when
 
-* at least ``min_lines`` lines of different directions pass within ``tol_mm`` of one point,
-* those lines' directions span at least ``min_span_deg``, and
-* the hull itself turns by at least ``min_turn_deg`` there.
+* at least ``min_lines`` lines of different directions pass within ``tol_mm`` of one point.
+  The views sample a corner's lines every view spacing Δ (360°/n: the largest gap between the
+  cameras, seen from the hull), so a corner turning by τ sends about τ/Δ of them; a fake vertex
+  has 2.  A corner turning by less than about 2Δ can send only 2 and is not resolved by these
+  views: it is reported fake, and the reason says so;
+* those lines say whether the boundary there is sharper than ``edge_radius_mm`` (the 9 mm
+  fingertip, ``execute.tip_radius_mm``: rounder, a soft finger meets it as a smooth surface;
+  sharper, it holds it as an edge).  The tangents of an arc of radius ρ miss their least-squares
+  point by exactly ρ·g_i, g the unit circle's pattern for the very directions observed; so the
+  lines' own signed misses give ρ̂ (0 at a corner, the arc's radius for exact tangents) with a
+  standard error σ/‖g‖, σ = tol/4.  |ρ̂| + 2σ/‖g‖ < edge_radius: a corner.  ρ̂ − 2σ/‖g‖ >
+  edge_radius: a smooth boundary (the reason gives ρ̂; the paper's column reads 18 mm).  Between,
+  these views cannot tell at this line scatter (narrow spans, few lines, noise), and the paper's
+  rule decides: a corner when the lines span at least ``min_span_deg`` (35°); and
+* the hull itself turns by at least ``min_turn_deg`` there, and by half the lines' span, counted over
+  every hull vertex within 2u of the lines' point (u = tol / sin(span/2), how well the lines place
+  the corner: noise splits one corner's turn into clusters more than 2·tol apart): this catches a
+  least-squares point that drifted off a curve, where near-tangent lines on both sides pass within tol.
 
-Why these defaults: a fake vertex is touched by exactly 2 lines, so 3 is the least
-evidence that can tell them apart.  A smooth boundary of curvature radius ρ also
-sends near-concurrent lines, within tol over a span of 2·acos(1 - tol/ρ); for the
-paper's column (ρ = 18 mm) at tol 0.3 mm that is 21°, so a corner must turn the
-lines by more than that: 35° (a regular octagon's corner, 45°, still counts).
-tol 0.3 mm is about 3σ of where a silhouette line passes with noise=paper
-(bearing σ ≈ 0.03° at 200 mm plus the arm's ±0.1 mm).  The turn test catches a least-
-squares point that drifted off a curve, where near-tangent lines on both sides pass
-within tol: within a cluster (2·tol across) a smooth boundary turns the hull by at most
-2·tol/ρ (1.9° for the column), a corner by its exterior angle, shared at worst with
-one neighbouring fake vertex of a cap: 15° keeps every corner of 45° or sharper.
+The line tolerance: 4σ, σ the lines' scatter measured at the clearest corners (4 or more
+directions, surely sharper than the fingertip) as sqrt(Σd² / Σ(k−2)) (the corner's point takes 2
+of its k lines' degrees of freedom), within [0.01 mm, ``tol_mm``]; ``tol_mm`` itself when those
+corners hold fewer than 8 degrees of freedom (8 views give a right angle 3-4 lines) or none.
+
+Two real clusters are one corner (noise or discretisation split it: the views cannot tell them
+apart) when their lines together still pass within ``tol_mm`` of one point, or when they lie
+within what their lines can place them of each other: lines known to within tol and spanning s
+place a corner to about tol / sin(s/2) (0.5 mm for a right angle's lines, 1.8 mm for 20°).  The
+hull vertex of either nearest the common point of all their lines is reported.
+
+Each vertex's evidence says why it was called fake (``reason``).  tol 0.3 mm is about 3σ of
+where a silhouette line passes with noise=paper (bearing σ ≈ 0.03° at 200 mm plus the arm's
+±0.1 mm).
 """
 
 from __future__ import annotations
@@ -37,7 +55,7 @@ from softgrasp.errors import StageError
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 
 __all__ = ["Edges", "PivotEdges", "VertexEvidence", "EdgeFilterResult", "filter_edges", "line_distances",
-           "turning_angles"]
+           "turning_angles", "view_spacing_deg", "arc_radius_fit"]
 
 
 @dataclass
@@ -48,10 +66,12 @@ class VertexEvidence:
     span_deg: float  # angular span of those lines
     turn_deg: float  # the cluster's exterior (turning) angle on the hull
     real: bool
+    reason: str = ""  # why it is fake ("" for a real corner)
 
     def to_dict(self) -> dict:
         return {"index": self.index, "cluster": self.cluster, "n_lines": self.n_lines,
-                "span_deg": round(self.span_deg, 3), "turn_deg": round(self.turn_deg, 3), "real": self.real}
+                "span_deg": round(self.span_deg, 3), "turn_deg": round(self.turn_deg, 3), "real": self.real,
+                "reason": self.reason}
 
 
 @dataclass
@@ -60,6 +80,9 @@ class EdgeFilterResult:
     evidence: list[VertexEvidence]
     real_points: np.ndarray  # (r, 2) one hull vertex per real corner, mm
     face_normals: np.ndarray | None = None  # (m, 2) inward normal inferred for edge k (NaN: none)
+    view_spacing_deg: float | None = None  # the largest gap between the cameras seen from the hull
+    line_scatter_mm: float | None = None  # how closely the lines meet at the clearest corners (None: none)
+    line_tol_mm: float | None = None  # what "passes through" meant: 4 × the scatter, within [0.01, tol_mm]
 
     @property
     def n_real(self) -> int:
@@ -111,13 +134,116 @@ def _common_point(lines: np.ndarray) -> np.ndarray:
     return np.linalg.solve(A, b)
 
 
+def view_spacing_deg(lines: np.ndarray, centre: np.ndarray) -> float:
+    """The largest angle (deg) between neighbouring cameras seen from ``centre`` (360/n on a ring).
+
+    lines: (L, 4) silhouette lines whose (x0, y0) are the camera centres, mm; centre: (2,), mm.
+    A corner's lines come one a spacing, so it bounds how obtuse a corner the views resolve.
+
+    >>> a = np.deg2rad(np.arange(36) * 10.0)
+    >>> cams = 200 * np.stack([np.cos(a), np.sin(a)], 1)
+    >>> round(view_spacing_deg(np.hstack([cams, np.zeros((36, 2))]), np.zeros(2)), 6)
+    10.0
+    """
+    apex = np.unique(np.round(np.asarray(lines, float)[:, :2], 9), axis=0)
+    if len(apex) < 2:
+        return 360.0
+    a = np.sort(np.rad2deg(np.arctan2(*(apex - centre).T[::-1])) % 360.0)
+    return float(np.diff(np.concatenate([a, [a[0] + 360.0]])).max())
+
+
+def arc_radius_fit(lines: np.ndarray, point: np.ndarray, centre: np.ndarray) -> tuple[float, float]:
+    """The radius (mm) of the circular arc whose tangents best explain how ``lines`` (K, 4) miss their
+    least-squares common ``point`` (2,), and how strongly the lines pin it: (ρ̂, ‖g‖).
+
+    Tangents of an arc of radius ρ along the lines' outward normals n_i miss their least-squares point
+    by exactly ρ·g_i (signed), g_i = n_i·q − 1 the unit circle's pattern (q its tangents' least-squares
+    point); so ρ̂ = Σ s_i g_i / Σ g_i², s_i the lines' own signed misses, is 0 for lines through one
+    point, the arc's radius for exact tangents, and with lines scattered by σ its standard error is
+    σ / ‖g‖.  ``centre`` (2,) is inside the hull (it orients the normals).  ‖g‖ = 0: too close to say.
+
+    >>> t = np.deg2rad([-20.0, -5.0, 10.0, 20.0])          # tangents of a 18 mm circle about 0
+    >>> n = np.stack([np.cos(t), np.sin(t)], 1)
+    >>> L = np.hstack([18 * n, np.stack([-n[:, 1], n[:, 0]], 1)])
+    >>> round(arc_radius_fit(L, _common_point(L), np.zeros(2))[0], 9)
+    18.0
+    """
+    lines = np.asarray(lines, float)
+    d = lines[:, 2:]
+    nrm = np.stack([d[:, 1], -d[:, 0]], axis=1)
+    side = np.einsum("ij,ij->i", nrm, lines[:, :2] - centre)
+    nrm[side < 0] *= -1.0  # outward: away from the inside
+    A = nrm.T @ nrm
+    if np.linalg.cond(A) > 1e12:
+        return 0.0, 0.0
+    g = nrm @ np.linalg.solve(A, nrm.sum(axis=0)) - 1.0
+    gg = float(g @ g)
+    if gg <= 1e-24:
+        return 0.0, 0.0
+    s = nrm @ np.asarray(point, float) - np.einsum("ij,ij->i", nrm, lines[:, :2])  # signed misses, mm
+    return float(s @ g / gg), float(np.sqrt(gg))
+
+
+#: the least distance (mm) within which a line counts as passing through a point: only exact lines
+#: (the exact-cone hull) scatter less
+TOL_FLOOR_MM = 0.01
+
+
+#: the least number of residual degrees of freedom behind a measured scatter (the clearest corners'
+#: lines beyond the 2 that fix each corner's point): fewer, and the lines cannot tell their own scatter
+#: (8 views give a right angle 3-4 lines, 1-2 each), so edges.tol_mm stands
+MIN_SCATTER_DOF = 8
+
+
+def _line_scatter(fits, lines: np.ndarray, centre: np.ndarray, at_least: int, edge_r: float,
+                  tol: float) -> float | None:
+    """How far (mm, one σ) a silhouette line passes from the corner it comes from, pooled over the
+    clearest corners: clusters with at least ``at_least`` line directions whose lines fit an arc surely
+    sharper than ``edge_r`` at σ = tol / 4 (a smooth boundary's lines, fewer or closer in direction,
+    would read as a small scatter and shrink the tolerance that let them through):
+    sqrt(Σ d² / Σ (k − 2)), d the distances of each cluster's k lines from their least-squares point
+    (the point takes 2 of the k degrees of freedom: the plain RMS reads σ·sqrt(1/3) low at 3 lines).
+    None when those clusters hold fewer than MIN_SCATTER_DOF degrees of freedom in all."""
+    ss, dof = 0.0, 0
+    for sel, p in fits:
+        if len(sel) < 3 or _distinct_directions(lines[sel, 2:]) < at_least:
+            continue
+        rho, g = arc_radius_fit(lines[sel], p, centre)
+        if g > 0 and abs(rho) + 2.0 * (tol / 4.0) / g < edge_r:
+            ss += float(np.sum(line_distances(p[None], lines[sel])[0] ** 2))
+            dof += len(sel) - 2
+    return float(np.sqrt(ss / dof)) if dof >= MIN_SCATTER_DOF else None
+
+
+def _cluster_fit(members: np.ndarray, dist: np.ndarray, lines: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """The lines through one cluster of vertices (k, 2) and their common point: the lines within
+    tol of a member, refitted twice on those within tol of the least-squares point."""
+    sel = np.flatnonzero((dist <= tol).any(axis=0))
+    p = members[0]
+    if len(sel) >= 2:
+        p = _common_point(lines[sel])
+        for _ in range(2):  # refit on the lines that really pass through the common point
+            near = np.flatnonzero(line_distances(p[None], lines)[0] <= tol)
+            if len(near) < 2:
+                break
+            sel = near
+            p = _common_point(lines[sel])
+    return sel, p
+
+
 def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResult:
     """Label every hull vertex real or fake.  ``cfg`` is a PivotEdges (or anything with its fields).
 
     vertices: (m, 2) CCW hull vertices, mm; lines: (L, 4) every view's silhouette
-    lines.  Consecutive vertices closer than 2·tol form one cluster (one corner).
+    lines, (x0, y0) the camera centre.  Consecutive vertices closer than 2·tol form one cluster
+    (one corner).  The rule and its reasons: the module docstring.
     """
     m, tol = len(vertices), float(cfg.tol_mm)
+    min_lines, min_turn = int(cfg.min_lines), float(cfg.min_turn_deg)
+    min_span = float(getattr(cfg, "min_span_deg", 35.0))
+    edge_r = float(getattr(cfg, "edge_radius_mm", np.inf))
+    centre = vertices.mean(axis=0)
+    spacing = view_spacing_deg(lines, centre) if len(lines) else 360.0
     turn = turning_angles(vertices)
     dist = line_distances(vertices, lines)
     # clusters of consecutive close vertices (cyclic)
@@ -132,46 +258,110 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
         cluster[order] = np.cumsum(breaks[order]) - 1
     is_real = np.zeros(m, bool)
     evidence: list[VertexEvidence] = []
-    real_points: list[np.ndarray] = []
-    common: list[np.ndarray] = []
-    gaps: list[float] = []
-    for c in np.unique(cluster):
+    corners: list[dict] = []  # one per corner: its lines, common point, reported vertex and its gap
+    ids = np.unique(cluster)
+    fits = [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, tol) for c in ids]
+    # the lines' measured scatter: how closely they meet at the clearest corners (more lines than a
+    # corner needs, sharper than the fingertip).  A line passes through a point within 4 times that
+    # (at most tol_mm): exact lines leave no room for a third line crossing two by coincidence
+    scatter = _line_scatter(fits, lines, centre, min_lines + 1, edge_r, tol)
+    tol_mm, tol = tol, float(np.clip(4.0 * scatter, TOL_FLOOR_MM, tol)) if scatter is not None else tol
+    if scatter is not None and tol < tol_mm:  # once more on the lines that pass within that: the scatter
+        again = [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, tol) for c in ids]
+        s2 = _line_scatter(again, lines, centre, min_lines + 1, edge_r, tol)  # of lines through the corners only
+        if s2 is not None:
+            scatter, tol = s2, float(np.clip(4.0 * s2, TOL_FLOOR_MM, tol_mm))
+    tol_why = (f"{tol:.3f} mm, 4 × the lines' measured scatter" if scatter is not None and tol < tol_mm
+               else f"edges.tol_mm, {tol:g} mm" + ("" if scatter is not None
+                                                     else ": no corner to measure the scatter at"))
+    fits = [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, tol) for c in ids]
+    # a line is evidence for the corner candidate whose common point it passes nearest (and for those
+    # that are the same corner: their common points lie within tol, or within what their lines can
+    # place them, tol / sin(span / 2) each): a line along a face passes within tol of both of its
+    # corners, but through only one of them; a corner split in two by noise keeps all its lines
+    # (a corner candidate only: the two lines that make a fake vertex pass exactly through it)
+    pts = np.array([p for _, p in fits])
+    if len(lines):
+        cand = np.array([len(sel) >= 2 and _distinct_directions(lines[sel, 2:]) >= min_lines for sel, _ in fits])
+        d = line_distances(pts, lines)
+        d[~cand] = np.inf
+        nearest = np.argmin(d, axis=0)  # (L,)
+        reach = np.array([tol / max(np.sin(np.deg2rad(_span_deg(lines[sel, 2:]) if len(sel) >= 2 else 0.0) / 2),
+                                    1e-9) for sel, _ in fits])
+        gap = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+        same = (gap <= tol) | (gap <= reach[:, None] + reach[None, :])  # (clusters, clusters)
+    for k, c in enumerate(ids):
         members = np.flatnonzero(cluster == c)
-        sel = np.flatnonzero((dist[members] <= tol).any(axis=0))
-        n_lines, span = len(sel), 0.0
-        if n_lines >= 2:
-            p = _common_point(lines[sel]) if n_lines >= 2 else vertices[members[0]]
-            for _ in range(2):  # refit on the lines that really pass through the common point
-                near = np.flatnonzero(line_distances(p[None], lines)[0] <= tol)
-                if len(near) < 2:
-                    break
-                sel = near
-                p = _common_point(lines[sel])
-            n_lines, span = _distinct_directions(lines[sel, 2:]), _span_deg(lines[sel, 2:])
-        turn_c = float(turn[members].sum())
-        real = (n_lines >= int(cfg.min_lines) and span >= float(cfg.min_span_deg)
-                and turn_c >= float(cfg.min_turn_deg))
+        sel, p = fits[k]
+        if len(sel) >= 2:
+            own = sel[same[k, nearest[sel]] | ~cand[k]]
+            if _distinct_directions(lines[own, 2:]) >= 2 and len(own) < len(sel):
+                sel, p = own, _common_point(lines[own])
+        n_lines = _distinct_directions(lines[sel, 2:]) if len(sel) >= 2 else len(sel)
+        span = _span_deg(lines[sel, 2:]) if len(sel) >= 2 else 0.0
+        # the hull's turn at the corner: over the cluster and every vertex within 2u of the lines' point, u =
+        # tol / sin(span / 2) being how well the lines place the corner (the point and a hull vertex at the
+        # corner each lie within u of it): noise splits one corner's turn into clusters more than 2·tol
+        # apart (0.64 mm at a right angle seen by 8 views through MJPG)
+        near = np.zeros(m, bool)
+        near[members] = True
+        if n_lines >= min_lines and span > 0:  # (a vertex of 2 lines is decided by its count alone)
+            u = tol / max(np.sin(np.deg2rad(span) / 2), 1e-9)
+            near |= np.linalg.norm(vertices - p, axis=1) <= 2 * u
+        turn_c = float(turn[near].sum())
+        reason = ""
+        if n_lines < min_lines:
+            reason = (f"{n_lines} line{'s' if n_lines != 1 else ''}, span {span:.1f}° (view spacing "
+                      f"{spacing:.1f}°): where neighbouring tangents cross; a corner turning by less than "
+                      f"{min_lines - 1} view spacings sends no more, so these views cannot resolve one here")
+        else:
+            # how round an arc the lines fit, ± 2 standard errors at σ = tol / 4 (what tol means)
+            rho, g = arc_radius_fit(lines[sel], p, centre)
+            pm = 2.0 * (tol / 4.0) / g if g > 0 else np.inf
+            if rho - pm > edge_r:
+                reason = (f"span {span:.1f}°: its {n_lines} lines are the tangents of a {rho:.3g} ± {pm / 2:.2g} mm "
+                          f"arc, rounder than the {edge_r:g} mm fingertip, which meets it as a smooth boundary")
+            elif not abs(rho) + pm < edge_r and span < min_span:  # (ρ̂ < 0: noise, no concave arc)
+                reason = (f"span {span:.1f}°: its {n_lines} lines fit an arc of {rho:.3g} ± {pm / 2:.2g} mm, so "
+                          f"at this line tolerance ({tol_why}) these views cannot tell a corner from a "
+                          f"boundary as round as the {edge_r:g} mm fingertip, and its lines span less than "
+                          f"the {min_span:g}° that make a corner by the paper's rule (edges.min_span_deg)")
+            elif turn_c < max(min_turn, span / 2):
+                reason = (f"turn {turn_c:.1f}°: the hull turns less here than a corner would (at least "
+                          f"{max(min_turn, span / 2):.1f}°: half its lines' span, and edges.min_turn_deg): "
+                          f"lines near-tangent on both sides cross here, not at a corner")
+        real = not reason
         if real:
             is_real[members] = True
             # report the corner as the hull vertex nearest the lines' common point: it is
             # exactly the corner for exact cones, and the point the grasp can use
             dv = np.linalg.norm(vertices[members] - p, axis=1)
-            v, gap = vertices[members[np.argmin(dv)]], float(dv.min())
-            # a corner split into neighbouring clusters by discretisation is still one corner:
-            # keep the vertex that lies closest to the lines' common point
-            dup = [k for k, q in enumerate(common) if np.linalg.norm(q - p) <= 2 * tol]
-            if not dup:
-                common.append(p)
-                real_points.append(v)
-                gaps.append(gap)
-            elif gap < gaps[dup[0]]:
-                real_points[dup[0]], gaps[dup[0]] = v, gap
-        t = float(turn[members].sum())
-        evidence += [VertexEvidence(int(i), int(c), int(n_lines), span, t, bool(real)) for i in members]
+            # where the lines put the corner, to within tol / sin(span / 2) along the lines' bisector
+            here = {"lines": sel, "point": p, "vertex": vertices[members[np.argmin(dv)]], "n": n_lines,
+                    "u": tol / max(np.sin(np.deg2rad(span) / 2), 1e-9), "members": members}
+            # a corner split into neighbouring clusters by noise or discretisation is still one corner:
+            # when the lines of both pass within tol of one point, or when each lies within what the
+            # views can place it of the other; the vertex reported is the one of either nearest their lines'
+            # common point
+            for j, q in enumerate(corners):
+                both = np.union1d(q["lines"], sel)
+                pq = _common_point(lines[both])
+                if (line_distances(pq[None], lines[both])[0].max() <= tol
+                        or np.linalg.norm(q["point"] - p) <= q["u"] + here["u"]):
+                    # the merged corner is where all its lines meet: report the vertex of either nearest it
+                    keep = q if q["n"] >= here["n"] else here
+                    pool = np.concatenate([q["members"], members])
+                    best = pool[np.argmin(np.linalg.norm(vertices[pool] - pq, axis=1))]
+                    corners[j] = {**keep, "lines": both, "members": pool, "vertex": vertices[best]}
+                    break
+            else:
+                corners.append(here)
+        evidence += [VertexEvidence(int(i), int(c), int(n_lines), span, turn_c, bool(real), reason) for i in members]
     evidence.sort(key=lambda e: e.index)
     return EdgeFilterResult(is_real=is_real, evidence=evidence,
-                            real_points=np.array(real_points).reshape(-1, 2),
-                            face_normals=_cap_normals(vertices, lines, is_real, dist, tol))
+                            real_points=np.array([q["vertex"] for q in corners]).reshape(-1, 2),
+                            face_normals=_cap_normals(vertices, lines, is_real, dist, tol_mm),
+                            view_spacing_deg=spacing, line_scatter_mm=scatter, line_tol_mm=tol)
 
 
 def _cap_normals(vertices: np.ndarray, lines: np.ndarray, is_real: np.ndarray, dist: np.ndarray,
@@ -219,6 +409,9 @@ class Edges:
     real_points: np.ndarray
     evidence: list[VertexEvidence] = field(default_factory=list)
     face_normals: np.ndarray | None = None
+    view_spacing_deg: float | None = None  # the largest gap between the cameras, seen from the hull
+    line_scatter_mm: float | None = None  # how closely the lines meet at the clearest corners (None: none)
+    line_tol_mm: float | None = None  # what "a line passes through a point" meant in this run
 
     @property
     def source(self):
@@ -237,14 +430,21 @@ class PivotEdges(RunStage):
     name = "edge_filter"
     tol_mm: float = 0.3  # a silhouette line "passes through" a vertex within this distance
     min_lines: int = 3  # a fake vertex is touched by 2 lines; a corner by many
-    min_span_deg: float = 35.0  # the lines through a real corner turn by its exterior angle
-    min_turn_deg: float = 15.0  # ... and so does the hull there (a smooth curve: ~2°)
+    edge_radius_mm: float = 9.0  # the lines must fit no arc rounder than this: the fingertip (execute.tip_radius_mm)
+    min_span_deg: float = 35.0  # where the views cannot tell sharp from round, a corner spans this (the paper's rule)
+    min_turn_deg: float = 10.0  # the hull turns at a corner by this and half its lines' span (a curve: ~2°)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(float(self.tol_mm)) and float(self.tol_mm) > 0):
             raise ConfigError("tol_mm", f"must be > 0, got {self.tol_mm:g}")
         if int(self.min_lines) < 2:
             raise ConfigError("min_lines", "must be >= 2 (every hull vertex has 2 lines)")
+        if not float(self.edge_radius_mm) > 0:  # nan fails too; inf: every concurrent set is a corner
+            raise ConfigError("edge_radius_mm", f"is a radius in mm, > 0, got {self.edge_radius_mm}")
+        for key in ("min_span_deg", "min_turn_deg"):
+            v = float(getattr(self, key))
+            if not (np.isfinite(v) and 0.0 <= v <= 360.0):
+                raise ConfigError(key, f"is an angle in degrees in [0, 360], got {v:g}")
 
     def __call__(self, x, ctx: RunContext) -> Edges:
         from softgrasp.stages.hull import Hull
@@ -254,4 +454,5 @@ class PivotEdges(RunStage):
             raise StageError(self.name, "no hull before the edge filter in pipeline.stages")
         ef = filter_edges(hull.vertices, hull.lines, self)
         return Edges(hull=hull, is_real=ef.is_real, real_points=ef.real_points, evidence=ef.evidence,
-                     face_normals=ef.face_normals)
+                     face_normals=ef.face_normals, view_spacing_deg=ef.view_spacing_deg,
+                     line_scatter_mm=ef.line_scatter_mm, line_tol_mm=ef.line_tol_mm)
