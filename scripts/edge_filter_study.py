@@ -12,6 +12,7 @@ views' lines (the filter's resolution: docs/accuracy.md, "The corner filter").
     python scripts/edge_filter_study.py --cache /tmp/edge_study.npz            # runs the pipeline
     python scripts/edge_filter_study.py --cache /tmp/edge_study.npz --from-cache
     python scripts/edge_filter_study.py --exact                                  # the exact-cone limit
+    python scripts/edge_filter_study.py --cache /tmp/edge_study.npz --from-cache --iou   # + IoU table
 (run from the repository with PYTHONPATH=. if softgrasp is not installed from it; --pipeline reports the
 real vertices the runs themselves wrote, i.e. the filter the runs had.)
 """
@@ -242,6 +243,33 @@ def table(rows: dict) -> str:
     return "\n".join(out)
 
 
+def iou_table(jobs, hulls: dict) -> str:
+    """Per (noise, n): the hulls' IoU with the exact-cone hull at the same poses (what the method allows)
+    and with the truth, median and worst over the family, and the worst shape."""
+    from shapely.geometry import Polygon
+
+    exact = exact_hulls([(z, n, name, verts, pose) for z, n, name, verts, pose in jobs])
+    rows: dict = {}
+    for z, n, name, verts, pose in jobs:
+        h = hulls.get((z, n, name))
+        if h is None:
+            continue
+        hull = Polygon(h["vertices"])
+        ex = Polygon(exact[(z, n, name)]["vertices"])
+        true = _truth(verts, pose).shape
+        r = rows.setdefault((z, n), [])
+        r.append((hull.intersection(ex).area / hull.union(ex).area, hull.intersection(true).area /
+                  hull.union(true).area, name))
+    out = ["| noise | n | IoU vs exact cones: median | worst (shape) | IoU vs truth: median | worst |",
+           "|---|---|---|---|---|---|"]
+    for (z, n), r in rows.items():
+        a = np.array([x[0] for x in r])
+        b = np.array([x[1] for x in r])
+        out.append(f"| {z} | {n} | {np.median(a):.3f} | {a.min():.3f} ({r[int(a.argmin())][2]}) | "
+                   f"{np.median(b):.3f} | {b.min():.3f} ({r[int(b.argmin())][2]}) |")
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, nargs="+", default=[12, 24, 36, 72])
@@ -249,6 +277,8 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, help="npz file keeping the hulls the edge filter got")
     ap.add_argument("--from-cache", action="store_true", help="measure today's filter on the cached hulls")
     ap.add_argument("--exact", action="store_true", help="exact-cone hulls at the same poses, no pipeline run")
+    ap.add_argument("--iou", action="store_true",
+                    help="also the hulls' IoU with the exact-cone hull and with the truth (the accuracy table)")
     ap.add_argument("--pipeline", action="store_true",
                     help="report the pipeline's own real vertices (as the run wrote them), not a re-filtering")
     args = ap.parse_args()
@@ -259,6 +289,9 @@ def main() -> None:
         hulls = _load(args.cache) if args.from_cache else run_hulls(jobs, args.cache)
     rows, reasons = measure(jobs, hulls, refilter=not args.pipeline)
     print(table(rows))
+    if args.iou and not args.exact:
+        print()
+        print(iou_table(jobs, hulls))
     if reasons:
         print()
         print("Fake vertices by reason: " + "; ".join(f"{k}: {v}" for k, v in reasons.most_common()) + ".")
