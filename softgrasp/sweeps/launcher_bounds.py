@@ -47,6 +47,17 @@ def _int(launcher: Any, key: str, lo: int | None = None, hi: int | None = None, 
     return v
 
 
+def _float(launcher, key: str, unit: str) -> float | None:
+    """launcher[key] as a float, None when null; a value that is no number is refused, naming the key."""
+    v = launcher.get(key)
+    if v is None:
+        return None
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"hydra.launcher.{key}", f"must be null or a number of {unit}, got {v!r}") from None
+
+
 def check_launcher(launcher: Any) -> None:
     """Bounds of the numeric keys of the joblib and submitit launchers (``hydra.launcher.*``), checked
     before a sweep starts; raise ConfigError naming the key.  The plugins' schemas check only types:
@@ -68,11 +79,8 @@ def check_launcher(launcher: Any) -> None:
             _int(launcher, "batch_size", 1, why="the runs handed to a worker at a time", extra="'auto' or ")
         _int(launcher, "verbose", optional=True)
         t = launcher.get("timeout")
-        if t is not None:
-            try:
-                tf = float(t)
-            except (TypeError, ValueError):
-                raise ConfigError("hydra.launcher.timeout", f"must be null or a number of seconds, got {t!r}") from None
+        tf = _float(launcher, "timeout", "seconds")
+        if tf is not None:
             if not (math.isfinite(tf) and tf >= JOBLIB_TIMEOUT_MIN_S):
                 raise ConfigError("hydra.launcher.timeout", f"must be null or a finite number >= "
                                                             f"{JOBLIB_TIMEOUT_MIN_S:g} s, got {t!r} (a run past "
@@ -86,11 +94,8 @@ def check_launcher(launcher: Any) -> None:
         _int(launcher, "cpus_per_task", 1, optional=True, why="a run needs a CPU")
         _int(launcher, "gpus_per_node", 0, optional=True)
         mem = launcher.get("mem_gb")
-        if mem is not None:
-            try:
-                mf = float(mem)
-            except (TypeError, ValueError):
-                raise ConfigError("hydra.launcher.mem_gb", f"must be null or a number of GB, got {mem!r}") from None
+        mf = _float(launcher, "mem_gb", "GB")
+        if mf is not None:
             if not (math.isfinite(mf) and mf > 0):
                 raise ConfigError("hydra.launcher.mem_gb", f"must be null or > 0 GB, got {mem!r}")
         if "array_parallelism" in launcher:
