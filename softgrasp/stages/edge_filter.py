@@ -322,7 +322,9 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
                 reason = (f"span {span:.1f}°: its {n_lines} lines are the tangents of a {rho:.3g} ± {pm / 2:.2g} mm "
                           f"arc, rounder than the {edge_r:g} mm fingertip, which meets it as a smooth boundary")
             elif not abs(rho) + pm < edge_r and span < min_span:  # (ρ̂ < 0: noise, no concave arc)
-                reason = (f"span {span:.1f}°: its {n_lines} lines fit an arc of {rho:.3g} ± {pm / 2:.2g} mm, so "
+                fit = (f"an arc of {rho:.3g} ± {pm / 2:.2g} mm" if rho >= 0 else  # (a concave fit is the scatter's)
+                       f"a radius of {rho:.3g} ± {pm / 2:.2g} mm (below 0: the lines' scatter)")
+                reason = (f"span {span:.1f}°: its {n_lines} lines fit {fit}, so "
                           f"at this line tolerance ({tol_why}) these views cannot tell a corner from a "
                           f"boundary as round as the {edge_r:g} mm fingertip, and its lines span less than "
                           f"the {min_span:g}° that make a corner by the paper's rule (edges.min_span_deg)")

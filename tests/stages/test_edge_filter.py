@@ -266,3 +266,14 @@ def test_noisy_curves_give_no_corner_of_their_arcs(name, n):
         h = noisy(o, n, seed)
         ef = filter_edges(h.vertices, h.lines, CFG)
         assert ef.n_real == len(corners), seed
+
+
+def test_a_negative_fitted_radius_is_called_the_lines_scatter():
+    """Near-concurrent lines over a narrow span fit a radius whose error spans 0: a negative value is
+    the lines' scatter, not a concave arc, and the reason says so rather than "an arc of -8 mm"."""
+    o = obj(**CASES["circle"][0])
+    reasons = [e.reason for seed in range(4) for e in filter_edges(*(lambda h: (h.vertices, h.lines))(
+        noisy(o, 36, seed)), CFG).evidence]
+    negative = [r for r in reasons if "a radius of -" in r]
+    assert negative and all("below 0: the lines' scatter" in r for r in negative)
+    assert not any("an arc of -" in r or "a -" in r for r in reasons)
