@@ -231,6 +231,122 @@ def _cluster_fit(members: np.ndarray, dist: np.ndarray, lines: np.ndarray, tol: 
     return sel, p
 
 
+def _placement_mm(tol: float, span_deg: float) -> float:
+    """How well (mm) lines known to within ``tol`` and spanning ``span_deg`` place their common point:
+    tol / sin(span / 2) along their bisector (0.42 mm for a right angle's lines at 0.3 mm)."""
+    return tol / max(np.sin(np.deg2rad(span_deg) / 2), 1e-9)
+
+
+def _clusters(vertices: np.ndarray, tol: float) -> np.ndarray:
+    """(m,) cluster id per hull vertex: runs of consecutive vertices closer than 2·tol (cyclic)."""
+    m = len(vertices)
+    step = np.linalg.norm(vertices - np.roll(vertices, 1, axis=0), axis=1)  # to the previous vertex
+    breaks = step > 2 * tol
+    if not breaks.any():
+        return np.zeros(m, int)
+    first = int(np.flatnonzero(breaks)[0])
+    order = (np.arange(m) + first) % m
+    cluster = np.empty(m, int)
+    cluster[order] = np.cumsum(breaks[order]) - 1
+    return cluster
+
+
+def _line_tolerance(refit, lines: np.ndarray, centre: np.ndarray, cfg) -> tuple[float, float | None, str]:
+    """(what "a line passes through a point" means, mm; the lines' measured scatter or None; why, for the
+    reasons).  4 × the scatter at the clearest corners (more lines than a corner needs, sharper than the
+    fingertip), within [TOL_FLOOR_MM, tol_mm]: exact lines leave no room for a third line crossing two by
+    coincidence.  Measured twice: the first pass, at tol_mm, also counts lines near but not through a
+    corner.  ``refit(tol)`` gives every cluster's (lines, point) at a tolerance."""
+    tol_mm, at_least, edge_r = float(cfg.tol_mm), int(cfg.min_lines) + 1, float(cfg.edge_radius_mm)
+    scatter = _line_scatter(refit(tol_mm), lines, centre, at_least, edge_r, tol_mm)
+    tol = float(np.clip(4.0 * scatter, TOL_FLOOR_MM, tol_mm)) if scatter is not None else tol_mm
+    if scatter is not None and tol < tol_mm:  # once more on the lines that pass within that
+        s2 = _line_scatter(refit(tol), lines, centre, at_least, edge_r, tol)
+        if s2 is not None:
+            scatter, tol = s2, float(np.clip(4.0 * s2, TOL_FLOOR_MM, tol_mm))
+    why = (f"{tol:.3f} mm, 4 × the lines' measured scatter" if scatter is not None and tol < tol_mm
+           else f"edges.tol_mm, {tol:g} mm" + ("" if scatter is not None else ": no corner to measure the scatter at"))
+    return tol, scatter, why
+
+
+def _own_lines(fits, lines: np.ndarray, tol: float, min_lines: int) -> list:
+    """Each cluster's (lines, point), keeping of a corner candidate's lines those it passes nearest.
+
+    A line is evidence for the corner candidate whose common point it passes nearest (and for those
+    that are the same corner: their common points lie within tol, or within what their lines can place
+    them): a line along a face passes within tol of both of its corners, but through only one of them;
+    a corner split in two by noise keeps all its lines.  (A corner candidate only: the two lines that
+    make a fake vertex pass exactly through it.)"""
+    if not len(lines):
+        return fits
+    pts = np.array([p for _, p in fits])
+    cand = np.array([len(sel) >= 2 and _distinct_directions(lines[sel, 2:]) >= min_lines for sel, _ in fits])
+    d = line_distances(pts, lines)
+    d[~cand] = np.inf
+    nearest = np.argmin(d, axis=0)  # (L,)
+    reach = np.array([_placement_mm(tol, _span_deg(lines[sel, 2:])) for sel, _ in fits])
+    gap = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    same = (gap <= tol) | (gap <= reach[:, None] + reach[None, :])  # (clusters, clusters)
+    out = []
+    for k, (sel, p) in enumerate(fits):
+        if len(sel) >= 2:
+            own = sel[same[k, nearest[sel]] | ~cand[k]]
+            if _distinct_directions(lines[own, 2:]) >= 2 and len(own) < len(sel):
+                sel, p = own, _common_point(lines[own])
+        out.append((sel, p))
+    return out
+
+
+def _fake_reason(sel: np.ndarray, p: np.ndarray, turn_deg: float, lines: np.ndarray, centre: np.ndarray,
+                 spacing: float, tol: float, tol_why: str, cfg) -> str:
+    """Why the cluster whose lines are ``sel`` (meeting near ``p``) is no corner; "" for a corner.
+    The rule: the module docstring."""
+    min_lines, min_span, edge_r = int(cfg.min_lines), float(cfg.min_span_deg), float(cfg.edge_radius_mm)
+    n_lines = _distinct_directions(lines[sel, 2:]) if len(sel) >= 2 else len(sel)
+    span = _span_deg(lines[sel, 2:])
+    if n_lines < min_lines:
+        return (f"{n_lines} line{'s' if n_lines != 1 else ''}, span {span:.1f}° (view spacing "
+                f"{spacing:.1f}°): where neighbouring tangents cross; a corner turning by less than "
+                f"{min_lines - 1} view spacings sends no more, so these views cannot resolve one here")
+    # how round an arc the lines fit, ± 2 standard errors at σ = tol / 4 (what tol means)
+    rho, g = arc_radius_fit(lines[sel], p, centre)
+    pm = 2.0 * (tol / 4.0) / g if g > 0 else np.inf
+    if rho - pm > edge_r:
+        return (f"span {span:.1f}°: its {n_lines} lines are the tangents of a {rho:.3g} ± {pm / 2:.2g} mm "
+                f"arc, rounder than the {edge_r:g} mm fingertip, which meets it as a smooth boundary")
+    if not abs(rho) + pm < edge_r and span < min_span:  # (ρ̂ < 0: noise, no concave arc)
+        fit = (f"an arc of {rho:.3g} ± {pm / 2:.2g} mm" if rho >= 0 else  # (a concave fit is the scatter's)
+               f"a radius of {rho:.3g} ± {pm / 2:.2g} mm (below 0: the lines' scatter)")
+        return (f"span {span:.1f}°: its {n_lines} lines fit {fit}, so "
+                f"at this line tolerance ({tol_why}) these views cannot tell a corner from a "
+                f"boundary as round as the {edge_r:g} mm fingertip, and its lines span less than "
+                f"the {min_span:g}° that make a corner by the paper's rule (edges.min_span_deg)")
+    least = max(float(cfg.min_turn_deg), span / 2)
+    if turn_deg < least:
+        return (f"turn {turn_deg:.1f}°: the hull turns less here than a corner would (at least "
+                f"{least:.1f}°: half its lines' span, and edges.min_turn_deg): "
+                f"lines near-tangent on both sides cross here, not at a corner")
+    return ""
+
+
+def _add_corner(corners: list[dict], here: dict, vertices: np.ndarray, lines: np.ndarray, tol: float) -> None:
+    """Add a real cluster to ``corners``, or merge it into the corner it is: a corner split into
+    neighbouring clusters by noise or discretisation is one corner when the lines of both pass within
+    tol of one point, or when each lies within what the views can place it of the other.  The merged
+    corner is where all its lines meet: the vertex of either nearest that point is reported."""
+    for j, q in enumerate(corners):
+        both = np.union1d(q["lines"], here["lines"])
+        pq = _common_point(lines[both])
+        if (line_distances(pq[None], lines[both])[0].max() <= tol
+                or np.linalg.norm(q["point"] - here["point"]) <= q["u"] + here["u"]):
+            keep = q if q["n"] >= here["n"] else here
+            pool = np.concatenate([q["members"], here["members"]])
+            best = pool[np.argmin(np.linalg.norm(vertices[pool] - pq, axis=1))]
+            corners[j] = {**keep, "lines": both, "members": pool, "vertex": vertices[best]}
+            return
+    corners.append(here)
+
+
 def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResult:
     """Label every hull vertex real or fake.  ``cfg`` is a PivotEdges (or anything with its fields).
 
@@ -238,127 +354,44 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
     lines, (x0, y0) the camera centre.  Consecutive vertices closer than 2·tol form one cluster
     (one corner).  The rule and its reasons: the module docstring.
     """
-    m, tol = len(vertices), float(cfg.tol_mm)
-    min_lines, min_turn = int(cfg.min_lines), float(cfg.min_turn_deg)
-    min_span = float(getattr(cfg, "min_span_deg", 35.0))
-    edge_r = float(getattr(cfg, "edge_radius_mm", np.inf))
+    m, tol_mm = len(vertices), float(cfg.tol_mm)
     centre = vertices.mean(axis=0)
     spacing = view_spacing_deg(lines, centre) if len(lines) else 360.0
     turn = turning_angles(vertices)
     dist = line_distances(vertices, lines)
-    # clusters of consecutive close vertices (cyclic)
-    step = np.linalg.norm(vertices - np.roll(vertices, 1, axis=0), axis=1)  # to the previous vertex
-    breaks = step > 2 * tol
-    if not breaks.any():
-        cluster = np.zeros(m, int)
-    else:
-        first = int(np.flatnonzero(breaks)[0])
-        order = (np.arange(m) + first) % m
-        cluster = np.empty(m, int)
-        cluster[order] = np.cumsum(breaks[order]) - 1
+    cluster = _clusters(vertices, tol_mm)
+    ids = np.unique(cluster)
+
+    def refit(t: float) -> list:
+        return [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, t) for c in ids]
+
+    tol, scatter, tol_why = _line_tolerance(refit, lines, centre, cfg)
+    fits = _own_lines(refit(tol), lines, tol, int(cfg.min_lines))
     is_real = np.zeros(m, bool)
     evidence: list[VertexEvidence] = []
-    corners: list[dict] = []  # one per corner: its lines, common point, reported vertex and its gap
-    ids = np.unique(cluster)
-    fits = [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, tol) for c in ids]
-    # the lines' measured scatter: how closely they meet at the clearest corners (more lines than a
-    # corner needs, sharper than the fingertip).  A line passes through a point within 4 times that
-    # (at most tol_mm): exact lines leave no room for a third line crossing two by coincidence
-    scatter = _line_scatter(fits, lines, centre, min_lines + 1, edge_r, tol)
-    tol_mm, tol = tol, float(np.clip(4.0 * scatter, TOL_FLOOR_MM, tol)) if scatter is not None else tol
-    if scatter is not None and tol < tol_mm:  # once more on the lines that pass within that: the scatter
-        again = [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, tol) for c in ids]
-        s2 = _line_scatter(again, lines, centre, min_lines + 1, edge_r, tol)  # of lines through the corners only
-        if s2 is not None:
-            scatter, tol = s2, float(np.clip(4.0 * s2, TOL_FLOOR_MM, tol_mm))
-    tol_why = (f"{tol:.3f} mm, 4 × the lines' measured scatter" if scatter is not None and tol < tol_mm
-               else f"edges.tol_mm, {tol:g} mm" + ("" if scatter is not None
-                                                     else ": no corner to measure the scatter at"))
-    fits = [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, tol) for c in ids]
-    # a line is evidence for the corner candidate whose common point it passes nearest (and for those
-    # that are the same corner: their common points lie within tol, or within what their lines can
-    # place them, tol / sin(span / 2) each): a line along a face passes within tol of both of its
-    # corners, but through only one of them; a corner split in two by noise keeps all its lines
-    # (a corner candidate only: the two lines that make a fake vertex pass exactly through it)
-    pts = np.array([p for _, p in fits])
-    if len(lines):
-        cand = np.array([len(sel) >= 2 and _distinct_directions(lines[sel, 2:]) >= min_lines for sel, _ in fits])
-        d = line_distances(pts, lines)
-        d[~cand] = np.inf
-        nearest = np.argmin(d, axis=0)  # (L,)
-        reach = np.array([tol / max(np.sin(np.deg2rad(_span_deg(lines[sel, 2:]) if len(sel) >= 2 else 0.0) / 2),
-                                    1e-9) for sel, _ in fits])
-        gap = np.linalg.norm(pts[:, None] - pts[None], axis=2)
-        same = (gap <= tol) | (gap <= reach[:, None] + reach[None, :])  # (clusters, clusters)
-    for k, c in enumerate(ids):
+    corners: list[dict] = []  # one per corner: its lines, point, placement, members and reported vertex
+    for c, (sel, p) in zip(ids, fits):
         members = np.flatnonzero(cluster == c)
-        sel, p = fits[k]
-        if len(sel) >= 2:
-            own = sel[same[k, nearest[sel]] | ~cand[k]]
-            if _distinct_directions(lines[own, 2:]) >= 2 and len(own) < len(sel):
-                sel, p = own, _common_point(lines[own])
         n_lines = _distinct_directions(lines[sel, 2:]) if len(sel) >= 2 else len(sel)
-        span = _span_deg(lines[sel, 2:]) if len(sel) >= 2 else 0.0
-        # the hull's turn at the corner: over the cluster and every vertex within 2u of the lines' point, u =
-        # tol / sin(span / 2) being how well the lines place the corner (the point and a hull vertex at the
-        # corner each lie within u of it): noise splits one corner's turn into clusters more than 2·tol
-        # apart (0.64 mm at a right angle seen by 8 views through MJPG)
+        span = _span_deg(lines[sel, 2:])
+        u = _placement_mm(tol, span)
+        # the hull's turn at the corner: over the cluster and every vertex within 2u of the lines' point
+        # (the point and a hull vertex at the corner each lie within u of it): noise splits one corner's
+        # turn into clusters more than 2·tol apart (0.64 mm at a right angle seen by 8 views through MJPG)
         near = np.zeros(m, bool)
         near[members] = True
-        if n_lines >= min_lines and span > 0:  # (a vertex of 2 lines is decided by its count alone)
-            u = tol / max(np.sin(np.deg2rad(span) / 2), 1e-9)
+        if n_lines >= int(cfg.min_lines) and span > 0:  # (a vertex of 2 lines is decided by its count alone)
             near |= np.linalg.norm(vertices - p, axis=1) <= 2 * u
         turn_c = float(turn[near].sum())
-        reason = ""
-        if n_lines < min_lines:
-            reason = (f"{n_lines} line{'s' if n_lines != 1 else ''}, span {span:.1f}° (view spacing "
-                      f"{spacing:.1f}°): where neighbouring tangents cross; a corner turning by less than "
-                      f"{min_lines - 1} view spacings sends no more, so these views cannot resolve one here")
-        else:
-            # how round an arc the lines fit, ± 2 standard errors at σ = tol / 4 (what tol means)
-            rho, g = arc_radius_fit(lines[sel], p, centre)
-            pm = 2.0 * (tol / 4.0) / g if g > 0 else np.inf
-            if rho - pm > edge_r:
-                reason = (f"span {span:.1f}°: its {n_lines} lines are the tangents of a {rho:.3g} ± {pm / 2:.2g} mm "
-                          f"arc, rounder than the {edge_r:g} mm fingertip, which meets it as a smooth boundary")
-            elif not abs(rho) + pm < edge_r and span < min_span:  # (ρ̂ < 0: noise, no concave arc)
-                fit = (f"an arc of {rho:.3g} ± {pm / 2:.2g} mm" if rho >= 0 else  # (a concave fit is the scatter's)
-                       f"a radius of {rho:.3g} ± {pm / 2:.2g} mm (below 0: the lines' scatter)")
-                reason = (f"span {span:.1f}°: its {n_lines} lines fit {fit}, so "
-                          f"at this line tolerance ({tol_why}) these views cannot tell a corner from a "
-                          f"boundary as round as the {edge_r:g} mm fingertip, and its lines span less than "
-                          f"the {min_span:g}° that make a corner by the paper's rule (edges.min_span_deg)")
-            elif turn_c < max(min_turn, span / 2):
-                reason = (f"turn {turn_c:.1f}°: the hull turns less here than a corner would (at least "
-                          f"{max(min_turn, span / 2):.1f}°: half its lines' span, and edges.min_turn_deg): "
-                          f"lines near-tangent on both sides cross here, not at a corner")
-        real = not reason
-        if real:
+        reason = _fake_reason(sel, p, turn_c, lines, centre, spacing, tol, tol_why, cfg)
+        if not reason:
             is_real[members] = True
-            # report the corner as the hull vertex nearest the lines' common point: it is
-            # exactly the corner for exact cones, and the point the grasp can use
-            dv = np.linalg.norm(vertices[members] - p, axis=1)
-            # where the lines put the corner, to within tol / sin(span / 2) along the lines' bisector
-            here = {"lines": sel, "point": p, "vertex": vertices[members[np.argmin(dv)]], "n": n_lines,
-                    "u": tol / max(np.sin(np.deg2rad(span) / 2), 1e-9), "members": members}
-            # a corner split into neighbouring clusters by noise or discretisation is still one corner:
-            # when the lines of both pass within tol of one point, or when each lies within what the
-            # views can place it of the other; the vertex reported is the one of either nearest their lines'
-            # common point
-            for j, q in enumerate(corners):
-                both = np.union1d(q["lines"], sel)
-                pq = _common_point(lines[both])
-                if (line_distances(pq[None], lines[both])[0].max() <= tol
-                        or np.linalg.norm(q["point"] - p) <= q["u"] + here["u"]):
-                    # the merged corner is where all its lines meet: report the vertex of either nearest it
-                    keep = q if q["n"] >= here["n"] else here
-                    pool = np.concatenate([q["members"], members])
-                    best = pool[np.argmin(np.linalg.norm(vertices[pool] - pq, axis=1))]
-                    corners[j] = {**keep, "lines": both, "members": pool, "vertex": vertices[best]}
-                    break
-            else:
-                corners.append(here)
-        evidence += [VertexEvidence(int(i), int(c), int(n_lines), span, turn_c, bool(real), reason) for i in members]
+            # the corner as the hull vertex nearest the lines' common point: exactly the corner for
+            # exact cones, and the point the grasp can use
+            vertex = vertices[members[np.argmin(np.linalg.norm(vertices[members] - p, axis=1))]]
+            _add_corner(corners, {"lines": sel, "point": p, "vertex": vertex, "n": n_lines, "u": u,
+                                  "members": members}, vertices, lines, tol)
+        evidence += [VertexEvidence(int(i), int(c), int(n_lines), span, turn_c, not reason, reason) for i in members]
     evidence.sort(key=lambda e: e.index)
     return EdgeFilterResult(is_real=is_real, evidence=evidence,
                             real_points=np.array([q["vertex"] for q in corners]).reshape(-1, 2),
