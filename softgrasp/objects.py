@@ -121,8 +121,8 @@ COLLINEAR_TURN_DEG = 0.01
 #: r >= 8·0.01/(10°)² = 2.6 mm, so a curve curving nowhere tighter (a circle, the ellipse object, a
 #: 1000-gon of radius 30 mm: 2.9°) has no corners however many vertices it is written with; every regular polygon of up to 35 sides (the
 #: 12-gon 30°, the 16-gon 22.5°) keeps all of them.  It is 2 view spacings at n = 72 (the least a
-#: corner needs to send the corner filter three views' lines) and below the filter's own
-#: ``edges.min_turn_deg`` (15°): a turn the filter may call real is a true corner.
+#: corner needs to send the corner filter three views' lines) and no more than the filter's own
+#: ``edges.min_turn_deg`` (10°): a turn the filter may call real is a true corner.
 MIN_CORNER_TURN_DEG = 10.0
 
 

@@ -52,6 +52,7 @@ import numpy as np
 
 from softgrasp.errors import ConfigError
 from softgrasp.errors import StageError
+from softgrasp.objects import turn_deg
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 
 __all__ = ["Edges", "PivotEdges", "VertexEvidence", "EdgeFilterResult", "filter_edges", "line_distances",
@@ -96,11 +97,8 @@ def line_distances(points: np.ndarray, lines: np.ndarray) -> np.ndarray:
 
 
 def turning_angles(vertices: np.ndarray) -> np.ndarray:
-    """Exterior angle (deg, positive for a convex CCW turn) at each polygon vertex."""
-    e_in = vertices - np.roll(vertices, 1, axis=0)
-    e_out = np.roll(vertices, -1, axis=0) - vertices
-    a = np.arctan2(e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0], np.einsum("ij,ij->i", e_in, e_out))
-    return np.rad2deg(a)
+    """Exterior angle (deg, positive for a convex CCW turn) at each polygon vertex (objects.turn_deg)."""
+    return turn_deg(vertices)
 
 
 def _span_deg(dirs: np.ndarray) -> float:
