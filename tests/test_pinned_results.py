@@ -1,4 +1,5 @@
-"""result.json is frozen: every key and every number of five fixed-seed runs, to 1e-9 (what MuJoCo measures, 1e-6 too).
+"""result.json is frozen: every key and every number of five fixed-seed runs, to 1e-9 (what MuJoCo measures, 1e-6 too,
+on the MuJoCo release the references were measured with: PINNED_MUJOCO).
 
 The references in tests/data/pinned/ were written by softgrasp before the stage redesign
 (commit 2dcfe09) with the old override names; each case here runs with today's names.
@@ -135,11 +136,27 @@ def _strip(r: dict) -> dict:
 #: its 5th digit between machines (1.3e-8° here), so these hold to 1e-6 in their unit (mm, °, N) as well
 MEASURED_BY_PHYSICS = {".execute.rotation_deg", ".execute.slip_mm", ".execute.lift_mm", ".execute.closed_gap_mm",
                        ".execute.max_penetration_mm", ".execute.peak_contact_force_n"}
+#: the MuJoCo release the references' physics was measured with.  Another release changes the solver's
+#: numerics (4.2.0 against these: the closed gap by 0.036 mm, a peak force by 0.02 N, the turn by
+#: 0.003°), so on another release what MuJoCo measures holds to what the success rule can read, a
+#: small fraction of its limits — 0.1 mm (max_slip_mm 5), 0.1° (max_rotation_deg 10), 0.2 N (the 15 N
+#: grip) — and everything softgrasp computes, ``success`` included, still to 1e-9
+PINNED_MUJOCO = "4.1."
+OTHER_RELEASE_TOL = {".execute.rotation_deg": 0.1, ".execute.peak_contact_force_n": 0.2}  # else 0.1 mm
+
+
+def _physics_tol(path: str) -> float:
+    import mujoco
+
+    if mujoco.__version__.startswith(PINNED_MUJOCO):
+        return 1e-6
+    return OTHER_RELEASE_TOL.get(path, 0.1)
 
 
 def _diff(a, b, path: str = "") -> list[str]:
     """Every place where ``a`` and ``b`` differ: a missing or extra key, a type, a number beyond 1e-9
-    (relative; and 1e-6 absolute for what MuJoCo measures, MEASURED_BY_PHYSICS)."""
+    (relative; and for what MuJoCo measures, MEASURED_BY_PHYSICS, 1e-6 absolute on the references'
+    MuJoCo release, PINNED_MUJOCO, else what the success rule reads: _physics_tol)."""
     if isinstance(a, dict) and isinstance(b, dict):
         out = [f"{path}.{k}: missing" for k in a.keys() - b.keys()]
         out += [f"{path}.{k}: extra" for k in b.keys() - a.keys()]
@@ -154,7 +171,8 @@ def _diff(a, b, path: str = "") -> list[str]:
             and not isinstance(b, bool):
         if math.isnan(a) and math.isnan(b):
             return []
-        tol = max(1e-9 * max(1.0, abs(a)), 1e-6 if path.split("[")[0] in MEASURED_BY_PHYSICS else 0.0)
+        key = path.split("[")[0]
+        tol = max(1e-9 * max(1.0, abs(a)), _physics_tol(key) if key in MEASURED_BY_PHYSICS else 0.0)
         return [] if abs(a - b) <= tol else [f"{path}: {a!r} != {b!r}"]
     return [] if a == b else [f"{path}: {a!r} != {b!r}"]
 
