@@ -33,10 +33,12 @@ class PoseConfig:
 @dataclass
 class ObjectConfig:
     name: str = MISSING
-    kind: str = "polygon"  # polygon | circle | ellipse | half_disk
+    kind: str = "polygon"  # polygon | circle | ellipse | half_disk | frustum | cone | bottle (softgrasp/solids.py)
     vertices_mm: Optional[List[Any]] = None  # [[x, y], ...] mm; checked by softgrasp.objects
     radius_mm: Optional[float] = None
     axes_mm: Optional[List[float]] = None  # ellipse semi-axes (a along local x, b along y)
+    top_scale: Optional[float] = None  # frustum: the top's size over the base's (0 a point, 1 a prism)
+    profile_mm: Optional[List[Any]] = None  # bottle: [[z, r], ...] mm, radius linear in z between knots
     height_mm: float = 138.0
     pose: PoseConfig = field(default_factory=PoseConfig)
     color_bgr: List[int] = field(default_factory=lambda: [40, 40, 200])
@@ -100,6 +102,9 @@ class CaptureConfig:
     name: str = "sim"
     path: PathConfig = field(default_factory=PathConfig)
     grasp_plane_z_mm: float = 69.0
+    # views at several heights (camera centre, world mm), n on each: one slice of the object each
+    # (docs/method.md "Slices"); null: grasp_plane_z_mm alone
+    heights_mm: Optional[List[float]] = None
     supersample: bool = True
     backgrounds: bool = False  # the simulator also renders the empty scene at each pose (Frame.background)
     dataset: Optional[str] = None
@@ -251,6 +256,22 @@ def _numbers(cfg, key: str, count: int, lo: float | None = None, hi: float | Non
     return out
 
 
+def _check_heights(cfg) -> None:
+    """``capture.heights_mm``: null, or 1..HEIGHTS_MAX distinct finite heights; n views on each."""
+    hs = cfg.capture.get("heights_mm")
+    if hs is None:
+        return
+    vals = list(hs) if not isinstance(hs, (str, bytes, int, float)) else None
+    if not vals or len(vals) > HEIGHTS_MAX:
+        raise ConfigError("capture.heights_mm", f"need null or a list of 1 to {HEIGHTS_MAX} heights in mm, got {hs!r}")
+    _numbers(cfg, "capture.heights_mm", len(vals), 0.0, OBJECT_HEIGHT_MAX_MM)
+    z = sorted(float(v) for v in vals)
+    if any(b - a < 1e-3 for a, b in zip(z, z[1:])):
+        raise ConfigError("capture.heights_mm", f"the heights must differ (by 0.001 mm at least), got {list(vals)!r}")
+    if int(cfg.n) * len(vals) > N_MAX:
+        raise ConfigError("capture.heights_mm", f"{len(vals)} heights x n={cfg.n} views is more than {N_MAX} views")
+
+
 # ------------------------------------------------------------------ limits
 # Bounds of the root's cost-bearing keys, each derived from what the key costs (README "Limits").
 #: seeds: numpy's SeedSequence takes integers >= 0; 2**32 of them cover any sweep and stay exact
@@ -259,6 +280,8 @@ SEED_MAX = 2**32 - 1
 #: views: the hull gains nothing past a view every 0.1° (the bearings' own noise, ~0.02°, is
 #: already below the spacing of 36 views); each view costs a render (~0.4 s) and its logging
 N_MAX = 3600
+#: heights a capture may take views at (capture.heights_mm): each is a slice, a hull and a grasp score
+HEIGHTS_MAX = 32
 #: pixels a side: an image larger than 8192 px a side is beyond any omnidirectional camera and
 #: beyond what OpenCV's remap (the scan) and the GL renderers take
 IMAGE_SIDE_MAX = 8192
@@ -418,6 +441,7 @@ def validate(cfg) -> None:
     for key in ("start_deg", "fixed_yaw_deg"):
         _finite(cfg, f"capture.path.{key}")
     _finite(cfg, "capture.grasp_plane_z_mm")
+    _check_heights(cfg)
     h = cfg.object.get("height_mm")
     if h is not None:
         _in_range(cfg, "object.height_mm", 0.0, OBJECT_HEIGHT_MAX_MM, "the hand descends from over the top to the "

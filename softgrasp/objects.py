@@ -1,6 +1,6 @@
-"""Objects of the scene: prisms and columns standing on the table.
+"""Objects of the scene: prisms and columns standing on the table, and solids that are not prisms.
 
-An object is a cross-section (the same at every height, z from 0 to
+A prism is a cross-section (the same at every height, z from 0 to
 ``height_mm``) placed at a pose (x, y, yaw) in the world frame, millimetres.
 Two views of it are kept:
 
@@ -10,11 +10,18 @@ Two views of it are kept:
 * ``pieces`` — convex pieces (half-planes, optionally one ellipse) for the renderer's
   ray casting: a circle's exactly, so it renders as a circle; a polygon's within
   ``SECTION_TOL_MM`` (:func:`convex_pieces`: a 1000-gon renders as ~150 half-planes).
+
+An object that is not a prism (``kind`` frustum, cone, bottle: :mod:`softgrasp.solids`) also
+carries its ``solid``: the exact section at any height and the convex polyhedra the renderer
+intersects; its ``polygon`` is then its footprint (what it covers seen from above, for culling
+and the scene's checks) and :meth:`SceneObject.slice` gives the prism-like object of one slice,
+which every 2-D stage and metric uses unchanged.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import shapely
@@ -22,6 +29,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from softgrasp.errors import ConfigError
+from softgrasp.solids import SOLID_KINDS, bottle_solid, check_profile, frustum_solid, inscribed_sides
 
 __all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "convex_dent_mm", "polygon_corners",
            "turn_deg", "PAPER_OBJECTS", "CONVEX_TOL_MM", "SECTION_TOL_MM", "CONTACT_TOL_MM",
@@ -53,6 +61,28 @@ class SceneObject:
     height_mm: float
     color_bgr: tuple[int, int, int] = (40, 40, 200)
     meta: dict = field(default_factory=dict)
+    solid: Any = None  # softgrasp.solids.Solid for an object that is not a prism, else None
+
+    @property
+    def is_prism(self) -> bool:
+        return self.solid is None
+
+    def slice(self, z_mm: float) -> "SceneObject":
+        """The object's slice at height ``z_mm`` as a prism-like object: its exact section there
+        (CCW, world mm) with the section's corners; a prism is its own slice at every height."""
+        if self.solid is None:
+            return self
+        try:
+            poly = _ccw(self.solid.section(float(z_mm)))
+        except ValueError as e:
+            raise ConfigError("capture.heights_mm", f"{self.name}: {e}") from None
+        if Polygon(poly).area < 1.0:
+            raise ConfigError("capture.heights_mm", f"{self.name} at {float(z_mm):g} mm: its section has "
+                                                    f"{Polygon(poly).area:.3g} mm² (at or past its top?)")
+        corners = np.zeros(len(poly), bool) if self.solid.circular else polygon_corners(poly)
+        pieces = tuple(ConvexPiece(*_halfplanes(p)) for p in convex_pieces(poly))
+        return SceneObject(name=self.name, polygon=poly, corners=corners, pieces=pieces, height_mm=self.height_mm,
+                           color_bgr=self.color_bgr, meta={**self.meta, "slice_z_mm": float(z_mm)})
 
     @property
     def shape(self) -> Polygon:
@@ -262,6 +292,7 @@ def build_object(cfg) -> SceneObject:
         return p @ R.T + t
 
     th = np.linspace(0.0, 2 * np.pi, _CURVE_SEGMENTS, endpoint=False)
+    solid = None  # a prism's
     if kind == "polygon":
         try:
             verts = np.asarray([[float(x) for x in v] for v in cfg.vertices_mm], dtype=float)
@@ -297,14 +328,19 @@ def build_object(cfg) -> SceneObject:
         n_out = R @ np.array([0.0, -1.0])
         Ql = np.eye(2) / r**2
         pieces = [ConvexPiece(n_out[None, :], np.array([n_out @ t]), t.copy(), R @ Ql @ R.T)]
+    elif kind in SOLID_KINDS:
+        poly, corners, pieces, solid = _solid(cfg, kind, height, t, place)
     else:
-        raise ConfigError("object.kind", f"unknown kind {kind!r} (polygon, circle, ellipse, half_disk)")
+        raise ConfigError("object.kind", f"unknown kind {kind!r} (polygon, circle, ellipse, half_disk, "
+                                         f"{', '.join(SOLID_KINDS)})")
     color = tuple(int(c) for c in cfg.get("color_bgr", (40, 40, 200)))
     if len(color) != 3 or not all(0 <= c <= 255 for c in color):
         raise ConfigError("object.color_bgr", f"need [B, G, R] in 0..255, got {list(color)}")
     # what a renderer other than the project's own needs (capture=mujoco); the ray caster paints color_bgr
-    meta = {"size_key": {"polygon": "object.vertices_mm", "circle": "object.radius_mm", "ellipse": "object.axes_mm",
-                         "half_disk": "object.radius_mm"}[kind]}  # the key that sets its size
+    size_key = {"polygon": "object.vertices_mm", "circle": "object.radius_mm", "ellipse": "object.axes_mm",
+                "half_disk": "object.radius_mm", "cone": "object.radius_mm", "bottle": "object.profile_mm",
+                "frustum": "object.vertices_mm" if cfg.get("vertices_mm") is not None else "object.radius_mm"}
+    meta = {"size_key": size_key[kind]}  # the key that sets its size
     texture = cfg.get("texture")
     if texture is not None:
         if str(texture) not in TEXTURES:
@@ -315,4 +351,66 @@ def build_object(cfg) -> SceneObject:
         raise ConfigError("object.specular", f"must lie in [0, 1], got {specular:g}")
     meta["specular"] = specular
     return SceneObject(name=str(cfg.name), polygon=poly, corners=corners, pieces=tuple(pieces),
-                       height_mm=height, color_bgr=color, meta=meta)
+                       height_mm=height, color_bgr=color, meta=meta, solid=solid)
+
+
+def _positive(cfg, key: str) -> float:
+    v = cfg.get(key)
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"object.{key}", f"need a number in mm, got {v!r}") from None
+    if not (np.isfinite(v) and v > 0):
+        raise ConfigError(f"object.{key}", f"must be > 0, got {v:g}")
+    return v
+
+
+def _solid(cfg, kind: str, height: float, t: np.ndarray, place) -> tuple:
+    """(footprint polygon, its corners, no 2-D pieces, the Solid) of a frustum, cone or bottle
+    (:mod:`softgrasp.solids`); the footprint is what the object covers seen from above."""
+    th = np.linspace(0.0, 2 * np.pi, _CURVE_SEGMENTS, endpoint=False)
+    ring = np.stack([np.cos(th), np.sin(th)], axis=1)
+    if kind == "bottle":
+        profile = check_profile(cfg.get("profile_mm") or [], height)
+        solid = bottle_solid(profile, t, SECTION_TOL_MM, _CURVE_SEGMENTS)
+        poly = t + float(profile[:, 1].max()) * ring
+        return poly, np.zeros(len(poly), bool), (), solid
+    top = cfg.get("top_scale")
+    if kind == "cone":
+        if top not in (None, 0, 0.0):
+            raise ConfigError("object.top_scale", f"a cone comes to a point (top_scale 0), got {top}: "
+                                                  "use object=frustum for a truncated one")
+        top = 0.0
+    try:
+        top = float(1.0 if top is None else top)
+    except (TypeError, ValueError):
+        raise ConfigError("object.top_scale", f"need a number, got {top!r}") from None
+    if not (np.isfinite(top) and 0.0 <= top <= 4.0):
+        raise ConfigError("object.top_scale", f"the top's size over the base's, in [0, 4], got {top:g}")
+    circular = kind == "cone" or cfg.get("vertices_mm") is None
+    if circular:
+        r = _positive(cfg, "radius_mm")
+        base = place(r * ring)
+        # the renderer's section: the inscribed N-gon within SECTION_TOL_MM of the base circle (smaller above)
+        N = inscribed_sides(r, SECTION_TOL_MM)
+        a = np.arange(N) * 2 * np.pi / N
+        render = [place(r * np.stack([np.cos(a), np.sin(a)], axis=1))]
+    else:
+        try:
+            verts = np.asarray([[float(x) for x in v] for v in cfg.vertices_mm], dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError("object.vertices_mm", f"need a list of [x, y] numbers in mm, got {cfg.vertices_mm}") from None
+        _validate_polygon(verts, "object.vertices_mm")
+        base = _ccw(place(verts))
+        render = convex_pieces(base)
+
+    def section(z: float) -> np.ndarray:
+        return t + (1.0 - (1.0 - top) * z / height) * (base - t)
+
+    solid = frustum_solid([_halfplanes(p) for p in render], t, height, top, section, circular,
+                          float(np.hypot(*(np.vstack([base, section(height)]) - t).T).max()), kind)
+    shape = Polygon(base).union(Polygon(section(height))) if top > 0 else Polygon(base)
+    if shape.geom_type != "Polygon":  # a top moved clear of the base (an origin outside it): the hull covers both
+        shape = shape.convex_hull
+    poly = _ccw(np.asarray(shape.exterior.coords)[:-1])
+    return poly, (np.zeros(len(poly), bool) if circular else polygon_corners(poly)), (), solid

@@ -6,3 +6,4 @@ k2: ${k2}
 normalize: true          # d divided by the radius of the hull's smallest enclosing circle
 grid: 3600               # line directions over [0, 180) besides the exact vertex directions
 vertex_capture_mm: 0.0   # a contact this close to a real vertex holds the vertex
+lean: true               # views at several heights (capture.heights_mm): alpha also counts the faces' lean

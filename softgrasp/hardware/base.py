@@ -38,10 +38,19 @@ from softgrasp.objects import SceneObject
 __all__ = [
     "Pose", "Frame", "HandState", "CaptureRig", "Camera", "Arm", "Hand",
     "DeviceNotConnectedError", "DeviceTimeoutError", "BadFrameError", "ArmError", "HandError",
-    "arm_call", "hand_call", "device_from_config",
+    "arm_call", "hand_call", "device_from_config", "view_heights",
 ]
 
 log = logging.getLogger(__name__)
+
+
+def view_heights(capture_cfg) -> tuple[list[float], str]:
+    """The heights the views are taken at (camera centre, world mm, in the order given) and the
+    config key that set them: ``capture.heights_mm``, else ``capture.grasp_plane_z_mm`` alone."""
+    hs = capture_cfg.get("heights_mm")
+    if hs:
+        return [float(z) for z in hs], "capture.heights_mm"
+    return [float(capture_cfg.grasp_plane_z_mm)], "capture.grasp_plane_z_mm"
 
 
 # ----------------------------------------------------------------------- errors

@@ -55,7 +55,7 @@ import numpy as np
 from softgrasp.camera.model import CameraModel
 from softgrasp.errors import ConfigError
 from softgrasp.hardware.base import (Arm, BadFrameError, Camera, DeviceRig, DeviceTimeoutError, Frame, Hand, Pose,
-                   device_from_config)
+                   device_from_config, view_heights)
 from softgrasp.hardware.replay import subset_indices
 from softgrasp.hardware.sim.rig import circle_poses
 
@@ -353,8 +353,9 @@ class OpenCVRig(DeviceRig):
     # ------------------------------------------------------------------ rig
     def planned_poses(self, n: int) -> list[Pose]:
         if self.mode == "arm":
-            self._frames = [self._frame_start + k * self._frame_step for k in range(n)]
-            return circle_poses(self.cfg.path, n, self.grasp_plane_z_mm)
+            heights, _ = view_heights(self.cfg)
+            self._frames = [self._frame_start + k * self._frame_step for k in range(n * len(heights))]
+            return [p for z in heights for p in circle_poses(self.cfg.path, n, z)]
         angles, self._frames = self.turntable_angles(n)
         self.angles_deg = angles
         return [turntable_pose(self._tt["camera"], self._tt["center"], a) for a in angles]

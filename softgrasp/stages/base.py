@@ -93,6 +93,7 @@ class RunContext:
     hand: Any = None
     capture: Any = None
     progress: bool = False  # show a progress bar over the views
+    lean: Any = None  # slices: outward directions (K, 2) -> the boundary's lean there, deg (stages/slices.py)
 
     def note(self, text: str) -> None:
         self.notes.append(text)

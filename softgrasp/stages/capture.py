@@ -124,8 +124,10 @@ class Capture(RunStage):
             ctx.note(str(note))
         true = [rig.true_pose(c.view, c.planned) for c in caps]
         ctx.true_poses = ({c.view: p for c, p in zip(caps, true)} if all(p is not None for p in true) else None)
-        if len(caps) != self.n:
-            ctx.note(f"n={self.n} asked, {len(caps)} views available from the capture backend")
+        heights = len(getattr(rig, "heights_mm", None) or (0,))  # n views at each height (capture.heights_mm)
+        if len(caps) != self.n * heights:
+            ctx.note(f"n={self.n} asked{f' at each of {heights} heights' if heights > 1 else ''}, {len(caps)} "
+                     "views available from the capture backend")
         return self._views(caps, rig)
 
     def _views(self, caps: list[ViewCapture], rig: CaptureRig) -> Views:

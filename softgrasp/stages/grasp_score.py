@@ -49,6 +49,7 @@ class GraspResult:
     curve_d: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     curve_alpha: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     rejected: int = 0  # better-scoring lines the hand could not execute
+    leans_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (2,) the boundary's lean at c1, c2 (slices)
 
     def to_dict(self) -> dict:
         return {
@@ -64,6 +65,8 @@ class GraspResult:
             "normals_in": self.normals_in.tolist(),
             "scale_mm": float(self.scale_mm),
             "rejected_candidates": int(self.rejected),
+            # slices only: the lean at each contact, included in alphas_deg (with_lean)
+            **({"leans_deg": [float(v) for v in self.leans_deg]} if len(self.leans_deg) else {}),
         }
 
 
@@ -163,14 +166,27 @@ def _alpha(V, e, L, n_in, real, k, s, chord, capture, face_n=None):
     return alpha, on_v, N
 
 
+def with_lean(alpha_deg: np.ndarray, lean_deg: np.ndarray) -> np.ndarray:
+    """The angle (deg) between the closing line and a contact's 3-D normal, from its in-plane angle α
+    and the lean λ of the boundary there from the vertical: cos γ = cos α · cos λ.  The friction
+    the contact needs to hold is tan γ, so a face leaning by 15° needs μ >= tan 15° = 0.27 even
+    for a chord along its in-plane normal (the squeeze pushes the object up or down the face)."""
+    c = np.cos(np.deg2rad(alpha_deg)) * np.cos(np.deg2rad(lean_deg))
+    return np.rad2deg(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
 def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,
-                   scale: float, capture_mm: float = 0.0, face_normals: np.ndarray | None = None) -> dict:
+                   scale: float, capture_mm: float = 0.0, face_normals: np.ndarray | None = None,
+                   lean=None) -> dict:
     """J and its parts for lines through p at directions phi (rad), vectorised.
 
     V: (m, 2) CCW convex polygon, mm; real: (m,) bool; scale: what d is divided by.
     face_normals: optional (m, 2) inward normal per edge overriding the hull's (NaN: none).
-    Returns arrays J, d_mm, alpha, alphas (K, 2), c1, c2 (K, 2), vertex flags (K, 2) and
-    n1, n2 (K, 2): the inward normals the fingers meet at c1, c2.
+    lean: optional callable, outward unit directions (K, 2) -> the boundary's lean from the vertical
+    facing them (deg, from the neighbouring slices: softgrasp.stages.slices.lean_deg); each α_i
+    becomes the angle to the contact's 3-D normal (:func:`with_lean`).
+    Returns arrays J, d_mm, alpha, alphas (K, 2), c1, c2 (K, 2), vertex flags (K, 2),
+    n1, n2 (K, 2): the inward normals the fingers meet at c1, c2, and leans (K, 2) deg (0 without lean).
     """
     e, L, n_in = _edges(V)
     u = np.stack([np.cos(phi), np.sin(phi)], axis=1)
@@ -181,10 +197,14 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
     a1, v1, N1 = _alpha(V, e, L, n_in, real, ka, sa, -u, cap, face_normals)
     a2, v2, N2 = _alpha(V, e, L, n_in, real, kb, sb, u, cap, face_normals)
     d_mm = ta + tb
+    leans = np.zeros((len(phi), 2))
+    if lean is not None:
+        leans = np.stack([lean(-N1), lean(-N2)], 1)
+        a1, a2 = with_lean(a1, leans[:, 0]), with_lean(a2, leans[:, 1])
     alpha = np.maximum(a1, a2)
     J = k1 * d_mm / scale + k2 * alpha
     return {"J": J, "d_mm": d_mm, "alpha": alpha, "alphas": np.stack([a1, a2], 1), "c1": c1, "c2": c2,
-            "vertex": np.stack([v1, v2], 1), "n1": N1, "n2": N2}
+            "vertex": np.stack([v1, v2], 1), "n1": N1, "n2": N2, "leans": leans}
 
 
 def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -196,7 +216,7 @@ def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
 
 def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float, cfg,
                 centroid: np.ndarray | None = None, face_normals: np.ndarray | None = None,
-                feasible=None) -> GraspResult:
+                feasible=None, lean=None) -> GraspResult:
     """Choose the line through the centroid that minimises J.  ``cfg`` is a PaperCriterion (or anything with normalize, grid, vertex_capture_mm).
 
     ``feasible(contacts (2, 2), normals_in (2, 2)) -> bool``, when given, rejects lines the
@@ -221,7 +241,7 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     G = int(cfg.grid)
     grid = np.arange(G) * (np.pi / G)
     vdir = np.arctan2(V[:, 1] - p[1], V[:, 0] - p[0]) % np.pi
-    ev = evaluate_lines(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap, face_normals)
+    ev = evaluate_lines(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap, face_normals, lean)
     Jg = ev["J"][:G]
     # refine the continuous minimum between grid neighbours (twice, 1/200 of a step each time)
     j = int(np.argmin(Jg))
@@ -229,13 +249,13 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     best_phi = [grid[j]]
     for _ in range(2):
         fine = np.linspace(lo, hi, 201)
-        Jf = evaluate_lines(V, real, p, fine, k1, k2, scale, cap, face_normals)["J"]
+        Jf = evaluate_lines(V, real, p, fine, k1, k2, scale, cap, face_normals, lean)["J"]
         i = int(np.argmin(Jf))
         best_phi = [fine[i]]
         w = (hi - lo) / 200
         lo, hi = fine[i] - w, fine[i] + w
     cand = np.concatenate([best_phi, vdir, grid])
-    ec = evaluate_lines(V, real, p, cand, k1, k2, scale, cap, face_normals)
+    ec = evaluate_lines(V, real, p, cand, k1, k2, scale, cap, face_normals, lean)
     ranked = np.argsort(ec["J"], kind="stable")
     i, rejected = int(ranked[0]), 0
     if feasible is not None:  # the best line the hand can actually execute
@@ -259,7 +279,7 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         normals_in=np.stack([ec["n1"][i], ec["n2"][i]]),
         scale_mm=scale, centroid=p,
         curve_phi_deg=np.rad2deg(allphi), curve_J=ev["J"][order], curve_d=ev["d_mm"][order],
-        curve_alpha=ev["alpha"][order], rejected=rejected,
+        curve_alpha=ev["alpha"][order], rejected=rejected, leans_deg=ec["leans"][i] if lean is not None else np.zeros(0),
     )
 
 
@@ -307,6 +327,7 @@ class PaperCriterion(RunStage):
     normalize: bool = True  # divide d by the radius of the hull's smallest enclosing circle
     grid: int = 3600  # line directions over [0, 180°) besides the exact vertex directions (36..GRID_MAX)
     vertex_capture_mm: float = 0.0  # a contact this close to a real vertex holds the vertex
+    lean: bool = True  # with views at several heights: α counts how far the faces lean (slices.lean_deg)
 
     def __post_init__(self) -> None:
         if not 36 <= int(self.grid) <= GRID_MAX:
@@ -337,8 +358,9 @@ class PaperCriterion(RunStage):
         if ctx.hand is not None:
             def feasible(contacts: np.ndarray, normals_in: np.ndarray) -> bool:
                 return ctx.hand.feasible(contacts, normals_in, hull.polygon, z, top)
+        lean = ctx.lean if bool(self.lean) else None  # set by the slices (views at several heights)
         g = score_grasp(hull.vertices, edges.is_real, float(self.k1), float(self.k2), self, centroid=hull.centroid,
-                        face_normals=edges.face_normals, feasible=feasible)
+                        face_normals=edges.face_normals, feasible=feasible, lean=lean)
         th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
         h = polar_radius(np.asarray(hull.vertices, float), g.centroid, th)
         if g.rejected:

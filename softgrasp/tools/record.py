@@ -125,7 +125,7 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
     from softgrasp.io.atomic import writable_reason
     from softgrasp.config import validate
     from softgrasp.io.dataset import PNG_SMALL, ViewRecord, _is_dataset, write_dataset
-    from softgrasp.errors import InputError, StageError
+    from softgrasp.errors import ConfigError, InputError, StageError
     from softgrasp.camera.model import build_camera
     from softgrasp.objects import build_object
     from softgrasp.results import softgrasp_version
@@ -154,6 +154,9 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
                      capture=cfg.capture, progress=progress)
     if capture.needs_scene_object:
         ctx.scene_object = build_object(cfg.object)
+        if not ctx.scene_object.is_prism:  # a dataset's truth is one cross-section: it would be the footprint
+            raise ConfigError("object", f"record: {ctx.scene_object.name} is not a prism, and datasets do not carry "
+                                        "its sections (truth.sections) yet: run it directly (capture=sim)")
     rig = capture.build_rig(ctx)
     with rig:
         caps = capture_views(rig, int(cfg.n), int(cfg.capture.retries), progress=progress)

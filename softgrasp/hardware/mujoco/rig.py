@@ -111,6 +111,9 @@ class MujocoRig(SimRig):
     walls = ("plain", "stripes", "checker")
 
     def __init__(self, capture_cfg, camera: CameraModel, obj: SceneObject | None, noise, seed: int):
+        if obj is not None and not obj.is_prism:  # its world builds prisms: the footprint extruded would be another object
+            raise ConfigError("capture", f"capture=mujoco renders prisms only, and {obj.name} is not one: "
+                                         "use capture=sim (softgrasp's ray caster renders it)")
         super().__init__(capture_cfg, camera, obj, noise, seed)
         self.world_cfg = capture_cfg.get("world") or WorldConfig()
         self.look, self.settings = _look(self.world_cfg), _settings(self.world_cfg)  # checked before any view

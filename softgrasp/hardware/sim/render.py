@@ -142,6 +142,52 @@ def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
     return best_t, best_n
 
 
+def _hit_solids(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
+    """Ray intersection with an object made of convex polyhedra (a frustum, a bottle:
+    softgrasp/solids.py): distance t (inf on a miss) and the entering face's normal (M, 3).
+
+    A solid is tested only on the rays whose height, where they pass within the object's radius
+    of its axis, overlaps the solid's [z0, z1]: a bottle's many truncated cones cost about one each.
+    """
+    M = len(d)
+    best_t = np.full(M, np.inf)
+    best_n = np.zeros((M, 3))
+    sol = obj.solid
+    axis = sol.axis_mm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # the stretch of each ray within the cylinder of radius radius_max about the axis
+        oc = o[:2] - axis
+        a = d[:, 0] ** 2 + d[:, 1] ** 2
+        bq = 2 * (d[:, :2] @ oc)
+        cq = oc @ oc - (sol.radius_max_mm + 1e-6) ** 2
+        disc = bq * bq - 4 * a * cq
+        near = (disc >= 0) & (a > 0)
+        sq = np.sqrt(np.where(near, disc, 0.0))
+        ta, tb = (-bq - sq) / (2 * a), (-bq + sq) / (2 * a)
+        za, zb = o[2] + ta * d[:, 2], o[2] + tb * d[:, 2]
+        zlo, zhi = np.minimum(za, zb), np.maximum(za, zb)
+    for piece in sol.solids:
+        rows = np.flatnonzero(near & (zhi >= piece.z0) & (zlo <= piece.z1) & (tb > 0))
+        if not len(rows):
+            continue
+        dr = d[rows]
+        q = dr @ piece.A.T  # (m, E)
+        w = piece.b - piece.A @ o  # (E,)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = w / q
+        enter = np.where(q < 0, t, -np.inf)
+        leave = np.where(q > 0, t, np.inf)
+        leave = np.where((q == 0) & (w < 0), -np.inf, leave)  # parallel to a face, outside it
+        k = np.argmax(enter, axis=1)
+        t_in = enter[np.arange(len(rows)), k]
+        t_out = leave.min(axis=1)
+        hit = (t_in <= t_out) & (t_in > 0)
+        closer = hit & (t_in < best_t[rows])
+        best_t[rows[closer]] = t_in[closer]
+        best_n[rows[closer]] = piece.A[k[closer]]
+    return best_t, best_n
+
+
 def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """Colour (M, 3) float BGR 0..255 and label (M,) of world rays d from point o."""
     M = len(d)
@@ -176,7 +222,8 @@ def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.n
     col[floor] = (60, 70, 75)
     # The object, Lambertian under two lights plus ambient; only rays in its wedge can hit it.
     cand = _in_object_wedge(o, d, scene.obj)
-    t_obj, n_obj = _hit_object(o, d[cand].astype(np.float64), scene.obj)
+    hit_fn = _hit_object if scene.obj.solid is None else _hit_solids
+    t_obj, n_obj = hit_fn(o, d[cand].astype(np.float64), scene.obj)
     hit = np.zeros(M, bool)
     hit[cand] = np.isfinite(t_obj)
     shade = 0.35 + np.clip(n_obj[np.isfinite(t_obj)] @ _LIGHTS.T, 0, None) @ _LIGHT_GAIN

@@ -17,7 +17,7 @@ import numpy as np
 from softgrasp.camera.model import CameraModel
 from softgrasp.errors import ConfigError
 from softgrasp.objects import SceneObject
-from softgrasp.hardware.base import Arm, DeviceRig, Frame, Hand, Pose, device_from_config
+from softgrasp.hardware.base import Arm, DeviceRig, Frame, Hand, Pose, device_from_config, view_heights
 from softgrasp.hardware.sim.arm import SimArm
 from softgrasp.hardware.sim.hand import SimHand
 from softgrasp.hardware.sim.render import Scene, render_view
@@ -108,6 +108,7 @@ class SimRig(DeviceRig):
         self.cfg, self.true_camera, self.truth, self.noise, self.seed = capture_cfg, camera, obj, noise, int(seed)
         self.notes: list[str] = []  # what result.json should say about the scene (the capture stage copies them)
         self.grasp_plane_z_mm = float(capture_cfg.grasp_plane_z_mm)
+        self.heights_mm, self._heights_key = view_heights(capture_cfg)
         wall = str((capture_cfg.get("world") or {}).get("wall", "plain"))
         if wall not in self.walls:
             raise ConfigError("capture.world.wall", f"this renderer paints {' or '.join(self.walls)}, got {wall!r}"
@@ -137,10 +138,11 @@ class SimRig(DeviceRig):
                 f"circles at capture.path.radius_mm={float(path.radius_mm):g}: it must stay at least "
                 f"20 mm inside the camera circle",
             )
-        if not (0.0 < self.grasp_plane_z_mm < self.truth.height_mm):
-            raise ConfigError("capture.grasp_plane_z_mm",
-                              f"{self.grasp_plane_z_mm:g} mm must lie between the table and the object's "
-                              f"top ({self.truth.height_mm:g} mm)")
+        for z in self.heights_mm:
+            if not (0.0 < z < self.truth.height_mm):
+                raise ConfigError(self._heights_key, f"{z:g} mm must lie between the table and the object's "
+                                                     f"top ({self.truth.height_mm:g} mm)")
+            self.truth.slice(z)  # a section there (a cone's apex has none): refused here, naming the key
 
 
     def _check_reach(self) -> None:
@@ -159,10 +161,11 @@ class SimRig(DeviceRig):
                               f"{float(path.radius_mm):g} + |capture.path.center_mm|), beyond the arm's reach of "
                               f"{float(reach):g} mm")
         lo, hi = getattr(self.arm, "min_z_mm", None), getattr(self.arm, "max_z_mm", None)
-        z = self.grasp_plane_z_mm - (off.z_mm if off is not None else 0.0)
-        if lo is not None and hi is not None and not float(lo) <= z <= float(hi):
-            raise ConfigError("capture.grasp_plane_z_mm", f"puts the hand at {z:g} mm, outside the arm's heights "
-                                                          f"[{float(lo):g}, {float(hi):g}] mm")
+        for zc in self.heights_mm:
+            z = zc - (off.z_mm if off is not None else 0.0)
+            if lo is not None and hi is not None and not float(lo) <= z <= float(hi):
+                raise ConfigError(self._heights_key, f"puts the hand at {z:g} mm, outside the arm's heights "
+                                                     f"[{float(lo):g}, {float(hi):g}] mm")
 
     def _pixel_mm(self) -> tuple[float, float] | None:
         """(one pixel of the scan curve in mm at the object's far side, that distance in mm), or None.
@@ -245,8 +248,8 @@ class SimRig(DeviceRig):
                               "(a closer camera, capture.path.radius_mm, resolves more)")
 
     def planned_poses(self, n: int) -> list[Pose]:
-        poses = circle_poses(self.cfg.path, n, self.grasp_plane_z_mm)
-        self._note_resolution(poses)
+        poses = [p for z in self.heights_mm for p in circle_poses(self.cfg.path, n, z)]  # n at each height
+        self._note_resolution(poses[:n])  # the footprint's resolution: the same circle at every height
         return poses
 
     def true_pose(self, view: int, pose: Pose) -> Pose:
@@ -291,5 +294,5 @@ class SimRig(DeviceRig):
     def empty_scene(self) -> Scene:
         """The scene with the object taken away (a prism with no pieces: every ray misses it)."""
         if "_empty_scene" not in self.__dict__:
-            self._empty_scene = dataclasses.replace(self.scene, obj=dataclasses.replace(self.truth, pieces=()))
+            self._empty_scene = dataclasses.replace(self.scene, obj=dataclasses.replace(self.truth, pieces=(), solid=None))
         return self._empty_scene

@@ -81,10 +81,15 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
     def __call__(self, x, ctx: RunContext) -> Execution:
         grasp = self.grasp_of(x)
         truth = ctx.truth
-        if truth is None:
+        not_prism = truth is not None and (truth.meta or {}).get("slice_z_mm") is not None
+        if truth is None or not_prism:
             # a real rig (or a dataset recorded without truth) gives the shape to find, not one
-            # MuJoCo could be handed: plan and check only
-            ctx.note("execute=mujoco needs the object's true shape, which this capture does not "
+            # MuJoCo could be handed: plan and check only.  An object that is not a prism (a slice of a
+            # frustum, a bottle) is not built in MuJoCo yet: extruding its slice would be another object
+            ctx.note("execute=mujoco builds prisms only: this object is not one (its slice at the grasp's "
+                     "height extruded would be another object), so the grasp is planned and checked only, as "
+                     "with execute=dryrun" if not_prism else
+                     "execute=mujoco needs the object's true shape, which this capture does not "
                      "know: the grasp is planned and checked only, as with execute=dryrun")
             dry = DryRunExecute(tip_radius_mm=self.tip_radius_mm, open_margin_mm=self.open_margin_mm,
                                 clearance_mm=self.clearance_mm, lift_mm=self.lift_mm,

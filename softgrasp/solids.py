@@ -1,0 +1,154 @@
+"""Objects that are not prisms: frustums, cones and bottles, sliced exactly at any height.
+
+The scan circle at height z sees the object's *slice* at z (docs/method.md, "Slices"), so an
+object that is not a prism is described by two things:
+
+* ``section(z)`` — its exact cross-section at height z (world mm, CCW), for metrics and the
+  exact-cone reference of that slice; curves densified as the prisms' are (chord error far
+  below a micrometre);
+* ``solids`` — convex polyhedra {p : A p <= b} whose union is the object within
+  :data:`~softgrasp.objects.SECTION_TOL_MM`, for the ray caster (a circle becomes an inscribed
+  N-gon within that tolerance; flat faces are exact).
+
+The kinds (DESIGN §9):
+
+* ``frustum``: the base section (``vertices_mm``, or ``radius_mm`` for a circle) scaled by
+  s(z) = 1 − (1 − ``top_scale``)·z / ``height_mm`` about the shape's local origin, then turned
+  by the pose's yaw and moved to its (x, y), like every object.  Its faces lean inward by
+  atan((1 − top_scale)·b / h) where b is the face's distance from the origin.
+* ``cone``: a frustum of a circle with ``top_scale`` 0.
+* ``bottle``: a surface of revolution about the pose's (x, y): the radius is linear in z between
+  the knots of ``profile_mm`` ([[z, r], ...], z from 0 to ``height_mm``; a smooth shoulder is
+  written as several knots).  Between knots it is exactly a truncated cone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from softgrasp.errors import ConfigError
+
+__all__ = ["ConvexSolid", "Solid", "frustum_solid", "bottle_solid", "SOLID_KINDS", "inscribed_sides"]
+
+SOLID_KINDS = ("frustum", "cone", "bottle")
+
+
+@dataclass(frozen=True)
+class ConvexSolid:
+    """A convex polyhedron {p : A p <= b}, world mm; [z0, z1] is its height range (for culling rays)."""
+
+    A: np.ndarray  # (E, 3) outward unit normals
+    b: np.ndarray  # (E,)
+    z0: float
+    z1: float
+
+
+@dataclass(frozen=True)
+class Solid:
+    """An object's shape in 3-D: its exact section at any height and its convex pieces.
+
+    ``section(z)`` is a callable z → (K, 2) CCW world polygon; ``circular`` says the section is a
+    curve (no true corners) rather than a polygon whose corners are its vertices'.
+    ``lean_deg(z)`` (optional) is each face's lean from the vertical at z, reported in result.json.
+    """
+
+    kind: str
+    height_mm: float
+    section_fn: object  # z -> (K, 2)
+    solids: tuple[ConvexSolid, ...]
+    circular: bool
+    radius_max_mm: float  # the largest distance of the object from its axis, mm
+    axis_mm: np.ndarray  # (2,) the vertical axis sections scale (a frustum) or turn (a bottle) about: the pose's x, y
+
+    def section(self, z_mm: float) -> np.ndarray:
+        if not 0.0 <= float(z_mm) <= self.height_mm:
+            raise ValueError(f"height {z_mm:g} mm is outside the object (0 to {self.height_mm:g} mm)")
+        return np.asarray(self.section_fn(float(z_mm)), float)
+
+
+def inscribed_sides(radius_mm: float, tol_mm: float) -> int:
+    """Sides of the regular polygon inscribed in a circle of ``radius_mm`` within ``tol_mm`` of it
+    (Hausdorff distance r·(1 − cos(π/N)))."""
+    return max(8, int(np.ceil(np.pi / np.arccos(max(-1.0, 1.0 - tol_mm / radius_mm)))))
+
+
+def _slab(z0: float, z1: float) -> tuple[np.ndarray, np.ndarray]:
+    return np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]]), np.array([-z0, z1])
+
+
+def _normalised(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = np.linalg.norm(A, axis=1)
+    return A / n[:, None], b / n
+
+
+def frustum_solid(pieces_world: list[tuple[np.ndarray, np.ndarray]], origin: np.ndarray, height_mm: float,
+                  top_scale: float, section_fn, circular: bool, radius_max_mm: float, kind: str) -> Solid:
+    """The frustum of 2-D convex pieces (each its world half-planes a·p <= b at z = 0) scaled by
+    s(z) = 1 − (1 − top_scale)·z/h about ``origin`` (world mm): a·(p − o) <= s(z)·(b − a·o) is the
+    plane a·p + k·z <= b with k = (1 − top_scale)(b − a·o)/h, one 3-D face per edge."""
+    out = []
+    shrink = (1.0 - float(top_scale)) / float(height_mm)
+    for A2, b2 in pieces_world:
+        k = shrink * (b2 - A2 @ origin)
+        A3, b3 = _normalised(np.column_stack([A2, k]), b2)
+        As, bs = _slab(0.0, height_mm)
+        out.append(ConvexSolid(np.vstack([A3, As]), np.concatenate([b3, bs]), 0.0, float(height_mm)))
+    return Solid(kind, float(height_mm), section_fn, tuple(out), circular, float(radius_max_mm),
+                 np.asarray(origin, float))
+
+
+def check_profile(profile, height_mm: float) -> np.ndarray:
+    """The bottle's knots (K, 2) [z, r] mm, checked: z increasing from 0 to ``height_mm``, r > 0."""
+    try:
+        p = np.asarray([[float(v) for v in k] for k in profile], float)
+    except (TypeError, ValueError):
+        raise ConfigError("object.profile_mm", f"need a list of [z, r] numbers in mm, got {profile}") from None
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2:
+        raise ConfigError("object.profile_mm", f"need at least 2 [z, r] knots, got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ConfigError("object.profile_mm", "knots must be finite numbers")
+    if abs(p[0, 0]) > 1e-9 or abs(p[-1, 0] - height_mm) > 1e-9:
+        raise ConfigError("object.profile_mm", f"z must run from 0 (the table) to object.height_mm={height_mm:g}, "
+                                               f"got {p[0, 0]:g} to {p[-1, 0]:g}")
+    dz = np.diff(p[:, 0])
+    if np.any(dz <= 0):
+        k = int(np.flatnonzero(dz <= 0)[0]) + 1
+        raise ConfigError("object.profile_mm", f"knot {k}: z must increase ({p[k - 1, 0]:g} then {p[k, 0]:g} mm)")
+    if np.any(p[:, 1] <= 0):
+        k = int(np.flatnonzero(p[:, 1] <= 0)[0])
+        raise ConfigError("object.profile_mm", f"knot {k}: the radius must be > 0, got {p[k, 1]:g} mm")
+    return p
+
+
+def bottle_solid(profile: np.ndarray, centre: np.ndarray, tol_mm: float, curve_segments: int) -> Solid:
+    """A surface of revolution about ``centre`` (world mm) with radius linear in z between the knots
+    (K, 2) of ``profile``: one truncated cone (an inscribed N-gon, N from the largest radius and
+    ``tol_mm``) per pair of knots."""
+    z, r = profile[:, 0], profile[:, 1]
+    N = inscribed_sides(float(r.max()), tol_mm)
+    phi = (np.arange(N) + 0.5) * 2 * np.pi / N  # the faces' directions; the vertices at j·2π/N
+    u = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    c = np.cos(np.pi / N)  # apothem / circumradius
+    solids = []
+    for i in range(len(z) - 1):
+        slope = (r[i + 1] - r[i]) / (z[i + 1] - z[i])
+        # u·(p − centre) <= c·(r_i + slope·(z − z_i))
+        A3 = np.column_stack([u, np.full(N, -c * slope)])
+        b3 = c * (r[i] - slope * z[i]) + u @ centre
+        A3, b3 = _normalised(A3, b3)
+        As, bs = _slab(float(z[i]), float(z[i + 1]))
+        solids.append(ConvexSolid(np.vstack([A3, As]), np.concatenate([b3, bs]), float(z[i]), float(z[i + 1])))
+    th = np.linspace(0.0, 2 * np.pi, curve_segments, endpoint=False)
+    ring = np.stack([np.cos(th), np.sin(th)], axis=1)
+
+    def section(zq: float) -> np.ndarray:
+        return centre + float(np.interp(zq, z, r)) * ring
+
+    return Solid("bottle", float(z[-1]), section, tuple(solids), True, float(r.max()), np.asarray(centre, float))
+
+
+def radius_at(profile: np.ndarray, z_mm: float) -> float:
+    """The bottle's radius at height z (linear between knots), mm."""
+    return float(np.interp(z_mm, profile[:, 0], profile[:, 1]))

@@ -1,0 +1,253 @@
+"""Issue 15: objects that are not prisms, recovered slice by slice at several heights.
+
+Each reference is computed here from the object's definition (the frustum's scaled square, the
+bottle's radius profile) and the planned camera circle, not from softgrasp's objects or hulls.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from softgrasp.errors import ConfigError
+from softgrasp.stages.slices import lean_deg, mass_centre_z, reachable, support_mm
+
+from .conftest import circle_positions, compose_cfg
+
+# conf/object/frustum.yaml: a 60 mm square, half as wide at the top, 120 mm tall, at (12, -7), turned 21°
+FRUSTUM = dict(half=30.0, top_scale=0.5, height=120.0, x=12.0, y=-7.0, yaw=21.0)
+
+
+def frustum_section(z: float, f=FRUSTUM) -> np.ndarray:
+    s = 1.0 - (1.0 - f["top_scale"]) * z / f["height"]
+    a = np.deg2rad(f["yaw"])
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    sq = f["half"] * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    return (s * sq) @ R.T + [f["x"], f["y"]]
+
+
+def exact_cone_hull(section: np.ndarray, cams: np.ndarray) -> Polygon:
+    """The visual hull of the tangent wedges from each camera to a convex section (written for the test)."""
+    hull = None
+    c0 = section.mean(axis=0)
+    for c in cams:
+        ref = np.arctan2(*(c0 - c)[::-1])
+        rel = np.arctan2(section[:, 1] - c[1], section[:, 0] - c[0]) - ref
+        rel = (rel + np.pi) % (2 * np.pi) - np.pi
+        lo, hi = ref + rel.min(), ref + rel.max()
+        far = 5000.0
+        wedge = Polygon([tuple(c), tuple(c + far * np.array([np.cos(lo), np.sin(lo)])),
+                         tuple(c + far * np.array([np.cos(0.5 * (lo + hi)), np.sin(0.5 * (lo + hi))])),
+                         tuple(c + far * np.array([np.cos(hi), np.sin(hi)]))])
+        hull = wedge if hull is None else hull.intersection(wedge)
+    return hull
+
+
+def iou(a: Polygon, b: Polygon) -> float:
+    return a.intersection(b).area / a.union(b).area
+
+
+# ------------------------------------------------------------------ units
+def test_the_frustums_section_is_its_base_scaled_about_the_pose():
+    from softgrasp.objects import build_object
+    obj = build_object(compose_cfg(["object=frustum"]).object)
+    for z in (0.0, 30.0, 60.0, 119.0):
+        got = Polygon(obj.slice(z).polygon)
+        want = Polygon(frustum_section(z))
+        assert got.symmetric_difference(want).area < 1e-9
+        assert obj.slice(z).corners.sum() == 4
+
+
+def test_the_bottles_section_is_a_circle_of_the_profiles_radius():
+    from softgrasp.objects import build_object
+    cfg = compose_cfg(["object=bottle"]).object
+    obj = build_object(cfg)
+    prof = np.asarray(cfg.profile_mm, float)
+    for z in (10.0, 92.5, 127.0, 170.0):
+        r = np.interp(z, prof[:, 0], prof[:, 1])
+        poly = obj.slice(z).polygon
+        d = np.hypot(*(poly - [cfg.pose.x_mm, cfg.pose.y_mm]).T)
+        assert np.allclose(d, r, atol=1e-9)
+        assert not obj.slice(z).corners.any()
+
+
+def test_the_lean_of_a_frustums_faces_from_two_slices():
+    # each face of the frustum lies (1 - top_scale) * 30 / 120 mm inward per mm of height: atan(0.125)
+    hulls = {30.0: frustum_section(30.0), 90.0: frustum_section(90.0)}
+    a = np.deg2rad(FRUSTUM["yaw"])
+    faces = np.array([[np.cos(a + k * np.pi / 2), np.sin(a + k * np.pi / 2)] for k in range(4)])
+    assert np.allclose(lean_deg(30.0, hulls, faces), np.rad2deg(np.arctan(0.125)), atol=1e-9)
+    # a corner edge leans √2 times as far, facing the diagonal
+    diag = np.array([[np.cos(a + np.pi / 4), np.sin(a + np.pi / 4)]])
+    assert np.allclose(lean_deg(90.0, hulls, diag), np.rad2deg(np.arctan(0.125 * np.sqrt(2))), atol=1e-9)
+    assert np.allclose(lean_deg(30.0, {30.0: hulls[30.0]}, faces), 0.0)  # one slice: no lean to tell
+    assert np.allclose(support_mm(np.array([[0, 0], [2, 1]], float), np.array([[1.0, 0.0]])), 2.0)
+
+
+def test_the_centre_of_mass_height_of_a_frustum_from_its_slices():
+    # a square frustum of top_scale 1/2: z_c/h = ∫u(1-u/2)² du / ∫(1-u/2)² du = (11/48) / (7/12) = 11/28
+    zs = np.linspace(0.0, 120.0, 241)
+    areas = {float(z): Polygon(frustum_section(z)).area for z in zs}
+    assert mass_centre_z(areas, 120.0) == pytest.approx(120.0 * 11 / 28, abs=0.01)
+    assert mass_centre_z({50.0: 10.0}, 100.0) == pytest.approx(50.0)  # a prism: half its height
+
+
+def test_the_hand_reaches_a_slice_above_the_table_and_below_the_top():
+    class Hand:
+        tip_radius_mm, finger_length_mm = 9.0, 120.0
+    assert reachable(60.0, 180.0, Hand)[0]
+    ok, why = reachable(40.0, 180.0, Hand)
+    assert not ok and "palm" in why
+    ok, why = reachable(12.0, 100.0, Hand)
+    assert not ok and "table" in why
+    ok, why = reachable(95.0, 100.0, Hand)
+    assert not ok and "top" in why
+
+
+@pytest.mark.parametrize("heights, what", [("[30,30]", "must differ"), ("[30,130]", "top"),
+                                           ("[]", "list of 1 to")])
+def test_bad_heights_are_refused_naming_the_key(heights, what, tmp_path):
+    from softgrasp.pipeline import run_pipeline
+    with pytest.raises(ConfigError, match="capture.heights_mm") as e:
+        run_pipeline(compose_cfg(["object=frustum", f"capture.heights_mm={heights}", "execute=dryrun",
+                                  "recording.enabled=false"]), tmp_path, progress=False)
+    assert what in str(e.value) and "\n" not in str(e.value)
+
+
+# ------------------------------------------------------------------ end to end
+@pytest.fixture(scope="module")
+def frustum_run(tmp_path_factory):
+    from softgrasp.pipeline import run_pipeline
+    d = tmp_path_factory.mktemp("frustum")
+    run_pipeline(compose_cfg(["object=frustum", "capture.heights_mm=[30,60,90]", "n=24", "noise=none",
+                              "execute=dryrun", "recording.enabled=false", "recording.plots=false"]), d,
+                 progress=False)
+    return json.loads((d / "result.json").read_text())
+
+
+def _slice(r: dict, z: float) -> dict:
+    return next(s for s in r["slices"] if s["z_mm"] == z)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("z", [60.0, 90.0])
+def test_every_frustum_slice_is_within_001_of_its_exact_cone_slice(frustum_run, z):
+    r = frustum_run
+    assert r["status"] == "ok", r["error"]
+    s = _slice(r, z)
+    assert s["status"] == "ok" and s["views_used"] == 24
+    ref = exact_cone_hull(frustum_section(z), circle_positions(24))
+    got = Polygon(s["hull"]["vertices_mm"])
+    assert iou(got, ref) >= 0.99
+    assert s["edges"]["n_real"] == 4  # the four corner edges, at every height
+    assert s["metrics"]["iou_vs_exact"] == pytest.approx(iou(got, ref), abs=1e-6)  # the run's own reference agrees
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 15 target not met at a 30 mm camera height: 0.982 (60 and 90 mm: 0.997, "
+                   "0.995). Not the slicing: a prism's views at 30 mm give 0.985 too (0.994 at 60 mm): the table's far "
+                   "rim and the table-wall junction lie 2-3 px below the horizon, inside the scan band, biasing the "
+                   "bearings (mean +0.04°)")
+def test_the_lowest_frustum_slice_is_within_001_of_its_exact_cone_slice(frustum_run):
+    s = _slice(frustum_run, 30.0)
+    ref = exact_cone_hull(frustum_section(30.0), circle_positions(24))
+    assert iou(Polygon(s["hull"]["vertices_mm"]), ref) >= 0.99
+
+
+@pytest.mark.slow
+def test_the_frustum_run_reports_every_slice_and_grasps_on_one(frustum_run):
+    r = frustum_run
+    assert [s["z_mm"] for s in r["slices"]] == [30.0, 60.0, 90.0]
+    z = r["grasp"]["z_mm"]
+    chosen = _slice(r, z)
+    assert r["hull"]["vertices_mm"] == chosen["hull"]["vertices_mm"]  # the top level is the grasp's slice
+    assert r["metrics"]["iou_vs_exact"] == chosen["metrics"]["iou_vs_exact"]
+    assert [p["z_mm"] for p in r["grasp"]["per_slice"]] == [30.0, 60.0, 90.0]
+    # the faces lean by atan(0.125) = 7.1°: the face-face grasp's α counts it (from the slices' hulls)
+    assert r["grasp"]["leans_deg"] == pytest.approx([7.125] * 2, abs=0.7)
+    assert len(r["views"]) == 72 and {v["z_mm"] for v in r["views"]} == {30.0, 60.0, 90.0}
+    assert not any("asked" in n for n in r["notes"])  # 24 views at each of 3 heights is what was asked
+
+
+BOTTLE_HEIGHTS = (30.0, 60.0, 100.0, 115.0, 150.0, 165.0)
+
+
+@pytest.fixture(scope="module")
+def bottle_run(tmp_path_factory):
+    from softgrasp.pipeline import run_pipeline
+    d = tmp_path_factory.mktemp("bottle")
+    cfg = compose_cfg(["object=bottle", f"capture.heights_mm=[{','.join(f'{z:g}' for z in BOTTLE_HEIGHTS)}]", "n=24",
+                       "recording.enabled=false", "recording.plots=false"])  # the default hand (execute=mujoco)
+    run_pipeline(cfg, d, progress=False)
+    return cfg, json.loads((d / "result.json").read_text())
+
+
+def _bottle_iou(cfg, s: dict) -> float:
+    prof = np.asarray(cfg.object.profile_mm, float)
+    rad = np.interp(s["z_mm"], prof[:, 0], prof[:, 1])
+    th = np.linspace(0, 2 * np.pi, 2048, endpoint=False)
+    truth = np.array([cfg.object.pose.x_mm, cfg.object.pose.y_mm]) + rad * np.stack([np.cos(th), np.sin(th)], 1)
+    return iou(Polygon(s["hull"]["vertices_mm"]), exact_cone_hull(truth, circle_positions(24)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("z", [30.0, 60.0, 150.0, 165.0])
+def test_the_bottles_body_and_neck_slices_are_within_001_of_their_exact_cone_slices(bottle_run, z):
+    cfg, r = bottle_run
+    assert r["status"] == "ok", r["error"]
+    assert _bottle_iou(cfg, _slice(r, z)) >= 0.99
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 15 target not met on the shoulder, where the radius falls 0.65-0.77 mm "
+                   "per mm of height (a 33-37° lean): 0.967 at 100 mm, 0.974 at 115 mm (a 16° cone: 0.989-0.996); "
+                   "a pixel of the scan curve spans ~2.7 mm of height there and the scan does not model a silhouette "
+                   "whose width changes within it")
+@pytest.mark.parametrize("z", [100.0, 115.0])
+def test_the_bottles_shoulder_slices_are_within_001_of_their_exact_cone_slices(bottle_run, z):
+    cfg, r = bottle_run
+    assert _bottle_iou(cfg, _slice(r, z)) >= 0.99
+
+
+@pytest.mark.slow
+def test_a_bottle_is_grasped_on_its_body(bottle_run):
+    _, r = bottle_run
+    assert r["status"] == "ok", r["error"]
+    assert r["grasp"]["z_mm"] == 60.0  # the body (r 32 mm up to 90 mm), reachable (palm: from 60 mm up)
+    assert 50.0 < r["grasp"]["mass_centre_z_mm"] < 70.0
+    assert not _slice(r, 30.0)["reachable"]  # the palm would hit the top (fingers 120 mm, top 180 mm)
+    assert any("builds prisms only" in n for n in r["notes"])  # planned and checked, not simulated
+    assert r["execute"]["backend"] == "dryrun"
+
+
+@pytest.mark.parametrize("overrides, what", [
+    (["capture=mujoco"], "capture=mujoco renders prisms only"),
+])
+def test_a_non_prism_is_refused_where_it_is_not_built_yet(overrides, what, tmp_path):
+    from softgrasp.pipeline import run_pipeline
+    with pytest.raises(ConfigError, match=what):
+        run_pipeline(compose_cfg(["object=frustum", "execute=dryrun", "recording.enabled=false", *overrides]), tmp_path,
+                     progress=False)
+    assert json.loads((tmp_path / "result.json").read_text())["status"] == "failed"
+
+
+def test_record_refuses_a_non_prism_before_any_view(tmp_path):
+    from softgrasp.tools.record import record
+    with pytest.raises(ConfigError, match="not a prism"):
+        record(compose_cfg(["object=frustum"]), tmp_path / "ds", progress=False)
+    assert not (tmp_path / "ds").exists()
+
+
+@pytest.mark.slow
+def test_one_height_of_a_frustum_is_measured_against_that_slice(tmp_path):
+    from softgrasp.pipeline import run_pipeline
+    r = run_pipeline(compose_cfg(["object=frustum", "n=24", "execute=dryrun", "recording.enabled=false",
+                                  "recording.plots=false"]), tmp_path, progress=False)
+    assert r["status"] == "ok" and [s["z_mm"] for s in r["slices"]] == [69.0] and r["grasp"]["z_mm"] == 69.0
+    ref = exact_cone_hull(frustum_section(69.0), circle_positions(24))
+    assert iou(Polygon(r["hull"]["vertices_mm"]), ref) >= 0.99
+    assert r["metrics"]["iou"] == pytest.approx(iou(Polygon(r["hull"]["vertices_mm"]), Polygon(frustum_section(69.0))),
+                                                abs=1e-9)  # against the true slice, not the footprint
