@@ -62,6 +62,7 @@ class SceneObject:
     color_bgr: tuple[int, int, int] = (40, 40, 200)
     meta: dict = field(default_factory=dict)
     solid: Any = None  # softgrasp.solids.Solid for an object that is not a prism, else None
+    whole: Any = None  # for a slice (SceneObject.slice of a non-prism): the object it is a slice of
 
     @property
     def is_prism(self) -> bool:
@@ -82,7 +83,7 @@ class SceneObject:
         corners = np.zeros(len(poly), bool) if self.solid.circular else polygon_corners(poly)
         pieces = tuple(ConvexPiece(*_halfplanes(p)) for p in convex_pieces(poly))
         return SceneObject(name=self.name, polygon=poly, corners=corners, pieces=pieces, height_mm=self.height_mm,
-                           color_bgr=self.color_bgr, meta={**self.meta, "slice_z_mm": float(z_mm)})
+                           color_bgr=self.color_bgr, meta={**self.meta, "slice_z_mm": float(z_mm)}, whole=self)
 
     @property
     def shape(self) -> Polygon:

@@ -81,7 +81,7 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
     def __call__(self, x, ctx: RunContext) -> Execution:
         grasp = self.grasp_of(x)
         truth = ctx.truth
-        not_prism = truth is not None and (truth.meta or {}).get("slice_z_mm") is not None
+        not_prism = truth is not None and truth.whole is not None  # a slice of a frustum, a bottle
         if truth is None or not_prism:
             # a real rig (or a dataset recorded without truth) gives the shape to find, not one
             # MuJoCo could be handed: plan and check only.  An object that is not a prism (a slice of a
