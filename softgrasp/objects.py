@@ -80,7 +80,10 @@ class SceneObject:
         if Polygon(poly).area < 1.0:
             raise ConfigError("capture.heights_mm", f"{self.name} at {float(z_mm):g} mm: its section has "
                                                     f"{Polygon(poly).area:.3g} mm² (at or past its top?)")
-        corners = np.zeros(len(poly), bool) if self.solid.circular else polygon_corners(poly)
+        listed = getattr(self.solid, "corners_at", None)  # a recorded object's own flags (solids.ListedSections)
+        corners = listed(float(z_mm)) if listed is not None else None
+        if corners is None:
+            corners = np.zeros(len(poly), bool) if self.solid.circular else polygon_corners(poly)
         pieces = tuple(ConvexPiece(*_halfplanes(p)) for p in convex_pieces(poly))
         return SceneObject(name=self.name, polygon=poly, corners=corners, pieces=pieces, height_mm=self.height_mm,
                            color_bgr=self.color_bgr, meta={**self.meta, "slice_z_mm": float(z_mm)}, whole=self)

@@ -20,6 +20,9 @@ The kinds (DESIGN §9):
 * ``bottle``: a surface of revolution about the pose's (x, y): the radius is linear in z between
   the knots of ``profile_mm`` ([[z, r], ...], z from 0 to ``height_mm``; a smooth shoulder is
   written as several knots).  Between knots it is exactly a truncated cone.
+
+A recorded object (a dataset's ``truth.sections``, docs/formats.md) is known only at the heights
+its views were taken at: :class:`ListedSections` gives those sections and refuses any other height.
 """
 
 from __future__ import annotations
@@ -30,7 +33,8 @@ import numpy as np
 
 from softgrasp.errors import ConfigError
 
-__all__ = ["ConvexSolid", "Solid", "frustum_solid", "bottle_solid", "SOLID_KINDS", "inscribed_sides"]
+__all__ = ["ConvexSolid", "Solid", "frustum_solid", "bottle_solid", "SOLID_KINDS", "inscribed_sides",
+           "ListedSections", "listed_sections"]
 
 SOLID_KINDS = ("frustum", "cone", "bottle")
 
@@ -152,3 +156,66 @@ def bottle_solid(profile: np.ndarray, centre: np.ndarray, tol_mm: float, curve_s
 def radius_at(profile: np.ndarray, z_mm: float) -> float:
     """The bottle's radius at height z (linear between knots), mm."""
     return float(np.interp(z_mm, profile[:, 0], profile[:, 1]))
+
+
+#: heights that agree to this many decimals of a mm are one (softgrasp/stages/slices.py's views, a
+#: dataset's rows and sections: softgrasp.io.dataset.HEIGHT_DECIMALS)
+_HEIGHT_DECIMALS = 3
+
+
+@dataclass(frozen=True)
+class ListedSections:
+    """An object known by its sections at listed heights only (a dataset's ``truth.sections``).
+
+    Solid-like for :meth:`softgrasp.objects.SceneObject.slice`: ``section(z)`` is the listed section
+    at z (to 0.001 mm), and any other height is refused with a ValueError naming it and the listed
+    ones (between them the object is unknown); ``corners_at(z)`` the listed corner flags there (None
+    where the dataset gives none: the slice decides them from the polygon).  Nothing to render:
+    ``solids`` is empty (a replay's images already hold the object).
+    """
+
+    height_mm: float
+    z_mm: tuple[float, ...]  # ascending
+    polygons: tuple[np.ndarray, ...]  # (K, 2) CCW world mm, one per height
+    corners: tuple[np.ndarray | None, ...]  # (K,) bool per height, or None
+    kind: str = "sections"
+    solids: tuple = ()
+    circular: bool = False
+
+    def _at(self, z_mm: float) -> int:
+        key = round(float(z_mm), _HEIGHT_DECIMALS)
+        for i, z in enumerate(self.z_mm):
+            if round(z, _HEIGHT_DECIMALS) == key:
+                return i
+        raise ValueError(f"no section at {float(z_mm):g} mm: the dataset's truth.sections lists "
+                         f"{', '.join(f'{z:g}' for z in self.z_mm)} mm only")
+
+    def section(self, z_mm: float) -> np.ndarray:
+        return self.polygons[self._at(z_mm)].copy()
+
+    def corners_at(self, z_mm: float) -> np.ndarray | None:
+        c = self.corners[self._at(z_mm)]
+        return None if c is None else c.copy()
+
+
+def listed_sections(height_mm: float, sections) -> ListedSections:
+    """A :class:`ListedSections` from (z_mm, (K, 2) polygon, corners or None) triples: each polygon
+    ordered counter-clockwise (its corner flags with their vertices), ascending in z; a height twice
+    (to 0.001 mm) or outside 0..height_mm is a ValueError."""
+    rows = sorted(((float(z), np.asarray(p, float), None if c is None else np.asarray(c, bool))
+                   for z, p, c in sections), key=lambda r: r[0])
+    keys = [round(z, _HEIGHT_DECIMALS) for z, _, _ in rows]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"two sections at one height: {', '.join(f'{z:g}' for z in keys)} mm")
+    for z, p, c in rows:
+        if not 0.0 <= z <= float(height_mm):
+            raise ValueError(f"a section at {z:g} mm is outside the object (0 to {float(height_mm):g} mm)")
+        if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3 or (c is not None and len(c) != len(p)):
+            raise ValueError(f"the section at {z:g} mm: need (K >= 3, 2) vertices and K corner flags")
+    out_p, out_c = [], []
+    for _, p, c in rows:
+        x, y = p[:, 0], p[:, 1]
+        ccw = np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) > 0  # SceneObject.slice's own test
+        out_p.append(p if ccw else p[::-1].copy())
+        out_c.append(c if (c is None or ccw) else c[::-1].copy())
+    return ListedSections(float(height_mm), tuple(z for z, _, _ in rows), tuple(out_p), tuple(out_c))

@@ -234,13 +234,6 @@ def test_a_non_prism_is_refused_where_it_is_not_built_yet(overrides, what, tmp_p
     assert json.loads((tmp_path / "result.json").read_text())["status"] == "failed"
 
 
-def test_record_refuses_a_non_prism_before_any_view(tmp_path):
-    from softgrasp.tools.record import record
-    with pytest.raises(ConfigError, match="not a prism"):
-        record(compose_cfg(["object=frustum"]), tmp_path / "ds", progress=False)
-    assert not (tmp_path / "ds").exists()
-
-
 @pytest.mark.slow
 def test_one_height_of_a_frustum_is_measured_against_that_slice(tmp_path):
     from softgrasp.pipeline import run_pipeline

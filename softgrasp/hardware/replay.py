@@ -14,10 +14,17 @@ view — so a replay's result.json has the same numbers as the run that recorded
   ``truth.height_mm``, else ``capture.extra.truth_height_mm``, else twice the grasp
   plane's height (the paper's set-up: the camera at mid-height).  With the optional
   true-pose columns the rig also answers ``true_pose`` (the exact-cone metrics).
-- poses: ``planned_poses(n)`` are the dataset's poses in file order.  n must not exceed
-  the dataset's view count; a smaller n takes an evenly spaced subset, positions
-  ``floor(k * N / n)`` for k = 0..n-1 (every third view for 12 of 36; the first view
-  always in), so a full circle stays a full circle.
+  A dataset with ``truth.sections`` (an object that is not a prism) gives a truth whose
+  ``slice(z)`` is the listed section at z (:class:`~softgrasp.solids.ListedSections`; its
+  ``polygon`` is ``truth.cross_section_mm``, the footprint); any other height is refused, naming
+  it and the listed ones.
+- poses: ``planned_poses(n)`` are the dataset's poses in file order, n at each height (rows
+  whose ``z_mm`` agree to 0.001 mm are one height; one height is the usual dataset).  A height
+  with N rows and n < N takes an evenly spaced subset of them, its rows' positions
+  ``floor(k * N / n)`` for k = 0..n-1 (every third view for 12 of 36; the height's first view
+  always in), so a full circle stays a full circle; n > N replays all N (the run's note says
+  fewer views than asked).  ``capture.heights_mm`` set: only the rows at those heights
+  (each one the dataset has).
 - backgrounds: a view whose row has a ``background`` (the empty scene at its pose) gets it
   as ``Frame.background`` (``segment=background`` reads it); the others get None.
 """
@@ -30,12 +37,13 @@ import logging
 import numpy as np
 
 from softgrasp.camera.model import CameraModel
-from softgrasp.io.dataset import Dataset, read_dataset, resolve_dataset
+from softgrasp.io.dataset import Dataset, height_key, read_dataset, resolve_dataset
 from softgrasp.errors import ConfigError, DeviceError
 from softgrasp.objects import SceneObject, build_object
+from softgrasp.solids import listed_sections
 from softgrasp.hardware.base import CaptureRig, Frame, Pose
 
-__all__ = ["ReplayRig", "subset_indices", "truth_object"]
+__all__ = ["ReplayRig", "subset_indices", "subset_per_height", "truth_object"]
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +59,25 @@ def subset_indices(n_total: int, n: int) -> list[int]:
     if not 1 <= n <= n_total:
         raise ValueError(f"need 1 <= n <= {n_total}, got {n}")
     return [k * n_total // n for k in range(n)]
+
+
+def subset_per_height(heights: list[float], n: int) -> list[int]:
+    """Positions of n evenly spaced views at each height, in file order: ``heights`` are the rows'
+    (by :func:`~softgrasp.io.dataset.height_key`), and each height's rows are subset as
+    :func:`subset_indices` does (all of them when it has n or fewer).
+
+    >>> subset_per_height([30.0] * 4 + [60.0] * 4, 2)
+    [0, 2, 4, 6]
+    >>> subset_per_height([69.0] * 36, 12) == subset_indices(36, 12)
+    True
+    """
+    if n < 1:
+        raise ValueError(f"need n >= 1, got {n}")
+    rows: dict[float, list[int]] = {}
+    for i, z in enumerate(heights):
+        rows.setdefault(height_key(z), []).append(i)
+    picked = [at[k] for at in rows.values() for k in subset_indices(len(at), min(n, len(at)))]
+    return sorted(picked)
 
 
 class _Node(dict):
@@ -83,6 +110,14 @@ def truth_object(ds: Dataset, default_height_mm: float | None = None) -> SceneOb
         corners = ds.truth_corners
     if corners is not None:
         obj = dataclasses.replace(obj, corners=np.asarray(corners, bool))
+    if ds.truth_sections is not None:  # not a prism: its exact section at each recorded height
+        top = max(s.z_mm for s in ds.truth_sections)
+        if top > height:
+            raise ConfigError("capture.extra.truth_height_mm", f"{ds.root / 'dataset.yaml'}: the object is "
+                                                               f"{height:g} mm tall, but truth.sections lists a "
+                                                               f"section at {top:g} mm (give truth.height_mm)")
+        solid = listed_sections(height, [(s.z_mm, s.cross_section_mm, s.corners) for s in ds.truth_sections])
+        obj = dataclasses.replace(obj, solid=solid)
     return obj
 
 
@@ -120,17 +155,42 @@ class ReplayRig(CaptureRig):
         self.truth = truth_object(ds, None if h is None else float(h))
         self.dataset_name = str(name)
         self._has_true_poses = all(v.true_pose is not None for v in ds.views)
-        self._index: list[int] = list(range(len(ds)))
+        self._rows = self._rows_at(capture_cfg.get("heights_mm"))  # the dataset positions a run may replay
+        #: the heights of the views (in file order of their first row): n views are taken at each
+        self.heights_mm = list(dict.fromkeys(height_key(ds.views[i].z_mm) for i in self._rows))
+        self._index: list[int] = list(self._rows)
+
+    def _rows_at(self, heights) -> list[int]:
+        """The dataset positions at ``capture.heights_mm`` (every row when it is not set)."""
+        ds = self.dataset
+        if not heights:
+            return list(range(len(ds)))
+        have = list(dict.fromkeys(height_key(v.z_mm) for v in ds.views))
+        missing = [float(z) for z in heights if height_key(z) not in have]
+        if missing:
+            raise ConfigError("capture.heights_mm", f"{', '.join(f'{z:g}' for z in missing)} mm: {ds.root} has views "
+                                                    f"at {', '.join(f'{z:g}' for z in have)} mm only")
+        want = {height_key(z) for z in heights}
+        return [i for i, v in enumerate(ds.views) if height_key(v.z_mm) in want]
 
     def planned_poses(self, n: int) -> list[Pose]:
-        N = len(self.dataset)
-        if n > N:  # the run asks for more views than were recorded: replay them all (the result says so)
-            # the run's note says it on screen (capture: "n=... asked, ... available"): run.log keeps the detail
-            log.info("replay: n=%d, but %s has %d views: replaying all %d", n, self.dataset.root, N, N)
-            n = N
-        self._index = subset_indices(N, int(n))
-        if n < N:
-            log.info("replay: %d of %d views, dataset positions %s", n, N, self._index)
+        rows, n = self._rows, int(n)
+        N = len(rows)
+        if len(self.heights_mm) == 1:  # one height: the dataset's own order, as every dataset had
+            if n > N:  # the run asks for more views than were recorded: replay them all (the result says so)
+                # the run's note says it on screen (capture: "n=... asked, ... available"): run.log keeps the detail
+                log.info("replay: n=%d, but %s has %d views: replaying all %d", n, self.dataset.root, N, N)
+                n = N
+            self._index = [rows[k] for k in subset_indices(N, n)]
+            if n < N:
+                log.info("replay: %d of %d views, dataset positions %s", n, N, self._index)
+            return [self._pose(i) for i in self._index]
+        picked = subset_per_height([self.dataset.views[i].z_mm for i in rows], n)
+        self._index = [rows[k] for k in picked]
+        if len(self._index) < N:
+            log.info("replay: n=%d at each of %d heights (%s mm): %d of %d views, dataset positions %s", n,
+                     len(self.heights_mm), ", ".join(f"{z:g}" for z in self.heights_mm), len(self._index), N,
+                     self._index)
         return [self._pose(i) for i in self._index]
 
     def _pose(self, i: int) -> Pose:

@@ -14,6 +14,11 @@ execution), and the poses.csv columns ``true_x_mm,true_y_mm,true_z_mm,true_yaw_d
 (the exact-cone metrics of a replay need them).  A ``provenance:`` mapping in
 dataset.yaml (how the dataset was made) is kept as written.
 
+Views at several heights (issue 15): poses.csv rows whose ``z_mm`` differ are one slice per
+height (heights equal to :data:`HEIGHT_DECIMALS` decimals of a mm are one), and an object that
+is not a prism carries ``truth.sections`` in dataset.yaml: ``[{z_mm, cross_section_mm,
+corners}, ...]``, its exact section at each recorded height (every row's height must be listed).
+
 Frames and units (docs/frames.md): poses are the camera centre in the world frame
 (x east, y north, z up, mm; table top z = 0) and the hand yaw in degrees,
 counter-clockwise about +z.  The truth cross-section is in world mm, in the
@@ -54,7 +59,7 @@ from softgrasp.errors import InputError
 __all__ = [
     "FORMAT", "POSE_COLUMNS", "TRUE_POSE_COLUMNS", "BACKGROUND_COLUMN", "PNG_SMALL", "ViewRecord", "Dataset", "read_dataset", "write_dataset",
     "resolve_dataset", "dataset_roots", "atomic_write_bytes", "atomic_write_text", "yaml_key_line", "IMAGE_SUFFIXES",
-    "JPEG_SAMPLING",
+    "JPEG_SAMPLING", "TruthSection", "HEIGHT_DECIMALS", "height_key",
 ]
 
 FORMAT = "softgrasp-dataset/1"
@@ -77,6 +82,16 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 JPEG_SAMPLING = {"420": getattr(cv2, "IMWRITE_JPEG_SAMPLING_FACTOR_420", None),
                  "422": getattr(cv2, "IMWRITE_JPEG_SAMPLING_FACTOR_422", None),
                  "444": getattr(cv2, "IMWRITE_JPEG_SAMPLING_FACTOR_444", None)}
+
+
+#: rows whose z_mm agree to this many decimals of a mm are one height (one slice): the rule
+#: softgrasp/stages/slices.py groups a run's views by (its _Z_DECIMALS; a test keeps them equal)
+HEIGHT_DECIMALS = 3
+
+
+def height_key(z_mm: float) -> float:
+    """The height a row (or a section) counts at: z_mm rounded to :data:`HEIGHT_DECIMALS` decimals."""
+    return round(float(z_mm), HEIGHT_DECIMALS)
 
 
 def _is_jpeg_name(rel: str) -> bool:
@@ -109,6 +124,21 @@ class ViewRecord:
 
 
 @dataclass
+class TruthSection:
+    """One entry of dataset.yaml's ``truth.sections``: the object's exact section at one height.
+
+    Attributes:
+        z_mm: the height, mm above the table (a height poses.csv rows are at).
+        cross_section_mm: (N, 2) world mm, CCW by convention.
+        corners: per vertex, whether it is a real edge of the object, or None (unknown).
+    """
+
+    z_mm: float
+    cross_section_mm: np.ndarray
+    corners: list[bool] | None = None
+
+
+@dataclass
 class Dataset:
     """A dataset read by :func:`read_dataset`.
 
@@ -123,6 +153,9 @@ class Dataset:
             of the object (False for the polygon approximating a circle), or None.
         truth_height_mm: the object's height, mm, or None.
         provenance: how the dataset was made (dataset.yaml's ``provenance:``), or None.
+        truth_sections: the exact sections at the recorded heights (``truth.sections``, in the
+            file's order) of an object that is not a prism, or None; ``truth_cross_section_mm`` is
+            then its footprint (what it covers seen from above).
     """
 
     root: Path
@@ -134,6 +167,7 @@ class Dataset:
     truth_corners: list[bool] | None = None
     truth_height_mm: float | None = None
     provenance: dict | None = None
+    truth_sections: list[TruthSection] | None = None
     _images: list[np.ndarray] | None = field(default=None, repr=False, compare=False)
     _backgrounds: list[np.ndarray | None] | None = field(default=None, repr=False, compare=False)
 
@@ -213,6 +247,30 @@ def yaml_key_line(text: str, message_or_key: str) -> int | None:
     return line
 
 
+def _yaml_path_line(text: str, path: Sequence[str | int]) -> int | None:
+    """1-based line of the node at ``path`` in a YAML text (mapping keys and sequence positions, e.g.
+    ``("truth", "sections", 2, "cross_section_mm", 5)``), or of the deepest part of it found; None
+    when not even the first is.  A key's line is the key's; a sequence item's, the item's."""
+    node = _compose(text)
+    line = None
+    for part in path:
+        if isinstance(part, int):
+            if not isinstance(node, yaml.SequenceNode) or not 0 <= part < len(node.value):
+                break
+            node = node.value[part]
+            line = node.start_mark.line + 1
+            continue
+        if not isinstance(node, yaml.MappingNode):
+            break
+        for k, v in node.value:
+            if isinstance(k, yaml.ScalarNode) and k.value == part:
+                line, node = k.start_mark.line + 1, v
+                break
+        else:
+            break
+    return line
+
+
 # ------------------------------------------------------------------ reading
 def _finite(value: Any, what: str, path: Path, line: int | None) -> float:
     """A finite float, or InputError naming ``what``; booleans are not numbers."""
@@ -246,7 +304,7 @@ def _read_yaml(path: Path) -> tuple[dict, str]:
 
 
 def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str | None, list[bool] | None,
-                                     float | None, dict | None]:
+                                     float | None, dict | None, list[TruthSection] | None]:
     path = root / "dataset.yaml"
     doc, text = _read_yaml(path)
 
@@ -303,10 +361,68 @@ def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str 
             height = _finite(truth["height_mm"], "truth.height_mm", path, ln)
             if height <= 0:
                 raise InputError(path, f"truth.height_mm: {height:g} must be > 0", ln)
+    sections = None
+    if truth is not None and truth.get("sections") is not None:
+        sections = _parse_sections(truth["sections"], xs is not None, height, path, text)
     prov = doc.get("provenance")
     if prov is not None and not isinstance(prov, dict):
         raise InputError(path, "provenance: must be a mapping", line_of("provenance"))
-    return camera, z, xs, obj, corners, height, prov
+    return camera, z, xs, obj, corners, height, prov, sections
+
+
+def _parse_sections(items: Any, has_footprint: bool, height: float | None, path: Path,
+                    text: str) -> list[TruthSection]:
+    """``truth.sections``, checked: a list of {z_mm, cross_section_mm[, corners]} with distinct heights
+    (to :data:`HEIGHT_DECIMALS` decimals) within the object, each section at least 3 finite [x, y]
+    points; InputError naming the entry and the line of what is wrong."""
+    def line(*parts) -> int | None:
+        return _yaml_path_line(text, ("truth", "sections", *parts))
+
+    if not has_footprint:
+        raise InputError(path, "truth.sections: needs truth.cross_section_mm too (the object's footprint, seen "
+                               "from above: the one cross-section a reader that knows no sections uses)", line())
+    if not isinstance(items, list) or not items:
+        raise InputError(path, "truth.sections: need a list of {z_mm, cross_section_mm} entries, one per height",
+                         line())
+    out: list[TruthSection] = []
+    first: dict[float, int] = {}
+    for k, item in enumerate(items):
+        what = f"truth.sections[{k}]"
+        if not isinstance(item, dict):
+            raise InputError(path, f"{what}: need a mapping {{z_mm, cross_section_mm}}, got {item!r}", line(k))
+        if item.get("z_mm") is None:
+            raise InputError(path, f"{what}: missing z_mm (the height of the section, mm above the table)", line(k))
+        z = _finite(item["z_mm"], f"{what}.z_mm", path, line(k, "z_mm"))
+        if z < 0 or (height is not None and z > height):
+            top = "" if height is None else f" and truth.height_mm={height:g}"
+            raise InputError(path, f"{what}.z_mm: {z:g} mm is outside the object (between the table, 0 mm,{top})",
+                             line(k, "z_mm"))
+        key = height_key(z)
+        if key in first:
+            j = first[key]
+            raise InputError(path, f"{what}.z_mm: {z:g} mm is listed twice (also truth.sections[{j}], line "
+                                   f"{line(j, 'z_mm')}): one section per height", line(k, "z_mm"))
+        first[key] = k
+        pts = item.get("cross_section_mm")
+        if not isinstance(pts, list) or len(pts) < 3:
+            raise InputError(path, f"{what}.cross_section_mm: need a list of at least 3 [x, y] points",
+                             line(k, "cross_section_mm") if pts is not None else line(k))
+        rows = []
+        for j, p in enumerate(pts):
+            ln = line(k, "cross_section_mm", j)
+            if not isinstance(p, (list, tuple)) or len(p) != 2:
+                raise InputError(path, f"{what}.cross_section_mm[{j}]: need [x, y], got {p!r}", ln)
+            rows.append([_finite(c, f"{what}.cross_section_mm[{j}]", path, ln) for c in p])
+        corners = item.get("corners")
+        if corners is not None:
+            ln = line(k, "corners")
+            if not isinstance(corners, list) or not all(isinstance(b, bool) for b in corners):
+                raise InputError(path, f"{what}.corners: need a list of true/false, one per vertex", ln)
+            if len(corners) != len(rows):
+                raise InputError(path, f"{what}.corners: {len(corners)} flags for {len(rows)} vertices", ln)
+            corners = list(corners)
+        out.append(TruthSection(z, np.asarray(rows, dtype=float), corners))
+    return out
 
 
 def _safe_relpath(rel: str) -> bool:
@@ -444,21 +560,30 @@ def read_dataset(folder: str | Path) -> Dataset:
             missing column, a non-numeric or non-finite number, a duplicate view id,
             or an image that is missing, empty, not a PNG (not a JPEG, for a name ending in
             .jpg or .jpeg), truncated, corrupt, not 8-bit 3-channel, or of another size than
-            ``camera.image_size``.
+            ``camera.image_size``; a bad ``truth.sections`` entry (no z_mm, a height twice, a
+            coordinate that is not finite, ...), or a row at a height it does not list.
     """
     root = Path(folder)
     if not root.is_dir():
         raise InputError(root, "not a dataset folder (no such directory)")
-    camera, z, xs, obj, corners, height, prov = _parse_yaml(root)
+    camera, z, xs, obj, corners, height, prov, sections = _parse_yaml(root)
     views, lines = _parse_poses(root)
     csv_path = root / "poses.csv"
+    if sections is not None:  # a slice at every row's height: the truth of each (else the replay could not judge it)
+        listed = {height_key(s.z_mm) for s in sections}
+        for v, ln in zip(views, lines):
+            if height_key(v.z_mm) not in listed:
+                raise InputError(csv_path, f"z_mm: {v.z_mm:g} mm, but dataset.yaml's truth.sections has no section "
+                                           f"at that height (listed: {', '.join(f'{h:g}' for h in sorted(listed))} mm)",
+                                 ln)
     images = [_load_checked_image(root, v.image, camera, csv_path, ln) for v, ln in zip(views, lines)]
     backgrounds = [None if v.background is None else
                    _load_checked_image(root, v.background, camera, csv_path, ln, what="background")
                    for v, ln in zip(views, lines)]
     return Dataset(root=root, camera=camera, grasp_plane_z_mm=z, views=views,
                    truth_cross_section_mm=xs, truth_object=obj, truth_corners=corners,
-                   truth_height_mm=height, provenance=prov, _images=images, _backgrounds=backgrounds)
+                   truth_height_mm=height, provenance=prov, truth_sections=sections, _images=images,
+                   _backgrounds=backgrounds)
 
 
 # ------------------------------------------------------------------ writing
@@ -487,7 +612,7 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
                   truth_height_mm: float | None = None, provenance: dict | None = None,
                   png_params: Sequence[int] = (),
                   backgrounds: Sequence[np.ndarray | None] | None = None, jpeg_quality: int = 95,
-                  jpeg_sampling: str = "422") -> Path:
+                  jpeg_sampling: str = "422", truth_sections: Sequence[TruthSection] | None = None) -> Path:
     """Write a dataset folder; every file atomically (images, then poses.csv, then dataset.yaml).
 
     Args:
@@ -514,6 +639,9 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
             written as .jpg/.jpeg: about 80 is what an MJPG webcam gives, 95 OpenCV's default.
         jpeg_sampling: their chroma subsampling, ``"422"`` (a USB webcam's MJPG), ``"420"``
             (OpenCV's default) or ``"444"`` (none): :data:`JPEG_SAMPLING`.
+        truth_sections: optional, an object that is not a prism: its exact section at each height the
+            views are at (:class:`TruthSection`; written ascending in z as ``truth.sections``), with
+            ``truth_cross_section_mm`` its footprint.  Every view's z_mm must be one of theirs.
 
     The true-pose columns are written when every view has a ``true_pose``.
 
@@ -532,6 +660,8 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
     doc: dict[str, Any] = {"format": FORMAT, "camera": camera.to_dict(),
                            "grasp_plane_z_mm": float(grasp_plane_z_mm)}
     truth = _truth_block(truth_cross_section_mm, truth_object, truth_corners, truth_height_mm)
+    if truth_sections is not None:
+        truth["sections"] = _sections_block(truth_sections, truth, views)
     if truth:
         doc["truth"] = truth
     if provenance is not None:
@@ -616,6 +746,37 @@ def _truth_block(cross_section_mm: np.ndarray | Sequence[Sequence[float]] | None
             raise ValueError(f"truth_height_mm must be finite and > 0, got {height_mm}")
         truth["height_mm"] = float(height_mm)
     return truth
+
+
+def _sections_block(sections: Sequence[TruthSection], truth: dict[str, Any],
+                    views: Sequence[ViewRecord]) -> list[dict[str, Any]]:
+    """dataset.yaml's ``truth.sections`` (ascending in z); ValueError on what the reader would refuse."""
+    if "cross_section_mm" not in truth:
+        raise ValueError("truth_sections needs truth_cross_section_mm (the footprint) too")
+    if not sections:
+        raise ValueError("truth_sections must list at least one section")
+    out, seen = [], set()
+    for s in sorted(sections, key=lambda s: float(s.z_mm)):
+        z = float(s.z_mm)
+        top = truth.get("height_mm")
+        if not (math.isfinite(z) and z >= 0 and (top is None or z <= top)):
+            raise ValueError(f"truth_sections: z_mm {z} must be finite and within the object (0 to {top} mm)")
+        if height_key(z) in seen:
+            raise ValueError(f"truth_sections: two sections at {z:g} mm")
+        seen.add(height_key(z))
+        xs = np.asarray(s.cross_section_mm, dtype=float)
+        if xs.ndim != 2 or xs.shape[1] != 2 or len(xs) < 3 or not np.all(np.isfinite(xs)):
+            raise ValueError(f"truth_sections at {z:g} mm: cross_section_mm must be (N >= 3, 2) finite mm")
+        row: dict[str, Any] = {"z_mm": z, "cross_section_mm": [[float(x), float(y)] for x, y in xs]}
+        if s.corners is not None:
+            if len(s.corners) != len(xs):
+                raise ValueError(f"truth_sections at {z:g} mm: {len(s.corners)} corner flags for {len(xs)} vertices")
+            row["corners"] = [bool(b) for b in s.corners]
+        out.append(row)
+    missing = sorted({height_key(v.z_mm) for v in views} - seen)
+    if missing:
+        raise ValueError(f"views at {', '.join(f'{z:g}' for z in missing)} mm have no section in truth_sections")
+    return out
 
 
 def _with_true_poses(views: Sequence[ViewRecord]) -> bool:

@@ -11,7 +11,10 @@ and the dataset written atomically (softgrasp/io/dataset.py, docs/formats.md):
 - each view's reported pose and image (PNGs in the smallest lossless encoding,
   :data:`softgrasp.io.dataset.PNG_SMALL`; or JPEGs with ``image_format=jpg``);
 - the truth when the backend knows it: the cross-section, its corners, the object's
-  label (``truth.object``) and height, and the true camera poses (simulator);
+  label (``truth.object``) and height, and the true camera poses (simulator); for an object
+  that is not a prism (a frustum, a cone, a bottle) the cross-section is its footprint, and
+  ``truth.sections`` its exact section at each height the views were taken at
+  (``capture.heights_mm``: n views at each);
 - ``provenance:`` the exact command, the backend, the softgrasp version, the skipped views.
 
 Arguments besides the overrides: ``out=<folder>`` (required; an existing folder must
@@ -53,7 +56,8 @@ atomically:
     with its injected calibration error) and the grasp plane's height;
   - each view's reported pose and image (PNGs, lossless; or JPEGs with image_format=jpg);
   - the truth when the backend knows it: the cross-section, its corners, the object's label
-    and height, and the true camera poses (the simulator);
+    and height, and the true camera poses (the simulator); for an object that is not a prism,
+    its footprint and its exact section at each height of the views (truth.sections);
   - provenance: the exact command, the backend, the softgrasp version, the skipped views.
 
 arguments besides the overrides:
@@ -65,8 +69,9 @@ arguments besides the overrides:
   jpeg_sampling=S     422 (default: a USB webcam's MJPG, half the horizontal chroma
                       resolution), 420 (OpenCV's default, half both ways) or 444
 
-example:
+examples:
   python -m softgrasp record capture=sim object=tri_prism n=36 noise=paper out=datasets/my_tri
+  python -m softgrasp record object=frustum 'capture.heights_mm=[30,60,90]' n=24 out=my_frustum
 
 Bad input prints one error line on stderr and exits with code 2."""
 
@@ -125,7 +130,7 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
     from softgrasp.io.atomic import writable_reason
     from softgrasp.config import validate
     from softgrasp.io.dataset import PNG_SMALL, ViewRecord, _is_dataset, write_dataset
-    from softgrasp.errors import ConfigError, InputError, StageError
+    from softgrasp.errors import InputError, StageError
     from softgrasp.camera.model import build_camera
     from softgrasp.objects import build_object
     from softgrasp.results import softgrasp_version
@@ -154,9 +159,6 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
                      capture=cfg.capture, progress=progress)
     if capture.needs_scene_object:
         ctx.scene_object = build_object(cfg.object)
-        if not ctx.scene_object.is_prism:  # a dataset's truth is one cross-section: it would be the footprint
-            raise ConfigError("object", f"record: {ctx.scene_object.name} is not a prism, and datasets do not carry "
-                                        "its sections (truth.sections) yet: run it directly (capture=sim)")
     rig = capture.build_rig(ctx)
     with rig:
         caps = capture_views(rig, int(cfg.n), int(cfg.capture.retries), progress=progress)
@@ -170,12 +172,15 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
                         true_pose=None if true_poses is None else tuple(float(t) for t in true_poses[c.view]))
              for c in kept]
     truth = rig.truth
+    sections = None if truth is None or truth.is_prism else _sections(truth, views)
     provenance = {
         "command": command, "backend": str(cfg.capture._target_), "softgrasp_version": softgrasp_version(),
         "recorded_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "n_planned": int(cfg.n), "seed": int(cfg.seed), "noise": str(cfg.noise.name),
         "skipped": [{"view": int(v), "error": str(e)} for v, e in skipped],
     }
+    if cfg.capture.get("heights_mm"):  # n_planned views at each of these heights
+        provenance["heights_mm"] = [float(z) for z in cfg.capture.heights_mm]
     if image_format == "jpg":  # lossy: say so (a PNG dataset's provenance is as before)
         provenance["images"] = f"JPEG, quality {int(jpeg_quality)}, chroma 4:{jpeg_sampling[1]}:{jpeg_sampling[2]}"
     if command is None:
@@ -186,11 +191,23 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
                   truth_corners=None if truth is None else [bool(b) for b in truth.corners],
                   truth_height_mm=None if truth is None else float(truth.height_mm),
                   provenance=provenance, png_params=PNG_SMALL, jpeg_quality=int(jpeg_quality),
-                  jpeg_sampling=str(jpeg_sampling),
+                  jpeg_sampling=str(jpeg_sampling), truth_sections=sections,
                   backgrounds=[c.frame.background for c in kept] if any(c.frame.background is not None for c in kept)
                   else None)
     return {"out": out, "views": len(kept), "skipped": skipped, "truth": None if truth is None else truth.name,
             "seconds": time.perf_counter() - t0}
+
+
+def _sections(truth, views) -> list:
+    """``truth.sections`` of an object that is not a prism: its exact slice (section and corners) at each
+    height the views were taken at (their reported z_mm, grouped as a run groups them), ascending."""
+    from softgrasp.io.dataset import TruthSection, height_key
+
+    out = []
+    for z in sorted({height_key(v.z_mm) for v in views}):
+        s = truth.slice(z)
+        out.append(TruthSection(z, s.polygon, [bool(b) for b in s.corners]))
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
