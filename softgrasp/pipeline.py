@@ -16,7 +16,7 @@ import numpy as np
 
 from softgrasp.camera.model import build_camera
 from softgrasp.config import validate
-from softgrasp.errors import StageError
+from softgrasp.errors import SoftgraspError, StageError
 from softgrasp.results import RunResult
 from softgrasp.stages.base import RunContext, View
 from softgrasp.stages.build import build_pipeline
@@ -163,12 +163,32 @@ def _sliced(rest: list, sil: Silhouettes, ctx: RunContext, res: RunResult, rec: 
         x = _once(st, x, ctx, res, rec)
         chosen.results.append(x)
     res.data["slices"] = [slicing.slice_row(s, kinds) for s in slices]
+    with res.timed("recording"):
+        rec.slices(sorted(hulls.items()), _true_stack(ctx, chosen.ctx.truth))
     res.data["grasp"].update(z_mm=chosen.z_mm, mass_centre_z_mm=z_c, per_slice=[
         {"z_mm": s.z_mm, "J": (g.choice.J if (g := s.last(Grasp)) is not None else None),
          "J_height": (slicing.height_term(g, s.z_mm, z_c) if g is not None else None),
          "theta_deg": (g.choice.theta_deg if g is not None else None), "reachable": not s.unreachable}
         for s in slices])
     return x
+
+
+def _true_stack(ctx: RunContext, truth) -> list[tuple[float, np.ndarray]]:
+    """The true object sliced every 5 mm (its convex hull at each), for the recording; [] without a truth."""
+    whole = getattr(truth, "whole", None)
+    if whole is None:
+        return []
+    from shapely.geometry import MultiPoint
+    from shapely.geometry.polygon import orient
+
+    out = []
+    for z in np.linspace(0.0, whole.height_mm, int(whole.height_mm // 5) + 1):
+        try:
+            poly = whole.slice(float(z)).polygon
+        except SoftgraspError:  # a cone's apex
+            continue
+        out.append((float(z), np.asarray(orient(MultiPoint(poly).convex_hull, 1.0).exterior.coords)[:-1]))
+    return out
 
 
 def _area(v: np.ndarray) -> float:

@@ -118,14 +118,18 @@ def test_bad_heights_are_refused_naming_the_key(heights, what, tmp_path):
 
 
 # ------------------------------------------------------------------ end to end
-@pytest.fixture(scope="module")
-def frustum_run(tmp_path_factory):
+def _frustum(d, *overrides) -> dict:
     from softgrasp.pipeline import run_pipeline
-    d = tmp_path_factory.mktemp("frustum")
     run_pipeline(compose_cfg(["object=frustum", "capture.heights_mm=[30,60,90]", "n=24", "noise=none",
-                              "execute=dryrun", "recording.enabled=false", "recording.plots=false"]), d,
+                              "execute=dryrun", "recording.enabled=false", "recording.plots=false", *overrides]), d,
                  progress=False)
     return json.loads((d / "result.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def frustum_run(tmp_path_factory):
+    """The standard way for silhouettes (DESIGN §9): the background pass at each pose."""
+    return _frustum(tmp_path_factory.mktemp("frustum"), "segment=background", "capture.backgrounds=true")
 
 
 def _slice(r: dict, z: float) -> dict:
@@ -133,7 +137,7 @@ def _slice(r: dict, z: float) -> dict:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("z", [60.0, 90.0])
+@pytest.mark.parametrize("z", [30.0, 60.0, 90.0])
 def test_every_frustum_slice_is_within_001_of_its_exact_cone_slice(frustum_run, z):
     r = frustum_run
     assert r["status"] == "ok", r["error"]
@@ -147,12 +151,12 @@ def test_every_frustum_slice_is_within_001_of_its_exact_cone_slice(frustum_run, 
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 15 target not met at a 30 mm camera height: 0.982 (60 and 90 mm: 0.997, "
-                   "0.995). Not the slicing: a prism's views at 30 mm give 0.985 too (0.994 at 60 mm): the table's far "
-                   "rim and the table-wall junction lie 2-3 px below the horizon, inside the scan band, biasing the "
-                   "bearings (mean +0.04°)")
-def test_the_lowest_frustum_slice_is_within_001_of_its_exact_cone_slice(frustum_run):
-    s = _slice(frustum_run, 30.0)
+@pytest.mark.xfail(strict=True, reason="issue 15 target not met with the paper's segment=redness at a 30 mm camera "
+                   "height: 0.982 (60 and 90 mm: 0.997, 0.995; segment=background 0.998 at all three). Not the slicing: "
+                   "a prism's views at 30 mm give 0.985 with redness too (0.994 at 60 mm; 0.998 with segment=background):"
+                   " its bearings are biased by +0.04° there, where the table and the floor lie 2-3 px below the horizon")
+def test_the_lowest_frustum_slice_with_redness_is_within_001_of_its_exact_cone_slice(tmp_path):
+    s = _slice(_frustum(tmp_path), 30.0)
     ref = exact_cone_hull(frustum_section(30.0), circle_positions(24))
     assert iou(Polygon(s["hull"]["vertices_mm"]), ref) >= 0.99
 
@@ -203,9 +207,10 @@ def test_the_bottles_body_and_neck_slices_are_within_001_of_their_exact_cone_sli
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue 15 target not met on the shoulder, where the radius falls 0.65-0.77 mm "
-                   "per mm of height (a 33-37° lean): 0.967 at 100 mm, 0.974 at 115 mm (a 16° cone: 0.989-0.996); "
-                   "a pixel of the scan curve spans ~2.7 mm of height there and the scan does not model a silhouette "
-                   "whose width changes within it")
+                   "per mm of height (a 33-37° lean): 0.967 at 100 mm, 0.974 at 115 mm (a 16° cone: 0.989-0.996). The "
+                   "scan fits a straight line through the edge's crossings of six pixel rows, ~14 mm of height there, "
+                   "and the shoulder's silhouette bends across them (bearings -0.15° at 100 mm); a parabola fit gave "
+                   "0.987 but also bent straight prism edges under noise and stripes, so it did not land")
 @pytest.mark.parametrize("z", [100.0, 115.0])
 def test_the_bottles_shoulder_slices_are_within_001_of_their_exact_cone_slices(bottle_run, z):
     cfg, r = bottle_run
@@ -244,3 +249,50 @@ def test_one_height_of_a_frustum_is_measured_against_that_slice(tmp_path):
     assert iou(Polygon(r["hull"]["vertices_mm"]), ref) >= 0.99
     assert r["metrics"]["iou"] == pytest.approx(iou(Polygon(r["hull"]["vertices_mm"]), Polygon(frustum_section(69.0))),
                                                 abs=1e-9)  # against the true slice, not the footprint
+
+
+def test_the_stack_is_lofted_linearly_between_slices():
+    from softgrasp.stages.slices import loft
+    sq = np.array([[-10, -10], [10, -10], [10, 10], [-10, 10]], float)
+    verts, tris = loft([(0.0, sq), (40.0, 0.5 * sq + [3.0, 0.0])], k=8)
+    assert verts.shape == (16, 3) and tris.shape == (16, 3)
+    assert np.allclose(verts[:8, 2], 0.0) and np.allclose(verts[8:, 2], 40.0)
+    # direction 0 (east) meets the square's east face: 10 mm out from its centre, 5 mm from the small one's
+    assert np.allclose(verts[0, :2], [10.0, 0.0]) and np.allclose(verts[8, :2], [8.0, 0.0])
+    assert np.allclose(verts[2, :2], [0.0, 10.0])  # north
+    assert tris.max() == 15 and tris.min() == 0
+
+
+@pytest.mark.slow
+def test_the_recording_shows_the_slices_at_their_heights(tmp_path):
+    from softgrasp.pipeline import run_pipeline
+    from softgrasp.viz.recording import read_blueprint, read_entity_paths
+    run_pipeline(compose_cfg(["object=frustum", "capture.heights_mm=[40,80]", "n=12", "execute=dryrun",
+                              "recording.images=false", "recording.plots=false"]), tmp_path, progress=False)
+    paths = set(sum(read_entity_paths(tmp_path / "run.rrd"), []))
+    assert {"/world/slices/z40/hull", "/world/slices/z80/hull", "/world/slices/stack",
+            "/world/slices/true_stack"} <= paths
+    names = [(v.get("ViewBlueprint:display_name") or [""])[0] for v in read_blueprint(tmp_path / "run.rrd").values()]
+    assert any(str(n).startswith("slices:") for n in names), names
+
+
+def test_the_sweep_table_and_report_carry_each_slice(tmp_path):
+    import pandas as pd
+
+    from softgrasp.sweeps.report import make_figures, slice_table
+    from softgrasp.sweeps.summary import _flatten_result
+    rows = []
+    for obj, n, ious in (("frustum", 12, (0.98, 0.99)), ("frustum", 24, (0.99, 0.995)), ("cone", 12, (0.97, 0.9))):
+        res = {"status": "ok", "object": obj, "n": n, "grasp": {"z_mm": 60.0, "J": 1.5},
+               "slices": [{"z_mm": z, "status": "ok", "metrics": {"iou_vs_exact": v}, "grasp": {"J": 1.5}}
+                          for z, v in zip((30.0, 60.0), ious)]}
+        rows.append(_flatten_result(res))
+    df = pd.DataFrame(rows)
+    assert df["slices.z30.iou_vs_exact"].tolist() == [0.98, 0.99, 0.97] and df["grasp.z_mm"].eq(60.0).all()
+    t = slice_table(df)
+    assert len(t) == 6 and sorted(set(t["z_mm"])) == [30.0, 60.0]
+    assert t[(t["object"] == "cone") & (t["z_mm"] == 60.0)]["iou_vs_exact"].tolist() == [0.9]
+    figs, _ = make_figures(df)
+    assert "slice_iou_vs_height" in figs
+    ax = figs["slice_iou_vs_height"].axes[0]
+    assert {t.get_text() for t in ax.get_legend().get_texts()} == {"cone / 12", "frustum / 12", "frustum / 24"}

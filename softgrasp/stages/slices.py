@@ -25,7 +25,7 @@ from softgrasp.stages.base import RunContext, upstream
 from softgrasp.stages.cones import Silhouettes
 
 __all__ = ["Slice", "Slices", "view_height", "slice_heights", "needs_slices", "reachable", "support_mm",
-           "lean_deg", "TABLE_CLEARANCE_MM"]
+           "lean_deg", "loft", "TABLE_CLEARANCE_MM"]
 
 #: a fingertip must pass this far above the table (beyond its radius): a soft tip compresses ~1 mm
 #: under the grip (docs/physics.md) and the table is not perfectly flat
@@ -223,4 +223,32 @@ def slice_row(s: Slice, kinds: dict) -> dict:
     if m is not None:
         row["metrics"] = {k: v for k, v in m.values.items()}
     return row
+
+
+def loft(polygons: list[tuple[float, np.ndarray]], k: int = 96) -> tuple[np.ndarray, np.ndarray]:
+    """A mesh through convex polygons at their heights ([(z, (m, 2) CCW vertices)], ascending z): each
+    resampled at k directions about its own centroid (its polar radius there) and consecutive rings
+    joined by straight segments, so between two slices each point moves linearly in z.
+
+    This is how the recording draws the stack (``world/slices/stack``): a picture, not a claim.  The
+    slices are outer bounds (visual hulls) at their heights only; between them the object is unknown.
+    Returns vertices (len·k, 3) mm and triangles (2·k·(len − 1), 3) indices.
+    """
+    from softgrasp.stages.grasp_score import polar_radius
+
+    th = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
+    u = np.stack([np.cos(th), np.sin(th)], axis=1)
+    rings = []
+    for z, v in polygons:
+        v = np.asarray(v, float)
+        c = v.mean(axis=0)  # inside a convex polygon, which is all polar_radius needs
+        r = polar_radius(v, c, th)
+        rings.append(np.column_stack([c + r[:, None] * u, np.full(k, float(z))]))
+    verts = np.vstack(rings) if rings else np.zeros((0, 3))
+    tris = []
+    for j in range(len(rings) - 1):
+        a, b = j * k + np.arange(k), (j + 1) * k + np.arange(k)
+        a1, b1 = np.roll(a, -1), np.roll(b, -1)
+        tris += [np.stack([a, a1, b1], 1), np.stack([a, b1, b], 1)]
+    return verts, (np.vstack(tris) if tris else np.zeros((0, 3), int))
 

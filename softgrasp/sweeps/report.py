@@ -16,6 +16,9 @@ warning line, and each damaged ``.hydra/overrides.yaml`` one more, naming the fi
                              kind, 22.5° and 67.5°, do not average to a grasp)
     success_vs_k2.png        the rate of held grasps vs k2 (runs whose execute ran physics), one
                              panel per object (a series per friction / noise), each point "held/runs"
+    slice_iou_vs_height.png  views at several heights (capture.heights_mm): each slice's IoU against
+                             its exact-cone slice vs its height, one series per object (and n,
+                             noise), mean ± std
 
 Each plot's title names the sweep and what its runs share.  Bad input (no such folder,
 empty, not a sweep, no finished run) is one line on stderr and exit 2.
@@ -43,8 +46,8 @@ HELP = USAGE + """
 
 Rebuilds the sweep's summary.parquet / summary.csv, prints the mean ± std of the outcomes per
 swept key and what the grasps did (held / slipped / collided: counted apart from failed runs),
-writes iou_hausdorff_vs_n.png, j_regret_vs_k2.png, grasp_theta_vs_k2.png, success_vs_k2.png
-(those the swept keys allow) and report.rrd into the sweep folder.
+writes iou_hausdorff_vs_n.png, j_regret_vs_k2.png, grasp_theta_vs_k2.png, success_vs_k2.png,
+slice_iou_vs_height.png (those the swept keys allow) and report.rrd into the sweep folder.
 
 Exit status: 0 done; 2 bad input (no such folder, not a sweep, no finished run), on stderr."""
 PLOT_NAMES = ("iou_hausdorff_vs_n", "j_regret_vs_k2", "grasp_theta_vs_k2", "success_vs_k2")
@@ -325,6 +328,38 @@ def _success_figure(plt, sim: pd.DataFrame, by: list[str], logx: bool, ident: st
     return fig
 
 
+def slice_table(ok: pd.DataFrame) -> pd.DataFrame:
+    """Long form of the slices' columns (``slices.z<z>.iou_vs_exact``): one row per run and slice,
+    with the run's object, n and noise, ``z_mm`` and ``iou_vs_exact``."""
+    cols = [c for c in ok.columns if c.startswith("slices.z") and c.endswith(".iou_vs_exact")]
+    keep = [k for k in ("object", "n", "noise") if k in ok.columns]
+    parts = []
+    for c in cols:
+        z = float(c[len("slices.z"):-len(".iou_vs_exact")])
+        part = ok[keep].copy()
+        part["z_mm"], part["iou_vs_exact"] = z, _value(ok[c])
+        parts.append(part)
+    if not parts:
+        return pd.DataFrame(columns=[*keep, "z_mm", "iou_vs_exact"])
+    out = pd.concat(parts, ignore_index=True)
+    return out[np.isfinite(out["iou_vs_exact"].to_numpy(float))]
+
+
+def _slice_figure(plt, ok: pd.DataFrame, ident: str):
+    """Slice IoU (against its exact-cone slice) vs height, or None without slices."""
+    t = slice_table(ok)
+    if not len(t):
+        return None
+    by = [k for k in ("object", "n", "noise") if k in t.columns and t[k].nunique() > 1] or \
+        [k for k in ("object",) if k in t.columns]
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    series, by = _series(t, "z_mm", "iou_vs_exact", by)
+    _draw(ax, series, "slice height z [mm]", "IoU vs the exact-cone slice [–]", by, logx=False)
+    _title(ax, "each slice against its own exact-cone reference (mean ± std over the other keys)", ident)
+    fig.tight_layout()
+    return fig
+
+
 def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[str]]:
     """({name: matplotlib Figure}, [why a plot was left out]) of the plots the sweep's swept keys allow;
     ``name``: the sweep's, for the titles."""
@@ -371,6 +406,9 @@ def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[
             _draw(ax, series, _K2_LABEL, "J-regret [–] (true J: chosen − optimum)", by, logx)
             _title(ax, "J-regret vs k2 (mean ± std over the other keys)", ident)
             figs[plot] = fig
+    slice_fig = _slice_figure(plt, ok, ident)
+    if slice_fig is not None:  # only a sweep with views at several heights has slices: not worth a line otherwise
+        figs["slice_iou_vs_height"] = slice_fig
     sim = ok[ok["execute.simulated"].fillna(False).astype(bool)] if "execute.simulated" in ok.columns else ok.iloc[:0]
     if not k2_varies:
         skipped.append("success_vs_k2: k2 takes one value")

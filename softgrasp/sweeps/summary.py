@@ -150,6 +150,13 @@ def _flatten_result(res: dict) -> dict:
             _leaves(sec, res[sec], row)
         if sec == "grasp" and isinstance(res.get(sec), dict) and isinstance(res[sec].get("contact_kinds"), list):
             row["grasp.contact_kinds"] = "-".join(str(k) for k in res[sec]["contact_kinds"])
+    for sl in res.get("slices") or []:  # views at several heights: each slice's outcome, by its height
+        if isinstance(sl, dict) and isinstance(sl.get("z_mm"), (int, float)):
+            pre = f"slices.z{float(sl['z_mm']):g}"
+            row[f"{pre}.status"] = sl.get("status")
+            for key in ("iou", "iou_vs_exact", "hausdorff_mm_vs_exact"):
+                row[f"{pre}.{key}"] = (sl.get("metrics") or {}).get(key)
+            row[f"{pre}.J"] = (sl.get("grasp") or {}).get("J")
     views = res.get("views")
     if isinstance(views, list):
         st = Counter(v.get("status") for v in views if isinstance(v, dict))

@@ -57,10 +57,11 @@ _PLOT_W, _PLOT_H = 360.0, 180.0  # the static 2-D plots' box (x: degrees)
 
 
 def _blueprint(frame: tuple[float, float, float, float] | None = None, plots: list[str] | None = None,
-               sim: bool = False) -> rrb.Blueprint:
+               sim: bool = False, slices: bool = False) -> rrb.Blueprint:
     """The run's layout.  ``frame`` (x, y, z, half-extent, world mm): the grasp plane's panel looks
     straight down on that square (with a margin); None leaves the viewer's own framing.  ``plots``:
-    the PNG plots' names for the second tab; ``sim``: a MuJoCo execution to show."""
+    the PNG plots' names for the second tab; ``sim``: a MuJoCo execution to show; ``slices``: views at
+    several heights, whose stack gets a 3-D tab of its own (hidden in the plane's panel)."""
     hidden = rrb.EntityBehavior(visible=False)
     eye = None
     if frame is not None:
@@ -71,7 +72,8 @@ def _blueprint(frame: tuple[float, float, float, float] | None = None, plots: li
                                 eye_up=[0.0, 1.0, 0.0])
     plane = rrb.Spatial3DView(name="grasp plane, from above (world mm)", origin="/world",
                               contents=["+ /world/**", "- /world/sim/**"], eye_controls=eye,
-                              overrides={"/world/cones": hidden, "/world/cameras": hidden},
+                              overrides={"/world/cones": hidden, "/world/cameras": hidden,
+                                         **({"/world/slices": hidden} if slices else {})},
                               line_grid=rrb.LineGrid3D(visible=False))
     right: rrb.Container | rrb.View = plane
     if sim:
@@ -94,6 +96,10 @@ def _blueprint(frame: tuple[float, float, float, float] | None = None, plots: li
         name="run",
     )
     extra: list[rrb.Container | rrb.View] = []
+    if slices:
+        extra.append(rrb.Spatial3DView(name="slices: hulls at their heights, the stack between them (world mm)",
+                                       origin="/world", contents=["/world/slices/**", "/world/grasp/**",
+                                                                  "/world/cameras"]))
     if plots:
         extra.append(rrb.Grid(*[rrb.Spatial2DView(name=n, origin=f"/plots/{n}") for n in plots], name="plots"))
     extra.append(rrb.TextLogView(name="log", origin="/log"))
@@ -152,6 +158,7 @@ class RunRecorder:
         self._z = 0.0
         self._plots: list[str] = []
         self._sim = False
+        self._slices = False  # views at several heights (slices) were logged
         self._summary: dict[str, str] = {}  # the outcome, by topic, for the "result" panel
         if self.enabled:
             self.stream = rr.RecordingStream("softgrasp", recording_id=recording_id)
@@ -227,7 +234,10 @@ class RunRecorder:
 
         self._z = float(z)
         if len(cameras):
-            self._log("world/cameras", rr.Points3D(np.column_stack([cameras, np.full(len(cameras), z)]),
+            cameras = np.asarray(cameras, float)
+            if cameras.shape[1] == 2:  # (k, 2): on the plane
+                cameras = np.column_stack([cameras, np.full(len(cameras), z)])
+            self._log("world/cameras", rr.Points3D(cameras,
                                                    colors=[LEGEND["cameras"]], radii=2.0,
                                                    labels=[str(i) for i in range(len(cameras))]), static=True)
         if truth is not None:
@@ -251,6 +261,30 @@ class RunRecorder:
                                                          colors=[LEGEND["fake vertex"]], radii=0.9), static=True)
             self.summary("edges", f"**{len(corners)} real corner{'s' if len(corners) != 1 else ''}**, "
                                   f"{int((~real).sum())} fake vertices of the hull's {len(hv)}")
+
+    def slices(self, hulls: list[tuple[float, np.ndarray]], truths: list[tuple[float, np.ndarray]]) -> None:
+        """Views at several heights: each slice's hull (and true section) at its height,
+        ``world/slices/z<z>/hull|truth``, and the stack as a mesh between the hulls
+        (``world/slices/stack``; the true one, densely sliced, ``world/slices/true_stack``), static.
+        How the stack is interpolated: :func:`softgrasp.stages.slices.loft`."""
+        from softgrasp.stages.slices import loft
+
+        if self.stream is None:
+            return
+        self._slices = True
+
+        def ring(p, z):
+            p = np.asarray(p, float)
+            return [np.column_stack([np.vstack([p, p[:1]]), np.full(len(p) + 1, z)])]
+
+        for z, v in hulls:
+            self._log(f"world/slices/z{z:g}/hull", rr.LineStrips3D(ring(v, z), colors=[LEGEND["hull"]], radii=0.3),
+                      static=True)
+        for name, polys, rgba in (("stack", hulls, (230, 60, 60, 90)), ("true_stack", truths, (60, 200, 90, 60))):
+            if len(polys) >= 2:
+                verts, tris = loft(polys)
+                self._log(f"world/slices/{name}", rr.Mesh3D(vertex_positions=verts, triangle_indices=tris,
+                                                            albedo_factor=rgba), static=True)
 
     def grasp(self, z: float, contacts: np.ndarray, centroid: np.ndarray, tips: np.ndarray | None,
               tip_radius: float | None, label: str) -> None:
@@ -418,7 +452,7 @@ class RunRecorder:
                     order = sorted(self._summary, key=lambda t: _SUMMARY_ORDER.index(t) if t in _SUMMARY_ORDER else 99)
                     self._log("summary", rr.TextDocument("\n\n".join(self._summary[t] for t in order),
                                                          media_type=rr.MediaType.MARKDOWN), static=True)
-                _send_blueprint(self.stream, _blueprint(frame, self._plots, self._sim))
+                _send_blueprint(self.stream, _blueprint(frame, self._plots, self._sim, self._slices))
             finally:
                 self.stream.flush()
             self.stream.disconnect()
@@ -452,11 +486,12 @@ def _register_stage_types() -> None:
                  status=status)
         if v.status == "used" and v.cone is not None:
             reach = 1.2 * float(ctx.capture.path.radius_mm) if ctx.capture is not None else 240.0
-            rec.cone(v.index, v.cone.apex, v.cone.dir_s, v.cone.dir_e, float(ctx.z_mm), reach)
+            z = float((v.planned or v.pose).z_mm)  # the view's own height (several heights: its slice's)
+            rec.cone(v.index, v.cone.apex, v.cone.dir_s, v.cone.dir_e, z, reach)
 
     @log_result.register(Silhouettes)
     def _(s: Silhouettes, rec: RunRecorder, ctx) -> None:
-        cams = np.array([v.pose.as_tuple()[:2] for v in s.used]).reshape(-1, 2)
+        cams = np.array([v.pose.as_tuple()[:3] for v in s.used]).reshape(-1, 3)  # each at its own height
         rec.plane(float(ctx.z_mm), cams)
 
     @log_result.register(Edges)
