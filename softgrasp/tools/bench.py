@@ -539,6 +539,35 @@ class _Bench:
                 out["cli"] = cli
         return out
 
+    def slices_cost(self) -> None:
+        """Views at several heights (issue 15): a frustum at 1 height and at 3, n views each, recording off,
+        execute=dryrun, in the same process.  Per view, the view stages (capture, segment, scan, cones);
+        per slice, the run stages (hull, checks, edge filter, grasp score, metrics).  Ratios near 1: a
+        slice costs what its views cost, with no set-up per height beyond the camera's rays (cached)."""
+        from softgrasp.pipeline import run_pipeline
+
+        n = 12 if self.quick else 24
+        view_keys = ("capture", "segment", "scan_circle", "cones")
+        slice_keys = ("hull", "checks", "edge_filter", "grasp_score", "metrics")
+        per: dict = {}
+        with tempfile.TemporaryDirectory(prefix="softgrasp-bench-slices-") as d:
+            for heights in ("[60]", "[30,60,90]"):
+                k = heights.count(",") + 1
+                cfg = _compose(["object=frustum", f"capture.heights_mm={heights}", f"n={n}", "execute=dryrun",
+                                "recording.enabled=false", "recording.plots=false"])
+                run_pipeline(cfg, Path(d) / "warm", progress=False)  # the camera's rays, once per process
+                view_ms, slice_ms = [], []
+                for r in range(1 if self.quick else self.R_slow):
+                    t = run_pipeline(cfg, Path(d) / f"h{k}_{r}", progress=False)["timings_ms"]
+                    view_ms.append(sum(t.get(s, 0.0) for s in view_keys) / (n * k))
+                    slice_ms.append(sum(t.get(s, 0.0) for s in slice_keys) / k)
+                per[k] = (float(np.median(view_ms)), float(np.median(slice_ms)))
+        (v1, s1), (v3, s3) = per[1], per[3]
+        self.compare("slices: per view, 1 height vs 3", n, "640x480", f"3 heights ({3 * n} views)", v3,
+                     f"1 height ({n} views)", v1, "capture + segment + scan + cones, ms a view", "frustum, noise=none")
+        self.compare("slices: per slice, 1 height vs 3", n, "640x480", "each of 3 slices", s3, "the one slice", s1,
+                     "hull + checks + edge filter + grasp score + metrics, ms a slice", "frustum, noise=none")
+
     # ------------------------------------------------------------ profiles
     def profile_perception(self, n: int = 36) -> list[dict]:
         """cProfile of one pass of the run's view stages (segment, scan, cones) over n views at 640×480."""
@@ -733,6 +762,8 @@ def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = T
         b.run_size(w, h)
     if not quick:
         b.mujoco_render()
+    log("bench: slices (views at several heights)")
+    b.slices_cost()
     log("bench: whole runs")
     run = b.run_runs()
     targets = _targets(b, run)
