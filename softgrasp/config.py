@@ -39,6 +39,7 @@ class ObjectConfig:
     axes_mm: Optional[List[float]] = None  # ellipse semi-axes (a along local x, b along y)
     top_scale: Optional[float] = None  # frustum: the top's size over the base's (0 a point, 1 a prism)
     profile_mm: Optional[List[Any]] = None  # bottle: [[z, r], ...] mm, radius linear in z between knots
+    file: Optional[str] = None  # mesh: a convex OBJ file (mm, z up), a path or a shipped name (softgrasp/meshes)
     height_mm: float = 138.0
     pose: PoseConfig = field(default_factory=PoseConfig)
     color_bgr: List[int] = field(default_factory=lambda: [40, 40, 200])

@@ -29,7 +29,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from softgrasp.errors import ConfigError
-from softgrasp.solids import SOLID_KINDS, bottle_solid, check_profile, frustum_solid, inscribed_sides
+from softgrasp.solids import SOLID_KINDS, bottle_solid, check_profile, frustum_solid, inscribed_sides, mesh_solid
 
 __all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "convex_dent_mm", "polygon_corners",
            "turn_deg", "PAPER_OBJECTS", "CONVEX_TOL_MM", "SECTION_TOL_MM", "CONTACT_TOL_MM",
@@ -337,13 +337,16 @@ def build_object(cfg) -> SceneObject:
     else:
         raise ConfigError("object.kind", f"unknown kind {kind!r} (polygon, circle, ellipse, half_disk, "
                                          f"{', '.join(SOLID_KINDS)})")
+    if solid is not None:  # a mesh's height is its own; a frustum's or a bottle's is the config's
+        height = float(solid.height_mm)
     color = tuple(int(c) for c in cfg.get("color_bgr", (40, 40, 200)))
     if len(color) != 3 or not all(0 <= c <= 255 for c in color):
         raise ConfigError("object.color_bgr", f"need [B, G, R] in 0..255, got {list(color)}")
     # what a renderer other than the project's own needs (capture=mujoco); the ray caster paints color_bgr
     size_key = {"polygon": "object.vertices_mm", "circle": "object.radius_mm", "ellipse": "object.axes_mm",
                 "half_disk": "object.radius_mm", "cone": "object.radius_mm", "bottle": "object.profile_mm",
-                "frustum": "object.vertices_mm" if cfg.get("vertices_mm") is not None else "object.radius_mm"}
+                "frustum": "object.vertices_mm" if cfg.get("vertices_mm") is not None else "object.radius_mm",
+                "mesh": "object.file"}
     meta = {"size_key": size_key[kind]}  # the key that sets its size
     texture = cfg.get("texture")
     if texture is not None:
@@ -356,6 +359,24 @@ def build_object(cfg) -> SceneObject:
     meta["specular"] = specular
     return SceneObject(name=str(cfg.name), polygon=poly, corners=corners, pieces=tuple(pieces),
                        height_mm=height, color_bgr=color, meta=meta, solid=solid)
+
+
+def _mesh(cfg, t: np.ndarray, place) -> tuple:
+    """``object=mesh``: the OBJ file's vertices (mm, the object's frame, z up) turned by the pose's yaw,
+    moved to its (x, y) and set down on the table (lowest point at z = 0); ``object.height_mm`` is the
+    mesh's own height then (build_object takes it from the solid)."""
+    from shapely.geometry import MultiPoint
+
+    from softgrasp.io.mesh import read_obj, resolve_mesh
+
+    if not cfg.get("file"):
+        raise ConfigError("object.file", "object=mesh needs a mesh file: object.file=<path.obj> (mm)")
+    V, T = read_obj(resolve_mesh(str(cfg.file)))
+    V = np.column_stack([place(V[:, :2]), V[:, 2] - V[:, 2].min()])
+    solid = mesh_solid(V, T, t)
+    foot = MultiPoint([tuple(p) for p in V[:, :2]]).convex_hull
+    poly = _ccw(np.asarray(foot.exterior.coords)[:-1])
+    return poly, polygon_corners(poly), (), solid
 
 
 def _positive(cfg, key: str) -> float:
@@ -374,6 +395,8 @@ def _solid(cfg, kind: str, height: float, t: np.ndarray, place) -> tuple:
     (:mod:`softgrasp.solids`); the footprint is what the object covers seen from above."""
     th = np.linspace(0.0, 2 * np.pi, _CURVE_SEGMENTS, endpoint=False)
     ring = np.stack([np.cos(th), np.sin(th)], axis=1)
+    if kind == "mesh":
+        return _mesh(cfg, t, place)
     if kind == "bottle":
         profile = check_profile(cfg.get("profile_mm") or [], height)
         solid = bottle_solid(profile, t, SECTION_TOL_MM, _CURVE_SEGMENTS)

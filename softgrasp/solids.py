@@ -34,9 +34,9 @@ import numpy as np
 from softgrasp.errors import ConfigError
 
 __all__ = ["ConvexSolid", "Solid", "frustum_solid", "bottle_solid", "SOLID_KINDS", "inscribed_sides",
-           "ListedSections", "listed_sections"]
+           "ListedSections", "listed_sections", "mesh_solid"]
 
-SOLID_KINDS = ("frustum", "cone", "bottle")
+SOLID_KINDS = ("frustum", "cone", "bottle", "mesh")
 
 
 @dataclass(frozen=True)
@@ -219,3 +219,52 @@ def listed_sections(height_mm: float, sections) -> ListedSections:
         out_p.append(p if ccw else p[::-1].copy())
         out_c.append(c if (c is None or ccw) else c[::-1].copy())
     return ListedSections(float(height_mm), tuple(z for z, _, _ in rows), tuple(out_p), tuple(out_c))
+
+
+def _mesh_volume(V: np.ndarray, T: np.ndarray) -> float:
+    """The signed volume of a closed triangle mesh (mm³; positive when its faces turn outward)."""
+    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "object.file") -> Solid:
+    """A convex triangle mesh (vertices (V, 3) world mm, standing on the table; triangles (T, 3)) as one
+    convex polyhedron: its convex hull's facets are the renderer's half-spaces and its section at z is
+    where the hull's edges cross the plane z, exactly.  A mesh that is not convex is refused: the
+    renderer intersects convex pieces, and a hull would be another object."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(V)
+    except (QhullError, ValueError) as e:
+        raise ConfigError(key, f"the mesh has no volume (flat or degenerate: {str(e).splitlines()[0]})") from None
+    vol = abs(_mesh_volume(V, T))
+    if not vol > 0:
+        raise ConfigError(key, "the mesh encloses no volume (is it closed?)")
+    excess = hull.volume / vol - 1.0
+    if abs(excess) > 1e-6:
+        what = "not convex, or not closed" if excess > 0 else "not closed (faces missing or doubled)"
+        raise ConfigError(key, f"the mesh is {what}: its convex hull holds {100 * excess:+.2f} % of its volume "
+                               "more; softgrasp renders convex meshes only (split it into convex parts)")
+    A, b = hull.equations[:, :3], -hull.equations[:, 3]  # n·x + d <= 0 inside, n unit
+    z0, z1 = float(V[:, 2].min()), float(V[:, 2].max())
+    edges = np.unique(np.sort(np.concatenate([hull.simplices[:, [0, 1]], hull.simplices[:, [1, 2]],
+                                              hull.simplices[:, [0, 2]]]), axis=1), axis=0)
+    P, Q = V[edges[:, 0]], V[edges[:, 1]]
+
+    def section(z: float) -> np.ndarray:
+        zp, zq = P[:, 2] - z, Q[:, 2] - z
+        cross = (zp * zq <= 0) & (zp != zq)
+        t = zp[cross] / (zp[cross] - zq[cross])
+        pts = P[cross, :2] + t[:, None] * (Q[cross, :2] - P[cross, :2])
+        flat = (zp == 0) & (zq == 0)  # an edge lying in the plane: both ends
+        pts = np.vstack([pts, P[flat, :2], Q[flat, :2]])
+        try:
+            h2 = ConvexHull(pts)
+        except (QhullError, ValueError):
+            return pts[:0]
+        return pts[h2.vertices]  # counter-clockwise for 2-D input
+
+    r = float(np.hypot(*(V[:, :2] - axis_mm).T).max())
+    return Solid("mesh", z1, section, (ConvexSolid(A, b, z0, z1),), False, r, np.asarray(axis_mm, float))
+

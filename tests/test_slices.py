@@ -224,8 +224,7 @@ def test_a_bottle_is_grasped_on_its_body(bottle_run):
     assert r["grasp"]["z_mm"] == 60.0  # the body (r 32 mm up to 90 mm), reachable (palm: from 60 mm up)
     assert 50.0 < r["grasp"]["mass_centre_z_mm"] < 70.0
     assert not _slice(r, 30.0)["reachable"]  # the palm would hit the top (fingers 120 mm, top 180 mm)
-    assert any("builds prisms only" in n for n in r["notes"])  # planned and checked, not simulated
-    assert r["execute"]["backend"] == "dryrun"
+    assert r["execute"]["backend"] == "mujoco" and r["execute"]["simulated"]  # the true bottle (issue 15.6)
 
 
 @pytest.mark.parametrize("overrides, what", [
@@ -296,3 +295,65 @@ def test_the_sweep_table_and_report_carry_each_slice(tmp_path):
     assert "slice_iou_vs_height" in figs
     ax = figs["slice_iou_vs_height"].axes[0]
     assert {t.get_text() for t in ax.get_legend().get_texts()} == {"cone / 12", "frustum / 12", "frustum / 24"}
+
+
+# ------------------------------------------------------------------ meshes
+def _twisted_hex_section(z: float, pose=(6.0, -4.0, 10.0)) -> Polygon:
+    """The shipped twisted_hex.obj's section at z, written for the test: the convex hull of two parallel
+    hexagons is, at a fraction t of its height, the Minkowski combination (1 − t)·B ⊕ t·T."""
+    from shapely.geometry import MultiPoint
+    a = np.deg2rad(np.arange(6) * 60.0)
+    B = 30 * np.stack([np.cos(a), np.sin(a)], 1)
+    T = 18 * np.stack([np.cos(a + np.pi / 6), np.sin(a + np.pi / 6)], 1)
+    t = z / 100.0
+    pts = ((1 - t) * B[:, None, :] + t * T[None, :, :]).reshape(-1, 2)
+    y = np.deg2rad(pose[2])
+    R = np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]])
+    return MultiPoint([tuple(p) for p in pts @ R.T + pose[:2]]).convex_hull
+
+
+def test_a_convex_meshs_section_is_exact():
+    from softgrasp.objects import build_object
+    obj = build_object(compose_cfg(["object=mesh"]).object)
+    assert obj.height_mm == pytest.approx(100.0)
+    for z in (0.0, 12.5, 50.0, 99.0):
+        got, want = Polygon(obj.slice(z).polygon), _twisted_hex_section(z)
+        assert got.symmetric_difference(want).area < 1e-6 * want.area, z
+
+
+def test_bad_meshes_are_refused_in_one_line(tmp_path):
+    from softgrasp.errors import InputError
+    from softgrasp.objects import build_object
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 x\nf 1 2 3\n")
+    with pytest.raises(InputError, match=r"bad.obj:4: a vertex needs three"):
+        build_object(compose_cfg(["object=mesh", f"object.file={bad}"]).object)
+    bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 9\n")
+    with pytest.raises(InputError, match=r"bad.obj:6: face index 9 names no vertex"):
+        build_object(compose_cfg(["object=mesh", f"object.file={bad}"]).object)
+    # an L-shaped block (two boxes, 12 vertices): not convex
+    L = [(0, 0), (40, 0), (40, 10), (10, 10), (10, 30), (0, 30)]
+    lines = [f"v {x} {y} {z}" for z in (0, 20) for x, y in L]
+    for i in range(1, 5):  # the two caps, as fans of the (star-shaped from vertex 1) L
+        lines += [f"f 1 {i + 2} {i + 1}", f"f 7 {i + 7} {i + 8}"]
+    for i in range(6):
+        j = (i + 1) % 6
+        lines += [f"f {i + 1} {j + 1} {j + 7}", f"f {i + 1} {j + 7} {i + 7}"]
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ConfigError, match=r"object.file.*not convex"):
+        build_object(compose_cfg(["object=mesh", f"object.file={bad}"]).object)
+    with pytest.raises(InputError, match="no such mesh file"):
+        build_object(compose_cfg(["object=mesh", "object.file=nowhere.obj"]).object)
+
+
+@pytest.mark.slow
+def test_every_slice_of_a_mesh_is_within_001_of_its_exact_cone_slice(tmp_path):
+    from softgrasp.pipeline import run_pipeline
+    r = run_pipeline(compose_cfg(["object=mesh", "capture.heights_mm=[20,50,80]", "n=24", "execute=dryrun",
+                                  "segment=background", "capture.backgrounds=true", "recording.enabled=false",
+                                  "recording.plots=false"]), tmp_path, progress=False)
+    assert r["status"] == "ok", r["error"]
+    for s in r["slices"]:
+        truth = np.asarray(_twisted_hex_section(s["z_mm"]).exterior.coords)[:-1]
+        ref = exact_cone_hull(truth, circle_positions(24))
+        assert iou(Polygon(s["hull"]["vertices_mm"]), ref) >= 0.99, s["z_mm"]

@@ -1,0 +1,80 @@
+"""Read a triangle mesh from a Wavefront OBJ file (``object=mesh object.file=...``): vertices in mm.
+
+Only what a shape needs is read: ``v x y z`` and ``f a b c ...`` lines (1-based or negative
+indices, ``a/b/c`` forms; a polygon face is split into a fan of triangles); everything else
+(normals, texture coordinates, groups, materials) is ignored.  A bad line is refused in one line
+naming the file and the line.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from softgrasp.errors import InputError
+
+__all__ = ["read_obj", "resolve_mesh", "MESH_DIR", "MAX_TRIANGLES"]
+
+#: meshes shipped with softgrasp, found by file name (``object.file=twisted_hex.obj``)
+MESH_DIR = Path(__file__).resolve().parent.parent / "meshes"
+#: the most triangles a mesh object may have: each is a half-space the renderer tests per ray (its
+#: convex hull's facets) and a plane the slicer crosses; past this, simplify it first
+MAX_TRIANGLES = 20_000
+
+
+def resolve_mesh(name: str) -> Path:
+    """A mesh file from a path, or from a name among the meshes shipped with softgrasp."""
+    p = Path(str(name)).expanduser()
+    if p.is_file():
+        return p
+    cand = MESH_DIR / str(name)
+    if cand.is_file():
+        return cand
+    shipped = sorted(f.name for f in MESH_DIR.glob("*.obj"))
+    raise InputError(str(name), f"no such mesh file (and none of that name shipped with softgrasp: "
+                                f"{', '.join(shipped) or 'none'})")
+
+
+def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3) float, triangles (T, 3) int) of an OBJ file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as e:
+        raise InputError(str(path), f"cannot read it: {e.strerror or e}") from None
+    verts: list[list[float]] = []
+    tris: list[list[int]] = []
+    for ln, line in enumerate(text.splitlines(), start=1):
+        parts = line.split("#", 1)[0].split()
+        if not parts:
+            continue
+        if parts[0] == "v":
+            try:
+                xyz = [float(t) for t in parts[1:4]]
+            except ValueError:
+                raise InputError(str(path), f"a vertex needs three numbers, got {' '.join(parts[1:4])!r}", ln) from None
+            if len(xyz) != 3 or not np.all(np.isfinite(xyz)):
+                raise InputError(str(path), f"a vertex needs three finite numbers, got {' '.join(parts[1:])!r}", ln)
+            verts.append(xyz)
+        elif parts[0] == "f":
+            idx = []
+            for tok in parts[1:]:
+                try:
+                    k = int(tok.split("/")[0])
+                except ValueError:
+                    raise InputError(str(path), f"a face index must be an integer, got {tok!r}", ln) from None
+                k = k - 1 if k > 0 else len(verts) + k
+                if not 0 <= k < len(verts):
+                    raise InputError(str(path), f"face index {tok} names no vertex defined above it "
+                                                f"({len(verts)} so far)", ln)
+                idx.append(k)
+            if len(idx) < 3:
+                raise InputError(str(path), f"a face needs at least 3 vertices, got {len(idx)}", ln)
+            tris += [[idx[0], idx[i], idx[i + 1]] for i in range(1, len(idx) - 1)]
+            if len(tris) > MAX_TRIANGLES:
+                raise InputError(str(path), f"more than {MAX_TRIANGLES} triangles: simplify the mesh first", ln)
+    if len(verts) < 4 or not tris:
+        raise InputError(str(path), f"need a closed mesh (at least 4 vertices and a face), got {len(verts)} "
+                                    f"vertices and {len(tris)} triangles")
+    return np.asarray(verts, float), np.asarray(tris, int)
