@@ -96,6 +96,25 @@ class WorldConfig:
 
 
 @dataclass
+class StopConfig:
+    """``capture.stop``: when ``capture.policy=nbv`` stops taking views (softgrasp/stages/nbv.py)."""
+
+    j_tol: float = 0.01  # the chosen line's J-regret bound (on the outer and the inner bound) must be below this
+    theta_tol_deg: float = 2.0  # ... and its angle to their optima below this (waived when J is flat within j_tol)
+
+
+@dataclass
+class NbvConfig:
+    """``capture.nbv``: the next-best-view capture's own keys."""
+
+    initial_views: int = 4  # spread evenly over the candidates before the first choice (3 or more)
+
+
+#: what ``capture.policy`` may be
+CAPTURE_POLICIES = ("uniform", "nbv")
+
+
+@dataclass
 class CaptureConfig:
     """Where the views come from; ``_target_`` names the rig class (see softgrasp/hardware)."""
 
@@ -113,6 +132,12 @@ class CaptureConfig:
     timeout_ms: int = 1000
     extra: Dict[str, Any] = field(default_factory=dict)  # a lab backend's own options
     world: WorldConfig = field(default_factory=WorldConfig)  # the simulated scene (walls, ...; render resolution)
+    # uniform: the n planned poses in order (the paper); nbv: a few spread views, then each next one
+    # chosen among the n candidates where it can still move the grasp, until the grasp is settled
+    policy: str = "uniform"
+    max_views: Optional[int] = None  # nbv: at most this many views (null: n, every candidate)
+    stop: StopConfig = field(default_factory=StopConfig)
+    nbv: NbvConfig = field(default_factory=NbvConfig)
 
 
 @dataclass
@@ -271,6 +296,33 @@ def _check_heights(cfg) -> None:
         raise ConfigError("capture.heights_mm", f"the heights must differ (by 0.001 mm at least), got {list(vals)!r}")
     if int(cfg.n) * len(vals) > N_MAX:
         raise ConfigError("capture.heights_mm", f"{len(vals)} heights x n={cfg.n} views is more than {N_MAX} views")
+
+
+def _check_policy(cfg) -> None:
+    """``capture.policy`` and, for nbv, its keys: initial_views <= max_views <= n, tolerances >= 0."""
+    c = cfg.capture
+    policy = str(c.get("policy", "uniform"))
+    if policy not in CAPTURE_POLICIES:
+        raise ConfigError("capture.policy", f"unknown {policy!r} ({', '.join(CAPTURE_POLICIES)})")
+    if policy == "uniform":  # the nbv keys are not read
+        return
+    n = int(cfg.n)
+    k0 = int(c.nbv.initial_views)
+    if not 3 <= k0 <= n:
+        raise ConfigError("capture.nbv.initial_views", f"must lie in [3, n={n}] (a bounded hull needs 3 views), got {k0}")
+    mv = c.get("max_views")
+    if mv is not None:
+        mv = int(mv)
+        if mv < k0:
+            raise ConfigError("capture.max_views", f"must be >= capture.nbv.initial_views ({k0}), got {mv}")
+        if mv > n:
+            raise ConfigError("capture.max_views", f"must be <= n={n} (the candidate poses are the n of the circle), "
+                                                   f"got {mv}")
+    _finite(cfg, "capture.stop.j_tol", 0.0)
+    _in_range(cfg, "capture.stop.theta_tol_deg", 0.0, 90.0, "an angle between closing lines is at most 90°")
+    if c.get("heights_mm") and len(c.heights_mm) > 1:
+        raise ConfigError("capture.policy", "nbv chooses views at one height; with several capture.heights_mm use "
+                                            "policy=uniform (not built: a view's worth across slices)")
 
 
 # ------------------------------------------------------------------ limits
@@ -443,6 +495,7 @@ def validate(cfg) -> None:
         _finite(cfg, f"capture.path.{key}")
     _finite(cfg, "capture.grasp_plane_z_mm")
     _check_heights(cfg)
+    _check_policy(cfg)
     h = cfg.object.get("height_mm")
     if h is not None:
         _in_range(cfg, "object.height_mm", 0.0, OBJECT_HEIGHT_MAX_MM, "the hand descends from over the top to the "

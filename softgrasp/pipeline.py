@@ -9,6 +9,7 @@ its type.  Whatever happens, result.json says how the run ended and run.rrd keep
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -16,11 +17,11 @@ import numpy as np
 
 from softgrasp.camera.model import build_camera
 from softgrasp.config import validate
-from softgrasp.errors import SoftgraspError, StageError
+from softgrasp.errors import ConfigError, SoftgraspError, StageError
 from softgrasp.results import RunResult
 from softgrasp.stages.base import RunContext, View
 from softgrasp.stages.build import build_pipeline
-from softgrasp.stages.capture import Views
+from softgrasp.stages.capture import Capture, ViewCapture, Views, capture_one
 from softgrasp.stages import slices as slicing
 from softgrasp.stages.cones import Silhouettes
 from softgrasp.sweeps import signals
@@ -54,15 +55,26 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                 with res.timed("setup"):
                     ctx.camera = build_camera(cfg)
                     stages = build_pipeline(cfg, ctx)
-                x = None
-                for i, step in enumerate(stages):
+                x, i = None, 0
+                while i < len(stages):
+                    step = stages[i]
+                    if isinstance(step, Capture) and step.policy == "nbv":  # capture and view stages, view by view
+                        block = stages[i + 1] if i + 1 < len(stages) and isinstance(stages[i + 1], list) else []
+                        i += 2 if block else 1
+                        x = _nbv(step, block, stages[i:], ctx, res, rec)
+                        if slicing.needs_slices(x, ctx):  # a single height of a non-prism: its one slice
+                            x = _sliced(stages[i:], x, ctx, res, rec)
+                            break
+                        continue
                     if not isinstance(step, list):
                         x = _once(step, x, ctx, res, rec)
+                        i += 1
                         continue
                     x = _per_view(step, x, ctx, res, rec)
                     if slicing.needs_slices(x, ctx):  # views at several heights: the rest once per slice
                         x = _sliced(stages[i + 1:], x, ctx, res, rec)
                         break
+                    i += 1
                 if cfg.recording.plots:
                     with res.timed("plots"):
                         for name, png in plots.plot_run(run_dir / "plots", x, ctx).items():
@@ -96,10 +108,12 @@ def _once(stage, x, ctx: RunContext, res: RunResult, rec: RunRecorder):
     return _file(x if y is None else y, ctx, res, rec)
 
 
-def _per_view(stages: list, views: Views, ctx: RunContext, res: RunResult, rec: RunRecorder) -> Silhouettes:
-    """View stages, once per captured view, in order (build_pipeline puts them right after the capture)."""
+def _per_view(stages: list, views: Views, ctx: RunContext, res: RunResult, rec: RunRecorder,
+              done: bool = False) -> Silhouettes:
+    """View stages, once per captured view, in order (build_pipeline puts them right after the capture);
+    ``done``: they have run already (capture.policy=nbv runs them as each view comes)."""
     for v in views.views:
-        if v.status == "captured":
+        if v.status == "captured" and not done:
             _one_view(stages, v, res)
         with res.timed("recording"):
             log_result(v, rec, ctx)
@@ -171,6 +185,138 @@ def _sliced(rest: list, sil: Silhouettes, ctx: RunContext, res: RunResult, rec: 
          "theta_deg": (g.choice.theta_deg if g is not None else None), "reachable": not s.unreachable}
         for s in slices])
     return x
+
+
+def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunResult,
+         rec: RunRecorder) -> Silhouettes:
+    """``capture.policy=nbv``: a few spread views, then each next one chosen among the candidates (the
+    rig's ``planned_poses(n)``) where it can still move the grasp, until the grasp is settled or at
+    ``capture.max_views`` (the rule: softgrasp/stages/nbv.py).  Each view goes through the view stages as
+    it comes; the run stages up to the grasp score run on the views so far to decide (their results are
+    not filed: the run's own stages run after this, on the views taken, as in a uniform run).
+    result.json ``nbv`` lists the views in the order taken, each one's score and the bound after it."""
+    import time
+
+    from softgrasp.stages import nbv
+
+    c = cap.cfg
+    j_tol, th_tol, k0 = float(c.stop.j_tol), float(c.stop.theta_tol_deg), int(c.nbv.initial_views)
+    at = next((k for k, st in enumerate(rest) if getattr(st, "name", "") == "grasp_score"), None)
+    if at is None:
+        raise ConfigError("capture.policy", "nbv stops when the grasp is settled: it needs a grasp score (grasp) "
+                                            "in pipeline.stages")
+    decide = [st for st in rest[:at + 1] if st is not ctx.hand]
+    edge_stage = next((st for st in decide if getattr(st, "name", "") == "edge_filter"), None)
+    min_turn = float(getattr(edge_stage, "min_turn_deg", 10.0))
+    corner_mm = float(next((getattr(st, "corner_tol_mm") for st in rest if hasattr(st, "corner_tol_mm")), 1.0))
+    rig = cap.build_rig(ctx)
+    if not getattr(rig, "chooses_poses", False):
+        raise ConfigError("capture.policy", f"nbv takes the views in an order it chooses: {type(rig).__name__} cannot "
+                                            "(capture=sim, mujoco and replay can; use capture.policy=uniform)")
+    caps: list[ViewCapture] = []
+    views: list[View] = []
+    order, scores, steps, choose_ms = [], [], [], []
+    with rig:
+        try:
+            cands = rig.planned_poses(cap.n)
+            N = len(cands)
+            max_views = min(N, int(c.max_views) if c.get("max_views") is not None else N)
+            ctx.truth, ctx.z_mm, ctx.camera = rig.truth, float(rig.grasp_plane_z_mm), rig.camera_model
+            apex = np.array([[p.x_mm, p.y_mm] for p in cands], float).reshape(-1, 2)
+            left = list(range(N))
+
+            def take(i: int, score) -> None:
+                with res.timed("capture"):
+                    cp = capture_one(rig, i, cands[i], cap.retries)
+                v = cap.view_of(cp, rig)
+                caps.append(cp)
+                views.append(v)
+                if v.status == "captured":
+                    _one_view(view_stages, v, res)
+                left.remove(i)
+                order.append(i)
+                scores.append(score)
+
+            for i in nbv.spread_indices(N, min(k0, N, max_views)):
+                take(i, None)
+            while True:
+                with res.timed("nbv"):
+                    grasp, why_not = _decide(decide, views, ctx)
+                    if grasp is not None:
+                        edges = grasp.edges
+                        H = np.asarray(edges.hull.vertices, float)
+                        tol = float(edges.line_tol_mm) if edges.line_tol_mm else 0.3
+                        inner = nbv.inner_bound(H, edges.hull.lines, tol, sure=edges.real_points)
+                        bound = nbv.decision_bound(grasp.choice, H, edges.is_real, inner, grasp.criterion, corner_mm,
+                                                   j_tol)
+                        settled, why = nbv.stop_test(bound, j_tol, th_tol)
+                    else:
+                        inner, bound, settled, why = np.zeros((0, 2)), None, False, f"no grasp yet ({why_not})"
+                    steps.append({"views": len(order), **_bound_row(bound), "why": why})
+                    if settled:
+                        reason = why
+                        break
+                    if len(order) >= max_views:
+                        reason = f"max_views {max_views} reached, not settled: {why}"
+                        break
+                    if not left:
+                        reason = f"every candidate taken, not settled: {why}"
+                        break
+                    t0 = time.perf_counter()
+                    cand = np.asarray(left)
+                    if grasp is not None:
+                        sc = nbv.score_candidates(apex[cand], H, inner, grasp.choice.contacts,
+                                                  nbv.undecided_vertices(H, edges.evidence, min_turn))
+                    else:
+                        sc = np.zeros(len(cand))
+                    pick = int(np.argmax(sc + 1e-6 * _bearing_gap(apex, cand, order)))
+                    choose_ms.append(1e3 * (time.perf_counter() - t0))
+                take(int(cand[pick]), float(sc[pick]))
+        except BaseException as e:
+            e.partial_result = cap._views(caps, rig, views=views, n_asked=len(views))
+            raise
+    cap.into_context(rig, caps, ctx)
+    ctx.note(f"capture.policy=nbv: {len(order)} of {N} candidate views taken; {reason}")
+    res.data["nbv"] = {"order": order, "scores": scores, "bound": steps, "stop_reason": reason,
+                       "views_taken": len(order), "candidates": N, "max_views": max_views,
+                       "j_tol": j_tol, "theta_tol_deg": th_tol,
+                       "choose_ms_median": float(np.median(choose_ms)) if choose_ms else None}
+    got = _file(cap._views(caps, rig, views=views, n_asked=len(views)), ctx, res, rec)
+    return _per_view(view_stages, got, ctx, res, rec, done=True)
+
+
+def _decide(stages: list, views: list[View], ctx: RunContext):
+    """(the Grasp, None) of the run stages up to the grasp score on ``views``, or (None, why) when they
+    fail; in a copy of the context (their notes are not the run's)."""
+    from softgrasp.stages.base import upstream
+    from softgrasp.stages.grasp_score import Grasp
+
+    x = Silhouettes(views=views, cones=[v.cone for v in views if v.status == "used"], n_captured=len(views))
+    tmp = dataclasses.replace(ctx, notes=[])
+    try:
+        for st in stages:
+            y = st(x, tmp)
+            x = x if y is None else y
+    except SoftgraspError as e:
+        return None, str(e).split(";")[0]
+    g = upstream(x, Grasp)
+    return (g, None) if g is not None else (None, "no grasp")
+
+
+def _bound_row(bound: dict | None) -> dict:
+    """A decision bound as result.json keeps it (null where infinite)."""
+    keys = ("J_bound", "theta_bound_deg", "J_spread", "inner_area_fraction")
+    if bound is None:
+        return {k: None for k in keys}
+    return {k: (float(bound[k]) if np.isfinite(bound[k]) else None) for k in keys} | {"flat": bool(bound["flat"])}
+
+
+def _bearing_gap(apex: np.ndarray, cand: np.ndarray, taken: list[int]) -> np.ndarray:
+    """Each candidate's bearing distance (rad) to the nearest view taken, about the candidates' centre."""
+    c = apex.mean(axis=0)
+    ang = np.arctan2(apex[:, 1] - c[1], apex[:, 0] - c[0])
+    d = np.abs((ang[cand][:, None] - ang[np.asarray(taken)][None, :] + np.pi) % (2 * np.pi) - np.pi)
+    return d.min(axis=1)
 
 
 def _true_stack(ctx: RunContext, truth) -> list[tuple[float, np.ndarray]]:

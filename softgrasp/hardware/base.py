@@ -296,6 +296,9 @@ class CaptureRig(abc.ABC):
     dataset_name: str | None = None
     #: the rig renders the object that ``object=`` describes (a simulation): it is built for it
     needs_scene_object: bool = False
+    #: ``capture(view, pose)`` takes any of ``planned_poses(n)`` in any order, each once
+    #: (``capture.policy=nbv`` chooses the order and stops early); a simulation and a replay do
+    chooses_poses: bool = False
 
     def __enter__(self) -> "CaptureRig":
         self.connect()

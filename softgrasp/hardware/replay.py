@@ -131,6 +131,8 @@ class ReplayRig(CaptureRig):
         obj, noise, seed: unused (the images already hold the scene and its noise).
     """
 
+    chooses_poses = True  # any recorded view, in any order
+
     def __init__(self, capture_cfg, camera: CameraModel | None = None, obj=None, noise=None, seed: int = 0):
         name = capture_cfg.get("dataset")
         if not name:

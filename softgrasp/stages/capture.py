@@ -17,7 +17,7 @@ from softgrasp.errors import DeviceError
 from softgrasp.hardware.base import CaptureRig, Frame, Pose
 from softgrasp.stages.base import RunContext, RunStage, View
 
-__all__ = ["Views", "Capture", "ViewCapture", "check_frame", "capture_views"]
+__all__ = ["Views", "Capture", "ViewCapture", "check_frame", "capture_views", "capture_one"]
 
 log = logging.getLogger(__name__)
 
@@ -45,30 +45,34 @@ def check_frame(image, width: int, height: int) -> str | None:
     return None
 
 
+def capture_one(rig: CaptureRig, i: int, pose: Pose, retries: int) -> ViewCapture:
+    """View ``i`` from ``pose``: a bad frame or a camera fault retried ``retries`` times, then skipped.
+    Any other error (an arm or hand fault, Ctrl-C) is raised."""
+    cam = rig.camera_model
+    err = None
+    for attempt in range(1, retries + 2):
+        try:
+            frame = rig.capture(i, pose)
+            err = check_frame(frame.image, cam.width, cam.height)
+        except DeviceError as e:
+            frame, err = None, str(e)
+        if err is None:
+            return ViewCapture(i, pose, frame, "captured", attempts=attempt)
+        log.warning("view %d attempt %d: %s", i, attempt, err)
+    return ViewCapture(i, pose, None, "skipped", error=err, attempts=retries + 1)
+
+
 def capture_views(rig: CaptureRig, n: int, retries: int, progress: bool = True) -> list[ViewCapture]:
     """Capture n views from ``rig`` (already connected); bad frames retried, then skipped.
 
     Any other error stops the capture and carries the views taken so far as its
     ``partial_captures`` attribute.
     """
-    cam = rig.camera_model
     out: list[ViewCapture] = []
     poses = rig.planned_poses(n)
     try:
         for i, pose in enumerate(tqdm(poses, desc="capture", unit="view", disable=not progress, leave=False)):
-            err = None
-            for attempt in range(1, retries + 2):
-                try:
-                    frame = rig.capture(i, pose)
-                    err = check_frame(frame.image, cam.width, cam.height)
-                except DeviceError as e:
-                    frame, err = None, str(e)
-                if err is None:
-                    out.append(ViewCapture(i, pose, frame, "captured", attempts=attempt))
-                    break
-                log.warning("view %d attempt %d: %s", i, attempt, err)
-            else:
-                out.append(ViewCapture(i, pose, None, "skipped", error=err, attempts=retries + 1))
+            out.append(capture_one(rig, i, pose, retries))
     except BaseException as e:
         # An arm or hand fault (or Ctrl-C) ends the capture: the views taken so far go with
         # the exception, so that the run's record still lists them.
@@ -111,6 +115,11 @@ class Capture(RunStage):
         return self.rig_factory(capture_cfg=self.cfg, camera=ctx.camera, obj=ctx.scene_object, noise=self.noise,
                                 seed=int(ctx.seed))
 
+    @property
+    def policy(self) -> str:
+        """``capture.policy``: uniform (the n planned poses in order) or nbv (softgrasp.pipeline._nbv)."""
+        return str(self.cfg.get("policy", "uniform")) if hasattr(self.cfg, "get") else "uniform"
+
     def __call__(self, _: Any, ctx: RunContext) -> Views:
         rig = self.build_rig(ctx)
         with rig:
@@ -119,22 +128,31 @@ class Capture(RunStage):
             except BaseException as e:
                 e.partial_result = self._views(getattr(e, "partial_captures", []), rig)
                 raise
-        ctx.truth, ctx.z_mm, ctx.camera = rig.truth, float(rig.grasp_plane_z_mm), rig.camera_model
-        for note in getattr(rig, "notes", None) or ():  # what the rig says about its scene (a thin object)
-            ctx.note(str(note))
-        true = [rig.true_pose(c.view, c.planned) for c in caps]
-        ctx.true_poses = ({c.view: p for c, p in zip(caps, true)} if all(p is not None for p in true) else None)
+        self.into_context(rig, caps, ctx)
         heights = len(getattr(rig, "heights_mm", None) or (0,))  # n views at each height (capture.heights_mm)
         if len(caps) != self.n * heights:
             ctx.note(f"n={self.n} asked{f' at each of {heights} heights' if heights > 1 else ''}, {len(caps)} "
                      "views available from the capture backend")
         return self._views(caps, rig)
 
-    def _views(self, caps: list[ViewCapture], rig: CaptureRig) -> Views:
-        views = [View(index=c.view, image=None if c.frame is None else c.frame.image,
-                      pose=(c.frame.pose if c.frame else c.planned), camera=rig.camera_model,
-                      background=None if c.frame is None else c.frame.background, planned=c.planned,
-                      status=c.status, error=c.error) for c in caps]
+    def into_context(self, rig: CaptureRig, caps: list[ViewCapture], ctx: RunContext) -> None:
+        """What the rig knows, into the run's context: truth, grasp plane, camera model, its notes, true poses."""
+        ctx.truth, ctx.z_mm, ctx.camera = rig.truth, float(rig.grasp_plane_z_mm), rig.camera_model
+        for note in getattr(rig, "notes", None) or ():  # what the rig says about its scene (a thin object)
+            ctx.note(str(note))
+        true = [rig.true_pose(c.view, c.planned) for c in caps]
+        ctx.true_poses = ({c.view: p for c, p in zip(caps, true)} if all(p is not None for p in true) else None)
+
+    def view_of(self, c: ViewCapture, rig: CaptureRig) -> View:
+        """A captured view as the view stages see it."""
+        return View(index=c.view, image=None if c.frame is None else c.frame.image,
+                    pose=(c.frame.pose if c.frame else c.planned), camera=rig.camera_model,
+                    background=None if c.frame is None else c.frame.background, planned=c.planned,
+                    status=c.status, error=c.error)
+
+    def _views(self, caps: list[ViewCapture], rig: CaptureRig, views: list[View] | None = None,
+               n_asked: int | None = None) -> Views:
+        views = [self.view_of(c, rig) for c in caps] if views is None else views
         ids = {c.view: int(rig.dataset_view_id(c.view)) for c in caps}
-        return Views(views=views, n_asked=self.n, dataset=rig.dataset_name,
+        return Views(views=views, n_asked=self.n if n_asked is None else n_asked, dataset=rig.dataset_name,
                      dataset_views={v: i for v, i in ids.items() if i != v} or None)
