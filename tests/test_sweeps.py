@@ -98,7 +98,7 @@ def test_basic_sweep_table_has_a_row_per_run_and_the_runs_values(basic):
     leaves |= {f"execute.{k}" for k, v in res["execute"].items() if not isinstance(v, (list, dict))}
     head = {"job", "job_num", "object", "noise", "seed", "k2", "n", "execute", "recording.images", "status",
             "error_type", "error", "k1", "pipeline", "scan", "segment", "execute.friction", "grasp.contact_kinds",
-            "views.used", "views.skipped", "run_id", "softgrasp_version",
+            "views.used", "views.skipped", "views.taken", "run_id", "softgrasp_version",
             "worker.host", "worker.pid", "worker.job_id", "worker.start_unix_s", "worker.end_unix_s"}
     plan = {c for c in df.columns if c.startswith(("execute.plan.", "execute.contact_model."))}
     assert leaves <= set(df.columns)

@@ -21,7 +21,8 @@ Columns (see docs/sweeps.md):
     metrics.*, grasp.*, hull.*,  the scalar leaves of result.json under those keys, dotted
     edges.*, execute.*,          (``grasp.contact_kinds`` joined: ``edge-edge``, ``edge-vertex``,
     timings_ms.*                 ``vertex-edge``, ``vertex-vertex``: c1's kind first)
-    views.used, views.skipped    how many views were used / skipped
+    views.used, views.skipped    how many views were used / skipped; views.taken how many were taken
+    nbv.*                        capture.policy=nbv: views_taken, stop_reason, choose_ms_median, ...
     run_id, softgrasp_version    from result.json
     worker.*                     host, pid, job_id, start/end time of the job's process
                                  (worker.json, written by the callback)
@@ -61,7 +62,7 @@ INTERRUPTED = "interrupted"  # result.json's status of a run cut by Ctrl-C or SI
 AXIAL_COLUMNS = ("grasp.theta_deg", "grasp.theta_paper_deg", "metrics.theta_true_optimum_deg")
 #: what a run's grasp did (:func:`grasp_outcome`)
 HELD, SLIPPED, COLLIDED, NOT_EXECUTED = "held", "slipped", "collided", "not executed"
-_SECTIONS = ("metrics", "grasp", "hull", "edges", "execute", "timings_ms")
+_SECTIONS = ("metrics", "grasp", "hull", "edges", "execute", "timings_ms", "nbv")
 _IDENTITY = (("object", ("object", "name")), ("n", ("n",)), ("k1", ("k1",)), ("k2", ("k2",)),
              ("seed", ("seed",)), ("noise", ("noise", "name")), ("pipeline", ("pipeline", "name")),
              ("execute.friction", ("execute", "friction")))
@@ -161,6 +162,7 @@ def _flatten_result(res: dict) -> dict:
     if isinstance(views, list):
         st = Counter(v.get("status") for v in views if isinstance(v, dict))
         row["views.used"], row["views.skipped"] = st.get("used", 0), len(views) - st.get("used", 0)
+        row["views.taken"] = len(views)  # capture.policy=nbv stops early: the views it took
     row["run_id"], row["softgrasp_version"] = res.get("run_id"), res.get("softgrasp_version")
     return row
 

@@ -52,7 +52,7 @@ POSE = ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "obje
         "noise=none"]
 IOU_TARGET = 0.99
 CELL_LADDER_MM = (2.0, 1.4, 1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.125, 0.09, 0.0625)
-TARGETS = {"perception_per_view_ms": 0.5, "plan_ms": 10.0, "voxel_ratio": 100.0, "run_s": 3.0}
+TARGETS = {"perception_per_view_ms": 0.5, "plan_ms": 10.0, "voxel_ratio": 100.0, "run_s": 3.0, "nbv_choose_ms": 50.0}
 
 
 # ------------------------------------------------------------------ helpers
@@ -317,6 +317,7 @@ class _Bench:
         sil = _silhouettes(views)
         self.saved[(n, size)] = sil
         hull, edges, grasp, hull_ms = self.planning(sil, n, size)
+        self.next_best_view(edges, grasp, poses, n, size)
         self.log(f"bench: {size} n={n}: carving baselines")
         self.carving(cam, views, hull, hull_ms, n, size)
         self.log(f"bench: {size} n={n}: execute and logging")
@@ -388,6 +389,31 @@ class _Bench:
                  _tot(hull_c, ef_c, gs_c))
         self._grasp_loop(edges, grasp, gs_s, n, size)
         return hull, edges, grasp, hull_s
+
+    def next_best_view(self, edges, grasp, poses, n: int, size: str) -> None:
+        """capture.policy=nbv's two costs between arm moves, on this run's hull with its n poses as the
+        candidates: choosing the next view (the inner bound, then every candidate's score) and the
+        decision bound (the chosen grasp on the outer, inner and between shapes: the stop test)."""
+        from softgrasp.stages import nbv
+
+        H = np.asarray(edges.hull.vertices, float)
+        tol = float(edges.line_tol_mm or 0.3)
+        apex = np.array([[p.x_mm, p.y_mm] for p in poses], float)
+        g = grasp.choice
+
+        def choose():
+            inner = nbv.inner_bound(H, edges.hull.lines, tol, sure=edges.real_points)
+            sc = nbv.score_candidates(apex, H, inner, g.contacts, nbv.undecided_vertices(H, edges.evidence))
+            return inner, int(np.argmax(sc))
+
+        ch_s, (inner, _), ch_c = _repeat(choose, 3 * self.R)
+        self.add("nbv: choose a view (inner bound + score every candidate)", n, size, ch_s, False, ch_c)
+        b_s, _, b_c = _repeat(lambda: nbv.decision_bound(g, H, edges.is_real, inner, grasp.criterion, 1.0, 0.01),
+                              self.R)
+        self.add("nbv: decision bound (stop test)", n, size, b_s, False, b_c)
+        self.compare("nbv: choose a view vs the 50 ms between arm moves", n, size, "choose a view",
+                     float(np.median(ch_s)), "target", TARGETS["nbv_choose_ms"], f"{n} candidates",
+                     f"decision bound {float(np.median(b_s)):.1f} ms")
 
     def _grasp_loop(self, edges, grasp, gs_s: list[float], n: int, size: str) -> None:
         """The grasp criterion one angle at a time in plain Python, on the same hull, checked equal."""
@@ -653,6 +679,9 @@ def _targets(b: _Bench, run: dict) -> list[dict]:
     p = _pick(b.stages, "stage", "plan (hull+edge filter+grasp score)", n, img)
     target("plan_ms", p["median_ms"] if p else None, TARGETS["plan_ms"], "<", "hull + edge filter + grasp score, ms",
            cpu=p.get("cpu_ms") if p else None)
+    p = _pick(b.stages, "stage", "nbv: choose a view (inner bound + score every candidate)", n, img)
+    target("nbv_choose_ms", p["median_ms"] if p else None, TARGETS["nbv_choose_ms"], "<",
+           f"capture.policy=nbv: choosing the next view among {n} candidates, ms", cpu=p.get("cpu_ms") if p else None)
     v = _pick(b.baselines, "comparison", "hull: polygon vs 3-D voxel carving", n, img)
     target("voxel_ratio", v["ratio"] if v else None, TARGETS["voxel_ratio"], ">=",
            "3-D voxel carving time / polygon intersection time, same cell")

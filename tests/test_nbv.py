@@ -1,0 +1,163 @@
+"""capture.policy=nbv (issue 16): the bounds, the score and the stop rule on known answers; the config keys."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softgrasp.config import validate
+from softgrasp.errors import ConfigError
+from softgrasp.pipeline import run_pipeline
+from softgrasp.stages import nbv
+
+from .conftest import compose_cfg
+
+FAST = ["execute=dryrun", "recording.enabled=false", "recording.plots=false"]
+SQUARE = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+SIDES = np.array([[0, 0, 1, 0], [10, 0, 0, 1], [10, 10, -1, 0], [0, 10, 0, -1]], float)
+
+
+def _run(tmp_path, *over):
+    return run_pipeline(compose_cfg(["capture.policy=nbv", *FAST, *over]), tmp_path, progress=False)
+
+
+# ------------------------------------------------------------------ the pure functions
+def test_inner_bound_of_a_square_seen_only_face_on_is_empty_and_pivots_make_it_the_square():
+    # four lines along the sides: each touches somewhere on its side, so the object may be a point's
+    # neighbourhood of the centre (one touch point per side, opposite corners): no inner bound
+    assert len(nbv.inner_bound(SQUARE, SIDES, 0.01)) == 0
+    # lines through the corners from other directions pin the corners: the square itself (within tol)
+    diag = np.array([[0, 0, 1, -1], [10, 0, 1, 1], [10, 10, -1, 1], [0, 10, 1, 1]], float)
+    inner = nbv.inner_bound(SQUARE, np.vstack([SIDES, diag]), 0.01)
+    assert nbv.polygon_area(inner) == pytest.approx(100.0, rel=0.01)
+    # or the real corners given as sure points
+    assert nbv.polygon_area(nbv.inner_bound(SQUARE, SIDES, 0.01, sure=SQUARE)) == pytest.approx(100.0)
+
+
+def test_inner_bound_of_a_circle_lies_inside_it_and_a_triangle_hull_has_none():
+    a = np.arange(24) * 2 * np.pi / 24
+    lines = np.hstack([10 * np.stack([np.cos(a), np.sin(a)], 1), np.stack([-np.sin(a), np.cos(a)], 1)])
+    hull = 10 / np.cos(np.pi / 24) * np.stack([np.cos(a + np.pi / 24), np.sin(a + np.pi / 24)], 1)
+    inner = nbv.inner_bound(hull, lines, 0.01)
+    assert len(inner) >= 12 and np.hypot(*inner.T).max() <= 10.0 + 1e-9  # sound: inside the true circle
+    assert nbv.polygon_area(inner) > 0.9 * np.pi * 100
+    tri = np.array([[0, 0], [10, 0], [0, 10]], float)
+    tl = np.array([[0, 0, 1, 0], [10, 0, -1, 1], [0, 10, 0, -1]], float)
+    assert len(nbv.inner_bound(tri, tl, 0.01)) == 0  # a sliver along any edge fits
+
+
+def test_score_is_how_far_the_deepest_cut_reaches_past_the_contacts():
+    hull = np.array([[-20, -10], [20, -10], [30, 10], [-30, 10]], float)
+    inner = np.array([[-10, -5], [10, -5], [10, 5], [-10, 5]], float)
+    contacts = np.array([[30, 10], [-20, -10]], float)  # two hull corners not yet pinned
+    far = 200 * np.array([[np.cos(t), np.sin(t)] for t in np.deg2rad(np.arange(0, 360, 45))])
+    s = nbv.score_candidates(far, hull, inner, contacts, np.zeros((0, 2)))
+    assert s.shape == (8,) and np.all(s >= 0) and s.max() > 0
+    # the known object (inner = hull): no view can cut anything
+    assert np.allclose(nbv.score_candidates(far, hull, hull, contacts, np.zeros((0, 2))), 0.0, atol=1e-9)
+    # the depth by hand: from (200, 0) the upper tangent to the inner box touches (10, 5); the contact
+    # (30, 10) lies beyond it by its distance to that line (plus the hull's deepest vertex, x 0.1)
+    u = np.array([10.0, 5.0]) - far[0]
+    u /= np.hypot(*u)
+    depth = abs((30 - 200) * u[1] - (10 - 0) * u[0])
+    assert s[0] >= depth - 1e-9
+
+
+def test_stop_rule():
+    inf = {"J_bound": float("inf"), "theta_bound_deg": float("inf"), "flat": False}
+    assert nbv.stop_test(inf, 0.01, 2.0) == (False, "no inner bound yet")
+    ok, why = nbv.stop_test({"J_bound": 0.004, "theta_bound_deg": 1.0, "flat": False}, 0.01, 2.0)
+    assert ok and why.startswith("settled: J bound")
+    assert not nbv.stop_test({"J_bound": 0.004, "theta_bound_deg": 30.0, "flat": False}, 0.01, 2.0)[0]
+    ok, why = nbv.stop_test({"J_bound": 0.004, "theta_bound_deg": 30.0, "flat": True}, 0.01, 2.0)
+    assert ok and "J alone" in why
+    assert not nbv.stop_test({"J_bound": 0.02, "theta_bound_deg": 0.0, "flat": True}, 0.01, 2.0)[0]
+
+
+# ------------------------------------------------------------------ the config keys
+@pytest.mark.parametrize("over, key", [
+    (["capture.policy=best"], "capture.policy"),
+    (["capture.policy=nbv", "capture.max_views=3"], "capture.max_views"),
+    (["capture.policy=nbv", "capture.max_views=40"], "capture.max_views"),
+    (["capture.policy=nbv", "capture.nbv.initial_views=2"], "capture.nbv.initial_views"),
+    (["capture.policy=nbv", "capture.stop.j_tol=-1"], "capture.stop.j_tol"),
+    (["capture.policy=nbv", "capture.stop.theta_tol_deg=100"], "capture.stop.theta_tol_deg"),
+    (["capture.policy=nbv", "capture.heights_mm=[30,60]", "object=frustum"], "capture.policy"),
+])
+def test_bad_nbv_keys_are_refused_in_one_line_naming_the_key(over, key):
+    with pytest.raises(ConfigError) as e:
+        validate(compose_cfg(over))
+    msg = str(e.value)
+    assert e.value.key == key and f"{key}':" in msg and "\n" not in msg
+
+
+def test_uniform_ignores_the_nbv_keys():
+    validate(compose_cfg(["n=3"]))  # initial_views (4) > n is no matter for uniform
+
+
+# ------------------------------------------------------------------ known answers, end to end
+#: what noise allows above the stated bound: noise=none still has the scan's sub-pixel error (bearings to
+#: ~0.02°, line tolerance 0.01-0.3 mm), which moves J on the truth by ~1e-3; noise=paper by ~5e-3
+SLACK_NONE, SLACK_PAPER = 0.001, 0.005
+
+
+def _honest(res, slack: float) -> None:
+    nb = res["nbv"]
+    last = nb["bound"][-1]
+    if nb["stop_reason"].startswith("settled"):
+        assert res["metrics"]["J_regret"] <= last["J_bound"] + slack, nb["stop_reason"]
+
+
+def test_square_settles_in_few_views_with_the_uniform_grasp(tmp_path):
+    res = _run(tmp_path, "object=polygon", "object.vertices_mm=[[-25,-25],[25,-25],[25,25],[-25,25]]",
+               "object.pose.yaw_deg=10")
+    nb = res["nbv"]
+    assert res["status"] == "ok" and nb["stop_reason"].startswith("settled")
+    assert len(res["views"]) == nb["views_taken"] == len(nb["order"]) <= 12
+    assert [v["view"] for v in res["views"]] == nb["order"]  # in the order taken
+    assert nb["scores"][:4] == [None] * 4 and all(s is not None for s in nb["scores"][4:])
+    assert res["metrics"]["J_regret"] < 0.01 and res["grasp"]["contact_kinds"] == ["edge", "edge"]
+    _honest(res, SLACK_NONE)
+
+
+def test_fig10_triangle_settles_on_the_vertex_face_grasp(tmp_path):
+    res = _run(tmp_path, "object=tri_prism")
+    nb = res["nbv"]
+    assert nb["stop_reason"].startswith("settled") and nb["views_taken"] <= 12
+    assert sorted(res["grasp"]["contact_kinds"]) == ["edge", "vertex"]
+    assert res["metrics"]["J_regret"] < 0.01 and res["metrics"]["grasp_theta_error_deg"] < 2.0
+    _honest(res, SLACK_NONE)
+
+
+@pytest.mark.slow
+def test_circle_never_settles_a_corner_and_stops_on_J_alone(tmp_path):
+    res = _run(tmp_path, "object=circle_column", "capture.stop.j_tol=0.05")
+    nb = res["nbv"]
+    assert "J alone" in nb["stop_reason"] and nb["views_taken"] < 36
+    assert res["edges"]["n_real"] == 0
+    _honest(res, SLACK_NONE)
+
+
+@pytest.mark.slow
+def test_noisy_triangle_stops_honestly(tmp_path):
+    res = _run(tmp_path, "object=tri_prism", "noise=paper", "seed=2")
+    _honest(res, SLACK_PAPER)
+
+
+def test_replay_chooses_among_the_recorded_views(tmp_path):
+    res = _run(tmp_path, "capture=replay", "capture.dataset=tri_prism_paper", "capture.max_views=6")
+    nb = res["nbv"]
+    assert res["status"] == "ok" and nb["candidates"] == 8 and nb["views_taken"] <= 6
+    assert len(set(nb["order"])) == len(nb["order"])  # each recorded view once
+    assert nb["stop_reason"]
+
+
+def test_a_rig_that_cannot_choose_is_refused(tmp_path):
+    from softgrasp.hardware.sim.rig import SimRig
+
+    SimRig.chooses_poses = False
+    try:
+        with pytest.raises(ConfigError, match="capture.policy"):
+            _run(tmp_path, "object=tri_prism")
+    finally:
+        SimRig.chooses_poses = True
