@@ -2,7 +2,8 @@
 
 The scene is built with MuJoCo's model-building API (:class:`mujoco.MjSpec`), never
 from an XML template: a table, the object as the true prism (its cross-section
-extruded into a mesh, its mass from a density) and a hand of two fingers with round
+extruded into a mesh, its mass from a density; an object that is not a prism as its
+convex pieces, ``solids_mm``) and a hand of two fingers with round
 soft tips carried by an actuated wrist. The hand then runs the paper's sequence: above
 the centroid → open wider than d → descend to the grasp plane with the closing
 direction along the planned line → close with a force limit → lift → hold, and the
@@ -526,8 +527,8 @@ def grip_kp(cfg: MujocoHandConfig) -> float:
                m_tendon * (_OMEGA_DT_MAX / cfg.timestep_s) ** 2)
 
 
-def _build(poly: Polygon, height_mm: float, plan: _Plan, cfg: MujocoHandConfig
-           ) -> mujoco.MjSpec:
+def _build(poly: Polygon, height_mm: float, plan: _Plan, cfg: MujocoHandConfig,
+           solids_mm: list[np.ndarray] | None = None) -> mujoco.MjSpec:
     spec = mujoco.MjSpec()
     spec.modelname = "softgrasp_execute"
     opt = spec.option
@@ -549,8 +550,11 @@ def _build(poly: Polygon, height_mm: float, plan: _Plan, cfg: MujocoHandConfig
     # --- the table and the true prism, body frame at the section centroid on the table: the
     # same builder as the MuJoCo camera's world (softgrasp/hardware/mujoco/world.py)
     world.add_table(spec, cfg.table_friction)
-    world.add_object(spec, convex_pieces(_ring(poly), CONTACT_TOL_MM), height_mm, plan.centroid, density=cfg.density_kg_m3,
-                     friction=cfg.table_friction)
+    if solids_mm is None:
+        world.add_object(spec, convex_pieces(_ring(poly), CONTACT_TOL_MM), height_mm, plan.centroid,
+                         density=cfg.density_kg_m3, friction=cfg.table_friction)
+    else:  # not a prism: its true convex pieces, the body frame at the grasp slice's centroid on the table
+        world.add_solid_object(spec, solids_mm, plan.centroid, density=cfg.density_kg_m3, friction=cfg.table_friction)
 
     # --- hand: wrist with x, y, z slides and a yaw hinge, each with a position servo.
     wrist = wb.add_body(name="wrist", gravcomp=1.0)
@@ -655,7 +659,8 @@ def _check_stable(model: mujoco.MjModel, data: mujoco.MjData, t: float, messages
 def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: np.ndarray,
                    grasp_plane_z_mm: float, cfg: MujocoHandConfig,
                    record_trace: bool = False,
-                   contact_normals_out: np.ndarray | None = None) -> GraspExecution:
+                   contact_normals_out: np.ndarray | None = None,
+                   solids_mm: list[np.ndarray] | None = None) -> GraspExecution:
     """Execute a planned two-finger grasp in MuJoCo and judge whether it lifts and holds.
 
     Args:
@@ -673,6 +678,13 @@ def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: 
         contact_normals_out: optional (2, 2) outward unit normals at the contacts from the
             planner (the visual hull's); by default they come from ``cross_section_mm``
             (the face normal, or at a vertex the closing-line direction).
+        solids_mm: optional: an object that is not a prism (a frustum, a bottle), as the
+            (V_k, 3) vertices (world mm) of each of its convex pieces, whose union is the
+            object (:func:`softgrasp.hardware.mujoco.world.convex_vertices` of each
+            ``Solid.solids``). MuJoCo then simulates these pieces; ``cross_section_mm`` is the
+            object's section at the grasp plane (the hand aims at its centroid, its normals
+            are the contacts' default ones, and slip and lift are measured at its centroid in
+            the grasp plane) and ``height_mm`` the object's full height (the hover clears it).
 
     Returns:
         The :class:`GraspExecution`. A failed grasp is a result, not an error.
@@ -686,8 +698,9 @@ def simulate_grasp(cross_section_mm: np.ndarray, height_mm: float, contacts_mm: 
     cfg.validate()
     poly, contacts, normals = _checked_inputs(cross_section_mm, height_mm, contacts_mm, grasp_plane_z_mm,
                                               contact_normals_out)
+    solids = None if solids_mm is None else _checked_solids(solids_mm)
     plan = _plan(poly, contacts, normals, cfg)
-    scene = _Scene.compile(_build(poly, height_mm, plan, cfg))
+    scene = _Scene.compile(_build(poly, height_mm, plan, cfg, solids))
     p_hover, phases, t_end = _phases(plan, cfg, height_mm, grasp_plane_z_mm)
     scene.start_at(p_hover)
     watch = _Watch(scene, plan, grasp_plane_z_mm * _MM)
@@ -718,6 +731,18 @@ def _checked_inputs(cross_section_mm: np.ndarray, height_mm: float, contacts_mm:
             raise StageError("execute", "contact_normals_out must be a finite (2, 2) array of "
                              "non-zero vectors")
     return poly, contacts, normals
+
+
+def _checked_solids(solids_mm) -> list[np.ndarray]:
+    """The convex pieces' vertex sets as (V >= 4, 3) finite arrays; StageError otherwise."""
+    out = [np.asarray(v, dtype=float) for v in solids_mm]
+    if not out:
+        raise StageError("execute", "solids_mm is empty: the object needs at least one convex piece")
+    for k, v in enumerate(out):
+        if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4 or not np.all(np.isfinite(v)):
+            raise StageError("execute", f"solids_mm[{k}] must be a finite (V >= 4, 3) array of vertices in mm, "
+                             f"got shape {v.shape}")
+    return out
 
 
 @dataclass

@@ -2,8 +2,10 @@
 
 One builder for what is in the room, so the scene the camera sees is the scene the hand acts
 in: the table (a plane, its top at z = 0), the object as its true cross-section extruded into
-convex mesh pieces (:func:`add_object`), and, for the camera, the room around them
-(:func:`add_room`: floor, four walls, ceiling, lights with shadows, optional clutter on the
+convex mesh pieces (:func:`add_object`) or, for an object that is not a prism (a frustum, a
+bottle, a mesh: softgrasp/solids.py), its convex polyhedra as they are (:func:`add_solid_object`;
+the execution's only: the camera's world builds prisms), and, for the camera, the room around
+them (:func:`add_room`: floor, four walls, ceiling, lights with shadows, optional clutter on the
 table).  The execution adds its hand (softgrasp/hardware/mujoco/hand.py); the camera adds the
 omnidirectional camera on a visual hand (softgrasp/hardware/mujoco/omni.py).
 
@@ -24,8 +26,8 @@ from typing import Literal, Sequence
 import mujoco
 import numpy as np
 
-__all__ = ["WorldLook", "MM", "OBJECT_GROUP", "new_spec", "add_table", "add_object", "add_room",
-           "prism_mesh", "texture_image"]
+__all__ = ["WorldLook", "MM", "OBJECT_GROUP", "new_spec", "add_table", "add_object", "add_solid_object",
+           "convex_vertices", "add_room", "prism_mesh", "texture_image"]
 
 MM = 1e-3  # metres per millimetre: MuJoCo works in SI
 ROOM_GROUP, HAND_GROUP, OBJECT_GROUP = 0, 1, 2
@@ -150,6 +152,54 @@ def add_object(spec: mujoco.MjSpec, pieces_mm: Sequence[np.ndarray], height_mm: 
         kw = {"material": mat, "rgba": [1, 1, 1, 1]} if mat else {"rgba": rgba}
         body.add_geom(name=f"object{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_mesh{i}",
                       density=density, friction=[friction, 0.005, 0.0001], group=OBJECT_GROUP, **kw)
+    return body
+
+
+def convex_vertices(A: np.ndarray, b: np.ndarray, tol_mm: float = 1e-6) -> np.ndarray:
+    """The vertices (V, 3) of the bounded convex polyhedron {p : A p <= b} (mm), each once.
+
+    The interior point qhull needs is the Chebyshev centre (the centre of the largest ball inside,
+    a linear programme); a vertex where more than three planes meet (a cone's apex) comes out of
+    the intersection once per plane triple and is merged within ``tol_mm``.  ValueError when the
+    polyhedron is empty, flat or unbounded.
+    """
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection
+
+    A, b = np.asarray(A, float), np.asarray(b, float)
+    norm = np.linalg.norm(A, axis=1)
+    # max r  s.t.  a_i·c + r |a_i| <= b_i
+    lp = linprog(np.r_[0.0, 0.0, 0.0, -1.0], A_ub=np.column_stack([A, norm]), b_ub=b,
+                 bounds=[(None, None)] * 3 + [(0.0, None)], method="highs")
+    if lp.status != 0 or lp.x[3] <= 1e-9:
+        raise ValueError(f"the polyhedron has no interior ({lp.message if lp.status else 'inradius 0'})")
+    hs = HalfspaceIntersection(np.column_stack([A, -b]), lp.x[:3])
+    pts = hs.intersections[np.all(np.isfinite(hs.intersections), axis=1)]
+    keep = np.empty((0, 3))
+    for p in pts:  # a few hundred points at most (a bottle's 131-gon piece): pairwise is cheap
+        if not len(keep) or np.min(np.linalg.norm(keep - p, axis=1)) > tol_mm:
+            keep = np.vstack([keep, p])
+    return keep
+
+
+def add_solid_object(spec: mujoco.MjSpec, vertex_sets_mm: Sequence[np.ndarray], origin_mm: np.ndarray, *,
+                     density: float, friction: float, free: bool = True) -> mujoco.MjsBody:
+    """An object that is not a prism: one body at ``origin_mm`` (x, y) on the table, one convex mesh
+    per piece from its 3-D vertices (world mm, e.g. :func:`convex_vertices` of each of
+    ``Solid.solids``).  MuJoCo builds each mesh as the convex hull of its vertices, which is the
+    piece itself; its mass is ``density`` × the pieces' volume, as :func:`add_object`'s.
+    """
+    o = np.array([float(origin_mm[0]), float(origin_mm[1]), 0.0])
+    body = spec.worldbody.add_body(name="object", pos=(o * MM).tolist())
+    if free:
+        body.add_freejoint(name="object_free")
+    for i, v in enumerate(vertex_sets_mm):
+        verts = (np.asarray(v, float) - o) * MM
+        spec.add_mesh(name=f"object_mesh{i}", uservert=verts.ravel().tolist())
+        # as add_object's: the fingertips' priority gives tip–object contacts the tip's μ_f and condim
+        body.add_geom(name=f"object{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_mesh{i}",
+                      density=density, friction=[friction, 0.005, 0.0001], group=OBJECT_GROUP,
+                      rgba=[200 / 255, 40 / 255, 40 / 255, 1.0])
     return body
 
 

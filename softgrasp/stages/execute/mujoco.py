@@ -7,9 +7,10 @@ schema, checked by its ``validate``) plus ``record_trace`` and ``reject_collidin
   (``GraspResult.normals_in``: the contacts lie on the hull the grasp was planned on,
   which is not always the true boundary; at a real vertex the closing-line direction
   clamped into the vertex's normal interval: a soft finger envelops the edge);
-- simulates the true object (``truth.polygon`` extruded to ``truth.height_mm``) and returns an
-  :class:`~softgrasp.stages.execute.Execution` with the trace for the recording and the
-  Ferrari–Canny ε of the planned contacts;
+- simulates the true object (``truth.polygon`` extruded to ``truth.height_mm``; for a slice of
+  an object that is not a prism, ``truth.whole``'s convex polyhedra, ``Solid.solids``, each a
+  convex mesh from its vertices) and returns an :class:`~softgrasp.stages.execute.Execution`
+  with the trace for the recording and the Ferrari–Canny ε of the planned contacts;
 - without a true object (a real rig, a dataset recorded without truth) plans and checks the
   grasp as ``execute=dryrun`` does, and says so in a note.
 
@@ -28,6 +29,7 @@ from shapely.geometry import Polygon
 from softgrasp.errors import ConfigError
 from softgrasp.grasp_quality import ferrari_canny_epsilon, soft_contact_torsion_mm, torque_scale_mm
 from softgrasp.hardware.mujoco.hand import GraspExecution, MujocoHandConfig, simulate_grasp
+from softgrasp.hardware.mujoco.world import convex_vertices
 from softgrasp.stages.base import RunContext, register
 from softgrasp.stages.execute.dryrun import DryRunExecute
 from softgrasp.stages.execute.plan import Execution, ExecuteStage
@@ -81,15 +83,10 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
     def __call__(self, x, ctx: RunContext) -> Execution:
         grasp = self.grasp_of(x)
         truth = ctx.truth
-        not_prism = truth is not None and truth.whole is not None  # a slice of a frustum, a bottle
-        if truth is None or not_prism:
+        if truth is None:
             # a real rig (or a dataset recorded without truth) gives the shape to find, not one
-            # MuJoCo could be handed: plan and check only.  An object that is not a prism (a slice of a
-            # frustum, a bottle) is not built in MuJoCo yet: extruding its slice would be another object
-            ctx.note("execute=mujoco builds prisms only: this object is not one (its slice at the grasp's "
-                     "height extruded would be another object), so the grasp is planned and checked only, as "
-                     "with execute=dryrun" if not_prism else
-                     "execute=mujoco needs the object's true shape, which this capture does not "
+            # MuJoCo could be handed: plan and check only
+            ctx.note("execute=mujoco needs the object's true shape, which this capture does not "
                      "know: the grasp is planned and checked only, as with execute=dryrun")
             dry = DryRunExecute(tip_radius_mm=self.tip_radius_mm, open_margin_mm=self.open_margin_mm,
                                 clearance_mm=self.clearance_mm, lift_mm=self.lift_mm,
@@ -102,8 +99,13 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
         hand = self.hand()
         contacts = np.asarray(g.contacts, float)
         normals_out = -np.asarray(g.normals_in, float)  # the normals the criterion scored
+        # a slice of an object that is not a prism (a frustum, a bottle): MuJoCo gets the whole object, its
+        # convex pieces as they are; truth.polygon is then the section at the grasp's height
+        whole = truth.whole
+        solids = None if whole is None else [convex_vertices(p.A, p.b) for p in whole.solid.solids]
         res = simulate_grasp(np.asarray(truth.polygon, float), float(truth.height_mm), contacts, float(ctx.z_mm),
-                             hand, record_trace=bool(self.record_trace), contact_normals_out=normals_out)
+                             hand, record_trace=bool(self.record_trace), contact_normals_out=normals_out,
+                             solids_mm=solids)
         mu_t = soft_contact_torsion_mm(hand.friction, hand.torsional_patch_radius_mm)
         centroid = np.asarray(g.centroid, float)
         # one torque scale per object: the hull the grasp was planned on, its largest centroid–vertex distance
@@ -132,7 +134,12 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
             contact_normals_out=normals_out.tolist(),
             contact_model=_contact_model(hand),
         )
-        local = np.asarray(truth.polygon, float) - np.asarray(Polygon(truth.polygon).centroid.coords[0])
+        if solids is not None:
+            out["object_model"] = (f"the true {whole.solid.kind}: {len(solids)} convex piece(s), "
+                                   f"{sum(len(v) for v in solids)} vertices, {truth.height_mm:g} mm tall")
+        # the recording draws the object as an outline extruded: a prism's only (a non-prism's pose alone)
+        local = (np.asarray(truth.polygon, float) - np.asarray(Polygon(truth.polygon).centroid.coords[0])
+                 if solids is None else None)
         return Execution(source=grasp, backend="mujoco", plan=plan, outcome=out, tip_radius_mm=hand.tip_radius_mm,
                          trace=_trace_frames(res) if res.trace is not None else None,
                          trace_object_mm=local, trace_height_mm=float(truth.height_mm))
