@@ -12,11 +12,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from softgrasp.camera.model import build_camera
 from softgrasp.config import validate
-from softgrasp.errors import SoftgraspError, StageError
+from softgrasp.errors import StageError
 from softgrasp.results import RunResult
 from softgrasp.stages.base import RunContext, View
 from softgrasp.stages.build import build_pipeline
@@ -111,43 +110,21 @@ def _per_view(stages: list, views: Views, ctx: RunContext, res: RunResult, rec: 
 def _sliced(rest: list, sil: Silhouettes, ctx: RunContext, res: RunResult, rec: RunRecorder):
     """The run stages after the view stages, once per slice (softgrasp/stages/slices.py).
 
-    Up to the grasp score on every slice first (the lean term needs every slice's hull), then the
-    grasp score on each; the hand's reach and the least J choose the slice; the execute stage runs
-    on that one, and the stages after it (metrics) on every slice.  The chosen slice's results fill
-    result.json's top-level sections as a single-height run's would; ``slices[]`` has every one.
+    Every slice is scored (:func:`~softgrasp.stages.slices.score_slices`) and the grasp's slice
+    chosen; the execute stage runs on that one, the stages after it (metrics) on every slice.  The
+    chosen slice's results fill result.json's top-level sections as a single-height run's would;
+    ``slices[]`` has every one.
     """
-    from softgrasp.stages.edge_filter import Edges
     from softgrasp.stages.evaluate import Metrics
-    from softgrasp.stages.grasp_score import Grasp
 
-    zs = slicing.slice_heights(sil)
     hand_at = next((k for k, st in enumerate(rest) if st is ctx.hand), len(rest))
-    score_at = next((k for k, st in enumerate(rest[:hand_at]) if getattr(st, "name", "") == "grasp_score"), hand_at)
-    slices = [slicing.Slice(z, slicing.split(sil, z), slicing.slice_context(ctx, z)) for z in zs]
-    for s in slices:
-        slicing.run_slice(s, rest[:score_at], res.timed)
-    hulls = {s.z_mm: np.asarray(s.last(Edges).hull.vertices) for s in slices
-             if s.error is None and s.last(Edges) is not None}
-    top = slicing.top_of(ctx, zs)
-    for s in slices:
-        if s.error is not None:
-            continue
-        s.ctx.lean = (lambda u, z=s.z_mm: slicing.lean_deg(z, hulls, u)) if s.z_mm in hulls else None
-        slicing.run_slice(s, rest[score_at:hand_at], res.timed)
-        if ctx.hand is not None:
-            ok, why = slicing.reachable(s.z_mm, top, ctx.hand)
-            s.unreachable = "" if ok else why
-    for s in slices:  # what each slice's stages said, with its height
-        ctx.notes.extend(f"slice z {s.z_mm:g} mm: {n}" for n in s.ctx.notes)
-    z_c = slicing.mass_centre_z({z: float(np.abs(_area(h))) for z, h in hulls.items()}, top) if hulls else top / 2
-    best = slicing.choose(slices, Grasp, z_c)
-    kinds = {"edges": Edges, "grasp": Grasp, "metrics": Metrics}
-    if best is None:
-        res.data["slices"] = [slicing.slice_row(s, kinds) for s in slices]
-        raise StageError("grasp_score", slicing.describe_failure(slices))
-    chosen = slices[best]
-    for k, s in enumerate(slices):
-        if k == best:
+    sc = slicing.score_slices(rest[:hand_at], sil, ctx, res.timed)
+    if sc.chosen is None:
+        res.data["slices"] = sc.rows()
+        raise StageError("grasp_score", slicing.describe_failure(sc.slices))
+    chosen = sc.slices[sc.chosen]
+    for s in sc.slices:
+        if s is chosen:
             continue
         if s.error is None:
             slicing.run_slice(s, rest[hand_at + 1:], res.timed)
@@ -162,39 +139,11 @@ def _sliced(rest: list, sil: Silhouettes, ctx: RunContext, res: RunResult, rec: 
     for st in rest[hand_at:]:
         x = _once(st, x, ctx, res, rec)
         chosen.results.append(x)
-    res.data["slices"] = [slicing.slice_row(s, kinds) for s in slices]
+    res.data["slices"] = sc.rows()
+    res.data["grasp"].update(z_mm=chosen.z_mm, mass_centre_z_mm=sc.z_c, per_slice=sc.per_slice())
     with res.timed("recording"):
-        rec.slices(sorted(hulls.items()), _true_stack(ctx, chosen.ctx.truth))
-    res.data["grasp"].update(z_mm=chosen.z_mm, mass_centre_z_mm=z_c, per_slice=[
-        {"z_mm": s.z_mm, "J": (g.choice.J if (g := s.last(Grasp)) is not None else None),
-         "J_height": (slicing.height_term(g, s.z_mm, z_c) if g is not None else None),
-         "theta_deg": (g.choice.theta_deg if g is not None else None), "reachable": not s.unreachable}
-        for s in slices])
+        rec.slices(sorted(sc.hulls.items()), slicing.true_stack(chosen.ctx.truth))
     return x
-
-
-def _true_stack(ctx: RunContext, truth) -> list[tuple[float, np.ndarray]]:
-    """The true object sliced every 5 mm (its convex hull at each), for the recording; [] without a truth."""
-    whole = getattr(truth, "whole", None)
-    if whole is None:
-        return []
-    from shapely.geometry import MultiPoint
-    from shapely.geometry.polygon import orient
-
-    out = []
-    for z in np.linspace(0.0, whole.height_mm, int(whole.height_mm // 5) + 1):
-        try:
-            poly = whole.slice(float(z)).polygon
-        except SoftgraspError:  # a cone's apex
-            continue
-        out.append((float(z), np.asarray(orient(MultiPoint(poly).convex_hull, 1.0).exterior.coords)[:-1]))
-    return out
-
-
-def _area(v: np.ndarray) -> float:
-    """A polygon's signed area (shoelace), mm²."""
-    x, y = v[:, 0], v[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def _file(y, ctx: RunContext, res: RunResult, rec: RunRecorder):

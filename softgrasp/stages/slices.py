@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 
 from softgrasp.errors import SoftgraspError, StageError
-from softgrasp.stages.base import RunContext, upstream
+from softgrasp.stages.base import RunContext
 from softgrasp.stages.cones import Silhouettes
 
 __all__ = ["Slice", "Slices", "view_height", "slice_heights", "needs_slices", "reachable", "support_mm",
-           "lean_deg", "loft", "TABLE_CLEARANCE_MM"]
+           "lean_deg", "loft", "score_slices", "true_stack", "TABLE_CLEARANCE_MM"]
 
 #: a fingertip must pass this far above the table (beyond its radius): a soft tip compresses ~1 mm
 #: under the grip (docs/physics.md) and the table is not perfectly flat
@@ -251,4 +251,93 @@ def loft(polygons: list[tuple[float, np.ndarray]], k: int = 96) -> tuple[np.ndar
         a1, b1 = np.roll(a, -1), np.roll(b, -1)
         tris += [np.stack([a, a1, b1], 1), np.stack([a, b1, b], 1)]
     return verts, (np.vstack(tris) if tris else np.zeros((0, 3), int))
+
+
+@dataclass
+class Scored:
+    """Every slice scored: the hulls by height, the centre of volume's height z_c (mm), the chosen
+    slice's index (None: no slice the hand can reach gives a grasp)."""
+
+    slices: list[Slice]
+    hulls: dict[float, np.ndarray]
+    z_c: float
+    chosen: int | None
+
+    def rows(self) -> list[dict]:
+        """result.json ``slices[]``."""
+        from softgrasp.stages.edge_filter import Edges
+        from softgrasp.stages.evaluate import Metrics
+        from softgrasp.stages.grasp_score import Grasp
+
+        kinds = {"edges": Edges, "grasp": Grasp, "metrics": Metrics}
+        return [slice_row(s, kinds) for s in self.slices]
+
+    def per_slice(self) -> list[dict]:
+        """result.json ``grasp.per_slice[]``: each slice's J, its height term, θ, and whether the hand reaches it."""
+        from softgrasp.stages.grasp_score import Grasp
+
+        out = []
+        for s in self.slices:
+            g = s.last(Grasp)
+            out.append({"z_mm": s.z_mm, "J": None if g is None else g.choice.J,
+                        "J_height": None if g is None else height_term(g, s.z_mm, self.z_c),
+                        "theta_deg": None if g is None else g.choice.theta_deg, "reachable": not s.unreachable})
+        return out
+
+
+def score_slices(stages: list, sil: Silhouettes, ctx: RunContext, timed) -> Scored:
+    """Run ``stages`` (the run stages before the execute stage) on each height's views and choose.
+
+    Up to the grasp score (the stage named ``grasp_score``) on every slice first, since the lean
+    term needs every slice's hull; then the grasp score and what follows it on each; the hand's
+    reach and the least J + :func:`height_term` choose the slice.
+    """
+    from softgrasp.stages.edge_filter import Edges
+    from softgrasp.stages.grasp_score import Grasp
+
+    zs = slice_heights(sil)
+    score_at = next((k for k, st in enumerate(stages) if getattr(st, "name", "") == "grasp_score"), len(stages))
+    slices = [Slice(z, split(sil, z), slice_context(ctx, z)) for z in zs]
+    for s in slices:
+        run_slice(s, stages[:score_at], timed)
+    hulls = {s.z_mm: np.asarray(s.last(Edges).hull.vertices) for s in slices
+             if s.error is None and s.last(Edges) is not None}
+    top = top_of(ctx, zs)
+    for s in slices:
+        if s.error is not None:
+            continue
+        s.ctx.lean = (lambda u, z=s.z_mm: lean_deg(z, hulls, u)) if s.z_mm in hulls else None
+        run_slice(s, stages[score_at:], timed)
+        if ctx.hand is not None:
+            ok, why = reachable(s.z_mm, top, ctx.hand)
+            s.unreachable = "" if ok else why
+    for s in slices:  # what each slice's stages said, with its height
+        ctx.notes.extend(f"slice z {s.z_mm:g} mm: {n}" for n in s.ctx.notes)
+    z_c = mass_centre_z({z: abs(polygon_area(h)) for z, h in hulls.items()}, top) if hulls else top / 2
+    return Scored(slices, hulls, z_c, choose(slices, Grasp, z_c))
+
+
+def polygon_area(v: np.ndarray) -> float:
+    """A polygon's signed area (shoelace; positive counter-clockwise), mm²."""
+    x, y = v[:, 0], v[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def true_stack(truth, step_mm: float = 5.0) -> list[tuple[float, np.ndarray]]:
+    """The true object (a slice's ``whole``) sliced every ``step_mm`` (the convex hull of each section,
+    CCW), for the recording's true stack; [] without one."""
+    from shapely.geometry import MultiPoint
+    from shapely.geometry.polygon import orient
+
+    whole = getattr(truth, "whole", None)
+    if whole is None:
+        return []
+    out = []
+    for z in np.linspace(0.0, whole.height_mm, int(whole.height_mm // step_mm) + 1):
+        try:
+            poly = whole.slice(float(z)).polygon
+        except SoftgraspError:  # no section there (a cone's apex)
+            continue
+        out.append((float(z), np.asarray(orient(MultiPoint(poly).convex_hull, 1.0).exterior.coords)[:-1]))
+    return out
 
