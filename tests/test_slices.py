@@ -228,7 +228,7 @@ def test_a_bottle_is_grasped_on_its_body(bottle_run):
 
 
 @pytest.mark.parametrize("overrides, what", [
-    (["capture=mujoco"], "capture=mujoco renders prisms only"),
+    (["capture=mujoco", "object.texture=wood"], "object.texture"),
 ])
 def test_a_non_prism_is_refused_where_it_is_not_built_yet(overrides, what, tmp_path):
     from softgrasp.pipeline import run_pipeline

@@ -183,23 +183,29 @@ def convex_vertices(A: np.ndarray, b: np.ndarray, tol_mm: float = 1e-6) -> np.nd
 
 
 def add_solid_object(spec: mujoco.MjSpec, vertex_sets_mm: Sequence[np.ndarray], origin_mm: np.ndarray, *,
-                     density: float, friction: float, free: bool = True) -> mujoco.MjsBody:
+                     density: float, friction: float, free: bool = True, color_bgr: Sequence[int] | None = None,
+                     specular: float = 0.3) -> mujoco.MjsBody:
     """An object that is not a prism: one body at ``origin_mm`` (x, y) on the table, one convex mesh
     per piece from its 3-D vertices (world mm, e.g. :func:`convex_vertices` of each of
     ``Solid.solids``).  MuJoCo builds each mesh as the convex hull of its vertices, which is the
     piece itself; its mass is ``density`` × the pieces' volume, as :func:`add_object`'s.
+    With ``color_bgr`` (the camera's world) the pieces get a material of that colour with
+    ``specular`` highlights (no texture: textures are mapped on a prism's faces only).
     """
     o = np.array([float(origin_mm[0]), float(origin_mm[1]), 0.0])
     body = spec.worldbody.add_body(name="object", pos=(o * MM).tolist())
     if free:
         body.add_freejoint(name="object_free")
+    look: dict = {"rgba": [200 / 255, 40 / 255, 40 / 255, 1.0]}
+    if color_bgr is not None:  # the geom's rgba (not the default) overrides the material's colour
+        spec.add_material(name="object", specular=float(specular), shininess=0.6)
+        look = {"material": "object", "rgba": [c / 255.0 for c in reversed(list(color_bgr))] + [1.0]}
     for i, v in enumerate(vertex_sets_mm):
         verts = (np.asarray(v, float) - o) * MM
         spec.add_mesh(name=f"object_mesh{i}", uservert=verts.ravel().tolist())
         # as add_object's: the fingertips' priority gives tip–object contacts the tip's μ_f and condim
         body.add_geom(name=f"object{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_mesh{i}",
-                      density=density, friction=[friction, 0.005, 0.0001], group=OBJECT_GROUP,
-                      rgba=[200 / 255, 40 / 255, 40 / 255, 1.0])
+                      density=density, friction=[friction, 0.005, 0.0001], group=OBJECT_GROUP, **look)
     return body
 
 
