@@ -298,12 +298,7 @@ def build_object(cfg) -> SceneObject:
     th = np.linspace(0.0, 2 * np.pi, _CURVE_SEGMENTS, endpoint=False)
     solid = None  # a prism's
     if kind == "polygon":
-        try:
-            verts = np.asarray([[float(x) for x in v] for v in cfg.vertices_mm], dtype=float)
-        except (TypeError, ValueError):
-            raise ConfigError("object.vertices_mm", f"need a list of [x, y] numbers in mm, got {cfg.vertices_mm}") from None
-        _validate_polygon(verts, "object.vertices_mm")
-        poly = _ccw(place(verts))
+        poly = _ccw(place(_vertices(cfg)))
         corners = polygon_corners(poly)
         pieces = [ConvexPiece(*_halfplanes(p)) for p in convex_pieces(poly)]
     elif kind in ("circle", "ellipse"):
@@ -379,6 +374,16 @@ def _mesh(cfg, t: np.ndarray, place) -> tuple:
     return poly, polygon_corners(poly), (), solid
 
 
+def _vertices(cfg) -> np.ndarray:
+    """``object.vertices_mm`` (K, 2) mm in the shape's local frame, checked: a simple polygon."""
+    try:
+        verts = np.asarray([[float(x) for x in v] for v in cfg.vertices_mm], dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError("object.vertices_mm", f"need a list of [x, y] numbers in mm, got {cfg.vertices_mm}") from None
+    _validate_polygon(verts, "object.vertices_mm")
+    return verts
+
+
 def _positive(cfg, key: str) -> float:
     v = cfg.get(key)
     try:
@@ -423,12 +428,7 @@ def _solid(cfg, kind: str, height: float, t: np.ndarray, place) -> tuple:
         a = np.arange(N) * 2 * np.pi / N
         render = [place(r * np.stack([np.cos(a), np.sin(a)], axis=1))]
     else:
-        try:
-            verts = np.asarray([[float(x) for x in v] for v in cfg.vertices_mm], dtype=float)
-        except (TypeError, ValueError):
-            raise ConfigError("object.vertices_mm", f"need a list of [x, y] numbers in mm, got {cfg.vertices_mm}") from None
-        _validate_polygon(verts, "object.vertices_mm")
-        base = _ccw(place(verts))
+        base = _ccw(place(_vertices(cfg)))
         render = convex_pieces(base)
 
     def section(z: float) -> np.ndarray:

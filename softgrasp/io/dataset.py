@@ -230,21 +230,7 @@ def yaml_key_line(text: str, message_or_key: str) -> int | None:
     m = re.match(r"\s*([A-Za-z_][\w.]*)", message_or_key)
     if not m:
         return None
-    node = _compose(text)
-    if node is None:
-        return None
-    line = None
-    for part in m.group(1).split("."):
-        part = _ALIAS.get(part, part)
-        if not isinstance(node, yaml.MappingNode):
-            break
-        for k, v in node.value:
-            if isinstance(k, yaml.ScalarNode) and k.value == part:
-                line, node = k.start_mark.line + 1, v
-                break
-        else:
-            break
-    return line
+    return _yaml_path_line(text, [_ALIAS.get(part, part) for part in m.group(1).split(".")])
 
 
 def _yaml_path_line(text: str, path: Sequence[str | int]) -> int | None:
