@@ -13,6 +13,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+import numpy as np
 
 from softgrasp.camera.model import build_camera
 from softgrasp.config import validate
