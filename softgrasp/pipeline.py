@@ -190,6 +190,7 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
     caps: list[ViewCapture] = []
     views: list[View] = []
     order, scores, steps, choose_ms = [], [], [], []
+    seen: list[dict] = []  # each decision's geometry, for the recording (RunRecorder.nbv_steps)
     with rig:
         try:
             cands = rig.planned_poses(cap.n)
@@ -227,6 +228,8 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                     else:
                         inner, bound, settled, why = np.zeros((0, 2)), None, False, f"no grasp yet ({why_not})"
                     steps.append({"views": len(order), **_bound_row(bound), "why": why})
+                    seen.append({"views": len(order), "hull": H if grasp is not None else np.zeros((0, 2)), "inner": inner,
+                                 "J_bound": steps[-1]["J_bound"], "why": why})
                     if settled:
                         reason = why
                         break
@@ -245,6 +248,7 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                         sc = np.zeros(len(cand))
                     pick = int(np.argmax(sc + 1e-6 * _bearing_gap(apex, cand, order)))
                     choose_ms.append(1e3 * (time.perf_counter() - t0))
+                    seen[-1].update(candidates=apex[cand], scores=sc, pick=int(cand[pick]))
                 take(int(cand[pick]), float(sc[pick]))
         except BaseException as e:
             e.partial_result = cap._views(caps, rig, views=views, n_asked=len(views))
@@ -255,7 +259,10 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                        "views_taken": len(order), "candidates": N, "max_views": max_views,
                        "j_tol": j_tol, "theta_tol_deg": th_tol,
                        "choose_ms_median": float(np.median(choose_ms)) if choose_ms else None}
+    rec.view_order(order)  # the view timeline in the order taken
     got = _file(cap._views(caps, rig, views=views, n_asked=len(views)), ctx, res, rec)
+    with res.timed("recording"):
+        rec.nbv_steps(float(ctx.z_mm), order, seen, apex)
     return _per_view(view_stages, got, ctx, res, rec, done=True)
 
 

@@ -161,3 +161,75 @@ def test_a_rig_that_cannot_choose_is_refused(tmp_path):
             _run(tmp_path, "object=tri_prism")
     finally:
         SimRig.chooses_poses = True
+
+
+# ------------------------------------------------------------------ what a user sees
+def _view_rows(rrd) -> dict[str, list[tuple[int, dict]]]:
+    """{entity path: [(view timeline step, that row's columns)]} of an .rrd, read with rerun's reader."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list[tuple[int, dict]]] = {}
+    for chunk in RrdReader(str(rrd)).store().stream():
+        cols = chunk.to_record_batch().to_pydict()
+        for k, step in enumerate(cols.get("view") or []):
+            if step is not None:
+                out.setdefault(str(chunk.entity_path), []).append((int(step), {c: v[k] for c, v in cols.items()}))
+    return out
+
+
+def _ring_area(row: dict) -> float:
+    strips = row.get("LineStrips3D:strips") or []
+    return nbv.polygon_area(np.asarray(strips[0])[:-1, :2]) if strips else 0.0
+
+
+def test_the_recording_replays_the_choice_on_the_view_timeline(tmp_path):
+    res = run_pipeline(compose_cfg(["capture.policy=nbv", "object=tri_prism", "execute=dryrun",
+                                    "recording.plots=false"]), tmp_path, progress=False)
+    nb = res["nbv"]
+    order, taken = nb["order"], nb["views_taken"]
+    rows = _view_rows(tmp_path / "run.rrd")
+    # step k of the view timeline is the k-th view taken: its cone is logged there, whatever its pose index
+    for k, i in enumerate(order):
+        assert [s for s, _ in rows[f"/world/cones/{i}"]] == [k], (i, k)
+    # a decision after every view from the first bound on (the first views are taken without one)
+    first = len(nb["bound"]) and nb["bound"][0]["views"]
+    steps = [s for s, _ in rows["/world/nbv/inner"]]
+    assert steps == list(range(first - 1, taken)) == [b["views"] - 1 for b in nb["bound"]]
+    hull = [_ring_area(r) for _, r in sorted(rows["/world/nbv/hull"], key=lambda t: t[0])]
+    inner = [_ring_area(r) for _, r in sorted(rows["/world/nbv/inner"], key=lambda t: t[0])]
+    assert all(b <= a + 1e-6 for a, b in zip(hull, hull[1:]))  # more views only cut the hull
+    assert all(0 <= i <= h + 1e-6 for i, h in zip(inner, hull)) and inner[-1] > 0
+    # the candidates and the next pose at every decision but the last, which is cleared
+    nxt = sorted(rows["/world/nbv/next"], key=lambda t: t[0])
+    for (s, r), pose in zip(nxt[:-1], order[first:]):
+        assert r["Points3D:labels"] == [f"next: pose {pose}"], s
+    assert nxt[-1][0] == taken - 1 and nxt[-1][1].get("Clear:is_recursive") is not None
+    cand = dict(rows["/world/nbv/candidates"])
+    assert len(cand[first - 1]["Points3D:positions"]) == nb["candidates"] - first  # the poses not yet taken
+
+
+def test_the_report_plots_views_taken_against_regret_for_both_policies():
+    import pandas as pd
+
+    from softgrasp.sweeps.report import make_figures, views_table
+    from softgrasp.sweeps.summary import _flatten_result
+
+    rows = []
+    for policy, n, views, regret in (("uniform", 12, 12, 0.17), ("uniform", 36, 36, 0.004),
+                                     ("nbv", 36, 7, 0.006), ("nbv", 36, 9, 0.002)):
+        res = {"status": "ok", "object": "kite", "n": n, "noise": "paper",
+               "views": [{"view": i, "status": "used"} for i in range(views)],
+               "metrics": {"J_regret": regret, "grasp_theta_error_deg": 100 * regret}}
+        if policy == "nbv":
+            res["nbv"] = {"views_taken": views, "stop_reason": "settled"}
+        rows.append(_flatten_result(res))
+    df = pd.DataFrame(rows)
+    t = views_table(df)
+    assert t["policy"].tolist() == ["uniform", "uniform", "nbv", "nbv"]
+    assert t["views"].tolist() == [12, 36, 7, 9] and t["J_regret"].tolist() == [0.17, 0.004, 0.006, 0.002]
+    figs, _ = make_figures(df)
+    ax = figs["views_vs_regret"].axes[0]
+    assert set(ax.get_legend_handles_labels()[1]) == {"uniform: median per n", "nbv: median (2 runs)"}
+    star = [c for c in ax.collections if len(c.get_offsets()) == 1][-1]
+    assert np.allclose(star.get_offsets()[0], [8.0, 0.004])  # nbv's median views and J-regret
+    assert "views_vs_regret" not in make_figures(df[t["policy"] == "uniform"])[0]  # one policy: no plot

@@ -19,6 +19,8 @@ warning line, and each damaged ``.hydra/overrides.yaml`` one more, naming the fi
     slice_iou_vs_height.png  views at several heights (capture.heights_mm): each slice's IoU against
                              its exact-cone slice vs its height, one series per object (and n,
                              noise), mean ± std
+    views_vs_regret.png      capture.policy=uniform,nbv: J-regret and grasp-angle error vs the views
+                             taken, every run a point (uniform's median per n, nbv's median)
 
 Each plot's title names the sweep and what its runs share.  Bad input (no such folder,
 empty, not a sweep, no finished run) is one line on stderr and exit 2.
@@ -47,7 +49,8 @@ HELP = USAGE + """
 Rebuilds the sweep's summary.parquet / summary.csv, prints the mean ± std of the outcomes per
 swept key and what the grasps did (held / slipped / collided: counted apart from failed runs),
 writes iou_hausdorff_vs_n.png, j_regret_vs_k2.png, grasp_theta_vs_k2.png, success_vs_k2.png,
-slice_iou_vs_height.png (those the swept keys allow) and report.rrd into the sweep folder.
+slice_iou_vs_height.png, views_vs_regret.png (those the swept keys allow) and report.rrd into the
+sweep folder.
 
 Exit status: 0 done; 2 bad input (no such folder, not a sweep, no finished run), on stderr."""
 PLOT_NAMES = ("iou_hausdorff_vs_n", "j_regret_vs_k2", "grasp_theta_vs_k2", "success_vs_k2")
@@ -56,7 +59,7 @@ PLOT_NAMES = ("iou_hausdorff_vs_n", "j_regret_vs_k2", "grasp_theta_vs_k2", "succ
 # and 179.99° are one grasp near 0°, not a 90° one), and shown only where the group's runs agree on one
 # grasp (see _THETA_AGREE_DEG); runs that hold different grasps (22.5° and 67.5° are two, not a 45° one)
 # show their spread alone
-_OUTCOMES = (("metrics.iou", "IoU", ".4f"), ("metrics.hausdorff_mm", "Hausdorff mm", ".3g"),
+_OUTCOMES = (("views.taken", "views", ".3g"), ("metrics.iou", "IoU", ".4f"), ("metrics.hausdorff_mm", "Hausdorff mm", ".3g"),
              ("metrics.J_regret", "J-regret", ".3g"), ("grasp.theta_deg", "θ axial °", ".2f"),
              ("metrics.grasp_theta_error_deg", "θ error °", ".3g"),
              ("execute.success", "success", ".2f"),
@@ -98,6 +101,8 @@ def _outcome_columns(ok: pd.DataFrame) -> list[tuple[str, str, str]]:
     cols = [c for c in _OUTCOMES if c[0] in ok.columns and ok[c[0]].notna().any()]
     if "execute.simulated" in ok.columns and not ok["execute.simulated"].fillna(False).astype(bool).any():
         cols = [c for c in cols if c[0] != "execute.success"]  # a dry run's success is only feasibility
+    if "nbv.views_taken" not in ok.columns:  # the uniform circle takes its n: the column would repeat n
+        cols = [c for c in cols if c[0] != "views.taken"]
     return cols
 
 
@@ -360,6 +365,52 @@ def _slice_figure(plt, ok: pd.DataFrame, ident: str):
     return fig
 
 
+def views_table(ok: pd.DataFrame) -> pd.DataFrame:
+    """One row per run: ``policy`` (nbv where the run has ``nbv.views_taken``, else uniform), ``noise``,
+    ``views`` (taken), ``J_regret`` and ``theta_err_deg`` (NaN where the run had no truth)."""
+    nb = ok["nbv.views_taken"] if "nbv.views_taken" in ok.columns else pd.Series(np.nan, index=ok.index)
+    views = ok["views.taken"] if "views.taken" in ok.columns else ok.get("n", pd.Series(np.nan, index=ok.index))
+    col = lambda c: _value(ok[c]) if c in ok.columns else np.full(len(ok), np.nan)  # noqa: E731
+    return pd.DataFrame({"policy": np.where(np.isfinite(_num(nb)), "nbv", "uniform"),
+                         "noise": ok["noise"].astype(str).to_numpy() if "noise" in ok.columns else "",
+                         "views": _num(views), "J_regret": col("metrics.J_regret"),
+                         "theta_err_deg": col("metrics.grasp_theta_error_deg")}, index=ok.index)
+
+
+def _views_figure(plt, ok: pd.DataFrame, ident: str):
+    """J-regret and grasp-angle error vs the views taken, nbv against uniform (every run a point; the
+    uniform runs' median per n joined by a line, nbv's median as a star), or None unless both ran."""
+    t = views_table(ok)
+    t = t[np.isfinite(t["views"]) & np.isfinite(t["J_regret"])]
+    if set(t["policy"]) != {"nbv", "uniform"}:
+        return None
+    noises = sorted(t["noise"].unique())
+    fig, axes = plt.subplots(1, 2, figsize=(11.5, 3.8), squeeze=False)
+    for ax, y, label in zip(axes[0], ("J_regret", "theta_err_deg"),
+                            ("J-regret [–] (true J: chosen − optimum)", "grasp angle error [deg]")):
+        for k, noise in enumerate(noises):
+            for policy, c in (("uniform", "C0"), ("nbv", "C3")):
+                g = t[(t["policy"] == policy) & (t["noise"] == noise) & np.isfinite(t[y])]
+                if not len(g):
+                    continue
+                name = f"{policy}" + (f" / {noise}" if len(noises) > 1 else "")
+                mk = "os^v"[k % 4]
+                ax.scatter(g["views"], g[y], s=12, alpha=0.35, color=c, marker=mk, lw=0)
+                if policy == "uniform":
+                    m = g.groupby("views")[y].median()
+                    ax.plot(m.index, m.to_numpy(), color=c, marker=mk, ls="-" if k == 0 else "--", lw=1.2,
+                            label=f"{name}: median per n")
+                else:
+                    ax.scatter([g["views"].median()], [g[y].median()], s=140, color=c, marker="*", edgecolor="k",
+                               lw=0.6, zorder=5, label=f"{name}: median ({len(g)} runs)")
+        ax.set(xlabel="views taken", ylabel=label)
+        ax.grid(alpha=0.3)
+    _legend(axes[0][1], "policy / noise" if len(noises) > 1 else "policy")
+    _title(fig, "views taken vs grasp error: capture.policy=nbv against uniform (every run a point)", ident)
+    fig.tight_layout()
+    return fig
+
+
 def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[str]]:
     """({name: matplotlib Figure}, [why a plot was left out]) of the plots the sweep's swept keys allow;
     ``name``: the sweep's, for the titles."""
@@ -409,6 +460,9 @@ def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[
     slice_fig = _slice_figure(plt, ok, ident)
     if slice_fig is not None:  # only a sweep with views at several heights has slices: not worth a line otherwise
         figs["slice_iou_vs_height"] = slice_fig
+    views_fig = _views_figure(plt, ok, ident)
+    if views_fig is not None:  # only a sweep over capture.policy has both: not worth a line otherwise
+        figs["views_vs_regret"] = views_fig
     sim = ok[ok["execute.simulated"].fillna(False).astype(bool)] if "execute.simulated" in ok.columns else ok.iloc[:0]
     if not k2_varies:
         skipped.append("success_vs_k2: k2 takes one value")

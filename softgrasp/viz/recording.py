@@ -18,6 +18,8 @@ The grasp plane is a 3-D space in world millimetres, z up (true coordinates):
     world/hull               the visual hull, world/vertices/real|fake
     world/truth              the true cross-section, world/exact_hull the exact-cone hull
     world/grasp/*            chosen contacts, closing line, fingertips
+    world/nbv/*              capture.policy=nbv, on the view timeline (the order taken): the hull,
+                             the inner bound, the candidates' scores and the next pose per decision
 
 The curves h(θ) and J(θ) twice: drawn as static 2-D plots (``plots2d/h``, ``plots2d/J``: x the
 angle in degrees, the value scaled into a 360 × 180 box with its own tick labels), so that they show
@@ -52,6 +54,7 @@ _MAGENTA, _CYAN, _WOOD = (220, 50, 220), (0, 200, 220), (150, 110, 60)
 #: the grasp plane's colours, one per kind of geometry (the legend the panel's labels repeat)
 LEGEND = {"truth": _GREEN, "exact-cone hull": _GREY, "hull": _RED, "real vertex": _ORANGE, "fake vertex": _CYAN,
           "grasp": _MAGENTA, "cameras": _BLUE}
+_NBV_INNER, _NBV_CAND = (250, 230, 60), (120, 120, 255)  # capture.policy=nbv: the inner bound, the candidates
 _SUMMARY_ORDER = ["execute", "grasp", "metrics", "edges"]  # the "result" panel: the outcome first
 _PLOT_W, _PLOT_H = 360.0, 180.0  # the static 2-D plots' box (x: degrees)
 
@@ -160,6 +163,8 @@ class RunRecorder:
         self._sim = False
         self._slices = False  # views at several heights (slices) were logged
         self._summary: dict[str, str] = {}  # the outcome, by topic, for the "result" panel
+        self._view_time: dict[int, int] = {}  # capture.policy=nbv: a view's place in the order taken
+        self._legend_extra: dict[str, tuple[int, int, int]] = {}  # legend entries of this run only
         if self.enabled:
             self.stream = rr.RecordingStream("softgrasp", recording_id=recording_id)
             _save(self.stream, self.path, _blueprint())  # unframed: what an interrupted run keeps
@@ -173,8 +178,14 @@ class RunRecorder:
             self.stream.log(path, obj, static=static)
 
     def set_view(self, i: int) -> None:
+        """The ``view`` timeline at view ``i`` (a run that chose its views: at its place in their order)."""
         if self.stream is not None:
-            self.stream.set_time("view", sequence=int(i))
+            self.stream.set_time("view", sequence=self._view_time.get(int(i), int(i)))
+
+    def view_order(self, order: list[int]) -> None:
+        """capture.policy=nbv: the views were taken in ``order`` (pose indices), and the ``view``
+        timeline follows that order (step k is the k-th view taken), so scrubbing it replays the choice."""
+        self._view_time = {int(i): k for k, i in enumerate(order)}
 
     def text(self, msg: str, level: str = "INFO") -> None:
         self._log("log", rr.TextLog(msg, level=level))
@@ -206,7 +217,44 @@ class RunRecorder:
                                                          labels=[f"θe {np.rad2deg(scan.theta_e):.2f}°"]))
         else:
             self._log("scan_circle/arcs", rr.Clear(recursive=False))
-        self.text(f"view {i}: {status}", "INFO" if status == "used" else "WARN")
+        taken = f" (taken #{self._view_time[i] + 1})" if i in self._view_time else ""
+        self.text(f"view {i}{taken}: {status}", "INFO" if status == "used" else "WARN")
+
+    def nbv_steps(self, z: float, order: list[int], steps: list[dict], candidates_xy: np.ndarray) -> None:
+        """capture.policy=nbv, decision by decision on the ``view`` timeline (at the view that
+        completed it): the hull (``world/nbv/hull``), the inner bound (``world/nbv/inner``), every
+        candidate pose not yet taken sized and labelled by its score (``world/nbv/candidates``), the
+        pose chosen next (``world/nbv/next``) and the bound in the log.  ``steps``: dicts with ``views``
+        (taken so far), ``hull``, ``inner`` ((k, 2) mm), ``J_bound``, ``why`` and, where a view was
+        chosen after it, ``candidates`` (k, 2), ``scores`` (k,) and ``pick`` (a pose index)."""
+        if self.stream is None:
+            return
+        self._legend_extra.update({"inner bound": _NBV_INNER, "nbv candidates": _NBV_CAND})
+
+        def ring(p):
+            p = np.asarray(p, float).reshape(-1, 2)
+            return [np.column_stack([np.vstack([p, p[:1]]), np.full(len(p) + 1, z)])] if len(p) >= 3 else []
+
+        for s in steps:
+            self.stream.set_time("view", sequence=max(int(s["views"]) - 1, 0))
+            self._log("world/nbv/hull", rr.LineStrips3D(ring(s["hull"]), colors=[LEGEND["hull"]], radii=0.3))
+            self._log("world/nbv/inner", rr.LineStrips3D(ring(s["inner"]), colors=[_NBV_INNER], radii=0.3))
+            if "candidates" in s:
+                sc = np.asarray(s["scores"], float)
+                top = max(float(sc.max()), 1e-9) if len(sc) else 1.0
+                xyz = np.column_stack([np.asarray(s["candidates"], float), np.full(len(sc), z)])
+                self._log("world/nbv/candidates", rr.Points3D(xyz, colors=[_NBV_CAND], radii=0.8 + 3.2 * sc / top,
+                                                              labels=[f"{v:.2f}" for v in sc]))
+                p = np.asarray(candidates_xy, float)[int(s["pick"])]
+                self._log("world/nbv/next", rr.Points3D([[*p, z]], colors=[_MAGENTA], radii=4.5,
+                                                        labels=[f"next: pose {int(s['pick'])}"]))
+            else:  # the last decision: nothing chosen after it
+                self._log("world/nbv/candidates", rr.Clear(recursive=False))
+                self._log("world/nbv/next", rr.Clear(recursive=False))
+            jb = s.get("J_bound")
+            nxt = f"; next: pose {int(s['pick'])}" if "pick" in s else ""
+            self.text(f"nbv after {int(s['views'])} views: J bound "
+                      f"{'unbounded' if jb is None else f'{jb:.4f}'}, {s['why']}{nxt}")
 
     def cone(self, i: int, apex: np.ndarray, dir_s: np.ndarray, dir_e: np.ndarray, z: float, reach: float) -> None:
         if self.stream is None:
@@ -435,10 +483,11 @@ class RunRecorder:
         """The grasp plane's legend: a column of coloured dots with their names (``world/legend``),
         beside the framed square (the panel is wider than it is tall, so that strip is in view)."""
         x, y, z, half = frame
-        names = [n for n in LEGEND if n != "cameras"]
+        colours = {n: c for n, c in LEGEND.items() if n != "cameras"} | self._legend_extra
+        names = list(colours)
         step = 2 * half / 12
         pts = [[x + 1.05 * half, y + half - (k + 0.5) * step, z] for k in range(len(names))]
-        self._log("world/legend", rr.Points3D(pts, colors=[LEGEND[n] for n in names], radii=0.12 * step,
+        self._log("world/legend", rr.Points3D(pts, colors=[colours[n] for n in names], radii=0.12 * step,
                                               labels=names, show_labels=True), static=True)
 
     def close(self) -> None:
