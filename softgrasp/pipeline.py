@@ -248,7 +248,7 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                         sc = np.zeros(len(cand))
                     pick = int(np.argmax(sc + 1e-6 * _bearing_gap(apex, cand, order)))
                     choose_ms.append(1e3 * (time.perf_counter() - t0))
-                    seen[-1].update(candidates=apex[cand], scores=sc, pick=int(cand[pick]))
+                    seen[-1].update(candidates=apex[cand], candidate_ids=cand, scores=sc, pick=int(cand[pick]))
                 take(int(cand[pick]), float(sc[pick]))
         except BaseException as e:
             e.partial_result = cap._views(caps, rig, views=views, n_asked=len(views))

@@ -204,6 +204,9 @@ def test_the_recording_replays_the_choice_on_the_view_timeline(tmp_path):
     for (s, r), pose in zip(nxt[:-1], order[first:]):
         assert r["Points3D:labels"] == [f"next: pose {pose}"], s
     assert nxt[-1][0] == taken - 1 and nxt[-1][1].get("Clear:is_recursive") is not None
+    logs = [r["TextLog:text"][0] for s, r in rows["/log"] if s == first - 1 and "nbv after" in r["TextLog:text"][0]]
+    assert len(logs) == 1 and logs[0].startswith(f"nbv after {first} views: J bound ")
+    assert f"next: pose {order[first]} (best scores: pose {order[first]} " in logs[0], logs[0]
     cand = dict(rows["/world/nbv/candidates"])
     assert len(cand[first - 1]["Points3D:positions"]) == nb["candidates"] - first  # the poses not yet taken
 

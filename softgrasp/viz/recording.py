@@ -226,7 +226,8 @@ class RunRecorder:
         candidate pose not yet taken sized and labelled by its score (``world/nbv/candidates``), the
         pose chosen next (``world/nbv/next``) and the bound in the log.  ``steps``: dicts with ``views``
         (taken so far), ``hull``, ``inner`` ((k, 2) mm), ``J_bound``, ``why`` and, where a view was
-        chosen after it, ``candidates`` (k, 2), ``scores`` (k,) and ``pick`` (a pose index)."""
+        chosen after it, ``candidates`` (k, 2), ``candidate_ids`` (k,) pose indices, ``scores`` (k,) and
+        ``pick`` (a pose index)."""
         if self.stream is None:
             return
         self._legend_extra.update({"inner bound": _NBV_INNER, "nbv candidates": _NBV_CAND})
@@ -252,7 +253,13 @@ class RunRecorder:
                 self._log("world/nbv/candidates", rr.Clear(recursive=False))
                 self._log("world/nbv/next", rr.Clear(recursive=False))
             jb = s.get("J_bound")
-            nxt = f"; next: pose {int(s['pick'])}" if "pick" in s else ""
+            nxt = ""
+            if "pick" in s:  # the candidates lie on the camera circle, outside the framed square: their best here
+                sc = np.asarray(s["scores"], float)
+                idx = [int(i) for i in np.asarray(s.get("candidate_ids", []), int)]
+                best = np.argsort(-sc, kind="stable")[:3]
+                ranked = ", ".join(f"pose {idx[b]} {sc[b]:.2f}" if idx else f"{sc[b]:.2f}" for b in best)
+                nxt = f"; next: pose {int(s['pick'])} (best scores: {ranked})"
             self.text(f"nbv after {int(s['views'])} views: J bound "
                       f"{'unbounded' if jb is None else f'{jb:.4f}'}, {s['why']}{nxt}")
 
