@@ -124,6 +124,8 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", default="none,paper")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default="outputs/nbv_study")
+    ap.add_argument("--nbv", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="overrides for the nbv runs only (e.g. capture.nbv.initial_views=3)")
     args = ap.parse_args(argv)
     import pandas as pd
 
@@ -132,7 +134,8 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    first = [(o, z, p, 36, ()) for o in objs for z in noises for p in ("nbv", "uniform")]
+    first = [(o, z, p, 36, tuple(args.nbv) if p == "nbv" else ()) for o in objs for z in noises
+             for p in ("nbv", "uniform")]
     with mp.get_context("spawn").Pool(args.jobs) as pool:
         rows = pool.map(run_one, first, chunksize=1)
         for r in rows:

@@ -223,7 +223,7 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                         tol = float(edges.line_tol_mm) if edges.line_tol_mm else 0.3
                         inner = nbv.inner_bound(H, edges.hull.lines, tol, sure=edges.real_points)
                         bound = nbv.decision_bound(grasp.choice, H, edges.is_real, inner, grasp.criterion, corner_mm,
-                                                   j_tol)
+                                                   j_tol, min_turn)
                         settled, why = nbv.stop_test(bound, j_tol, th_tol)
                     else:
                         inner, bound, settled, why = np.zeros((0, 2)), None, False, f"no grasp yet ({why_not})"

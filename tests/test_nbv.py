@@ -236,3 +236,17 @@ def test_the_report_plots_views_taken_against_regret_for_both_policies():
     star = [c for c in ax.collections if len(c.get_offsets()) == 1][-1]
     assert np.allclose(star.get_offsets()[0], [8.0, 0.004])  # nbv's median views and J-regret
     assert "views_vs_regret" not in make_figures(df[t["policy"] == "uniform"])[0]  # one policy: no plot
+
+
+def test_a_corner_the_views_have_not_decided_is_cut_off_in_one_bound_shape():
+    # the square's corner (10, 10) not called real: the object may lack it; the sure region stops at
+    # the chord (10, 4)-(4, 10).  Cutting it leaves conv(I ∪ the other three corners): area by hand
+    # 100 - 6·6/2 = 82.  A flat vertex (on a face, 0° turn) is no corner to cut.
+    H = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    inner = np.array([[0, 0], [10, 0], [10, 4], [4, 10], [0, 10]], float)
+    assert np.allclose(nbv._turn_deg(H), 90.0)
+    assert np.allclose(nbv._turn_deg(np.array([[0, 0], [5, 0], [10, 0], [10, 10], [0, 10]], float))[1], 0.0)
+    undecided = np.array([False, False, True, False])
+    cut = nbv._corner_shapes(H, ~undecided, inner, undecided)
+    assert list(cut) == ["cut 2"] and nbv.polygon_area(cut["cut 2"]) == pytest.approx(82.0)
+    assert nbv._corner_shapes(H, np.ones(4, bool), inner, np.zeros(4, bool)) == {}  # all decided: none

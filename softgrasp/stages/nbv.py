@@ -18,16 +18,21 @@ Where the edge filter called a corner real (the lines of 3 or more views pivot a
 within the line tolerance) that point is on K: I is then the convex hull of the chord region and the
 real corners.  I's vertices within ``corner_mm`` of a real hull vertex are real, the others fake (smooth).
 
-**The decision bound.**  Take each bound shape S ∈ {H (with the run's real/fake decisions), I} as if it
-were the truth and evaluate the chosen grasp on it with the metrics' own rule
-(:func:`softgrasp.stages.evaluate.grasp_metrics`): its J-regret r_S and its angle e_S to S's optimum.
-``J_spread = |J_H - J_I|`` of the chosen line (how much its J itself can still change between the
-bounds); ``J_bound = max(r_H, r_I) + J_spread``; ``theta_bound_deg = max(e_H, e_I)``.  This is a
-stated estimate, not a proof: the truth lies between the bounds but J is not monotone between
-shapes; the spread term covers the truth's J at the chosen line moving off both bounds' (without it,
-the pentagon at 8 views stopped with a bound of 0.002 and a true regret of 0.011).
-``scripts/nbv_study.py`` counts the runs that stopped above their own bound.  J is *flat* when, on both shapes, no direction
-is worse than the best by more than j_tol (a circle): then the angle is no decision.
+**The decision bound.**  Take each bound shape S as if it were the truth and evaluate the chosen grasp
+on it with the metrics' own rule (:func:`softgrasp.stages.evaluate.grasp_metrics`, its optima the
+minima within j_tol of the least): its J-regret r_S and its angle e_S to the nearest of S's optima.
+The shapes: H (with the run's real/fake decisions); H with every undecided vertex (fake, turning by
+at least ``min_turn_deg``) called real (the edge filter may have missed a corner); I; the shape
+halfway between them; and, for each undecided vertex v, H with v cut off (the convex hull of I and
+H's other vertices: the corner may not be there).  ``J_bound = max_S r_S``, ``theta_bound_deg =
+max_S e_S``; ``J_spread = |J_H - J_I|`` of the chosen line is reported.  This is a stated
+estimate, not a proof: the truth lies between the bounds but J is not monotone between shapes, and
+a corner that may or may not be there is what moves the grasp most (with H, I and the halfway shape
+alone, a hexagon seen by the four first views stopped with a bound of 0.008 and a true regret of
+0.50).  Where the method itself cannot see the truth (a blunt corner no view count calls real), the
+bound does not know it either: ``scripts/nbv_study.py`` counts the runs that stopped above their own bound, and
+compares them with uniform n=36.  J is *flat* when, on every shape, half the directions or more are
+within j_tol of the best (a circle): then the angle is no decision.
 
 **The stop rule.**  Stop when ``J_bound <= capture.stop.j_tol`` and (``theta_bound_deg <=
 capture.stop.theta_tol_deg`` or J is flat); or at ``capture.max_views``; or when no candidate is left.
@@ -56,6 +61,9 @@ __all__ = ["touch_arcs", "inner_bound", "clip_halfplane", "BoundShape", "decisio
 
 #: weights of the score's targets: a chosen contact, an undecided vertex, the hull's deepest cut
 W_CONTACT, W_UNDECIDED, W_HULL = 1.0, 0.5, 0.1
+#: J is flat (the angle is no decision) where, on every bound shape, at least this fraction of all
+#: directions is within j_tol of the optimum (a circle: all of them)
+FLAT_FRACTION = 0.5
 #: an inner bound with less area than this fraction of the hull's is none
 MIN_INNER_FRACTION = 1e-3
 
@@ -207,7 +215,7 @@ def _inner_flags(inner: np.ndarray, real_points: np.ndarray, corner_mm: float) -
 
 
 def decision_bound(choice, hull_vertices: np.ndarray, is_real: np.ndarray, inner: np.ndarray, crit,
-                   corner_mm: float, j_tol: float) -> dict:
+                   corner_mm: float, j_tol: float, min_turn_deg: float = 10.0) -> dict:
     """How much the chosen grasp (a GraspResult) can still change between the outer bound (the hull with
     its real/fake decisions) and the inner bound ``inner`` (module docstring).  Infinite without an
     inner bound.  Keys: J_bound, theta_bound_deg, J_spread, flat, inner_area_fraction, per-shape values."""
@@ -225,23 +233,57 @@ def decision_bound(choice, hull_vertices: np.ndarray, is_real: np.ndarray, inner
     mid = _between(H, inner, H[real])
     shapes = {"outer": BoundShape(H, real), "inner": BoundShape(inner, _inner_flags(inner, H[real], corner_mm)),
               "between": BoundShape(mid, _inner_flags(mid, H[real], corner_mm))}
+    undecided = ~real & (_turn_deg(H) >= min_turn_deg)
+    if undecided.any():  # the edge filter may have missed a corner: the hull with every undecided one real
+        shapes["outer, undecided real"] = BoundShape(H, real | undecided)
+    for name, P in _corner_shapes(H, real, inner, undecided).items():
+        shapes[name] = BoundShape(P, _inner_flags(P, H[real], corner_mm))
     import shapely
 
     phi = np.arange(360) * np.pi / 360
     res = {}
     for name, S in shapes.items():
         try:
-            m = grasp_metrics(choice, S, k1, k2, crit, corner_mm)
+            m = grasp_metrics(choice, S, k1, k2, crit, corner_mm, tol_J=j_tol)
         except Exception:  # noqa: BLE001 - a degenerate bound shape: nothing settled
             return out
         scale = float(shapely.minimum_bounding_radius(S.shape)) if crit.normalize else 1.0
         J = truth_lines(S.polygon, S.corners, S.centroid, phi, k1, k2, scale, corner_mm)["J"]
         res[name] = {"J_regret": m["J_regret"], "theta_error_deg": m["grasp_theta_error_deg"],
-                     "J_chosen": m["J_true_chosen"], "J_range": float(np.max(J) - m["J_true_optimum"])}
+                     "J_chosen": m["J_true_chosen"], "J_range": float(np.max(J) - m["J_true_optimum"]),
+                     "near_optimal_fraction": float(np.mean(J <= m["J_true_optimum"] + j_tol))}
     spread = abs(res["outer"]["J_chosen"] - res["inner"]["J_chosen"])
     out.update(J_bound=max(r["J_regret"] for r in res.values()),
                theta_bound_deg=max(r["theta_error_deg"] for r in res.values()), J_spread=spread,
-               flat=all(r["J_range"] <= j_tol for r in res.values()), shapes=res)
+               flat=all(r["near_optimal_fraction"] >= FLAT_FRACTION for r in res.values()), shapes=res)
+    return out
+
+
+def _turn_deg(P: np.ndarray) -> np.ndarray:
+    """How far a convex polygon's boundary turns at each vertex (deg, 0 on a straight run)."""
+    e = np.roll(P, -1, axis=0) - P
+    ep = np.roll(e, 1, axis=0)
+    return np.degrees(np.abs(np.arctan2(ep[:, 0] * e[:, 1] - ep[:, 1] * e[:, 0], np.sum(ep * e, 1))))
+
+
+def _corner_shapes(H: np.ndarray, real: np.ndarray, inner: np.ndarray, undecided: np.ndarray) -> dict[str, np.ndarray]:
+    """The shapes one undecided corner makes: for each ``undecided`` hull vertex v (not called real,
+    turning by at least min_turn_deg: a flat vertex on a face cuts nothing worth a view), ``cut v``: H
+    without v (the convex hull of I and H's other vertices), convex, inside H and around I.  (The
+    opposite, I with v alone, puts a spike on a smooth object's bound that its lines rule out: a circle
+    at 36 views would never settle.)  Only shapes with area are returned."""
+    from shapely.geometry import MultiPoint
+    from shapely.geometry.polygon import orient
+
+    def hull(pts: np.ndarray) -> np.ndarray | None:
+        g = MultiPoint([tuple(p) for p in pts]).convex_hull
+        return np.asarray(orient(g, 1.0).exterior.coords)[:-1] if g.geom_type == "Polygon" and g.area > 0 else None
+
+    out = {}
+    for j in np.flatnonzero(undecided):
+        P = hull(np.vstack([inner, np.delete(H, j, axis=0)]))
+        if P is not None:
+            out[f"cut {j}"] = P
     return out
 
 
@@ -267,12 +309,12 @@ def stop_test(bound: dict, j_tol: float, theta_tol_deg: float) -> tuple[bool, st
         return False, "no inner bound yet"
     if jb > j_tol:
         return False, f"J bound {jb:.4g} > j_tol {j_tol:g}"
+    if bound.get("flat"):  # first: where every direction is as good, no angle is a decision to report
+        return True, (f"settled on J alone: J bound {jb:.4g} <= j_tol {j_tol:g}; J is flat (within j_tol of the best over "
+                      f"{FLAT_FRACTION:.0%} or more of the directions on every bound shape), so the angle (bound {tb:.3g}°) is no decision")
     if tb <= theta_tol_deg:
         return True, (f"settled: J bound {jb:.4g} <= j_tol {j_tol:g} and angle bound {tb:.3g}° <= "
                       f"theta_tol_deg {theta_tol_deg:g}")
-    if bound.get("flat"):
-        return True, (f"settled on J alone: J bound {jb:.4g} <= j_tol {j_tol:g}; J is flat within j_tol over every "
-                      f"direction on both bounds, so the angle (bound {tb:.3g}°) is no decision")
     return False, f"angle bound {tb:.3g}° > theta_tol_deg {theta_tol_deg:g}"
 
 
