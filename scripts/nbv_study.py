@@ -7,7 +7,8 @@ paper's four, the pentagon, the ellipse and ``--random`` seeded random convex po
 
     python scripts/nbv_study.py --random 20 --jobs 2 --out outputs/nbv_study
 
-writes ``runs.csv`` (one row a run) and ``table.md`` (the medians and the win fraction) in --out, and
+writes ``runs.csv`` (one row a run), ``table.md`` (the medians and the win fraction) and
+``views_vs_regret.png`` (report's plot of views taken vs J-regret and angle error) in --out, and
 prints the table.  A case is "nbv beats uniform" when nbv's J-regret is lower than uniform n=k's by more
 than 1e-4; "nbv ties or beats" within 1e-4.  "honest" counts the nbv runs that stopped settled with a
 J-regret above their own final J bound by more than ``--slack``.
@@ -118,6 +119,26 @@ def table(df) -> str:
     return "\n".join(lines)
 
 
+def plot(df, path: Path, n_objects: int) -> None:
+    """The study as ``report``'s views_vs_regret plot (the same figure a swept capture.policy gets)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from softgrasp.sweeps.report import _views_figure
+
+    ok = df[df.status == "ok"]
+    rows = pd.DataFrame({"nbv.views_taken": np.where(ok.policy == "nbv", ok.views, np.nan),
+                         "views.taken": ok.views, "noise": ok.noise, "metrics.J_regret": ok.J_regret,
+                         "metrics.grasp_theta_error_deg": ok.theta_err_deg})
+    fig = _views_figure(plt, rows, f"scripts/nbv_study.py: {n_objects} objects × noise {', '.join(sorted(set(ok.noise)))}; "
+                                   f"uniform at n=36 and at nbv's view count")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--random", type=int, default=20, help="random convex polygons (seeded 0..N-1)")
@@ -149,6 +170,7 @@ def main(argv=None) -> int:
     df.to_csv(out / "runs.csv", index=False)
     text = table(df)
     (out / "table.md").write_text(text + "\n")
+    plot(df, out / "views_vs_regret.png", len(objs))
     print(text)
     print(f"\n{len(df)} runs in {time.perf_counter() - t0:.0f} s; failed: {int((df.status != 'ok').sum())}")
     return 0

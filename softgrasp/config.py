@@ -101,6 +101,9 @@ class StopConfig:
 
     j_tol: float = 0.01  # the chosen line's J-regret bound (on the outer and the inner bound) must be below this
     theta_tol_deg: float = 2.0  # ... and its angle to their optima below this (waived when J is flat within j_tol)
+    #: stop, not settled, when no candidate scores above this (mm): no view left can cut the hull near the
+    #: contacts or an undecided corner by more than it, so more views would not move the decision (0: never)
+    min_score_mm: float = 0.05
 
 
 @dataclass
@@ -319,6 +322,7 @@ def _check_policy(cfg) -> None:
             raise ConfigError("capture.max_views", f"must be <= n={n} (the candidate poses are the n of the circle), "
                                                    f"got {mv}")
     _finite(cfg, "capture.stop.j_tol", 0.0)
+    _finite(cfg, "capture.stop.min_score_mm", 0.0)
     _in_range(cfg, "capture.stop.theta_tol_deg", 0.0, 90.0, "an angle between closing lines is at most 90°")
     if c.get("heights_mm") and len(c.heights_mm) > 1:
         raise ConfigError("capture.policy", "nbv chooses views at one height; with several capture.heights_mm use "

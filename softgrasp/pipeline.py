@@ -175,6 +175,7 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
 
     c = cap.cfg
     j_tol, th_tol, k0 = float(c.stop.j_tol), float(c.stop.theta_tol_deg), int(c.nbv.initial_views)
+    min_score = float(c.stop.get("min_score_mm", 0.05))
     at = next((k for k, st in enumerate(rest) if getattr(st, "name", "") == "grasp_score"), None)
     if at is None:
         raise ConfigError("capture.policy", "nbv stops when the grasp is settled: it needs a grasp score (grasp) "
@@ -249,6 +250,14 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                     pick = int(np.argmax(sc + 1e-6 * _bearing_gap(apex, cand, order)))
                     choose_ms.append(1e3 * (time.perf_counter() - t0))
                     seen[-1].update(candidates=apex[cand], candidate_ids=cand, scores=sc, pick=int(cand[pick]))
+                    if bound is not None and np.isfinite(bound["J_bound"]) and sc[pick] < min_score:
+                        # every view left is tangent to both bounds near what the grasp depends on: they
+                        # would add views, not evidence (the bound is where these views can take it)
+                        reason = (f"stalled, not settled: no candidate view scores above capture.stop.min_score_mm "
+                                  f"{min_score:g} (best {sc[pick]:.3g} mm), so no view left can cut the hull near "
+                                  f"the contacts or an undecided corner; {why}")
+                        seen[-1].pop("pick")
+                        break
                 take(int(cand[pick]), float(sc[pick]))
         except BaseException as e:
             e.partial_result = cap._views(caps, rig, views=views, n_asked=len(views))

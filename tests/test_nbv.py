@@ -82,6 +82,7 @@ def test_stop_rule():
     (["capture.policy=nbv", "capture.nbv.initial_views=2"], "capture.nbv.initial_views"),
     (["capture.policy=nbv", "capture.stop.j_tol=-1"], "capture.stop.j_tol"),
     (["capture.policy=nbv", "capture.stop.theta_tol_deg=100"], "capture.stop.theta_tol_deg"),
+    (["capture.policy=nbv", "capture.stop.min_score_mm=-1"], "capture.stop.min_score_mm"),
     (["capture.policy=nbv", "capture.heights_mm=[30,60]", "object=frustum"], "capture.policy"),
 ])
 def test_bad_nbv_keys_are_refused_in_one_line_naming_the_key(over, key):
@@ -250,3 +251,19 @@ def test_a_corner_the_views_have_not_decided_is_cut_off_in_one_bound_shape():
     cut = nbv._corner_shapes(H, ~undecided, inner, undecided)
     assert list(cut) == ["cut 2"] and nbv.polygon_area(cut["cut 2"]) == pytest.approx(82.0)
     assert nbv._corner_shapes(H, np.ones(4, bool), inner, np.zeros(4, bool)) == {}  # all decided: none
+
+
+RANDOM1 = "object.vertices_mm=[[-31.371,-15.522],[-37.869,10.991],[-22.346,35.451],[17.868,30.143],[20.86,8.316]]"
+
+
+def test_a_grasp_no_view_can_decide_stops_stalled_with_the_36_view_grasp(tmp_path):
+    # a pentagon whose chosen grasp keeps a J bound ~0.02 > j_tol however many views (uniform n=36
+    # itself is 0.020 off: a blunt corner): once no candidate can cut near the contacts or an
+    # undecided corner, nbv stops, says it did not settle, and holds the 36-view grasp
+    res = _run(tmp_path / "nbv", "object=polygon", RANDOM1)
+    nb = res["nbv"]
+    assert nb["stop_reason"].startswith("stalled, not settled") and nb["views_taken"] <= 20
+    assert nb["bound"][-1]["J_bound"] > 0.01  # what it says: not settled
+    u36 = run_pipeline(compose_cfg(["object=polygon", RANDOM1, *FAST]), tmp_path / "u36", progress=False)
+    assert abs(res["metrics"]["J_regret"] - u36["metrics"]["J_regret"]) < 0.002
+    assert res["grasp"]["contact_kinds"] == u36["grasp"]["contact_kinds"]

@@ -35,7 +35,9 @@ compares them with uniform n=36.  J is *flat* when, on every shape, half the dir
 within j_tol of the best (a circle): then the angle is no decision.
 
 **The stop rule.**  Stop when ``J_bound <= capture.stop.j_tol`` and (``theta_bound_deg <=
-capture.stop.theta_tol_deg`` or J is flat); or at ``capture.max_views``; or when no candidate is left.
+capture.stop.theta_tol_deg`` or J is flat); or, not settled, when no candidate scores above
+``capture.stop.min_score_mm`` (no view left can cut near the contacts or an undecided corner: the
+bound is where these views can take it); or at ``capture.max_views``; or when no candidate is left.
 Without an inner bound (I empty or of no area) nothing is settled.
 
 **The candidate score.**  From a candidate camera centre a, the new view's two silhouette lines lie

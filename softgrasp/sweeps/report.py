@@ -401,8 +401,10 @@ def _views_figure(plt, ok: pd.DataFrame, ident: str):
                     ax.plot(m.index, m.to_numpy(), color=c, marker=mk, ls="-" if k == 0 else "--", lw=1.2,
                             label=f"{name}: median per n")
                 else:
-                    ax.scatter([g["views"].median()], [g[y].median()], s=140, color=c, marker="*", edgecolor="k",
-                               lw=0.6, zorder=5, label=f"{name}: median ({len(g)} runs)")
+                    ax.scatter([g["views"].median()], [g[y].median()], s=140, color=c, marker="*P"[k % 2],
+                               edgecolor="k", lw=0.6, zorder=5, label=f"{name}: median ({len(g)} runs)")
+        # the errors span decades (a settled grasp ~1e-3, a wrong corner ~0.1): linear near 0, log above
+        ax.set_yscale("symlog", linthresh=1e-3 if y == "J_regret" else 0.1)
         ax.set(xlabel="views taken", ylabel=label)
         ax.grid(alpha=0.3)
     _legend(axes[0][1], "policy / noise" if len(noises) > 1 else "policy")

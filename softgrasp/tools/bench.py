@@ -393,7 +393,7 @@ class _Bench:
     def next_best_view(self, edges, grasp, poses, n: int, size: str) -> None:
         """capture.policy=nbv's two costs between arm moves, on this run's hull with its n poses as the
         candidates: choosing the next view (the inner bound, then every candidate's score) and the
-        decision bound (the chosen grasp on the outer, inner and between shapes: the stop test)."""
+        decision bound (the chosen grasp on every bound shape: the stop test)."""
         from softgrasp.stages import nbv
 
         H = np.asarray(edges.hull.vertices, float)

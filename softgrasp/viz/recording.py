@@ -225,9 +225,9 @@ class RunRecorder:
         completed it): the hull (``world/nbv/hull``), the inner bound (``world/nbv/inner``), every
         candidate pose not yet taken sized and labelled by its score (``world/nbv/candidates``), the
         pose chosen next (``world/nbv/next``) and the bound in the log.  ``steps``: dicts with ``views``
-        (taken so far), ``hull``, ``inner`` ((k, 2) mm), ``J_bound``, ``why`` and, where a view was
-        chosen after it, ``candidates`` (k, 2), ``candidate_ids`` (k,) pose indices, ``scores`` (k,) and
-        ``pick`` (a pose index)."""
+        (taken so far), ``hull``, ``inner`` ((k, 2) mm), ``J_bound``, ``why`` and, where the candidates were
+        scored after it, ``candidates`` (k, 2), ``candidate_ids`` (k,) pose indices, ``scores`` (k,) and,
+        where one was taken, ``pick`` (a pose index)."""
         if self.stream is None:
             return
         self._legend_extra.update({"inner bound": _NBV_INNER, "nbv candidates": _NBV_CAND})
@@ -246,9 +246,12 @@ class RunRecorder:
                 xyz = np.column_stack([np.asarray(s["candidates"], float), np.full(len(sc), z)])
                 self._log("world/nbv/candidates", rr.Points3D(xyz, colors=[_NBV_CAND], radii=0.8 + 3.2 * sc / top,
                                                               labels=[f"{v:.2f}" for v in sc]))
-                p = np.asarray(candidates_xy, float)[int(s["pick"])]
-                self._log("world/nbv/next", rr.Points3D([[*p, z]], colors=[_MAGENTA], radii=4.5,
-                                                        labels=[f"next: pose {int(s['pick'])}"]))
+                if "pick" in s:
+                    p = np.asarray(candidates_xy, float)[int(s["pick"])]
+                    self._log("world/nbv/next", rr.Points3D([[*p, z]], colors=[_MAGENTA], radii=4.5,
+                                                            labels=[f"next: pose {int(s['pick'])}"]))
+                else:  # stalled: the candidates scored, none worth taking
+                    self._log("world/nbv/next", rr.Clear(recursive=False))
             else:  # the last decision: nothing chosen after it
                 self._log("world/nbv/candidates", rr.Clear(recursive=False))
                 self._log("world/nbv/next", rr.Clear(recursive=False))
