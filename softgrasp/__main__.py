@@ -86,7 +86,8 @@ def execution_text(ex: dict | None, lift_target_mm: float | None = None) -> str:
 def outcome_line(res: dict, lift_target_mm: float | None = None) -> str:
     """The line ``run`` prints: the object, each IoU, the corners, the grasp, and what its execution did."""
     g, m, edges = res.get("grasp"), res.get("metrics") or {}, res.get("edges")
-    parts = [f"{res['object']} n={res['n']}"]
+    nb = res.get("nbv") or {}
+    parts = [f"{res['object']} n={res['n']}" + (f" ({nb['views_taken']} taken by nbv)" if nb else "")]
     iou = _iou_text(m)
     if iou:
         parts.append(iou)
