@@ -80,6 +80,8 @@ def test_a_stage_inserted_by_config_alone_runs_once_and_changes_nothing(builtin,
     ("segment._target_=tests.lab_stages.NotAStage", "segment._target_", "not a Stage"),
     ("edges._target_=softgrasp.stages.scan.CoverageScan", "edges", "CoverageScan is a view stage"),
     ("scan._target_=tests.lab_stages.HalfMaxScan", "scan.nosuch", "takes no argument 'nosuch' (it takes: samples)"),
+    # found by tests/test_fuzz.py: a number where the list of stages goes was a TypeError
+    ("pipeline.stages=${k1}", "pipeline.stages", "must be a list of stages (config keys or {_target_: ...}), got 1.0"),
 ])
 @pytest.mark.slow
 def test_a_wrong_target_is_refused_naming_the_key(override, key, says, tmp_path):

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from hydra.utils import get_class, instantiate
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from softgrasp.errors import ConfigError
 from softgrasp.hardware.base import CaptureRig
@@ -58,6 +58,9 @@ def build_pipeline(cfg, ctx: RunContext) -> list:
     geometry decides which grasps the grasp stage may choose).
     """
     entries = cfg.pipeline.stages
+    if not OmegaConf.is_list(entries) and not isinstance(entries, (list, tuple)):
+        raise ConfigError("pipeline.stages", f"must be a list of stages (config keys or {{_target_: ...}}), got "
+                                             f"{entries!r}")
     if not entries:
         raise ConfigError("pipeline.stages", "is empty: a run needs at least one stage")
     built, keys = [], []
