@@ -187,7 +187,7 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
     rig = cap.build_rig(ctx)
     if not getattr(rig, "chooses_poses", False):
         raise ConfigError("capture.policy", f"nbv takes the views in an order it chooses: {type(rig).__name__} cannot "
-                                            "(capture=sim, mujoco and replay can; use capture.policy=uniform)")
+                                            "(capture=sim, mujoco, replay and opencv with an arm can; use capture.policy=uniform)")
     caps: list[ViewCapture] = []
     views: list[View] = []
     order, scores, steps, choose_ms = [], [], [], []

@@ -351,6 +351,12 @@ class OpenCVRig(DeviceRig):
         return [tt["sign"] * a for a in ang], fr
 
     # ------------------------------------------------------------------ rig
+    @property
+    def chooses_poses(self) -> bool:
+        """An arm goes to any planned pose in any order (a video's frame is read by the pose's index,
+        so a recorded circle replays in any order too); a turntable turns one way through its angles."""
+        return self.mode == "arm"
+
     def planned_poses(self, n: int) -> list[Pose]:
         if self.mode == "arm":
             heights, _ = view_heights(self.cfg)

@@ -175,6 +175,36 @@ def test_opencv_with_a_lab_arm_driver(rect_video, tmp_path):
 
 
 @pytest.mark.slow
+def test_nbv_moves_a_lab_arm_to_the_poses_it_chooses(rect_video, tmp_path):
+    """capture.policy=nbv with an arm: the arm goes where nbv asks, in its order; the video's frame
+    of each is the frame of that pose (the recorded circle), so the hull is the one those views give."""
+    video, ds = rect_video
+    fake_lab_driver.LabArm.instances.clear()
+    cfg = compose_cfg(["capture=opencv", f"capture.extra.source={video}",
+                       "capture.extra.arm._target_=tests.hardware.fake_lab_driver.LabArm",
+                       "+capture.extra.arm.resolution_mm=0.001", f"camera.file={DATASETS / 'rect_prism_paper'}/dataset.yaml",
+                       "n=8", "execute=dryrun", "capture.policy=nbv", "capture.max_views=6"])
+    res = run_pipeline(cfg, tmp_path, progress=False)
+    nb = res["nbv"]
+    assert res["status"] == "ok" and 4 <= nb["views_taken"] <= 6 and nb["order"][:4] == [0, 2, 4, 6]
+    arm = fake_lab_driver.LabArm.instances[-1]
+    planned = circle_poses(cfg.capture.path, 8, float(cfg.capture.grasp_plane_z_mm))
+    assert [(round(p.x_mm, 3), round(p.y_mm, 3)) for p in arm.moves] == \
+        [(round(planned[i].x_mm, 3), round(planned[i].y_mm, 3)) for i in nb["order"]]
+    truth = truth_object(ds)
+    exact = exact_cone_hull(truth, np.array([ds.views[i].true_pose[:2] for i in nb["order"]]))
+    assert iou(res["hull"]["vertices_mm"], exact.vertices) >= 0.97
+
+
+@pytest.mark.slow
+def test_nbv_on_a_turntable_is_refused_naming_the_policy(rect_video, tmp_path):
+    cfg = compose_cfg(["capture=opencv", f"capture.extra.source={rect_video[0]}", "capture.extra.poses=turntable",
+                       "n=8", "execute=dryrun", "capture.policy=nbv"])
+    with pytest.raises(ConfigError, match=r"capture\.policy': nbv takes the views in an order it chooses: OpenCVRig"):
+        run_pipeline(cfg, tmp_path, progress=False)
+
+
+@pytest.mark.slow
 def test_arm_mode_needs_an_arm(rect_video):
     cfg = compose_cfg(["capture=opencv", f"capture.extra.source={rect_video[0]}"])
     with pytest.raises(ConfigError, match=r"capture\.extra\.arm': poses=arm needs the arm's driver"):
