@@ -192,3 +192,20 @@ def test_capture_mujoco_grasps_in_its_world_and_its_recording_replays_the_same(b
         assert json.dumps(r, sort_keys=True) == json.dumps(d, sort_keys=True), key
     # the rendered views are in the recording
     assert (tmp_path / "direct" / "run.rrd").stat().st_size > 100_000
+
+
+def test_nbv_chooses_among_mujocos_views_as_it_does_among_their_recording(blue_dataset, tmp_path):
+    """capture.policy=nbv on capture=mujoco renders only the views it chooses; each is the image the
+    uniform recording holds at that pose, so choosing among the recorded views takes the same views
+    in the same order to the same hull and grasp."""
+    from softgrasp.pipeline import run_pipeline
+    nbv = ["capture.policy=nbv", "segment=background", "recording.enabled=false"]
+    direct = run_pipeline(compose_cfg([*SCENE, *BLUE, *nbv]), tmp_path / "direct", progress=False)
+    replay = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={blue_dataset}", "execute=dryrun", *nbv]),
+                          tmp_path / "replay", progress=False)
+    assert direct["status"] == replay["status"] == "ok"
+    assert direct["nbv"]["order"] == replay["nbv"]["order"] and direct["nbv"]["views_taken"] < 12
+    assert direct["nbv"]["order"][:4] == [0, 3, 6, 9]
+    assert direct["hull"]["vertices_mm"] == pytest.approx(replay["hull"]["vertices_mm"], abs=1e-9)
+    assert direct["grasp"]["theta_deg"] == pytest.approx(replay["grasp"]["theta_deg"], abs=1e-9)
+    assert direct["metrics"]["iou_vs_exact"] >= 0.985  # against the exact cones of the views it took
