@@ -41,6 +41,7 @@ hydra:
       Examples:
         python -m softgrasp run object=tri_prism n=36 k2=0.01 noise=paper
         python -m softgrasp run pipeline=oracle object=tri_prism k2=0.001 execute=dryrun
+        python -m softgrasp run object=tri_prism capture.policy=nbv   (choose each next view)
         python -m softgrasp run --multirun k2=0.001,0.01 hydra/launcher=cores
         python -m softgrasp run --cfg job        (print the composed config)
     footer: |-
