@@ -99,9 +99,9 @@ class WorldConfig:
 class StopConfig:
     """``capture.stop``: when ``capture.policy=nbv`` stops taking views (softgrasp/stages/nbv.py)."""
 
-    j_tol: float = 0.01  # the chosen line's J-regret bound (on the outer and the inner bound) must be below this
+    j_tol: float = 0.01  # the chosen line's J-regret bound (the largest over the bound shapes) must be below this
     theta_tol_deg: float = 2.0  # ... and its angle to their optima below this (waived when J is flat within j_tol)
-    #: stop, not settled, when no candidate scores above this (mm): no view left can cut the hull near the
+    #: stop, not settled, when the best candidate scores below this (mm): no view left can cut the hull near the
     #: contacts or an undecided corner by more than it, so more views would not move the decision (0: never)
     min_score_mm: float = 0.05
 

@@ -55,6 +55,9 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                 with res.timed("setup"):
                     ctx.camera = build_camera(cfg)
                     stages = build_pipeline(cfg, ctx)
+                if str(cfg.capture.get("policy", "uniform")) == "nbv" and not any(isinstance(st, Capture) for st in stages):
+                    raise ConfigError("capture.policy", "nbv chooses the views a capture stage takes, and "
+                                                        "pipeline.stages has none (pipeline=oracle?): use policy=uniform")
                 x, i = None, 0
                 while i < len(stages):
                     step = stages[i]
@@ -222,23 +225,23 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                         edges = grasp.edges
                         H = np.asarray(edges.hull.vertices, float)
                         tol = float(edges.line_tol_mm) if edges.line_tol_mm else 0.3
+                        t_in = time.perf_counter()
                         inner = nbv.inner_bound(H, edges.hull.lines, tol, sure=edges.real_points)
+                        inner_ms = 1e3 * (time.perf_counter() - t_in)  # part of choosing a view, as in bench
                         bound = nbv.decision_bound(grasp.choice, H, edges.is_real, inner, grasp.criterion, corner_mm,
-                                                   j_tol, min_turn)
+                                                   j_tol, nbv.undecided_corners(len(H), edges.evidence, min_turn))
                         settled, why = nbv.stop_test(bound, j_tol, th_tol)
                     else:
                         inner, bound, settled, why = np.zeros((0, 2)), None, False, f"no grasp yet ({why_not})"
+                        inner_ms = 0.0
                     steps.append({"views": len(order), **_bound_row(bound), "why": why})
                     seen.append({"views": len(order), "hull": H if grasp is not None else np.zeros((0, 2)), "inner": inner,
                                  "J_bound": steps[-1]["J_bound"], "why": why})
                     if settled:
                         reason = why
                         break
-                    if len(order) >= max_views:
+                    if len(order) >= max_views:  # max_views <= the candidates: some are always left before it
                         reason = f"max_views {max_views} reached, not settled: {why}"
-                        break
-                    if not left:
-                        reason = f"every candidate taken, not settled: {why}"
                         break
                     t0 = time.perf_counter()
                     cand = np.asarray(left)
@@ -248,13 +251,13 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                     else:
                         sc = np.zeros(len(cand))
                     pick = int(np.argmax(sc + 1e-6 * _bearing_gap(apex, cand, order)))
-                    choose_ms.append(1e3 * (time.perf_counter() - t0))
+                    choose_ms.append(1e3 * (time.perf_counter() - t0) + inner_ms)
                     seen[-1].update(candidates=apex[cand], candidate_ids=cand, scores=sc, pick=int(cand[pick]))
                     if bound is not None and np.isfinite(bound["J_bound"]) and sc[pick] < min_score:
                         # every view left is tangent to both bounds near what the grasp depends on: they
                         # would add views, not evidence (the bound is where these views can take it)
-                        reason = (f"stalled, not settled: no candidate view scores above capture.stop.min_score_mm "
-                                  f"{min_score:g} (best {sc[pick]:.3g} mm), so no view left can cut the hull near "
+                        reason = (f"stalled, not settled: the best candidate view scores {sc[pick]:.3g} mm, below "
+                                  f"capture.stop.min_score_mm {min_score:g}: no view left can cut the hull near "
                                   f"the contacts or an undecided corner; {why}")
                         seen[-1].pop("pick")
                         break
@@ -297,7 +300,7 @@ def _bound_row(bound: dict | None) -> dict:
     """A decision bound as result.json keeps it (null where infinite)."""
     keys = ("J_bound", "theta_bound_deg", "J_spread", "inner_area_fraction")
     if bound is None:
-        return {k: None for k in keys}
+        return {k: None for k in keys} | {"flat": None}
     return {k: (float(bound[k]) if np.isfinite(bound[k]) else None) for k in keys} | {"flat": bool(bound["flat"])}
 
 

@@ -240,17 +240,25 @@ def test_the_report_plots_views_taken_against_regret_for_both_policies():
 
 
 def test_a_corner_the_views_have_not_decided_is_cut_off_in_one_bound_shape():
-    # the square's corner (10, 10) not called real: the object may lack it; the sure region stops at
-    # the chord (10, 4)-(4, 10).  Cutting it leaves conv(I ∪ the other three corners): area by hand
-    # 100 - 6·6/2 = 82.  A flat vertex (on a face, 0° turn) is no corner to cut.
-    H = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    # the square's corner (10, 10), split by the hull into two vertices of one cluster the edge filter
+    # called fake: the object may lack it; the sure region stops at the chord (10, 4)-(4, 10).  Cutting
+    # the corner (both its vertices) leaves conv(I ∪ the other three corners): 100 - 6·6/2 = 82 by hand.
+    from softgrasp.stages.edge_filter import VertexEvidence
+
+    H = np.array([[0, 0], [10, 0], [10, 9.9], [9.9, 10], [0, 10]], float)
     inner = np.array([[0, 0], [10, 0], [10, 4], [4, 10], [0, 10]], float)
-    assert np.allclose(nbv._turn_deg(H), 90.0)
-    assert np.allclose(nbv._turn_deg(np.array([[0, 0], [5, 0], [10, 0], [10, 10], [0, 10]], float))[1], 0.0)
-    undecided = np.array([False, False, True, False])
-    cut = nbv._corner_shapes(H, ~undecided, inner, undecided)
-    assert list(cut) == ["cut 2"] and nbv.polygon_area(cut["cut 2"]) == pytest.approx(82.0)
-    assert nbv._corner_shapes(H, np.ones(4, bool), inner, np.zeros(4, bool)) == {}  # all decided: none
+    ev = [VertexEvidence(0, 0, 3, 90, 90, True), VertexEvidence(1, 1, 3, 90, 90, True),
+          VertexEvidence(2, 2, 2, 80, 90, False, "2 lines"), VertexEvidence(3, 2, 2, 80, 90, False, "2 lines"),
+          VertexEvidence(4, 3, 3, 90, 90, True)]
+    groups = nbv.undecided_corners(len(H), ev, 10.0)
+    assert [g.tolist() for g in groups] == [[2, 3]]  # one corner, both its vertices
+    assert nbv.undecided_vertices(H, ev, 10.0).tolist() == [[10, 9.9], [9.9, 10]]  # what the score aims at
+    cut = nbv._corner_shapes(H, inner, groups)
+    assert list(cut) == ["cut 2,3"] and nbv.polygon_area(cut["cut 2,3"]) == pytest.approx(82.0)
+    assert nbv._corner_shapes(H, inner, []) == {}  # all decided: no cut
+    # a cluster that turns less than min_turn_deg is a face's crossing, not a corner to cut
+    flat = [VertexEvidence(2, 2, 2, 5, 4.0, False, "2 lines")]
+    assert nbv.undecided_corners(len(H), flat, 10.0) == []
 
 
 RANDOM1 = "object.vertices_mm=[[-31.371,-15.522],[-37.869,10.991],[-22.346,35.451],[17.868,30.143],[20.86,8.316]]"
@@ -267,3 +275,26 @@ def test_a_grasp_no_view_can_decide_stops_stalled_with_the_36_view_grasp(tmp_pat
     u36 = run_pipeline(compose_cfg(["object=polygon", RANDOM1, *FAST]), tmp_path / "u36", progress=False)
     assert abs(res["metrics"]["J_regret"] - u36["metrics"]["J_regret"]) < 0.002
     assert res["grasp"]["contact_kinds"] == u36["grasp"]["contact_kinds"]
+
+
+def test_nbv_without_a_capture_stage_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match=r"capture\.policy': nbv chooses the views a capture stage takes"):
+        _run(tmp_path, "pipeline=oracle", "object=tri_prism")
+
+
+def test_views_without_a_feasible_grasp_are_spread_and_each_decision_row_is_complete(tmp_path):
+    # a hand that opens to 30 mm fits no grasp of the 47 mm triangle: nbv spreads its views to max_views
+    import json
+
+    from softgrasp.errors import StageError
+
+    with pytest.raises(StageError, match="grasp"):  # and the run says so: no grasp on the views it took
+        _run(tmp_path, "object=tri_prism", "n=12", "execute.max_aperture_mm=30", "capture.max_views=6")
+    res = json.loads((tmp_path / "result.json").read_text())
+    nb = res["nbv"]
+    assert res["status"] == "failed"
+    assert nb["views_taken"] == 6 and nb["stop_reason"].startswith("max_views 6 reached, not settled: no grasp yet")
+    assert all(set(b) == {"views", "J_bound", "theta_bound_deg", "J_spread", "inner_area_fraction", "flat", "why"}
+               for b in nb["bound"])
+    assert nb["bound"][0]["flat"] is None and nb["order"][:4] == [0, 3, 6, 9]
+

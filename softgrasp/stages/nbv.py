@@ -21,10 +21,11 @@ real corners.  I's vertices within ``corner_mm`` of a real hull vertex are real,
 **The decision bound.**  Take each bound shape S as if it were the truth and evaluate the chosen grasp
 on it with the metrics' own rule (:func:`softgrasp.stages.evaluate.grasp_metrics`, its optima the
 minima within j_tol of the least): its J-regret r_S and its angle e_S to the nearest of S's optima.
-The shapes: H (with the run's real/fake decisions); H with every undecided vertex (fake, turning by
-at least ``min_turn_deg``) called real (the edge filter may have missed a corner); I; the shape
-halfway between them; and, for each undecided vertex v, H with v cut off (the convex hull of I and
-H's other vertices: the corner may not be there).  ``J_bound = max_S r_S``, ``theta_bound_deg =
+The shapes: H (with the run's real/fake decisions); H with every undecided corner (an edge-filter
+cluster called fake that turns by at least ``min_turn_deg``: the ones the score aims at) called real
+(the filter may have missed a corner); I; the shape halfway between them; and, for each undecided
+corner, H with its vertices cut off (the convex hull of I and H's other vertices: the corner may not
+be there).  ``J_bound = max_S r_S``, ``theta_bound_deg =
 max_S e_S``; ``J_spread = |J_H - J_I|`` of the chosen line is reported.  This is a stated
 estimate, not a proof: the truth lies between the bounds but J is not monotone between shapes, and
 a corner that may or may not be there is what moves the grasp most (with H, I and the halfway shape
@@ -35,9 +36,11 @@ compares them with uniform n=36.  J is *flat* when, on every shape, half the dir
 within j_tol of the best (a circle): then the angle is no decision.
 
 **The stop rule.**  Stop when ``J_bound <= capture.stop.j_tol`` and (``theta_bound_deg <=
-capture.stop.theta_tol_deg`` or J is flat); or, not settled, when no candidate scores above
+capture.stop.theta_tol_deg`` or J is flat); or, not settled, when the best candidate scores below
 ``capture.stop.min_score_mm`` (no view left can cut near the contacts or an undecided corner: the
-bound is where these views can take it); or at ``capture.max_views``; or when no candidate is left.
+bound is where these views can take it); or at ``capture.max_views``.  Without a grasp yet (none
+feasible on the views so far) every candidate scores 0 and the one farthest in bearing from the views
+taken is next, up to ``capture.max_views``: more views may make one feasible.
 Without an inner bound (I empty or of no area) nothing is settled.
 
 **The candidate score.**  From a candidate camera centre a, the new view's two silhouette lines lie
@@ -59,7 +62,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["touch_arcs", "inner_bound", "clip_halfplane", "BoundShape", "decision_bound", "score_candidates",
-           "stop_test", "spread_indices", "undecided_vertices", "polygon_area"]
+           "stop_test", "spread_indices", "undecided_corners", "undecided_vertices", "polygon_area"]
 
 #: weights of the score's targets: a chosen contact, an undecided vertex, the hull's deepest cut
 W_CONTACT, W_UNDECIDED, W_HULL = 1.0, 0.5, 0.1
@@ -217,10 +220,12 @@ def _inner_flags(inner: np.ndarray, real_points: np.ndarray, corner_mm: float) -
 
 
 def decision_bound(choice, hull_vertices: np.ndarray, is_real: np.ndarray, inner: np.ndarray, crit,
-                   corner_mm: float, j_tol: float, min_turn_deg: float = 10.0) -> dict:
+                   corner_mm: float, j_tol: float, undecided: list[np.ndarray] | None = None) -> dict:
     """How much the chosen grasp (a GraspResult) can still change between the outer bound (the hull with
-    its real/fake decisions) and the inner bound ``inner`` (module docstring).  Infinite without an
-    inner bound.  Keys: J_bound, theta_bound_deg, J_spread, flat, inner_area_fraction, per-shape values."""
+    its real/fake decisions) and the inner bound ``inner`` (module docstring).  ``undecided``: the hull
+    vertex indices of each undecided corner (:func:`undecided_corners`, the ones the score aims at too).
+    Infinite without an inner bound.  Keys: J_bound, theta_bound_deg, J_spread, flat,
+    inner_area_fraction, per-shape values."""
     from softgrasp.stages.evaluate import grasp_metrics, truth_lines
 
     H = np.asarray(hull_vertices, float)
@@ -235,10 +240,12 @@ def decision_bound(choice, hull_vertices: np.ndarray, is_real: np.ndarray, inner
     mid = _between(H, inner, H[real])
     shapes = {"outer": BoundShape(H, real), "inner": BoundShape(inner, _inner_flags(inner, H[real], corner_mm)),
               "between": BoundShape(mid, _inner_flags(mid, H[real], corner_mm))}
-    undecided = ~real & (_turn_deg(H) >= min_turn_deg)
-    if undecided.any():  # the edge filter may have missed a corner: the hull with every undecided one real
-        shapes["outer, undecided real"] = BoundShape(H, real | undecided)
-    for name, P in _corner_shapes(H, real, inner, undecided).items():
+    groups = [np.asarray(g, int) for g in (undecided or []) if len(g)]
+    if groups:  # the edge filter may have missed a corner: the hull with every undecided one real
+        mask = np.zeros(len(H), bool)
+        mask[np.concatenate(groups)] = True
+        shapes["outer, undecided real"] = BoundShape(H, real | mask)
+    for name, P in _corner_shapes(H, inner, groups).items():
         shapes[name] = BoundShape(P, _inner_flags(P, H[real], corner_mm))
     import shapely
 
@@ -261,17 +268,10 @@ def decision_bound(choice, hull_vertices: np.ndarray, is_real: np.ndarray, inner
     return out
 
 
-def _turn_deg(P: np.ndarray) -> np.ndarray:
-    """How far a convex polygon's boundary turns at each vertex (deg, 0 on a straight run)."""
-    e = np.roll(P, -1, axis=0) - P
-    ep = np.roll(e, 1, axis=0)
-    return np.degrees(np.abs(np.arctan2(ep[:, 0] * e[:, 1] - ep[:, 1] * e[:, 0], np.sum(ep * e, 1))))
-
-
-def _corner_shapes(H: np.ndarray, real: np.ndarray, inner: np.ndarray, undecided: np.ndarray) -> dict[str, np.ndarray]:
-    """The shapes one undecided corner makes: for each ``undecided`` hull vertex v (not called real,
-    turning by at least min_turn_deg: a flat vertex on a face cuts nothing worth a view), ``cut v``: H
-    without v (the convex hull of I and H's other vertices), convex, inside H and around I.  (The
+def _corner_shapes(H: np.ndarray, inner: np.ndarray, groups: list[np.ndarray]) -> dict[str, np.ndarray]:
+    """The shapes one undecided corner makes: for each undecided corner (``groups``: its hull vertex
+    indices, a corner split over a cluster of vertices being one), ``cut v``: H without those vertices
+    (the convex hull of I and H's other vertices), convex, inside H and around I.  (The
     opposite, I with v alone, puts a spike on a smooth object's bound that its lines rule out: a circle
     at 36 views would never settle.)  Only shapes with area are returned."""
     from shapely.geometry import MultiPoint
@@ -282,10 +282,10 @@ def _corner_shapes(H: np.ndarray, real: np.ndarray, inner: np.ndarray, undecided
         return np.asarray(orient(g, 1.0).exterior.coords)[:-1] if g.geom_type == "Polygon" and g.area > 0 else None
 
     out = {}
-    for j in np.flatnonzero(undecided):
-        P = hull(np.vstack([inner, np.delete(H, j, axis=0)]))
+    for g in groups:
+        P = hull(np.vstack([inner, np.delete(H, g, axis=0)]))
         if P is not None:
-            out[f"cut {j}"] = P
+            out["cut " + ",".join(str(int(j)) for j in g)] = P
     return out
 
 
@@ -320,12 +320,22 @@ def stop_test(bound: dict, j_tol: float, theta_tol_deg: float) -> tuple[bool, st
     return False, f"angle bound {tb:.3g}° > theta_tol_deg {theta_tol_deg:g}"
 
 
+def undecided_corners(n_vertices: int, evidence, min_turn_deg: float = 10.0) -> list[np.ndarray]:
+    """The undecided corners, each as its hull vertex indices: the edge filter's clusters called fake
+    that turn by at least ``min_turn_deg`` (a corner the views have not resolved, or a curve's crossing
+    that more views would show as one).  The score aims at them and the decision bound cuts them."""
+    groups: dict[int, list[int]] = {}
+    for ev in evidence or ():
+        if not ev.real and ev.turn_deg >= min_turn_deg and ev.index < n_vertices:
+            groups.setdefault(int(ev.cluster), []).append(int(ev.index))
+    return [np.array(sorted(g), int) for _, g in sorted(groups.items())]
+
+
 def undecided_vertices(hull_vertices: np.ndarray, evidence, min_turn_deg: float = 10.0) -> np.ndarray:
-    """(u, 2): hull vertices called fake whose cluster turns by at least ``min_turn_deg`` (a corner the
-    views have not resolved, or a curve's crossing that more views would show as one)."""
+    """(u, 2): the hull vertices of the undecided corners (:func:`undecided_corners`)."""
     H = np.asarray(hull_vertices, float)
-    idx = [ev.index for ev in (evidence or ()) if not ev.real and ev.turn_deg >= min_turn_deg and ev.index < len(H)]
-    return H[idx].reshape(-1, 2)
+    groups = undecided_corners(len(H), evidence, min_turn_deg)
+    return H[np.concatenate(groups)].reshape(-1, 2) if groups else np.zeros((0, 2))
 
 
 def _tangents(apexes: np.ndarray, P: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
