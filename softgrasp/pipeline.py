@@ -164,6 +164,83 @@ def _sliced(rest: list, sil: Silhouettes, ctx: RunContext, res: RunResult, rec: 
     return x
 
 
+@dataclasses.dataclass(frozen=True)
+class _NbvRule:
+    """What capture.policy=nbv decides with: the run stages up to the grasp score, the stop keys
+    (capture.stop), and the edge filter's and the metrics' tolerances the bound reuses."""
+
+    decide: list
+    j_tol: float
+    theta_tol_deg: float
+    min_score_mm: float
+    corner_mm: float
+    min_turn_deg: float
+
+
+@dataclasses.dataclass
+class _Decision:
+    """One nbv decision on the views so far: the bound, whether it settles, and the geometry the
+    next choice (and the recording) reads; no grasp yet leaves the geometry empty."""
+
+    why: str
+    settled: bool = False
+    bound: dict | None = None
+    hull: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
+    inner: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
+    contacts: np.ndarray | None = None
+    undecided_xy: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
+    inner_ms: float = 0.0  # the inner bound's cost: part of choosing a view, as in bench
+
+
+def _nbv_rule(cap: Capture, rest: list, ctx: RunContext) -> _NbvRule:
+    c = cap.cfg
+    at = next((k for k, st in enumerate(rest) if getattr(st, "name", "") == "grasp_score"), None)
+    if at is None:
+        raise ConfigError("capture.policy", "nbv stops when the grasp is settled: it needs a grasp score (grasp) "
+                                            "in pipeline.stages")
+    decide = [st for st in rest[:at + 1] if st is not ctx.hand]
+    edge_stage = next((st for st in decide if getattr(st, "name", "") == "edge_filter"), None)
+    return _NbvRule(decide, float(c.stop.j_tol), float(c.stop.theta_tol_deg), float(c.stop.get("min_score_mm", 0.05)),
+                    float(next((getattr(st, "corner_tol_mm") for st in rest if hasattr(st, "corner_tol_mm")), 1.0)),
+                    float(getattr(edge_stage, "min_turn_deg", 10.0)))
+
+
+def _nbv_decision(rule: _NbvRule, views: list[View], ctx: RunContext) -> _Decision:
+    """The run stages up to the grasp score on ``views``, then the bounds and the stop test."""
+    import time
+
+    from softgrasp.stages import nbv
+
+    grasp, why_not = _decide(rule.decide, views, ctx)
+    if grasp is None:
+        return _Decision(why=f"no grasp yet ({why_not})")
+    edges = grasp.edges
+    H = np.asarray(edges.hull.vertices, float)
+    tol = float(edges.line_tol_mm) if edges.line_tol_mm else 0.3
+    t0 = time.perf_counter()
+    inner = nbv.inner_bound(H, edges.hull.lines, tol, sure=edges.real_points)
+    inner_ms = 1e3 * (time.perf_counter() - t0)
+    corners = nbv.undecided_corners(len(H), edges.evidence, rule.min_turn_deg)  # the bound cuts what the score aims at
+    bound = nbv.decision_bound(grasp.choice, H, edges.is_real, inner, grasp.criterion, rule.corner_mm, rule.j_tol,
+                               corners)
+    settled, why = nbv.stop_test(bound, rule.j_tol, rule.theta_tol_deg)
+    return _Decision(why, settled, bound, H, inner, grasp.choice.contacts, nbv.corner_points(H, corners), inner_ms)
+
+
+def _nbv_choice(d: _Decision, apex: np.ndarray, cand: np.ndarray, order: list[int]) -> tuple[np.ndarray, int, float]:
+    """(every candidate's score, the index in ``cand`` of the one to take, ms it took): the best score,
+    ties to the one farthest in bearing from the views taken; all 0 without a grasp yet."""
+    import time
+
+    from softgrasp.stages import nbv
+
+    t0 = time.perf_counter()
+    sc = (nbv.score_candidates(apex[cand], d.hull, d.inner, d.contacts, d.undecided_xy) if d.contacts is not None
+          else np.zeros(len(cand)))
+    pick = int(np.argmax(sc + 1e-6 * _bearing_gap(apex, cand, order)))
+    return sc, pick, 1e3 * (time.perf_counter() - t0) + d.inner_ms
+
+
 def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunResult,
          rec: RunRecorder) -> Silhouettes:
     """``capture.policy=nbv``: a few spread views, then each next one chosen among the candidates (the
@@ -172,21 +249,9 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
     it comes; the run stages up to the grasp score run on the views so far to decide (their results are
     not filed: the run's own stages run after this, on the views taken, as in a uniform run).
     result.json ``nbv`` lists the views in the order taken, each one's score and the bound after it."""
-    import time
-
     from softgrasp.stages import nbv
 
-    c = cap.cfg
-    j_tol, th_tol, k0 = float(c.stop.j_tol), float(c.stop.theta_tol_deg), int(c.nbv.initial_views)
-    min_score = float(c.stop.get("min_score_mm", 0.05))
-    at = next((k for k, st in enumerate(rest) if getattr(st, "name", "") == "grasp_score"), None)
-    if at is None:
-        raise ConfigError("capture.policy", "nbv stops when the grasp is settled: it needs a grasp score (grasp) "
-                                            "in pipeline.stages")
-    decide = [st for st in rest[:at + 1] if st is not ctx.hand]
-    edge_stage = next((st for st in decide if getattr(st, "name", "") == "edge_filter"), None)
-    min_turn = float(getattr(edge_stage, "min_turn_deg", 10.0))
-    corner_mm = float(next((getattr(st, "corner_tol_mm") for st in rest if hasattr(st, "corner_tol_mm")), 1.0))
+    rule = _nbv_rule(cap, rest, ctx)
     rig = cap.build_rig(ctx)
     if not getattr(rig, "chooses_poses", False):
         raise ConfigError("capture.policy", f"nbv takes the views in an order it chooses: {type(rig).__name__} cannot "
@@ -199,10 +264,9 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
         try:
             cands = rig.planned_poses(cap.n)
             N = len(cands)
-            max_views = min(N, int(c.max_views) if c.get("max_views") is not None else N)
+            max_views = min(N, int(cap.cfg.max_views) if cap.cfg.get("max_views") is not None else N)
             ctx.truth, ctx.z_mm, ctx.camera = rig.truth, float(rig.grasp_plane_z_mm), rig.camera_model
             apex = np.array([[p.x_mm, p.y_mm] for p in cands], float).reshape(-1, 2)
-            left = list(range(N))
 
             def take(i: int, score) -> None:
                 with res.timed("capture"):
@@ -212,53 +276,33 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
                 views.append(v)
                 if v.status == "captured":
                     _one_view(view_stages, v, res)
-                left.remove(i)
                 order.append(i)
                 scores.append(score)
 
-            for i in nbv.spread_indices(N, min(k0, N, max_views)):
+            for i in nbv.spread_indices(N, min(int(cap.cfg.nbv.initial_views), N, max_views)):
                 take(i, None)
             while True:
                 with res.timed("nbv"):
-                    grasp, why_not = _decide(decide, views, ctx)
-                    if grasp is not None:
-                        edges = grasp.edges
-                        H = np.asarray(edges.hull.vertices, float)
-                        tol = float(edges.line_tol_mm) if edges.line_tol_mm else 0.3
-                        t_in = time.perf_counter()
-                        inner = nbv.inner_bound(H, edges.hull.lines, tol, sure=edges.real_points)
-                        inner_ms = 1e3 * (time.perf_counter() - t_in)  # part of choosing a view, as in bench
-                        bound = nbv.decision_bound(grasp.choice, H, edges.is_real, inner, grasp.criterion, corner_mm,
-                                                   j_tol, nbv.undecided_corners(len(H), edges.evidence, min_turn))
-                        settled, why = nbv.stop_test(bound, j_tol, th_tol)
-                    else:
-                        inner, bound, settled, why = np.zeros((0, 2)), None, False, f"no grasp yet ({why_not})"
-                        inner_ms = 0.0
-                    steps.append({"views": len(order), **_bound_row(bound), "why": why})
-                    seen.append({"views": len(order), "hull": H if grasp is not None else np.zeros((0, 2)), "inner": inner,
-                                 "J_bound": steps[-1]["J_bound"], "why": why})
-                    if settled:
-                        reason = why
+                    d = _nbv_decision(rule, views, ctx)
+                    steps.append({"views": len(order), **_bound_row(d.bound), "why": d.why})
+                    seen.append({"views": len(order), "hull": d.hull, "inner": d.inner,
+                                 "J_bound": steps[-1]["J_bound"], "why": d.why})
+                    if d.settled:
+                        reason = d.why
                         break
                     if len(order) >= max_views:  # max_views <= the candidates: some are always left before it
-                        reason = f"max_views {max_views} reached, not settled: {why}"
+                        reason = f"max_views {max_views} reached, not settled: {d.why}"
                         break
-                    t0 = time.perf_counter()
-                    cand = np.asarray(left)
-                    if grasp is not None:
-                        sc = nbv.score_candidates(apex[cand], H, inner, grasp.choice.contacts,
-                                                  nbv.undecided_vertices(H, edges.evidence, min_turn))
-                    else:
-                        sc = np.zeros(len(cand))
-                    pick = int(np.argmax(sc + 1e-6 * _bearing_gap(apex, cand, order)))
-                    choose_ms.append(1e3 * (time.perf_counter() - t0) + inner_ms)
+                    cand = np.setdiff1d(np.arange(N), order)
+                    sc, pick, ms = _nbv_choice(d, apex, cand, order)
+                    choose_ms.append(ms)
                     seen[-1].update(candidates=apex[cand], candidate_ids=cand, scores=sc, pick=int(cand[pick]))
-                    if bound is not None and np.isfinite(bound["J_bound"]) and sc[pick] < min_score:
+                    if steps[-1]["J_bound"] is not None and sc[pick] < rule.min_score_mm:
                         # every view left is tangent to both bounds near what the grasp depends on: they
                         # would add views, not evidence (the bound is where these views can take it)
                         reason = (f"stalled, not settled: the best candidate view scores {sc[pick]:.3g} mm, below "
-                                  f"capture.stop.min_score_mm {min_score:g}: no view left can cut the hull near "
-                                  f"the contacts or an undecided corner; {why}")
+                                  f"capture.stop.min_score_mm {rule.min_score_mm:g}: no view left can cut the hull "
+                                  f"near the contacts or an undecided corner; {d.why}")
                         seen[-1].pop("pick")
                         break
                 take(int(cand[pick]), float(sc[pick]))
@@ -269,12 +313,12 @@ def _nbv(cap: Capture, view_stages: list, rest: list, ctx: RunContext, res: RunR
     ctx.note(f"capture.policy=nbv: {len(order)} of {N} candidate views taken; {reason}")
     res.data["nbv"] = {"order": order, "scores": scores, "bound": steps, "stop_reason": reason,
                        "views_taken": len(order), "candidates": N, "max_views": max_views,
-                       "j_tol": j_tol, "theta_tol_deg": th_tol,
+                       "j_tol": rule.j_tol, "theta_tol_deg": rule.theta_tol_deg,
                        "choose_ms_median": float(np.median(choose_ms)) if choose_ms else None}
     rec.view_order(order)  # the view timeline in the order taken
     got = _file(cap._views(caps, rig, views=views, n_asked=len(views)), ctx, res, rec)
     with res.timed("recording"):
-        rec.nbv_steps(float(ctx.z_mm), order, seen, apex)
+        rec.nbv_steps(float(ctx.z_mm), seen, apex)
     return _per_view(view_stages, got, ctx, res, rec, done=True)
 
 

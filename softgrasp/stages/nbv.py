@@ -62,7 +62,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["touch_arcs", "inner_bound", "clip_halfplane", "BoundShape", "decision_bound", "score_candidates",
-           "stop_test", "spread_indices", "undecided_corners", "undecided_vertices", "polygon_area"]
+           "stop_test", "spread_indices", "undecided_corners", "undecided_vertices", "corner_points",
+           "polygon_area"]
 
 #: weights of the score's targets: a chosen contact, an undecided vertex, the hull's deepest cut
 W_CONTACT, W_UNDECIDED, W_HULL = 1.0, 0.5, 0.1
@@ -331,11 +332,15 @@ def undecided_corners(n_vertices: int, evidence, min_turn_deg: float = 10.0) -> 
     return [np.array(sorted(g), int) for _, g in sorted(groups.items())]
 
 
+def corner_points(hull_vertices: np.ndarray, groups: list[np.ndarray]) -> np.ndarray:
+    """(u, 2): the hull vertices of the corners ``groups`` (each its vertex indices)."""
+    H = np.asarray(hull_vertices, float)
+    return H[np.concatenate(groups)].reshape(-1, 2) if groups else np.zeros((0, 2))
+
+
 def undecided_vertices(hull_vertices: np.ndarray, evidence, min_turn_deg: float = 10.0) -> np.ndarray:
     """(u, 2): the hull vertices of the undecided corners (:func:`undecided_corners`)."""
-    H = np.asarray(hull_vertices, float)
-    groups = undecided_corners(len(H), evidence, min_turn_deg)
-    return H[np.concatenate(groups)].reshape(-1, 2) if groups else np.zeros((0, 2))
+    return corner_points(hull_vertices, undecided_corners(len(hull_vertices), evidence, min_turn_deg))
 
 
 def _tangents(apexes: np.ndarray, P: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

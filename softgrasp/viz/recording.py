@@ -220,7 +220,7 @@ class RunRecorder:
         taken = f" (taken #{self._view_time[i] + 1})" if i in self._view_time else ""
         self.text(f"view {i}{taken}: {status}", "INFO" if status == "used" else "WARN")
 
-    def nbv_steps(self, z: float, order: list[int], steps: list[dict], candidates_xy: np.ndarray) -> None:
+    def nbv_steps(self, z: float, steps: list[dict], candidates_xy: np.ndarray) -> None:
         """capture.policy=nbv, decision by decision on the ``view`` timeline (at the view that
         completed it): the hull (``world/nbv/hull``), the inner bound (``world/nbv/inner``), every
         candidate pose not yet taken sized and labelled by its score (``world/nbv/candidates``), the
@@ -258,10 +258,8 @@ class RunRecorder:
             jb = s.get("J_bound")
             nxt = ""
             if "pick" in s:  # the candidates lie on the camera circle, outside the framed square: their best here
-                sc = np.asarray(s["scores"], float)
-                idx = [int(i) for i in np.asarray(s.get("candidate_ids", []), int)]
-                best = np.argsort(-sc, kind="stable")[:3]
-                ranked = ", ".join(f"pose {idx[b]} {sc[b]:.2f}" if idx else f"{sc[b]:.2f}" for b in best)
+                sc, idx = np.asarray(s["scores"], float), np.asarray(s["candidate_ids"], int)
+                ranked = ", ".join(f"pose {idx[b]} {sc[b]:.2f}" for b in np.argsort(-sc, kind="stable")[:3])
                 nxt = f"; next: pose {int(s['pick'])} (best scores: {ranked})"
             self.text(f"nbv after {int(s['views'])} views: J bound "
                       f"{'unbounded' if jb is None else f'{jb:.4f}'}, {s['why']}{nxt}")
