@@ -16,6 +16,7 @@ defaults:
   - execute: mujoco
   - metrics: truth
   - oracle: exact
+  - recording: full       # full (run.rrd with images, plots) | off (result.json only: the sweep mode)
   - _self_
   - override hydra/job_logging: softgrasp  # warnings on stderr, run.log only when something is logged
 

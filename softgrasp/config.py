@@ -129,6 +129,9 @@ class CaptureConfig:
     # (docs/method.md "Slices"); null: grasp_plane_z_mm alone
     heights_mm: Optional[List[float]] = None
     supersample: bool = True
+    # which pixels of the scan band the simulator integrates with 16 rays: edges (those near the object's
+    # bearings or a colour edge of the room; issue 17) | all (every band pixel, the renderer before it)
+    band_rays: str = "edges"
     backgrounds: bool = False  # the simulator also renders the empty scene at each pose (Frame.background)
     dataset: Optional[str] = None
     retries: int = 2
@@ -171,6 +174,9 @@ class PipelineConfig:
 
     name: str = "camera"
     stages: List[Any] = field(default_factory=lambda: list(STAGE_KEYS))
+    # auto: the view stages read only the crop around the scan band (the simulator renders only it)
+    # when nothing records the whole image and every view stage can (softgrasp/stages/band.py); whole: never
+    band: str = "auto"
 
 
 #: the stage nodes of the root config, each chosen from its config group (conf/<key>/)
@@ -299,6 +305,18 @@ def _check_heights(cfg) -> None:
         raise ConfigError("capture.heights_mm", f"the heights must differ (by 0.001 mm at least), got {list(vals)!r}")
     if int(cfg.n) * len(vals) > N_MAX:
         raise ConfigError("capture.heights_mm", f"{len(vals)} heights x n={cfg.n} views is more than {N_MAX} views")
+
+
+def _check_band(cfg) -> None:
+    """``pipeline.band`` and ``capture.band_rays``: one of their options."""
+    from softgrasp.stages.band import BAND_MODES
+
+    mode = str(cfg.pipeline.get("band", "auto"))
+    if mode not in BAND_MODES:
+        raise ConfigError("pipeline.band", f"unknown {mode!r} ({', '.join(BAND_MODES)})")
+    rays = str(cfg.capture.get("band_rays", "edges"))
+    if rays not in ("edges", "all"):
+        raise ConfigError("capture.band_rays", f"unknown {rays!r} (edges, all)")
 
 
 def _check_policy(cfg) -> None:
@@ -500,6 +518,7 @@ def validate(cfg) -> None:
     _finite(cfg, "capture.grasp_plane_z_mm")
     _check_heights(cfg)
     _check_policy(cfg)
+    _check_band(cfg)
     h = cfg.object.get("height_mm")
     if h is not None:
         _in_range(cfg, "object.height_mm", 0.0, OBJECT_HEIGHT_MAX_MM, "the hand descends from over the top to the "

@@ -21,6 +21,7 @@ from softgrasp.errors import ConfigError, SoftgraspError, StageError
 from softgrasp.results import RunResult
 from softgrasp.stages.base import RunContext, View
 from softgrasp.stages.build import build_pipeline
+from softgrasp.stages import band
 from softgrasp.stages.capture import Capture, ViewCapture, Views, capture_one
 from softgrasp.stages import slices as slicing
 from softgrasp.stages.cones import Silhouettes
@@ -55,6 +56,7 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                 with res.timed("setup"):
                     ctx.camera = build_camera(cfg)
                     stages = build_pipeline(cfg, ctx)
+                    cap = _band_path(cfg, stages)
                 if str(cfg.capture.get("policy", "uniform")) == "nbv" and not any(isinstance(st, Capture) for st in stages):
                     raise ConfigError("capture.policy", "nbv chooses the views a capture stage takes, and "
                                                         "pipeline.stages has none (pipeline=oracle?): use policy=uniform")
@@ -78,6 +80,9 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                         x = _sliced(stages[i + 1:], x, ctx, res, rec)
                         break
                     i += 1
+                if cap is not None and cap.crop is not None:  # what the view stages read (docs/formats.md)
+                    c = cap.crop
+                    res.data["band"] = {"crop_px": [c.x0, c.y0, c.x1, c.y1], "fraction": round(float(c.fraction), 6)}
                 if cfg.recording.plots:
                     with res.timed("plots"):
                         for name, png in plots.plot_run(run_dir / "plots", x, ctx).items():
@@ -95,6 +100,19 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                     rec.close()
             res.write(run_dir)
     return res.data
+
+
+def _band_path(cfg, stages: list) -> Capture | None:
+    """The capture stage, set to hand the view stages the band's crop when nothing needs the whole
+    image (softgrasp/stages/band.py); None when there is no capture stage."""
+    cap = next((st for st in stages if isinstance(st, Capture)), None)
+    if cap is None:
+        return None
+    i = stages.index(cap)
+    view_stages = stages[i + 1] if i + 1 < len(stages) and isinstance(stages[i + 1], list) else []
+    if band.whole_image_reason(cfg, view_stages, cap) is None:
+        cap.band_stages = band.band_stages(view_stages)
+    return cap
 
 
 def _is_terminal(stream) -> bool:
@@ -118,6 +136,8 @@ def _per_view(stages: list, views: Views, ctx: RunContext, res: RunResult, rec: 
     for v in views.views:
         if v.status == "captured" and not done:
             _one_view(stages, v, res)
+            if "crop" in v.extras:  # the band path: the whole camera back, the scan's pixels in the image
+                band.restore_view(v, ctx.camera)
         with res.timed("recording"):
             log_result(v, rec, ctx)
     sil = Silhouettes(views=views.views, cones=[v.cone for v in views.views if v.status == "used"],

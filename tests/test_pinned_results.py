@@ -24,20 +24,23 @@ PINNED = Path(__file__).parent / "data" / "pinned"
 
 CASES = {
     "sim_paper": ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
-                  "n=36", "noise=paper", "seed=3"],
+                  "n=36", "noise=paper", "seed=3", "capture.band_rays=all"],
     "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun"],
     "oracle_tri": ["object=tri_prism", "pipeline=oracle", "k2=0.001"],
     "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "segment.red_threshold=300", "n=8"],
     "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12", "scan=binary",
-                   "execute=dryrun"],
+                   "execute=dryrun", "capture.band_rays=all"],
 }
+# issue 17: the simulator's default integrates only the band's pixels near the object or a colour edge with
+# 16 rays; the references were rendered with 16 rays in every band pixel, which band_rays=all still gives
+# (tests/test_band_path.py compares the two renderers)
 # the same runs as the references were made, in the old spelling (translated, with a note)
 OLD_SPELLING = {
     "oracle_tri": ["object=tri_prism", "perception=oracle", "k2=0.001"],
     "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "perception.segment.red_threshold=300",
                       "n=8"],
     "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12",
-                   "perception.scan.method=binary", "execute.backend=dryrun"],
+                   "perception.scan.method=binary", "execute.backend=dryrun", "capture.band_rays=all"],
 }
 
 

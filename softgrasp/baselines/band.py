@@ -14,52 +14,16 @@ full-image path.)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from softgrasp.camera.model import CameraModel
 from softgrasp.hardware.base import Pose
+from softgrasp.stages.band import BandCrop, band_crop, crop_image
 from softgrasp.stages.base import View
 from softgrasp.stages.cones import Cone, SilhouetteCones
 from softgrasp.stages.scan.circle import ScanResult
 
 __all__ = ["BandCrop", "band_crop", "crop_image", "band_view", "perceive", "perceive_band", "perceive_full"]
-
-
-@dataclass(frozen=True)
-class BandCrop:
-    x0: int
-    y0: int
-    x1: int  # exclusive
-    y1: int
-    camera: CameraModel  # the crop's camera: same model, principal point shifted
-    fraction: float  # share of the full image's pixels in the crop
-
-
-def band_crop(cam: CameraModel, scan, segment, samples: int | None = None) -> BandCrop:
-    """The crop holding every pixel ``scan`` can read on ``cam``'s images, and its camera.
-
-    ``scan`` and ``segment`` are the run's scan and segment stages (``window_px``, ``level_px``;
-    ``open_px``, ``close_px``: how far they reach); ``samples`` defaults to the scan's.
-    """
-    n = int(scan.samples) if samples is None else int(samples)
-    pts = cam.scan_curve(np.arange(n) * (2 * np.pi / n))
-    # _refine_2d reads ceil(window + level + 1) pixels either side of an edge and 3 rows
-    # up/down; morphology reaches open_px + close_px further; +2 for rounding.
-    reach = int(np.ceil(float(scan.window_px) + float(scan.level_px[1]) + 1)) + 4
-    margin = reach + int(segment.open_px) + int(segment.close_px) + 2
-    x0 = max(int(np.floor(pts[:, 0].min())) - margin, 0)
-    y0 = max(int(np.floor(pts[:, 1].min())) - margin, 0)
-    x1 = min(int(np.ceil(pts[:, 0].max())) + margin + 1, cam.width)
-    y1 = min(int(np.ceil(pts[:, 1].max())) + margin + 1, cam.height)
-    crop_cam = cam.with_changes(width=x1 - x0, height=y1 - y0, cx=cam.cx - x0, cy=cam.cy - y0)
-    return BandCrop(x0, y0, x1, y1, crop_cam, (x1 - x0) * (y1 - y0) / (cam.width * cam.height))
-
-
-def crop_image(image: np.ndarray, crop: BandCrop) -> np.ndarray:
-    """The crop's pixels (a view, no copy)."""
-    return image[crop.y0:crop.y1, crop.x0:crop.x1]
 
 
 def band_view(view: View, crop: BandCrop) -> View:

@@ -110,6 +110,11 @@ class ViewStage(Stage):
     """Called once per view: ``stage(view) -> result | None``."""
 
     per_view: ClassVar[bool] = True
+    #: True when the stage's result near the scan band depends only on pixels within its own reach of
+    #: the band (the scan's window, the morphology's disks): it may then be handed the crop around the
+    #: band instead of the whole image (the band path, softgrasp/stages/band.py).  False: it reads the
+    #: whole image (a statistic over every pixel), and a run with it renders and reads the whole image.
+    band_ok: ClassVar[bool] = False
 
     def __call__(self, view: View) -> Any:  # pragma: no cover - the protocol
         raise NotImplementedError

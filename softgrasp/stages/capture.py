@@ -45,15 +45,25 @@ def check_frame(image, width: int, height: int) -> str | None:
     return None
 
 
-def capture_one(rig: CaptureRig, i: int, pose: Pose, retries: int) -> ViewCapture:
+def capture_one(rig: CaptureRig, i: int, pose: Pose, retries: int, crop=None) -> ViewCapture:
     """View ``i`` from ``pose``: a bad frame or a camera fault retried ``retries`` times, then skipped.
-    Any other error (an arm or hand fault, Ctrl-C) is raised."""
+    Any other error (an arm or hand fault, Ctrl-C) is raised.
+
+    ``crop`` (:class:`softgrasp.stages.band.BandCrop`): the frame's image (and background) is that
+    crop only — rendered so by a rig that can (``renders_box``), cut from the whole frame otherwise."""
     cam = rig.camera_model
     err = None
+    boxed = crop is not None and bool(getattr(rig, "renders_box", False))
     for attempt in range(1, retries + 2):
         try:
-            frame = rig.capture(i, pose)
-            err = check_frame(frame.image, cam.width, cam.height)
+            if boxed:
+                frame = rig.capture(i, pose, box=crop.box)
+                err = check_frame(frame.image, crop.x1 - crop.x0, crop.y1 - crop.y0)
+            else:
+                frame = rig.capture(i, pose)
+                err = check_frame(frame.image, cam.width, cam.height)
+                if err is None and crop is not None:
+                    _crop_frame(frame, crop)
         except DeviceError as e:
             frame, err = None, str(e)
         if err is None:
@@ -62,7 +72,17 @@ def capture_one(rig: CaptureRig, i: int, pose: Pose, retries: int) -> ViewCaptur
     return ViewCapture(i, pose, None, "skipped", error=err, attempts=retries + 1)
 
 
-def capture_views(rig: CaptureRig, n: int, retries: int, progress: bool = True) -> list[ViewCapture]:
+def _crop_frame(frame: Frame, crop) -> None:
+    """The frame's image and background cut to ``crop`` (copies: the whole frames are let go)."""
+    from softgrasp.stages.band import crop_image
+
+    whole = frame.image.shape[:2]
+    frame.image = np.ascontiguousarray(crop_image(frame.image, crop))
+    if frame.background is not None and frame.background.shape[:2] == whole:
+        frame.background = np.ascontiguousarray(crop_image(frame.background, crop))
+
+
+def capture_views(rig: CaptureRig, n: int, retries: int, progress: bool = True, crop=None) -> list[ViewCapture]:
     """Capture n views from ``rig`` (already connected); bad frames retried, then skipped.
 
     Any other error stops the capture and carries the views taken so far as its
@@ -72,7 +92,7 @@ def capture_views(rig: CaptureRig, n: int, retries: int, progress: bool = True) 
     poses = rig.planned_poses(n)
     try:
         for i, pose in enumerate(tqdm(poses, desc="capture", unit="view", disable=not progress, leave=False)):
-            out.append(capture_one(rig, i, pose, retries))
+            out.append(capture_one(rig, i, pose, retries, crop))
     except BaseException as e:
         # An arm or hand fault (or Ctrl-C) ends the capture: the views taken so far go with
         # the exception, so that the run's record still lists them.
@@ -110,6 +130,10 @@ class Capture(RunStage):
     def __init__(self, rig_factory, capture_cfg, noise, n: int, retries: int):
         self.rig_factory, self.cfg, self.noise = rig_factory, capture_cfg, noise
         self.n, self.retries = int(n), int(retries)
+        #: (scan stage, segment stage) when the view stages read only the band's crop (set by the
+        #: pipeline: softgrasp/stages/band.py); the crop itself is made from the rig's camera
+        self.band_stages = None
+        self.crop = None
 
     def build_rig(self, ctx: RunContext) -> CaptureRig:
         return self.rig_factory(capture_cfg=self.cfg, camera=ctx.camera, obj=ctx.scene_object, noise=self.noise,
@@ -122,9 +146,13 @@ class Capture(RunStage):
 
     def __call__(self, _: Any, ctx: RunContext) -> Views:
         rig = self.build_rig(ctx)
+        if self.band_stages is not None:
+            from softgrasp.stages.band import band_crop
+
+            self.crop = band_crop(rig.camera_model, *self.band_stages)
         with rig:
             try:
-                caps = capture_views(rig, self.n, self.retries, progress=ctx.progress)
+                caps = capture_views(rig, self.n, self.retries, progress=ctx.progress, crop=self.crop)
             except BaseException as e:
                 e.partial_result = self._views(getattr(e, "partial_captures", []), rig)
                 raise
@@ -145,10 +173,14 @@ class Capture(RunStage):
 
     def view_of(self, c: ViewCapture, rig: CaptureRig) -> View:
         """A captured view as the view stages see it."""
-        return View(index=c.view, image=None if c.frame is None else c.frame.image,
-                    pose=(c.frame.pose if c.frame else c.planned), camera=rig.camera_model,
-                    background=None if c.frame is None else c.frame.background, planned=c.planned,
-                    status=c.status, error=c.error)
+        v = View(index=c.view, image=None if c.frame is None else c.frame.image,
+                 pose=(c.frame.pose if c.frame else c.planned), camera=rig.camera_model,
+                 background=None if c.frame is None else c.frame.background, planned=c.planned,
+                 status=c.status, error=c.error)
+        if self.crop is not None and c.frame is not None:  # the band path: the crop and its camera
+            v.camera = self.crop.camera
+            v.extras["crop"] = self.crop.box
+        return v
 
     def _views(self, caps: list[ViewCapture], rig: CaptureRig, views: list[View] | None = None,
                n_asked: int | None = None) -> Views:

@@ -118,6 +118,7 @@ class SilhouetteCones(ViewStage):
     """Lift the scan's two pixels to world half-lines from the camera (the view's pose)."""
 
     name = "cones"
+    band_ok = True  # it reads no pixels: the scan's two, lifted through the view's camera
 
     def __call__(self, view: View) -> Cone:
         sc = view.scan

@@ -4,9 +4,21 @@ Each pixel's ray comes from the camera model (``CameraModel.lift``), so the
 renderer and the perception agree on the model exactly (unless a calibration
 error is injected on purpose).  A real sensor integrates light over each pixel's
 area; one ray per pixel would give hard steps with no sub-pixel information
-(docs/accuracy.md), so pixels where it matters — the band the scan reads and every
-pixel on an object edge — are integrated with 16 staggered rays (no two share a
-row or column offset).  Per-camera rays are cached (lifting is the slow part).
+(docs/accuracy.md), so pixels where it matters are integrated with 16 staggered rays
+(no two share a row or column offset): every pixel on an object edge, and in the band
+the scan reads, every pixel in the object's angular wedge and every pixel whose 3×3
+neighbourhood crosses an edge of the room's colours (a stripe, the table's checker, the
+ceiling line).  Elsewhere in the band the pixel's centre ray is its mean to ~0.002
+levels (the painted wall is smooth), so ``band_rays="edges"`` (the default since
+issue 17) gives what ``"all"`` (16 rays in every band pixel, the renderer before it)
+gives at a tenth of its cost.
+
+``pixels`` renders a subset (the band path of issue 17: the pixels the view stages read):
+each of them gets exactly the bits a whole-image render gives it.  So nothing here may
+depend on which other rays are shaded with it: rays are rotated and dotted elementwise
+(a BLAS product's rounding depends on the matrix's size), and every decision a pixel's
+value depends on (its 3×3 neighbourhood) is read from a rim one pixel wider that is
+shaded but not returned.  Per-camera rays are cached (lifting is the slow part).
 """
 
 from __future__ import annotations
@@ -32,6 +44,9 @@ _LIGHTS = np.array([[0.5, 0.3, 0.8], [-0.6, -0.4, 0.7]])
 _LIGHTS /= np.linalg.norm(_LIGHTS, axis=1, keepdims=True)
 _LIGHT_GAIN = np.array([0.45, 0.25])
 _OBJ, _BG = 1, 0
+#: a band pixel whose centre ray is within this of the object's bearings (deg) gets 16 rays: a pixel
+#: of the paper camera's scan curve spans ~0.8°, so its sub-rays stay within ±0.6° of its centre's
+_WEDGE_PIXEL_DEG = 2.0
 
 
 @dataclass(frozen=True)
@@ -60,6 +75,29 @@ class _CameraCache:
         cv2.polylines(band, [pts], True, 1, thickness=2 * band_px + 1, shift=4)
         self.band_idx = np.flatnonzero(band.ravel() & self.valid)
         self.band_sub = _sub_rays(cam, self.band_idx).astype(np.float32)
+        self.in_band = np.zeros(cam.height * cam.width, bool)
+        self.in_band[self.band_idx] = True
+        self.vidx = np.flatnonzero(self.valid)
+        self.row = np.full(cam.height * cam.width, -1, np.int64)  # pixel -> its row in vidx
+        self.row[self.vidx] = np.arange(len(self.vidx))
+        self.band_row = np.full(cam.height * cam.width, -1, np.int64)  # pixel -> its row in band_idx
+        self.band_row[self.band_idx] = np.arange(len(self.band_idx))
+        self.boxes: "OrderedDict[tuple, tuple]" = OrderedDict()
+
+    def box(self, x0: int, y0: int, x1: int, y1: int, W: int) -> tuple[np.ndarray, ...]:
+        """For the pixel box [x0, x1) × [y0, y1): (its pixels' flat indices in the image, row-major;
+        the positions of the valid ones among them; those valid pixels' flat indices; their rays);
+        cached."""
+        key = (x0, y0, x1, y1)
+        if key not in self.boxes:
+            ys, xs = np.mgrid[y0:y1, x0:x1]
+            full = (ys * W + xs).ravel()
+            vloc = np.flatnonzero(self.valid[full])
+            self.boxes[key] = (full, vloc, full[vloc], np.ascontiguousarray(self.rays[full[vloc]]))
+            while len(self.boxes) > 8:
+                self.boxes.popitem(last=False)
+        self.boxes.move_to_end(key)
+        return self.boxes[key]
 
 
 _CACHE: "OrderedDict[tuple, _CameraCache]" = OrderedDict()
@@ -82,6 +120,24 @@ def _sub_rays(cam: CameraModel, idx: np.ndarray) -> np.ndarray:
     return cam.lift(pts)
 
 
+def _dot(x: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """x (M, k) · A (E, k)ᵀ -> (M, E), column by column: each entry the same sum of products whatever
+    M is (a BLAS product's rounding depends on the matrix's size, and a pixel's bits must not)."""
+    cols = [np.ascontiguousarray(x[:, k]) for k in range(x.shape[1])]
+    out = np.empty((len(x), len(A)), np.result_type(x, A))
+    for e in range(len(A)):  # one output column at a time: contiguous 1-D products, fast
+        acc = cols[0] * A[e, 0]
+        for k in range(1, len(cols)):
+            acc = acc + cols[k] * A[e, k]
+        out[:, e] = acc
+    return out
+
+
+def _rotate(d: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Camera-frame rays (M, 3) to the world: R (3, 3) applied elementwise (see :func:`_dot`)."""
+    return _dot(d, R)
+
+
 def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
     """Ray-prism intersection: distance t (inf on a miss) and the surface normal (M, 3)."""
     M = len(d)
@@ -100,7 +156,7 @@ def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
         for piece in obj.pieces:
             t_in, t_out, n_in = zin.copy(), zout.copy(), zn.copy()
             if len(piece.A):
-                q = d[:, :2] @ piece.A.T  # (M, E)
+                q = _dot(d[:, :2], piece.A)  # (M, E)
                 w = piece.b - piece.A @ o[:2]  # (E,)
                 t = w / q
                 enter = np.where(q < 0, t, -np.inf)
@@ -117,8 +173,9 @@ def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
             if piece.ellipse_Q is not None:
                 Q, c = piece.ellipse_Q, piece.ellipse_c
                 dx, oc = d[:, :2], o[:2] - c
-                A = np.einsum("mi,ij,mj->m", dx, Q, dx)
-                B = 2.0 * dx @ (Q @ oc)
+                A = dx[:, 0] * (Q[0, 0] * dx[:, 0] + Q[0, 1] * dx[:, 1]) + dx[:, 1] * (Q[1, 0] * dx[:, 0] + Q[1, 1] * dx[:, 1])
+                qo = Q @ oc
+                B = 2.0 * (dx[:, 0] * qo[0] + dx[:, 1] * qo[1])
                 C = oc @ Q @ oc - 1.0
                 disc = B * B - 4 * A * C
                 ok = (disc >= 0) & (A > 1e-15)
@@ -130,7 +187,7 @@ def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
                 e1 = np.where(vertical, np.inf if C <= 0 else -np.inf, e1)
                 use = e0 > t_in
                 p = o[:2] + e0[use, None] * dx[use]
-                g = (p - c) @ Q
+                g = _dot(p - c, Q.T)
                 n_in[use, :2] = g / np.linalg.norm(g, axis=1, keepdims=True)
                 n_in[use, 2] = 0.0
                 t_in = np.maximum(t_in, e0)
@@ -171,7 +228,7 @@ def _hit_solids(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
         if not len(rows):
             continue
         dr = d[rows]
-        q = dr @ piece.A.T  # (m, E)
+        q = _dot(dr, piece.A)  # (m, E)
         w = piece.b - piece.A @ o  # (E,)
         with np.errstate(divide="ignore", invalid="ignore"):
             t = w / q
@@ -188,48 +245,94 @@ def _hit_solids(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
     return best_t, best_n
 
 
-def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """Colour (M, 3) float BGR 0..255 and label (M,) of world rays d from point o."""
+#: surface ids (:func:`_shade`): a pixel whose 3×3 neighbourhood holds two of them crosses a colour edge
+SURF_NONE, SURF_CEILING, SURF_FLOOR, SURF_TABLE, SURF_WALL, SURF_STRIPE, SURF_OBJECT = 0, 1, 2, 3, 5, 8, 255
+_STRIPE_DEG = 15.0
+_COS_HALF, _SIN_HALF, _COS_ONE, _SIN_ONE = np.cos(0.5), np.sin(0.5), np.cos(1.0), np.sin(1.0)
+
+
+def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Colour (M, 3) float BGR 0..255, label (M,) and surface id (M,) uint8 of world rays d from point o.
+
+    Each ray's colour is a function of that ray alone (elementwise arithmetic only): shading a
+    subset of the rays gives each the bits it gets among all.  Each surface is shaded only on the
+    rays that end on it (the object first, then the table and floor, the walls and ceiling on
+    the rest), so a ray costs what its own surface costs.
+    """
     M = len(d)
     col = np.empty((M, 3), np.float32)
-    # Walls and ceiling: a cylinder around the room; stripes so nothing is uniform.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = d[:, 0] ** 2 + d[:, 1] ** 2
-        bq = 2 * (o[0] * d[:, 0] + o[1] * d[:, 1])
-        cq = o[0] ** 2 + o[1] ** 2 - scene.wall_radius_mm**2
-        tw = (-bq + np.sqrt(np.maximum(bq * bq - 4 * a * cq, 0))) / (2 * a)
-    pw = o + np.where(np.isfinite(tw), tw, 0)[:, None] * d
-    az = np.arctan2(pw[:, 1], pw[:, 0])
-    if scene.wall_stripes:  # hard colour edges: a background edge next to a silhouette biases it
-        wall_cols = np.array([[150, 160, 120], [120, 150, 110], [170, 170, 160]], np.float32)
-        col[:] = wall_cols[np.floor(np.rad2deg(az) / 15.0).astype(int) % 3]
-    else:  # a painted wall: colour varies smoothly with azimuth and height
-        wz = np.clip(pw[:, 2] / 1500.0, -1, 1)
-        col[:, 0] = 140 + 25 * np.sin(3 * az) + 10 * wz
-        col[:, 1] = 155 + 15 * np.cos(2 * az + 0.5)
-        col[:, 2] = 130 + 20 * np.sin(az + 1.0) - 10 * wz
-    ceiling = ~np.isfinite(tw) | (pw[:, 2] > 1500)
-    col[ceiling] = (225, 225, 225)
-    # Table top (z = 0) with a grey checker.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tt = np.where(d[:, 2] < 0, -o[2] / d[:, 2], np.inf)
-    pt = o[:2] + np.where(np.isfinite(tt), tt, 0)[:, None] * d[:, :2]
-    on_table = np.isfinite(tt) & (np.hypot(pt[:, 0], pt[:, 1]) < scene.table_radius_mm)
-    chk = (np.floor(pt[:, 0] / scene.checker_mm) + np.floor(pt[:, 1] / scene.checker_mm)).astype(int) % 2
-    table_cols = np.array([[135, 140, 140], [95, 100, 100]], np.float32)
-    col[on_table] = table_cols[chk[on_table]]
-    floor = np.isfinite(tt) & ~on_table & (tt < np.where(np.isfinite(tw), tw, np.inf))
-    col[floor] = (60, 70, 75)
+    surf = np.empty(M, np.uint8)
     # The object, Lambertian under two lights plus ambient; only rays in its wedge can hit it.
-    cand = _in_object_wedge(o, d, scene.obj)
+    cand = np.flatnonzero(_in_object_wedge(o, d, scene.obj))
+    if scene.obj.solid is None and len(cand):
+        cand = cand[_may_reach_prism(o, d[cand], scene.obj)]
     hit_fn = _hit_object if scene.obj.solid is None else _hit_solids
     t_obj, n_obj = hit_fn(o, d[cand].astype(np.float64), scene.obj)
+    got = np.isfinite(t_obj)
+    hit_idx = cand[got]
     hit = np.zeros(M, bool)
-    hit[cand] = np.isfinite(t_obj)
-    shade = 0.35 + np.clip(n_obj[np.isfinite(t_obj)] @ _LIGHTS.T, 0, None) @ _LIGHT_GAIN
-    col[hit] = np.asarray(scene.obj.color_bgr, np.float32)[None, :] * shade[:, None].astype(np.float32)
+    hit[hit_idx] = True
+    nh = n_obj[got]
+    lam = np.clip(_dot(nh, _LIGHTS), 0, None)
+    shade = 0.35 + (lam[:, 0] * _LIGHT_GAIN[0] + lam[:, 1] * _LIGHT_GAIN[1])
+    col[hit_idx] = np.asarray(scene.obj.color_bgr, np.float32)[None, :] * shade[:, None].astype(np.float32)
+    surf[hit_idx] = SURF_OBJECT
+    rest = np.flatnonzero(~hit)
+    dr = d[rest]
+    # Walls: a cylinder around the room (where a ray leaves it); needed to tell the floor from the wall.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = dr[:, 0] ** 2 + dr[:, 1] ** 2
+        bq = 2 * (o[0] * dr[:, 0] + o[1] * dr[:, 1])
+        cq = o[0] ** 2 + o[1] ** 2 - scene.wall_radius_mm**2
+        tw = (-bq + np.sqrt(np.maximum(bq * bq - 4 * a * cq, 0))) / (2 * a)
+    # Table top (z = 0) with a grey checker, and the floor beyond it, on the rays going down.
+    down = np.flatnonzero(dr[:, 2] < 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tt = -o[2] / dr[down, 2]
+    fin = np.isfinite(tt)
+    tt0 = np.where(fin, tt, 0)
+    ptx, pty = o[0] + tt0 * dr[down, 0], o[1] + tt0 * dr[down, 1]
+    on_table = fin & (ptx * ptx + pty * pty < scene.table_radius_mm**2)
+    tab = down[on_table]
+    chk = (np.floor(ptx[on_table] / scene.checker_mm) + np.floor(pty[on_table] / scene.checker_mm)).astype(int) % 2
+    table_cols = np.array([[135, 140, 140], [95, 100, 100]], np.float32)
+    col[rest[tab]] = table_cols[chk]
+    surf[rest[tab]] = SURF_TABLE + chk
+    twd = tw[down]
+    flo = down[fin & ~on_table & (tt < np.where(np.isfinite(twd), twd, np.inf))]
+    col[rest[flo]] = (60, 70, 75)
+    surf[rest[flo]] = SURF_FLOOR
+    room = np.ones(len(rest), bool)
+    room[tab] = False
+    room[flo] = False
+    w = np.flatnonzero(room)
+    dw, tww = dr[w], tw[w]
+    tw0 = np.where(np.isfinite(tww), tww, 0)
+    pwx, pwy, pwz = o[0] + tw0 * dw[:, 0], o[1] + tw0 * dw[:, 1], o[2] + tw0 * dw[:, 2]
+    wc = np.empty((len(w), 3), np.float32)
+    if scene.wall_stripes:  # hard colour edges: a background edge next to a silhouette biases it
+        wall_cols = np.array([[150, 160, 120], [120, 150, 110], [170, 170, 160]], np.float32)
+        k = np.floor(np.rad2deg(np.arctan2(pwy, pwx)) / _STRIPE_DEG).astype(int)
+        wc[:] = wall_cols[k % 3]
+        ws = (SURF_STRIPE + k % int(round(360 / _STRIPE_DEG))).astype(np.uint8)
+    else:  # a painted wall: colour varies smoothly with azimuth az and height
+        # sin(3 az), cos(2 az + 0.5), sin(az + 1) from cos az and sin az by the angle-sum identities:
+        # the same colours to ~1e-13 levels at a tenth of the cost of arctan2 and three sines
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.sqrt(pwx * pwx + pwy * pwy)
+            ca, sa = pwx / r, pwy / r
+        wz = np.clip(pwz / 1500.0, -1, 1)
+        wc[:, 0] = 140 + 25 * (sa * (3 - 4 * sa * sa)) + 10 * wz
+        wc[:, 1] = 155 + 15 * ((ca * ca - sa * sa) * _COS_HALF - 2 * sa * ca * _SIN_HALF)
+        wc[:, 2] = 130 + 20 * (sa * _COS_ONE + ca * _SIN_ONE) - 10 * wz
+        ws = np.full(len(w), SURF_WALL, np.uint8)
+    ceiling = ~np.isfinite(tww) | (pwz > 1500)
+    wc[ceiling] = (225, 225, 225)
+    ws[ceiling] = SURF_CEILING
+    col[rest[w]] = wc
+    surf[rest[w]] = ws
     label = np.where(hit, _OBJ, _BG).astype(np.uint8)
-    return col, label
+    return col, label, surf
 
 
 def _in_object_wedge(o: np.ndarray, d: np.ndarray, obj: SceneObject, margin_deg: float = 1.0) -> np.ndarray:
@@ -250,32 +353,83 @@ def _in_object_wedge(o: np.ndarray, d: np.ndarray, obj: SceneObject, margin_deg:
     return (c1 >= 0) & (c2 >= 0)
 
 
+def _may_reach_prism(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> np.ndarray:
+    """Rays (M, 3) that pass between the table and the prism's top somewhere within the horizontal
+    distances [nearest, farthest] of its footprint from o (± 1 mm): the others cannot hit it.  A cull
+    like the wedge's, on height (most rays of a view look above or below a prism 200 mm away)."""
+    P = np.asarray(obj.polygon, float)
+    rel = P - o[:2]
+    far = float(np.sqrt((rel * rel).sum(axis=1)).max()) + 1.0
+    seg = np.roll(P, -1, axis=0) - P
+    tq = np.clip(((o[:2] - P) * seg).sum(axis=1) / np.maximum((seg * seg).sum(axis=1), 1e-300), 0.0, 1.0)
+    near_pts = P + tq[:, None] * seg
+    near = max(float(np.sqrt(((near_pts - o[:2]) ** 2).sum(axis=1)).min()) - 1.0, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = d[:, 2] / np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        z1, z2 = o[2] + near * slope, o[2] + far * slope
+    return ~((np.minimum(z1, z2) > obj.height_mm + 1.0) | (np.maximum(z1, z2) < -1.0))
+
+
 def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float, float, float],
-                supersample: bool = True) -> np.ndarray:
+                supersample: bool = True, band_rays: str = "edges",
+                box: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """Render one view: (H, W, 3) float32 BGR in 0..255, noise-free.
 
-    ``pose_xyz_yaw`` is the camera centre (mm, world) and the hand yaw (deg).
+    ``pose_xyz_yaw`` is the camera centre (mm, world) and the hand yaw (deg).  ``band_rays``:
+    which pixels of the scan band get 16 rays — ``"edges"`` (those within ``_WEDGE_PIXEL_DEG`` of
+    the object's bearings and those next to a colour edge of the room) or ``"all"``.  ``box``
+    (x0, y0, x1, y1; pixels, x1 and y1 exclusive): render only that part of the image and return
+    it, (y1 - y0, x1 - x0, 3), every pixel bit-identical to the whole image's.
     """
+    if band_rays not in ("edges", "all"):
+        raise ValueError(f"band_rays must be 'edges' or 'all', got {band_rays!r}")
     cache = _camera_cache(cam, scene.band_px)
+    H, W = cam.height, cam.width
+    x0, y0, x1, y1 = (0, 0, W, H) if box is None else (int(v) for v in box)
+    if not (0 <= x0 < x1 <= W and 0 <= y0 < y1 <= H):
+        raise ValueError(f"box {box} is not inside the {W}x{H} image")
+    # the box and a rim of one pixel: a pixel's 3×3 decisions read its neighbours
+    gx0, gy0, gx1, gy1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, W), min(y1 + 1, H)
+    gw, gh = gx1 - gx0, gy1 - gy0
+    full, vloc, vfull, rays = cache.box(gx0, gy0, gx1, gy1, W)
     x, y, z, yaw = pose_xyz_yaw
     o = np.array([x, y, z], float)
     R = camera_to_world(np.deg2rad(yaw), cam.tilt).astype(np.float32)
-    img = np.zeros((cam.height * cam.width, 3), np.float32)
-    vidx = np.flatnonzero(cache.valid)
-    col, label = _shade(o, cache.rays[vidx] @ R.T, scene)
-    img[vidx] = col
+    img = np.zeros((gh * gw, 3), np.float32)
+    dv = _rotate(rays, R)
+    col, label, surf = _shade(o, dv, scene)
+    img[vloc] = col
     if supersample:
-        lab = np.zeros(cam.height * cam.width, np.uint8)
-        lab[vidx] = label
-        lab2 = lab.reshape(cam.height, cam.width)
-        edge = (cv2.dilate(lab2, np.ones((3, 3), np.uint8)) != cv2.erode(lab2, np.ones((3, 3), np.uint8)))
-        edge_idx = np.flatnonzero(edge.ravel() & cache.valid)
-        edge_idx = np.setdiff1d(edge_idx, cache.band_idx, assume_unique=True)
-        for idx, sub in ((cache.band_idx, cache.band_sub), (edge_idx, None)):
-            if len(idx) == 0:
-                continue
-            if sub is None:
-                sub = _sub_rays(cam, idx)
-            c, _ = _shade(o, sub.reshape(-1, 3) @ R.T, scene)
-            img[idx] = c.reshape(len(idx), _N_SUB, 3).mean(axis=1)
-    return img.reshape(cam.height, cam.width, 3)
+        k3 = np.ones((3, 3), np.uint8)
+        lab = np.zeros(gh * gw, np.uint8)
+        lab[vloc] = label
+        lab2 = lab.reshape(gh, gw)
+        edge = (cv2.dilate(lab2, k3) != cv2.erode(lab2, k3)).ravel()[vloc]
+        inner = np.ones((gh, gw), bool)  # the box itself, not its rim
+        inner[:y0 - gy0] = inner[gh - (gy1 - y1):] = False
+        inner[:, :x0 - gx0] = inner[:, gw - (gx1 - x1):] = False
+        inner = inner.ravel()[vloc]
+        in_band = cache.in_band[vfull] & inner
+        if band_rays == "all":
+            band_pick = in_band
+        else:
+            sf = np.zeros(gh * gw, np.uint8)
+            sf[vloc] = surf
+            sf2 = sf.reshape(gh, gw)
+            crosses = (cv2.dilate(sf2, k3) != cv2.erode(sf2, k3)).ravel()[vloc]
+            band_pick = in_band & crosses
+            rest = np.flatnonzero(in_band & ~crosses)
+            if len(rest):  # the band's pixels near the object's bearings: its silhouette's sub-pixel coverage
+                near = _in_object_wedge(o, dv[rest], scene.obj, margin_deg=_WEDGE_PIXEL_DEG)
+                band_pick[rest[near]] = True
+        band_at = np.flatnonzero(band_pick)
+        edge_at = np.flatnonzero(edge & inner & ~cache.in_band[vfull])
+        if len(band_at):
+            sub = cache.band_sub[cache.band_row[vfull[band_at]]]
+            c, _, _ = _shade(o, _rotate(sub.reshape(-1, 3), R), scene)
+            img[vloc[band_at]] = c.reshape(len(band_at), _N_SUB, 3).mean(axis=1)
+        if len(edge_at):
+            sub = _sub_rays(cam, vfull[edge_at])  # float64, as they always were
+            c, _, _ = _shade(o, _rotate(sub.reshape(-1, 3), R), scene)
+            img[vloc[edge_at]] = c.reshape(len(edge_at), _N_SUB, 3).mean(axis=1)
+    return img.reshape(gh, gw, 3)[y0 - gy0:y1 - gy0, x0 - gx0:x1 - gx0]

@@ -77,8 +77,47 @@ def circle_poses(path, n: int, z_mm: float) -> list[Pose]:
     return out
 
 
-def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator) -> np.ndarray:
-    """Blur, Gaussian pixel noise and salt-and-pepper on a float BGR image -> uint8."""
+def blur_reach_px(noise) -> int:
+    """How far (px) the optical blur of ``noise`` reads from a pixel: OpenCV's kernel for a float
+    image is 2·ceil(4σ)+1 wide (0 without blur)."""
+    s = float(noise.blur_sigma_px)
+    return int(np.ceil(4 * s)) + 1 if s > 0 else 0
+
+
+def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator, box: tuple | None = None,
+                      whole: tuple[int, int] | None = None) -> np.ndarray:
+    """Blur, Gaussian pixel noise and salt-and-pepper on a float BGR image -> uint8.
+
+    ``box`` (x0, y0, x1, y1) and ``whole`` (H, W): ``img`` is that part of an image of size ``whole``
+    (grown by :func:`blur_reach_px` on every side the image has, when blurred: ``box`` is then the
+    part returned, in whole-image pixels, and ``img`` covers ``box`` grown and clipped); the result is
+    bit for bit that part of the whole image's: the same blur there, the same random numbers drawn
+    (for the whole image, in the same order) and the crop's taken.
+    """
+    if box is None:
+        return _noise_whole(img, noise, rng)
+    H, W = whole
+    x0, y0, x1, y1 = box
+    r = blur_reach_px(noise)
+    gx0, gy0 = max(x0 - r, 0), max(y0 - r, 0)
+    out = img
+    if noise.blur_sigma_px > 0:
+        out = cv2.GaussianBlur(out, (0, 0), float(noise.blur_sigma_px))
+    out = out[y0 - gy0:y1 - gy0, x0 - gx0:x1 - gx0]
+    if noise.pixel_sigma > 0:
+        out = out + rng.normal(0.0, float(noise.pixel_sigma), (H, W, 3)).astype(np.float32)[y0:y1, x0:x1]
+    out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    if noise.salt_pepper > 0:
+        m = rng.random((H, W)) < float(noise.salt_pepper)
+        vals = np.where(rng.random(int(m.sum())) < 0.5, 0, 255).astype(np.uint8)
+        at = np.flatnonzero(m)
+        yy, xx = np.divmod(at, W)
+        inside = (yy >= y0) & (yy < y1) & (xx >= x0) & (xx < x1)
+        out[yy[inside] - y0, xx[inside] - x0] = vals[inside][:, None]
+    return out
+
+
+def _noise_whole(img: np.ndarray, noise, rng: np.random.Generator) -> np.ndarray:
     out = img
     if noise.blur_sigma_px > 0:
         out = cv2.GaussianBlur(out, (0, 0), float(noise.blur_sigma_px))
@@ -260,36 +299,61 @@ class SimRig(DeviceRig):
                                         self.noise.pose_z_mm, self.noise.pose_yaw_deg]
         return Pose(pose.x_mm + e[0], pose.y_mm + e[1], pose.z_mm + e[2], pose.yaw_deg + e[3])
 
-    def capture(self, view: int, pose: Pose) -> Frame:
+    @property
+    def renders_box(self) -> bool:
+        """It can render a part of the image only (``capture(..., box=)``: the band path of
+        softgrasp/stages/band.py), bit-identical there to the whole image: softgrasp's renderer can; a
+        rig that overrides :meth:`render` with another (capture=mujoco) has its frames cropped."""
+        return type(self).render is SimRig.render
+
+    def capture(self, view: int, pose: Pose, box: tuple[int, int, int, int] | None = None) -> Frame:
+        """The view from ``pose`` (noise applied); ``box`` (x0, y0, x1, y1, px): only that part of it,
+        every pixel as in the whole view (:attr:`renders_box`)."""
         self.check_hand_clear(view)
         reached = self.move_arm(view, pose)
         true = self.true_pose(view, reached).as_tuple()
-        img = self.render(true)
         rng = np.random.default_rng([self.seed, 3, view])
-        frame = Frame(view, apply_image_noise(img, self.noise, rng), reached)
+        img = self.render(true) if box is None else self.render(true, box=self._grown(box))
+        frame = Frame(view, self._noisy(img, rng, box), reached)
         if bool(self.cfg.get("backgrounds", False)):
-            frame.background = self.background(view, true)
+            frame.background = self.background(view, true, box)
         return frame
 
-    def background(self, view: int, true_pose: tuple) -> np.ndarray:
+    def _grown(self, box: tuple | None) -> tuple | None:
+        """``box`` grown by what the image noise's blur reads, inside the image."""
+        if box is None:
+            return None
+        r = blur_reach_px(self.noise)
+        W, H = self.true_camera.width, self.true_camera.height
+        x0, y0, x1, y1 = box
+        return max(x0 - r, 0), max(y0 - r, 0), min(x1 + r, W), min(y1 + r, H)
+
+    def _noisy(self, img: np.ndarray, rng: np.random.Generator, box: tuple | None) -> np.ndarray:
+        whole = (self.true_camera.height, self.true_camera.width)
+        return apply_image_noise(img, self.noise, rng, box, whole)
+
+    def background(self, view: int, true_pose: tuple, box: tuple | None = None) -> np.ndarray:
         """The empty scene (no object) from the same true pose, with its own image noise (seeded per
         view, independent of the view's): the pass a lab records before placing the object.
 
         The render is cached per pose (a retried view does not render it twice); the noise is not.
         """
-        key = (tuple(float(t) for t in true_pose), bool(self.cfg.supersample))
+        key = (tuple(float(t) for t in true_pose), bool(self.cfg.supersample), box)
         cache = self.__dict__.setdefault("_bg_cache", {})
         if key not in cache:
             cache.clear()  # one pose at a time: the views of a run are all different
-            cache[key] = self.render(true_pose, empty=True)
+            cache[key] = (self.render(true_pose, empty=True) if box is None else
+                          self.render(true_pose, empty=True, box=self._grown(box)))
         rng = np.random.default_rng([self.seed, 4, view])
-        return apply_image_noise(cache[key], self.noise, rng)
+        return self._noisy(cache[key], rng, box)
 
-    def render(self, true_pose: tuple, empty: bool = False) -> np.ndarray:
+    def render(self, true_pose: tuple, empty: bool = False, box: tuple | None = None) -> np.ndarray:
         """The noise-free view (H, W, 3) float32 BGR 0..255 from ``true_pose`` (x, y, z mm, yaw deg);
-        ``empty``: without the object.  A rig with another renderer overrides this."""
+        ``empty``: without the object; ``box`` (x0, y0, x1, y1): that part only.  A rig with another
+        renderer overrides this (and is then handed whole views: :attr:`renders_box`)."""
         scene = self.empty_scene if empty else self.scene
-        return render_view(self.true_camera, scene, true_pose, supersample=bool(self.cfg.supersample))
+        return render_view(self.true_camera, scene, true_pose, supersample=bool(self.cfg.supersample),
+                           band_rays=str(self.cfg.get("band_rays", "edges")), box=box)
 
     @property
     def empty_scene(self) -> Scene:

@@ -31,6 +31,7 @@ class CircleScan(ViewStage):
     enters (θ_s) and leaves (θ_e) it.  Angles in radians, pixels (u, v) in the image."""
 
     name = "scan_circle"
+    band_ok = True  # it reads the image along the curve and a few rows across each edge (band.band_crop's reach)
     method: ClassVar[str] = "coverage"
     samples: int = 4096  # points on the scan curve (0.09° apart)
     window_px: float = 1.6  # half-width over which coverage is integrated (the edge spreads ±1.5 px)

@@ -246,6 +246,9 @@ class RednessSegment(ViewStage):
     removed is kept (clean_mask).  The score stays the continuous redness."""
 
     name = "segment"
+    # per-pixel redness, then morphology and blob counts: near the band, what the crop of
+    # band.band_crop holds (its margin covers the disks and a blob's min_area_px) decides it
+    band_ok = True
     red_threshold: float = 40.0  # R - (G+B)/2 above this (8-bit levels) is object
     open_px: int = 1  # morphological opening radius (salt removal)
     close_px: int = 1  # closing radius (pepper removal)
