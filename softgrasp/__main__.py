@@ -205,6 +205,30 @@ def _sweep_variants(overrides: list[str]) -> list[tuple[str | None, list[str]]]:
     return out
 
 
+def _changes_a_value(override: str) -> bool:
+    """``key=value`` of a key that is no config group (not ``+key``, ``~key``, ``group=option``)."""
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import OverrideType
+
+    o = OverridesParser.create().parse_override(override)
+    repo = GlobalHydra.instance().config_loader().repository
+    return (o.type == OverrideType.CHANGE and o.package is None and not o.is_hydra_override()
+            and not repo.group_exists(o.key_or_group) and not repo.group_exists(o.key_or_group.replace(".", "/")))
+
+
+def _apply_value(base, override: str) -> None:
+    """``override`` (a value: :func:`_changes_a_value`) applied to a copy of the composed ``base``,
+    with the call Hydra makes after composing (its errors are Hydra's)."""
+    import copy
+
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    ConfigLoaderImpl._apply_overrides_to_config([OverridesParser.create().parse_override(override)],
+                                                copy.deepcopy(base))
+
+
 def _precheck(argv: list[str]) -> None:
     """Compose the config before Hydra does, to refuse bad overrides in one line.
 
@@ -247,12 +271,16 @@ def _precheck(argv: list[str]) -> None:
         raise SystemExit(2)
     try:
         with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+            base = None
             for tried, ovs in variants:
                 try:
                     if tried is None:  # the base also with Hydra's own overrides: the launcher's keys
                         cfg = compose(config_name="config", overrides=ovs + hydra_overrides, return_hydra_config=True)
                         if multirun:
                             check_launcher(cfg.hydra.get("launcher"))
+                        base = compose(config_name="config", overrides=ovs) if multirun and len(variants) > 2 else None
+                    elif base is not None and _changes_a_value(tried):
+                        _apply_value(base, tried)  # what composing with it would do: one composition per sweep
                     else:
                         compose(config_name="config", overrides=ovs)
                 except ConfigError as e:

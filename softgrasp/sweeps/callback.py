@@ -118,7 +118,10 @@ class SummaryCallback(Callback):
         global _SWEEP_DIR
         from softgrasp.sweeps.launcher import make_interruptible
 
+        from softgrasp.sweeps import compose_cache
+
         _SWEEP_DIR = _sweep_dir(config)
+        compose_cache.install()  # the batch check composes each choice of config groups once (sweeps/compose_cache.py)
         make_interruptible(config)  # Ctrl-C / SIGTERM then stop a local sweep cleanly (sweeps/launcher.py)
 
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:

@@ -33,7 +33,7 @@ from hydra.core.singleton import Singleton
 from hydra.core.utils import JobReturn, JobStatus, configure_log, filter_overrides, setup_globals
 from hydra_plugins.hydra_joblib_launcher import _core
 
-from softgrasp.sweeps import signals
+from softgrasp.sweeps import compose_cache, signals
 
 __all__ = ["launch", "make_interruptible", "NOT_RUN"]
 
@@ -48,6 +48,7 @@ def _init_worker() -> None:
 def _execute_job(token: str, sweep_dir: str, idx: int, overrides: Sequence[str], *args: Any) -> JobReturn:
     """In a worker: the plugin's execute_job, unless the sweep was asked to stop."""
     signals.begin_sweep_job(token)
+    compose_cache.install()  # this worker composes each choice of config groups once (sweeps/compose_cache.py)
     if signals.stop_requested(sweep_dir):
         return JobReturn(overrides=list(overrides), status=JobStatus.COMPLETED, _return_value=dict(NOT_RUN))
     return _core.execute_job(idx, overrides, *args)

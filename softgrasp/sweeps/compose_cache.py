@@ -1,0 +1,87 @@
+"""A sweep's job configs composed once per choice of config groups, not once per job.
+
+Hydra composes every job's config from scratch twice: in the launching process, to check the
+batch before any job starts (``Sweeper.validate_batch_is_legal``, serially), and again in the
+worker that runs it (``load_sweep_config``).  With softgrasp's 17 config groups and their
+schemas a composition costs ~0.25 s on this machine: more than a whole ``recording=off`` run's
+planning, and in a sweep of 200 jobs 50 s before the first one starts.
+
+Most of a study's overrides are values (``k2=0.01``, ``seed=3``, ``object.pose.yaw_deg=17``),
+which change no defaults list.  So :func:`load_sweep_config` composes the config of the job's
+*group* overrides (``object=frustum``, ``noise=paper``, any ``hydra...`` override) once per
+process and applies the value overrides to a copy exactly as Hydra applies them after
+composing (``ConfigLoaderImpl._apply_overrides_to_config``, the same call), then sets what Hydra
+derives from the override list (``hydra.overrides.task``, ``hydra.job.override_dirname``).  The
+result is the config Hydra composes (tests/test_sweep_speed.py compares them key for key); a
+job whose overrides are all groups, or that the fast path cannot take, is composed by Hydra.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections import OrderedDict
+from typing import Any, Sequence
+
+from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import OmegaConf, open_dict
+
+__all__ = ["install", "load_sweep_config"]
+
+_ORIGINAL = ConfigLoaderImpl.load_sweep_config
+_BASES: "OrderedDict[tuple, Any]" = OrderedDict()
+_MAX_BASES = 16
+_PARSER = None
+
+
+def _parser() -> OverridesParser:
+    global _PARSER
+    if _PARSER is None:
+        _PARSER = OverridesParser.create()
+    return _PARSER
+
+
+def _is_value(loader: ConfigLoaderImpl, o) -> bool:
+    """A plain value override of the task's config: applied after composition, changing no defaults."""
+    if o.is_hydra_override() or o.package is not None or o.is_sweep_override() or o.is_delete():
+        return False
+    key = o.key_or_group
+    return not loader.repository.group_exists(key) and not loader.repository.group_exists(key.replace(".", "/"))
+
+
+def load_sweep_config(self: ConfigLoaderImpl, master_config, sweep_overrides: Sequence[str]):
+    """``ConfigLoaderImpl.load_sweep_config``, with the composition of the group overrides cached."""
+    try:
+        parsed = _parser().parse_overrides(list(sweep_overrides))
+    except Exception:  # let Hydra say what is wrong with it, as it would
+        return _ORIGINAL(self, master_config, list(sweep_overrides))
+    values = [o for o in parsed if _is_value(self, o)]
+    if not values:
+        return _ORIGINAL(self, master_config, list(sweep_overrides))
+    groups = [o.input_line for o in parsed if not _is_value(self, o)]
+    # not the objects' ids: a worker is handed a new unpickled loader and master config with every job
+    key = (str(self.get_search_path()), os.getcwd(), str(master_config.hydra.job.config_name),
+           tuple(OmegaConf.to_container(master_config.hydra.overrides.hydra)), tuple(groups))
+    base = _BASES.get(key)
+    if base is None:
+        base = _ORIGINAL(self, master_config, groups)
+        _BASES[key] = base
+        while len(_BASES) > _MAX_BASES:
+            _BASES.popitem(last=False)
+    _BASES.move_to_end(key)
+    cfg = copy.deepcopy(base)
+    ConfigLoaderImpl._apply_overrides_to_config(values, cfg)  # what Hydra does after composing (struct on)
+    app = [o for o in parsed if not o.is_hydra_override()]
+    with open_dict(cfg.hydra):
+        cfg.hydra.overrides.task = [o.input_line for o in app]
+        jc = cfg.hydra.job.config.override_dirname
+        cfg.hydra.job.override_dirname = get_overrides_dirname(overrides=app, kv_sep=jc.kv_sep, item_sep=jc.item_sep,
+                                                               exclude_keys=jc.exclude_keys)
+    OmegaConf.copy_cache(from_config=master_config, to_config=cfg)
+    return cfg
+
+
+def install() -> None:
+    """Put :func:`load_sweep_config` in place of Hydra's in this process (idempotent)."""
+    ConfigLoaderImpl.load_sweep_config = load_sweep_config
