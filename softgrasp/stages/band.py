@@ -65,8 +65,10 @@ def band_crop(cam: CameraModel, scan, segment, samples: int | None = None) -> Ba
     # it (an 8-connected path moves a pixel a step), so the crop keeps what the whole image keeps
     blob = int(getattr(segment, "min_area_px", 0) or 0)
     margin += max(blob, (2 * int(segment.open_px) + 1) ** 2) if blob > 0 else 0
-    x0 = max(int(np.floor(pts[:, 0].min())) - margin, 0)
-    y0 = max(int(np.floor(pts[:, 1].min())) - margin, 0)
+    # an even origin: a pixel position on a half-integer rounds (half to even, as np.rint and OpenCV's
+    # remap do) to the same pixel in the crop and in the whole image
+    x0 = max(int(np.floor(pts[:, 0].min())) - margin, 0) // 2 * 2
+    y0 = max(int(np.floor(pts[:, 1].min())) - margin, 0) // 2 * 2
     x1 = min(int(np.ceil(pts[:, 0].max())) + margin + 1, cam.width)
     y1 = min(int(np.ceil(pts[:, 1].max())) + margin + 1, cam.height)
     crop_cam = cam.with_changes(width=x1 - x0, height=y1 - y0, cx=cam.cx - x0, cy=cam.cy - y0)

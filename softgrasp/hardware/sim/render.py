@@ -395,41 +395,151 @@ def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float
     x, y, z, yaw = pose_xyz_yaw
     o = np.array([x, y, z], float)
     R = camera_to_world(np.deg2rad(yaw), cam.tilt).astype(np.float32)
-    img = np.zeros((gh * gw, 3), np.float32)
     dv = _rotate(rays, R)
-    col, label, surf = _shade(o, dv, scene)
-    img[vloc] = col
-    if supersample:
-        k3 = np.ones((3, 3), np.uint8)
-        lab = np.zeros(gh * gw, np.uint8)
-        lab[vloc] = label
-        lab2 = lab.reshape(gh, gw)
-        edge = (cv2.dilate(lab2, k3) != cv2.erode(lab2, k3)).ravel()[vloc]
-        inner = np.ones((gh, gw), bool)  # the box itself, not its rim
-        inner[:y0 - gy0] = inner[gh - (gy1 - y1):] = False
-        inner[:, :x0 - gx0] = inner[:, gw - (gx1 - x1):] = False
-        inner = inner.ravel()[vloc]
-        in_band = cache.in_band[vfull] & inner
-        if band_rays == "all":
-            band_pick = in_band
-        else:
-            sf = np.zeros(gh * gw, np.uint8)
-            sf[vloc] = surf
-            sf2 = sf.reshape(gh, gw)
-            crosses = (cv2.dilate(sf2, k3) != cv2.erode(sf2, k3)).ravel()[vloc]
-            band_pick = in_band & crosses
-            rest = np.flatnonzero(in_band & ~crosses)
-            if len(rest):  # the band's pixels near the object's bearings: its silhouette's sub-pixel coverage
-                near = _in_object_wedge(o, dv[rest], scene.obj, margin_deg=_WEDGE_PIXEL_DEG)
-                band_pick[rest[near]] = True
-        band_at = np.flatnonzero(band_pick)
-        edge_at = np.flatnonzero(edge & inner & ~cache.in_band[vfull])
-        if len(band_at):
-            sub = cache.band_sub[cache.band_row[vfull[band_at]]]
-            c, _, _ = _shade(o, _rotate(sub.reshape(-1, 3), R), scene)
-            img[vloc[band_at]] = c.reshape(len(band_at), _N_SUB, 3).mean(axis=1)
-        if len(edge_at):
-            sub = _sub_rays(cam, vfull[edge_at])  # float64, as they always were
-            c, _, _ = _shade(o, _rotate(sub.reshape(-1, 3), R), scene)
-            img[vloc[edge_at]] = c.reshape(len(edge_at), _N_SUB, 3).mean(axis=1)
+    inner = np.ones((gh, gw), bool)  # the box itself, not its rim
+    inner[:y0 - gy0] = inner[gh - (gy1 - y1):] = False
+    inner[:, :x0 - gx0] = inner[:, gw - (gx1 - x1):] = False
+    inner = inner.ravel()[vloc]
+    geo = _Geometry(cam, cache, o, R, gh, gw, vloc, vfull, dv, inner, band_rays)
+    if box is not None and supersample:
+        near = _in_object_wedge(o, dv, scene.obj, margin_deg=_WEDGE_PIXEL_DEG)
+        if not near.all():  # the room from the per-pose cache, the object's zone shaded anew
+            img = _render_zone(geo, scene, pose_xyz_yaw, box, near)
+            return img.reshape(gh, gw, 3)[y0 - gy0:y1 - gy0, x0 - gx0:x1 - gx0]
+    img = _render_all(geo, scene, supersample)
     return img.reshape(gh, gw, 3)[y0 - gy0:y1 - gy0, x0 - gx0:x1 - gx0]
+
+
+@dataclass
+class _Geometry:
+    """One view's rays over the box and its rim (``vloc``: the valid pixels' places in the grown box,
+    ``vfull``: their flat indices in the image, ``dv``: their world rays, ``inner``: not rim)."""
+
+    cam: CameraModel
+    cache: _CameraCache
+    o: np.ndarray
+    R: np.ndarray
+    gh: int
+    gw: int
+    vloc: np.ndarray
+    vfull: np.ndarray
+    dv: np.ndarray
+    inner: np.ndarray
+    band_rays: str
+
+    def edges_of(self, values: np.ndarray, at: np.ndarray) -> np.ndarray:
+        """Per valid pixel: does its 3×3 neighbourhood hold two different ``values`` (uint8 over the grown
+        box, 0 where nothing was shaded)?  ``at``: the positions in vloc ``values`` were written for."""
+        img = np.zeros(self.gh * self.gw, np.uint8)
+        img[self.vloc[at]] = values
+        return self.differs(img)
+
+    def differs(self, img: np.ndarray) -> np.ndarray:
+        k3 = np.ones((3, 3), np.uint8)
+        im = img.reshape(self.gh, self.gw)
+        return (cv2.dilate(im, k3) != cv2.erode(im, k3)).ravel()[self.vloc]
+
+    def integrate(self, img: np.ndarray, scene: Scene, band_at: np.ndarray, edge_at: np.ndarray) -> None:
+        """16 rays a pixel for the band pixels ``band_at`` (their cached sub-rays) and the other pixels
+        ``edge_at`` (lifted now), positions in vloc; written into ``img`` (grown box, (gh·gw, 3))."""
+        if len(band_at):
+            sub = self.cache.band_sub[self.cache.band_row[self.vfull[band_at]]]
+            c, _, _ = _shade(self.o, _rotate(sub.reshape(-1, 3), self.R), scene)
+            img[self.vloc[band_at]] = c.reshape(len(band_at), _N_SUB, 3).mean(axis=1)
+        if len(edge_at):
+            sub = _sub_rays(self.cam, self.vfull[edge_at])  # float64, as they always were
+            c, _, _ = _shade(self.o, _rotate(sub.reshape(-1, 3), self.R), scene)
+            img[self.vloc[edge_at]] = c.reshape(len(edge_at), _N_SUB, 3).mean(axis=1)
+
+    def pick(self, in_band: np.ndarray, crosses: np.ndarray, near: np.ndarray | None) -> np.ndarray:
+        """The band pixels that get 16 rays: all (band_rays=all), or those next to a colour edge or
+        near the object's bearings (``near``: None in the room, where there is no object)."""
+        if self.band_rays == "all":
+            return in_band
+        return in_band & (crosses | near) if near is not None else in_band & crosses
+
+
+def _render_all(g: _Geometry, scene: Scene, supersample: bool) -> np.ndarray:
+    """Every valid pixel of the grown box: (gh·gw, 3)."""
+    img = np.zeros((g.gh * g.gw, 3), np.float32)
+    col, label, surf = _shade(g.o, g.dv, scene)
+    img[g.vloc] = col
+    if supersample:
+        everywhere = np.arange(len(g.vloc))
+        edge = g.edges_of(label, everywhere)
+        in_band = g.cache.in_band[g.vfull]
+        band = in_band & g.inner
+        near = None
+        if g.band_rays != "all":
+            near = np.zeros(len(g.vloc), bool)
+            cand = np.flatnonzero(band)
+            near[cand] = _in_object_wedge(g.o, g.dv[cand], scene.obj, margin_deg=_WEDGE_PIXEL_DEG)
+        crosses = g.edges_of(surf, everywhere) if g.band_rays != "all" else None
+        band_at = np.flatnonzero(g.pick(band, crosses, near))
+        edge_at = np.flatnonzero(edge & g.inner & ~in_band)
+        g.integrate(img, scene, band_at, edge_at)
+    return img
+
+
+#: rendered rooms (the scene without its object) per camera, pose and box: a sweep's runs take the
+#: same poses (no pose noise), and only the object's zone of each view is shaded anew
+_ROOMS: "OrderedDict[tuple, tuple[np.ndarray, np.ndarray]]" = OrderedDict()
+ROOM_CACHE_BYTES = 128 * 2**20
+
+
+def _room(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """(the room's image over the grown box (gh·gw, 3), its surface ids (gh·gw,)): the view without
+    the object, cached.  Its band pixels get 16 rays where the room's colours cross."""
+    key = (g.cam.key(), scene.band_px, scene.table_radius_mm, scene.checker_mm, scene.wall_radius_mm,
+           scene.wall_stripes, tuple(float(v) for v in pose), tuple(box), g.band_rays)
+    hit = _ROOMS.get(key)
+    if hit is not None:
+        _ROOMS.move_to_end(key)
+        return hit
+    empty = _empty(scene)
+    img = np.zeros((g.gh * g.gw, 3), np.float32)
+    col, _, surf = _shade(g.o, g.dv, empty)
+    img[g.vloc] = col
+    sf = np.zeros(g.gh * g.gw, np.uint8)
+    sf[g.vloc] = surf
+    band = g.cache.in_band[g.vfull] & g.inner
+    band_at = np.flatnonzero(g.pick(band, g.differs(sf), None))
+    g.integrate(img, empty, band_at, np.zeros(0, np.int64))
+    _ROOMS[key] = (img, sf)
+    size = sum(a.nbytes + b.nbytes for a, b in _ROOMS.values())
+    while size > ROOM_CACHE_BYTES and len(_ROOMS) > 1:
+        a, b = _ROOMS.popitem(last=False)[1]
+        size -= a.nbytes + b.nbytes
+    return img, sf
+
+
+def _empty(scene: Scene) -> Scene:
+    """The scene without its object (every ray misses it)."""
+    import dataclasses
+
+    return dataclasses.replace(scene, obj=dataclasses.replace(scene.obj, pieces=(), solid=None))
+
+
+def _render_zone(g: _Geometry, scene: Scene, pose: tuple, box: tuple, near: np.ndarray) -> np.ndarray:
+    """The room (cached) with the object's zone shaded: the pixels within two of one whose centre ray
+    is within _WEDGE_PIXEL_DEG of the object's bearings (``near``).  Outside the zone no pixel nor
+    any of its neighbours can see the object (the renderer's own cull is 1°), so the room's value
+    and decisions are the view's there; inside it, everything is as :func:`_render_all` does."""
+    room_img, room_sf = _room(g, scene, pose, box)
+    nimg = np.zeros(g.gh * g.gw, np.uint8)
+    nimg[g.vloc[near]] = 1
+    zone = cv2.dilate(nimg.reshape(g.gh, g.gw), np.ones((5, 5), np.uint8)).ravel()[g.vloc] > 0
+    zi = np.flatnonzero(zone)
+    img = room_img.copy()
+    col, label, surf = _shade(g.o, g.dv[zi], scene)
+    img[g.vloc[zi]] = col
+    edge = g.edges_of(label, zi)  # outside the zone every label is the room's 0
+    sf = room_sf.copy()
+    sf[g.vloc[zi]] = surf
+    crosses = g.differs(sf)
+    in_band = g.cache.in_band[g.vfull]
+    band = in_band & g.inner & zone
+    band_at = np.flatnonzero(g.pick(band, crosses, near))
+    edge_at = np.flatnonzero(edge & g.inner & ~in_band & zone)
+    g.integrate(img, scene, band_at, edge_at)
+    return img

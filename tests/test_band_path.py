@@ -1,0 +1,203 @@
+"""Issue 17's band path: what the view stages read is rendered and read alone, with the whole image's bits.
+
+References are computed independently of the code under test: the whole image rendered by the same
+renderer without a box (and, for the renderer's own change, with 16 rays in every band pixel), the
+whole-image run of the same config, the whole image's noise cut to the crop.
+"""
+
+from __future__ import annotations
+
+import json
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from softgrasp.errors import ConfigError
+from softgrasp.hardware.sim import render as R
+from softgrasp.hardware.sim.rig import apply_image_noise, blur_reach_px, circle_poses
+from softgrasp.objects import build_object
+from softgrasp.pipeline import build_camera, run_pipeline
+from softgrasp.stages.band import band_crop, whole_image_reason
+
+from .conftest import compose_cfg
+
+OBJECTS = ["rect_prism", "tri_prism", "half_cylinder", "frustum", "bottle"]
+
+
+def _scene(name: str, stripes: bool = False):
+    cfg = compose_cfg([f"object={name}"])
+    return cfg, R.Scene(build_object(cfg.object), wall_stripes=stripes)
+
+
+@pytest.mark.parametrize("name", OBJECTS)
+@pytest.mark.parametrize("stripes", [False, True])
+def test_a_box_is_bit_identical_to_the_whole_image(name, stripes):
+    """Every pixel of the band's crop, rendered alone (the room cold, then cached from another view of
+    another object), has the bits of the whole image's pixel: both band_rays modes."""
+    cfg, scene = _scene(name, stripes)
+    cam = build_camera(cfg)
+    box = band_crop(cam, cfg.scan, cfg.segment).box
+    R._ROOMS.clear()
+    other = R.Scene(build_object(compose_cfg(["object=tri_prism" if name != "tri_prism" else "object=rect_prism"])
+                                 .object), wall_stripes=stripes)
+    for rays in ("edges", "all"):
+        for k, p in enumerate(circle_poses(cfg.capture.path, 8, 69.0)):
+            pose = p.as_tuple()
+            if k % 2:  # the room cached by another object's view from the same pose
+                R.render_view(cam, other, pose, band_rays=rays, box=box)
+            whole = R.render_view(cam, scene, pose, band_rays=rays)
+            part = R.render_view(cam, scene, pose, band_rays=rays, box=box)
+            x0, y0, x1, y1 = box
+            assert part.shape == (y1 - y0, x1 - x0, 3)
+            assert np.array_equal(part.view(np.uint32), whole[y0:y1, x0:x1].view(np.uint32)), (name, rays, k)
+
+
+def test_any_box_is_bit_identical_including_the_image_border():
+    cfg, scene = _scene("rect_prism")
+    cam = build_camera(cfg)
+    pose = circle_poses(cfg.capture.path, 12, 69.0)[5].as_tuple()
+    whole = R.render_view(cam, scene, pose)
+    for box in [(0, 0, 640, 480), (0, 0, 17, 480), (300, 200, 301, 201), (250, 150, 640, 480), (1, 2, 639, 479)]:
+        x0, y0, x1, y1 = box
+        assert np.array_equal(R.render_view(cam, scene, pose, box=box), whole[y0:y1, x0:x1]), box
+    with pytest.raises(ValueError, match="not inside"):
+        R.render_view(cam, scene, pose, box=(0, 0, 641, 10))
+
+
+def test_the_band_rays_change_moves_no_pixel_more_than_a_hundredth_of_a_level():
+    """band_rays=edges against 16 rays in every band pixel (the renderer before issue 17): the plain
+    wall's centre ray is its mean over the pixel to 0.01 levels; stripes and checkers are exact."""
+    for stripes, bound in ((False, 0.01), (True, 0.0)):
+        cfg, scene = _scene("rect_prism", stripes)
+        cam = build_camera(cfg)
+        for p in circle_poses(cfg.capture.path, 6, 69.0):
+            a = R.render_view(cam, scene, p.as_tuple(), band_rays="all")
+            b = R.render_view(cam, scene, p.as_tuple(), band_rays="edges")
+            assert np.abs(a - b).max() <= bound
+    with pytest.raises(ValueError, match="band_rays"):
+        R.render_view(cam, scene, p.as_tuple(), band_rays="some")
+
+
+@pytest.mark.parametrize("noise", [dict(blur_sigma_px=0.7), dict(pixel_sigma=2.0),
+                                   dict(blur_sigma_px=1.3, pixel_sigma=1.0, salt_pepper=0.01)])
+def test_the_noise_of_a_box_is_the_whole_images_cut(noise):
+    rng_img = np.random.default_rng(5)
+    img = rng_img.uniform(0, 255, (48, 64, 3)).astype(np.float32)
+    n = OmegaConf.create({"blur_sigma_px": 0.0, "pixel_sigma": 0.0, "salt_pepper": 0.0, **noise})
+    whole = apply_image_noise(img, n, np.random.default_rng(9))
+    r = blur_reach_px(n)
+    for box in [(10, 7, 30, 40), (0, 0, 64, 48), (0, 20, 5, 48), (50, 0, 64, 9)]:
+        x0, y0, x1, y1 = box
+        gx0, gy0, gx1, gy1 = max(x0 - r, 0), max(y0 - r, 0), min(x1 + r, 64), min(y1 + r, 48)
+        got = apply_image_noise(img[gy0:gy1, gx0:gx1], n, np.random.default_rng(9), box, (48, 64))
+        assert np.array_equal(got, whole[y0:y1, x0:x1]), box
+
+
+def _strip(d: dict) -> dict:
+    d = dict(d)
+    for k in ("timings_ms", "run_id", "band"):
+        d.pop(k, None)
+    return d
+
+
+def _flat(d, p=""):
+    if isinstance(d, dict):
+        return {k2: v for k, v in d.items() for k2, v in _flat(v, f"{p}.{k}").items()}
+    if isinstance(d, list):
+        return {k2: v for i, v in enumerate(d) for k2, v in _flat(v, f"{p}[{i}]").items()}
+    return {p: d}
+
+
+CASES = [["object=rect_prism", "object.pose.x_mm=12", "object.pose.yaw_deg=23"],
+         ["object=tri_prism", "noise=paper", "seed=4"],
+         ["object=pentagon", "n=12", "noise=paper", "seed=1"],
+         ["object=frustum", "capture.heights_mm=[30,60,90]", "n=12"],
+         ["object=half_cylinder", "capture.world.wall=stripes", "scan=binary", "n=24"]]
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c[0].split("=")[1])
+def test_a_run_on_the_band_is_the_whole_image_run(case, tmp_path):
+    """recording=off (the band path: the crop rendered and read) against the same run reading the whole
+    image (pipeline.band=whole): result.json the same, every number to 1e-9 (in fact equal)."""
+    base = case + ["execute=dryrun", "recording=off"]
+    run_pipeline(compose_cfg(base), tmp_path / "band", progress=False)
+    run_pipeline(compose_cfg(base + ["pipeline.band=whole"]), tmp_path / "whole", progress=False)
+    band, whole = (json.loads((tmp_path / k / "result.json").read_text()) for k in ("band", "whole"))
+    assert band["status"] == whole["status"] == "ok"
+    assert "band" in band and "band" not in whole
+    x0, y0, x1, y1 = band["band"]["crop_px"]
+    assert 0 < band["band"]["fraction"] < 0.25 and x1 - x0 > 0 and y1 - y0 > 0
+    a, b = _flat(_strip(band)), _flat(_strip(whole))
+    assert a.keys() == b.keys()
+    bad = [k for k in a if a[k] != b[k] and not (isinstance(a[k], float) and abs(a[k] - b[k]) <= 1e-9)]
+    assert bad == []
+
+
+def test_what_reads_the_whole_image_keeps_it(tmp_path):
+    def reason(ov):
+        from softgrasp.stages.base import RunContext
+        from softgrasp.stages.build import build_pipeline
+        from softgrasp.stages.capture import Capture
+
+        cfg = compose_cfg(ov)
+        ctx = RunContext(camera=build_camera(cfg), z_mm=69.0, seed=0, capture=cfg.capture, progress=False)
+        st = build_pipeline(cfg, ctx)
+        cap = next(s for s in st if isinstance(s, Capture))
+        return whole_image_reason(cfg, st[st.index(cap) + 1], cap)
+
+    assert reason(["recording=off"]) is None
+    assert reason(["recording.enabled=false"]) is None  # no recording at all: nothing logs the images
+    assert "recording.images" in reason([])
+    assert "recording.images" in reason(["recording=off", "recording.enabled=true", "recording.images=true"])
+    assert reason(["recording=off", "recording.enabled=true", "recording.images=false"]) is None
+    assert "pipeline.band=whole" in reason(["recording=off", "pipeline.band=whole"])
+    assert "BackgroundSegment" in reason(["recording=off", "segment=background"])
+    assert "ColorSegment" in reason(["recording=off", "segment=color", "segment.color_bgr=[40,40,200]"])
+    assert "capture.policy=nbv" in reason(["recording=off", "capture.policy=nbv"])
+    # a recorded run reads the whole image: no band key in result.json
+    r = run_pipeline(compose_cfg(["execute=dryrun", "n=8", "recording.plots=false"]), tmp_path / "r", progress=False)
+    assert "band" not in r
+
+
+def test_bad_band_keys_are_refused_naming_them():
+    from softgrasp.config import validate
+
+    with pytest.raises(ConfigError, match="pipeline.band"):
+        validate(compose_cfg(["pipeline.band=crop"]))
+    with pytest.raises(ConfigError, match="capture.band_rays"):
+        validate(compose_cfg(["capture.band_rays=most"]))
+
+
+def test_a_rig_that_cannot_render_a_box_has_its_frames_cut():
+    """capture_one with a crop: a rig that renders boxes is asked for the crop; another one's whole frame
+    (and background) is cut to it.  capture=mujoco renders with MuJoCo: it is the second kind."""
+    from softgrasp.hardware.base import Frame, Pose
+    from softgrasp.hardware.mujoco.rig import MujocoRig
+    from softgrasp.hardware.sim.rig import SimRig
+    from softgrasp.stages.capture import capture_one
+
+    cfg = compose_cfg([])
+    cam = build_camera(cfg)
+    crop = band_crop(cam, cfg.scan, cfg.segment)
+    rng = np.random.default_rng(2)
+    img, bg = (rng.integers(0, 256, (cam.height, cam.width, 3), dtype=np.uint8) for _ in range(2))
+    sl = (slice(crop.y0, crop.y1), slice(crop.x0, crop.x1))
+
+    class WholeRig:
+        camera_model = cam
+
+        def capture(self, i, pose):
+            return Frame(i, img.copy(), pose, bg.copy())
+
+    class BoxRig(WholeRig):
+        renders_box = True
+
+        def capture(self, i, pose, box=None):
+            assert box == crop.box
+            return Frame(i, img[sl].copy(), pose)
+
+    for rig in (WholeRig(), BoxRig()):
+        c = capture_one(rig, 0, Pose(200.0, 0.0, 69.0, 0.0), 0, crop)
+        assert c.status == "captured" and np.array_equal(c.frame.image, img[sl])
+    assert np.array_equal(capture_one(WholeRig(), 0, Pose(200.0, 0.0, 69.0, 0.0), 0, crop).frame.background, bg[sl])
+    assert not MujocoRig.__new__(MujocoRig).renders_box and SimRig.__new__(SimRig).renders_box
