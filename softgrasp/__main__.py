@@ -15,6 +15,7 @@ python -m softgrasp <command> --help (or python -m softgrasp help <command>) say
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -278,7 +279,8 @@ def _precheck(argv: list[str]) -> None:
                         cfg = compose(config_name="config", overrides=ovs + hydra_overrides, return_hydra_config=True)
                         if multirun:
                             check_launcher(cfg.hydra.get("launcher"))
-                        base = compose(config_name="config", overrides=ovs) if multirun and len(variants) > 2 else None
+                        fast = multirun and len(variants) > 2 and os.environ.get("SOFTGRASP_COMPOSE_CACHE", "1") != "0"
+                        base = compose(config_name="config", overrides=ovs) if fast else None
                     elif base is not None and _changes_a_value(tried):
                         _apply_value(base, tried)  # what composing with it would do: one composition per sweep
                     else:

@@ -83,5 +83,8 @@ def load_sweep_config(self: ConfigLoaderImpl, master_config, sweep_overrides: Se
 
 
 def install() -> None:
-    """Put :func:`load_sweep_config` in place of Hydra's in this process (idempotent)."""
+    """Put :func:`load_sweep_config` in place of Hydra's in this process (idempotent).
+    ``SOFTGRASP_COMPOSE_CACHE=0`` leaves Hydra's (the bench's "before" sweep)."""
+    if os.environ.get("SOFTGRASP_COMPOSE_CACHE", "1") == "0":
+        return
     ConfigLoaderImpl.load_sweep_config = load_sweep_config

@@ -52,7 +52,15 @@ POSE = ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "obje
         "noise=none"]
 IOU_TARGET = 0.99
 CELL_LADDER_MM = (2.0, 1.4, 1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.125, 0.09, 0.0625)
-TARGETS = {"perception_per_view_ms": 0.5, "plan_ms": 10.0, "voxel_ratio": 100.0, "run_s": 3.0, "nbv_choose_ms": 50.0}
+TARGETS = {"perception_per_view_ms": 0.5, "plan_ms": 10.0, "voxel_ratio": 100.0, "run_s": 3.0, "nbv_choose_ms": 50.0,
+           # issue 17
+           "sweep_runs_per_s": 5.0, "plan_ms_17": 2.0, "perception_band_ms_17": 0.3, "grid_ratio": 10.0,
+           "run_s_17": 1.5}
+#: the sweeps the bench times (issue 17): n = 36, execute=dryrun, recording=off, one object turned per run
+#: (a new scene each run: no image is the same twice); "before": the whole image with 16 rays in every
+#: band pixel and Hydra composing every job (the path before issue 17), "after": today's
+SWEEP_RUNS = 40
+SWEEP_BEFORE = ["pipeline.band=whole", "capture.band_rays=all"]
 
 
 # ------------------------------------------------------------------ helpers
@@ -522,6 +530,64 @@ class _Bench:
                 path.unlink(missing_ok=True)
         self.add("rerun logging", n, size, out, False, cpu)
 
+    # ---------------------------------------------------------------- sweeps (issue 17)
+    def per_run_band(self, repeats: int = 5) -> None:
+        """One run of n = 36 with recording=off, in this process, warm: the band path against the whole
+        image (the same renderer) and against the path before issue 17 (whole image, 16 rays in every
+        band pixel); per stage, and the largest difference of any number in result.json band vs whole."""
+        from softgrasp.pipeline import run_pipeline
+
+        n = 12 if self.quick else 36
+        modes = {"band": [], "whole": ["pipeline.band=whole"], "before": SWEEP_BEFORE}
+        per: dict = {m: [] for m in modes}
+        res: dict = {}
+        with tempfile.TemporaryDirectory(prefix="softgrasp-bench-band-") as d:
+            for r in range(1 + (1 if self.quick else repeats)):  # the first pass warms the caches
+                for m, extra in modes.items():
+                    cfg = _compose(POSE + [f"n={n}", "execute=dryrun", "recording=off",
+                                           f"object.pose.yaw_deg={17 + r}", *extra])
+                    t0 = time.perf_counter()
+                    out = run_pipeline(cfg, Path(d) / f"{m}{r}", progress=False)
+                    if r:
+                        per[m].append({**out["timings_ms"], "wall": _ms(t0)})
+                    res[m] = json.loads((Path(d) / f"{m}{r}" / "result.json").read_text())
+        diff = _max_number_diff(res["band"], res["whole"])
+        med = {m: {k: float(np.median([t.get(k, 0.0) for t in v])) for k in v[0]} for m, v in per.items()}
+        self.run_band = {"n": n, "median_ms": med, "band_vs_whole_max_abs_diff": diff}
+        for m in ("whole", "before"):
+            self.compare(f"run, recording=off: band path vs {m}", n, "640x480", "band path",
+                         med["band"]["total"], m, med[m]["total"], "one run after start-up, ms",
+                         f"band vs whole: every number of result.json within {diff:.1e}")
+        for stage in ("capture", "segment", "scan_circle"):
+            self.compare(f"{stage}, recording=off: band path vs before", n, "640x480", "band path",
+                         med["band"].get(stage, 0.0), "before", med["before"].get(stage, 0.0), "ms a run", "")
+
+    def sweep_throughput(self) -> None:
+        """Sweeps of SWEEP_RUNS runs on every core (hydra/launcher=cores), wall clock from the command to
+        its end (start-up, the batch check, the jobs, the summary): before and after, and with MuJoCo."""
+        n_runs = SWEEP_RUNS
+        rows = {}
+        cases = {"before": (SWEEP_BEFORE + ["execute=dryrun"], {"SOFTGRASP_COMPOSE_CACHE": "0"}, n_runs),
+                 "after": (["execute=dryrun"], {}, n_runs),
+                 "after, execute=mujoco": (["execute=mujoco"], {}, n_runs // 2)}
+        with tempfile.TemporaryDirectory(prefix="softgrasp-bench-sweep-") as d:
+            for name, (extra, env, k) in cases.items():
+                out = Path(d) / name.replace(" ", "_").replace(",", "").replace("=", "_")
+                cmd = [sys.executable, "-m", "softgrasp", "run", "--multirun", "hydra/launcher=cores", *POSE[:-2],
+                       "n=36", "recording=off", *extra, f"object.pose.yaw_deg=range(0,{k})", f"hydra.sweep.dir={out}"]
+                self.log(f"bench: sweep {name}: {k} runs")
+                t0 = time.perf_counter()
+                p = subprocess.run(cmd, capture_output=True, text=True, timeout=1800,
+                                   env={**os.environ, "PYTHONUNBUFFERED": "1", **env})
+                wall = time.perf_counter() - t0
+                ok = sum(1 for f in out.glob("*/result.json") if json.loads(f.read_text()).get("status") == "ok")
+                rows[name] = {"runs": k, "ok": ok, "wall_s": wall, "runs_per_s": k / wall, "exit_code": p.returncode,
+                              "cores": os.cpu_count()}
+        self.sweeps = rows
+        self.compare("sweep throughput (runs/s): after vs before", 36, "640x480", "after",
+                     1.0 / rows["after"]["runs_per_s"], "before", 1.0 / rows["before"]["runs_per_s"],
+                     "s per run of the whole sweep (wall / runs)", f"{n_runs} runs, hydra/launcher=cores")
+
     # ---------------------------------------------------------------- runs
     def run_runs(self) -> dict:
         """Whole runs (n = 36, 640×480, recording on, execute=mujoco): in-process and from the CLI."""
@@ -692,6 +758,21 @@ def _targets(b: _Bench, run: dict) -> list[dict]:
            "one run with the recording, after start-up (result.json timings_ms.total"
            + (" of a CLI run)" if "cli" in run else ", in-process)") + "; value_cpu: in-process CPU time",
            n_=run["n"], cpu=None if cpu is None else cpu / 1e3)
+    # issue 17
+    sw = (getattr(b, "sweeps", None) or {}).get("after")
+    target("sweep_runs_per_s", sw["runs_per_s"] if sw else None, TARGETS["sweep_runs_per_s"], ">=",
+           f"a sweep of n = 36, execute=dryrun, recording=off on {os.cpu_count()} cores (hydra/launcher=cores), runs/s "
+           "of the whole command")
+    p = _pick(b.stages, "stage", "plan (hull+edge filter+grasp score)", n, img)
+    target("plan_ms_17", p["median_ms"] if p else None, TARGETS["plan_ms_17"], "<",
+           "hull + edge filter + grasp score, ms (issue 17's target)", cpu=p.get("cpu_ms") if p else None)
+    target("perception_band_ms_17", pb["per_view_ms"] if pb else None, TARGETS["perception_band_ms_17"], "<",
+           "segment + scan + cones per view on the band (issue 17's target), ms", cpu=per_view_cpu(pb))
+    g = _pick(b.baselines, "comparison", "hull: polygon vs 2-D grid carving", n, img)
+    target("grid_ratio", g["ratio"] if g else None, TARGETS["grid_ratio"], ">=",
+           "2-D grid carving time / polygon intersection time, at the cell of IoU 0.99")
+    target("run_s_17", total / 1e3, TARGETS["run_s_17"], "<", "the recorded run above (issue 17's target)",
+           n_=run["n"], cpu=None if cpu is None else cpu / 1e3)
     cap = run.get("cli", run["in_process"]).get("timings_ms", {}).get("capture")
     if cap is not None and math.isfinite(total):
         target("run_without_render_s", (total - cap) / 1e3, TARGETS["run_s"], "<",
@@ -701,6 +782,20 @@ def _targets(b: _Bench, run: dict) -> list[dict]:
 
 
 # ---------------------------------------------------------------- output
+def _max_number_diff(a, b) -> float:
+    """The largest |difference| of the numbers two result.json dicts hold at the same place (timings,
+    ids and the band key left out); inf where their keys or strings differ."""
+    skip = {"timings_ms", "run_id", "band"}
+    if isinstance(a, dict) and isinstance(b, dict):
+        ka, kb = set(a) - skip, set(b) - skip
+        return max((_max_number_diff(a[k], b[k]) for k in ka), default=0.0) if ka == kb else float("inf")
+    if isinstance(a, list) and isinstance(b, list):
+        return max((_max_number_diff(x, y) for x, y in zip(a, b)), default=0.0) if len(a) == len(b) else float("inf")
+    if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) or not isinstance(b, (int, float)):
+        return 0.0 if a == b else float("inf")
+    return abs(float(a) - float(b))
+
+
 def _fmt(v) -> str:
     if v is None:
         return "-"
@@ -794,6 +889,11 @@ def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = T
         b.mujoco_render()
     log("bench: slices (views at several heights)")
     b.slices_cost()
+    log("bench: one run, recording=off: band path vs whole image")
+    b.per_run_band()
+    b.sweeps = {}
+    if not quick:
+        b.sweep_throughput()
     log("bench: whole runs")
     run = b.run_runs()
     targets = _targets(b, run)
@@ -817,6 +917,7 @@ def run_bench(quick: bool = False, repeats: int | None = None, profile: bool = T
                               b.R_slow},
                   "cameras": "fx, fy x (width/640); cx, cy moved to the image centre"},
         "stages": b.stages, "baselines": b.baselines, "targets": targets, "run": run, "profiles": profiles,
+        "run_band": b.run_band, "sweeps": b.sweeps,
         "voxel_full_volume": b.voxel_check,
         "bench_wall_s": time.perf_counter() - t_start,
     }
