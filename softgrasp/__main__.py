@@ -147,7 +147,11 @@ def _task(cfg) -> dict:
     print(outcome_line(res, None if lift is None else float(lift)))
     for note in res["notes"]:
         print(f"softgrasp: note: {note}")
-    print(f"softgrasp: wrote {run_dir / 'result.json'} and {run_dir / 'run.rrd'}")
+    rec = cfg.get("recording") or {}
+    wrote = [run_dir / "result.json"] + ([run_dir / "run.rrd"] if rec.get("enabled", True) else [])
+    if rec.get("plots", True) and (run_dir / "plots").is_dir():
+        wrote.append(run_dir / "plots")
+    print(f"softgrasp: wrote {', '.join(str(w) for w in wrote[:-1])}{' and ' if len(wrote) > 1 else ''}{wrote[-1]}")
     if signals.role() == "main":
         signals.raise_pending()  # a signal while result.json was written: stop now (a worker's skips its next job)
     return {"status": res["status"]}

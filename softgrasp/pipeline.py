@@ -83,6 +83,9 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                 if cap is not None and cap.crop is not None:  # what the view stages read (docs/formats.md)
                     c = cap.crop
                     res.data["band"] = {"crop_px": [c.x0, c.y0, c.x1, c.y1], "fraction": round(float(c.fraction), 6)}
+                elif cap is not None and not (cfg.recording.enabled and cfg.recording.images):
+                    # the images are not recorded, yet the whole image was read: say why
+                    res.data["band"] = {"crop_px": None, "fraction": 1.0, "whole_image": cap.band_reason}
                 if cfg.recording.plots:
                     with res.timed("plots"):
                         for name, png in plots.plot_run(run_dir / "plots", x, ctx).items():
@@ -110,7 +113,8 @@ def _band_path(cfg, stages: list) -> Capture | None:
         return None
     i = stages.index(cap)
     view_stages = stages[i + 1] if i + 1 < len(stages) and isinstance(stages[i + 1], list) else []
-    if band.whole_image_reason(cfg, view_stages, cap) is None:
+    cap.band_reason = band.whole_image_reason(cfg, view_stages, cap)
+    if cap.band_reason is None:
         cap.band_stages = band.band_stages(view_stages)
     return cap
 

@@ -29,8 +29,9 @@ def _scene(name: str, stripes: bool = False):
     return cfg, R.Scene(build_object(cfg.object), wall_stripes=stripes)
 
 
-@pytest.mark.parametrize("name", OBJECTS)
-@pytest.mark.parametrize("stripes", [False, True])
+@pytest.mark.parametrize("name,stripes", [(o, w) if (o, w) == ("rect_prism", True) else
+                                          pytest.param(o, w, marks=pytest.mark.slow)
+                                          for o in OBJECTS for w in (False, True)])
 def test_a_box_is_bit_identical_to_the_whole_image(name, stripes):
     """Every pixel of the band's crop, rendered alone (the room cold, then cached from another view of
     another object), has the bits of the whole image's pixel: both band_rays modes."""
@@ -115,7 +116,8 @@ CASES = [["object=rect_prism", "object.pose.x_mm=12", "object.pose.yaw_deg=23"],
          ["object=half_cylinder", "capture.world.wall=stripes", "scan=binary", "n=24"]]
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: c[0].split("=")[1])
+@pytest.mark.parametrize("case", [CASES[0]] + [pytest.param(c, marks=pytest.mark.slow) for c in CASES[1:]],
+                         ids=lambda c: c[0].split("=")[1])
 def test_a_run_on_the_band_is_the_whole_image_run(case, tmp_path):
     """recording=off (the band path: the crop rendered and read) against the same run reading the whole
     image (pipeline.band=whole): result.json the same, every number to 1e-9 (in fact equal)."""
@@ -124,7 +126,8 @@ def test_a_run_on_the_band_is_the_whole_image_run(case, tmp_path):
     run_pipeline(compose_cfg(base + ["pipeline.band=whole"]), tmp_path / "whole", progress=False)
     band, whole = (json.loads((tmp_path / k / "result.json").read_text()) for k in ("band", "whole"))
     assert band["status"] == whole["status"] == "ok"
-    assert "band" in band and "band" not in whole
+    assert band["band"]["crop_px"] is not None
+    assert whole["band"] == {"crop_px": None, "fraction": 1.0, "whole_image": "pipeline.band=whole"}
     x0, y0, x1, y1 = band["band"]["crop_px"]
     assert 0 < band["band"]["fraction"] < 0.25 and x1 - x0 > 0 and y1 - y0 > 0
     a, b = _flat(_strip(band)), _flat(_strip(whole))
@@ -157,6 +160,10 @@ def test_what_reads_the_whole_image_keeps_it(tmp_path):
     # a recorded run reads the whole image: no band key in result.json
     r = run_pipeline(compose_cfg(["execute=dryrun", "n=8", "recording.plots=false"]), tmp_path / "r", progress=False)
     assert "band" not in r
+    # a sweep-mode run that cannot use the band says why
+    r = run_pipeline(compose_cfg(["execute=dryrun", "n=8", "recording=off", "pipeline.band=whole"]), tmp_path / "w",
+                     progress=False)
+    assert r["band"] == {"crop_px": None, "fraction": 1.0, "whole_image": "pipeline.band=whole"}
 
 
 def test_bad_band_keys_are_refused_naming_them():

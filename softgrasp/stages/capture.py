@@ -134,6 +134,7 @@ class Capture(RunStage):
         #: pipeline: softgrasp/stages/band.py); the crop itself is made from the rig's camera
         self.band_stages = None
         self.crop = None
+        self.band_reason: str | None = None  # why the view stages read the whole image (None: the band)
 
     def build_rig(self, ctx: RunContext) -> CaptureRig:
         return self.rig_factory(capture_cfg=self.cfg, camera=ctx.camera, obj=ctx.scene_object, noise=self.noise,
