@@ -44,6 +44,8 @@ hydra:
         python -m softgrasp run pipeline=oracle object=tri_prism k2=0.001 execute=dryrun
         python -m softgrasp run object=tri_prism capture.policy=nbv   (choose each next view)
         python -m softgrasp run --multirun k2=0.001,0.01 hydra/launcher=cores
+        python -m softgrasp run --multirun 'object.pose.yaw_deg=range(0,90,3)' recording=off execute=dryrun \
+            hydra/launcher=cores                 (the sweep mode: result.json only, on the scan band alone)
         python -m softgrasp run --cfg job        (print the composed config)
     footer: |-
       A stage is replaced by its _target_ (segment._target_=mylab.MySegment) or inserted in

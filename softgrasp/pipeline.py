@@ -43,7 +43,7 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    res, rec, ctx = RunResult(RERUN_VERSION), None, None
+    res, rec, ctx, cap = RunResult(RERUN_VERSION), None, None, None
     with signals.in_run():  # SIGINT / SIGTERM raise only among the stages: never while result.json is written
         try:
             with signals.catching():
@@ -80,20 +80,16 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                         x = _sliced(stages[i + 1:], x, ctx, res, rec)
                         break
                     i += 1
-                if cap is not None and cap.crop is not None:  # what the view stages read (docs/formats.md)
-                    c = cap.crop
-                    res.data["band"] = {"crop_px": [c.x0, c.y0, c.x1, c.y1], "fraction": round(float(c.fraction), 6)}
-                elif cap is not None and not (cfg.recording.enabled and cfg.recording.images):
-                    # the images are not recorded, yet the whole image was read: say why
-                    res.data["band"] = {"crop_px": None, "fraction": 1.0, "whole_image": cap.band_reason}
                 if cfg.recording.plots:
                     with res.timed("plots"):
                         for name, png in plots.plot_run(run_dir / "plots", x, ctx).items():
                             rec.image(f"plots/{name}", png)
+            _file_band(res, cfg, cap)
             res.finish("ok")
         except BaseException as e:  # a SoftgraspError is the user's to fix; anything else is a bug: both recorded
             if getattr(e, "partial_result", None) is not None:  # what the failing stage had done
                 res.add_partial(e.partial_result, ctx)
+            _file_band(res, cfg, cap)
             interrupted = isinstance(e, KeyboardInterrupt)  # SIGINT, or SIGTERM as signals.Terminated
             res.finish("interrupted" if interrupted else "failed", e, signals.reason(e) if interrupted else None)
             raise
@@ -103,6 +99,18 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                     rec.close()
             res.write(run_dir)
     return res.data
+
+
+def _file_band(res: RunResult, cfg, cap: Capture | None) -> None:
+    """result.json ``band``: the crop the view stages read, or why they read the whole image though no
+    image was recorded (docs/formats.md); nothing for a recorded run (its images need the whole)."""
+    if cap is None or "band" in res.data:
+        return
+    if cap.crop is not None:
+        c = cap.crop
+        res.data["band"] = {"crop_px": [c.x0, c.y0, c.x1, c.y1], "fraction": round(float(c.fraction), 6)}
+    elif cap.band_reason is not None and not (cfg.recording.enabled and cfg.recording.images):
+        res.data["band"] = {"crop_px": None, "fraction": 1.0, "whole_image": cap.band_reason}
 
 
 def _band_path(cfg, stages: list) -> Capture | None:

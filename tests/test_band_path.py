@@ -8,6 +8,7 @@ whole-image run of the same config, the whole image's noise cut to the crop.
 from __future__ import annotations
 
 import json
+import cv2
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
@@ -94,6 +95,36 @@ def test_the_noise_of_a_box_is_the_whole_images_cut(noise):
         assert np.array_equal(got, whole[y0:y1, x0:x1]), box
 
 
+@pytest.mark.parametrize("open_px,close_px,min_area_px", [(2, 1, 0), (1, 1, 30), (3, 0, 5), (0, 2, 40), (5, 1, 0)])
+def test_the_crop_cleans_the_mask_as_the_whole_image_does(open_px, close_px, min_area_px):
+    """The paper's cleaning (opening, the thin-silhouette restore, closing, small blobs) of a mask cut to
+    the band's crop, against the whole mask's, on every pixel the scan reads it at: a 1-px sliver reaching
+    the curve from beyond the crop (the restore counts its blob: the crop's margin must hold
+    (2·open_px + 1)² pixels of it even with min_area_px 0), and random blobs."""
+    from softgrasp.stages.segment.redness import clean_mask, scan_band
+
+    cfg = compose_cfg([f"segment.open_px={open_px}", f"segment.close_px={close_px}",
+                       f"segment.min_area_px={min_area_px}"])
+    cam = build_camera(cfg)
+    crop = band_crop(cam, cfg.scan, cfg.segment)
+    H, W = cam.height, cam.width
+    rng = np.random.default_rng(open_px * 100 + min_area_px)
+    masks = []
+    m = np.zeros((H, W), np.uint8)
+    m[40:173, 319] = 1  # radial, crossing the curve at its top (y 169.5), from far beyond the crop
+    masks.append(m)
+    for _ in range(6):
+        m = (cv2.GaussianBlur(rng.random((H, W)).astype(np.float32), (0, 0), 2.5) > 0.52).astype(np.uint8)
+        masks.append(m)
+    band = scan_band(cam, (H, W)).astype(bool)
+    for m in masks:
+        whole = clean_mask(m.copy(), open_px, close_px, min_area_px, band=scan_band(cam, (H, W)))
+        part = m[crop.y0:crop.y1, crop.x0:crop.x1].copy()
+        part = clean_mask(part, open_px, close_px, min_area_px, band=scan_band(crop.camera, part.shape))
+        on = band[crop.y0:crop.y1, crop.x0:crop.x1]
+        assert np.array_equal(part[on], whole[crop.y0:crop.y1, crop.x0:crop.x1][on])
+
+
 def _strip(d: dict) -> dict:
     d = dict(d)
     for k in ("timings_ms", "run_id", "band"):
@@ -120,7 +151,8 @@ CASES = [["object=rect_prism", "object.pose.x_mm=12", "object.pose.yaw_deg=23"],
                          ids=lambda c: c[0].split("=")[1])
 def test_a_run_on_the_band_is_the_whole_image_run(case, tmp_path):
     """recording=off (the band path: the crop rendered and read) against the same run reading the whole
-    image (pipeline.band=whole): result.json the same, every number to 1e-9 (in fact equal)."""
+    image (pipeline.band=whole): result.json the same, every number to 1e-9 (they differ by ~1e-13: the
+    scan's float32 sampling maps hold absolute pixel positions, which round differently in the crop)."""
     base = case + ["execute=dryrun", "recording=off"]
     run_pipeline(compose_cfg(base), tmp_path / "band", progress=False)
     run_pipeline(compose_cfg(base + ["pipeline.band=whole"]), tmp_path / "whole", progress=False)
@@ -208,3 +240,32 @@ def test_a_rig_that_cannot_render_a_box_has_its_frames_cut():
         assert c.status == "captured" and np.array_equal(c.frame.image, img[sl])
     assert np.array_equal(capture_one(WholeRig(), 0, Pose(200.0, 0.0, 69.0, 0.0), 0, crop).frame.background, bg[sl])
     assert not MujocoRig.__new__(MujocoRig).renders_box and SimRig.__new__(SimRig).renders_box
+
+
+def test_a_subclass_that_reads_the_view_its_own_way_gets_the_whole_image():
+    from softgrasp.stages.segment.redness import RednessSegment
+
+    class Tuned(RednessSegment):  # parameters only: the parent's reading, the crop
+        pass
+
+    class Global(RednessSegment):  # its own reading: the whole image unless it says otherwise
+        def __call__(self, view):
+            return super().__call__(view)
+
+    class Declared(Global):
+        band_ok = True
+
+        def __call__(self, view):
+            return super().__call__(view)
+
+    assert (Tuned.band_ok, Global.band_ok, Declared.band_ok) == (True, False, True)
+
+
+def test_a_failed_sweep_mode_run_still_says_what_it_read(tmp_path):
+    from softgrasp.errors import SoftgraspError
+
+    with pytest.raises(SoftgraspError):
+        run_pipeline(compose_cfg(["execute=dryrun", "n=8", "recording=off", "segment.red_threshold=300"]),
+                     tmp_path / "f", progress=False)
+    r = json.loads((tmp_path / "f" / "result.json").read_text())
+    assert r["status"] == "failed" and r["band"]["crop_px"] is not None

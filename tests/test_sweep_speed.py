@@ -28,6 +28,10 @@ JOBS = [
     ["k2=0.001", "object=frustum"],  # the same groups as the first job, other values: from the cache
     ["segment.red_threshold=55", "capture.path.radius_mm=210", "noise.pixel_sigma=1.5"],
     ["~k1"],  # a delete: Hydra's own path
+    ["k1=3", "~k1"],  # order matters: Hydra's own path
+    ["k2=0.1", "k2=0.2"],  # the same key twice: the last wins, as in Hydra
+    ["+extra={a: 1}", "extra.a=2"],  # a key inside another
+    ["hydra.job.name=x", "k2=0.3"],
 ]
 
 
@@ -51,7 +55,7 @@ def test_a_cached_composition_is_hydras(job, loader_and_master):
         got = cc.load_sweep_config(loader, master, list(job))
         assert OmegaConf.to_yaml(got) == OmegaConf.to_yaml(want)
         assert OmegaConf.is_struct(got) == OmegaConf.is_struct(want)
-        assert list(got.hydra.overrides.task) == list(job)
+        assert list(got.hydra.overrides.task) == [o for o in job if not o.startswith("hydra")]
 
 
 def test_a_cached_config_is_a_copy(loader_and_master):
@@ -62,7 +66,7 @@ def test_a_cached_config_is_a_copy(loader_and_master):
     assert b.k1 == 1.0 and b.k2 == 0.25
 
 
-@pytest.mark.parametrize("job", [["k2=abc"], ["nosuchkey=1"], ["object=nosuch", "k2=0.1"], ["n=[1,2]"]])
+@pytest.mark.parametrize("job", [["k2=abc"], ["nosuchkey=1"], ["object=nosuch", "k2=0.1"], ["n=[1,2]"], ["~nosuch"]])
 def test_a_bad_override_fails_as_hydra_fails_it(job, loader_and_master):
     loader, master = loader_and_master
     with pytest.raises(ConfigCompositionException) as want:
@@ -70,6 +74,19 @@ def test_a_bad_override_fails_as_hydra_fails_it(job, loader_and_master):
     with pytest.raises(ConfigCompositionException) as got:
         cc.load_sweep_config(loader, master, list(job))
     assert str(got.value) == str(want.value)
+
+
+def test_the_groups_are_composed_once(loader_and_master, monkeypatch):
+    """Ten jobs that differ in values only: Hydra composes their groups once (the first), not ten times."""
+    loader, master = loader_and_master
+    calls = []
+    original = cc._ORIGINAL
+    monkeypatch.setattr(cc, "_ORIGINAL", lambda *a: calls.append(a[2]) or original(*a))
+    cc._BASES.clear()
+    for k in range(10):
+        cfg = cc.load_sweep_config(loader, master, ["object=tri_prism", f"object.pose.yaw_deg={k}", "noise=paper"])
+        assert cfg.object.pose.yaw_deg == k
+    assert calls == [["object=tri_prism", "noise=paper"]]
 
 
 def test_the_env_switch_leaves_hydras_composition(monkeypatch):

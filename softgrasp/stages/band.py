@@ -63,8 +63,10 @@ def band_crop(cam: CameraModel, scan, segment, samples: int | None = None) -> Ba
     # a blob the small-blob step (or the thin-silhouette restore) keeps or drops by its pixel count:
     # one that reaches the scan's pixels from beyond the crop has more than this many pixels inside
     # it (an 8-connected path moves a pixel a step), so the crop keeps what the whole image keeps
+    # (the restore keeps a piece of max(min_area_px, (2·open_px + 1)²) pixels, whatever min_area_px is)
     blob = int(getattr(segment, "min_area_px", 0) or 0)
-    margin += max(blob, (2 * int(segment.open_px) + 1) ** 2) if blob > 0 else 0
+    opening = int(segment.open_px)
+    margin += max(blob, (2 * opening + 1) ** 2) if opening > 0 else blob
     # an even origin: a pixel position on a half-integer rounds (half to even, as np.rint and OpenCV's
     # remap do) to the same pixel in the crop and in the whole image
     x0 = max(int(np.floor(pts[:, 0].min())) - margin, 0) // 2 * 2

@@ -116,6 +116,13 @@ class ViewStage(Stage):
     #: whole image (a statistic over every pixel), and a run with it renders and reads the whole image.
     band_ok: ClassVar[bool] = False
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        # a subclass that reads the view its own way (its own __call__) says band_ok itself, or is
+        # handed the whole image: a lab's RednessSegment with a global statistic must not get the crop
+        if "__call__" in cls.__dict__ and "band_ok" not in cls.__dict__:
+            cls.band_ok = False
+
     def __call__(self, view: View) -> Any:  # pragma: no cover - the protocol
         raise NotImplementedError
 

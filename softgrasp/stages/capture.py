@@ -32,8 +32,9 @@ class ViewCapture:
     attempts: int = 1
 
 
-def check_frame(image, width: int, height: int) -> str | None:
-    """Why a frame is unusable, or None when it is a (height, width, 3) uint8 image."""
+def check_frame(image, width: int, height: int, expected: str = "the camera model says") -> str | None:
+    """Why a frame is unusable, or None when it is a (height, width, 3) uint8 image (``expected``: whose
+    size that is, for the message)."""
     if image is None:
         return "no frame"
     if not isinstance(image, np.ndarray) or image.size == 0:
@@ -41,7 +42,7 @@ def check_frame(image, width: int, height: int) -> str | None:
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
         return f"frame is not 8-bit colour (dtype {image.dtype}, shape {image.shape})"
     if image.shape[:2] != (height, width):
-        return f"frame is {image.shape[1]}x{image.shape[0]}, the camera model says {width}x{height}"
+        return f"frame is {image.shape[1]}x{image.shape[0]}, {expected} {width}x{height}"
     return None
 
 
@@ -58,7 +59,8 @@ def capture_one(rig: CaptureRig, i: int, pose: Pose, retries: int, crop=None) ->
         try:
             if boxed:
                 frame = rig.capture(i, pose, box=crop.box)
-                err = check_frame(frame.image, crop.x1 - crop.x0, crop.y1 - crop.y0)
+                err = check_frame(frame.image, crop.x1 - crop.x0, crop.y1 - crop.y0,
+                                  f"the band's crop {crop.box} asked for (renders_box)")
             else:
                 frame = rig.capture(i, pose)
                 err = check_frame(frame.image, cam.width, cam.height)

@@ -42,12 +42,25 @@ def _parser() -> OverridesParser:
     return _PARSER
 
 
-def _is_value(loader: ConfigLoaderImpl, o) -> bool:
-    """A plain value override of the task's config: applied after composition, changing no defaults."""
-    if o.is_hydra_override() or o.package is not None or o.is_sweep_override() or o.is_delete():
-        return False
+def _kind(loader: ConfigLoaderImpl, o) -> str:
+    """"group" (a choice of the defaults list, or Hydra's own), "value" (set or add a key of the task's
+    config), or "other" (a delete, a sweep, a package: Hydra's own path)."""
+    if o.is_sweep_override() or o.package is not None:
+        return "other"
+    if o.is_hydra_override():
+        return "group"
     key = o.key_or_group
-    return not loader.repository.group_exists(key) and not loader.repository.group_exists(key.replace(".", "/"))
+    if loader.repository.group_exists(key) or loader.repository.group_exists(key.replace(".", "/")):
+        return "group"
+    return "other" if o.is_delete() else "value"
+
+
+def _order_free(values) -> bool:
+    """Hydra applies the value overrides in command-line order (after the groups, whatever their place);
+    applied to the groups' cached composition they give the same config only when no key is set twice
+    and none lies inside another (``+a={x: 1} a.x=2``)."""
+    keys = sorted(o.key_or_group for o in values)
+    return all(not (b == a or b.startswith(a + ".")) for a, b in zip(keys, keys[1:]))
 
 
 def load_sweep_config(self: ConfigLoaderImpl, master_config, sweep_overrides: Sequence[str]):
@@ -56,10 +69,11 @@ def load_sweep_config(self: ConfigLoaderImpl, master_config, sweep_overrides: Se
         parsed = _parser().parse_overrides(list(sweep_overrides))
     except Exception:  # let Hydra say what is wrong with it, as it would
         return _ORIGINAL(self, master_config, list(sweep_overrides))
-    values = [o for o in parsed if _is_value(self, o)]
-    if not values:
+    kinds = [_kind(self, o) for o in parsed]
+    values = [o for o, k in zip(parsed, kinds) if k == "value"]
+    if not values or "other" in kinds or not _order_free(values):
         return _ORIGINAL(self, master_config, list(sweep_overrides))
-    groups = [o.input_line for o in parsed if not _is_value(self, o)]
+    groups = [o.input_line for o, k in zip(parsed, kinds) if k == "group"]
     # not the objects' ids: a worker is handed a new unpickled loader and master config with every job
     key = (str(self.get_search_path()), os.getcwd(), str(master_config.hydra.job.config_name),
            tuple(OmegaConf.to_container(master_config.hydra.overrides.hydra)), tuple(groups))

@@ -1,0 +1,22 @@
+"""The CLI's pre-check of a sweep (softgrasp/__main__.py ``_precheck``): a swept value applied to the composed
+base as composing with it would (issue 17), refused in one line naming it."""
+
+from __future__ import annotations
+
+import pytest
+
+
+def test_the_precheck_applies_a_swept_value_as_composing_would(capsys):
+    """``run --multirun n=3,4,abc``: the third value refused in one line, naming it, before any job."""
+    from softgrasp.__main__ import _precheck
+
+    with pytest.raises(SystemExit) as e:
+        _precheck(["--multirun", "n=3,4,abc", "k2=0.1,0.2,0.3"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("softgrasp: error: in the sweep, n=abc: ")
+    assert "could not be converted to Integer" in err[0]
+    _precheck(["--multirun", "n=3,4,5", "k2=0.1,0.2,0.3"])  # good values pass
+    with pytest.raises(SystemExit):
+        _precheck(["--multirun", "k2=0.1,0.2,0.3", "object=rect_prism,tri_prism,nosuch"])
+    assert "object=nosuch" in capsys.readouterr().err
