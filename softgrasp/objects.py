@@ -20,6 +20,7 @@ which every 2-D stage and metric uses unchanged.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -92,10 +93,16 @@ class SceneObject:
     def shape(self) -> Polygon:
         return Polygon(self.polygon)
 
-    @property
-    def centroid(self) -> np.ndarray:
+    @functools.cached_property
+    def _centroid(self) -> np.ndarray:
         c = self.shape.centroid
         return np.array([c.x, c.y])
+
+    @property
+    def centroid(self) -> np.ndarray:
+        """The footprint's centroid (world mm), computed once (the renderer asks for it in every view);
+        a copy, so a caller may change it."""
+        return self._centroid.copy()
 
     @property
     def is_convex(self) -> bool:

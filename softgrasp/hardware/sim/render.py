@@ -193,6 +193,8 @@ def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
                 t_in = np.maximum(t_in, e0)
                 t_out = np.minimum(t_out, e1)
             hit = (t_in <= t_out) & (t_out > 0) & (t_in > 0)
+            if len(obj.pieces) == 1:  # one convex piece (most objects): its hits are the answer
+                return np.where(hit, t_in, np.inf), np.where(hit[:, None], n_in, 0.0)
             closer = hit & (t_in < best_t)
             best_t[closer] = t_in[closer]
             best_n[closer] = n_in[closer]
