@@ -10,6 +10,7 @@ the root's own keys (n >= 3, the camera's image curve inside the image, ...), ea
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional
 
@@ -256,6 +257,15 @@ def _resolve_all(cfg) -> None:
         raise ConfigError(key, f"{what}: {str(e).splitlines()[0]}") from None
 
 
+@functools.lru_cache(maxsize=1)
+def _schema_tree() -> dict:
+    """The root schema's keys as nested dicts (the stage nodes, typed by their options, left out):
+    built once (``OmegaConf.structured`` of the schema is 20-30 ms, every run); only read."""
+    from omegaconf import OmegaConf as _OC
+
+    return {k: v for k, v in _OC.to_container(_OC.structured(Config)).items() if v != "???"}
+
+
 def _missing_keys(schema, node, prefix: str = "") -> list[str]:
     """Keys of the schema that ``node`` lacks (an override ``~key`` deletes one)."""
     out = []
@@ -485,8 +495,7 @@ def validate(cfg) -> None:
     from omegaconf import OmegaConf as _OC
 
     # a deleted key first: the interpolations that name it (grasp.k1: ${k1}) would fail after it
-    schema = {k: v for k, v in _OC.to_container(_OC.structured(Config)).items() if v != "???"}
-    missing = _missing_keys(schema, _OC.to_container(cfg))
+    missing = _missing_keys(_schema_tree(), _OC.to_container(cfg))
     missing += [k for k in STAGE_KEYS if k not in cfg or cfg[k] is None]
     if missing:
         raise ConfigError(missing[0], "is missing (deleted by an override '~key'?); every key of the schema "
