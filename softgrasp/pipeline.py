@@ -10,8 +10,11 @@ its type.  Whatever happens, result.json says how the run ended and run.rrd keep
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata as _metadata
 import sys
 from pathlib import Path
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,8 +29,38 @@ from softgrasp.stages.capture import Capture, ViewCapture, Views, capture_one
 from softgrasp.stages import slices as slicing
 from softgrasp.stages.cones import Silhouettes
 from softgrasp.sweeps import signals
-from softgrasp.viz import plots
-from softgrasp.viz.recording import RERUN_VERSION, RunRecorder, log_result
+
+# rerun and matplotlib are imported only by a run that records or plots (softgrasp.viz): a sweep
+# worker with recording=off starts without them (~1.5 s of imports each)
+RERUN_VERSION = _metadata.version("rerun-sdk")
+
+
+class _NoRecorder:
+    """What a run without a recording (recording.enabled=false) logs to: nothing."""
+
+    enabled = False
+
+    def __getattr__(self, name: str):
+        return lambda *args, **kwargs: None
+
+
+def _recorder(cfg, run_dir: Path, run_id: str):
+    if not bool(cfg.recording.enabled):
+        return _NoRecorder()
+    from softgrasp.viz.recording import RunRecorder
+
+    return RunRecorder(run_dir / "run.rrd", run_id, enabled=True, images=bool(cfg.recording.images))
+
+
+def log_result(y, rec, ctx) -> None:
+    """A result into the recording (softgrasp.viz.recording.log_result), when there is one."""
+    if getattr(rec, "enabled", False):
+        from softgrasp.viz.recording import log_result as _log_result
+
+        _log_result(y, rec, ctx)
+
+if TYPE_CHECKING:
+    from softgrasp.viz.recording import RunRecorder
 
 __all__ = ["run_pipeline", "build_camera"]
 
@@ -51,8 +84,7 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                 ctx = RunContext(camera=None, z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
                                  capture=cfg.capture, progress=bool(progress) and _is_terminal(sys.stderr))
                 res.identify(cfg, ctx)
-                rec = RunRecorder(run_dir / "run.rrd", res.run_id, enabled=bool(cfg.recording.enabled),
-                                  images=bool(cfg.recording.images))
+                rec = _recorder(cfg, run_dir, res.run_id)
                 with res.timed("setup"):
                     ctx.camera = build_camera(cfg)
                     stages = build_pipeline(cfg, ctx)
@@ -82,6 +114,8 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                     i += 1
                 if cfg.recording.plots:
                     with res.timed("plots"):
+                        from softgrasp.viz import plots
+
                         for name, png in plots.plot_run(run_dir / "plots", x, ctx).items():
                             rec.image(f"plots/{name}", png)
             _file_band(res, cfg, cap)
