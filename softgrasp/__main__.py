@@ -216,10 +216,10 @@ def _changes_a_value(override: str) -> bool:
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.core.override_parser.types import OverrideType
 
+    from softgrasp.sweeps.compose_cache import override_kind
+
     o = OverridesParser.create().parse_override(override)
-    repo = GlobalHydra.instance().config_loader().repository
-    return (o.type == OverrideType.CHANGE and o.package is None and not o.is_hydra_override()
-            and not repo.group_exists(o.key_or_group) and not repo.group_exists(o.key_or_group.replace(".", "/")))
+    return o.type == OverrideType.CHANGE and override_kind(GlobalHydra.instance().config_loader(), o) == "value"
 
 
 def _apply_value(base, override: str) -> None:

@@ -27,7 +27,7 @@ from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_d
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf, open_dict
 
-__all__ = ["install", "load_sweep_config"]
+__all__ = ["install", "load_sweep_config", "override_kind"]
 
 _ORIGINAL = ConfigLoaderImpl.load_sweep_config
 _BASES: "OrderedDict[tuple, Any]" = OrderedDict()
@@ -42,7 +42,7 @@ def _parser() -> OverridesParser:
     return _PARSER
 
 
-def _kind(loader: ConfigLoaderImpl, o) -> str:
+def override_kind(loader: ConfigLoaderImpl, o) -> str:
     """"group" (a choice of the defaults list, or Hydra's own), "value" (set or add a key of the task's
     config), or "other" (a delete, a sweep, a package: Hydra's own path)."""
     if o.is_sweep_override() or o.package is not None:
@@ -69,7 +69,7 @@ def load_sweep_config(self: ConfigLoaderImpl, master_config, sweep_overrides: Se
         parsed = _parser().parse_overrides(list(sweep_overrides))
     except Exception:  # let Hydra say what is wrong with it, as it would
         return _ORIGINAL(self, master_config, list(sweep_overrides))
-    kinds = [_kind(self, o) for o in parsed]
+    kinds = [override_kind(self, o) for o in parsed]
     values = [o for o, k in zip(parsed, kinds) if k == "value"]
     if not values or "other" in kinds or not _order_free(values):
         return _ORIGINAL(self, master_config, list(sweep_overrides))

@@ -8,22 +8,24 @@ area; one ray per pixel would give hard steps with no sub-pixel information
 (no two share a row or column offset): every pixel on an object edge, and in the band
 the scan reads, every pixel in the object's angular wedge and every pixel whose 3×3
 neighbourhood crosses an edge of the room's colours (a stripe, the table's checker, the
-ceiling line).  Elsewhere in the band the pixel's centre ray is its mean to ~0.002
+ceiling line).  Elsewhere in the band the pixel's centre ray is its mean to 0.003
 levels (the painted wall is smooth), so ``band_rays="edges"`` (the default since
 issue 17) gives what ``"all"`` (16 rays in every band pixel, the renderer before it)
-gives at a tenth of its cost.
+gives at a fraction of its cost.
 
-``pixels`` renders a subset (the band path of issue 17: the pixels the view stages read):
-each of them gets exactly the bits a whole-image render gives it.  So nothing here may
-depend on which other rays are shaded with it: rays are rotated and dotted elementwise
-(a BLAS product's rounding depends on the matrix's size), and every decision a pixel's
-value depends on (its 3×3 neighbourhood) is read from a rim one pixel wider that is
-shaded but not returned.  Per-camera rays are cached (lifting is the slow part).
+``box`` renders a part of the image (the band path of issue 17: the pixels the view stages
+read): each of its pixels gets exactly the bits a whole-image render gives it.  So nothing
+here may depend on which other rays are shaded with it: rays are rotated and dotted
+elementwise (a BLAS product's rounding depends on the matrix's size), and every decision a
+pixel's value depends on (its 3×3 neighbourhood) is read from a rim one pixel wider that is
+shaded but not returned.  Per-camera rays are cached (lifting is the slow part), and so,
+for boxes, is the room seen from each pose (:func:`_room`).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
+import dataclasses
 from dataclasses import dataclass
 
 import cv2
@@ -77,23 +79,19 @@ class _CameraCache:
         self.band_sub = _sub_rays(cam, self.band_idx).astype(np.float32)
         self.in_band = np.zeros(cam.height * cam.width, bool)
         self.in_band[self.band_idx] = True
-        self.vidx = np.flatnonzero(self.valid)
-        self.row = np.full(cam.height * cam.width, -1, np.int64)  # pixel -> its row in vidx
-        self.row[self.vidx] = np.arange(len(self.vidx))
         self.band_row = np.full(cam.height * cam.width, -1, np.int64)  # pixel -> its row in band_idx
         self.band_row[self.band_idx] = np.arange(len(self.band_idx))
         self.boxes: "OrderedDict[tuple, tuple]" = OrderedDict()
 
-    def box(self, x0: int, y0: int, x1: int, y1: int, W: int) -> tuple[np.ndarray, ...]:
-        """For the pixel box [x0, x1) × [y0, y1): (its pixels' flat indices in the image, row-major;
-        the positions of the valid ones among them; those valid pixels' flat indices; their rays);
-        cached."""
+    def box(self, x0: int, y0: int, x1: int, y1: int, W: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For the pixel box [x0, x1) × [y0, y1): (the positions of its valid pixels in the box,
+        row-major; those pixels' flat indices in the image; their camera rays); cached."""
         key = (x0, y0, x1, y1)
         if key not in self.boxes:
             ys, xs = np.mgrid[y0:y1, x0:x1]
             full = (ys * W + xs).ravel()
             vloc = np.flatnonzero(self.valid[full])
-            self.boxes[key] = (full, vloc, full[vloc], np.ascontiguousarray(self.rays[full[vloc]]))
+            self.boxes[key] = (vloc, full[vloc], np.ascontiguousarray(self.rays[full[vloc]]))
             while len(self.boxes) > 8:
                 self.boxes.popitem(last=False)
         self.boxes.move_to_end(key)
@@ -264,54 +262,71 @@ def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.n
     M = len(d)
     col = np.empty((M, 3), np.float32)
     surf = np.empty(M, np.uint8)
-    # The object, Lambertian under two lights plus ambient; only rays in its wedge can hit it.
-    cand = np.flatnonzero(_in_object_wedge(o, d, scene.obj))
-    if scene.obj.solid is None and len(cand):
-        cand = cand[_may_reach_prism(o, d[cand], scene.obj)]
-    hit_fn = _hit_object if scene.obj.solid is None else _hit_solids
-    t_obj, n_obj = hit_fn(o, d[cand].astype(np.float64), scene.obj)
-    got = np.isfinite(t_obj)
-    hit_idx = cand[got]
+    hit_idx, hit_col = _shade_object(o, d, scene.obj)
+    col[hit_idx] = hit_col
+    surf[hit_idx] = SURF_OBJECT
     hit = np.zeros(M, bool)
     hit[hit_idx] = True
-    nh = n_obj[got]
-    lam = np.clip(_dot(nh, _LIGHTS), 0, None)
-    shade = 0.35 + (lam[:, 0] * _LIGHT_GAIN[0] + lam[:, 1] * _LIGHT_GAIN[1])
-    col[hit_idx] = np.asarray(scene.obj.color_bgr, np.float32)[None, :] * shade[:, None].astype(np.float32)
-    surf[hit_idx] = SURF_OBJECT
     rest = np.flatnonzero(~hit)
-    dr = d[rest]
-    # Walls: a cylinder around the room (where a ray leaves it); needed to tell the floor from the wall.
+    col[rest], surf[rest] = _shade_room(o, d[rest], scene)
+    return col, np.where(hit, _OBJ, _BG).astype(np.uint8), surf
+
+
+def _shade_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
+    """(the rays of d that hit the object, their colours (K, 3) float32): Lambertian under two lights
+    plus ambient; only rays in its wedge (and, for a prism, its height) are intersected."""
+    cand = np.flatnonzero(_in_object_wedge(o, d, obj))
+    if obj.solid is None and len(cand):
+        cand = cand[_may_reach_prism(o, d[cand], obj)]
+    hit_fn = _hit_object if obj.solid is None else _hit_solids
+    t_obj, n_obj = hit_fn(o, d[cand].astype(np.float64), obj)
+    got = np.isfinite(t_obj)
+    lam = np.clip(_dot(n_obj[got], _LIGHTS), 0, None)
+    shade = 0.35 + (lam[:, 0] * _LIGHT_GAIN[0] + lam[:, 1] * _LIGHT_GAIN[1])
+    return cand[got], np.asarray(obj.color_bgr, np.float32)[None, :] * shade[:, None].astype(np.float32)
+
+
+def _shade_room(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Colour (M, 3) float32 and surface id (M,) of rays d that miss the object: the table's checker,
+    the floor beyond it, the walls (a cylinder around the room) and the ceiling."""
+    M = len(d)
+    col = np.empty((M, 3), np.float32)
+    surf = np.empty(M, np.uint8)
+    # where a ray leaves the walls' cylinder: needed to tell the floor from the wall
     with np.errstate(divide="ignore", invalid="ignore"):
-        a = dr[:, 0] ** 2 + dr[:, 1] ** 2
-        bq = 2 * (o[0] * dr[:, 0] + o[1] * dr[:, 1])
+        a = d[:, 0] ** 2 + d[:, 1] ** 2
+        bq = 2 * (o[0] * d[:, 0] + o[1] * d[:, 1])
         cq = o[0] ** 2 + o[1] ** 2 - scene.wall_radius_mm**2
         tw = (-bq + np.sqrt(np.maximum(bq * bq - 4 * a * cq, 0))) / (2 * a)
-    # Table top (z = 0) with a grey checker, and the floor beyond it, on the rays going down.
-    down = np.flatnonzero(dr[:, 2] < 0)
+    # table top (z = 0) with a grey checker, and the floor beyond it, on the rays going down
+    down = np.flatnonzero(d[:, 2] < 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        tt = -o[2] / dr[down, 2]
+        tt = -o[2] / d[down, 2]
     fin = np.isfinite(tt)
     tt0 = np.where(fin, tt, 0)
-    ptx, pty = o[0] + tt0 * dr[down, 0], o[1] + tt0 * dr[down, 1]
+    ptx, pty = o[0] + tt0 * d[down, 0], o[1] + tt0 * d[down, 1]
     on_table = fin & (ptx * ptx + pty * pty < scene.table_radius_mm**2)
     tab = down[on_table]
     chk = (np.floor(ptx[on_table] / scene.checker_mm) + np.floor(pty[on_table] / scene.checker_mm)).astype(int) % 2
-    table_cols = np.array([[135, 140, 140], [95, 100, 100]], np.float32)
-    col[rest[tab]] = table_cols[chk]
-    surf[rest[tab]] = SURF_TABLE + chk
+    col[tab] = np.array([[135, 140, 140], [95, 100, 100]], np.float32)[chk]
+    surf[tab] = SURF_TABLE + chk
     twd = tw[down]
     flo = down[fin & ~on_table & (tt < np.where(np.isfinite(twd), twd, np.inf))]
-    col[rest[flo]] = (60, 70, 75)
-    surf[rest[flo]] = SURF_FLOOR
-    room = np.ones(len(rest), bool)
-    room[tab] = False
-    room[flo] = False
-    w = np.flatnonzero(room)
-    dw, tww = dr[w], tw[w]
-    tw0 = np.where(np.isfinite(tww), tww, 0)
-    pwx, pwy, pwz = o[0] + tw0 * dw[:, 0], o[1] + tw0 * dw[:, 1], o[2] + tw0 * dw[:, 2]
-    wc = np.empty((len(w), 3), np.float32)
+    col[flo] = (60, 70, 75)
+    surf[flo] = SURF_FLOOR
+    on_wall = np.ones(M, bool)
+    on_wall[tab] = on_wall[flo] = False
+    w = np.flatnonzero(on_wall)
+    col[w], surf[w] = _shade_walls(o, d[w], tw[w], scene)
+    return col, surf
+
+
+def _shade_walls(o: np.ndarray, d: np.ndarray, tw: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Colour (M, 3) float32 and surface id (M,) of rays d leaving the room's cylinder at distance tw
+    (inf: never, so the ceiling)."""
+    tw0 = np.where(np.isfinite(tw), tw, 0)
+    pwx, pwy, pwz = o[0] + tw0 * d[:, 0], o[1] + tw0 * d[:, 1], o[2] + tw0 * d[:, 2]
+    wc = np.empty((len(d), 3), np.float32)
     if scene.wall_stripes:  # hard colour edges: a background edge next to a silhouette biases it
         wall_cols = np.array([[150, 160, 120], [120, 150, 110], [170, 170, 160]], np.float32)
         k = np.floor(np.rad2deg(np.arctan2(pwy, pwx)) / _STRIPE_DEG).astype(int)
@@ -327,14 +342,11 @@ def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.n
         wc[:, 0] = 140 + 25 * (sa * (3 - 4 * sa * sa)) + 10 * wz
         wc[:, 1] = 155 + 15 * ((ca * ca - sa * sa) * _COS_HALF - 2 * sa * ca * _SIN_HALF)
         wc[:, 2] = 130 + 20 * (sa * _COS_ONE + ca * _SIN_ONE) - 10 * wz
-        ws = np.full(len(w), SURF_WALL, np.uint8)
-    ceiling = ~np.isfinite(tww) | (pwz > 1500)
+        ws = np.full(len(d), SURF_WALL, np.uint8)
+    ceiling = ~np.isfinite(tw) | (pwz > 1500)
     wc[ceiling] = (225, 225, 225)
     ws[ceiling] = SURF_CEILING
-    col[rest[w]] = wc
-    surf[rest[w]] = ws
-    label = np.where(hit, _OBJ, _BG).astype(np.uint8)
-    return col, label, surf
+    return wc, ws
 
 
 def _in_object_wedge(o: np.ndarray, d: np.ndarray, obj: SceneObject, margin_deg: float = 1.0) -> np.ndarray:
@@ -393,7 +405,7 @@ def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float
     # the box and a rim of one pixel: a pixel's 3×3 decisions read its neighbours
     gx0, gy0, gx1, gy1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, W), min(y1 + 1, H)
     gw, gh = gx1 - gx0, gy1 - gy0
-    full, vloc, vfull, rays = cache.box(gx0, gy0, gx1, gy1, W)
+    vloc, vfull, rays = cache.box(gx0, gy0, gx1, gy1, W)
     x, y, z, yaw = pose_xyz_yaw
     o = np.array([x, y, z], float)
     R = camera_to_world(np.deg2rad(yaw), cam.tilt).astype(np.float32)
@@ -429,14 +441,16 @@ class _Geometry:
     inner: np.ndarray
     band_rays: str
 
-    def edges_of(self, values: np.ndarray, at: np.ndarray) -> np.ndarray:
-        """Per valid pixel: does its 3×3 neighbourhood hold two different ``values`` (uint8 over the grown
-        box, 0 where nothing was shaded)?  ``at``: the positions in vloc ``values`` were written for."""
+    def on_box(self, values: np.ndarray, at: np.ndarray | None = None) -> np.ndarray:
+        """uint8 ``values`` of the valid pixels (at positions ``at`` in vloc; None: all) laid on the grown
+        box, (gh·gw,), 0 elsewhere."""
         img = np.zeros(self.gh * self.gw, np.uint8)
-        img[self.vloc[at]] = values
-        return self.differs(img)
+        img[self.vloc if at is None else self.vloc[at]] = values
+        return img
 
     def differs(self, img: np.ndarray) -> np.ndarray:
+        """Per valid pixel: does its 3×3 neighbourhood of ``img`` (uint8 over the grown box) hold two
+        different values?"""
         k3 = np.ones((3, 3), np.uint8)
         im = img.reshape(self.gh, self.gw)
         return (cv2.dilate(im, k3) != cv2.erode(im, k3)).ravel()[self.vloc]
@@ -453,12 +467,31 @@ class _Geometry:
             c, _, _ = _shade(self.o, _rotate(sub.reshape(-1, 3), self.R), scene)
             img[self.vloc[edge_at]] = c.reshape(len(edge_at), _N_SUB, 3).mean(axis=1)
 
-    def pick(self, in_band: np.ndarray, crosses: np.ndarray, near: np.ndarray | None) -> np.ndarray:
-        """The band pixels that get 16 rays: all (band_rays=all), or those next to a colour edge or
-        near the object's bearings (``near``: None in the room, where there is no object)."""
-        if self.band_rays == "all":
-            return in_band
-        return in_band & (crosses | near) if near is not None else in_band & crosses
+
+def _supersample(g: _Geometry, img: np.ndarray, scene: Scene, label: np.ndarray, surf: np.ndarray,
+                 within: np.ndarray | None = None, near: np.ndarray | None = None) -> None:
+    """Integrate with 16 rays the pixels that need it, into ``img`` (grown box, (gh·gw, 3)).
+
+    ``label`` and ``surf`` (uint8 over the grown box): each pixel's object label and surface id, 0
+    where nothing is.  Outside the band: the pixels on an object edge (the labels differ in their
+    3×3 neighbourhood); in the band: every pixel (band_rays=all), or those whose neighbourhood
+    crosses a surface edge or whose centre ray is within _WEDGE_PIXEL_DEG of the object's bearings
+    (``near``, per valid pixel; computed here when not given).  ``within`` (per valid pixel): only
+    those pixels are considered (the object's zone); None: all.
+    """
+    in_band = g.cache.in_band[g.vfull]
+    mask = g.inner if within is None else g.inner & within
+    band = in_band & mask
+    if g.band_rays == "all":
+        band_at = np.flatnonzero(band)
+    else:
+        if near is None:
+            near = np.zeros(len(g.vloc), bool)
+            cand = np.flatnonzero(band)
+            near[cand] = _in_object_wedge(g.o, g.dv[cand], scene.obj, margin_deg=_WEDGE_PIXEL_DEG)
+        band_at = np.flatnonzero(band & (g.differs(surf) | near))
+    edge_at = np.flatnonzero(g.differs(label) & mask & ~in_band)
+    g.integrate(img, scene, band_at, edge_at)
 
 
 def _render_all(g: _Geometry, scene: Scene, supersample: bool) -> np.ndarray:
@@ -467,19 +500,7 @@ def _render_all(g: _Geometry, scene: Scene, supersample: bool) -> np.ndarray:
     col, label, surf = _shade(g.o, g.dv, scene)
     img[g.vloc] = col
     if supersample:
-        everywhere = np.arange(len(g.vloc))
-        edge = g.edges_of(label, everywhere)
-        in_band = g.cache.in_band[g.vfull]
-        band = in_band & g.inner
-        near = None
-        if g.band_rays != "all":
-            near = np.zeros(len(g.vloc), bool)
-            cand = np.flatnonzero(band)
-            near[cand] = _in_object_wedge(g.o, g.dv[cand], scene.obj, margin_deg=_WEDGE_PIXEL_DEG)
-        crosses = g.edges_of(surf, everywhere) if g.band_rays != "all" else None
-        band_at = np.flatnonzero(g.pick(band, crosses, near))
-        edge_at = np.flatnonzero(edge & g.inner & ~in_band)
-        g.integrate(img, scene, band_at, edge_at)
+        _supersample(g, img, scene, g.on_box(label), g.on_box(surf))
     return img
 
 
@@ -498,15 +519,13 @@ def _room(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple[np.ndarr
     if hit is not None:
         _ROOMS.move_to_end(key)
         return hit
-    empty = _empty(scene)
+    room = empty_scene(scene)
     img = np.zeros((g.gh * g.gw, 3), np.float32)
-    col, _, surf = _shade(g.o, g.dv, empty)
+    col, _, surf = _shade(g.o, g.dv, room)
     img[g.vloc] = col
-    sf = np.zeros(g.gh * g.gw, np.uint8)
-    sf[g.vloc] = surf
-    band = g.cache.in_band[g.vfull] & g.inner
-    band_at = np.flatnonzero(g.pick(band, g.differs(sf), None))
-    g.integrate(img, empty, band_at, np.zeros(0, np.int64))
+    sf = g.on_box(surf)
+    no_object = np.zeros(len(g.vloc), bool)
+    _supersample(g, img, room, np.zeros(g.gh * g.gw, np.uint8), sf, near=no_object)
     _ROOMS[key] = (img, sf)
     size = sum(a.nbytes + b.nbytes for a, b in _ROOMS.values())
     while size > ROOM_CACHE_BYTES and len(_ROOMS) > 1:
@@ -515,10 +534,8 @@ def _room(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple[np.ndarr
     return img, sf
 
 
-def _empty(scene: Scene) -> Scene:
-    """The scene without its object (every ray misses it)."""
-    import dataclasses
-
+def empty_scene(scene: Scene) -> Scene:
+    """The scene with the object taken away (a prism with no pieces: every ray misses it)."""
     return dataclasses.replace(scene, obj=dataclasses.replace(scene.obj, pieces=(), solid=None))
 
 
@@ -528,20 +545,13 @@ def _render_zone(g: _Geometry, scene: Scene, pose: tuple, box: tuple, near: np.n
     any of its neighbours can see the object (the renderer's own cull is 1°), so the room's value
     and decisions are the view's there; inside it, everything is as :func:`_render_all` does."""
     room_img, room_sf = _room(g, scene, pose, box)
-    nimg = np.zeros(g.gh * g.gw, np.uint8)
-    nimg[g.vloc[near]] = 1
-    zone = cv2.dilate(nimg.reshape(g.gh, g.gw), np.ones((5, 5), np.uint8)).ravel()[g.vloc] > 0
+    grown = cv2.dilate(g.on_box(near.astype(np.uint8)).reshape(g.gh, g.gw), np.ones((5, 5), np.uint8))
+    zone = grown.ravel()[g.vloc] > 0  # near, grown by two pixels
     zi = np.flatnonzero(zone)
     img = room_img.copy()
     col, label, surf = _shade(g.o, g.dv[zi], scene)
     img[g.vloc[zi]] = col
-    edge = g.edges_of(label, zi)  # outside the zone every label is the room's 0
     sf = room_sf.copy()
     sf[g.vloc[zi]] = surf
-    crosses = g.differs(sf)
-    in_band = g.cache.in_band[g.vfull]
-    band = in_band & g.inner & zone
-    band_at = np.flatnonzero(g.pick(band, crosses, near))
-    edge_at = np.flatnonzero(edge & g.inner & ~in_band & zone)
-    g.integrate(img, scene, band_at, edge_at)
+    _supersample(g, img, scene, g.on_box(label, zi), sf, within=zone, near=near)  # outside the zone: labels 0
     return img

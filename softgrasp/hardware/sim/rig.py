@@ -9,7 +9,6 @@ before every view; on any error the arm retreats and the hand opens.
 
 from __future__ import annotations
 
-import dataclasses
 
 import cv2
 import numpy as np
@@ -20,7 +19,7 @@ from softgrasp.objects import SceneObject
 from softgrasp.hardware.base import Arm, DeviceRig, Frame, Hand, Pose, device_from_config, view_heights
 from softgrasp.hardware.sim.arm import SimArm
 from softgrasp.hardware.sim.hand import SimHand
-from softgrasp.hardware.sim.render import Scene, render_view
+from softgrasp.hardware.sim.render import Scene, empty_scene, render_view
 
 __all__ = ["SimRig", "circle_poses", "apply_image_noise"]
 
@@ -95,8 +94,9 @@ def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator, box: tup
     (for the whole image, in the same order) and the crop's taken.
     """
     if box is None:
-        return _noise_whole(img, noise, rng)
-    H, W = whole
+        (H, W), box = img.shape[:2], (0, 0, img.shape[1], img.shape[0])
+    else:
+        H, W = whole
     x0, y0, x1, y1 = box
     r = blur_reach_px(noise)
     gx0, gy0 = max(x0 - r, 0), max(y0 - r, 0)
@@ -114,19 +114,6 @@ def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator, box: tup
         yy, xx = np.divmod(at, W)
         inside = (yy >= y0) & (yy < y1) & (xx >= x0) & (xx < x1)
         out[yy[inside] - y0, xx[inside] - x0] = vals[inside][:, None]
-    return out
-
-
-def _noise_whole(img: np.ndarray, noise, rng: np.random.Generator) -> np.ndarray:
-    out = img
-    if noise.blur_sigma_px > 0:
-        out = cv2.GaussianBlur(out, (0, 0), float(noise.blur_sigma_px))
-    if noise.pixel_sigma > 0:
-        out = out + rng.normal(0.0, float(noise.pixel_sigma), out.shape).astype(np.float32)
-    out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
-    if noise.salt_pepper > 0:
-        m = rng.random(out.shape[:2]) < float(noise.salt_pepper)
-        out[m] = np.where(rng.random(int(m.sum())) < 0.5, 0, 255)[:, None].astype(np.uint8)
     return out
 
 
@@ -359,5 +346,5 @@ class SimRig(DeviceRig):
     def empty_scene(self) -> Scene:
         """The scene with the object taken away (a prism with no pieces: every ray misses it)."""
         if "_empty_scene" not in self.__dict__:
-            self._empty_scene = dataclasses.replace(self.scene, obj=dataclasses.replace(self.truth, pieces=(), solid=None))
+            self._empty_scene = empty_scene(self.scene)
         return self._empty_scene
