@@ -101,35 +101,67 @@ def turning_angles(vertices: np.ndarray) -> np.ndarray:
     return turn_deg(vertices)
 
 
-def _span_deg(dirs: np.ndarray) -> float:
-    """Smallest arc (deg) holding every undirected line direction (period 180°)."""
-    if len(dirs) < 2:
-        return 0.0
-    a = np.sort(np.rad2deg(np.arctan2(dirs[:, 1], dirs[:, 0])) % 180.0)
-    gaps = np.diff(np.concatenate([a, [a[0] + 180.0]]))
-    return float(180.0 - gaps.max())
+class _LineSet:
+    """One run's silhouette lines (L, 4) with what the rule asks of a subset of them, each computed once:
+    the same cluster's lines are asked about by the line tolerance, the ownership and the reasons."""
+
+    def __init__(self, lines: np.ndarray, centre: np.ndarray):
+        self.lines, self.centre = lines, centre
+        self.angle_deg = np.rad2deg(np.arctan2(lines[:, 3], lines[:, 2])) % 180.0  # period 180°
+        self._dirs: dict[bytes, tuple[int, float]] = {}
+        self._arcs: dict[bytes, tuple[float, float]] = {}
+
+    def directions(self, sel: np.ndarray, sep_deg: float = 1.0) -> tuple[int, float]:
+        """Of the lines ``sel`` (indices): how many different directions (period 180°) they have, closer
+        than ``sep_deg`` counted once (the left silhouette of one view and the right of another can be the
+        same line to a fraction of a degree: one piece of evidence, not two); and their span, the smallest
+        arc (deg) holding every direction (0 for fewer than 2 lines)."""
+        key = np.asarray(sel).tobytes()
+        if key not in self._dirs:
+            a = np.sort(self.angle_deg[sel])
+            if len(a) == 0:
+                self._dirs[key] = (0, 0.0)
+            else:
+                gaps = np.diff(np.concatenate([a, [a[0] + 180.0]]))
+                self._dirs[key] = (max(1, int(np.sum(gaps > sep_deg))), float(180.0 - gaps.max()) if len(a) > 1 else 0.0)
+        return self._dirs[key]
+
+    def distinct(self, sel: np.ndarray) -> int:
+        """The directions of ``sel`` that count as evidence: 0 or 1 line is that many."""
+        return self.directions(sel)[0] if len(sel) >= 2 else len(sel)
+
+    def arc(self, sel: np.ndarray, point: np.ndarray) -> tuple[float, float]:
+        """arc_radius_fit of the lines ``sel`` about ``point``."""
+        key = np.asarray(sel).tobytes() + np.asarray(point, float).tobytes()
+        if key not in self._arcs:
+            self._arcs[key] = arc_radius_fit(self.lines[sel], point, self.centre)
+        return self._arcs[key]
 
 
-def _distinct_directions(dirs: np.ndarray, sep_deg: float = 1.0) -> int:
-    """How many different directions (period 180°) the lines have, closer than sep_deg counted once.
+def _solve_sym2(a, b, c, r0, r1):
+    """x solving [[a, b], [b, c]] x = (r0, r1) by Cramer's rule, elementwise over arrays (a 2×2 is
+    cheaper written out than through np.linalg's batched LAPACK call: this runs hundreds of times a run)."""
+    det = a * c - b * b
+    if np.any(det == 0):
+        raise np.linalg.LinAlgError("Singular matrix: the lines are parallel")
+    return (c * r0 - b * r1) / det, (a * r1 - b * r0) / det
 
-    The left silhouette of one view and the right of another can be the same line to a
-    fraction of a degree; that is one piece of evidence, not two.
-    """
-    if len(dirs) == 0:
-        return 0
-    a = np.sort(np.rad2deg(np.arctan2(dirs[:, 1], dirs[:, 0])) % 180.0)
-    gaps = np.diff(np.concatenate([a, [a[0] + 180.0]]))
-    return max(1, int(np.sum(gaps > sep_deg)))
+
+def _common_points(W: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """(C, 2): for each row of the weights W (C, L), 1 on the lines (L, 4) it holds, the least-squares
+    point nearest to those lines: Σ (I − d dᵀ) p = Σ (I − d dᵀ) x over the row's lines."""
+    d, x = lines[:, 2:], lines[:, :2]
+    dd = np.stack([d[:, 0] * d[:, 0], d[:, 0] * d[:, 1], d[:, 1] * d[:, 1]], axis=1)  # (L, 3)
+    along = d * (d[:, 0] * x[:, 0] + d[:, 1] * x[:, 1])[:, None]  # d (d·x), (L, 2)
+    W = np.asarray(W, float)
+    k, S, b = W.sum(axis=1), W @ dd, W @ (x - along)
+    px, py = _solve_sym2(k - S[:, 0], -S[:, 1], k - S[:, 2], b[:, 0], b[:, 1])
+    return np.stack([px, py], axis=1)
 
 
 def _common_point(lines: np.ndarray) -> np.ndarray:
-    """Least-squares point nearest to all lines."""
-    d = lines[:, 2:]
-    P = np.eye(2)[None] - d[:, :, None] * d[:, None, :]
-    A = P.sum(axis=0)
-    b = np.einsum("kij,kj->i", P, lines[:, :2])
-    return np.linalg.solve(A, b)
+    """Least-squares point nearest to all lines (L, 4), mm."""
+    return _common_points(np.ones((1, len(lines))), lines)[0]
 
 
 def view_spacing_deg(lines: np.ndarray, centre: np.ndarray) -> float:
@@ -171,10 +203,15 @@ def arc_radius_fit(lines: np.ndarray, point: np.ndarray, centre: np.ndarray) -> 
     nrm = np.stack([d[:, 1], -d[:, 0]], axis=1)
     side = np.einsum("ij,ij->i", nrm, lines[:, :2] - centre)
     nrm[side < 0] *= -1.0  # outward: away from the inside
-    A = nrm.T @ nrm
-    if np.linalg.cond(A) > 1e12:
+    a, b, c = float(nrm[:, 0] @ nrm[:, 0]), float(nrm[:, 0] @ nrm[:, 1]), float(nrm[:, 1] @ nrm[:, 1])
+    # the 2-norm condition number of the symmetric A = nrm.T @ nrm: the ratio of its eigenvalues
+    half_gap = np.hypot(0.5 * (a - c), b)
+    lo, hi = 0.5 * (a + c) - half_gap, 0.5 * (a + c) + half_gap
+    if not lo > 0 or hi / lo > 1e12:
         return 0.0, 0.0
-    g = nrm @ np.linalg.solve(A, nrm.sum(axis=0)) - 1.0
+    r = nrm.sum(axis=0)
+    qx, qy = _solve_sym2(a, b, c, r[0], r[1])
+    g = nrm[:, 0] * qx + nrm[:, 1] * qy - 1.0
     gg = float(g @ g)
     if gg <= 1e-24:
         return 0.0, 0.0
@@ -193,8 +230,7 @@ TOL_FLOOR_MM = 0.01
 MIN_SCATTER_DOF = 8
 
 
-def _line_scatter(fits, lines: np.ndarray, centre: np.ndarray, at_least: int, edge_r: float,
-                  tol: float) -> float | None:
+def _line_scatter(fits, ls: _LineSet, at_least: int, edge_r: float, tol: float) -> float | None:
     """How far (mm, one σ) a silhouette line passes from the corner it comes from, pooled over the
     clearest corners: clusters with at least ``at_least`` line directions whose lines fit an arc surely
     sharper than ``edge_r`` at σ = tol / 4 (a smooth boundary's lines, fewer or closer in direction,
@@ -204,29 +240,35 @@ def _line_scatter(fits, lines: np.ndarray, centre: np.ndarray, at_least: int, ed
     None when those clusters hold fewer than MIN_SCATTER_DOF degrees of freedom in all."""
     ss, dof = 0.0, 0
     for sel, p in fits:
-        if len(sel) < 3 or _distinct_directions(lines[sel, 2:]) < at_least:
+        if len(sel) < 3 or ls.directions(sel)[0] < at_least:
             continue
-        rho, g = arc_radius_fit(lines[sel], p, centre)
+        rho, g = ls.arc(sel, p)
         if g > 0 and abs(rho) + 2.0 * (tol / 4.0) / g < edge_r:
-            ss += float(np.sum(line_distances(p[None], lines[sel])[0] ** 2))
+            ss += float(np.sum(line_distances(p[None], ls.lines[sel])[0] ** 2))
             dof += len(sel) - 2
     return float(np.sqrt(ss / dof)) if dof >= MIN_SCATTER_DOF else None
 
 
-def _cluster_fit(members: np.ndarray, dist: np.ndarray, lines: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """The lines through one cluster of vertices (k, 2) and their common point: the lines within
-    tol of a member, refitted twice on those within tol of the least-squares point."""
-    sel = np.flatnonzero((dist <= tol).any(axis=0))
-    p = members[0]
-    if len(sel) >= 2:
-        p = _common_point(lines[sel])
-        for _ in range(2):  # refit on the lines that really pass through the common point
-            near = np.flatnonzero(line_distances(p[None], lines)[0] <= tol)
-            if len(near) < 2:
-                break
-            sel = near
-            p = _common_point(lines[sel])
-    return sel, p
+def _cluster_fits(vertices: np.ndarray, cluster: np.ndarray, ids: np.ndarray, dist: np.ndarray,
+                  lines: np.ndarray, tol: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Every cluster's lines and their common point, all clusters at once: the lines within tol of a
+    member, refitted twice on those within tol of the least-squares point (a cluster stops refitting
+    when fewer than 2 lines pass that close).  A cluster with fewer than 2 lines keeps its first
+    member as the point.  Returns [(line indices, point (2,)), ...] in the order of ``ids``."""
+    member = cluster[None, :] == ids[:, None]  # (C, m)
+    sel = (member.astype(float) @ (dist <= tol).astype(float)) > 0  # (C, L)
+    p = vertices[np.argmax(member, axis=1)].astype(float)  # each cluster's first member
+    active = sel.sum(axis=1) >= 2
+    if active.any():
+        p[active] = _common_points(sel[active], lines)
+    for _ in range(2):  # refit on the lines that really pass through the common point
+        near = line_distances(p, lines) <= tol
+        active &= near.sum(axis=1) >= 2
+        if not active.any():
+            break
+        sel[active] = near[active]
+        p[active] = _common_points(near[active], lines)
+    return [(np.flatnonzero(row), q) for row, q in zip(sel, p)]
 
 
 def _placement_mm(tol: float, span_deg: float) -> float:
@@ -249,17 +291,17 @@ def _clusters(vertices: np.ndarray, tol: float) -> np.ndarray:
     return cluster
 
 
-def _line_tolerance(refit, lines: np.ndarray, centre: np.ndarray, cfg) -> tuple[float, float | None, str]:
+def _line_tolerance(refit, ls: _LineSet, cfg) -> tuple[float, float | None, str]:
     """(what "a line passes through a point" means, mm; the lines' measured scatter or None; why, for the
     reasons).  4 × the scatter at the clearest corners (more lines than a corner needs, sharper than the
     fingertip), within [TOL_FLOOR_MM, tol_mm]: exact lines leave no room for a third line crossing two by
     coincidence.  Measured twice: the first pass, at tol_mm, also counts lines near but not through a
     corner.  ``refit(tol)`` gives every cluster's (lines, point) at a tolerance."""
     tol_mm, at_least, edge_r = float(cfg.tol_mm), int(cfg.min_lines) + 1, float(cfg.edge_radius_mm)
-    scatter = _line_scatter(refit(tol_mm), lines, centre, at_least, edge_r, tol_mm)
+    scatter = _line_scatter(refit(tol_mm), ls, at_least, edge_r, tol_mm)
     tol = float(np.clip(4.0 * scatter, TOL_FLOOR_MM, tol_mm)) if scatter is not None else tol_mm
     if scatter is not None and tol < tol_mm:  # once more on the lines that pass within that
-        s2 = _line_scatter(refit(tol), lines, centre, at_least, edge_r, tol)
+        s2 = _line_scatter(refit(tol), ls, at_least, edge_r, tol)
         if s2 is not None:
             scatter, tol = s2, float(np.clip(4.0 * s2, TOL_FLOOR_MM, tol_mm))
     why = (f"{tol:.3f} mm, 4 × the lines' measured scatter" if scatter is not None and tol < tol_mm
@@ -267,7 +309,7 @@ def _line_tolerance(refit, lines: np.ndarray, centre: np.ndarray, cfg) -> tuple[
     return tol, scatter, why
 
 
-def _own_lines(fits, lines: np.ndarray, tol: float, min_lines: int) -> list:
+def _own_lines(fits, ls: _LineSet, tol: float, min_lines: int) -> list:
     """Each cluster's (lines, point), keeping of a corner candidate's lines those it passes nearest.
 
     A line is evidence for the corner candidate whose common point it passes nearest (and for those
@@ -275,39 +317,39 @@ def _own_lines(fits, lines: np.ndarray, tol: float, min_lines: int) -> list:
     them): a line along a face passes within tol of both of its corners, but through only one of them;
     a corner split in two by noise keeps all its lines.  (A corner candidate only: the two lines that
     make a fake vertex pass exactly through it.)"""
+    lines = ls.lines
     if not len(lines):
         return fits
     pts = np.array([p for _, p in fits])
-    cand = np.array([len(sel) >= 2 and _distinct_directions(lines[sel, 2:]) >= min_lines for sel, _ in fits])
+    cand = np.array([len(sel) >= 2 and ls.directions(sel)[0] >= min_lines for sel, _ in fits])
     d = line_distances(pts, lines)
     d[~cand] = np.inf
     nearest = np.argmin(d, axis=0)  # (L,)
-    reach = np.array([_placement_mm(tol, _span_deg(lines[sel, 2:])) for sel, _ in fits])
+    reach = np.array([_placement_mm(tol, ls.directions(sel)[1]) for sel, _ in fits])
     gap = np.linalg.norm(pts[:, None] - pts[None], axis=2)
     same = (gap <= tol) | (gap <= reach[:, None] + reach[None, :])  # (clusters, clusters)
     out = []
     for k, (sel, p) in enumerate(fits):
         if len(sel) >= 2:
             own = sel[same[k, nearest[sel]] | ~cand[k]]
-            if _distinct_directions(lines[own, 2:]) >= 2 and len(own) < len(sel):
+            if ls.directions(own)[0] >= 2 and len(own) < len(sel):
                 sel, p = own, _common_point(lines[own])
         out.append((sel, p))
     return out
 
 
-def _fake_reason(sel: np.ndarray, p: np.ndarray, turn_deg: float, lines: np.ndarray, centre: np.ndarray,
-                 spacing: float, tol: float, tol_why: str, cfg) -> str:
+def _fake_reason(sel: np.ndarray, p: np.ndarray, turn_deg: float, ls: _LineSet, spacing: float, tol: float,
+                 tol_why: str, cfg) -> str:
     """Why the cluster whose lines are ``sel`` (meeting near ``p``) is no corner; "" for a corner.
     The rule: the module docstring."""
     min_lines, min_span, edge_r = int(cfg.min_lines), float(cfg.min_span_deg), float(cfg.edge_radius_mm)
-    n_lines = _distinct_directions(lines[sel, 2:]) if len(sel) >= 2 else len(sel)
-    span = _span_deg(lines[sel, 2:])
+    n_lines, span = ls.distinct(sel), ls.directions(sel)[1]
     if n_lines < min_lines:
         return (f"{n_lines} line{'s' if n_lines != 1 else ''}, span {span:.1f}° (view spacing "
                 f"{spacing:.1f}°): where neighbouring tangents cross; a corner turning by less than "
                 f"{min_lines - 1} view spacings sends no more, so these views cannot resolve one here")
     # how round an arc the lines fit, ± 2 standard errors at σ = tol / 4 (what tol means)
-    rho, g = arc_radius_fit(lines[sel], p, centre)
+    rho, g = ls.arc(sel, p)
     pm = 2.0 * (tol / 4.0) / g if g > 0 else np.inf
     if rho - pm > edge_r:
         return (f"span {span:.1f}°: its {n_lines} lines are the tangents of a {rho:.3g} ± {pm / 2:.2g} mm "
@@ -360,18 +402,22 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
     cluster = _clusters(vertices, tol_mm)
     ids = np.unique(cluster)
 
-    def refit(t: float) -> list:
-        return [_cluster_fit(vertices[cluster == c], dist[cluster == c], lines, t) for c in ids]
+    fits_at: dict[float, list] = {}
 
-    tol, scatter, tol_why = _line_tolerance(refit, lines, centre, cfg)
-    fits = _own_lines(refit(tol), lines, tol, int(cfg.min_lines))
+    def refit(t: float) -> list:  # (the line tolerance asks for the same t more than once)
+        if t not in fits_at:
+            fits_at[t] = _cluster_fits(vertices, cluster, ids, dist, lines, t)
+        return fits_at[t]
+
+    ls = _LineSet(lines, centre)
+    tol, scatter, tol_why = _line_tolerance(refit, ls, cfg)
+    fits = _own_lines(refit(tol), ls, tol, int(cfg.min_lines))
     is_real = np.zeros(m, bool)
     evidence: list[VertexEvidence] = []
     corners: list[dict] = []  # one per corner: its lines, point, placement, members and reported vertex
     for c, (sel, p) in zip(ids, fits):
         members = np.flatnonzero(cluster == c)
-        n_lines = _distinct_directions(lines[sel, 2:]) if len(sel) >= 2 else len(sel)
-        span = _span_deg(lines[sel, 2:])
+        n_lines, span = ls.distinct(sel), ls.directions(sel)[1]
         u = _placement_mm(tol, span)
         # the hull's turn at the corner: over the cluster and every vertex within 2u of the lines' point
         # (the point and a hull vertex at the corner each lie within u of it): noise splits one corner's
@@ -381,7 +427,7 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
         if n_lines >= int(cfg.min_lines) and span > 0:  # (a vertex of 2 lines is decided by its count alone)
             near |= np.linalg.norm(vertices - p, axis=1) <= 2 * u
         turn_c = float(turn[near].sum())
-        reason = _fake_reason(sel, p, turn_c, lines, centre, spacing, tol, tol_why, cfg)
+        reason = _fake_reason(sel, p, turn_c, ls, spacing, tol, tol_why, cfg)
         if not reason:
             is_real[members] = True
             # the corner as the hull vertex nearest the lines' common point: exactly the corner for

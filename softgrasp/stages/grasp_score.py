@@ -254,8 +254,11 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         best_phi = [fine[i]]
         w = (hi - lo) / 200
         lo, hi = fine[i] - w, fine[i] + w
+    # the candidates: the refined minimum, then every vertex direction and the grid, whose lines ``ev``
+    # has already evaluated (each line's values are its own: evaluated again they come out the same)
     cand = np.concatenate([best_phi, vdir, grid])
-    ec = evaluate_lines(V, real, p, cand, k1, k2, scale, cap, face_normals, lean)
+    eb = evaluate_lines(V, real, p, np.asarray(best_phi), k1, k2, scale, cap, face_normals, lean)
+    ec = {key: np.concatenate([eb[key], ev[key][G:], ev[key][:G]]) for key in ev}
     ranked = np.argsort(ec["J"], kind="stable")
     i, rejected = int(ranked[0]), 0
     if feasible is not None:  # the best line the hand can actually execute

@@ -204,7 +204,7 @@ def test_the_line_scatter_counts_the_degrees_of_freedom_the_corner_point_takes()
     """20 corners of 6 lines each, every line offset from its corner by N(0, σ = 0.05 mm): the pooled
     estimate sqrt(Σd² / Σ(k − 2)) reads σ (80 degrees of freedom: ±8 %); the plain RMS of the misses
     would read σ·sqrt(4/6), 18 % low.  Under 8 degrees of freedom in all it gives no number."""
-    from softgrasp.stages.edge_filter import _common_point, _line_scatter
+    from softgrasp.stages.edge_filter import _common_point, _line_scatter, _LineSet
 
     rng = np.random.default_rng(5)
     sigma, lines, fits = 0.05, [], []
@@ -218,9 +218,9 @@ def test_the_line_scatter_counts_the_degrees_of_freedom_the_corner_point_takes()
     for c in range(20):
         sel = np.arange(6) + 6 * c
         fits.append((sel, _common_point(lines[sel])))
-    est = _line_scatter(fits, lines, np.zeros(2), 4, 9.0, 0.3)
+    est = _line_scatter(fits, _LineSet(lines, np.zeros(2)), 4, 9.0, 0.3)
     assert est == pytest.approx(sigma, rel=0.15)
-    assert _line_scatter(fits[:1], lines, np.zeros(2), 4, 9.0, 0.3) is None  # 4 degrees of freedom
+    assert _line_scatter(fits[:1], _LineSet(lines, np.zeros(2)), 4, 9.0, 0.3) is None  # 4 degrees of freedom
 
 
 @pytest.mark.parametrize("name,n", [("rect", 8), ("triangle", 8), ("rect", 36), ("pentagon", 12)])
