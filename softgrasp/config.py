@@ -160,6 +160,7 @@ class NoiseConfig:
     pose_yaw_deg: float = 0.0  # σ of the arm's yaw error per view
     calib_center_px: float = 0.0  # σ of the error of the calibrated image centre (per run)
     calib_xi: float = 0.0  # σ of the error of the calibrated ξ (per run)
+    draw: str = "rows"  # image noise from streams addressed by pixel (rows: a crop draws its own) or image (before 17)
 
 
 @dataclass
@@ -318,7 +319,7 @@ def _check_heights(cfg) -> None:
 
 
 def _check_band(cfg) -> None:
-    """``pipeline.band`` and ``capture.band_rays``: one of their options."""
+    """``pipeline.band``, ``capture.band_rays`` and ``noise.draw``: one of their options."""
     from softgrasp.stages.band import BAND_MODES
 
     mode = str(cfg.pipeline.get("band", "auto"))
@@ -327,6 +328,10 @@ def _check_band(cfg) -> None:
     rays = str(cfg.capture.get("band_rays", "edges"))
     if rays not in ("edges", "all"):
         raise ConfigError("capture.band_rays", f"unknown {rays!r} (edges, all)")
+    draw = str(cfg.noise.get("draw", "rows"))
+    if draw not in ("rows", "image"):
+        raise ConfigError("noise.draw", f"unknown {draw!r} (rows: streams addressed by pixel; image: the "
+                                        "whole image's draw in order, before issue 17)")
 
 
 def _check_policy(cfg) -> None:

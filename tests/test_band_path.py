@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from softgrasp.config import validate
 from softgrasp.errors import ConfigError
 from softgrasp.hardware.sim import render as R
 from softgrasp.hardware.sim.rig import apply_image_noise, blur_reach_px, circle_poses
@@ -80,19 +81,48 @@ def test_the_band_rays_change_moves_no_pixel_more_than_a_hundredth_of_a_level():
         R.render_view(cam, scene, p.as_tuple(), band_rays="some")
 
 
+@pytest.mark.parametrize("draw", ["rows", "image"])
+@pytest.mark.parametrize("width", [64, 63])  # an odd width: rows start at either value of a Box–Muller pair
 @pytest.mark.parametrize("noise", [dict(blur_sigma_px=0.7), dict(pixel_sigma=2.0),
                                    dict(blur_sigma_px=1.3, pixel_sigma=1.0, salt_pepper=0.01)])
-def test_the_noise_of_a_box_is_the_whole_images_cut(noise):
+def test_the_noise_of_a_box_is_the_whole_images_cut(noise, width, draw):
     rng_img = np.random.default_rng(5)
-    img = rng_img.uniform(0, 255, (48, 64, 3)).astype(np.float32)
-    n = OmegaConf.create({"blur_sigma_px": 0.0, "pixel_sigma": 0.0, "salt_pepper": 0.0, **noise})
+    img = rng_img.uniform(0, 255, (48, width, 3)).astype(np.float32)
+    n = OmegaConf.create({"blur_sigma_px": 0.0, "pixel_sigma": 0.0, "salt_pepper": 0.0, "draw": draw, **noise})
     whole = apply_image_noise(img, n, np.random.default_rng(9))
     r = blur_reach_px(n)
-    for box in [(10, 7, 30, 40), (0, 0, 64, 48), (0, 20, 5, 48), (50, 0, 64, 9)]:
+    for box in [(10, 7, 30, 40), (0, 0, width, 48), (0, 20, 5, 48), (50, 0, width, 9), (11, 3, 12, 4)]:
         x0, y0, x1, y1 = box
-        gx0, gy0, gx1, gy1 = max(x0 - r, 0), max(y0 - r, 0), min(x1 + r, 64), min(y1 + r, 48)
-        got = apply_image_noise(img[gy0:gy1, gx0:gx1], n, np.random.default_rng(9), box, (48, 64))
+        gx0, gy0, gx1, gy1 = max(x0 - r, 0), max(y0 - r, 0), min(x1 + r, width), min(y1 + r, 48)
+        got = apply_image_noise(img[gy0:gy1, gx0:gx1], n, np.random.default_rng(9), box, (48, width))
         assert np.array_equal(got, whole[y0:y1, x0:x1]), box
+
+
+def test_the_noise_drawn_by_pixel_is_the_noise_asked_for():
+    """noise.draw=rows on a flat grey 480×640 image: the pixel noise has mean 0 and σ as set (921 600
+    values: the sample σ is within 0.5 % of it, ~7 standard errors), no correlation between neighbouring
+    values (the two of a Box–Muller pair: |r| < 0.01, ~7 standard errors), Gaussian tails (beyond 3.125σ:
+    0.18 %); salt and pepper each on half the asked fraction of pixels, every channel alike."""
+    sigma, p = 4.0, 0.01
+    img = np.full((480, 640, 3), 128.0, np.float32)
+    n = OmegaConf.create({"blur_sigma_px": 0.0, "pixel_sigma": sigma, "salt_pepper": 0.0, "draw": "rows"})
+    z = apply_image_noise(img, n, np.random.default_rng(1)).astype(float).ravel() - 128.0
+    assert abs(z.mean()) < 0.03 and z.std() == pytest.approx(sigma, rel=0.005)
+    assert abs(np.corrcoef(z[0::2], z[1::2])[0, 1]) < 0.01
+    from scipy.stats import norm
+
+    # rounded to levels: |z| >= 13 where the noise reached 12.5 (3.125 σ): 0.18 % of values, ±2.5 % (1 s.e.)
+    assert np.mean(np.abs(z) >= 13) == pytest.approx(2 * norm.sf(12.5 / sigma), rel=0.1)
+    sp = apply_image_noise(img, OmegaConf.create({**n, "pixel_sigma": 0.0, "salt_pepper": p}), np.random.default_rng(1))
+    assert (sp == sp[..., :1]).all()
+    assert np.mean(sp[..., 0] == 0) == pytest.approx(p / 2, rel=0.05)
+    assert np.mean(sp[..., 0] == 255) == pytest.approx(p / 2, rel=0.05)
+    assert np.isin(sp, (0, 128, 255)).all()  # nothing else touched
+
+
+def test_an_unknown_noise_draw_is_one_config_error():
+    with pytest.raises(ConfigError, match="noise.draw"):
+        validate(compose_cfg(["noise.draw=whole"]))
 
 
 @pytest.mark.parametrize("open_px,close_px,min_area_px", [(2, 1, 0), (1, 1, 30), (3, 0, 5), (0, 2, 40), (5, 1, 0)])

@@ -24,7 +24,7 @@ PINNED = Path(__file__).parent / "data" / "pinned"
 
 CASES = {
     "sim_paper": ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
-                  "n=36", "noise=paper", "seed=3", "capture.band_rays=all"],
+                  "n=36", "noise=paper", "seed=3", "capture.band_rays=all", "noise.draw=image"],
     "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun"],
     "oracle_tri": ["object=tri_prism", "pipeline=oracle", "k2=0.001"],
     "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "segment.red_threshold=300", "n=8"],
@@ -33,7 +33,8 @@ CASES = {
 }
 # issue 17: the simulator's default integrates only the band's pixels near the object or a colour edge with
 # 16 rays; the references were rendered with 16 rays in every band pixel, which band_rays=all still gives
-# (tests/test_band_path.py compares the two renderers)
+# (tests/test_band_path.py compares the two renderers); and its image noise is drawn from streams addressed by
+# pixel, the references' with numpy's normal() over the whole image, which noise.draw=image still gives
 # the same runs as the references were made, in the old spelling (translated, with a note)
 OLD_SPELLING = {
     "oracle_tri": ["object=tri_prism", "perception=oracle", "k2=0.001"],

@@ -32,7 +32,7 @@ def test_record_reproduces_a_shipped_dataset(tmp_path, capsys):
     """The command in datasets/README.md writes exactly the shipped tri_prism_paper."""
     out = tmp_path / "tri"
     argv = ["capture=sim", "object=tri_prism", "noise=paper", "n=8", "object.pose.x_mm=13", "object.pose.y_mm=-8",
-            "object.pose.yaw_deg=17", "capture.band_rays=all", f"out={out}"]  # the renderer it was recorded with
+            "object.pose.yaw_deg=17", "capture.band_rays=all", "noise.draw=image", f"out={out}"]  # as it was recorded
     assert main(argv) == 0
     assert "wrote" in capsys.readouterr().out
     new, old = read_dataset(out), read_dataset(DATASETS / "tri_prism_paper")

@@ -13,13 +13,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import shapely
 from shapely.geometry import Polygon
 
 from softgrasp.camera.model import CameraModel, camera_to_world
 from softgrasp.errors import StageError
 from softgrasp.stages.base import View, ViewStage, register
 
-__all__ = ["Cone", "Silhouettes", "SilhouetteCones", "cone_from_pixels", "cone_from_bearings", "wedge_polygon"]
+__all__ = ["Cone", "Silhouettes", "SilhouetteCones", "cone_from_pixels", "cone_from_bearings", "wedge_polygon",
+           "wedge_polygons"]
 
 _TILTS: dict = {}  # mounting rotation per tilt_rpy_deg: CameraModel.tilt rebuilds it at every read
 
@@ -85,12 +87,24 @@ def cone_from_bearings(apex: np.ndarray, angle_s: float, angle_e: float, view: i
                 np.array([np.cos(angle_e), np.sin(angle_e)]))
 
 
+def wedge_polygons(cones: list[Cone], reach_mm: float) -> np.ndarray:
+    """Each cone's wedge truncated at ``reach_mm`` from its apex (an arc of 4 chords), as an array of
+    shapely polygons built in one call (a polygon at a time cost the hull two thirds of its time)."""
+    apex = np.array([c.apex for c in cones], float).reshape(-1, 2)
+    d_s = np.array([c.dir_s for c in cones], float).reshape(-1, 2)
+    d_e = np.array([c.dir_e for c in cones], float).reshape(-1, 2)
+    a_s = np.arctan2(d_s[:, 1], d_s[:, 0])
+    width = (a_s - np.arctan2(d_e[:, 1], d_e[:, 0])) % (2 * np.pi)  # Cone.width_rad
+    sweep = np.arange(5) * (width[:, None] / 4)  # np.linspace(0, width, 5), row by row
+    sweep[:, -1] = width
+    angs = a_s[:, None] - sweep
+    far = apex[:, None, :] + reach_mm * np.stack([np.cos(angs), np.sin(angs)], axis=2)
+    return shapely.polygons(np.concatenate([apex[:, None, :], far], axis=1))
+
+
 def wedge_polygon(cone: Cone, reach_mm: float) -> Polygon:
     """The wedge truncated at ``reach_mm`` from the apex, as a shapely polygon."""
-    a_s = np.arctan2(cone.dir_s[1], cone.dir_s[0])
-    angs = a_s - np.linspace(0.0, cone.width_rad, 5)
-    far = cone.apex + reach_mm * np.stack([np.cos(angs), np.sin(angs)], axis=1)
-    return Polygon(np.vstack([cone.apex, far]))
+    return wedge_polygons([cone], reach_mm)[0]
 
 
 @dataclass

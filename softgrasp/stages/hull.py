@@ -12,7 +12,7 @@ from shapely.geometry import Polygon
 
 from softgrasp.errors import StageError
 from softgrasp.stages.base import RunContext, RunStage, register
-from softgrasp.stages.cones import Cone, Silhouettes, wedge_polygon
+from softgrasp.stages.cones import Cone, Silhouettes, wedge_polygons
 from softgrasp.stages.segment.redness import NO_RED_HINT
 
 __all__ = ["Hull", "PolygonHull", "visual_hull", "ccw_vertices", "hull_of_shape"]
@@ -60,8 +60,7 @@ def visual_hull(cones: list[Cone]) -> Hull:
         raise StageError("hull", f"need at least 3 views, got {len(cones)}")
     apexes = np.array([c.apex for c in cones])
     reach = 20.0 * (float(np.ptp(apexes, axis=0).max()) + 1.0)
-    polys = [wedge_polygon(c, reach) for c in cones]
-    inter = shapely.intersection_all(polys)
+    inter = shapely.intersection_all(wedge_polygons(cones, reach))
     if inter.is_empty or inter.area <= 1e-9:
         raise StageError("hull", "the silhouette cones have no common area (inconsistent poses, "
                          "calibration, or a different object in some views)")

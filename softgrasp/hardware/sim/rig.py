@@ -83,6 +83,43 @@ def blur_reach_px(noise) -> int:
     return int(np.ceil(4 * s)) + 1 if s > 0 else 0
 
 
+def _stream_rows(bitgen: np.random.PCG64, start: np.ndarray, count: int) -> np.ndarray:
+    """(len(start), count) uniforms [0, 1) of one stream: row i holds the draws start[i] … start[i] + count
+    − 1 (increasing, non-overlapping).  PCG64 jumps ahead exactly (one 64-bit draw a double), so a part
+    of the image draws only its own numbers."""
+    gen = np.random.Generator(bitgen)
+    start = np.asarray(start, np.int64)
+    if len(start) > 1 and np.all(np.diff(start) == count):  # contiguous rows (the whole width): one draw
+        return gen.random(len(start) * count).reshape(len(start), count)
+    out, pos = np.empty((len(start), count)), 0
+    for i, s0 in enumerate(start.tolist()):
+        bitgen.advance(s0 - pos)
+        out[i] = gen.random(count)
+        pos = s0 + count
+    return out
+
+
+def _gaussian_box(bitgen: np.random.PCG64, box: tuple, W: int) -> np.ndarray:
+    """(y1 − y0, x1 − x0, 3) float32 standard normals: the box's part of an image (H, W, 3) of them, value
+    e = (y·W + x)·3 + c made by Box–Muller from the stream's uniforms 2⌊e/2⌋ and 2⌊e/2⌋ + 1 (cos for
+    even e, sin for odd): any part of the image draws what the whole image has there.  (numpy's
+    normal() consumes a variable count of draws: a crop would have to draw the whole image.)"""
+    x0, y0, x1, y1 = box
+    first = (np.arange(y0, y1, dtype=np.int64) * W + x0) * 3  # each row's first value
+    n_pairs = (x1 - x0) * 3 // 2 + 1  # enough for the row's values from its first value's pair on
+    u = _stream_rows(bitgen, 2 * (first // 2), 2 * n_pairs).reshape(len(first), n_pairs, 2)
+    r = np.sqrt(np.float32(-2.0) * np.log((1.0 - u[..., 0]).astype(np.float32)))  # 1 − u in (0, 1]
+    a = np.float32(2 * np.pi) * u[..., 1].astype(np.float32)
+    z = np.empty((len(first), n_pairs, 2), np.float32)
+    np.multiply(r, np.cos(a), out=z[..., 0])
+    np.multiply(r, np.sin(a), out=z[..., 1])
+    z, k = z.reshape(len(first), 2 * n_pairs), (x1 - x0) * 3
+    odd = first % 2  # where in its pair each row's first value falls (the same for every row when W is even)
+    if len(first) and np.all(odd == odd[0]):
+        return z[:, int(odd[0]):int(odd[0]) + k].reshape(y1 - y0, x1 - x0, 3)
+    return np.take_along_axis(z, odd[:, None] + np.arange(k)[None, :], axis=1).reshape(y1 - y0, x1 - x0, 3)
+
+
 def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator, box: tuple | None = None,
                       whole: tuple[int, int] | None = None) -> np.ndarray:
     """Blur, Gaussian pixel noise and salt-and-pepper on a float BGR image -> uint8.
@@ -90,8 +127,13 @@ def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator, box: tup
     ``box`` (x0, y0, x1, y1) and ``whole`` (H, W): ``img`` is that part of an image of size ``whole``
     (grown by :func:`blur_reach_px` on every side the image has, when blurred: ``box`` is then the
     part returned, in whole-image pixels, and ``img`` covers ``box`` grown and clipped); the result is
-    bit for bit that part of the whole image's: the same blur there, the same random numbers drawn
-    (for the whole image, in the same order) and the crop's taken.
+    bit for bit that part of the whole image's: the same blur there and the same random numbers.
+
+    ``noise.draw``: ``rows`` (the default) draws the pixel noise and the salt-and-pepper from streams
+    addressed by pixel (:func:`_gaussian_box`; a pixel is salt or pepper where its uniform is below
+    salt_pepper, pepper in the lower half), so a crop draws only its own numbers (a 231×231 crop:
+    1–2 ms instead of 16 ms a view); ``image`` is the draw before issue 17 (numpy's normal() and
+    random() for the whole image, in order, and the crop's taken): the pinned references use it.
     """
     if box is None:
         (H, W), box = img.shape[:2], (0, 0, img.shape[1], img.shape[0])
@@ -104,6 +146,22 @@ def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator, box: tup
     if noise.blur_sigma_px > 0:
         out = cv2.GaussianBlur(out, (0, 0), float(noise.blur_sigma_px))
     out = out[y0 - gy0:y1 - gy0, x0 - gx0:x1 - gx0]
+    draw = str(noise.get("draw", "rows")) if hasattr(noise, "get") else "rows"
+    if draw not in ("rows", "image"):
+        raise ConfigError("noise.draw", f"is rows or image, got {draw!r}")
+    if draw == "rows":
+        if not (noise.pixel_sigma > 0 or noise.salt_pepper > 0):
+            return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+        keys = rng.integers(0, 2 ** 63, size=2)  # the view's two streams: pixel noise, salt and pepper
+        if noise.pixel_sigma > 0:
+            out = out + np.float32(noise.pixel_sigma) * _gaussian_box(np.random.PCG64(int(keys[0])), box, W)
+        out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
+        if noise.salt_pepper > 0:
+            p = float(noise.salt_pepper)
+            u = _stream_rows(np.random.PCG64(int(keys[1])), np.arange(y0, y1, dtype=np.int64) * W + x0, x1 - x0)
+            out[u < p] = 255
+            out[u < p / 2] = 0
+        return out
     if noise.pixel_sigma > 0:
         out = out + rng.normal(0.0, float(noise.pixel_sigma), (H, W, 3)).astype(np.float32)[y0:y1, x0:x1]
     out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
