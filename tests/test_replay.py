@@ -23,7 +23,7 @@ DATASETS = Path(__file__).resolve().parent.parent / "datasets"
 PAPER = ["rect_prism", "tri_prism", "circle_column", "half_cylinder"]
 # what `datasets/README.md` says each was recorded with (besides object= and out=)
 RECORDED_WITH = ["capture=sim", "noise=paper", "n=8", "object.pose.x_mm=13", "object.pose.y_mm=-8",
-                 "object.pose.yaw_deg=17"]
+                 "object.pose.yaw_deg=17", "capture.band_rays=all", "noise.draw=image"]  # datasets/README.md
 # differs between any two runs: identity and wall-clock times
 VOLATILE = {"run_id", "timings_ms", "wall_time_ms"}
 
