@@ -136,6 +136,18 @@ def _rotate(d: np.ndarray, R: np.ndarray) -> np.ndarray:
     return _dot(d, R)
 
 
+def _enter_leave(enter: np.ndarray, leave: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per ray (row of the (M, E) face distances): the entering distance (the largest of ``enter``), its
+    face (the first of equal maxima, as argmax) and the leaving distance (the smallest of ``leave``),
+    a column at a time: numpy's reductions along rows of E ≈ 4 cost more than the arithmetic."""
+    te, k, lv = enter[:, 0], np.zeros(len(enter), np.intp), leave[:, 0]
+    for e in range(1, enter.shape[1]):
+        later = enter[:, e] > te
+        te, k = np.where(later, enter[:, e], te), np.where(later, e, k)
+        lv = np.minimum(lv, leave[:, e])
+    return te, k, lv
+
+
 def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
     """Ray-prism intersection: distance t (inf on a miss) and the surface normal (M, 3)."""
     M = len(d)
@@ -161,13 +173,12 @@ def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
                 leave = np.where(q > 0, t, np.inf)
                 blocked = (q == 0) & (w < 0)
                 leave = np.where(blocked, -np.inf, leave)
-                k = np.argmax(enter, axis=1)
-                te = enter[np.arange(M), k]
+                te, k, lv = _enter_leave(enter, leave)
                 use = te > t_in
-                n_in[use, :2] = piece.A[k[use]]
-                n_in[use, 2] = 0.0
+                n_in[:, :2] = np.where(use[:, None], piece.A[k], n_in[:, :2])
+                n_in[:, 2] = np.where(use, 0.0, n_in[:, 2])
                 t_in = np.maximum(t_in, te)
-                t_out = np.minimum(t_out, leave.min(axis=1))
+                t_out = np.minimum(t_out, lv)
             if piece.ellipse_Q is not None:
                 Q, c = piece.ellipse_Q, piece.ellipse_c
                 dx, oc = d[:, :2], o[:2] - c
@@ -235,9 +246,7 @@ def _hit_solids(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
         enter = np.where(q < 0, t, -np.inf)
         leave = np.where(q > 0, t, np.inf)
         leave = np.where((q == 0) & (w < 0), -np.inf, leave)  # parallel to a face, outside it
-        k = np.argmax(enter, axis=1)
-        t_in = enter[np.arange(len(rows)), k]
-        t_out = leave.min(axis=1)
+        t_in, k, t_out = _enter_leave(enter, leave)
         hit = (t_in <= t_out) & (t_in > 0)
         closer = hit & (t_in < best_t[rows])
         best_t[rows[closer]] = t_in[closer]
