@@ -114,6 +114,9 @@ class NbvConfig:
     initial_views: int = 4  # spread evenly over the candidates before the first choice (3 or more)
 
 
+#: the most threads the simulator renders views ahead on (each holds a whole image in flight)
+RENDER_THREADS_MAX = 16
+
 #: what ``capture.policy`` may be
 CAPTURE_POLICIES = ("uniform", "nbv")
 
@@ -134,6 +137,9 @@ class CaptureConfig:
     # bearings or a colour edge of the room; issue 17) | all (every band pixel, the renderer before it)
     band_rays: str = "edges"
     backgrounds: bool = False  # the simulator also renders the empty scene at each pose (Frame.background)
+    # the simulator renders the planned whole views ahead on this many threads (0: auto, the machine's cores
+    # up to 4 for whole images, 1 for the band's crop, which sweeps already spread over the cores)
+    render_threads: int = 0
     dataset: Optional[str] = None
     retries: int = 2
     timeout_ms: int = 1000
@@ -319,7 +325,8 @@ def _check_heights(cfg) -> None:
 
 
 def _check_band(cfg) -> None:
-    """``pipeline.band``, ``capture.band_rays`` and ``noise.draw``: one of their options."""
+    """``pipeline.band``, ``capture.band_rays``, ``capture.render_threads`` and ``noise.draw``: one of
+    their options."""
     from softgrasp.stages.band import BAND_MODES
 
     mode = str(cfg.pipeline.get("band", "auto"))
@@ -328,6 +335,9 @@ def _check_band(cfg) -> None:
     rays = str(cfg.capture.get("band_rays", "edges"))
     if rays not in ("edges", "all"):
         raise ConfigError("capture.band_rays", f"unknown {rays!r} (edges, all)")
+    threads = int(cfg.capture.get("render_threads", 0))
+    if not 0 <= threads <= RENDER_THREADS_MAX:
+        raise ConfigError("capture.render_threads", f"must lie in [0, {RENDER_THREADS_MAX}] (0: auto), got {threads}")
     draw = str(cfg.noise.get("draw", "rows"))
     if draw not in ("rows", "image"):
         raise ConfigError("noise.draw", f"unknown {draw!r} (rows: streams addressed by pixel; image: the "

@@ -299,3 +299,49 @@ def test_a_failed_sweep_mode_run_still_says_what_it_read(tmp_path):
                      tmp_path / "f", progress=False)
     r = json.loads((tmp_path / "f" / "result.json").read_text())
     assert r["status"] == "failed" and r["band"]["crop_px"] is not None
+
+
+# ------------------------------------------------------------------ rendering ahead (capture.render_threads)
+def test_views_rendered_ahead_on_threads_give_the_run_of_one_thread(tmp_path):
+    """A recorded run (whole images) with the views rendered ahead on 3 threads against the same run on
+    one: result.json identical (every number, bit for bit: each render is a function of its pose alone),
+    at noise=paper, whose pose noise gives every view its own true pose."""
+    base = ["object=tri_prism", "n=8", "noise=paper", "seed=2", "execute=dryrun", "recording.plots=false"]
+    for k in ("1", "3"):
+        run_pipeline(compose_cfg(base + [f"capture.render_threads={k}"]), tmp_path / k, progress=False)
+    one, three = (_strip(json.loads((tmp_path / k / "result.json").read_text())) for k in ("1", "3"))
+    assert one["status"] == three["status"] == "ok" and one == three
+
+
+def test_a_view_off_the_plan_is_rendered_then_and_at_most_threads_plus_one_are_in_flight():
+    """The rig renders the plan ahead; a capture whose true pose is not one rendered ahead (an arm that
+    reports another pose, a view off the plan) is rendered when it is taken: the same image either way."""
+    from softgrasp.hardware.base import Pose
+    from softgrasp.hardware.sim.rig import SimRig
+
+    cfg = compose_cfg(["object=rect_prism", "capture.render_threads=2"])
+    obj = build_object(cfg.object)
+    cam = build_camera(cfg)
+    plain = SimRig(compose_cfg(["object=rect_prism", "capture.render_threads=1"]).capture, cam, obj, cfg.noise, 0)
+    with SimRig(cfg.capture, cam, obj, cfg.noise, 0) as rig, plain:
+        poses = rig.planned_poses(6)
+        rig.prefetch(list(enumerate(poses)))
+        assert len(rig._ahead["futures"]) == 3  # threads + 1
+        off = Pose(poses[4].x_mm + 1.0, poses[4].y_mm, poses[4].z_mm, poses[4].yaw_deg)
+        for view, pose in [(0, poses[0]), (1, poses[1]), (4, off), (2, poses[2])]:
+            got = rig.capture(view, pose).image
+            assert np.array_equal(got, plain.capture(view, pose).image), view
+            assert len(rig._ahead["futures"]) <= 3
+    assert rig._ahead is None  # disconnect drops what was rendered ahead
+
+
+def test_the_band_crop_and_other_renderers_are_not_rendered_ahead_by_default():
+    from softgrasp.hardware.sim.rig import SimRig
+
+    cfg = compose_cfg(["object=rect_prism"])
+    rig = SimRig(cfg.capture, build_camera(cfg), build_object(cfg.object), cfg.noise, 0)
+    with rig:
+        rig.prefetch(list(enumerate(rig.planned_poses(4))), box=(0, 0, 8, 8))
+        assert getattr(rig, "_ahead", None) is None  # the crop: one thread (sweeps spread runs over the cores)
+    with pytest.raises(ConfigError, match="capture.render_threads"):
+        validate(compose_cfg(["capture.render_threads=-1"]))

@@ -92,6 +92,9 @@ def capture_views(rig: CaptureRig, n: int, retries: int, progress: bool = True, 
     """
     out: list[ViewCapture] = []
     poses = rig.planned_poses(n)
+    if hasattr(rig, "prefetch"):  # a rig that can render the planned views ahead (the simulator)
+        rig.prefetch(list(enumerate(poses)), None if crop is None or not getattr(rig, "renders_box", False)
+                     else crop.box)
     try:
         for i, pose in enumerate(tqdm(poses, desc="capture", unit="view", disable=not progress, leave=False)):
             out.append(capture_one(rig, i, pose, retries, crop))

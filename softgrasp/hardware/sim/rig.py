@@ -358,11 +358,71 @@ class SimRig(DeviceRig):
         reached = self.move_arm(view, pose)
         true = self.true_pose(view, reached).as_tuple()
         rng = np.random.default_rng([self.seed, 3, view])
-        img = self.render(true) if box is None else self.render(true, box=self._grown(box))
+        img = self._rendered(true, box)
         frame = Frame(view, self._noisy(img, rng, box), reached)
         if bool(self.cfg.get("backgrounds", False)):
             frame.background = self.background(view, true, box)
         return frame
+
+    # ------------------------------------------------------------ rendering ahead
+    def prefetch(self, plan: list[tuple[int, Pose]], box: tuple | None = None) -> None:
+        """Render the views of ``plan`` ((view, commanded pose), in capture order) ahead, on
+        ``capture.render_threads`` threads, while the run takes and perceives the earlier ones.
+
+        Each render is a pure function of the true pose, where the arm puts the camera (the commanded
+        pose plus the pose noise, seeded per view): :meth:`capture` takes a render made ahead when its
+        view's true pose and box are the ones rendered, so an arm that reports another pose, a retry
+        or a view off the plan is rendered then, as without this.  At most threads + 1 renders are in
+        flight (whole images: 3.7 MB each).  Only softgrasp's renderer (MuJoCo's context is not shared
+        across threads); 1 thread: nothing ahead."""
+        self.stop_prefetch()
+        threads = self._render_threads(box)
+        if threads <= 1 or not self.renders_box or not plan:
+            return
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._ahead = {"plan": list(plan), "next": 0, "box": box, "futures": {}, "window": threads + 1,
+                       "pool": ThreadPoolExecutor(threads, thread_name_prefix="softgrasp-render")}
+        self._top_up()
+
+    def _render_threads(self, box: tuple | None) -> int:
+        n = int(self.cfg.get("render_threads", 0) or 0)
+        if n > 0:
+            return n
+        import os
+
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        return 1 if box is not None else min(cores, 4)
+
+    def _top_up(self) -> None:
+        a = getattr(self, "_ahead", None)
+        while a is not None and len(a["futures"]) < a["window"] and a["next"] < len(a["plan"]):
+            view, pose = a["plan"][a["next"]]
+            a["next"] += 1
+            true = self.true_pose(view, pose).as_tuple()
+            a["futures"][(true, a["box"])] = a["pool"].submit(self._render_box, true, a["box"])
+
+    def _render_box(self, true: tuple, box: tuple | None) -> np.ndarray:
+        return self.render(true) if box is None else self.render(true, box=self._grown(box))
+
+    def _rendered(self, true: tuple, box: tuple | None) -> np.ndarray:
+        """The noise-free render of ``true`` (over ``box`` grown by the blur's reach): made ahead, or now."""
+        a = getattr(self, "_ahead", None)
+        fut = None if a is None else a["futures"].pop((true, box), None)
+        try:
+            return self._render_box(true, box) if fut is None else fut.result()
+        finally:
+            self._top_up()
+
+    def stop_prefetch(self) -> None:
+        """Drop the renders made ahead (the threads finish the one each is on)."""
+        a, self._ahead = getattr(self, "_ahead", None), None
+        if a is not None:
+            a["pool"].shutdown(wait=True, cancel_futures=True)
+
+    def disconnect(self) -> None:
+        self.stop_prefetch()
+        super().disconnect()
 
     def _grown(self, box: tuple | None) -> tuple | None:
         """``box`` grown by what the image noise's blur reads, inside the image."""
