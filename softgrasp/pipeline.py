@@ -113,6 +113,7 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                         break
                     i += 1
                 if cfg.recording.plots:
+                    rec.flush_soon()  # the recording is written out while matplotlib draws
                     with res.timed("plots"):
                         from softgrasp.viz import plots
 

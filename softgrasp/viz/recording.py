@@ -498,6 +498,12 @@ class RunRecorder:
         self._log("world/legend", rr.Points3D(pts, colors=[colours[n] for n in names], radii=0.12 * step,
                                               labels=names, show_labels=True), static=True)
 
+    def flush_soon(self) -> None:
+        """Start writing what is logged so far to the file, without waiting: rerun's own threads write the
+        views' images (tens of MB) while the run draws its plots, and :meth:`close` has less to wait for."""
+        if self.stream is not None:
+            self.stream.flush(timeout_sec=0.0)
+
     def close(self) -> None:
         """The outcome text and the framed layout (made active), then the file is finished."""
         if self.stream is not None:

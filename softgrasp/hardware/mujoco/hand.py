@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 import mujoco
@@ -349,9 +349,8 @@ class GraspExecution:
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe values (plain floats, bools, strings, lists), without the trace."""
         out: dict[str, Any] = {}
-        for k, v in asdict(self).items():
-            if k == "trace":
-                continue
+        # field by field: asdict(self) deep-copied the whole trace (hundreds of frames) to throw it away
+        for k, v in ((f.name, getattr(self, f.name)) for f in fields(self) if f.name != "trace"):
             if isinstance(v, (bool, np.bool_)):
                 out[k] = bool(v)
             elif isinstance(v, (float, int, np.floating, np.integer)):
