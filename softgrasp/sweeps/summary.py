@@ -38,6 +38,7 @@ Degenerate input: a folder that does not exist, is empty, or is not a sweep (no
 from __future__ import annotations
 
 import io
+import functools
 import json
 import math
 from collections import Counter
@@ -105,21 +106,31 @@ def job_dirs(sweep_dir: Path) -> list[Path]:
 
 def _parse_overrides(lines: list[str]) -> dict:
     """{key: typed value} of one job's overrides, as Hydra's grammar reads them."""
+    out = {}
+    for line in lines:
+        kv = _parse_override(str(line))
+        if kv is not None:
+            out[kv[0]] = kv[1]
+    return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _parse_override(line: str) -> tuple[str, object] | None:
+    """(key, typed value) of one override line, None for a delete.  Cached: a sweep's jobs repeat the
+    same few override lines (Hydra's grammar took 0.9 s of reading 200 jobs, one parse a line a job)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    out = {}
-    for o in OverridesParser.create().parse_overrides([str(s) for s in lines]):
-        if o.is_delete():
-            continue
-        key = o.key_or_group + (f"@{o.package}" if o.package else "")
-        try:
-            v = o.value()
-        except Exception:  # noqa: BLE001 - a value Hydra cannot type stays its text
-            v = o.get_value_element_as_str()
-        if isinstance(v, (list, dict, tuple)) or not isinstance(v, (str, int, float, bool, type(None))):
-            v = o.get_value_element_as_str()
-        out[key] = v
-    return out
+    o = OverridesParser.create().parse_overrides([line])[0]
+    if o.is_delete():
+        return None
+    key = o.key_or_group + (f"@{o.package}" if o.package else "")
+    try:
+        v = o.value()
+    except Exception:  # noqa: BLE001 - a value Hydra cannot type stays its text
+        v = o.get_value_element_as_str()
+    if isinstance(v, (list, dict, tuple)) or not isinstance(v, (str, int, float, bool, type(None))):
+        v = o.get_value_element_as_str()
+    return key, v
 
 
 def _scalar(v) -> bool:
