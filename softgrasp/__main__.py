@@ -61,7 +61,7 @@ def execution_text(ex: dict | None, lift_target_mm: float | None = None) -> str:
     "collided on the way down in MuJoCo (...)", "not executed (dry run: the plan is feasible)".
     The word is :func:`softgrasp.sweeps.summary.grasp_outcome`'s (the sweep's count uses it too).
     """
-    from softgrasp.sweeps.summary import COLLIDED, HELD, NOT_EXECUTED, grasp_outcome
+    from softgrasp.sweeps.outcome import COLLIDED, HELD, NOT_EXECUTED, grasp_outcome
 
     outcome = grasp_outcome(ex)
     if outcome == NOT_EXECUTED:

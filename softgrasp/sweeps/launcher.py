@@ -45,13 +45,45 @@ def _init_worker() -> None:
     signals.install("worker")
 
 
-def _execute_job(token: str, sweep_dir: str, idx: int, overrides: Sequence[str], *args: Any) -> JobReturn:
-    """In a worker: the plugin's execute_job, unless the sweep was asked to stop."""
+#: the sweeps (tokens) whose Hydra state this worker process has set: set once a sweep, not once a job
+_STATE_OF: set[str] = set()
+
+
+def _execute_job(token: str, sweep_dir: str, idx: int, overrides: Sequence[str], hydra_context: Any,
+                 config: Any, task_function: Any, singleton_state: Any) -> JobReturn:
+    """In a worker: the plugin's execute_job, unless the sweep was asked to stop.
+
+    The plugin sets the launching process's Hydra state at every job, and with it Hydra re-scans every
+    installed plugin (~20 ms a job); the state is the same for every job of a sweep, so this worker sets it
+    at its first job of the sweep and its later jobs run on it, as the jobs of the basic launcher all run
+    in one process."""
     signals.begin_sweep_job(token)
     compose_cache.install()  # this worker composes each choice of config groups once (sweeps/compose_cache.py)
     if signals.stop_requested(sweep_dir):
         return JobReturn(overrides=list(overrides), status=JobStatus.COMPLETED, _return_value=dict(NOT_RUN))
-    return _core.execute_job(idx, overrides, *args)
+    if token in _STATE_OF:
+        return _execute_job_on_state(idx, overrides, hydra_context, config, task_function)
+    _STATE_OF.clear()  # a reused worker: an earlier sweep's state is not this one's
+    out = _core.execute_job(idx, overrides, hydra_context, config, task_function, singleton_state)
+    _STATE_OF.add(token)
+    return out
+
+
+def _execute_job_on_state(idx: int, overrides: Sequence[str], hydra_context: Any, config: Any,
+                          task_function: Any) -> JobReturn:
+    """``_core.execute_job`` without its ``Singleton.set_state`` (this worker holds the sweep's state) and its
+    ``HydraConfig.set_config`` (``run_job`` sets the job's config first thing, twice: each a deep copy of
+    Hydra's own config, ~8 ms)."""
+    from hydra.core.utils import run_job
+    from omegaconf import open_dict
+
+    setup_globals()
+    sweep_config = hydra_context.config_loader.load_sweep_config(config, list(overrides))
+    with open_dict(sweep_config):
+        sweep_config.hydra.job.id = "{}_{}".format(sweep_config.hydra.job.name, idx)
+        sweep_config.hydra.job.num = idx
+    return run_job(hydra_context=hydra_context, config=sweep_config, task_function=task_function,
+                   job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir")
 
 
 def _forward(signum: int) -> None:

@@ -50,6 +50,7 @@ import yaml
 
 from softgrasp.io.atomic import write_bytes, write_text
 from softgrasp.errors import InputError
+from softgrasp.sweeps.outcome import COLLIDED, HELD, NOT_EXECUTED, SLIPPED, grasp_outcome
 
 __all__ = ["collect", "write_summary", "swept_keys", "job_dirs", "status_counts", "grasp_outcome", "grasp_counts",
            "axial_mean_std", "AXIAL_COLUMNS", "INTERRUPTED",
@@ -61,8 +62,6 @@ OK, MISSING, CORRUPT, NOT_STARTED = "ok", "missing", "corrupt", "not_started"
 INTERRUPTED = "interrupted"  # result.json's status of a run cut by Ctrl-C or SIGTERM
 #: the table's angles that are equal mod 180° (a closing line): aggregate them with axial_mean_std
 AXIAL_COLUMNS = ("grasp.theta_deg", "grasp.theta_paper_deg", "metrics.theta_true_optimum_deg")
-#: what a run's grasp did (:func:`grasp_outcome`)
-HELD, SLIPPED, COLLIDED, NOT_EXECUTED = "held", "slipped", "collided", "not executed"
 _SECTIONS = ("metrics", "grasp", "hull", "edges", "execute", "timings_ms", "nbv")
 _IDENTITY = (("object", ("object", "name")), ("n", ("n",)), ("k1", ("k1",)), ("k2", ("k2",)),
              ("seed", ("seed",)), ("noise", ("noise", "name")), ("pipeline", ("pipeline", "name")),
@@ -441,32 +440,6 @@ def swept_keys(df: pd.DataFrame) -> list[str]:
     """The override columns that take more than one value in the table."""
     keys = df.attrs.get("override_keys") or []
     return [k for k in keys if k in df.columns and df[k].dropna().astype(str).nunique() > 1]
-
-
-def _true(v) -> bool:
-    """A flag of result.json or of the table (where a missing value is NaN or pandas.NA)."""
-    try:
-        return v is not None and not pd.isna(v) and bool(v)
-    except (TypeError, ValueError):  # an array-like: not a flag
-        return False
-
-
-def grasp_outcome(execute) -> str:
-    """What the grasp of one run did, from its ``execute`` block (result.json's, or a table
-    row's ``execute.*`` columns with the prefix dropped):
-
-    ``held`` (simulated, and the execution's ``success``), ``collided`` (simulated, not
-    held, and the hand touched the object or the table on the way down), ``slipped`` (simulated
-    and not held otherwise: the object dropped, slid or turned in the fingers), ``not executed``
-    (a dry run, a capture without the true shape for the simulator, no execute stage).
-    """
-    if not execute or not _true(execute.get("simulated")):
-        return NOT_EXECUTED
-    if _true(execute.get("success")):
-        return HELD
-    if _true(execute.get("collision_on_descent")) or _true(execute.get("rejected_for_collision")):
-        return COLLIDED
-    return SLIPPED
 
 
 def row_outcomes(rows: pd.DataFrame) -> list[str]:

@@ -38,7 +38,7 @@ def figure_png(fig) -> bytes:
 def outcome_words(outcome: dict | None) -> str | None:
     """What the execution did, in a few words: held (lift, slip) / slipped / collided / dry run (the
     words of softgrasp.sweeps.summary.grasp_outcome)."""
-    from softgrasp.sweeps.summary import COLLIDED, NOT_EXECUTED, grasp_outcome
+    from softgrasp.sweeps.outcome import COLLIDED, NOT_EXECUTED, grasp_outcome
 
     if not outcome:
         return None
