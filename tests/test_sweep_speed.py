@@ -101,3 +101,23 @@ def test_the_env_switch_leaves_hydras_composition(monkeypatch):
     cc.install()
     assert ConfigLoaderImpl.load_sweep_config is cc.load_sweep_config
     monkeypatch.setattr(ConfigLoaderImpl, "load_sweep_config", original)
+
+
+def test_the_outcome_flags_read_missing_values_as_false_without_pandas():
+    """softgrasp.sweeps.outcome.flag (what a worker prints with, pandas not imported): None, NaN, pandas.NA
+    and an array are not flags; numpy's and Python's booleans and numbers are."""
+    import subprocess
+    import sys
+
+    import numpy as np
+    import pandas as pd
+
+    from softgrasp.sweeps.outcome import HELD, NOT_EXECUTED, SLIPPED, flag, grasp_outcome
+
+    assert [flag(v) for v in (None, float("nan"), np.float32("nan"), pd.NA, np.array([True, True]))] == [False] * 5
+    assert [flag(v) for v in (True, np.bool_(True), 1, 1.0, False, 0.0)] == [True] * 4 + [False] * 2
+    assert grasp_outcome({"simulated": True, "success": np.bool_(True)}) == HELD
+    assert grasp_outcome({"simulated": True, "success": pd.NA}) == SLIPPED
+    assert grasp_outcome({"simulated": float("nan")}) == NOT_EXECUTED
+    code = "import sys, softgrasp.__main__, softgrasp.pipeline, softgrasp.sweeps.outcome; print('pandas' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
