@@ -119,6 +119,33 @@ def _hits(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
     return k, np.clip(s[r, k], 0.0, 1.0), t_ok[r, k]
 
 
+def _hits_both(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
+    """:func:`_hits` for the directions u and −u, in one pass where the polygon allows: ((k, s, t) along
+    u, (k, s, t) along −u).  Each half is checked as a call of its own would check it, and a half that
+    fails the convex path takes the brute-force one alone, as it would."""
+    w = V - p
+    ang = np.arctan2(w[:, 1], w[:, 0])
+    start = int(np.argmin(ang))
+    rel = (ang - ang[start]) % (2 * np.pi)
+    order = (np.arange(len(V)) + start) % len(V)
+    if not np.all(np.diff(rel[order]) > 0):
+        return _hits(V, e, p, u), _hits(V, e, p, -u)
+    uu = np.concatenate([u, -u])
+    ua = (np.arctan2(uu[:, 1], uu[:, 0]) - ang[start]) % (2 * np.pi)
+    k = order[(np.searchsorted(rel[order], ua, side="right") - 1) % len(V)]
+    ek, wk = e[k], w[k]
+    den = uu[:, 0] * ek[:, 1] - uu[:, 1] * ek[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wk[:, 0] * ek[:, 1] - wk[:, 1] * ek[:, 0]) / den
+        s = (wk[:, 0] * uu[:, 1] - wk[:, 1] * uu[:, 0]) / den
+    good = np.isfinite(t) & (t > 0) & (s > -1e-9) & (s < 1 + 1e-9)
+    K, out = len(u), []
+    for half, sign in ((slice(0, K), 1.0), (slice(K, 2 * K), -1.0)):
+        out.append((k[half], np.clip(s[half], 0.0, 1.0), t[half]) if np.all(good[half])
+                   else _hits(V, e, p, sign * u))
+    return out[0], out[1]
+
+
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Unsigned angle (deg) between unit vectors, row-wise."""
     return np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
@@ -190,12 +217,15 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
     """
     e, L, n_in = _edges(V)
     u = np.stack([np.cos(phi), np.sin(phi)], axis=1)
-    ka, sa, ta = _hits(V, e, p, u)
-    kb, sb, tb = _hits(V, e, p, -u)
+    K = len(phi)
+    # both contacts of every line in the same calls (each row's arithmetic is its own: the same values
+    # as one call a contact, at half the calls' overhead)
+    (ka, sa, ta), (kb, sb, tb) = _hits_both(V, e, p, u)
     c1, c2 = p + ta[:, None] * u, p - tb[:, None] * u
     cap = max(float(capture_mm), 1e-7)
-    a1, v1, N1 = _alpha(V, e, L, n_in, real, ka, sa, -u, cap, face_normals)
-    a2, v2, N2 = _alpha(V, e, L, n_in, real, kb, sb, u, cap, face_normals)
+    a, v, N = _alpha(V, e, L, n_in, real, np.concatenate([ka, kb]), np.concatenate([sa, sb]),
+                     np.concatenate([-u, u]), cap, face_normals)
+    a1, a2, v1, v2, N1, N2 = a[:K], a[K:], v[:K], v[K:], N[:K], N[K:]
     d_mm = ta + tb
     leans = np.zeros((len(phi), 2))
     if lean is not None:
@@ -246,19 +276,17 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     # refine the continuous minimum between grid neighbours (twice, 1/200 of a step each time)
     j = int(np.argmin(Jg))
     lo, hi = grid[j] - np.pi / G, grid[j] + np.pi / G
-    best_phi = [grid[j]]
     for _ in range(2):
         fine = np.linspace(lo, hi, 201)
-        Jf = evaluate_lines(V, real, p, fine, k1, k2, scale, cap, face_normals, lean)["J"]
-        i = int(np.argmin(Jf))
-        best_phi = [fine[i]]
+        ef = evaluate_lines(V, real, p, fine, k1, k2, scale, cap, face_normals, lean)
+        i = int(np.argmin(ef["J"]))
+        best_phi, best = [fine[i]], {key: val[i:i + 1] for key, val in ef.items()}
         w = (hi - lo) / 200
         lo, hi = fine[i] - w, fine[i] + w
-    # the candidates: the refined minimum, then every vertex direction and the grid, whose lines ``ev``
-    # has already evaluated (each line's values are its own: evaluated again they come out the same)
+    # the candidates: the refined minimum, then every vertex direction and the grid, all of whose lines
+    # are evaluated already (each line's values are its own: evaluated again they come out the same)
     cand = np.concatenate([best_phi, vdir, grid])
-    eb = evaluate_lines(V, real, p, np.asarray(best_phi), k1, k2, scale, cap, face_normals, lean)
-    ec = {key: np.concatenate([eb[key], ev[key][G:], ev[key][:G]]) for key in ev}
+    ec = {key: np.concatenate([best[key], ev[key][G:], ev[key][:G]]) for key in ev}
     ranked = np.argsort(ec["J"], kind="stable")
     i, rejected = int(ranked[0]), 0
     if feasible is not None:  # the best line the hand can actually execute

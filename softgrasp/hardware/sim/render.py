@@ -118,6 +118,28 @@ def _sub_rays(cam: CameraModel, idx: np.ndarray) -> np.ndarray:
     return cam.lift(pts)
 
 
+def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``a[idx]`` for integer ``idx`` along the first axis.  (numpy 2's fancy indexing gathers rows of a
+    2-D array 4–10× slower than ``np.take``; the same values.)"""
+    return np.take(a, idx, axis=0)
+
+
+def _rows_where(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``a[mask]`` for a boolean ``mask`` along the first axis (``np.compress``: 5× faster)."""
+    return np.compress(mask, a, axis=0)
+
+
+def _put_rows(dst: np.ndarray, idx: np.ndarray, vals) -> None:
+    """``dst[idx] = vals`` for integer ``idx``, row by row: a C-contiguous 2-D ``dst`` is written as one
+    raw row an element (2.5× faster than numpy's fancy assignment; the same bits)."""
+    if dst.ndim == 2 and dst.flags.c_contiguous:
+        v = np.ascontiguousarray(np.broadcast_to(np.asarray(vals, dst.dtype), (len(idx), dst.shape[1])))
+        row = np.dtype((np.void, dst.dtype.itemsize * dst.shape[1]))
+        dst.view(row).reshape(-1)[idx] = v.view(row).reshape(-1)
+    else:
+        dst[idx] = vals
+
+
 def _dot(x: np.ndarray, A: np.ndarray) -> np.ndarray:
     """x (M, k) · A (E, k)ᵀ -> (M, E), column by column: each entry the same sum of products whatever
     M is (a BLAS product's rounding depends on the matrix's size, and a pixel's bits must not)."""
@@ -175,7 +197,7 @@ def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
                 leave = np.where(blocked, -np.inf, leave)
                 te, k, lv = _enter_leave(enter, leave)
                 use = te > t_in
-                n_in[:, :2] = np.where(use[:, None], piece.A[k], n_in[:, :2])
+                n_in[:, :2] = np.where(use[:, None], _rows(piece.A, k), n_in[:, :2])
                 n_in[:, 2] = np.where(use, 0.0, n_in[:, 2])
                 t_in = np.maximum(t_in, te)
                 t_out = np.minimum(t_out, lv)
@@ -195,7 +217,7 @@ def _hit_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
                 e0 = np.where(vertical, -np.inf if C <= 0 else np.inf, e0)
                 e1 = np.where(vertical, np.inf if C <= 0 else -np.inf, e1)
                 use = e0 > t_in
-                p = o[:2] + e0[use, None] * dx[use]
+                p = o[:2] + e0[use, None] * _rows_where(dx, use)
                 g = _dot(p - c, Q.T)
                 n_in[use, :2] = g / np.linalg.norm(g, axis=1, keepdims=True)
                 n_in[use, 2] = 0.0
@@ -238,7 +260,7 @@ def _hit_solids(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
         rows = np.flatnonzero(near & (zhi >= piece.z0) & (zlo <= piece.z1) & (tb > 0))
         if not len(rows):
             continue
-        dr = d[rows]
+        dr = _rows(d, rows)
         q = _dot(dr, piece.A)  # (m, E)
         w = piece.b - piece.A @ o  # (E,)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -250,7 +272,7 @@ def _hit_solids(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.ndar
         hit = (t_in <= t_out) & (t_in > 0)
         closer = hit & (t_in < best_t[rows])
         best_t[rows[closer]] = t_in[closer]
-        best_n[rows[closer]] = piece.A[k[closer]]
+        best_n[rows[closer]] = _rows(piece.A, k[closer])
     return best_t, best_n
 
 
@@ -272,12 +294,13 @@ def _shade(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.n
     col = np.empty((M, 3), np.float32)
     surf = np.empty(M, np.uint8)
     hit_idx, hit_col = _shade_object(o, d, scene.obj)
-    col[hit_idx] = hit_col
+    _put_rows(col, hit_idx, hit_col)
     surf[hit_idx] = SURF_OBJECT
     hit = np.zeros(M, bool)
     hit[hit_idx] = True
     rest = np.flatnonzero(~hit)
-    col[rest], surf[rest] = _shade_room(o, d[rest], scene)
+    rest_col, surf[rest] = _shade_room(o, _rows(d, rest), scene)
+    _put_rows(col, rest, rest_col)
     return col, np.where(hit, _OBJ, _BG).astype(np.uint8), surf
 
 
@@ -286,11 +309,11 @@ def _shade_object(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> tuple[np.nd
     plus ambient; only rays in its wedge (and, for a prism, its height) are intersected."""
     cand = np.flatnonzero(_in_object_wedge(o, d, obj))
     if obj.solid is None and len(cand):
-        cand = cand[_may_reach_prism(o, d[cand], obj)]
+        cand = cand[_may_reach_prism(o, _rows(d, cand), obj)]
     hit_fn = _hit_object if obj.solid is None else _hit_solids
-    t_obj, n_obj = hit_fn(o, d[cand].astype(np.float64), obj)
+    t_obj, n_obj = hit_fn(o, _rows(d, cand).astype(np.float64), obj)
     got = np.isfinite(t_obj)
-    lam = np.clip(_dot(n_obj[got], _LIGHTS), 0, None)
+    lam = np.clip(_dot(_rows_where(n_obj, got), _LIGHTS), 0, None)
     shade = 0.35 + (lam[:, 0] * _LIGHT_GAIN[0] + lam[:, 1] * _LIGHT_GAIN[1])
     return cand[got], np.asarray(obj.color_bgr, np.float32)[None, :] * shade[:, None].astype(np.float32)
 
@@ -310,23 +333,24 @@ def _shade_room(o: np.ndarray, d: np.ndarray, scene: Scene) -> tuple[np.ndarray,
     # table top (z = 0) with a grey checker, and the floor beyond it, on the rays going down
     down = np.flatnonzero(d[:, 2] < 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        tt = -o[2] / d[down, 2]
+        tt = -o[2] / np.take(d[:, 2], down)
     fin = np.isfinite(tt)
     tt0 = np.where(fin, tt, 0)
-    ptx, pty = o[0] + tt0 * d[down, 0], o[1] + tt0 * d[down, 1]
+    ptx, pty = o[0] + tt0 * np.take(d[:, 0], down), o[1] + tt0 * np.take(d[:, 1], down)
     on_table = fin & (ptx * ptx + pty * pty < scene.table_radius_mm**2)
     tab = down[on_table]
     chk = (np.floor(ptx[on_table] / scene.checker_mm) + np.floor(pty[on_table] / scene.checker_mm)).astype(int) % 2
-    col[tab] = np.array([[135, 140, 140], [95, 100, 100]], np.float32)[chk]
+    _put_rows(col, tab, _rows(np.array([[135, 140, 140], [95, 100, 100]], np.float32), chk))
     surf[tab] = SURF_TABLE + chk
     twd = tw[down]
     flo = down[fin & ~on_table & (tt < np.where(np.isfinite(twd), twd, np.inf))]
-    col[flo] = (60, 70, 75)
+    _put_rows(col, flo, (60, 70, 75))
     surf[flo] = SURF_FLOOR
     on_wall = np.ones(M, bool)
     on_wall[tab] = on_wall[flo] = False
     w = np.flatnonzero(on_wall)
-    col[w], surf[w] = _shade_walls(o, d[w], tw[w], scene)
+    wall_col, surf[w] = _shade_walls(o, _rows(d, w), tw[w], scene)
+    _put_rows(col, w, wall_col)
     return col, surf
 
 
@@ -339,7 +363,7 @@ def _shade_walls(o: np.ndarray, d: np.ndarray, tw: np.ndarray, scene: Scene) -> 
     if scene.wall_stripes:  # hard colour edges: a background edge next to a silhouette biases it
         wall_cols = np.array([[150, 160, 120], [120, 150, 110], [170, 170, 160]], np.float32)
         k = np.floor(np.rad2deg(np.arctan2(pwy, pwx)) / _STRIPE_DEG).astype(int)
-        wc[:] = wall_cols[k % 3]
+        wc[:] = _rows(wall_cols, k % 3)
         ws = (SURF_STRIPE + k % int(round(360 / _STRIPE_DEG))).astype(np.uint8)
     else:  # a painted wall: colour varies smoothly with azimuth az and height
         # sin(3 az), cos(2 az + 0.5), sin(az + 1) from cos az and sin az by the angle-sum identities:
@@ -353,7 +377,7 @@ def _shade_walls(o: np.ndarray, d: np.ndarray, tw: np.ndarray, scene: Scene) -> 
         wc[:, 2] = 130 + 20 * (sa * _COS_ONE + ca * _SIN_ONE) - 10 * wz
         ws = np.full(len(d), SURF_WALL, np.uint8)
     ceiling = ~np.isfinite(tw) | (pwz > 1500)
-    wc[ceiling] = (225, 225, 225)
+    _put_rows(wc, np.flatnonzero(ceiling), (225, 225, 225))
     ws[ceiling] = SURF_CEILING
     return wc, ws
 
@@ -468,13 +492,13 @@ class _Geometry:
         """16 rays a pixel for the band pixels ``band_at`` (their cached sub-rays) and the other pixels
         ``edge_at`` (lifted now), positions in vloc; written into ``img`` (grown box, (gh·gw, 3))."""
         if len(band_at):
-            sub = self.cache.band_sub[self.cache.band_row[self.vfull[band_at]]]
+            sub = _rows(self.cache.band_sub, self.cache.band_row[self.vfull[band_at]])
             c, _, _ = _shade(self.o, _rotate(sub.reshape(-1, 3), self.R), scene)
-            img[self.vloc[band_at]] = c.reshape(len(band_at), _N_SUB, 3).mean(axis=1)
+            _put_rows(img, self.vloc[band_at], c.reshape(len(band_at), _N_SUB, 3).mean(axis=1))
         if len(edge_at):
             sub = _sub_rays(self.cam, self.vfull[edge_at])  # float64, as they always were
             c, _, _ = _shade(self.o, _rotate(sub.reshape(-1, 3), self.R), scene)
-            img[self.vloc[edge_at]] = c.reshape(len(edge_at), _N_SUB, 3).mean(axis=1)
+            _put_rows(img, self.vloc[edge_at], c.reshape(len(edge_at), _N_SUB, 3).mean(axis=1))
 
 
 def _supersample(g: _Geometry, img: np.ndarray, scene: Scene, label: np.ndarray, surf: np.ndarray,
@@ -507,7 +531,7 @@ def _render_all(g: _Geometry, scene: Scene, supersample: bool) -> np.ndarray:
     """Every valid pixel of the grown box: (gh·gw, 3)."""
     img = np.zeros((g.gh * g.gw, 3), np.float32)
     col, label, surf = _shade(g.o, g.dv, scene)
-    img[g.vloc] = col
+    _put_rows(img, g.vloc, col)
     if supersample:
         _supersample(g, img, scene, g.on_box(label), g.on_box(surf))
     return img
@@ -531,7 +555,7 @@ def _room(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple[np.ndarr
     room = empty_scene(scene)
     img = np.zeros((g.gh * g.gw, 3), np.float32)
     col, _, surf = _shade(g.o, g.dv, room)
-    img[g.vloc] = col
+    _put_rows(img, g.vloc, col)
     sf = g.on_box(surf)
     no_object = np.zeros(len(g.vloc), bool)
     _supersample(g, img, room, np.zeros(g.gh * g.gw, np.uint8), sf, near=no_object)
@@ -558,8 +582,8 @@ def _render_zone(g: _Geometry, scene: Scene, pose: tuple, box: tuple, near: np.n
     zone = grown.ravel()[g.vloc] > 0  # near, grown by two pixels
     zi = np.flatnonzero(zone)
     img = room_img.copy()
-    col, label, surf = _shade(g.o, g.dv[zi], scene)
-    img[g.vloc[zi]] = col
+    col, label, surf = _shade(g.o, _rows(g.dv, zi), scene)
+    _put_rows(img, g.vloc[zi], col)
     sf = room_sf.copy()
     sf[g.vloc[zi]] = surf
     _supersample(g, img, scene, g.on_box(label, zi), sf, within=zone, near=near)  # outside the zone: labels 0
