@@ -26,6 +26,7 @@ from shapely.geometry import Polygon
 from typing import Any
 
 from softgrasp.errors import ConfigError, StageError
+from softgrasp.rows import put_rows, rows, rows_where
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 
 __all__ = ["Grasp", "PaperCriterion", "GraspResult", "evaluate_lines", "score_grasp", "polar_radius"]
@@ -98,7 +99,7 @@ def _hits(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
     if np.all(np.diff(rel[order]) > 0):
         ua = (np.arctan2(u[:, 1], u[:, 0]) - ang[start]) % (2 * np.pi)
         k = order[(np.searchsorted(rel[order], ua, side="right") - 1) % len(V)]
-        ek, wk = e[k], w[k]
+        ek, wk = rows(e, k), rows(w, k)
         den = u[:, 0] * ek[:, 1] - u[:, 1] * ek[:, 0]
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (wk[:, 0] * ek[:, 1] - wk[:, 1] * ek[:, 0]) / den
@@ -133,7 +134,7 @@ def _hits_both(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
     uu = np.concatenate([u, -u])
     ua = (np.arctan2(uu[:, 1], uu[:, 0]) - ang[start]) % (2 * np.pi)
     k = order[(np.searchsorted(rel[order], ua, side="right") - 1) % len(V)]
-    ek, wk = e[k], w[k]
+    ek, wk = rows(e, k), rows(w, k)
     den = uu[:, 0] * ek[:, 1] - uu[:, 1] * ek[:, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (wk[:, 0] * ek[:, 1] - wk[:, 1] * ek[:, 0]) / den
@@ -170,8 +171,8 @@ def _alpha(V, e, L, n_in, real, k, s, chord, capture, face_n=None):
     a = ang[k] + np.where(smooth, f, 0.0) * dang
     N = np.stack([np.cos(a), np.sin(a)], axis=1)
     if face_n is not None:  # a face inferred under a cap of fake vertices
-        has = np.isfinite(face_n[k, 0])
-        N[has] = face_n[k[has]]
+        has = np.isfinite(np.take(face_n[:, 0], k))
+        put_rows(N, np.flatnonzero(has), rows(face_n, k[has]))
     # an edge's own normal is within 90° of the chord that crosses it, but one interpolated towards
     # a neighbour far round a sharp fake vertex can turn past it: the finger then meets the
     # boundary no better than tangentially, and 90° is the worst α there is
@@ -180,8 +181,8 @@ def _alpha(V, e, L, n_in, real, k, s, chord, capture, face_n=None):
     on_v = vtx >= 0
     if on_v.any():
         j = vtx[on_v]
-        na, nb = n_in[(j - 1) % m], n_in[j]  # normals of the incoming and outgoing edges
-        c = chord[on_v]
+        na, nb = rows(n_in, (j - 1) % m), rows(n_in, j)  # normals of the incoming and outgoing edges
+        c = rows_where(chord, on_v)
         a_a = np.arctan2(na[:, 1], na[:, 0])
         beta = (np.arctan2(nb[:, 1], nb[:, 0]) - a_a) % (2 * np.pi)  # exterior angle, CCW
         delta = (np.arctan2(c[:, 1], c[:, 0]) - a_a) % (2 * np.pi)
@@ -189,7 +190,7 @@ def _alpha(V, e, L, n_in, real, k, s, chord, capture, face_n=None):
         aa, ab = _angle(na, c), _angle(nb, c)
         alpha[on_v] = np.where(inside, 0.0, np.minimum(aa, ab))
         # the normal the finger meets: the chord itself inside the interval, else the nearer edge's
-        N[on_v] = np.where(inside[:, None], c, np.where((aa <= ab)[:, None], na, nb))
+        put_rows(N, np.flatnonzero(on_v), np.where(inside[:, None], c, np.where((aa <= ab)[:, None], na, nb)))
     return alpha, on_v, N
 
 

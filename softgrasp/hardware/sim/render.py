@@ -33,6 +33,7 @@ import numpy as np
 
 from softgrasp.camera.model import CameraModel, camera_to_world
 from softgrasp.objects import SceneObject
+from softgrasp.rows import put_rows as _put_rows, rows as _rows, rows_where as _rows_where
 
 __all__ = ["Scene", "render_view", "SUBSAMPLE_OFFSETS"]
 
@@ -116,28 +117,6 @@ def _sub_rays(cam: CameraModel, idx: np.ndarray) -> np.ndarray:
     jj, ii = idx % cam.width, idx // cam.width
     pts = np.stack([jj, ii], axis=1)[:, None, :] + SUBSAMPLE_OFFSETS[None, :, :]
     return cam.lift(pts)
-
-
-def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """``a[idx]`` for integer ``idx`` along the first axis.  (numpy 2's fancy indexing gathers rows of a
-    2-D array 4–10× slower than ``np.take``; the same values.)"""
-    return np.take(a, idx, axis=0)
-
-
-def _rows_where(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``a[mask]`` for a boolean ``mask`` along the first axis (``np.compress``: 5× faster)."""
-    return np.compress(mask, a, axis=0)
-
-
-def _put_rows(dst: np.ndarray, idx: np.ndarray, vals) -> None:
-    """``dst[idx] = vals`` for integer ``idx``, row by row: a C-contiguous 2-D ``dst`` is written as one
-    raw row an element (2.5× faster than numpy's fancy assignment; the same bits)."""
-    if dst.ndim == 2 and dst.flags.c_contiguous:
-        v = np.ascontiguousarray(np.broadcast_to(np.asarray(vals, dst.dtype), (len(idx), dst.shape[1])))
-        row = np.dtype((np.void, dst.dtype.itemsize * dst.shape[1]))
-        dst.view(row).reshape(-1)[idx] = v.view(row).reshape(-1)
-    else:
-        dst[idx] = vals
 
 
 def _dot(x: np.ndarray, A: np.ndarray) -> np.ndarray:
