@@ -8,3 +8,4 @@ pose_z_mm: 0.25
 pose_yaw_deg: 0.1
 calib_center_px: 0.3
 calib_xi: 0.01
+draw: rows          # image noise from streams addressed by pixel (rows) or numpy's whole-image draw (image, before issue 17)

@@ -14,3 +14,4 @@ pose_z_mm: 0.05
 pose_yaw_deg: 0.01
 calib_center_px: 0.05
 calib_xi: 0.002
+draw: rows          # image noise from streams addressed by pixel (rows) or numpy's whole-image draw (image, before issue 17)

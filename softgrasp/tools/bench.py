@@ -58,10 +58,10 @@ TARGETS = {"perception_per_view_ms": 0.5, "plan_ms": 10.0, "voxel_ratio": 100.0,
            "run_s_17": 1.5}
 #: the sweeps the bench times (issue 17): n = 36, execute=dryrun, recording=off, one object turned per run
 #: (a new scene each run: no image is the same twice); "before": the whole image with 16 rays in every
-#: band pixel, its noise drawn over the whole image, and Hydra composing every job (the path before
-#: issue 17), "after": today's
+#: band pixel, its noise drawn over the whole image, one view rendered at a time, and Hydra composing every
+#: job (the path before issue 17), "after": today's
 SWEEP_RUNS = 40
-SWEEP_BEFORE = ["pipeline.band=whole", "capture.band_rays=all", "noise.draw=image"]
+SWEEP_BEFORE = ["pipeline.band=whole", "capture.band_rays=all", "noise.draw=image", "capture.render_threads=1"]
 
 
 # ------------------------------------------------------------------ helpers
