@@ -62,11 +62,20 @@ def _execute_job(token: str, sweep_dir: str, idx: int, overrides: Sequence[str],
     if signals.stop_requested(sweep_dir):
         return JobReturn(overrides=list(overrides), status=JobStatus.COMPLETED, _return_value=dict(NOT_RUN))
     if token in _STATE_OF:
-        return _execute_job_on_state(idx, overrides, hydra_context, config, task_function)
+        return _lean(_execute_job_on_state(idx, overrides, hydra_context, config, task_function))
     _STATE_OF.clear()  # a reused worker: an earlier sweep's state is not this one's
     out = _core.execute_job(idx, overrides, hydra_context, config, task_function, singleton_state)
     _STATE_OF.add(token)
-    return out
+    return _lean(out)
+
+
+def _lean(ret: JobReturn) -> JobReturn:
+    """The job's return without its two configs: the launching process reads only each job's status and
+    return value (Hydra's sweeper; the summary reads the job folders), and pickling the configs back
+    (~70 kB, its schema classes by value) cost the worker ~7 ms a job and the launching process ~4."""
+    ret.cfg = None
+    ret.hydra_cfg = None
+    return ret
 
 
 def _execute_job_on_state(idx: int, overrides: Sequence[str], hydra_context: Any, config: Any,
