@@ -302,11 +302,13 @@ def test_a_failed_sweep_mode_run_still_says_what_it_read(tmp_path):
 
 
 # ------------------------------------------------------------------ rendering ahead (capture.render_threads)
-def test_views_rendered_ahead_on_threads_give_the_run_of_one_thread(tmp_path):
-    """A recorded run (whole images) with the views rendered ahead on 3 threads against the same run on
-    one: result.json identical (every number, bit for bit: each render is a function of its pose alone),
-    at noise=paper, whose pose noise gives every view its own true pose."""
-    base = ["object=tri_prism", "n=8", "noise=paper", "seed=2", "execute=dryrun", "recording.plots=false"]
+@pytest.mark.parametrize("recording", ["recording.plots=false", "recording=off"])
+def test_views_rendered_ahead_on_threads_give_the_run_of_one_thread(tmp_path, recording):
+    """A run with the views rendered ahead on 3 threads against the same run on one: result.json identical
+    (every number, bit for bit: each render is a function of its pose alone), recorded (whole images) and
+    in the sweep mode (the band's crop, the room cache shared by the threads), at noise=paper, whose pose
+    noise gives every view its own true pose."""
+    base = ["object=tri_prism", "n=8", "noise=paper", "seed=2", "execute=dryrun", recording]
     for k in ("1", "3"):
         run_pipeline(compose_cfg(base + [f"capture.render_threads={k}"]), tmp_path / k, progress=False)
     one, three = (_strip(json.loads((tmp_path / k / "result.json").read_text())) for k in ("1", "3"))
@@ -328,10 +330,11 @@ def test_a_view_off_the_plan_is_rendered_then_and_at_most_threads_plus_one_are_i
         rig.prefetch(list(enumerate(poses)))
         assert len(rig._ahead["futures"]) == 3  # threads + 1
         off = Pose(poses[4].x_mm + 1.0, poses[4].y_mm, poses[4].z_mm, poses[4].yaw_deg)
-        for view, pose in [(0, poses[0]), (1, poses[1]), (4, off), (2, poses[2])]:
+        for view, pose in [(0, poses[0]), (1, poses[1]), (4, off), (3, poses[3]), (2, poses[2])]:
             got = rig.capture(view, pose).image
             assert np.array_equal(got, plain.capture(view, pose).image), view
             assert len(rig._ahead["futures"]) <= 3
+        assert all(i > 3 for i, _ in rig._ahead["futures"].values())  # view 2, passed over, was let go
     assert rig._ahead is None  # disconnect drops what was rendered ahead
 
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 import dataclasses
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -88,28 +89,40 @@ class _CameraCache:
         """For the pixel box [x0, x1) × [y0, y1): (the positions of its valid pixels in the box,
         row-major; those pixels' flat indices in the image; their camera rays); cached."""
         key = (x0, y0, x1, y1)
-        if key not in self.boxes:
-            ys, xs = np.mgrid[y0:y1, x0:x1]
-            full = (ys * W + xs).ravel()
-            vloc = np.flatnonzero(self.valid[full])
-            self.boxes[key] = (vloc, full[vloc], np.ascontiguousarray(self.rays[full[vloc]]))
+        with _CACHE_LOCK:
+            hit = self.boxes.get(key)
+            if hit is not None:
+                self.boxes.move_to_end(key)
+                return hit
+        ys, xs = np.mgrid[y0:y1, x0:x1]
+        full = (ys * W + xs).ravel()
+        vloc = np.flatnonzero(self.valid[full])
+        hit = (vloc, full[vloc], np.ascontiguousarray(self.rays[full[vloc]]))
+        with _CACHE_LOCK:
+            self.boxes[key] = hit
             while len(self.boxes) > 8:
                 self.boxes.popitem(last=False)
-        self.boxes.move_to_end(key)
-        return self.boxes[key]
+        return hit
 
 
 _CACHE: "OrderedDict[tuple, _CameraCache]" = OrderedDict()
+#: the caches' dictionaries are shared by the threads that render views ahead (capture.render_threads)
+_CACHE_LOCK = threading.Lock()
 
 
 def _camera_cache(cam: CameraModel, band_px: int) -> _CameraCache:
     key = (cam.key(), band_px)
-    if key not in _CACHE:
-        _CACHE[key] = _CameraCache(cam, band_px)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            _CACHE.move_to_end(key)
+            return hit
+    made = _CameraCache(cam, band_px)  # (two threads may both make it: the same arrays, one kept)
+    with _CACHE_LOCK:
+        _CACHE[key] = made
         while len(_CACHE) > 4:
             _CACHE.popitem(last=False)
-    _CACHE.move_to_end(key)
-    return _CACHE[key]
+    return made
 
 
 def _sub_rays(cam: CameraModel, idx: np.ndarray) -> np.ndarray:
@@ -527,10 +540,11 @@ def _room(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple[np.ndarr
     the object, cached.  Its band pixels get 16 rays where the room's colours cross."""
     key = (g.cam.key(), scene.band_px, scene.table_radius_mm, scene.checker_mm, scene.wall_radius_mm,
            scene.wall_stripes, tuple(float(v) for v in pose), tuple(box), g.band_rays)
-    hit = _ROOMS.get(key)
-    if hit is not None:
-        _ROOMS.move_to_end(key)
-        return hit
+    with _CACHE_LOCK:
+        hit = _ROOMS.get(key)
+        if hit is not None:
+            _ROOMS.move_to_end(key)
+            return hit
     room = empty_scene(scene)
     img = np.zeros((g.gh * g.gw, 3), np.float32)
     col, _, surf = _shade(g.o, g.dv, room)
@@ -538,11 +552,12 @@ def _room(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple[np.ndarr
     sf = g.on_box(surf)
     no_object = np.zeros(len(g.vloc), bool)
     _supersample(g, img, room, np.zeros(g.gh * g.gw, np.uint8), sf, near=no_object)
-    _ROOMS[key] = (img, sf)
-    size = sum(a.nbytes + b.nbytes for a, b in _ROOMS.values())
-    while size > ROOM_CACHE_BYTES and len(_ROOMS) > 1:
-        a, b = _ROOMS.popitem(last=False)[1]
-        size -= a.nbytes + b.nbytes
+    with _CACHE_LOCK:
+        _ROOMS[key] = (img, sf)
+        size = sum(a.nbytes + b.nbytes for a, b in _ROOMS.values())
+        while size > ROOM_CACHE_BYTES and len(_ROOMS) > 1:
+            a, b = _ROOMS.popitem(last=False)[1]
+            size -= a.nbytes + b.nbytes
     return img, sf
 
 

@@ -398,9 +398,9 @@ class SimRig(DeviceRig):
         a = getattr(self, "_ahead", None)
         while a is not None and len(a["futures"]) < a["window"] and a["next"] < len(a["plan"]):
             view, pose = a["plan"][a["next"]]
-            a["next"] += 1
             true = self.true_pose(view, pose).as_tuple()
-            a["futures"][(true, a["box"])] = a["pool"].submit(self._render_box, true, a["box"])
+            a["futures"][(true, a["box"])] = (a["next"], a["pool"].submit(self._render_box, true, a["box"]))
+            a["next"] += 1
 
     def _render_box(self, true: tuple, box: tuple | None) -> np.ndarray:
         return self.render(true) if box is None else self.render(true, box=self._grown(box))
@@ -408,9 +408,12 @@ class SimRig(DeviceRig):
     def _rendered(self, true: tuple, box: tuple | None) -> np.ndarray:
         """The noise-free render of ``true`` (over ``box`` grown by the blur's reach): made ahead, or now."""
         a = getattr(self, "_ahead", None)
-        fut = None if a is None else a["futures"].pop((true, box), None)
+        got = None if a is None else a["futures"].pop((true, box), None)
+        if got is not None:  # the renders planned before this one were not asked for (a view taken off the
+            for key in [k for k, (i, _) in a["futures"].items() if i < got[0]]:  # plan): let them go
+                a["futures"].pop(key)[1].cancel()
         try:
-            return self._render_box(true, box) if fut is None else fut.result()
+            return self._render_box(true, box) if got is None else got[1].result()
         finally:
             self._top_up()
 
