@@ -19,6 +19,7 @@ job whose overrides are all groups, or that the fast path cannot take, is compos
 from __future__ import annotations
 
 import copy
+import functools
 import os
 from collections import OrderedDict
 from typing import Any, Sequence
@@ -40,6 +41,13 @@ def _parser() -> OverridesParser:
     if _PARSER is None:
         _PARSER = OverridesParser.create()
     return _PARSER
+
+
+@functools.lru_cache(maxsize=4096)
+def _parse_line(line: str):
+    """One override line, parsed by Hydra's grammar; cached (a sweep's jobs repeat the same few lines, and
+    the grammar takes ~0.6 ms a line).  The Override is only read after (its key, value, input line)."""
+    return _parser().parse_overrides([line])[0]
 
 
 def override_kind(loader: ConfigLoaderImpl, o) -> str:
@@ -66,7 +74,7 @@ def _order_free(values) -> bool:
 def load_sweep_config(self: ConfigLoaderImpl, master_config, sweep_overrides: Sequence[str]):
     """``ConfigLoaderImpl.load_sweep_config``, with the composition of the group overrides cached."""
     try:
-        parsed = _parser().parse_overrides(list(sweep_overrides))
+        parsed = [_parse_line(str(line)) for line in sweep_overrides]
     except Exception:  # let Hydra say what is wrong with it, as it would
         return _ORIGINAL(self, master_config, list(sweep_overrides))
     kinds = [override_kind(self, o) for o in parsed]
