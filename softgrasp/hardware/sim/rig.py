@@ -16,6 +16,7 @@ import numpy as np
 from softgrasp.camera.model import CameraModel
 from softgrasp.errors import ConfigError
 from softgrasp.objects import SceneObject
+from softgrasp.rows import put_rows
 from softgrasp.hardware.base import Arm, DeviceRig, Frame, Hand, Pose, device_from_config, view_heights
 from softgrasp.hardware.sim.arm import SimArm
 from softgrasp.hardware.sim.hand import SimHand
@@ -99,6 +100,17 @@ def _stream_rows(bitgen: np.random.PCG64, start: np.ndarray, count: int) -> np.n
     return out
 
 
+def _box_muller(u: np.ndarray) -> np.ndarray:
+    """(..., 2) float32 standard normals from (..., 2) uniforms [0, 1): r·cos a, r·sin a with
+    r = sqrt(−2 ln(1 − u₀)) (1 − u₀ in (0, 1]) and a = 2π u₁, in float32 (the noise is added in float32)."""
+    r = np.sqrt(np.float32(-2.0) * np.log((1.0 - u[..., 0]).astype(np.float32)))
+    a = np.float32(2 * np.pi) * u[..., 1].astype(np.float32)
+    z = np.empty(u.shape, np.float32)
+    np.multiply(r, np.cos(a), out=z[..., 0])
+    np.multiply(r, np.sin(a), out=z[..., 1])
+    return z
+
+
 def _gaussian_box(bitgen: np.random.PCG64, box: tuple, W: int) -> np.ndarray:
     """(y1 − y0, x1 − x0, 3) float32 standard normals: the box's part of an image (H, W, 3) of them, value
     e = (y·W + x)·3 + c made by Box–Muller from the stream's uniforms 2⌊e/2⌋ and 2⌊e/2⌋ + 1 (cos for
@@ -106,14 +118,12 @@ def _gaussian_box(bitgen: np.random.PCG64, box: tuple, W: int) -> np.ndarray:
     normal() consumes a variable count of draws: a crop would have to draw the whole image.)"""
     x0, y0, x1, y1 = box
     first = (np.arange(y0, y1, dtype=np.int64) * W + x0) * 3  # each row's first value
+    if x0 == 0 and x1 == W and W % 2 == 0:  # whole rows of an even width: one run of whole pairs
+        u = _stream_rows(bitgen, first[:1], (y1 - y0) * W * 3)[0]
+        return _box_muller(u.reshape(-1, 2)).reshape(y1 - y0, W, 3)
     n_pairs = (x1 - x0) * 3 // 2 + 1  # enough for the row's values from its first value's pair on
     u = _stream_rows(bitgen, 2 * (first // 2), 2 * n_pairs).reshape(len(first), n_pairs, 2)
-    r = np.sqrt(np.float32(-2.0) * np.log((1.0 - u[..., 0]).astype(np.float32)))  # 1 − u in (0, 1]
-    a = np.float32(2 * np.pi) * u[..., 1].astype(np.float32)
-    z = np.empty((len(first), n_pairs, 2), np.float32)
-    np.multiply(r, np.cos(a), out=z[..., 0])
-    np.multiply(r, np.sin(a), out=z[..., 1])
-    z, k = z.reshape(len(first), 2 * n_pairs), (x1 - x0) * 3
+    z, k = _box_muller(u).reshape(len(first), 2 * n_pairs), (x1 - x0) * 3
     odd = first % 2  # where in its pair each row's first value falls (the same for every row when W is even)
     if len(first) and np.all(odd == odd[0]):
         return z[:, int(odd[0]):int(odd[0]) + k].reshape(y1 - y0, x1 - x0, 3)
@@ -159,8 +169,9 @@ def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator, box: tup
         if noise.salt_pepper > 0:
             p = float(noise.salt_pepper)
             u = _stream_rows(np.random.PCG64(int(keys[1])), np.arange(y0, y1, dtype=np.int64) * W + x0, x1 - x0)
-            out[u < p] = 255
-            out[u < p / 2] = 0
+            px = out.reshape(-1, 3)  # (a boolean mask over the pixels of an (h, w, 3) array is numpy's slow path)
+            put_rows(px, np.flatnonzero((u >= p / 2) & (u < p)), 255)
+            put_rows(px, np.flatnonzero(u < p / 2), 0)
         return out
     if noise.pixel_sigma > 0:
         out = out + rng.normal(0.0, float(noise.pixel_sigma), (H, W, 3)).astype(np.float32)[y0:y1, x0:x1]
