@@ -83,30 +83,46 @@ def _edges(V: np.ndarray):
     return e, L, n_in
 
 
-def _hits(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
-    """For unit directions u (K, 2) from p inside the polygon: edge index, param s, distance t.
-
-    Seen from a point inside a convex polygon the vertices' polar angles increase
-    monotonically, so each direction's edge is found by binary search (O(K log m): a
-    2048-vertex cross-section costs what a square does).  Other polygons (a non-convex
-    truth) take the brute-force nearest hit over all edges.
-    """
+def _polar(V: np.ndarray, p: np.ndarray):
+    """The vertices seen from p: (w = V − p, their angles, the first vertex by angle, every vertex's angle
+    from it, the vertex order from it, whether the angles increase along the polygon: p inside a convex
+    one)."""
     w = V - p
     ang = np.arctan2(w[:, 1], w[:, 0])
     start = int(np.argmin(ang))
     rel = (ang - ang[start]) % (2 * np.pi)
     order = (np.arange(len(V)) + start) % len(V)
-    if np.all(np.diff(rel[order]) > 0):
-        ua = (np.arctan2(u[:, 1], u[:, 0]) - ang[start]) % (2 * np.pi)
-        k = order[(np.searchsorted(rel[order], ua, side="right") - 1) % len(V)]
-        ek, wk = rows(e, k), rows(w, k)
-        den = u[:, 0] * ek[:, 1] - u[:, 1] * ek[:, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (wk[:, 0] * ek[:, 1] - wk[:, 1] * ek[:, 0]) / den
-            s = (wk[:, 0] * u[:, 1] - wk[:, 1] * u[:, 0]) / den
-        if np.all(np.isfinite(t) & (t > 0) & (s > -1e-9) & (s < 1 + 1e-9)):
+    return w, ang[start], rel[order], order, bool(np.all(np.diff(rel[order]) > 0))
+
+
+def _convex_hits(e: np.ndarray, polar, u: np.ndarray):
+    """The convex path of :func:`_hits`: each direction's edge by binary search over the vertices' angles;
+    (k, s, t, good): ``good`` where the hit is on its edge in front of p."""
+    w, ang0, rel_o, order, _ = polar
+    ua = (np.arctan2(u[:, 1], u[:, 0]) - ang0) % (2 * np.pi)
+    k = order[(np.searchsorted(rel_o, ua, side="right") - 1) % len(order)]
+    ek, wk = rows(e, k), rows(w, k)
+    den = u[:, 0] * ek[:, 1] - u[:, 1] * ek[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wk[:, 0] * ek[:, 1] - wk[:, 1] * ek[:, 0]) / den
+        s = (wk[:, 0] * u[:, 1] - wk[:, 1] * u[:, 0]) / den
+    return k, s, t, np.isfinite(t) & (t > 0) & (s > -1e-9) & (s < 1 + 1e-9)
+
+
+def _hits(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray, polar=None):
+    """For unit directions u (K, 2) from p inside the polygon: edge index, param s, distance t.
+
+    Seen from a point inside a convex polygon the vertices' polar angles increase
+    monotonically, so each direction's edge is found by binary search (O(K log m): a
+    2048-vertex cross-section costs what a square does).  Other polygons (a non-convex
+    truth) take the brute-force nearest hit over all edges.  ``polar``: :func:`_polar` of V, p.
+    """
+    polar = _polar(V, p) if polar is None else polar
+    if polar[-1]:
+        k, s, t, good = _convex_hits(e, polar, u)
+        if np.all(good):
             return k, np.clip(s, 0.0, 1.0), t
-    wb = w[None, :, :]
+    wb = polar[0][None, :, :]
     den = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]  # cross(u, e)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (wb[..., 0] * e[None, :, 1] - wb[..., 1] * e[None, :, 0]) / den
@@ -124,26 +140,14 @@ def _hits_both(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
     """:func:`_hits` for the directions u and −u, in one pass where the polygon allows: ((k, s, t) along
     u, (k, s, t) along −u).  Each half is checked as a call of its own would check it, and a half that
     fails the convex path takes the brute-force one alone, as it would."""
-    w = V - p
-    ang = np.arctan2(w[:, 1], w[:, 0])
-    start = int(np.argmin(ang))
-    rel = (ang - ang[start]) % (2 * np.pi)
-    order = (np.arange(len(V)) + start) % len(V)
-    if not np.all(np.diff(rel[order]) > 0):
-        return _hits(V, e, p, u), _hits(V, e, p, -u)
-    uu = np.concatenate([u, -u])
-    ua = (np.arctan2(uu[:, 1], uu[:, 0]) - ang[start]) % (2 * np.pi)
-    k = order[(np.searchsorted(rel[order], ua, side="right") - 1) % len(V)]
-    ek, wk = rows(e, k), rows(w, k)
-    den = uu[:, 0] * ek[:, 1] - uu[:, 1] * ek[:, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (wk[:, 0] * ek[:, 1] - wk[:, 1] * ek[:, 0]) / den
-        s = (wk[:, 0] * uu[:, 1] - wk[:, 1] * uu[:, 0]) / den
-    good = np.isfinite(t) & (t > 0) & (s > -1e-9) & (s < 1 + 1e-9)
+    polar = _polar(V, p)
+    if not polar[-1]:
+        return _hits(V, e, p, u, polar), _hits(V, e, p, -u, polar)
+    k, s, t, good = _convex_hits(e, polar, np.concatenate([u, -u]))
     K, out = len(u), []
     for half, sign in ((slice(0, K), 1.0), (slice(K, 2 * K), -1.0)):
         out.append((k[half], np.clip(s[half], 0.0, 1.0), t[half]) if np.all(good[half])
-                   else _hits(V, e, p, sign * u))
+                   else _hits(V, e, p, sign * u, polar))
     return out[0], out[1]
 
 

@@ -28,7 +28,7 @@ from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_d
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf, open_dict
 
-__all__ = ["install", "load_sweep_config", "override_kind"]
+__all__ = ["install", "load_sweep_config", "override_kind", "parse_line"]
 
 _ORIGINAL = ConfigLoaderImpl.load_sweep_config
 _BASES: "OrderedDict[tuple, Any]" = OrderedDict()
@@ -44,9 +44,10 @@ def _parser() -> OverridesParser:
 
 
 @functools.lru_cache(maxsize=4096)
-def _parse_line(line: str):
+def parse_line(line: str):
     """One override line, parsed by Hydra's grammar; cached (a sweep's jobs repeat the same few lines, and
-    the grammar takes ~0.6 ms a line).  The Override is only read after (its key, value, input line)."""
+    the grammar takes ~0.6 ms a line; the sweep summary reads every job's).  The Override is only read
+    after (its key, value, input line)."""
     return _parser().parse_overrides([line])[0]
 
 
@@ -74,7 +75,7 @@ def _order_free(values) -> bool:
 def load_sweep_config(self: ConfigLoaderImpl, master_config, sweep_overrides: Sequence[str]):
     """``ConfigLoaderImpl.load_sweep_config``, with the composition of the group overrides cached."""
     try:
-        parsed = [_parse_line(str(line)) for line in sweep_overrides]
+        parsed = [parse_line(str(line)) for line in sweep_overrides]
     except Exception:  # let Hydra say what is wrong with it, as it would
         return _ORIGINAL(self, master_config, list(sweep_overrides))
     kinds = [override_kind(self, o) for o in parsed]

@@ -38,7 +38,6 @@ Degenerate input: a folder that does not exist, is empty, or is not a sweep (no
 from __future__ import annotations
 
 import io
-import functools
 import json
 import math
 from collections import Counter
@@ -113,13 +112,12 @@ def _parse_overrides(lines: list[str]) -> dict:
     return out
 
 
-@functools.lru_cache(maxsize=4096)
 def _parse_override(line: str) -> tuple[str, object] | None:
-    """(key, typed value) of one override line, None for a delete.  Cached: a sweep's jobs repeat the
-    same few override lines (Hydra's grammar took 0.9 s of reading 200 jobs, one parse a line a job)."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
+    """(key, typed value) of one override line, None for a delete.  The parse is the compose cache's
+    (cached: a sweep's jobs repeat the same few lines; Hydra's grammar took 0.9 s of reading 200 jobs)."""
+    from softgrasp.sweeps.compose_cache import parse_line
 
-    o = OverridesParser.create().parse_overrides([line])[0]
+    o = parse_line(line)
     if o.is_delete():
         return None
     key = o.key_or_group + (f"@{o.package}" if o.package else "")

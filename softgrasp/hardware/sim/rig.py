@@ -9,6 +9,7 @@ before every view; on any error the arm retreats and the hand opens.
 
 from __future__ import annotations
 
+import os
 
 import cv2
 import numpy as np
@@ -400,8 +401,6 @@ class SimRig(DeviceRig):
         n = int(self.cfg.get("render_threads", 0) or 0)
         if n > 0:
             return n
-        import os
-
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         return 1 if box is not None else min(cores, 4)
 
