@@ -121,3 +121,64 @@ def test_the_outcome_flags_read_missing_values_as_false_without_pandas():
     assert grasp_outcome({"simulated": float("nan")}) == NOT_EXECUTED
     code = "import sys, softgrasp.__main__, softgrasp.pipeline, softgrasp.sweeps.outcome; print('pandas' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+
+
+# ------------------------------------------------------------------ the launching process's batch check
+def _sweeper(loader, master):
+    """What ``validate_batch_is_legal`` reads of a sweeper (the basic sweeper's fields)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(hydra_context=SimpleNamespace(config_loader=loader), config=master)
+
+
+def _verdict(check, sweeper, batch):
+    try:
+        check(sweeper, batch)
+    except ConfigCompositionException as e:
+        return str(e)
+    return "ok"
+
+
+BATCHES = [
+    [["k2=0.001", "seed=1"], ["k2=0.01", "seed=1"], ["k2=0.001", "seed=2"], ["object=frustum", "k2=0.5"]],
+    JOBS,  # adds, deletes, keys twice and inside others: each as Hydra checks it
+    [["k2=0.1"], ["k2=abc"], ["k2=0.2"]],  # a bad value after good ones of the same key
+    [["object=tri_prism", "n=12"], ["object=tri_prism", "n=[1,2]"]],
+    [["+extra=1", "k2=0.1"], ["+extra=2", "k2=0.2"]],  # two jobs' adds of one key: legal, each job on its own
+    [["+extra={a: 1}"], ["extra.a=2"]],  # only the first job adds the key the second sets
+    [["object=tri_prism", "k2=0.1"], ["object=tri_prism", "object.nosuch=5"]],  # a key the group does not have
+    [["nosuchkey=1", "k2=0.1"]],
+]
+
+
+@pytest.mark.parametrize("batch", BATCHES, ids=lambda b: "; ".join(" ".join(j) for j in b)[:60])
+def test_the_batch_check_gives_hydras_verdict(batch, loader_and_master, monkeypatch):
+    """The same verdict, and the same message, as Hydra's check composing every job."""
+    loader, master = loader_and_master
+    sweeper = _sweeper(loader, master)
+    monkeypatch.setattr(type(loader), "load_sweep_config", cc._ORIGINAL)
+    want = _verdict(cc._ORIGINAL_VALIDATE, sweeper, batch)
+    monkeypatch.setattr(type(loader), "load_sweep_config", cc.load_sweep_config)
+    cc._BASES.clear()
+    assert _verdict(cc.validate_batch_is_legal, sweeper, batch) == want
+
+
+def test_the_batch_check_applies_each_line_once(loader_and_master, monkeypatch):
+    """60 jobs (3 values × 20 seeds) on two choices of groups: two compositions, and the 23 distinct lines
+    applied once per choice, in place of 60 compositions."""
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+
+    loader, master = loader_and_master
+    composed, applied = [], []
+    original, apply = cc._ORIGINAL, ConfigLoaderImpl._apply_overrides_to_config
+    monkeypatch.setattr(cc, "_ORIGINAL", lambda *a: composed.append(a[2]) or original(*a))
+    monkeypatch.setattr(ConfigLoaderImpl, "_apply_overrides_to_config",
+                        staticmethod(lambda ovs, cfg: applied.extend(o.input_line for o in ovs) or apply(ovs, cfg)))
+    monkeypatch.setattr(type(loader), "load_sweep_config", cc.load_sweep_config)
+    cc._BASES.clear()
+    batch = [[f"noise={nz}", f"k2={k2}", f"seed={s}"] for nz in ("none", "paper") for k2 in (0.001, 0.01, 0.1)
+             for s in range(10)]
+    cc.validate_batch_is_legal(_sweeper(loader, master), batch)
+    assert sorted(composed) == [["noise=none"], ["noise=paper"]]
+    applied = [line for line in applied if not line.startswith("hydra.")]  # Hydra's own, in each composition
+    assert len(applied) == 2 * (3 + 10) and len(set(applied)) == 13
