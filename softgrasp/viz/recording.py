@@ -455,37 +455,62 @@ class RunRecorder:
             hi = lo + [0.0, 0.0, float(object_height_mm)]
             strips = [lo, hi] + [np.stack([a, b]) for a, b in zip(lo[:-1], hi[:-1])]
             self._log("world/sim/object/prism", rr.LineStrips3D(strips, colors=[_WOOD], radii=0.5), static=True)
+        # one column per entity (rr.send_columns) instead of a log call per frame: the same rows at the
+        # same sim_time, ~0.15 s less a recorded MuJoCo run (a trace is ~180 frames × 4 entities)
+        if not frames:
+            return
+        t = np.array([float(f["t"]) for f in frames], float)
         phase = None
-        for f in frames:
-            self.stream.set_time("sim_time", duration=float(f["t"]))
+        for f in frames:  # the phase's changes: a few lines
             if f.get("phase") is not None and f["phase"] != phase:
                 phase = f["phase"]
+                self.stream.set_time("sim_time", duration=float(f["t"]))
                 self._log("world/sim/phase", rr.TextLog(f"sim phase: {phase}"))
-            if "object_pos_mm" in f:
-                if f.get("object_quat_wxyz") is not None:
-                    w, x, y, z = (float(v) for v in f["object_quat_wxyz"])
-                    self._log("world/sim/object", rr.Transform3D(
-                        translation=np.asarray(f["object_pos_mm"], float),
-                        quaternion=rr.Quaternion(xyzw=[x, y, z, w])))
-                else:
-                    self._log("world/sim/object", rr.Points3D([f["object_pos_mm"]], colors=[_WOOD], radii=2.0))
-            if "tips_mm" in f:
-                tips = np.asarray(f["tips_mm"], float)
-                if tip_radius_mm is not None:
-                    self._log("world/sim/fingertips", rr.Ellipsoids3D(
-                        centers=tips, half_sizes=[[float(tip_radius_mm)] * 3] * len(tips),
-                        colors=[(60, 120, 230, 160)], fill_mode="solid"))
-                else:
-                    self._log("world/sim/fingertips", rr.Points3D(tips, colors=[(200, 200, 200)], radii=3.0))
-            if f.get("contacts_mm"):
-                self._log("world/sim/contacts", rr.Points3D(f["contacts_mm"], colors=[_GREEN], radii=1.0))
-                if f.get("forces_n") is not None:
-                    vec = np.asarray(f["forces_n"], float).reshape(-1, 3) * float(force_scale_mm_per_n)
-                    self._log("world/sim/forces", rr.Arrows3D(origins=f["contacts_mm"], vectors=vec,
-                                                              colors=[_ORANGE], radii=0.4))
-            else:  # nothing touching: do not leave the last contacts on screen
-                self._log("world/sim/contacts", rr.Clear(recursive=False))
-                self._log("world/sim/forces", rr.Clear(recursive=False))
+        rigid = [i for i, f in enumerate(frames) if "object_pos_mm" in f and f.get("object_quat_wxyz") is not None]
+        if rigid:
+            wxyz = np.array([frames[i]["object_quat_wxyz"] for i in rigid], float).reshape(-1, 4)
+            self._columns("world/sim/object", t[rigid], rr.Transform3D.columns(
+                translation=np.array([frames[i]["object_pos_mm"] for i in rigid], float).reshape(-1, 3),
+                quaternion=wxyz[:, [1, 2, 3, 0]]))
+        moved = [i for i, f in enumerate(frames) if "object_pos_mm" in f and f.get("object_quat_wxyz") is None]
+        if moved:
+            self._points("world/sim/object", t[moved], [[frames[i]["object_pos_mm"]] for i in moved], _WOOD, 2.0)
+        held = [i for i, f in enumerate(frames) if "tips_mm" in f]
+        if held:
+            tips = [np.asarray(frames[i]["tips_mm"], float).reshape(-1, 3) for i in held]
+            if tip_radius_mm is not None:
+                k = [len(p) for p in tips]
+                self._columns("world/sim/fingertips", t[held],
+                              rr.Ellipsoids3D.columns(centers=np.concatenate(tips),
+                                                      half_sizes=np.full((sum(k), 3), float(tip_radius_mm))).partition(k),
+                              rr.Ellipsoids3D.columns(colors=[(60, 120, 230, 160)] * len(held), fill_mode=["solid"] * len(held)))
+            else:
+                self._points("world/sim/fingertips", t[held], tips, (200, 200, 200), 3.0)
+        # contacts at every frame (none: an empty batch, where a Clear was logged), forces where they are known
+        self._points("world/sim/contacts", t, [f.get("contacts_mm") or [] for f in frames], _GREEN, 1.0)
+        pushed = [i for i, f in enumerate(frames) if not f.get("contacts_mm") or f.get("forces_n") is not None]
+        if pushed:
+            orig = [np.asarray(frames[i].get("contacts_mm") or np.zeros((0, 3)), float).reshape(-1, 3) for i in pushed]
+            vec = [np.asarray(frames[i]["forces_n"], float).reshape(-1, 3) * float(force_scale_mm_per_n)
+                   if frames[i].get("contacts_mm") else np.zeros((0, 3)) for i in pushed]
+            k = [len(o) for o in orig]
+            self._columns("world/sim/forces", t[pushed],
+                          rr.Arrows3D.columns(origins=np.concatenate(orig), vectors=np.concatenate(vec)).partition(k),
+                          rr.Arrows3D.columns(colors=[_ORANGE] * len(pushed), radii=[0.4] * len(pushed)))
+        self.stream.set_time("sim_time", duration=float(t[-1]))  # what is logged after the trace: at its end
+
+    def _columns(self, path: str, t_s: np.ndarray, *columns) -> None:
+        """Rows of ``path`` on the ``sim_time`` timeline at ``t_s`` (s), one per time: each of ``columns``
+        (a ``.columns()`` list) holds a batch a row."""
+        self.stream.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=np.asarray(t_s, float))],
+                                 columns=[c for cols in columns for c in cols])
+
+    def _points(self, path: str, t_s: np.ndarray, rows: list, color: tuple, radius: float) -> None:
+        """A Points3D row at each time of ``t_s``: ``rows`` [(k, 3) mm], one colour and radius each."""
+        pts = [np.asarray(p, float).reshape(-1, 3) for p in rows]
+        self._columns(path, t_s, rr.Points3D.columns(positions=np.concatenate(pts) if pts else np.zeros((0, 3))
+                                                     ).partition([len(p) for p in pts]),
+                      rr.Points3D.columns(colors=[color] * len(pts), radii=[radius] * len(pts)))
 
     def _legend(self, frame: tuple[float, float, float, float]) -> None:
         """The grasp plane's legend: a column of coloured dots with their names (``world/legend``),
