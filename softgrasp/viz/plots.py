@@ -28,11 +28,64 @@ LEGEND_OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespa
 _CORNER_COLOR, _CHOSEN_COLOR = "tab:orange", "tab:green"
 
 
-def figure_png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+#: room (inches: left, bottom, right, top) added around a figure drawn once (:func:`figure_png`): the run
+#: plots' legends stand beside the axes and their labels below, outside the figure's own size
+_GROW_IN = (1.0, 1.0, 4.0, 1.0)
+
+
+def figure_png(fig, dpi: int = 110) -> bytes:
+    """``fig`` as PNG bytes at ``dpi``, cropped to what it draws plus savefig's pad, as
+    ``savefig(bbox_inches="tight")`` gives it; the figure is closed.
+
+    savefig's tight box draws the figure twice, and lays out every text twice (its second renderer has
+    another size, so matplotlib's text-metrics cache misses): half a run's plotting time.  Here, when the
+    figure holds nothing but axes (their legends, titles and labels move with them), it is grown by
+    ``_GROW_IN`` around the axes as they stand, drawn once, and the tight box cut out of the pixels.  The
+    image is savefig's to within the half pixel its box is rounded to; a figure with figure-level
+    artists, or whose content reaches beyond the room added, goes through savefig itself."""
+    try:
+        data = _drawn_once(fig, dpi)
+        if data is None:
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+            data = buf.getvalue()
+    finally:
+        plt.close(fig)
+    return data
+
+
+def _drawn_once(fig, dpi: int) -> bytes | None:
+    """:func:`figure_png`'s one draw, or None where it does not apply (the figure is then unchanged)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+    from PIL.PngImagePlugin import PngInfo
+
+    if fig.texts or fig.legends or fig.images or fig.patches or fig.lines or fig.subfigs or \
+            fig.get_layout_engine() is not None:
+        return None
+    left, bottom, right, top = _GROW_IN
+    W, H = (float(v) for v in fig.get_size_inches())
+    W2, H2 = W + left + right, H + bottom + top
+    for ax in fig.axes:  # the same place and size in inches in the larger figure
+        p = ax.get_position(original=True)
+        ax.set_position([(p.x0 * W + left) / W2, (p.y0 * H + bottom) / H2, p.width * W / W2, p.height * H / H2],
+                        which="both")
+    fig.set_size_inches(W2, H2)
+    fig.set_dpi(dpi)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    box = fig.get_tightbbox(canvas.get_renderer()).padded(float(matplotlib.rcParams["savefig.pad_inches"]))
+    if box.x0 < 0 or box.y0 < 0 or box.x1 > W2 or box.y1 > H2:
+        return None  # it reaches beyond the room added: savefig's canvas grows to it
+    rgba = np.asarray(canvas.buffer_rgba())
+    h = rgba.shape[0]
+    x0, x1 = int(round(box.x0 * dpi)), int(round(box.x1 * dpi))
+    y0, y1 = h - int(round(box.y1 * dpi)), h - int(round(box.y0 * dpi))  # pixel rows run down
+    info = PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
+    out = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(rgba[y0:y1, x0:x1])).save(out, format="png", dpi=(dpi, dpi), pnginfo=info)
+    return out.getvalue()
 
 
 def outcome_words(outcome: dict | None) -> str | None:
