@@ -222,16 +222,23 @@ def _changes_a_value(override: str) -> bool:
     return o.type == OverrideType.CHANGE and override_kind(GlobalHydra.instance().config_loader(), o) == "value"
 
 
-def _apply_value(base, override: str) -> None:
+def _apply_value(base, override: str, scratch: dict) -> None:
     """``override`` (a value: :func:`_changes_a_value`) applied to a copy of the composed ``base``,
-    with the call Hydra makes after composing (its errors are Hydra's)."""
+    with the call Hydra makes after composing (its errors are Hydra's).  One copy per key (``scratch``:
+    key -> copy): a sweep's values of one key are set on it in turn, as each would be on its own copy
+    (a value is checked against its key's schema, whatever the key held), so ``yaw=range(0,360)`` costs
+    one copy of the config, not 360."""
     import copy
 
     from hydra._internal.config_loader_impl import ConfigLoaderImpl
-    from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    ConfigLoaderImpl._apply_overrides_to_config([OverridesParser.create().parse_override(override)],
-                                                copy.deepcopy(base))
+    from softgrasp.sweeps.compose_cache import parse_line
+
+    o = parse_line(override)
+    cfg = scratch.get(o.key_or_group)
+    if cfg is None:
+        cfg = scratch[o.key_or_group] = copy.deepcopy(base)
+    ConfigLoaderImpl._apply_overrides_to_config([o], cfg)
 
 
 def _precheck(argv: list[str]) -> None:
@@ -276,7 +283,7 @@ def _precheck(argv: list[str]) -> None:
         raise SystemExit(2)
     try:
         with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-            base = None
+            base, scratch = None, {}
             for tried, ovs in variants:
                 try:
                     if tried is None:  # the base also with Hydra's own overrides: the launcher's keys
@@ -286,7 +293,7 @@ def _precheck(argv: list[str]) -> None:
                         fast = multirun and len(variants) > 2 and os.environ.get("SOFTGRASP_COMPOSE_CACHE", "1") != "0"
                         base = compose(config_name="config", overrides=ovs) if fast else None
                     elif base is not None and _changes_a_value(tried):
-                        _apply_value(base, tried)  # what composing with it would do: one composition per sweep
+                        _apply_value(base, tried, scratch)  # what composing with it would do: one composition a sweep
                     else:
                         compose(config_name="config", overrides=ovs)
                 except ConfigError as e:

@@ -9,7 +9,9 @@ import pytest
 def test_the_precheck_applies_a_swept_value_as_composing_would(capsys):
     """``run --multirun n=3,4,abc``: the third value refused in one line, naming it, before any job."""
     from softgrasp.__main__ import _precheck
+    from softgrasp.config import register_configs
 
+    register_configs()  # as the CLI does before its pre-check (alone, this test had no schemas)
     with pytest.raises(SystemExit) as e:
         _precheck(["--multirun", "n=3,4,abc", "k2=0.1,0.2,0.3"])
     assert e.value.code == 2
@@ -20,3 +22,6 @@ def test_the_precheck_applies_a_swept_value_as_composing_would(capsys):
     with pytest.raises(SystemExit):
         _precheck(["--multirun", "k2=0.1,0.2,0.3", "object=rect_prism,tri_prism,nosuch"])
     assert "object=nosuch" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a bad value after good ones of the same key, set on one copy in turn
+        _precheck(["--multirun", "object.pose.yaw_deg=0,10,20,x", "k2=0.1,0.2"])
+    assert "in the sweep, object.pose.yaw_deg=x" in capsys.readouterr().err
