@@ -86,3 +86,24 @@ def test_band_only_path_runs_the_same_stages_on_the_crop():
     band_scan, band_cone = perceive_band(img, crop, pose.as_tuple(), seg, scan, view=3)
     assert abs(full_scan.theta_s - band_scan.theta_s) < 1e-9 and abs(full_scan.theta_e - band_scan.theta_e) < 1e-9
     assert np.allclose(full_cone.dir_s, band_cone.dir_s, atol=1e-12) and full_cone.view == band_cone.view == 3
+
+
+def test_a_sweeps_steady_rate_leaves_out_its_fixed_costs(tmp_path):
+    """Two workers: their first jobs (cold) end at 10 and 11 s, then 8 jobs of 1 s each end by 15 s:
+    8 runs in 4 s, the first job 4 s after the command."""
+    import json
+
+    from softgrasp.tools.bench import _steady
+
+    t0 = 1000.0
+    jobs = [(1, t0 + 4.0, t0 + 10.0), (2, t0 + 4.5, t0 + 11.0)]
+    jobs += [(1, t0 + 10.0 + k, t0 + 11.0 + k) for k in range(1, 5)]  # worker 1: 11..15
+    jobs += [(2, t0 + 11.0 + k, t0 + 12.0 + k) for k in range(0, 3)]  # worker 2: 11..14
+    jobs += [(2, t0 + 14.0, t0 + 15.0)]
+    for i, (pid, s, e) in enumerate(jobs):
+        (tmp_path / str(i)).mkdir()
+        (tmp_path / str(i) / "worker.json").write_text(json.dumps({"pid": pid, "start_unix_s": s, "end_unix_s": e}))
+    got = _steady(tmp_path, t0)
+    assert got["first_job_s"] == pytest.approx(4.0)
+    assert got["steady_runs_per_s"] == pytest.approx(8 / 4.0)  # the 8 jobs started at or after 11 s, ended by 15
+    assert _steady(tmp_path / "nothing", t0) == {}

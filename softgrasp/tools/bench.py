@@ -65,6 +65,31 @@ SWEEP_BEFORE = ["pipeline.band=whole", "capture.band_rays=all", "noise.draw=imag
 
 
 # ------------------------------------------------------------------ helpers
+def _steady(sweep_dir: Path, started_unix_s: float) -> dict:
+    """A sweep's jobs between its fixed costs, from each job's worker.json: ``first_job_s`` (from the command
+    to the first job's start: start-up, pre-check, batch check, workers), ``steady_runs_per_s`` (the runs
+    after each worker's first, whose caches are cold, over the time from the end of those first jobs to the
+    last job's end: what a sweep of thousands of runs approaches) and ``summary_s`` (from the last job's end
+    to the command's end)."""
+    marks = []
+    for f in Path(sweep_dir).glob("*/worker.json"):
+        try:
+            w = json.loads(f.read_text())
+            marks.append((float(w["start_unix_s"]), float(w["end_unix_s"]), w.get("pid")))
+        except (OSError, ValueError, KeyError):
+            continue
+    if len(marks) < 2:
+        return {}
+    first_end: dict = {}
+    for s, e, pid in sorted(marks):
+        first_end.setdefault(pid, e)
+    t_first, t_last = max(first_end.values()), max(e for _, e, _ in marks)
+    later = [m for m in marks if m[0] >= t_first - 1e-6]
+    return {"first_job_s": min(s for s, _, _ in marks) - started_unix_s,
+            "steady_runs_per_s": len(later) / (t_last - t_first) if t_last > t_first and later else float("nan"),
+            "summary_s": time.time() - t_last}
+
+
 def _compose(overrides: list[str]):
     from softgrasp.compose import compose_config
 
@@ -583,7 +608,7 @@ class _Bench:
                 wall = time.perf_counter() - t0
                 ok = sum(1 for f in out.glob("*/result.json") if json.loads(f.read_text()).get("status") == "ok")
                 rows[name] = {"runs": k, "ok": ok, "wall_s": wall, "runs_per_s": k / wall, "exit_code": p.returncode,
-                              "cores": os.cpu_count()}
+                              "cores": os.cpu_count(), **_steady(out, time.time() - wall)}
         self.sweeps = rows
         self.compare("sweep throughput (runs/s): after vs before", 36, "640x480", "after",
                      1.0 / rows["after"]["runs_per_s"], "before", 1.0 / rows["before"]["runs_per_s"],
@@ -763,7 +788,9 @@ def _targets(b: _Bench, run: dict) -> list[dict]:
     sw = (getattr(b, "sweeps", None) or {}).get("after")
     target("sweep_runs_per_s", sw["runs_per_s"] if sw else None, TARGETS["sweep_runs_per_s"], ">=",
            f"a sweep of n = 36, execute=dryrun, recording=off on {os.cpu_count()} cores (hydra/launcher=cores), runs/s "
-           "of the whole command")
+           "of the whole command" + (f"; between its fixed costs (first job at {sw['first_job_s']:.1f} s, the summary "
+                                    f"{sw['summary_s']:.1f} s) {sw['steady_runs_per_s']:.2f} runs/s"
+                                    if sw and "steady_runs_per_s" in sw else ""))
     p = _pick(b.stages, "stage", "plan (hull+edge filter+grasp score)", n, img)
     target("plan_ms_17", p["median_ms"] if p else None, TARGETS["plan_ms_17"], "<",
            "hull + edge filter + grasp score, ms (issue 17's target)", cpu=p.get("cpu_ms") if p else None)
