@@ -291,7 +291,7 @@ def _precheck(argv: list[str]) -> None:
                         if multirun:
                             check_launcher(cfg.hydra.get("launcher"))
                         fast = multirun and len(variants) > 2 and os.environ.get("SOFTGRASP_COMPOSE_CACHE", "1") != "0"
-                        base = compose(config_name="config", overrides=ovs) if fast else None
+                        base = cfg if fast else None  # its hydra node changes nothing a task key's override meets
                     elif base is not None and _changes_a_value(tried):
                         _apply_value(base, tried, scratch)  # what composing with it would do: one composition a sweep
                     else:

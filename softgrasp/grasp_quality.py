@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import minimize
 from scipy.spatial import ConvexHull, QhullError
 
 __all__ = ["ferrari_canny_epsilon", "inscribed_epsilon", "contact_wrenches", "limit_surfaces",
@@ -242,6 +241,8 @@ def _refine(C: np.ndarray, A: np.ndarray, u0: np.ndarray) -> float:
         return np.c_[-g, np.ones(len(C))]
 
     x0 = np.r_[u0, _support(C, A, u0[None])[0]]
+    from scipy.optimize import minimize  # here: importing scipy.optimize costs ~0.2 s, and only an executed grasp gets here
+
     res = minimize(lambda x: x[6], x0, jac=lambda x: np.r_[np.zeros(6), 1.0], method="SLSQP",
                    constraints=[{"type": "ineq", "fun": gaps, "jac": gaps_jac},
                                 {"type": "eq", "fun": lambda x: x[:6] @ x[:6] - 1.0,
