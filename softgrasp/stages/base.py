@@ -222,7 +222,6 @@ def build_stage(node: Any, key: str, kind: type = Stage, ctx: RunContext | None 
     that does not import, a constructor that refuses its keys, an object that is not a
     ``kind`` (or, for a class outside softgrasp, has no ``__call__``).
     """
-    from hydra.utils import instantiate
     from omegaconf import DictConfig, OmegaConf
 
     schema_keys: set[str] = set()
@@ -244,7 +243,7 @@ def build_stage(node: Any, key: str, kind: type = Stage, ctx: RunContext | None 
         ctx.note(f"{key}: {node['_target_']} takes no {', '.join(dropped)} (keys of the option it replaces): "
                  "not passed")
     try:
-        obj = instantiate({"_target_": node["_target_"], **kwargs}, _convert_="all")
+        obj = _construct(cls, node["_target_"], kwargs)
     except ConfigError as e:
         raise ConfigError(f"{key}.{e.key}", str(e).split(": ", 1)[1]) from None
     except Exception as e:  # noqa: BLE001 - the constructor refused its keys
@@ -258,6 +257,38 @@ def build_stage(node: Any, key: str, kind: type = Stage, ctx: RunContext | None 
         raise ConfigError(f"{key}._target_", f"{node['_target_']} is a {type(obj).__name__}, not a "
                                              f"{kind.__name__} (a class with __call__)")
     return obj
+
+
+_HYDRA_KEYS = frozenset({"_target_", "_args_", "_partial_", "_convert_", "_recursive_"})
+
+
+def _plain(v: Any) -> bool:
+    """Nothing in ``v`` (resolved containers) that Hydra's instantiate would act on: no nested node with a
+    ``_target_`` or another of its keys."""
+    if isinstance(v, dict):
+        return not (_HYDRA_KEYS & v.keys()) and all(_plain(x) for x in v.values())
+    if isinstance(v, list):
+        return all(_plain(x) for x in v)
+    return True
+
+
+def _construct(cls: type, target: str, kwargs: dict) -> Any:
+    """``instantiate({"_target_": target, **kwargs}, _convert_="all")``: with keys already resolved into plain
+    containers that is ``cls(**kwargs)``, without instantiate's round trip through OmegaConf (~1.5 ms a stage,
+    15 ms a run); keys that instantiate would act on go through it.  A constructor's exception is raised as
+    instantiate raises it (an InstantiationException from it)."""
+    if not _plain(kwargs):
+        from hydra.utils import instantiate
+
+        return instantiate({"_target_": target, **kwargs}, _convert_="all")
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except Exception as e:
+        from hydra.errors import InstantiationException
+
+        raise InstantiationException(f"Error in call to target '{target}':\n{e!r}") from e
 
 
 def _is_foreign(obj: Any) -> bool:

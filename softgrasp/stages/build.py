@@ -9,9 +9,11 @@ once per view.
 
 from __future__ import annotations
 
+import functools
+
 from typing import Any
 
-from hydra.utils import get_class, instantiate
+from hydra.utils import get_class
 from omegaconf import DictConfig, OmegaConf
 
 from softgrasp.errors import ConfigError
@@ -44,7 +46,7 @@ def _capture(cfg, node, key: str) -> Capture | None:
         return None
     if not (isinstance(cls, type) and issubclass(cls, CaptureRig)):
         return None
-    factory = instantiate({"_target_": target, "_partial_": True})
+    factory = functools.partial(cls)  # what instantiate(..., _partial_=True) gives, without its round trip
     stage = Capture(factory, node, cfg.noise, int(cfg.n), int(cfg.capture.retries))
     stage.needs_scene_object = bool(cls.needs_scene_object)
     return stage
