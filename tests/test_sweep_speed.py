@@ -182,3 +182,18 @@ def test_the_batch_check_applies_each_line_once(loader_and_master, monkeypatch):
     assert sorted(composed) == [["noise=none"], ["noise=paper"]]
     applied = [line for line in applied if not line.startswith("hydra.")]  # Hydra's own, in each composition
     assert len(applied) == 2 * (3 + 10) and len(set(applied)) == 13
+
+
+def test_a_workers_shared_job_arguments_are_unpickled_once_a_sweep(monkeypatch):
+    import pickle
+
+    from softgrasp.sweeps import launcher
+
+    loads = []
+    monkeypatch.setattr(launcher.pickle, "loads", lambda b: loads.append(b) or pickle.loads(b))
+    launcher._SHARED.clear()
+    a, b = pickle.dumps(("ctx", "cfg", "task", "state")), pickle.dumps(("ctx2", "cfg2", "task2", "state2"))
+    for _ in range(3):
+        assert launcher._shared_args("sweep-1", a) == ("ctx", "cfg", "task", "state")
+    assert launcher._shared_args("sweep-2", b)[0] == "ctx2"  # a reused worker, the next sweep
+    assert len(loads) == 2 and list(launcher._SHARED) == ["sweep-2"]

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import os
+import pickle
 import signal
 import threading
 import uuid
@@ -49,10 +50,18 @@ def _init_worker() -> None:
 _STATE_OF: set[str] = set()
 
 
-def _execute_job(token: str, sweep_dir: str, idx: int, overrides: Sequence[str], hydra_context: Any,
-                 config: Any, task_function: Any, singleton_state: Any) -> JobReturn:
+#: the sweep's shared job arguments, unpickled once a sweep in this worker: token -> (hydra_context, config,
+#: task_function, singleton_state)
+_SHARED: dict[str, tuple] = {}
+
+
+def _execute_job(token: str, sweep_dir: str, idx: int, overrides: Sequence[str], shared: bytes) -> JobReturn:
     """In a worker: the plugin's execute_job, unless the sweep was asked to stop.
 
+    ``shared`` holds the arguments every job of the sweep gets alike (Hydra's context, the master config, the
+    task function, Hydra's global state: 172 kB), pickled once by the launching process; this worker
+    unpickles them at its first job of the sweep (~15 ms a job before, and ~20 ms of the launching
+    process's time to pickle them for each).
     The plugin sets the launching process's Hydra state at every job, and with it Hydra re-scans every
     installed plugin (~20 ms a job); the state is the same for every job of a sweep, so this worker sets it
     at its first job of the sweep and its later jobs run on it, as the jobs of the basic launcher all run
@@ -61,12 +70,22 @@ def _execute_job(token: str, sweep_dir: str, idx: int, overrides: Sequence[str],
     compose_cache.install()  # this worker composes each choice of config groups once (sweeps/compose_cache.py)
     if signals.stop_requested(sweep_dir):
         return JobReturn(overrides=list(overrides), status=JobStatus.COMPLETED, _return_value=dict(NOT_RUN))
+    hydra_context, config, task_function, singleton_state = _shared_args(token, shared)
     if token in _STATE_OF:
         return _lean(_execute_job_on_state(idx, overrides, hydra_context, config, task_function))
     _STATE_OF.clear()  # a reused worker: an earlier sweep's state is not this one's
     out = _core.execute_job(idx, overrides, hydra_context, config, task_function, singleton_state)
     _STATE_OF.add(token)
     return _lean(out)
+
+
+def _shared_args(token: str, shared: bytes) -> tuple:
+    """The sweep ``token``'s shared job arguments, unpickled at this worker's first job of it."""
+    args = _SHARED.get(token)
+    if args is None:
+        _SHARED.clear()  # a reused worker: an earlier sweep's arguments are not this one's
+        args = _SHARED[token] = pickle.loads(shared)
+    return args
 
 
 def _lean(ret: JobReturn) -> JobReturn:
@@ -129,11 +148,13 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]], initial_job_id
         log.info("\t#{} : {}".format(idx, " ".join(filter_overrides(overrides))))
     from joblib import Parallel, delayed
 
-    state = Singleton.get_state()
+    import cloudpickle  # joblib's loky pickles each job's arguments with it: the same, once
+
+    shared = cloudpickle.dumps((launcher.hydra_context, launcher.config, launcher.task_function,
+                                Singleton.get_state()))
     with signals.waiting_for_workers(sweep_dir, forward=_forward):
         runs = Parallel(**cfg, initializer=_init_worker)(
-            delayed(_execute_job)(token, str(sweep_dir), initial_job_idx + idx, overrides,
-                                  launcher.hydra_context, launcher.config, launcher.task_function, state)
+            delayed(_execute_job)(token, str(sweep_dir), initial_job_idx + idx, overrides, shared)
             for idx, overrides in enumerate(job_overrides))
     assert all(isinstance(r, JobReturn) for r in runs)
     return runs
