@@ -189,8 +189,8 @@ def test_a_workers_shared_job_arguments_are_unpickled_once_a_sweep(monkeypatch):
 
     from softgrasp.sweeps import launcher
 
-    loads = []
-    monkeypatch.setattr(launcher.pickle, "loads", lambda b: loads.append(b) or pickle.loads(b))
+    loads, original = [], pickle.loads
+    monkeypatch.setattr(launcher.pickle, "loads", lambda b: loads.append(b) or original(b))
     launcher._SHARED.clear()
     a, b = pickle.dumps(("ctx", "cfg", "task", "state")), pickle.dumps(("ctx2", "cfg2", "task2", "state2"))
     for _ in range(3):
