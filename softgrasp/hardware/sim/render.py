@@ -411,14 +411,18 @@ def _may_reach_prism(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> np.ndarr
 
 def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float, float, float],
                 supersample: bool = True, band_rays: str = "edges",
-                box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+                box: tuple[int, int, int, int] | None = None, room_cache: bool = True) -> np.ndarray:
     """Render one view: (H, W, 3) float32 BGR in 0..255, noise-free.
 
     ``pose_xyz_yaw`` is the camera centre (mm, world) and the hand yaw (deg).  ``band_rays``:
     which pixels of the scan band get 16 rays — ``"edges"`` (those within ``_WEDGE_PIXEL_DEG`` of
     the object's bearings and those next to a colour edge of the room) or ``"all"``.  ``box``
     (x0, y0, x1, y1; pixels, x1 and y1 exclusive): render only that part of the image and return
-    it, (y1 - y0, x1 - x0, 3), every pixel bit-identical to the whole image's.
+    it, (y1 - y0, x1 - x0, 3), every pixel bit-identical to the whole image's.  ``room_cache``: a box seen
+    from a pose asked for before is rendered as the room seen from it (cached) plus the object's zone,
+    which pays when the pose comes back (a sweep's runs: ~6.5 ms against ~12 a crop); the first time,
+    and always with False, it is rendered at once (a pose the arm's noise makes new each view is
+    not worth caching: the room and the zone cost ~15 ms).  The same pixels either way.
     """
     if band_rays not in ("edges", "all"):
         raise ValueError(f"band_rays must be 'edges' or 'all', got {band_rays!r}")
@@ -440,7 +444,7 @@ def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float
     inner[:, :x0 - gx0] = inner[:, gw - (gx1 - x1):] = False
     inner = inner.ravel()[vloc]
     geo = _Geometry(cam, cache, o, R, gh, gw, vloc, vfull, dv, inner, band_rays)
-    if box is not None and supersample:
+    if box is not None and supersample and room_cache and _room_pays(_room_key(geo, scene, pose_xyz_yaw, box)):
         near = _in_object_wedge(o, dv, scene.obj, margin_deg=_WEDGE_PIXEL_DEG)
         if not near.all():  # the room from the per-pose cache, the object's zone shaded anew
             img = _render_zone(geo, scene, pose_xyz_yaw, box, near)
@@ -532,14 +536,38 @@ def _render_all(g: _Geometry, scene: Scene, supersample: bool) -> np.ndarray:
 #: rendered rooms (the scene without its object) per camera, pose and box: a sweep's runs take the
 #: same poses (no pose noise), and only the object's zone of each view is shaded anew
 _ROOMS: "OrderedDict[tuple, tuple[np.ndarray, np.ndarray]]" = OrderedDict()
-ROOM_CACHE_BYTES = 128 * 2**20
+ROOM_CACHE_BYTES = 256 * 2**20  # ~350 rooms of the crop: 5 seeds × 36 poses at noise=paper and those without fit
+
+
+#: the room keys asked for once and not cached (:func:`_room_pays`), most recent last
+_SEEN: "OrderedDict[tuple, None]" = OrderedDict()
+_SEEN_MAX = 4096
+
+
+def _room_key(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple:
+    return (g.cam.key(), scene.band_px, scene.table_radius_mm, scene.checker_mm, scene.wall_radius_mm,
+            scene.wall_stripes, tuple(float(v) for v in pose), tuple(box), g.band_rays)
+
+
+def _room_pays(key: tuple) -> bool:
+    """Is the room of ``key`` cached, or asked for before (then it is made and cached now)?  The first time a
+    pose is asked for, no: it is noted, and the view rendered at once."""
+    with _CACHE_LOCK:
+        if key in _ROOMS:
+            return True
+        if key in _SEEN:
+            del _SEEN[key]
+            return True
+        _SEEN[key] = None
+        while len(_SEEN) > _SEEN_MAX:
+            _SEEN.popitem(last=False)
+        return False
 
 
 def _room(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple[np.ndarray, np.ndarray]:
     """(the room's image over the grown box (gh·gw, 3), its surface ids (gh·gw,)): the view without
     the object, cached.  Its band pixels get 16 rays where the room's colours cross."""
-    key = (g.cam.key(), scene.band_px, scene.table_radius_mm, scene.checker_mm, scene.wall_radius_mm,
-           scene.wall_stripes, tuple(float(v) for v in pose), tuple(box), g.band_rays)
+    key = _room_key(g, scene, pose, box)
     with _CACHE_LOCK:
         hit = _ROOMS.get(key)
         if hit is not None:
