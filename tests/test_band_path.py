@@ -35,9 +35,9 @@ def _scene(name: str, stripes: bool = False):
                                           pytest.param(o, w, marks=pytest.mark.slow)
                                           for o in OBJECTS for w in (False, True)])
 def test_a_box_is_bit_identical_to_the_whole_image(name, stripes):
-    """Every pixel of the band's crop, rendered alone, has the bits of the whole image's pixel: a pose's first
-    view (rendered at once), its second (the room made then), its third (the room cached), and a view whose
-    room another object's views cached; both band_rays modes."""
+    """Every pixel of the band's crop, rendered alone, has the bits of the whole image's pixel: rendered at
+    once, with the room made then, with the room cached, and with the room another object's view cached;
+    both band_rays modes."""
     cfg, scene = _scene(name, stripes)
     cam = build_camera(cfg)
     box = band_crop(cam, cfg.scan, cfg.segment).box
@@ -50,33 +50,35 @@ def test_a_box_is_bit_identical_to_the_whole_image(name, stripes):
         for k, p in enumerate(circle_poses(cfg.capture.path, 8, 69.0)):
             pose = p.as_tuple()
             whole = R.render_view(cam, scene, pose, band_rays=rays)
-            if k % 2:  # the room made and cached by another object's views from the same pose
-                for _ in range(2):
-                    R.render_view(cam, other, pose, band_rays=rays, box=box)
+            if k % 2:  # the room made and cached by another object's view from the same pose
+                R.render_view(cam, other, pose, band_rays=rays, box=box)
                 parts = [R.render_view(cam, scene, pose, band_rays=rays, box=box)]
-            else:
-                parts = [R.render_view(cam, scene, pose, band_rays=rays, box=box) for _ in range(3)]
+            else:  # at once, then the room made, then cached
+                parts = [R.render_view(cam, scene, pose, band_rays=rays, box=box, room_cache=c)
+                         for c in (False, True, True)]
             for j, part in enumerate(parts):
                 assert part.shape == (y1 - y0, x1 - x0, 3)
                 assert np.array_equal(part.view(np.uint32), whole[y0:y1, x0:x1].view(np.uint32)), (name, rays, k, j)
 
 
 def test_a_room_is_cached_for_a_pose_that_comes_back():
-    """A pose asked for once (the arm's pose noise: every view new) leaves no room in the cache; asked for
-    again, its room is made and kept."""
+    """With room_cache="again" (the rig's, under pose noise), a pose asked for once leaves no room in the
+    cache; asked for again, its room is made and kept.  Without pose noise (True) it is made at once."""
     cfg, scene = _scene("rect_prism")
     cam = build_camera(cfg)
     box = band_crop(cam, cfg.scan, cfg.segment).box
     R._ROOMS.clear()
     R._SEEN.clear()
     a, b = (p.as_tuple() for p in circle_poses(cfg.capture.path, 8, 69.0)[:2])
-    R.render_view(cam, scene, a, box=box)
-    R.render_view(cam, scene, b, box=box)
+    R.render_view(cam, scene, a, box=box, room_cache="again")
+    R.render_view(cam, scene, b, box=box, room_cache="again")
     assert len(R._ROOMS) == 0
-    R.render_view(cam, scene, a, box=box)
+    R.render_view(cam, scene, a, box=box, room_cache="again")
     assert len(R._ROOMS) == 1
-    R.render_view(cam, scene, a, box=box)
+    R.render_view(cam, scene, a, box=box, room_cache="again")
     assert len(R._ROOMS) == 1 and a in [k[6] for k in R._ROOMS]
+    R.render_view(cam, scene, b, box=box)  # room_cache=True: made at the first request
+    assert len(R._ROOMS) == 2
 
 
 def test_any_box_is_bit_identical_including_the_image_border():

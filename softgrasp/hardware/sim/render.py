@@ -411,18 +411,19 @@ def _may_reach_prism(o: np.ndarray, d: np.ndarray, obj: SceneObject) -> np.ndarr
 
 def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float, float, float],
                 supersample: bool = True, band_rays: str = "edges",
-                box: tuple[int, int, int, int] | None = None, room_cache: bool = True) -> np.ndarray:
+                box: tuple[int, int, int, int] | None = None, room_cache: bool | str = True) -> np.ndarray:
     """Render one view: (H, W, 3) float32 BGR in 0..255, noise-free.
 
     ``pose_xyz_yaw`` is the camera centre (mm, world) and the hand yaw (deg).  ``band_rays``:
     which pixels of the scan band get 16 rays — ``"edges"`` (those within ``_WEDGE_PIXEL_DEG`` of
     the object's bearings and those next to a colour edge of the room) or ``"all"``.  ``box``
     (x0, y0, x1, y1; pixels, x1 and y1 exclusive): render only that part of the image and return
-    it, (y1 - y0, x1 - x0, 3), every pixel bit-identical to the whole image's.  ``room_cache``: a box seen
-    from a pose asked for before is rendered as the room seen from it (cached) plus the object's zone,
-    which pays when the pose comes back (a sweep's runs: ~6.5 ms against ~12 a crop); the first time,
-    and always with False, it is rendered at once (a pose the arm's noise makes new each view is
-    not worth caching: the room and the zone cost ~15 ms).  The same pixels either way.
+    it, (y1 - y0, x1 - x0, 3), every pixel bit-identical to the whole image's.  ``room_cache``: how a box is
+    rendered — True: as the room seen from this pose (made once and cached) plus the object's zone, which
+    pays when the pose comes back (a sweep's runs without pose noise: ~6.5 ms against ~12 a crop);
+    ``"again"``: so only from the pose's second request on, the first rendered at once (with the arm's
+    pose noise most poses come once, and the room and the zone cost ~15 ms); False: at once.  The same
+    pixels every way.
     """
     if band_rays not in ("edges", "all"):
         raise ValueError(f"band_rays must be 'edges' or 'all', got {band_rays!r}")
@@ -444,7 +445,8 @@ def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float
     inner[:, :x0 - gx0] = inner[:, gw - (gx1 - x1):] = False
     inner = inner.ravel()[vloc]
     geo = _Geometry(cam, cache, o, R, gh, gw, vloc, vfull, dv, inner, band_rays)
-    if box is not None and supersample and room_cache and _room_pays(_room_key(geo, scene, pose_xyz_yaw, box)):
+    if box is not None and supersample and room_cache and (room_cache is True or _room_pays(
+            _room_key(geo, scene, pose_xyz_yaw, box))):
         near = _in_object_wedge(o, dv, scene.obj, margin_deg=_WEDGE_PIXEL_DEG)
         if not near.all():  # the room from the per-pose cache, the object's zone shaded anew
             img = _render_zone(geo, scene, pose_xyz_yaw, box, near)
@@ -550,8 +552,8 @@ def _room_key(g: _Geometry, scene: Scene, pose: tuple, box: tuple) -> tuple:
 
 
 def _room_pays(key: tuple) -> bool:
-    """Is the room of ``key`` cached, or asked for before (then it is made and cached now)?  The first time a
-    pose is asked for, no: it is noted, and the view rendered at once."""
+    """``room_cache="again"``: is the room of ``key`` cached, or asked for before (then it is made and cached
+    now)?  The first time a pose is asked for, no: it is noted, and the view rendered at once."""
     with _CACHE_LOCK:
         if key in _ROOMS:
             return True

@@ -470,8 +470,11 @@ class SimRig(DeviceRig):
         ``empty``: without the object; ``box`` (x0, y0, x1, y1): that part only.  A rig with another
         renderer overrides this (and is then handed whole views: :attr:`renders_box`)."""
         scene = self.empty_scene if empty else self.scene
+        # without pose noise every run of a sweep takes the same poses: their rooms are cached at once
+        still = not any(float(getattr(self.noise, k, 0.0) or 0.0) for k in ("pose_xy_mm", "pose_z_mm", "pose_yaw_deg"))
         return render_view(self.true_camera, scene, true_pose, supersample=bool(self.cfg.supersample),
-                           band_rays=str(self.cfg.get("band_rays", "edges")), box=box)
+                           band_rays=str(self.cfg.get("band_rays", "edges")), box=box,
+                           room_cache=True if still else "again")
 
     @property
     def empty_scene(self) -> Scene:
