@@ -55,7 +55,9 @@ def figure_png(fig, dpi: int = 110) -> bytes:
 
 
 def _drawn_once(fig, dpi: int) -> bytes | None:
-    """:func:`figure_png`'s one draw, or None where it does not apply (the figure is then unchanged)."""
+    """:func:`figure_png`'s one draw, or None where it does not apply: a figure with figure-level artists is
+    left unchanged; one whose content reaches beyond the room added has been grown, with its axes where
+    they stood in inches, so savefig's tight box of it is still the original's."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from PIL import Image
     from PIL.PngImagePlugin import PngInfo

@@ -427,6 +427,8 @@ def render_view(cam: CameraModel, scene: Scene, pose_xyz_yaw: tuple[float, float
     """
     if band_rays not in ("edges", "all"):
         raise ValueError(f"band_rays must be 'edges' or 'all', got {band_rays!r}")
+    if room_cache not in (True, False, "again"):
+        raise ValueError(f"room_cache must be True, False or 'again', got {room_cache!r}")
     cache = _camera_cache(cam, scene.band_px)
     H, W = cam.height, cam.width
     x0, y0, x1, y1 = (0, 0, W, H) if box is None else (int(v) for v in box)
