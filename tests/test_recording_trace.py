@@ -77,18 +77,19 @@ def _frames(rigid: bool) -> list[dict]:
     return out
 
 
-def _rows(path) -> dict:
-    """{entity: [(sim_time s, {component: value})]} of every row on the sim_time timeline, in row order."""
+def _rows(path, timeline: str = "sim_time") -> dict:
+    """{entity: [(time, {component: value})]} of every row on ``timeline`` (sim_time in s, or view's step),
+    in time then row order."""
     rows = defaultdict(list)
     for chunk in RrdReader(str(path)).store().stream():
         if not chunk.entity_path.startswith("/world/sim") or chunk.entity_path.endswith("/prism"):
             continue
         d = chunk.to_record_batch().to_pydict()
-        for i, (rid, t) in enumerate(zip(d["rerun.controls.RowId"], d.get("sim_time", [None] * chunk.num_rows))):
+        for i, (rid, t) in enumerate(zip(d["rerun.controls.RowId"], d.get(timeline, [None] * chunk.num_rows))):
             if t is None:
                 continue
             comps = {k: v[i] for k, v in d.items() if ":" in k and v[i] is not None}
-            rows[chunk.entity_path].append((t.total_seconds(), rid, comps))
+            rows[chunk.entity_path].append((t.total_seconds() if timeline == "sim_time" else t, rid, comps))
     return {e: sorted(r, key=lambda x: (x[0], x[1])) for e, r in rows.items()}
 
 
@@ -108,10 +109,12 @@ def _shown(rows: list, t: float) -> dict:
 def test_the_trace_shows_what_row_by_row_logging_showed(tmp_path, rigid, tip_radius):
     frames = _frames(rigid)
     new = RunRecorder(tmp_path / "columns.rrd", recording_id="columns")
+    new.set_view(35)  # the run's last view: the trace is logged after the views
     new.trace3d(frames, tip_radius_mm=tip_radius, force_scale_mm_per_n=2.0)
     new.close()
     old = rr.RecordingStream("softgrasp", recording_id="rows")
     old.save(str(tmp_path / "rows.rrd"))
+    old.set_time("view", sequence=35)
     _row_by_row(old, frames, tip_radius, 2.0)
     old.flush()
     old.disconnect()
@@ -130,6 +133,17 @@ def test_the_trace_shows_what_row_by_row_logging_showed(tmp_path, rigid, tip_rad
                 for comp in STYLE:
                     assert g.get(comp) == w.get(comp), (entity, f["t"], comp)
     assert checked > 40
+    # on the view timeline (where the recording opens) every row stands at the last view: the end state
+    got_v, want_v = _rows(tmp_path / "columns.rrd", "view"), _rows(tmp_path / "rows.rrd", "view")
+    for entity in want:
+        g, w = _shown(got_v[entity], 35), _shown(want_v[entity], 35)
+        for comp in GEOMETRY:
+            if "Text" in comp:
+                continue
+            assert np.allclose(np.asarray(g.get(comp) or [], float), np.asarray(w.get(comp) or [], float)), (entity, comp)
+    end = _shown(got_v["/world/sim/fingertips"], 35)
+    tips = "Ellipsoids3D:centers" if tip_radius is not None else "Points3D:positions"
+    assert np.allclose(np.asarray(end[tips], float), frames[-1]["tips_mm"])
     # the contacts are gone where nothing touches, and the forces of frame 7 (none given) are frame 6's
     contacts = _rows(tmp_path / "columns.rrd")["/world/sim/contacts"]
     assert not _shown(contacts, 0.06).get("Points3D:positions") and not _shown(contacts, 0.22).get("Points3D:positions")

@@ -164,6 +164,7 @@ class RunRecorder:
         self._slices = False  # views at several heights (slices) were logged
         self._summary: dict[str, str] = {}  # the outcome, by topic, for the "result" panel
         self._view_time: dict[int, int] = {}  # capture.policy=nbv: a view's place in the order taken
+        self._view_now: int | None = None  # the view timeline's current step (set_view)
         self._legend_extra: dict[str, tuple[int, int, int]] = {}  # legend entries of this run only
         if self.enabled:
             self.stream = rr.RecordingStream("softgrasp", recording_id=recording_id)
@@ -179,8 +180,12 @@ class RunRecorder:
 
     def set_view(self, i: int) -> None:
         """The ``view`` timeline at view ``i`` (a run that chose its views: at its place in their order)."""
+        self._set_view_seq(self._view_time.get(int(i), int(i)))
+
+    def _set_view_seq(self, seq: int) -> None:
         if self.stream is not None:
-            self.stream.set_time("view", sequence=self._view_time.get(int(i), int(i)))
+            self.stream.set_time("view", sequence=int(seq))
+            self._view_now = int(seq)  # what rows sent as columns carry on the view timeline (trace3d)
 
     def view_order(self, order: list[int]) -> None:
         """capture.policy=nbv: the views were taken in ``order`` (pose indices), and the ``view``
@@ -237,7 +242,7 @@ class RunRecorder:
             return [np.column_stack([np.vstack([p, p[:1]]), np.full(len(p) + 1, z)])] if len(p) >= 3 else []
 
         for s in steps:
-            self.stream.set_time("view", sequence=max(int(s["views"]) - 1, 0))
+            self._set_view_seq(max(int(s["views"]) - 1, 0))
             self._log("world/nbv/hull", rr.LineStrips3D(ring(s["hull"]), colors=[LEGEND["hull"]], radii=0.3))
             self._log("world/nbv/inner", rr.LineStrips3D(ring(s["inner"]), colors=[_NBV_INNER], radii=0.3))
             if "candidates" in s:
@@ -501,9 +506,14 @@ class RunRecorder:
 
     def _columns(self, path: str, t_s: np.ndarray, *columns) -> None:
         """Rows of ``path`` on the ``sim_time`` timeline at ``t_s`` (s), one per time: each of ``columns``
-        (a ``.columns()`` list) holds a batch a row."""
-        self.stream.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=np.asarray(t_s, float))],
-                                 columns=[c for cols in columns for c in cols])
+        (a ``.columns()`` list) holds a batch a row.  Each row also stands at the ``view`` timeline's
+        current step, as a logged row would: on that timeline the last row wins, so at the last view the
+        execution panel shows the end state."""
+        t_s = np.asarray(t_s, float)
+        index = [rr.TimeColumn("sim_time", duration=t_s)]
+        if self._view_now is not None:
+            index.append(rr.TimeColumn("view", sequence=np.full(len(t_s), self._view_now, np.int64)))
+        self.stream.send_columns(path, indexes=index, columns=[c for cols in columns for c in cols])
 
     def _points(self, path: str, t_s: np.ndarray, rows: list, color: tuple, radius: float) -> None:
         """A Points3D row at each time of ``t_s``: ``rows`` [(k, 3) mm], one colour and radius each."""
