@@ -213,12 +213,11 @@ def _sweep_variants(overrides: list[str]) -> list[tuple[str | None, list[str]]]:
 def _changes_a_value(override: str) -> bool:
     """``key=value`` of a key that is no config group (not ``+key``, ``~key``, ``group=option``)."""
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.core.override_parser.types import OverrideType
 
-    from softgrasp.sweeps.compose_cache import override_kind
+    from softgrasp.sweeps.compose_cache import override_kind, parse_line
 
-    o = OverridesParser.create().parse_override(override)
+    o = parse_line(override)
     return o.type == OverrideType.CHANGE and override_kind(GlobalHydra.instance().config_loader(), o) == "value"
 
 

@@ -82,8 +82,8 @@ def _order_free(values) -> bool:
 
 
 def _split(loader: ConfigLoaderImpl, master_config, sweep_overrides: Sequence[str]):
-    """(the cache key of the job's groups, its group lines, its value overrides), or None where the
-    fast path cannot take the job (a line Hydra's grammar refuses, a delete, a key set twice ...)."""
+    """(the cache key of the job's groups, its group lines, its value overrides, all its parsed overrides), or
+    None where the fast path cannot take the job (a line Hydra's grammar refuses, a delete, a key set twice ...)."""
     try:
         parsed = [parse_line(str(line)) for line in sweep_overrides]
     except Exception:  # let Hydra say what is wrong with it, as it would
@@ -96,7 +96,7 @@ def _split(loader: ConfigLoaderImpl, master_config, sweep_overrides: Sequence[st
     # not the objects' ids: a worker is handed a new unpickled loader and master config with every job
     key = (str(loader.get_search_path()), os.getcwd(), str(master_config.hydra.job.config_name),
            tuple(OmegaConf.to_container(master_config.hydra.overrides.hydra)), tuple(groups))
-    return key, groups, values
+    return key, groups, values, parsed
 
 
 def _base(loader: ConfigLoaderImpl, master_config, key: tuple, groups: list[str]):
@@ -116,10 +116,9 @@ def load_sweep_config(self: ConfigLoaderImpl, master_config, sweep_overrides: Se
     split = _split(self, master_config, sweep_overrides)
     if split is None:
         return _ORIGINAL(self, master_config, list(sweep_overrides))
-    key, groups, values = split
+    key, groups, values, parsed = split
     cfg = copy.deepcopy(_base(self, master_config, key, groups))
     ConfigLoaderImpl._apply_overrides_to_config(values, cfg)  # what Hydra does after composing (struct on)
-    parsed = [parse_line(str(line)) for line in sweep_overrides]
     app = [o for o in parsed if not o.is_hydra_override()]
     with open_dict(cfg.hydra):
         cfg.hydra.overrides.task = [o.input_line for o in app]
@@ -163,7 +162,7 @@ def validate_batch_is_legal(self: Sweeper, batch: Sequence[Sequence[str]]) -> No
     for overrides in batch:
         split = _split(loader, master, overrides)
         if split is not None and all(o.type == OverrideType.CHANGE for o in split[2]):
-            key, groups, values = split
+            key, groups, values, _ = split
             sc = scratch.get(key)
             if sc is None:
                 sc = scratch[key] = _Scratch(_base(loader, master, key, groups))

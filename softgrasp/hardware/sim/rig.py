@@ -470,11 +470,18 @@ class SimRig(DeviceRig):
         ``empty``: without the object; ``box`` (x0, y0, x1, y1): that part only.  A rig with another
         renderer overrides this (and is then handed whole views: :attr:`renders_box`)."""
         scene = self.empty_scene if empty else self.scene
-        # without pose noise every run of a sweep takes the same poses: their rooms are cached at once
-        still = not any(float(getattr(self.noise, k, 0.0) or 0.0) for k in ("pose_xy_mm", "pose_z_mm", "pose_yaw_deg"))
         return render_view(self.true_camera, scene, true_pose, supersample=bool(self.cfg.supersample),
                            band_rays=str(self.cfg.get("band_rays", "edges")), box=box,
-                           room_cache=True if still else "again")
+                           room_cache=True if self._poses_repeat else "again")
+
+    @property
+    def _poses_repeat(self) -> bool:
+        """No pose noise: every run of a sweep takes the same true poses, whose rooms the renderer caches at
+        their first view (under pose noise, from their second)."""
+        if "_repeat" not in self.__dict__:
+            self._repeat = not any(float(getattr(self.noise, k, 0.0) or 0.0)
+                                   for k in ("pose_xy_mm", "pose_z_mm", "pose_yaw_deg"))
+        return self._repeat
 
     @property
     def empty_scene(self) -> Scene:
