@@ -413,8 +413,20 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     setup, rows = _edge_rows(qq, into, image.shape[:2], win)
     if not rows.where:
         return out
-    pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background)
+    pts, hue = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background)
     lines = {m: _fit_edge_line(*pts[m]) for m in range(E) if len(pts[m][0]) >= 3}
+    # an edge between two colours close in hue (a white object before an off-white wall, wood before
+    # beige) unmixes noisily (the coverage's noise grows as 1/sin of their angle): read it over
+    # WIDE_ROWS rows, where the straight-edge fit averages that noise down, and accept the line
+    # within WIDE_TOL_PX of them (the wider tolerance is the noise's, not a bend's: see WIDE_ROWS)
+    weak = [m for m in range(E) if hue[m] is not None and hue[m] < WIDE_BELOW_SIN]
+    if weak:
+        setup_w, rows_w = _edge_rows(qq[weak], into[weak], image.shape[:2], win, half=WIDE_ROWS // 2)
+        if rows_w.where:
+            pts_w, _ = _row_crossings(image, rows_w, setup_w, len(weak), win, p.level_px, obj_reach, background)
+            for k, m in enumerate(weak):
+                lines[m] = (_fit_edge_line(*pts_w[k], tol_px=WIDE_TOL_PX, drops=WIDE_ROWS // 4, bend_px=WIDE_BEND_PX)
+                            if len(pts_w[k][0]) >= 3 else None)
     lines = {m: ln for m, ln in lines.items() if ln is not None}
     if not lines:
         return out
@@ -437,13 +449,13 @@ class _EdgeRows:
     sides: list[float] = field(default_factory=list)  # +1 where the object is at larger pixel index
 
 
-def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], win: int
+def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], win: int, half: int = 3
                ) -> tuple[list[tuple[bool, float, bool]], _EdgeRows]:
     """Per edge (rows or columns, |dq/dθ|·1e-4 px, object to the right), and the rows around it.
 
-    Rows when the edge crosses them more squarely than columns; six of them around the
-    scan point, each centred where the edge (perpendicular to the curve) crosses it
-    and 2·win + 1 pixels long, those running off the image left out.
+    Rows when the edge crosses them more squarely than columns; 2·``half`` of them around the
+    scan point (six by default), each centred where the edge (perpendicular to the curve) crosses
+    it and 2·win + 1 pixels long, those running off the image left out.
     """
     h, w = shape
     setup: list[tuple[bool, float, bool]] = []
@@ -458,7 +470,7 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
         obj_right = (int(into[m]) * ta) > 0
         slope = -tb / ta  # d(along)/d(across) of the edge, perpendicular to t
         setup.append((rows, nd, obj_right))
-        for i in range(math.floor(qb) - 2, math.floor(qb) + 4):
+        for i in range(math.floor(qb) - half + 1, math.floor(qb) + half + 1):
             xc = qa + (i - qb) * slope
             j0 = int(round(xc)) - win
             if i < 0 or i >= n_along or j0 < 0 or j0 + 2 * win >= n_across:
@@ -474,8 +486,10 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
 
 def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int, win: int,
                    level_px: tuple[float, float], obj_reach: float, background: np.ndarray | None = None
-                   ) -> list[tuple[list, list]]:
-    """Per edge, the (across, along) pixel positions where its clean rows cross it.
+                   ) -> tuple[list[tuple[list, list]], list[float | None]]:
+    """Per edge, the (across, along) pixel positions where its clean rows cross it, and how far
+    apart in hue its two colours are (the median over its rows of sin of the angle between the
+    object's and the background's colour vectors; None where no row is measured).
 
     Each row's colours are unmixed between the object's and the background's (medians
     over the row's pixels well inside each; with ``background``, each pixel's own
@@ -496,8 +510,15 @@ def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, f
     obj_col, bg_col = lev[:R], lev[R:]
     use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), rows.where, E)
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
+    hue: list[float | None] = [None] * E
     if not use:
-        return pts
+        return pts, hue
+    o_u, b_u = obj_col[use], bg_col[use]
+    sin = np.linalg.norm(np.cross(o_u, b_u), axis=1) / np.maximum(
+        np.linalg.norm(o_u, axis=1) * np.linalg.norm(b_u, axis=1), 1e-9)
+    edge_of = np.array([rows.where[r][0] for r in use])
+    for m in set(edge_of.tolist()):
+        hue[m] = float(np.median(sin[edge_of == m]))
     keep = near_obj[use] <= obj_reach
     if background is None:
         c, resid = _unmix(seg[use], obj_col[use], bg_col[use])
@@ -516,7 +537,7 @@ def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, f
             m, i, j0, _ = rows.where[r]
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
-    return pts
+    return pts, hue
 
 
 def _measurable_rows(levels: list[list[float]], has: list[bool], where: list[tuple[int, int, int, float]],
@@ -566,23 +587,56 @@ def _curve_on_lines(cam: CameraModel, qq: np.ndarray, theta0: np.ndarray, lines:
     return th, root
 
 
-def _fit_edge_line(x: list[float], y: list[float]) -> tuple[float, float] | None:
-    """x = a + b·y through the rows' edge crossings (least squares), dropping one outlying row;
-    None when they are not on a straight edge (a corner, noise) within 0.25 px."""
-    for _ in range(2):
+def _fit_edge_line(x: list[float], y: list[float], tol_px: float = 0.25, drops: int = 1,
+                   bend_px: float | None = None) -> tuple[float, float] | None:
+    """x = a + b·y through the rows' edge crossings (least squares), dropping up to ``drops``
+    outlying rows; None when they are not on a straight edge (a corner, noise) within ``tol_px``.
+
+    ``bend_px``: also None when the kept rows bend, which a wide tolerance would let through: a
+    parabola through them moves the line's middle by more than ``bend_px`` and by more than three
+    of that shift's standard errors (a bend the rows' noise could not make)."""
+    for _ in range(drops + 1):
         k = len(x)
         ym, xm = sum(y) / k, sum(x) / k
         b = sum((v - ym) * (u - xm) for u, v in zip(x, y)) / sum((v - ym) ** 2 for v in y)
         a = xm - b * ym
         r = [abs(a + b * v - u) for u, v in zip(x, y)]
-        if max(r) <= 0.25:
-            return a, b
+        if max(r) <= tol_px:
+            return None if bend_px is not None and _bends(x, y, bend_px) else (a, b)
         worst = r.index(max(r))
         del x[worst], y[worst]
         if len(x) < 3:
             return None
     return None
 
+
+def _bends(x: list[float], y: list[float], bend_px: float) -> bool:
+    """Whether rows' crossings (x at y) bend: the parabola's shift of their middle, c·mean((y-ȳ)²),
+    exceeds ``bend_px`` and three of its standard errors (from the parabola's residuals)."""
+    if len(x) < 6:
+        return False
+    yc = np.asarray(y, float) - float(np.mean(y))
+    coef, cov = np.polyfit(yc, np.asarray(x, float), 2, cov=True)
+    m2 = float(np.mean(yc ** 2))
+    shift, se = abs(float(coef[0])) * m2, math.sqrt(max(float(cov[0, 0]), 0.0)) * m2
+    return shift > bend_px and shift > 3.0 * se
+
+
+#: rows read across an edge whose two colours are close in hue (sin of their angle below
+#: WIDE_BELOW_SIN: 0.25 is 14.5°; wood before beige 11°, white before off-white 4-5°, red or blue
+#: before the same wall 36-37°), instead of six.  Each row's coverage is read from hue, whose noise
+#: grows as 1/sin of that angle; 16 rows average it down by 1.6x against six.  Sixteen rows of a
+#: vertical edge (a prism's, a column's limb: a straight radial line in the image) stay straight;
+#: a silhouette that bends within ±8 px (a bottle's shoulder) fails the fit and keeps the curve's
+#: estimate.  Measured on capture=mujoco at noise=paper (n=36, the striped wall): wood 0.977 -> 0.989
+#: IoU against the exact-cone hull; edges of well-separated hues are read as before, bit for bit.
+WIDE_ROWS = 16
+WIDE_BELOW_SIN = 0.25
+#: px: a wide-row fit's tolerance: per-row noise there is up to ~0.4 px (0.25 px for six rows)
+WIDE_TOL_PX = 1.0
+#: px: a wide-row fit refuses rows that bend (dropping their ends would let a bend through the
+#: tolerance) where the bend moves the line's middle by more than this, beyond the rows' noise
+WIDE_BEND_PX = 0.1
 
 #: px: the widest faint fringe an end may start again inside of (a JPEG block's ringing: 8 px)
 FRINGE_PX = 8.0

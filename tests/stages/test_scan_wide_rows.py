@@ -1,0 +1,84 @@
+"""Edges between close hues are read over WIDE_ROWS rows (softgrasp/stages/scan/circle.py).
+
+The coverage scan reads each pixel's object coverage from hue (shading-independent unmixing), whose
+noise grows as 1/sin of the angle between the object's and the background's colours.  A white object
+before an off-white wall (4-5° apart) leaves six rows too noisy to fit a straight edge within 0.25 px;
+sixteen rows, fitted within WIDE_TOL_PX, average that noise down.  The references are the sectors'
+true angles (the image is drawn from them by area integration, independently of the scan).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import softgrasp.stages.scan.circle as circle
+from softgrasp.stages.scan import CoverageScan
+from softgrasp.stages.scan.circle import _fit_edge_line, scan_view
+from softgrasp.stages.segment.background import BackgroundSegment
+
+from .test_scan_circle import BG, CAM, OBJ, sector_image
+
+WALL = np.array([150.0, 165.0, 175.0])  # capture=mujoco's plain wall (BGR): a warm off-white
+WHITE = 0.8 * np.array([235.0, 235.0, 235.0])  # a white face in light shade: 4.6° of hue from the wall
+A, B = 30.0, 47.3  # the sector's edges (scan angles, degrees)
+
+
+def _noisy_scan(colour, wall, seed: int, monkeypatch, wide: bool):
+    """One view of the sector before ``wall`` with σ = 2 levels of noise in the view and in its
+    background pass, segmented against the background; (θ_s error, θ_e error) in degrees, method."""
+    monkeypatch.setattr(circle, "WIDE_BELOW_SIN", 0.25 if wide else 0.0)  # 0: six rows for every edge
+    saved = BG.copy()
+    BG[:] = wall  # sector_image paints its background from the test module's BG
+    try:
+        clean, empty = sector_image([(A, B)], colour=colour).astype(float), sector_image([]).astype(float)
+    finally:
+        BG[:] = saved
+    rng = np.random.default_rng(seed)
+    img = np.clip(np.rint(clean + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
+    bg = np.clip(np.rint(empty + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
+    seg = BackgroundSegment().segment(img, bg)
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
+    return np.rad2deg(s.theta_s) - A, np.rad2deg(s.theta_e) - B, s.method
+
+
+@pytest.mark.slow
+def test_a_white_object_before_an_off_white_wall_is_read_over_wide_rows(monkeypatch):
+    six = [_noisy_scan(WHITE, WALL, k, monkeypatch, wide=False) for k in range(12)]
+    wide = [_noisy_scan(WHITE, WALL, k, monkeypatch, wide=True) for k in range(12)]
+    # six rows: too noisy for the straight-edge fit, most views keep the curve's estimate
+    assert sum(m == "coverage" for *_, m in six) <= 3
+    # sixteen rows: every view places both ends in the rows, and closer to the truth
+    assert all(m == "coverage" for *_, m in wide)
+    e_six, e_wide = (np.array([e[:2] for e in r]).ravel() for r in (six, wide))
+    rms_six, rms_wide = np.sqrt((e_six ** 2).mean()), np.sqrt((e_wide ** 2).mean())
+    assert rms_wide < 0.8 * rms_six  # measured 0.091° against 0.131°
+    assert rms_wide < 0.11 and abs(e_wide.mean()) < 0.04
+
+
+def test_edges_of_well_separated_hues_are_read_on_six_rows_as_before(monkeypatch):
+    """A red object before a grey-green wall (36° of hue): the wide rows are never read, so the
+    scan gives bit for bit what six rows give."""
+    got = [_noisy_scan(OBJ, BG, k, monkeypatch, wide=True) for k in range(3)]
+    ref = [_noisy_scan(OBJ, BG, k, monkeypatch, wide=False) for k in range(3)]
+    assert got == ref
+    assert all(m == "coverage" for *_, m in got)
+    assert np.abs(np.array([g[:2] for g in got])).max() < 0.05
+
+
+def test_wide_line_fit_drops_outlying_rows_within_its_tolerance():
+    y = np.arange(100.0, 116.0)
+    rng = np.random.default_rng(5)
+    x = 40.0 + 0.2 * y + rng.normal(0, 0.2, len(y))  # a wide fit's row noise
+    bad = [3, 9, 12]
+    x_bad = x.copy()
+    x_bad[bad] += [2.5, -3.0, 2.0]  # three salt rows
+    keep = np.setdiff1d(np.arange(len(y)), bad)
+    b_ref, a_ref = np.polyfit(y[keep], x[keep], 1)
+    assert _fit_edge_line(list(x_bad), list(y), tol_px=1.0, drops=4, bend_px=0.1) == pytest.approx((a_ref, b_ref), abs=1e-9)
+    # six rows' tolerance: this noise is not a straight edge within 0.25 px
+    assert _fit_edge_line(list(x), list(y)) is None
+    # a bend of 3 px over the rows is not a straight edge, even within the wide tolerance
+    bent = 40.0 + 0.2 * y + 3.0 * ((y - y.mean()) / 8.0) ** 2
+    assert _fit_edge_line(list(bent), list(y), tol_px=1.0, drops=4) is not None  # its ends dropped, it passes
+    assert _fit_edge_line(list(bent), list(y), tol_px=1.0, drops=4, bend_px=0.1) is None
