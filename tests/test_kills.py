@@ -29,7 +29,11 @@ from .conftest import compose_cfg
 ROOT = Path(__file__).resolve().parents[1]
 # the run's subprocess imports this checkout's softgrasp wherever the test runs it from
 ENV = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
-SLOW_RUN = ["object=rect_prism", "n=36", "noise=paper", "execute=dryrun"]  # ~10 s a run here: time to cut one
+# a run long enough to be cut in its views on any machine: ~8 s here.  n=36 took ~10 s before issue 17 and
+# ~1.5 s after it, when a run could end between its recording's start and the signal; 360 views of the
+# whole image (the path before issue 17) keep it in its views for seconds
+SLOW_RUN = ["object=rect_prism", "n=360", "noise=paper", "execute=dryrun", "pipeline.band=whole",
+            "capture.band_rays=all"]
 
 
 def _start(args: list[str], cwd: Path) -> subprocess.Popen:
