@@ -58,8 +58,9 @@ def band_crop(cam: CameraModel, scan, segment, samples: int | None = None) -> Ba
     n = int(scan.samples) if samples is None else int(samples)
     pts = cam.scan_curve(np.arange(n) * (2 * np.pi / n))
     # _refine_2d reads ceil(window + level + 1) pixels either side of an edge, on rows up to
-    # WIDE_ROWS / 2 up/down (an edge between close hues), each shifted along by the edge's tilt (at
-    # most a pixel a row); morphology reaches open_px + close_px further; +2 for rounding.
+    # WIDE_ROWS / 2 up/down (with each pixel's background known; 3 without), each shifted along by
+    # the edge's tilt (at most a pixel a row); morphology reaches open_px + close_px further; +2 for
+    # rounding.
     reach = int(np.ceil(float(scan.window_px) + float(scan.level_px[1]) + 1)) + WIDE_ROWS // 2 + 2
     margin = reach + int(segment.open_px) + int(segment.close_px) + 2
     # a blob the small-blob step (or the thin-silhouette restore) keeps or drops by its pixel count:

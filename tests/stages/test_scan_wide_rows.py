@@ -1,10 +1,11 @@
-"""Edges between close hues are read over WIDE_ROWS rows (softgrasp/stages/scan/circle.py).
+"""With each pixel's background known, edges are read over WIDE_ROWS rows (softgrasp/stages/scan/circle.py).
 
 The coverage scan reads each pixel's object coverage from hue (shading-independent unmixing), whose
 noise grows as 1/sin of the angle between the object's and the background's colours.  A white object
 before an off-white wall (4-5° apart) leaves six rows too noisy to fit a straight edge within 0.25 px;
-sixteen rows, fitted within WIDE_TOL_PX, average that noise down.  The references are the sectors'
-true angles (the image is drawn from them by area integration, independently of the scan).
+sixteen rows, fitted within three times their own scatter, average that noise down.  The references
+are the sectors' true angles (the image is drawn from them by area integration, independently of
+the scan).
 """
 
 from __future__ import annotations
@@ -24,10 +25,12 @@ WHITE = 0.8 * np.array([235.0, 235.0, 235.0])  # a white face in light shade: 4.
 A, B = 30.0, 47.3  # the sector's edges (scan angles, degrees)
 
 
-def _noisy_scan(colour, wall, seed: int, monkeypatch, wide: bool):
+def _noisy_scan(colour, wall, seed: int, monkeypatch, rows: int = 16, known_background: bool = True):
     """One view of the sector before ``wall`` with σ = 2 levels of noise in the view and in its
-    background pass, segmented against the background; (θ_s error, θ_e error) in degrees, method."""
-    monkeypatch.setattr(circle, "WIDE_BELOW_SIN", 0.25 if wide else 0.0)  # 0: six rows for every edge
+    background pass, segmented against the background and scanned with ``rows`` rows across each
+    edge (and each pixel's background colour unless not ``known_background``); (θ_s error, θ_e
+    error) in degrees, method."""
+    monkeypatch.setattr(circle, "WIDE_ROWS", rows)
     saved = BG.copy()
     BG[:] = wall  # sector_image paints its background from the test module's BG
     try:
@@ -38,29 +41,29 @@ def _noisy_scan(colour, wall, seed: int, monkeypatch, wide: bool):
     img = np.clip(np.rint(clean + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     bg = np.clip(np.rint(empty + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     seg = BackgroundSegment().segment(img, bg)
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img,
+                  background_bgr=seg.background if known_background else None)
     return np.rad2deg(s.theta_s) - A, np.rad2deg(s.theta_e) - B, s.method
 
 
 @pytest.mark.slow
 def test_a_white_object_before_an_off_white_wall_is_read_over_wide_rows(monkeypatch):
-    six = [_noisy_scan(WHITE, WALL, k, monkeypatch, wide=False) for k in range(12)]
-    wide = [_noisy_scan(WHITE, WALL, k, monkeypatch, wide=True) for k in range(12)]
-    # six rows: too noisy for the straight-edge fit, most views keep the curve's estimate
-    assert sum(m == "coverage" for *_, m in six) <= 3
+    six = [_noisy_scan(WHITE, WALL, k, monkeypatch, rows=6) for k in range(12)]
+    wide = [_noisy_scan(WHITE, WALL, k, monkeypatch) for k in range(12)]
     # sixteen rows: every view places both ends in the rows, and closer to the truth
     assert all(m == "coverage" for *_, m in wide)
     e_six, e_wide = (np.array([e[:2] for e in r]).ravel() for r in (six, wide))
     rms_six, rms_wide = np.sqrt((e_six ** 2).mean()), np.sqrt((e_wide ** 2).mean())
-    assert rms_wide < 0.8 * rms_six  # measured 0.091° against 0.131°
+    assert rms_wide < 0.8 * rms_six
     assert rms_wide < 0.11 and abs(e_wide.mean()) < 0.04
 
 
-def test_edges_of_well_separated_hues_are_read_on_six_rows_as_before(monkeypatch):
-    """A red object before a grey-green wall (36° of hue): the wide rows are never read, so the
-    scan gives bit for bit what six rows give."""
-    got = [_noisy_scan(OBJ, BG, k, monkeypatch, wide=True) for k in range(3)]
-    ref = [_noisy_scan(OBJ, BG, k, monkeypatch, wide=False) for k in range(3)]
+def test_without_each_pixels_background_six_rows_are_read_as_before(monkeypatch):
+    """segment=redness or color: a row's background colour is its median beside the edge, which
+    a change of background along the edge would break; the wide rows are never read, whatever
+    WIDE_ROWS says."""
+    got = [_noisy_scan(OBJ, BG, k, monkeypatch, rows=40, known_background=False) for k in range(3)]
+    ref = [_noisy_scan(OBJ, BG, k, monkeypatch, rows=16, known_background=False) for k in range(3)]
     assert got == ref
     assert all(m == "coverage" for *_, m in got)
     assert np.abs(np.array([g[:2] for g in got])).max() < 0.05
@@ -75,10 +78,12 @@ def test_wide_line_fit_drops_outlying_rows_within_its_tolerance():
     x_bad[bad] += [2.5, -3.0, 2.0]  # three salt rows
     keep = np.setdiff1d(np.arange(len(y)), bad)
     b_ref, a_ref = np.polyfit(y[keep], x[keep], 1)
-    assert _fit_edge_line(list(x_bad), list(y), tol_px=1.0, drops=4, bend_px=0.1) == pytest.approx((a_ref, b_ref), abs=1e-9)
+    wide = dict(drops=7, bend_px=0.1, noise_sigmas=3.0)  # what _refine_2d asks of sixteen rows
+    assert _fit_edge_line(list(x_bad), list(y), **wide) == pytest.approx((a_ref, b_ref), abs=1e-9)
     # six rows' tolerance: this noise is not a straight edge within 0.25 px
     assert _fit_edge_line(list(x), list(y)) is None
-    # a bend of 3 px over the rows is not a straight edge, even within the wide tolerance
+    # a bend of 3 px over the rows is not a straight edge: dropping its ends would let it through
+    # a wide tolerance, the bend test does not
     bent = 40.0 + 0.2 * y + 3.0 * ((y - y.mean()) / 8.0) ** 2
-    assert _fit_edge_line(list(bent), list(y), tol_px=1.0, drops=4) is not None  # its ends dropped, it passes
-    assert _fit_edge_line(list(bent), list(y), tol_px=1.0, drops=4, bend_px=0.1) is None
+    assert _fit_edge_line(list(bent), list(y), tol_px=1.0, drops=4) is not None
+    assert _fit_edge_line(list(bent), list(y), **wide) is None

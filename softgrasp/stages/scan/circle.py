@@ -410,23 +410,19 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     win = int(np.ceil(p.window_px + lv1 + 1))
     # each scan point with θ + 1e-4 (the curve's direction) and θ + 1e-6 (Newton's first step)
     qq = _curve_points(cam, theta0[:, None] + _PROBE)  # (E, 3, 2)
-    setup, rows = _edge_rows(qq, into, image.shape[:2], win)
+    # with each pixel's own background colour known (segment=background), WIDE_ROWS rows are read:
+    # a change of the background along the edge (a table's edge, a stripe) is unmixed pixel by
+    # pixel, and the straight-edge fit averages the coverage's noise over them (see WIDE_ROWS)
+    wide = background is not None
+    setup, rows = _edge_rows(qq, into, image.shape[:2], win, half=WIDE_ROWS // 2 if wide else 3)
     if not rows.where:
         return out
-    pts, hue = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background)
-    lines = {m: _fit_edge_line(*pts[m]) for m in range(E) if len(pts[m][0]) >= 3}
-    # an edge between two colours close in hue (a white object before an off-white wall, wood before
-    # beige) unmixes noisily (the coverage's noise grows as 1/sin of their angle): read it over
-    # WIDE_ROWS rows, where the straight-edge fit averages that noise down, and accept the line
-    # within WIDE_TOL_PX of them (the wider tolerance is the noise's, not a bend's: see WIDE_ROWS)
-    weak = [m for m in range(E) if hue[m] is not None and hue[m] < WIDE_BELOW_SIN]
-    if weak:
-        setup_w, rows_w = _edge_rows(qq[weak], into[weak], image.shape[:2], win, half=WIDE_ROWS // 2)
-        if rows_w.where:
-            pts_w, _ = _row_crossings(image, rows_w, setup_w, len(weak), win, p.level_px, obj_reach, background)
-            for k, m in enumerate(weak):
-                lines[m] = (_fit_edge_line(*pts_w[k], tol_px=WIDE_TOL_PX, drops=WIDE_ROWS // 4, bend_px=WIDE_BEND_PX)
-                            if len(pts_w[k][0]) >= 3 else None)
+    pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background)
+    if wide:
+        lines = {m: _fit_edge_line(*pts[m], drops=WIDE_ROWS // 2 - 1, bend_px=WIDE_BEND_PX, noise_sigmas=3.0)
+                 for m in range(E) if len(pts[m][0]) >= WIDE_ROWS // 2}
+    else:
+        lines = {m: _fit_edge_line(*pts[m]) for m in range(E) if len(pts[m][0]) >= 3}
     lines = {m: ln for m, ln in lines.items() if ln is not None}
     if not lines:
         return out
@@ -486,10 +482,8 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
 
 def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int, win: int,
                    level_px: tuple[float, float], obj_reach: float, background: np.ndarray | None = None
-                   ) -> tuple[list[tuple[list, list]], list[float | None]]:
-    """Per edge, the (across, along) pixel positions where its clean rows cross it, and how far
-    apart in hue its two colours are (the median over its rows of sin of the angle between the
-    object's and the background's colour vectors; None where no row is measured).
+                   ) -> list[tuple[list, list]]:
+    """Per edge, the (across, along) pixel positions where its clean rows cross it.
 
     Each row's colours are unmixed between the object's and the background's (medians
     over the row's pixels well inside each; with ``background``, each pixel's own
@@ -510,15 +504,8 @@ def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, f
     obj_col, bg_col = lev[:R], lev[R:]
     use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), rows.where, E)
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
-    hue: list[float | None] = [None] * E
     if not use:
-        return pts, hue
-    o_u, b_u = obj_col[use], bg_col[use]
-    sin = np.linalg.norm(np.cross(o_u, b_u), axis=1) / np.maximum(
-        np.linalg.norm(o_u, axis=1) * np.linalg.norm(b_u, axis=1), 1e-9)
-    edge_of = np.array([rows.where[r][0] for r in use])
-    for m in set(edge_of.tolist()):
-        hue[m] = float(np.median(sin[edge_of == m]))
+        return pts
     keep = near_obj[use] <= obj_reach
     if background is None:
         c, resid = _unmix(seg[use], obj_col[use], bg_col[use])
@@ -537,7 +524,7 @@ def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, f
             m, i, j0, _ = rows.where[r]
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
-    return pts, hue
+    return pts
 
 
 def _measurable_rows(levels: list[list[float]], has: list[bool], where: list[tuple[int, int, int, float]],
@@ -588,10 +575,12 @@ def _curve_on_lines(cam: CameraModel, qq: np.ndarray, theta0: np.ndarray, lines:
 
 
 def _fit_edge_line(x: list[float], y: list[float], tol_px: float = 0.25, drops: int = 1,
-                   bend_px: float | None = None) -> tuple[float, float] | None:
+                   bend_px: float | None = None, noise_sigmas: float | None = None) -> tuple[float, float] | None:
     """x = a + b·y through the rows' edge crossings (least squares), dropping up to ``drops``
     outlying rows; None when they are not on a straight edge (a corner, noise) within ``tol_px``.
 
+    ``noise_sigmas``: the tolerance is at least that many of the rows' own scatter about the line
+    (1.4826·MAD of the residuals: noisy rows widen it, a few stray rows do not), never above 1 px.
     ``bend_px``: also None when the kept rows bend, which a wide tolerance would let through: a
     parabola through them moves the line's middle by more than ``bend_px`` and by more than three
     of that shift's standard errors (a bend the rows' noise could not make)."""
@@ -601,7 +590,10 @@ def _fit_edge_line(x: list[float], y: list[float], tol_px: float = 0.25, drops: 
         b = sum((v - ym) * (u - xm) for u, v in zip(x, y)) / sum((v - ym) ** 2 for v in y)
         a = xm - b * ym
         r = [abs(a + b * v - u) for u, v in zip(x, y)]
-        if max(r) <= tol_px:
+        tol = tol_px
+        if noise_sigmas is not None:
+            tol = min(max(tol_px, noise_sigmas * 1.4826 * float(np.median(r))), 1.0)
+        if max(r) <= tol:
             return None if bend_px is not None and _bends(x, y, bend_px) else (a, b)
         worst = r.index(max(r))
         del x[worst], y[worst]
@@ -622,18 +614,18 @@ def _bends(x: list[float], y: list[float], bend_px: float) -> bool:
     return shift > bend_px and shift > 3.0 * se
 
 
-#: rows read across an edge whose two colours are close in hue (sin of their angle below
-#: WIDE_BELOW_SIN: 0.25 is 14.5°; wood before beige 11°, white before off-white 4-5°, red or blue
-#: before the same wall 36-37°), instead of six.  Each row's coverage is read from hue, whose noise
-#: grows as 1/sin of that angle; 16 rows average it down by 1.6x against six.  Sixteen rows of a
-#: vertical edge (a prism's, a column's limb: a straight radial line in the image) stay straight;
-#: a silhouette that bends within ±8 px (a bottle's shoulder) fails the fit and keeps the curve's
-#: estimate.  Measured on capture=mujoco at noise=paper (n=36, the striped wall): wood 0.977 -> 0.989
-#: IoU against the exact-cone hull; edges of well-separated hues are read as before, bit for bit.
+#: rows read across each edge when every pixel's own background colour is known (segment=background),
+#: instead of six.  Each row's coverage is read from hue (shading-independent unmixing), whose noise
+#: grows as 1/sin of the angle between the object's and the background's colours: wood before a
+#: beige wall is 11° apart, a white object before an off-white one 4-5°, red or blue before the same
+#: wall 36-37°.  Sixteen rows average it down by 1.6x against six, within a tolerance of three times
+#: their own scatter (stray rows dropped, up to half of them); a change of the background along the
+#: edge (the table's far edge lies 4-5 px below the horizon on the paper's camera) is unmixed pixel
+#: by pixel, which a row's median background colour beside the edge (redness, color) cannot do: those
+#: keep six rows.  Rows that bend (a bottle's shoulder) fail the fit and keep the curve's estimate.
+#: Measured on capture=mujoco at noise=paper (n=36, the striped wall), IoU against the exact-cone
+#: hull, six rows -> sixteen: wood 0.977 -> 0.989, blue 0.985 -> 0.987; JPEG 80: see README.
 WIDE_ROWS = 16
-WIDE_BELOW_SIN = 0.25
-#: px: a wide-row fit's tolerance: per-row noise there is up to ~0.4 px (0.25 px for six rows)
-WIDE_TOL_PX = 1.0
 #: px: a wide-row fit refuses rows that bend (dropping their ends would let a bend through the
 #: tolerance) where the bend moves the line's middle by more than this, beyond the rows' noise
 WIDE_BEND_PX = 0.1
