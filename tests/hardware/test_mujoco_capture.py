@@ -105,6 +105,8 @@ def test_face_pixels_follows_opengls_pixel_centres():
 SCENE = ["capture=mujoco", "capture.world.wall=stripes", "object=rect_prism", "object.pose.x_mm=10",
          "object.pose.y_mm=-6", "object.pose.yaw_deg=17", "noise=paper", "n=12", "execute=dryrun"]
 BLUE = ["object.color_bgr=[200,80,40]"]
+WOOD = ["object.color_bgr=[90,137,181]", "object.texture=wood"]  # 11° of hue from the wall
+WHITE = ["object.color_bgr=[235,235,235]"]  # 4-5° of hue from the wall
 
 
 def _record(out, overrides):
@@ -141,8 +143,35 @@ def test_background_segmentation_of_a_blue_prism_before_stripes(blue_dataset, tm
     assert r["consistency"]["edges_low_contrast"] == 0  # blue before grey-blue stripes: every end placed at contrast
 
 
+def _background_run(overrides, tmp_path):
+    ds = _record(tmp_path / "ds", SCENE + overrides)
+    return _replay(ds, tmp_path / "run", "segment=background")
+
+
+def test_background_segmentation_of_a_wood_prism_before_stripes(tmp_path):
+    """A wood-textured prism (grain: its brightness varies, its hue does not) before the striped wall,
+    11° of hue apart: each row's coverage is noisy there, and the scan's 16 rows across each edge
+    average it down (0.977 at n=36 on six rows; 0.988 here and 0.989 at n=36 on sixteen)."""
+    r = _background_run(WOOD, tmp_path)
+    assert r["status"] == "ok", r.get("error")
+    assert r["metrics"]["iou_vs_exact"] >= 0.985
+    assert (r["metrics"]["real_vertices_found"], r["metrics"]["true_corners"]) == (4, 4)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall: 0.934 "
+                   "here (n=12), 0.950 at n=36, with 1 of 4 corners. Not the method: the same scene at noise=none "
+                   "gives 0.995 (4/4). The coverage is read from hue, 4-5° apart here, so σ = 2 levels becomes "
+                   "1.2 px of scatter per row (wood 0.25 px, blue 0.09 px); and 18 of 72 ends lie where the shaded face is "
+                   "within 10 levels of the wall")
+def test_background_segmentation_of_a_white_prism_before_stripes(tmp_path):
+    r = _background_run(WHITE, tmp_path)
+    assert r["status"] == "ok", r.get("error")
+    assert r["metrics"]["iou_vs_exact"] >= 0.985
+    assert (r["metrics"]["real_vertices_found"], r["metrics"]["true_corners"]) == (4, 4)
+
+
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met at n=12: segment=color before stripes measures "
-                   "0.962 here (0.985 at n=36, README): with no background to unmix against, the wall's colour is "
+                   "0.967 here (0.983 at n=36, README): with no background to unmix against, the wall's colour is "
                    "read beside the edge, where a stripe's edge can be")
 def test_color_segmentation_of_a_blue_prism_before_stripes(blue_dataset, tmp_path):
     r = _replay(blue_dataset, tmp_path, "segment=color")
@@ -159,10 +188,10 @@ def test_redness_on_a_blue_prism_fails_in_one_line(blue_dataset, tmp_path):
     assert "segment=background" in msg and "segment=color" in msg
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met on MuJoCo's scenes: the run is ok now (σ on the lit "
-                   "pixels, the mask on a 3x3 average, an end restarted inside a ringing fringe) but JPEG's chroma "
-                   "subsampling biases the colour unmixing: 0.971 here (n=12, 4:2:0), 0.977 at n=36 4:2:2, 0.980 "
-                   "at 4:4:4")
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met at n=12: the run is ok (σ on the lit pixels, the "
+                   "mask on a 3x3 average, an end restarted inside a ringing fringe) but JPEG's chroma subsampling "
+                   "blurs and quantises the hue the coverage is read from: 0.971 here (4:2:0); at n=36 with 16 rows "
+                   "across each edge 0.981 (4:2:0) and 0.988 (4:2:2, what a webcam's MJPG gives), README")
 def test_a_jpeg80_copy_still_reaches_098(blue_dataset, tmp_path):
     jpg = tmp_path / "jpeg80"
     shutil.copytree(blue_dataset, jpg)
