@@ -101,10 +101,14 @@ def test_face_pixels_follows_opengls_pixel_centres():
 
 # ---------------------------------------------------------------------------- end to end
 # A MuJoCo-rendered scene: the room, a striped wall, lights with shadows, the hand in view,
-# noise=paper (pixel noise, blur, salt and pepper, pose and calibration error); n = 12.
+# noise=paper (pixel noise, blur, salt and pepper, pose and calibration error); n = 12, and
+# n = 36 where issue 12's targets are stated (a scene of 36 views and their background pass
+# records in ~25 s here).
 SCENE = ["capture=mujoco", "capture.world.wall=stripes", "object=rect_prism", "object.pose.x_mm=10",
          "object.pose.y_mm=-6", "object.pose.yaw_deg=17", "noise=paper", "n=12", "execute=dryrun"]
+SCENE36 = [o if not o.startswith("n=") else "n=36" for o in SCENE]
 BLUE = ["object.color_bgr=[200,80,40]"]
+RED = ["object.color_bgr=[40,40,200]"]
 WOOD = ["object.color_bgr=[90,137,181]", "object.texture=wood"]  # 11° of hue from the wall
 WHITE = ["object.color_bgr=[235,235,235]"]  # 4-5° of hue from the wall
 
@@ -119,6 +123,22 @@ def _record(out, overrides):
 def blue_dataset(tmp_path_factory):
     """The blue prism before the striped wall, recorded once with its background pass."""
     return _record(tmp_path_factory.mktemp("mj") / "blue", SCENE + BLUE)
+
+
+@pytest.fixture(scope="module")
+def blue36(tmp_path_factory):
+    """The blue prism before the striped wall at n = 36, with its background pass."""
+    return _record(tmp_path_factory.mktemp("mj36") / "blue", SCENE36 + BLUE)
+
+
+def _jpeg_copy(src, dst, sampling: int):
+    """``src`` with every image and background JPEG-compressed once at quality 80 (stored as PNG)."""
+    shutil.copytree(src, dst)
+    for png in dst.rglob("*.png"):
+        ok, buf = cv2.imencode(".jpg", cv2.imread(str(png)), [cv2.IMWRITE_JPEG_QUALITY, 80,
+                                                             cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling])
+        cv2.imwrite(str(png), cv2.imdecode(buf, cv2.IMREAD_COLOR))
+    return dst
 
 
 def _replay(dataset, run_dir, *overrides):
@@ -143,31 +163,56 @@ def test_background_segmentation_of_a_blue_prism_before_stripes(blue_dataset, tm
     assert r["consistency"]["edges_low_contrast"] == 0  # blue before grey-blue stripes: every end placed at contrast
 
 
-def _background_run(overrides, tmp_path):
-    ds = _record(tmp_path / "ds", SCENE + overrides)
-    return _replay(ds, tmp_path / "run", "segment=background")
+def _run36(look, tmp_path, segment):
+    ds = _record(tmp_path / "ds", SCENE36 + look)
+    return _replay(ds, tmp_path / "run", f"segment={segment}")
+
+
+def _every_corner_at(r, iou):
+    assert r["status"] == "ok", r.get("error")
+    assert r["metrics"]["iou_vs_exact"] >= iou
+    assert (r["metrics"]["real_vertices_found"], r["metrics"]["true_corners"]) == (4, 4)
+
+
+def test_background_segmentation_of_a_blue_prism_before_stripes_at_n36(blue36, tmp_path):
+    _every_corner_at(_replay(blue36, tmp_path, "segment=background"), 0.985)  # measured 0.987
 
 
 def test_background_segmentation_of_a_wood_prism_before_stripes(tmp_path):
     """A wood-textured prism (grain: its brightness varies, its hue does not) before the striped wall,
     11° of hue apart: each row's coverage is noisy there, and the scan's 16 rows across each edge
-    average it down (0.977 at n=36 on six rows; 0.988 here and 0.989 at n=36 on sixteen)."""
-    r = _background_run(WOOD, tmp_path)
-    assert r["status"] == "ok", r.get("error")
-    assert r["metrics"]["iou_vs_exact"] >= 0.985
-    assert (r["metrics"]["real_vertices_found"], r["metrics"]["true_corners"]) == (4, 4)
+    average it down (0.977 on six rows; 0.988 on sixteen)."""
+    _every_corner_at(_run36(WOOD, tmp_path, "background"), 0.985)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall: 0.934 "
-                   "here (n=12), 0.950 at n=36, with 1 of 4 corners. Not the method: the same scene at noise=none "
-                   "gives 0.995 (4/4). The coverage is read from hue, 4-5° apart here, so σ = 2 levels becomes "
-                   "1.2 px of scatter per row (wood 0.25 px, blue 0.09 px); and 18 of 72 ends lie where the shaded face is "
-                   "within 10 levels of the wall")
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall: 0.950 "
+                   "with 1 of 4 corners. Not the method: the same scene at noise=none gives 0.995 (4/4). The "
+                   "coverage is read from hue, 4-5° apart here, so σ = 2 levels becomes 1.2 px of scatter per row "
+                   "(wood 0.25 px, blue 0.09 px); and 18 of 72 ends lie where the shaded face is within 10 levels "
+                   "of the wall")
 def test_background_segmentation_of_a_white_prism_before_stripes(tmp_path):
-    r = _background_run(WHITE, tmp_path)
+    _every_corner_at(_run36(WHITE, tmp_path, "background"), 0.985)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met by the paper's segment=redness before stripes: "
+                   "0.980 with 3 of 4 corners (0.986 before the plain wall): with no background pass, a row's "
+                   "background colour is its median beside the edge, where a stripe's edge can be")
+def test_redness_segmentation_of_a_red_prism_before_stripes(tmp_path):
+    _every_corner_at(_run36(RED, tmp_path, "redness"), 0.985)
+
+
+def test_color_segmentation_of_a_blue_prism_before_stripes_at_n36(blue36, tmp_path):
+    r = _replay(blue36, tmp_path, "segment=color")
     assert r["status"] == "ok", r.get("error")
-    assert r["metrics"]["iou_vs_exact"] >= 0.985
-    assert (r["metrics"]["real_vertices_found"], r["metrics"]["true_corners"]) == (4, 4)
+    assert r["metrics"]["iou_vs_exact"] >= 0.98  # measured 0.983
+
+
+def test_a_webcams_jpeg80_copy_reaches_098(blue36, tmp_path):
+    """JPEG at quality 80 with 4:2:2 chroma, what a USB webcam's MJPG stream gives (0.988)."""
+    jpg = _jpeg_copy(blue36, tmp_path / "jpeg80", cv2.IMWRITE_JPEG_SAMPLING_FACTOR_422)
+    r = _replay(jpg, tmp_path / "run", "segment=background")
+    assert r["status"] == "ok", r.get("error")
+    assert r["metrics"]["iou_vs_exact"] >= 0.98
 
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met at n=12: segment=color before stripes measures "
