@@ -57,11 +57,12 @@ def band_crop(cam: CameraModel, scan, segment, samples: int | None = None) -> Ba
     """
     n = int(scan.samples) if samples is None else int(samples)
     pts = cam.scan_curve(np.arange(n) * (2 * np.pi / n))
-    # _refine_2d reads ceil(window + level + 1) pixels either side of an edge, on rows up to
-    # WIDE_ROWS / 2 up/down (with each pixel's background known; 3 without), each shifted along by
-    # the edge's tilt (at most a pixel a row); morphology reaches open_px + close_px further; +2 for
-    # rounding.
-    reach = int(np.ceil(float(scan.window_px) + float(scan.level_px[1]) + 1)) + WIDE_ROWS // 2 + 2
+    # _refine_2d reads ceil(window + level + 1) pixels either side of an edge, on rows up to 3
+    # up/down, or WIDE_ROWS / 2 where the segmentation gives each pixel's background (a stage that
+    # does not say, a lab's, is taken to), each shifted along by the edge's tilt (at most a pixel a
+    # row); morphology reaches open_px + close_px further; +2 for rounding.
+    rows = WIDE_ROWS // 2 if getattr(segment, "per_pixel_background", True) else 3
+    reach = int(np.ceil(float(scan.window_px) + float(scan.level_px[1]) + 1)) + rows + 1
     margin = reach + int(segment.open_px) + int(segment.close_px) + 2
     # a blob the small-blob step (or the thin-silhouette restore) keeps or drops by its pixel count:
     # one that reaches the scan's pixels from beyond the crop has more than this many pixels inside

@@ -624,7 +624,7 @@ def _bends(x: list[float], y: list[float], bend_px: float) -> bool:
 #: by pixel, which a row's median background colour beside the edge (redness, color) cannot do: those
 #: keep six rows.  Rows that bend (a bottle's shoulder) fail the fit and keep the curve's estimate.
 #: Measured on capture=mujoco at noise=paper (n=36, the striped wall), IoU against the exact-cone
-#: hull, six rows -> sixteen: wood 0.977 -> 0.989, blue 0.985 -> 0.987; JPEG 80: see README.
+#: hull, six rows -> sixteen: wood 0.977 -> 0.988, blue 0.985 -> 0.987; JPEG 80: see README.
 WIDE_ROWS = 16
 #: px: a wide-row fit refuses rows that bend (dropping their ends would let a bend through the
 #: tolerance) where the bend moves the line's middle by more than this, beyond the rows' noise

@@ -181,6 +181,7 @@ class BackgroundSegment(ViewStage):
     left out (``shadow``), then the redness stage's noise elimination.  See the module's doc."""
 
     name = "segment"
+    per_pixel_background = True  # Segmentation.background is each pixel's: the scan reads WIDE_ROWS rows across an edge (band.band_crop's reach)
     k_sigma: float = 6.0  # object: score above k·σ
     sigma_floor: float = 1.0  # σ is at least this (levels): a noiseless render still rounds to 8 bits
     rough_levels: float = 25.0  # a first object mask (after the median offset) for choosing the far pixels

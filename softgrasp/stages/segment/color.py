@@ -93,6 +93,7 @@ class ColorSegment(ViewStage):
     See the module's doc."""
 
     name = "segment"
+    per_pixel_background = False  # no per-pixel background: the scan reads six rows across an edge (band.band_crop's reach)
     color_bgr: Optional[List[int]] = None  # the object's colour (BGR, 0..255); null: learn it from the first view
     spread_lab: float = 8.0  # Lab spread across the shading line (and added to a learned covariance)
     shade_range: List[float] = field(default_factory=lambda: [0.35, 1.05])  # shading of the object's faces

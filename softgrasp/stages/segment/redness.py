@@ -246,6 +246,7 @@ class RednessSegment(ViewStage):
     removed is kept (clean_mask).  The score stays the continuous redness."""
 
     name = "segment"
+    per_pixel_background = False  # no per-pixel background: the scan reads six rows across an edge (band.band_crop's reach)
     # per-pixel redness, then morphology and blob counts: near the band, what the crop of
     # band.band_crop holds (its margin covers the disks and a blob's min_area_px) decides it
     band_ok = True
