@@ -87,3 +87,35 @@ def test_wide_line_fit_drops_outlying_rows_within_its_tolerance():
     bent = 40.0 + 0.2 * y + 3.0 * ((y - y.mean()) / 8.0) ** 2
     assert _fit_edge_line(list(bent), list(y), tol_px=1.0, drops=4) is not None
     assert _fit_edge_line(list(bent), list(y), **wide) is None
+
+
+def _coverage(arcs, r_in=40.0, r_out=110.0):
+    """(H, W, 1) area coverage of annular sectors, drawn as sector_image draws them."""
+    saved = BG.copy()
+    BG[:] = 0.0
+    try:
+        c = sector_image(arcs, colour=np.array([255.0, 255.0, 255.0]), r_in=r_in, r_out=r_out)
+    finally:
+        BG[:] = saved
+    return c[..., :1].astype(float) / 255.0
+
+
+def test_an_end_without_contrast_does_not_take_the_other_end_to_the_whole_pixel_scan():
+    """Behind the entering edge the wall is painted 8 levels from the object (no contrast on the scan
+    curve: that end keeps the mask's whole-pixel edge); behind the leaving edge it contrasts by 39
+    levels.  With each pixel's background known, the leaving end keeps its sub-pixel place (it used to
+    fall back to the whole pixel with the other: 0.51° off)."""
+    near, far, obj = np.array([157.0, 163.0, 168.0]), np.array([120.0, 140.0, 160.0]), np.array([154.0, 159.0, 162.0])
+    stripe = _coverage([(0.0, 38.0)], r_in=0.0, r_out=400.0)  # the low-contrast paint behind the entering edge
+    wall = stripe * near + (1 - stripe) * far
+    cover = _coverage([(A, B)])
+    img, empty = (np.clip(np.rint(x), 0, 255).astype(np.uint8) for x in (cover * obj + (1 - cover) * wall, wall))
+    seg = BackgroundSegment().segment(img, empty)
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
+    assert s.contrast[0] < 10.0 <= s.contrast[1]
+    assert s.method == "coverage-binary"
+    assert abs(np.rad2deg(s.theta_e) - B) < 0.01
+    assert abs(np.rad2deg(s.theta_s) - A) < 0.1  # the mask's whole pixel (0.09° a sample)
+    # without each pixel's background, as before: both ends at the mask's whole pixel
+    s2 = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img)
+    assert s2.method == "binary"

@@ -42,7 +42,8 @@ class ScanResult:
     p_e: np.ndarray
     arcs_deg: list[tuple[float, float]]  # every candidate arc (start, end) in degrees
     chosen: int  # index into arcs_deg
-    method: str  # the method actually used (coverage falls back to binary on no contrast)
+    method: str  # the method actually used: coverage (both ends in the rows), coverage-mixed (one on the curve),
+    # coverage-curve (both), coverage-binary (an end at the mask's whole pixel: no contrast there), binary
     contrast: tuple[float, float] = (0.0, 0.0)  # object - background level at each end
     profile_theta: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     profile_score: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
@@ -709,6 +710,7 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     f, l = arcs[chosen]
     arc_len = (l - f) % n + 1
     method = p.method
+    mask_end = (False, False)  # an end left at the mask's whole-pixel edge
     if method == "binary":
         pos_s, pos_e, cs, ce = float(f), float(l), 0.0, 0.0
     else:
@@ -717,9 +719,15 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
             pos, con, ok = _retry_inside(s, colors, (f, l), pos, con, ok, p, step_px, arc_len, bg_colors)
         pos_s, pos_e = float(pos[0]), float(pos[1])
         cs, ce = float(con[0]), float(con[1])
-        if not ok.all():
+        if not ok.all() and (background_bgr is None or image_bgr is None):
             method = "binary"
             pos_s, pos_e = float(f), float(l)
+        elif not ok.all():
+            # with each pixel's background known, an end with no contrast on the curve keeps the mask's
+            # whole-pixel edge and is still measured in the rows (16 of them see what the curve's
+            # samples could not); the other end keeps its sub-pixel place
+            mask_end = (not bool(ok[0]), not bool(ok[1]))
+            pos_s, pos_e = (float(f) if mask_end[0] else pos_s), (float(l) if mask_end[1] else pos_e)
     theta_s = (pos_s * _TWO_PI / n) % _TWO_PI
     theta_e = (pos_e * _TWO_PI / n) % _TWO_PI
     p_se = None
@@ -733,7 +741,9 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
         if re_ is not None:
             theta_e = re_[0] % _TWO_PI
         if rs is None or re_ is None:
-            method = "coverage-curve" if rs is None and re_ is None else "coverage-mixed"
+            src = sorted("rows" if r is not None else "mask" if m else "curve" for r, m in zip((rs, re_), mask_end))
+            method = ("binary" if src == ["mask", "mask"] else "coverage-binary" if "mask" in src
+                      else "coverage-curve" if src == ["curve", "curve"] else "coverage-mixed")
         elif rs[1] is not None and re_[1] is not None:
             p_se = np.array([rs[1], re_[1]])
     if p_se is None:
