@@ -25,18 +25,23 @@ WHITE = 0.8 * np.array([235.0, 235.0, 235.0])  # a white face in light shade: 4.
 A, B = 30.0, 47.3  # the sector's edges (scan angles, degrees)
 
 
+def _painted(background, *args, **kw) -> np.ndarray:
+    """sector_image(*args, **kw) painted on ``background`` (it paints on the test module's BG)."""
+    saved = BG.copy()
+    BG[:] = background
+    try:
+        return sector_image(*args, **kw)
+    finally:
+        BG[:] = saved
+
+
 def _noisy_scan(colour, wall, seed: int, monkeypatch, rows: int = 16, known_background: bool = True):
     """One view of the sector before ``wall`` with σ = 2 levels of noise in the view and in its
     background pass, segmented against the background and scanned with ``rows`` rows across each
     edge (and each pixel's background colour unless not ``known_background``); (θ_s error, θ_e
     error) in degrees, method."""
     monkeypatch.setattr(circle, "WIDE_ROWS", rows)
-    saved = BG.copy()
-    BG[:] = wall  # sector_image paints its background from the test module's BG
-    try:
-        clean, empty = sector_image([(A, B)], colour=colour).astype(float), sector_image([]).astype(float)
-    finally:
-        BG[:] = saved
+    clean, empty = _painted(wall, [(A, B)], colour=colour).astype(float), _painted(wall, []).astype(float)
     rng = np.random.default_rng(seed)
     img = np.clip(np.rint(clean + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     bg = np.clip(np.rint(empty + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
@@ -91,12 +96,7 @@ def test_wide_line_fit_drops_outlying_rows_within_its_tolerance():
 
 def _coverage(arcs, r_in=40.0, r_out=110.0):
     """(H, W, 1) area coverage of annular sectors, drawn as sector_image draws them."""
-    saved = BG.copy()
-    BG[:] = 0.0
-    try:
-        c = sector_image(arcs, colour=np.array([255.0, 255.0, 255.0]), r_in=r_in, r_out=r_out)
-    finally:
-        BG[:] = saved
+    c = _painted(0.0, arcs, colour=np.array([255.0, 255.0, 255.0]), r_in=r_in, r_out=r_out)
     return c[..., :1].astype(float) / 255.0
 
 

@@ -419,11 +419,9 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     if not rows.where:
         return out
     pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background)
-    if wide:
-        lines = {m: _fit_edge_line(*pts[m], drops=WIDE_ROWS // 2 - 1, bend_px=WIDE_BEND_PX, noise_sigmas=3.0)
-                 for m in range(E) if len(pts[m][0]) >= WIDE_ROWS // 2}
-    else:
-        lines = {m: _fit_edge_line(*pts[m]) for m in range(E) if len(pts[m][0]) >= 3}
+    fit = dict(drops=WIDE_ROWS // 2 - 1, bend_px=WIDE_BEND_PX, noise_sigmas=3.0) if wide else {}
+    least = WIDE_ROWS // 2 if wide else 3
+    lines = {m: _fit_edge_line(*pts[m], **fit) for m in range(E) if len(pts[m][0]) >= least}
     lines = {m: ln for m, ln in lines.items() if ln is not None}
     if not lines:
         return out
@@ -658,6 +656,15 @@ def _retry_inside(s, colors, ends, pos, con, ok, p, step_px, arc_len, bg_colors)
     return pos, con, ok
 
 
+def _method_label(refined: tuple, mask_end: tuple[bool, bool]) -> str:
+    """ScanResult.method for ends of which at least one the rows did not refine (None in ``refined``):
+    each such end stays on the curve's estimate, or at the mask's whole pixel where ``mask_end``."""
+    src = sorted("rows" if r is not None else "mask" if m else "curve" for r, m in zip(refined, mask_end))
+    if "mask" in src:
+        return "binary" if src == ["mask", "mask"] else "coverage-binary"
+    return "coverage-curve" if src == ["curve", "curve"] else "coverage-mixed"
+
+
 def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
               image_bgr: np.ndarray | None = None, no_object: str = "nothing red",
               background_bgr: np.ndarray | None = None) -> ScanResult:
@@ -723,9 +730,9 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
             method = "binary"
             pos_s, pos_e = float(f), float(l)
         elif not ok.all():
-            # with each pixel's background known, an end with no contrast on the curve keeps the mask's
-            # whole-pixel edge and is still measured in the rows (16 of them see what the curve's
-            # samples could not); the other end keeps its sub-pixel place
+            # with each pixel's background known, only the end with no contrast on the curve keeps the
+            # mask's whole-pixel edge (the rows measure it only where its colours are 20 levels apart);
+            # the other end keeps its sub-pixel place
             mask_end = (not bool(ok[0]), not bool(ok[1]))
             pos_s, pos_e = (float(f) if mask_end[0] else pos_s), (float(l) if mask_end[1] else pos_e)
     theta_s = (pos_s * _TWO_PI / n) % _TWO_PI
@@ -741,9 +748,7 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
         if re_ is not None:
             theta_e = re_[0] % _TWO_PI
         if rs is None or re_ is None:
-            src = sorted("rows" if r is not None else "mask" if m else "curve" for r, m in zip((rs, re_), mask_end))
-            method = ("binary" if src == ["mask", "mask"] else "coverage-binary" if "mask" in src
-                      else "coverage-curve" if src == ["curve", "curve"] else "coverage-mixed")
+            method = _method_label((rs, re_), mask_end)
         elif rs[1] is not None and re_[1] is not None:
             p_se = np.array([rs[1], re_[1]])
     if p_se is None:
