@@ -63,7 +63,8 @@ class LoopScorer:
 
     @staticmethod
     def _angle(ax, ay, bx, by) -> float:
-        return math.degrees(math.acos(min(max(ax * bx + ay * by, -1.0), 1.0)))
+        a = math.degrees(math.atan2(abs(ax * by - ay * bx), ax * bx + ay * by))
+        return 0.0 if a < 1e-12 else a  # grasp_score.ANGLE_ZERO_DEG
 
     def _alpha(self, k: int, s: float, cx: float, cy: float) -> tuple[float, bool]:
         m, L, real = len(self.V), self.L, self.real

@@ -152,8 +152,17 @@ def _hits_both(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Unsigned angle (deg) between unit vectors, row-wise."""
-    return np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
+    """Unsigned angle (deg) between unit vectors, row-wise: atan2(|a × b|, a · b), exact to rounding at
+    every angle (arccos of the dot product loses half the digits near 0°, where a good grasp's α lies:
+    at α = 0.0007° one rounding of the cosine moves it by 5e-10°, and below 1e-6° it is 0).  Angles
+    under ANGLE_ZERO_DEG are 0: the rounding of the unit vectors themselves, so that two contacts
+    square to their faces by construction tie exactly, as they did under arccos."""
+    ang = np.rad2deg(np.arctan2(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.einsum("ij,ij->i", a, b)))
+    return np.where(ang < ANGLE_ZERO_DEG, 0.0, ang)
+
+
+#: deg: an angle between unit vectors below this is rounding (their components' 1e-16 is 6e-15°)
+ANGLE_ZERO_DEG = 1e-12
 
 
 def _alpha(V, e, L, n_in, real, k, s, chord, capture, face_n=None):
@@ -203,8 +212,9 @@ def with_lean(alpha_deg: np.ndarray, lean_deg: np.ndarray) -> np.ndarray:
     and the lean λ of the boundary there from the vertical: cos γ = cos α · cos λ.  The friction
     the contact needs to hold is tan γ, so a face leaning by 15° needs μ >= tan 15° = 0.27 even
     for a chord along its in-plane normal (the squeeze pushes the object up or down the face)."""
-    c = np.cos(np.deg2rad(alpha_deg)) * np.cos(np.deg2rad(lean_deg))
-    return np.rad2deg(np.arccos(np.clip(c, -1.0, 1.0)))
+    a, lam = np.deg2rad(alpha_deg), np.deg2rad(lean_deg)
+    # sin²γ = 1 - cos²α·cos²λ = sin²α + cos²α·sin²λ: γ by atan2, exact near 0° (see _angle)
+    return np.rad2deg(np.arctan2(np.hypot(np.sin(a), np.cos(a) * np.sin(lam)), np.cos(a) * np.cos(lam)))
 
 
 def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,

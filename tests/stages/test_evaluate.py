@@ -202,10 +202,11 @@ def test_the_kites_optimum_theta_and_J_come_from_one_rule():
     assert m["grasp_theta_error_deg"] == pytest.approx(err, abs=0.001)  # the brute force's step
     th_err = abs((m["theta_true_optimum_deg"] - chosen.theta_deg + 90.0) % 180.0 - 90.0)
     assert m["grasp_theta_error_deg"] == pytest.approx(th_err, abs=1e-9)  # the error is to the reported optimum
-    # what the numbers are: the planner's exact rule picks the line through a side corner (153.43°,
-    # J 1.1124 under the 1 mm rule); a line turned 1.8° still holds that corner and meets the far face
-    # squarer (J 1.0938, at 24.80° and its mirror 155.20°)
-    assert chosen.theta_deg == pytest.approx(153.4349, abs=1e-3)
+    # what the numbers are: the planner's exact rule picks the line through a side corner (153.43°, or
+    # its mirror 26.57°: the two tie exactly, and rounding picks one; J 1.1124 under the 1 mm rule); a
+    # line turned 1.8° still holds that corner and meets the far face squarer (J 1.0938, at 24.80° and
+    # its mirror 155.20°)
+    assert min(abs(chosen.theta_deg - 153.4349), abs(chosen.theta_deg - 26.5651)) < 1e-3
     assert m["J_true_optimum"] == pytest.approx(1.0938, abs=1e-4)
     assert min(abs(m["theta_true_optimum_deg"] - 24.80), abs(m["theta_true_optimum_deg"] - 155.20)) < 0.01
     assert m["grasp_theta_error_deg"] == pytest.approx(1.76, abs=0.01)
