@@ -8,7 +8,7 @@ what each measures.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar, List
+from typing import ClassVar, List, Optional
 
 import numpy as np
 
@@ -38,6 +38,9 @@ class CircleScan(ViewStage):
     level_px: List[float] = field(default_factory=lambda: [1.6, 3.0])  # where object/background colours are read
     merge_gap_deg: float = 1.0  # arcs closer than this are one (pepper noise inside the object)
     min_arc_deg: float = 0.5  # arcs narrower than this are noise
+    # px, opt-in: without a per-pixel background, each row's crossing summed again over the pixels this
+    # close to its first estimate (circle._window_share); None (default): over the whole row
+    row_window_px: Optional[float] = None
 
     def __post_init__(self) -> None:
         if not 360 <= int(self.samples) <= SAMPLES_MAX:
@@ -52,6 +55,10 @@ class CircleScan(ViewStage):
             raise ConfigError("level_px", f"need [near, far], two numbers in [0, 30] px, got {lv!r}")
         if not lv[0] < lv[1]:
             raise ConfigError("level_px", f"need [near, far] with near < far, got {lv}")
+        rw = self.row_window_px
+        if rw is not None and not (isinstance(rw, (int, float)) and not isinstance(rw, bool) and 0.5 <= rw <= 6):
+            raise ConfigError("row_window_px", f"must be null (the whole row) or in [0.5, 6] px, got {rw!r} (the edge "
+                                               "crosses one or two pixels of a row; 1.5 reads them and their neighbours)")
         for key in ("merge_gap_deg", "min_arc_deg"):
             v = float(getattr(self, key))
             if not (np.isfinite(v) and v >= 0):

@@ -133,14 +133,16 @@ class _Params:
     level_px: tuple[float, float]
     merge_gap_deg: float
     min_arc_deg: float
+    row_window_px: float | None = None
 
     @classmethod
     def of(cls, cfg) -> "_Params":
         d = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else None
         get = d.__getitem__ if d is not None else lambda k: getattr(cfg, k)
         lv = get("level_px")
+        rw = get("row_window_px")
         return cls(str(get("method")), int(get("samples")), float(get("window_px")), (float(lv[0]), float(lv[1])),
-                   float(get("merge_gap_deg")), float(get("min_arc_deg")))
+                   float(get("merge_gap_deg")), float(get("min_arc_deg")), None if rw is None else float(rw))
 
 
 def _sample_maps(cam: CameraModel, n: int, shape: tuple[int, int]):
@@ -418,7 +420,7 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     setup, rows = _edge_rows(qq, into, image.shape[:2], win, half=WIDE_ROWS // 2 if wide else 3)
     if not rows.where:
         return out
-    pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background)
+    pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background, p.row_window_px)
     fit = dict(drops=WIDE_ROWS // 2 - 1, bend_px=WIDE_BEND_PX, noise_sigmas=3.0) if wide else {}
     least = WIDE_ROWS // 2 if wide else 3
     lines = {m: _fit_edge_line(*pts[m], **fit) for m in range(E) if len(pts[m][0]) >= least}
@@ -480,13 +482,15 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
 
 
 def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int, win: int,
-                   level_px: tuple[float, float], obj_reach: float, background: np.ndarray | None = None
-                   ) -> list[tuple[list, list]]:
+                   level_px: tuple[float, float], obj_reach: float, background: np.ndarray | None = None,
+                   row_window_px: float | None = None) -> list[tuple[list, list]]:
     """Per edge, the (across, along) pixel positions where its clean rows cross it.
 
     Each row's colours are unmixed between the object's and the background's (medians
     over the row's pixels well inside each; with ``background``, each pixel's own
     background colour); an edge with a row that lacks either colour is not measured at all.
+    ``row_window_px`` (without ``background``): the crossing is summed again over the pixels
+    within that many px of the row's first estimate (:func:`_window_share`).
     """
     lv0, lv1 = level_px
     K = 2 * win + 1
@@ -517,13 +521,41 @@ def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, f
     # a salt or pepper pixel (or another object) in a row: skip that row
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
-    e = (-0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)).tolist()
-    for r, ok_r, e_r in zip(use, clean, e):
+    e = -0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)
+    if background is None and row_window_px is not None:
+        e = _window_share(c, keep, np.array(rows.sides)[use] > 0, e, row_window_px)
+    for r, ok_r, e_r in zip(use, clean, e.tolist()):
         if ok_r:
             m, i, j0, _ = rows.where[r]
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
     return pts
+
+
+def _window_share(c: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.ndarray, half_px: float,
+                  passes: int = 2) -> np.ndarray:
+    """The rows' background shares (U,) summed again over the pixels within ``half_px`` of the
+    estimate ``e`` (U,), the pixels beyond counted as wholly background or object.
+
+    ``c`` (U, K) is each pixel's clipped coverage, ``keep`` (U, K) the pixels the first sum read,
+    ``obj_right`` (U,) whether the object lies at larger pixel index.  A pixel k (counted from
+    the row's background end) spans [k - 0.5, k + 0.5] in the share's units.  Why: in a row the
+    straight edge crosses one or two pixels (blur σ 0.5 px spreads it by a few percent into the
+    next), so the pixels further out carry only their coverage's noise and, clipped to [0, 1],
+    a bias towards the object: a pixel of the background reads ≥ 0 and one of the object ≤ 1.
+    Without a per-pixel background (redness, color) the noise of the two colours read beside
+    the edge makes that bias the rows' largest error; with one (segment=background) the coverage
+    is unclipped, and JPEG's chroma spreads over more than the window, so it keeps the whole row.
+    """
+    U, K = c.shape
+    ar = np.arange(K)
+    k = np.where(obj_right[:, None], ar[None, :], K - 1 - ar[None, :])  # order from the background's end
+    share = 1.0 - c
+    for _ in range(passes):
+        near = np.abs(k - e[:, None]) <= half_px
+        whole_bg = (k < e[:, None]) & ~near
+        e = -0.5 + (whole_bg & keep).sum(axis=1) + np.where(near & keep, share, 0.0).sum(axis=1)
+    return e
 
 
 def _measurable_rows(levels: list[list[float]], has: list[bool], where: list[tuple[int, int, int, float]],

@@ -1,0 +1,92 @@
+"""Without a per-pixel background, each row's crossing is summed again near its first estimate
+(scan.row_window_px; softgrasp/stages/scan/circle.py ``_window_share``).
+
+A row's coverage is clipped to [0, 1], so on noisy colours a pixel of the background reads a little
+object (≥ 0) and one of the object a little background (≤ 1): summed over the whole row, those
+biases add up to a wider arc.  The edge crosses one or two pixels of a row, so summing only the
+pixels within 1.5 px of the first estimate (the rest counted wholly background or object) keeps the
+sum and drops most of the bias.  The references are the rows' and sectors' drawn edges.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softgrasp.errors import ConfigError
+from softgrasp.stages.scan import CoverageScan
+from softgrasp.stages.scan.circle import _window_share, scan_view
+from softgrasp.stages.segment import RednessSegment
+from softgrasp.stages.segment.redness import segment
+
+from .test_scan_circle import CAM, sector_image
+
+K = 13  # pixels a row reads (2·win + 1 for the default levels)
+
+
+def _rows(edges: np.ndarray, sigma: float, rng) -> np.ndarray:
+    """Clipped noisy coverage of rows whose straight edge lies at ``edges`` (in the share's units:
+    pixel k spans [k - 0.5, k + 0.5], background below the edge)."""
+    k = np.arange(K)
+    cover = np.clip(k[None, :] + 0.5 - edges[:, None], 0.0, 1.0)  # the object's share of pixel k
+    return np.clip(cover + rng.normal(0.0, sigma, cover.shape), 0.0, 1.0)
+
+
+def test_the_window_keeps_an_exact_rows_crossing():
+    edges = np.linspace(4.6, 8.4, 39)
+    c = _rows(edges, 0.0, np.random.default_rng(0))
+    keep = np.ones_like(c, bool)
+    whole = -0.5 + (1.0 - c).sum(axis=1)
+    assert whole == pytest.approx(edges, abs=1e-12)
+    for obj_right in (True, False):  # the same row read from either side
+        cc = c if obj_right else c[:, ::-1]
+        got = _window_share(cc, keep, np.full(len(c), obj_right), whole, 1.5)
+        assert got == pytest.approx(edges, abs=1e-12)
+
+
+def test_the_window_removes_the_clipped_noises_bias():
+    rng = np.random.default_rng(1)
+    edges = rng.uniform(5.5, 7.5, 4000)
+    c = _rows(edges, 0.15, rng)
+    keep = np.ones_like(c, bool)
+    whole = -0.5 + (1.0 - c).sum(axis=1)
+    win = _window_share(c, keep, np.ones(len(c), bool), whole, 1.5)
+    # whole row: each wholly covered pixel's clipped noise is biased by σ/√(2π) = 0.060 (towards the
+    # object on the background side, the background on the object side); 6-7 background pixels
+    # against 5-6 object ones leave ~0.06 px of net bias, and the noise of all 13 pixels
+    e_whole, e_win = whole - edges, win - edges
+    assert abs(e_whole.mean()) > 0.04
+    assert abs(e_win.mean()) < 0.015
+    # noise: a wholly covered pixel's clipped noise has variance σ²(1/2 - 1/2π) = 0.34σ², a straddling
+    # one's ~σ²; the window reads ~1.5 of each kind, the whole row ~1.5 and ~11.5: rms ratio ~0.61
+    assert np.sqrt((e_win ** 2).mean()) < 0.7 * np.sqrt((e_whole ** 2).mean())
+
+
+def _noisy_red_scan(seed: int, row_window_px):
+    """The red sector (30°-47.3°) with σ = 6 levels of pixel noise, scanned by redness's coverage."""
+    a, b = 30.0, 47.3
+    rng = np.random.default_rng(seed)
+    clean = sector_image([(a, b)]).astype(float)
+    img = np.clip(np.rint(clean + rng.normal(0, 6, clean.shape)), 0, 255).astype(np.uint8)
+    seg = segment(img, RednessSegment())
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(row_window_px=row_window_px), view=7, image_bgr=img)
+    return np.rad2deg(s.theta_s) - a, np.rad2deg(s.theta_e) - b, s.method
+
+
+@pytest.mark.slow
+def test_a_noisy_red_sectors_edges_are_closer_with_the_window():
+    old = [_noisy_red_scan(k, None) for k in range(10)]
+    new = [_noisy_red_scan(k, 1.5) for k in range(10)]
+    assert all(m == "coverage" for *_, m in old + new)
+    e_old, e_new = (np.array([e[:2] for e in r]).ravel() for r in (old, new))
+    rms_old, rms_new = np.sqrt((e_old ** 2).mean()), np.sqrt((e_new ** 2).mean())
+    assert rms_new < 0.8 * rms_old
+    assert rms_new < 0.05
+
+
+def test_the_row_window_is_checked():
+    with pytest.raises(ConfigError, match="row_window_px"):
+        CoverageScan(row_window_px=0.1)
+    with pytest.raises(ConfigError, match="row_window_px"):
+        CoverageScan(row_window_px=True)
+    assert CoverageScan(row_window_px=None).row_window_px is None
