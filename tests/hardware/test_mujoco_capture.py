@@ -203,16 +203,16 @@ def test_background_segmentation_of_a_white_prism_before_stripes(tmp_path):
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met by the paper's segment=redness before stripes: "
                    "0.980 with 3 of 4 corners (0.986 before the plain wall): with no background pass, a row's "
                    "background colour is its median beside the edge, where a stripe's edge can be; "
-                   "scan.row_window_px=1.5 reaches 0.985 (the test below), opt-in: see docs/method.md")
+                   "scan.row_window_px=1.0 reaches 0.987 (the test below), opt-in: see docs/method.md")
 def test_redness_segmentation_of_a_red_prism_before_stripes(red36, tmp_path):
     _every_corner_at(_replay(red36, tmp_path, "segment=redness"), 0.985)
 
 
 def test_redness_before_stripes_with_the_row_window(red36, tmp_path):
-    """scan.row_window_px=1.5 (opt-in): each row's crossing summed again within 1.5 px of its first
-    estimate, which drops most of the clipped coverage's bias towards the object (mean bearing error
-    +0.098° -> +0.017°): 0.980 (3/4) -> 0.985 (4/4)."""
-    _every_corner_at(_replay(red36, tmp_path, "segment=redness", "scan.row_window_px=1.5"), 0.985)
+    """scan.row_window_px=1.0 (opt-in): each row's crossing summed again over the pixels within 1 px of
+    its first estimate, which drops most of the clipped coverage's bias towards the object (mean
+    bearing error +0.098° -> +0.015°): 0.980 (3/4) -> 0.987 (4/4)."""
+    _every_corner_at(_replay(red36, tmp_path, "segment=redness", "scan.row_window_px=1.0"), 0.985)
 
 
 def test_color_segmentation_of_a_blue_prism_before_stripes_at_n36(blue36, tmp_path):

@@ -4,7 +4,7 @@
 A row's coverage is clipped to [0, 1], so on noisy colours a pixel of the background reads a little
 object (≥ 0) and one of the object a little background (≤ 1): summed over the whole row, those
 biases add up to a wider arc.  The edge crosses one or two pixels of a row, so summing only the
-pixels within 1.5 px of the first estimate (the rest counted wholly background or object) keeps the
+pixels within 1 px of the first estimate (the rest counted wholly background or object) keeps the
 sum and drops most of the bias.  The references are the rows' and sectors' drawn edges.
 """
 
@@ -40,7 +40,7 @@ def test_the_window_keeps_an_exact_rows_crossing():
     assert whole == pytest.approx(edges, abs=1e-12)
     for obj_right in (True, False):  # the same row read from either side
         cc = c if obj_right else c[:, ::-1]
-        got = _window_share(cc, keep, np.full(len(c), obj_right), whole, 1.5)
+        got = _window_share(cc, keep, np.full(len(c), obj_right), whole, 1.0)
         assert got == pytest.approx(edges, abs=1e-12)
 
 
@@ -50,7 +50,7 @@ def test_the_window_removes_the_clipped_noises_bias():
     c = _rows(edges, 0.15, rng)
     keep = np.ones_like(c, bool)
     whole = -0.5 + (1.0 - c).sum(axis=1)
-    win = _window_share(c, keep, np.ones(len(c), bool), whole, 1.5)
+    win = _window_share(c, keep, np.ones(len(c), bool), whole, 1.0)
     # whole row: each wholly covered pixel's clipped noise is biased by σ/√(2π) = 0.060 (towards the
     # object on the background side, the background on the object side); 6-7 background pixels
     # against 5-6 object ones leave ~0.06 px of net bias, and the noise of all 13 pixels
@@ -58,8 +58,10 @@ def test_the_window_removes_the_clipped_noises_bias():
     assert abs(e_whole.mean()) > 0.04
     assert abs(e_win.mean()) < 0.015
     # noise: a wholly covered pixel's clipped noise has variance σ²(1/2 - 1/2π) = 0.34σ², a straddling
-    # one's ~σ²; the window reads ~1.5 of each kind, the whole row ~1.5 and ~11.5: rms ratio ~0.61
-    assert np.sqrt((e_win ** 2).mean()) < 0.7 * np.sqrt((e_whole ** 2).mean())
+    # one's up to σ²; the window reads the straddling pixel and one whole one, the whole row the
+    # straddling one and 12 whole ones: an rms ratio of about sqrt(1.34 / 5.08) = 0.51 (0.55 here: near
+    # a pixel's border the window holds a third pixel)
+    assert np.sqrt((e_win ** 2).mean()) < 0.6 * np.sqrt((e_whole ** 2).mean())
 
 
 def _noisy_red_scan(seed: int, row_window_px):
@@ -76,12 +78,12 @@ def _noisy_red_scan(seed: int, row_window_px):
 @pytest.mark.slow
 def test_a_noisy_red_sectors_edges_are_closer_with_the_window():
     old = [_noisy_red_scan(k, None) for k in range(10)]
-    new = [_noisy_red_scan(k, 1.5) for k in range(10)]
+    new = [_noisy_red_scan(k, 1.0) for k in range(10)]
     assert all(m == "coverage" for *_, m in old + new)
     e_old, e_new = (np.array([e[:2] for e in r]).ravel() for r in (old, new))
     rms_old, rms_new = np.sqrt((e_old ** 2).mean()), np.sqrt((e_new ** 2).mean())
     assert rms_new < 0.8 * rms_old
-    assert rms_new < 0.05
+    assert rms_new < 0.025  # measured 0.017 (0.030 over the whole rows)
 
 
 def test_the_row_window_is_checked():

@@ -57,8 +57,8 @@ class CircleScan(ViewStage):
             raise ConfigError("level_px", f"need [near, far] with near < far, got {lv}")
         rw = self.row_window_px
         if rw is not None and not (isinstance(rw, (int, float)) and not isinstance(rw, bool) and 0.5 <= rw <= 6):
-            raise ConfigError("row_window_px", f"must be null (the whole row) or in [0.5, 6] px, got {rw!r} (the edge "
-                                               "crosses one or two pixels of a row; 1.5 reads them and their neighbours)")
+            raise ConfigError("row_window_px", f"must be null (the whole row) or in [0.5, 6] px, got {rw!r} (a "
+                                               "straight edge straddles the pixels within 1 px of its crossing)")
         for key in ("merge_gap_deg", "min_arc_deg"):
             v = float(getattr(self, key))
             if not (np.isfinite(v) and v >= 0):
