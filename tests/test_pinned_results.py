@@ -94,6 +94,52 @@ CHANGED.update({
 REPINNED = {"sim_paper": "sim_paper_issue14_4.json"}
 
 
+def _cluster_starts(evidence: list[dict]) -> list[int]:
+    """Each vertex's cluster as the index of the cluster's first vertex (the one whose predecessor,
+    cyclically, is in another cluster): a numbering that does not depend on which vertex is first."""
+    m = len(evidence)
+    cl = [e["cluster"] for e in evidence]
+    start = {}
+    for i in range(m):
+        if cl[i - 1] != cl[i] or m == 1:
+            start.setdefault(cl[i], i)
+    return [start.get(c, 0) for c in cl]
+
+
+def _from_the_lowest_vertex(want: dict, got: dict) -> list[str]:
+    """issue 17: visual_hull intersects the 2n half-planes itself (their polar duals' convex hull) and
+    returns the vertices counter-clockwise from the lowest (least y, then least x), where GEOS's
+    overlays started them anywhere.  ``want``'s hull is turned to start where ``got``'s does (the same
+    vertices, to 1e-9, or a mismatch is returned) and with it every per-vertex list: the evidence
+    (each item's index and cluster: clusters compared as their first vertex, in either), is_real
+    and real_vertices_mm (a point per real corner, in their clusters' order round the hull)."""
+    wv, gv = (r.get("hull", {}).get("vertices_mm") if r.get("hull") else None for r in (want, got))
+    if not wv or not gv:
+        return []
+    if len(wv) != len(gv):
+        return [f"hull.vertices_mm: {len(wv)} vertices != {len(gv)}"]
+    m = len(wv)
+    r = min(range(m), key=lambda k: math.dist(wv[k], gv[0]))
+    turn = list(range(r, m)) + list(range(r))
+    want["hull"]["vertices_mm"] = [wv[k] for k in turn]
+    e = want.get("edges")
+    if e:
+        e["is_real"] = [e["is_real"][k] for k in turn]
+        # one point a real corner, in the order of their clusters round the hull: turned the same way
+        rv, grv = e["real_vertices_mm"], got["edges"]["real_vertices_mm"]
+        if rv and grv:
+            q = min(range(len(rv)), key=lambda k: math.dist(rv[k], grv[0]))
+            e["real_vertices_mm"] = rv[q:] + rv[:q]
+        if e["evidence"]:  # (none where the hull is the truth itself: pipeline=oracle)
+            ev = [dict(e["evidence"][k], index=i) for i, k in enumerate(turn)]
+            for item, start in zip(ev, _cluster_starts(ev)):
+                item["cluster"] = start
+            e["evidence"] = ev
+            for item, start in zip(got["edges"]["evidence"], _cluster_starts(got["edges"]["evidence"])):
+                item["cluster"] = start
+    return []
+
+
 def _step(d, k: str):
     """d[k] for a dotted key's part, "name" or "name[i]"."""
     if k.endswith("]"):
@@ -193,6 +239,7 @@ def test_result_json_unchanged(case, tmp_path):
     got = _strip(json.loads((tmp_path / "result.json").read_text()))
     if case not in REPINNED:  # a re-pinned reference already holds what later issues changed
         assert _later_changes(case, want, got) == []
+    assert _from_the_lowest_vertex(want, got) == []
     assert _diff(want, got) == []
 
 

@@ -252,7 +252,9 @@ def test_alpha_stays_within_90_deg_round_a_sharp_fake_vertex():
                      [-237.74280324, 9.44678904], [-94.21795511, -130.74957894], [139.94375558, -160.14562932]])
     _, g = plan_on(exact_cone_hull(make_object(pts, 12.0, -3.387228787085604, 0.0), cams))
     assert g.curve_alpha.max() == pytest.approx(90.0, abs=1e-9) and g.curve_alpha.min() >= 0.0
-    assert g.alpha_deg == pytest.approx(1.1399716497452783, abs=1e-12)  # the chosen line's: unchanged
+    # the chosen line's: unchanged by the fix (to rounding: the hull's vertices from another first one,
+    # issue 17's half-plane hull, moved it by 1.6e-12°)
+    assert g.alpha_deg == pytest.approx(1.1399716497452783, abs=1e-11)
 
 
 def test_coincident_vertices_are_refused():

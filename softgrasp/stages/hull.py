@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -41,10 +42,14 @@ def ccw_vertices(poly: Polygon, dup_mm: float = 1e-6, sin_tol: float = 1e-9) -> 
     coincident copies is not mistaken for a straight run).
     """
     poly = shapely.orient_polygons(shapely.remove_repeated_points(poly, tolerance=dup_mm))
-    v = np.asarray(poly.exterior.coords)[:-1]
+    return _drop_straight(np.asarray(poly.exterior.coords)[:-1], sin_tol)
+
+
+def _drop_straight(v: np.ndarray, sin_tol: float = 1e-9) -> np.ndarray:
+    """``v`` (m, 2) CCW without the vertices whose turn has a sine below ``sin_tol``, one at a time."""
     while len(v) > 3:
-        e_in = v - np.roll(v, 1, axis=0)
-        e_out = np.roll(v, -1, axis=0) - v
+        e_out = np.diff(v, axis=0, append=v[:1])  # v[i+1] - v[i], cyclically
+        e_in = np.concatenate([e_out[-1:], e_out[:-1]])
         cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
         sin = cross / (np.linalg.norm(e_in, axis=1) * np.linalg.norm(e_out, axis=1))
         straight = np.abs(sin) < sin_tol
@@ -54,28 +59,132 @@ def ccw_vertices(poly: Polygon, dup_mm: float = 1e-6, sin_tol: float = 1e-9) -> 
     return v
 
 
-def visual_hull(cones: list[Cone]) -> Hull:
-    """Intersect the wedges of ``cones`` (at least 3); raise StageError when they miss."""
-    if len(cones) < 3:
-        raise StageError("hull", f"need at least 3 views, got {len(cones)}")
-    apexes = np.array([c.apex for c in cones])
-    reach = 20.0 * (float(np.ptp(apexes, axis=0).max()) + 1.0)
+def _drop_repeats(v: np.ndarray, dup_mm: float = 1e-6) -> np.ndarray:
+    """``v`` (m, 2), a closed ring without its closing repeat, with each vertex within ``dup_mm`` of the
+    last one kept dropped (the ring's first vertex is kept, and the last ones within ``dup_mm`` of it
+    dropped too)."""
+    d = np.hypot(*(np.diff(v, axis=0).T))
+    if not (d <= dup_mm).any() and math.hypot(*(v[-1] - v[0])) > dup_mm:
+        return v
+    keep = [0]
+    for i in range(1, len(v)):  # rare: only where many lines pass within a micrometre of a corner
+        if math.hypot(*(v[i] - v[keep[-1]])) > dup_mm:
+            keep.append(i)
+    while len(keep) > 1 and math.hypot(*(v[keep[-1]] - v[0])) <= dup_mm:
+        keep.pop()
+    return v[keep]
+
+
+def _cone_arrays(cones: list[Cone]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(n, 2) apexes, entering and leaving directions of ``cones``."""
+    a = np.array([(*c.apex, *c.dir_s, *c.dir_e) for c in cones], float).reshape(-1, 6)
+    return a[:, 0:2], a[:, 2:4], a[:, 4:6]
+
+
+def halfplanes(apex: np.ndarray, d_s: np.ndarray, d_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every wedge (apexes and entering/leaving directions, (n, 2) each) as two half-planes N·x <= c
+    (world mm): (2n, 2) outward unit normals and (2n,) offsets, the entering line of each view then
+    its leaving one (Hull.lines' order).  The wedge runs counter-clockwise from dir_e to dir_s: left
+    of the leaving ray, right of the entering one."""
+    N = np.empty((2 * len(apex), 2))
+    N[0::2, 0], N[0::2, 1] = -d_s[:, 1], d_s[:, 0]  # right of dir_s
+    N[1::2, 0], N[1::2, 1] = d_e[:, 1], -d_e[:, 0]  # left of dir_e
+    c = np.einsum("ij,ij->i", N, np.repeat(apex, 2, axis=0))
+    return N, c
+
+
+def _inside_point(apex: np.ndarray, d_s: np.ndarray, d_e: np.ndarray) -> np.ndarray:
+    """A point near every wedge's bisector (least squares): inside the hull of views around an object."""
+    b = d_s + d_e
+    b /= np.hypot(b[:, 0], b[:, 1])[:, None]
+    nb = np.stack([b[:, 1], -b[:, 0]], axis=1)  # each bisector's normal
+    M = nb.T @ nb
+    if abs(np.linalg.det(M)) < 1e-12 * max(np.trace(M), 1.0) ** 2:  # the bisectors are parallel
+        return np.full(2, np.nan)
+    return np.linalg.solve(M, nb.T @ np.einsum("ij,ij->i", nb, apex))
+
+
+def _halfplane_intersection(N: np.ndarray, c: np.ndarray, p: np.ndarray) -> np.ndarray | None:
+    """The vertices (m, 2), CCW, of {x : N·x <= c}, given a point ``p`` strictly inside every
+    half-plane; None when the intersection is unbounded.
+
+    By polar duality about p, the half-plane N_i·(x - p) <= s_i (s_i > 0) is the point N_i / s_i, and
+    the intersection's edges are the lines whose points are vertices of those points' convex hull, in
+    the hull's counter-clockwise order (one GEOS convex hull of 2n points, instead of 2n - 1 polygon
+    overlays).  Each vertex is then solved from its two lines themselves, so the duality's divisions
+    do not reach the coordinates.
+    """
+    slack = c - N @ p
+    q = N / slack[:, None]
+    ring = shapely.convex_hull(shapely.multipoints(q))
+    if ring.geom_type != "Polygon":  # all the lines' duals on one line: no closed intersection
+        return None
+    hq = np.asarray(shapely.orient_polygons(ring).exterior.coords)
+    # the origin (p) strictly inside the dual hull, or p's polar is not closed: unbounded
+    if not (hq[:-1, 0] * hq[1:, 1] - hq[:-1, 1] * hq[1:, 0] > 0).all():
+        return None
+    hq = hq[:-1]
+    # the hull's points are the input's own coordinates: look their lines up
+    idx = np.argmax((hq[:, None, 0] == q[None, :, 0]) & (hq[:, None, 1] == q[None, :, 1]), axis=1)
+    order = np.arange(1, len(idx) + 1) % len(idx)
+    Na, ca = N[idx], c[idx]
+    Nb, cb = Na[order], ca[order]
+    det = Na[:, 0] * Nb[:, 1] - Na[:, 1] * Nb[:, 0]
+    x = (ca * Nb[:, 1] - cb * Na[:, 1]) / det
+    y = (Na[:, 0] * cb - Nb[:, 0] * ca) / det
+    return np.stack([x, y], axis=1)
+
+
+def _geos_hull(cones: list[Cone], reach: float) -> np.ndarray:
+    """The wedges' intersection by GEOS (each truncated at ``reach``): CCW vertices, cleaned.  The
+    path when no point lies inside every wedge (an empty intersection says so)."""
     inter = shapely.intersection_all(wedge_polygons(cones, reach))
     if inter.is_empty or inter.area <= 1e-9:
         raise StageError("hull", "the silhouette cones have no common area (inconsistent poses, "
                          "calibration, or a different object in some views)")
     if inter.geom_type != "Polygon":
         inter = max(shapely.get_parts(inter), key=lambda g: g.area)
-    verts = ccw_vertices(inter)
+    return ccw_vertices(inter)
+
+
+_UNBOUNDED = ("the visual hull is not bounded by the views (are the cameras all on one side of the "
+              "object?)")
+
+
+def visual_hull(cones: list[Cone]) -> Hull:
+    """Intersect the wedges of ``cones`` (at least 3); raise StageError when they miss.
+
+    The vertices are counter-clockwise from the lowest one (least y, then least x), micrometre
+    repeats and collinear points removed (:func:`ccw_vertices`).
+    """
+    if len(cones) < 3:
+        raise StageError("hull", f"need at least 3 views, got {len(cones)}")
+    apexes, d_s, d_e = _cone_arrays(cones)
+    reach = 20.0 * (float(np.ptp(apexes, axis=0).max()) + 1.0)
+    N, c = halfplanes(apexes, d_s, d_e)
+    p = _inside_point(apexes, d_s, d_e)
+    if np.isfinite(p).all() and (c - N @ p > 1e-9 * reach).all():
+        raw = _halfplane_intersection(N, c, p)
+        if raw is None:
+            raise StageError("hull", _UNBOUNDED)
+        verts = _drop_straight(_drop_repeats(raw))
+    else:
+        verts = _geos_hull(cones, reach)
     if np.linalg.norm(verts - apexes.mean(axis=0), axis=1).max() > 0.25 * reach:
-        # the wedges' truncation shows: nothing closes the hull on some side
-        raise StageError("hull", "the visual hull is not bounded by the views (are the cameras all "
-                         "on one side of the object?)")
+        # far beyond the cameras: nothing closes the hull on some side
+        raise StageError("hull", _UNBOUNDED)
+    first = int(np.lexsort((verts[:, 0], verts[:, 1]))[0])
+    verts = np.concatenate([verts[first:], verts[:first]])
     poly = Polygon(verts)
-    c = poly.centroid
-    lines = np.concatenate([c.lines() for c in cones])
-    views = np.repeat([c.view for c in cones], 2)
-    return Hull(polygon=poly, vertices=verts, centroid=np.array([c.x, c.y]), lines=lines, line_views=views)
+    if not poly.area > 1e-9:
+        raise StageError("hull", "the silhouette cones have no common area (inconsistent poses, "
+                         "calibration, or a different object in some views)")
+    cen = poly.centroid
+    lines = np.empty((2 * len(cones), 4))
+    lines[:, :2] = np.repeat(apexes, 2, axis=0)
+    lines[0::2, 2:], lines[1::2, 2:] = d_s, d_e
+    views = np.repeat([cc.view for cc in cones], 2)
+    return Hull(polygon=poly, vertices=verts, centroid=np.array([cen.x, cen.y]), lines=lines, line_views=views)
 
 
 def hull_of_shape(vertices: np.ndarray, centroid: np.ndarray) -> Hull:

@@ -77,3 +77,75 @@ def test_ccw_vertices_keeps_a_corner_between_near_duplicates():
     p = Polygon([(0, 0), (1e-9, 0), (1, 0), (1, 1), (0, 1), (0, 1e-9)])
     v = ccw_vertices(p)
     assert len(v) == 4 and Polygon(v).area == pytest.approx(1.0)
+
+
+def _random_views(seed: int, n: int, noise_deg: float):
+    """A random convex polygon (8-14 points' hull, within ±40 mm) seen from n cameras on a 200 mm
+    circle, each edge bearing turned by up to ``noise_deg`` (a scan's error): (polygon, cones)."""
+    from shapely import MultiPoint
+
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-40, 40, (rng.integers(8, 15), 2))
+    poly = np.asarray(MultiPoint(pts).convex_hull.exterior.coords)[:-1]
+    cones = []
+    for i, a in enumerate(np.deg2rad(np.arange(n) * 360.0 / n + rng.uniform(0, 360))):
+        c = tangent_cone(poly, 200.0 * np.array([np.cos(a), np.sin(a)]), i)
+        a_s, a_e = (np.arctan2(d[1], d[0]) + np.deg2rad(rng.uniform(-noise_deg, noise_deg)) for d in (c.dir_s, c.dir_e))
+        cones.append(cone_from_bearings(c.apex, a_s, a_e, i))
+    return poly, cones
+
+
+@pytest.mark.parametrize("noise_deg", [0.0, 0.05, 0.5])
+def test_the_half_plane_hull_is_the_wedges_intersection(noise_deg):
+    """visual_hull intersects 2n half-planes through their polar duals' convex hull (issue 17); the
+    reference is GEOS's intersection of the wedge polygons themselves (as it was computed before)."""
+    from shapely import intersection_all
+
+    from softgrasp.stages.cones import wedge_polygons
+
+    for seed in range(40):
+        _, cones = _random_views(seed, (6, 12, 36, 72)[seed % 4], noise_deg)
+        hull = visual_hull(cones)
+        ref = ccw_vertices(intersection_all(wedge_polygons(cones, 1e4)))
+        assert hull.vertices.shape == ref.shape
+        first = int(np.argmin(np.linalg.norm(ref - hull.vertices[0], axis=1)))
+        np.testing.assert_allclose(np.roll(ref, -first, axis=0), hull.vertices, atol=1e-9, rtol=0)
+        assert hull.area == pytest.approx(Polygon(ref).area, rel=1e-12)
+
+
+def test_the_hulls_vertices_run_ccw_from_the_lowest():
+    for seed in range(10):
+        _, cones = _random_views(seed, 24, 0.05)
+        v = visual_hull(cones).vertices
+        assert Polygon(v).exterior.is_ccw
+        low = min(range(len(v)), key=lambda i: (v[i, 1], v[i, 0]))
+        assert low == 0
+
+
+def test_the_hulls_lines_are_each_views_two_edges():
+    _, cones = _random_views(3, 12, 0.05)
+    hull = visual_hull(cones)
+    np.testing.assert_array_equal(hull.lines, np.concatenate([c.lines() for c in cones]))
+    np.testing.assert_array_equal(hull.line_views, np.repeat(np.arange(12), 2))
+
+
+def test_cones_with_no_common_area_are_refused():
+    """Three cameras each looking away from the others: no point lies inside every wedge, and GEOS's
+    intersection of the wedges (the path then) finds them disjoint."""
+    looks = [((0.0, -200.0), -90.0), ((0.0, 200.0), 90.0), ((200.0, 0.0), 0.0)]
+    cones = [cone_from_bearings(np.array(a), np.deg2rad(d + 5.0), np.deg2rad(d - 5.0), i)
+             for i, (a, d) in enumerate(looks)]
+    with pytest.raises(StageError, match="no common area"):
+        visual_hull(cones)
+
+
+def test_many_lines_through_one_corner_give_one_vertex():
+    """Noise-free views put many lines through each true corner: their intersections repeat it at
+    micrometre distances, and the hull keeps one vertex there."""
+    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 20.0
+    a = np.deg2rad(np.arange(72) * 5.0 + 0.3)
+    hull = visual_hull([tangent_cone(sq, 200 * np.array([np.cos(x), np.sin(x)]), i) for i, x in enumerate(a)])
+    d = np.linalg.norm(hull.vertices[:, None] - hull.vertices[None], axis=2)
+    assert d[~np.eye(len(d), dtype=bool)].min() > 1e-6
+    for corner in sq:  # each corner once, to rounding
+        assert (np.linalg.norm(hull.vertices - corner, axis=1) < 1e-9).sum() == 1
