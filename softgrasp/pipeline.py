@@ -228,6 +228,7 @@ def _sliced(rest: list, sil: Silhouettes, ctx: RunContext, res: RunResult, rec: 
     res.data["grasp"].update(z_mm=chosen.z_mm, mass_centre_z_mm=sc.z_c, per_slice=sc.per_slice())
     with res.timed("recording"):
         rec.slices(sorted(sc.hulls.items()), slicing.true_stack(chosen.ctx.truth))
+        rec.true_mesh(slicing.true_mesh(chosen.ctx.truth))
     return x
 
 

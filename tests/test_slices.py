@@ -270,7 +270,7 @@ def test_the_recording_shows_the_slices_at_their_heights(tmp_path):
                               "recording.images=false", "recording.plots=false"]), tmp_path, progress=False)
     paths = set(sum(read_entity_paths(tmp_path / "run.rrd"), []))
     assert {"/world/slices/z40/hull", "/world/slices/z80/hull", "/world/slices/stack",
-            "/world/slices/true_stack"} <= paths
+            "/world/slices/true_stack", "/world/slices/true_mesh"} <= paths
     names = [(v.get("ViewBlueprint:display_name") or [""])[0] for v in read_blueprint(tmp_path / "run.rrd").values()]
     assert any(str(n).startswith("slices:") for n in names), names
 

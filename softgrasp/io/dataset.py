@@ -138,6 +138,19 @@ class TruthSection:
     corners: list[bool] | None = None
 
 
+#: the file write_dataset writes a truth mesh to
+MESH_FILE = "object.obj"
+
+
+@dataclass(frozen=True)
+class TruthMesh:
+    """A dataset's ``truth.mesh``: the OBJ file's name in the folder and its convex pieces, each
+    ((V, 3) vertices, world mm; (T, 3) triangles, counter-clockwise seen from outside)."""
+
+    file: str
+    pieces: tuple[tuple[np.ndarray, np.ndarray], ...]
+
+
 @dataclass
 class Dataset:
     """A dataset read by :func:`read_dataset`.
@@ -156,6 +169,8 @@ class Dataset:
         truth_sections: the exact sections at the recorded heights (``truth.sections``, in the
             file's order) of an object that is not a prism, or None; ``truth_cross_section_mm`` is
             then its footprint (what it covers seen from above).
+        truth_mesh: the object's true shape for physics (``truth.mesh``: an OBJ file in the folder,
+            world mm, a convex piece a group), or None.
     """
 
     root: Path
@@ -168,6 +183,7 @@ class Dataset:
     truth_height_mm: float | None = None
     provenance: dict | None = None
     truth_sections: list[TruthSection] | None = None
+    truth_mesh: "TruthMesh | None" = None
     _images: list[np.ndarray] | None = field(default=None, repr=False, compare=False)
     _backgrounds: list[np.ndarray | None] | None = field(default=None, repr=False, compare=False)
 
@@ -290,7 +306,7 @@ def _read_yaml(path: Path) -> tuple[dict, str]:
 
 
 def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str | None, list[bool] | None,
-                                     float | None, dict | None, list[TruthSection] | None]:
+                                     float | None, dict | None, list[TruthSection] | None, "TruthMesh | None"]:
     path = root / "dataset.yaml"
     doc, text = _read_yaml(path)
 
@@ -350,10 +366,34 @@ def _parse_yaml(root: Path) -> tuple[CameraModel, float, np.ndarray | None, str 
     sections = None
     if truth is not None and truth.get("sections") is not None:
         sections = _parse_sections(truth["sections"], xs is not None, height, path, text)
+    mesh = None
+    if truth is not None and truth.get("mesh") is not None:
+        mesh = _parse_mesh(root, truth["mesh"], path, line_of("truth.mesh"))
     prov = doc.get("provenance")
     if prov is not None and not isinstance(prov, dict):
         raise InputError(path, "provenance: must be a mapping", line_of("provenance"))
-    return camera, z, xs, obj, corners, height, prov, sections
+    return camera, z, xs, obj, corners, height, prov, sections, mesh
+
+
+def _parse_mesh(root: Path, rel: Any, path: Path, line: int | None) -> TruthMesh:
+    """``truth.mesh``: an OBJ file in the dataset folder (world mm), each group a convex piece that
+    encloses volume (its faces turned outward), as MuJoCo simulates it."""
+    from softgrasp.io.mesh import read_obj_pieces
+    from softgrasp.solids import _mesh_volume
+
+    if not isinstance(rel, str) or not _safe_relpath(rel):
+        raise InputError(path, f"truth.mesh: need a file name inside the dataset folder, got {rel!r}", line)
+    f = root / rel
+    if not f.is_file():
+        raise InputError(path, f"truth.mesh: {rel} is not in the dataset folder", line)
+    pieces = read_obj_pieces(f)
+    for i, (V, T) in enumerate(pieces):
+        vol = _mesh_volume(V, T)
+        if not vol > 1e-9:
+            raise InputError(f, f"piece {i} ({len(V)} vertices) encloses no volume "
+                                f"({'its faces turn inward' if vol < 0 else 'flat or open'}): each group must be "
+                                "a closed convex piece, faces counter-clockwise seen from outside")
+    return TruthMesh(rel, tuple(pieces))
 
 
 def _parse_sections(items: Any, has_footprint: bool, height: float | None, path: Path,
@@ -552,7 +592,7 @@ def read_dataset(folder: str | Path) -> Dataset:
     root = Path(folder)
     if not root.is_dir():
         raise InputError(root, "not a dataset folder (no such directory)")
-    camera, z, xs, obj, corners, height, prov, sections = _parse_yaml(root)
+    camera, z, xs, obj, corners, height, prov, sections, mesh = _parse_yaml(root)
     views, lines = _parse_poses(root)
     csv_path = root / "poses.csv"
     if sections is not None:  # a slice at every row's height: the truth of each (else the replay could not judge it)
@@ -568,7 +608,8 @@ def read_dataset(folder: str | Path) -> Dataset:
                    for v, ln in zip(views, lines)]
     return Dataset(root=root, camera=camera, grasp_plane_z_mm=z, views=views,
                    truth_cross_section_mm=xs, truth_object=obj, truth_corners=corners,
-                   truth_height_mm=height, provenance=prov, truth_sections=sections, _images=images,
+                   truth_height_mm=height, provenance=prov, truth_sections=sections, truth_mesh=mesh,
+                   _images=images,
                    _backgrounds=backgrounds)
 
 
@@ -598,7 +639,8 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
                   truth_height_mm: float | None = None, provenance: dict | None = None,
                   png_params: Sequence[int] = (),
                   backgrounds: Sequence[np.ndarray | None] | None = None, jpeg_quality: int = 95,
-                  jpeg_sampling: str = "422", truth_sections: Sequence[TruthSection] | None = None) -> Path:
+                  jpeg_sampling: str = "422", truth_sections: Sequence[TruthSection] | None = None,
+                  truth_mesh: Sequence[tuple[np.ndarray, np.ndarray]] | None = None) -> Path:
     """Write a dataset folder; every file atomically (images, then poses.csv, then dataset.yaml).
 
     Args:
@@ -628,6 +670,8 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
         truth_sections: optional, an object that is not a prism: its exact section at each height the
             views are at (:class:`TruthSection`; written ascending in z as ``truth.sections``), with
             ``truth_cross_section_mm`` its footprint.  Every view's z_mm must be one of theirs.
+        truth_mesh: optional, the object's true shape as convex pieces ((V, 3) world mm, (T, 3)
+            triangles turned outward): written as ``object.obj`` (a group each), ``truth.mesh``.
 
     The true-pose columns are written when every view has a ``true_pose``.
 
@@ -648,6 +692,8 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
     truth = _truth_block(truth_cross_section_mm, truth_object, truth_corners, truth_height_mm)
     if truth_sections is not None:
         truth["sections"] = _sections_block(truth_sections, truth, views)
+    if truth_mesh is not None:
+        truth["mesh"] = MESH_FILE
     if truth:
         doc["truth"] = truth
     if provenance is not None:
@@ -655,15 +701,20 @@ def write_dataset(folder: str | Path, camera: CameraModel, grasp_plane_z_mm: flo
     with_true = _with_true_poses(views)
 
     old = _old_images(root) if root.is_dir() else set()
+    stale_mesh = truth_mesh is None and _is_dataset(root) and (root / MESH_FILE).is_file()  # ours, now unlisted
     root.mkdir(parents=True, exist_ok=True)
     jpeg = (int(jpeg_quality), str(jpeg_sampling))
     _write_images(root, rels, images, png_params, jpeg)
     _write_images(root, [r for r in brels if r is not None], [b for b in bimgs if b is not None], png_params, jpeg)
+    if truth_mesh is not None:
+        from softgrasp.io.mesh import write_obj
+
+        write_obj(root / MESH_FILE, list(truth_mesh), "the object's true shape, world mm (dataset.yaml truth.mesh)")
     atomic_write_text(root / "poses.csv", _poses_csv(views, rels, with_true, brels))
     # dataset.yaml last: a folder only looks like a (new) dataset once everything is in place.
     atomic_write_text(root / "dataset.yaml",
                       yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
-    _remove_stale(root, old - set(rels) - {r for r in brels if r is not None})
+    _remove_stale(root, old - set(rels) - {r for r in brels if r is not None} | ({MESH_FILE} if stale_mesh else set()))
     return root
 
 

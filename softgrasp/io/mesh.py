@@ -2,8 +2,10 @@
 
 Only what a shape needs is read: ``v x y z`` and ``f a b c ...`` lines (1-based or negative
 indices, ``a/b/c`` forms; a polygon face is split into a fan of triangles); everything else
-(normals, texture coordinates, groups, materials) is ignored.  A bad line is refused in one line
-naming the file and the line.
+(normals, texture coordinates, materials) is ignored, and groups (``o``/``g``) only split the faces
+into pieces for :func:`read_obj_pieces`.  A bad line is refused in one line naming the file and the
+line.  :func:`write_obj` writes convex pieces (a dataset's ``truth.mesh``, DESIGN §3), one group
+each.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ import numpy as np
 
 from softgrasp.errors import InputError
 
-__all__ = ["read_obj", "resolve_mesh", "MESH_DIR", "MAX_TRIANGLES"]
+__all__ = ["read_obj", "read_obj_pieces", "write_obj", "convex_piece_mesh", "resolve_mesh", "MESH_DIR",
+           "MAX_TRIANGLES"]
 
 #: meshes shipped with softgrasp, found by file name (``object.file=twisted_hex.obj``)
 MESH_DIR = Path(__file__).resolve().parent.parent / "meshes"
@@ -38,17 +41,70 @@ def resolve_mesh(name: str) -> Path:
 
 def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (V, 3) float, triangles (T, 3) int) of an OBJ file."""
-    path = Path(path)
+    verts, tris, _ = _parse_obj(Path(path))
+    return verts, tris
+
+
+def read_obj_pieces(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The OBJ file's groups (``o``/``g`` lines; faces before the first group are one piece) as
+    (vertices (V, 3), triangles (T, 3) indexing them), each with the vertices its faces use."""
+    verts, tris, group = _parse_obj(Path(path))
+    out = []
+    for g in dict.fromkeys(group.tolist()):
+        t = tris[group == g]
+        used, inv = np.unique(t, return_inverse=True)
+        out.append((verts[used], inv.reshape(t.shape)))
+    return out
+
+
+def convex_piece_mesh(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The convex hull of ``vertices`` (V, 3) as (its vertices, triangles turned outward: counter-clockwise
+    seen from outside)."""
+    from scipy.spatial import ConvexHull
+
+    V = np.asarray(vertices, float)
+    h = ConvexHull(V)
+    used, inv = np.unique(h.simplices, return_inverse=True)
+    T = inv.reshape(h.simplices.shape).copy()
+    P = V[used]
+    n = np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]])
+    flip = np.einsum("ij,ij->i", n, h.equations[:, :3]) < 0  # qhull's facet normals point outward
+    T[flip] = T[flip][:, ::-1]
+    return P, T
+
+
+def write_obj(path: str | Path, pieces: list[tuple[np.ndarray, np.ndarray]], comment: str = "") -> None:
+    """Write ``pieces`` ((V, 3) vertices, (T, 3) triangles each) as one OBJ file, a group ``o piece<i>``
+    each, coordinates to 17 significant digits (exact), atomically."""
+    from softgrasp.io.atomic import write_text
+
+    lines = [f"# {c}" for c in comment.splitlines()] if comment else []
+    base = 1
+    for i, (V, T) in enumerate(pieces):
+        V, T = np.asarray(V, float), np.asarray(T, int)
+        lines.append(f"o piece{i}")
+        lines += ["v " + " ".join(f"{c:.17g}" for c in v) for v in V.tolist()]
+        lines += ["f " + " ".join(str(base + k) for k in t) for t in T.tolist()]
+        base += len(V)
+    write_text(Path(path), "\n".join(lines) + "\n")
+
+
+def _parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, triangles, each triangle's group number) of an OBJ file, checked."""
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as e:
         raise InputError(str(path), f"cannot read it: {e.strerror or e}") from None
     verts: list[list[float]] = []
     tris: list[list[int]] = []
+    group: list[int] = []
+    g = 0
     for ln, line in enumerate(text.splitlines(), start=1):
         parts = line.split("#", 1)[0].split()
         if not parts:
             continue
+        if parts[0] in ("o", "g") and tris and (not group or group[-1] == g):
+            g += 1  # a new piece (a group line before any face of the current one starts nothing)
         if parts[0] == "v":
             try:
                 xyz = [float(t) for t in parts[1:4]]
@@ -72,9 +128,10 @@ def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             if len(idx) < 3:
                 raise InputError(str(path), f"a face needs at least 3 vertices, got {len(idx)}", ln)
             tris += [[idx[0], idx[i], idx[i + 1]] for i in range(1, len(idx) - 1)]
+            group += [g] * (len(idx) - 2)
             if len(tris) > MAX_TRIANGLES:
                 raise InputError(str(path), f"more than {MAX_TRIANGLES} triangles: simplify the mesh first", ln)
     if len(verts) < 4 or not tris:
         raise InputError(str(path), f"need a closed mesh (at least 4 vertices and a face), got {len(verts)} "
                                     f"vertices and {len(tris)} triangles")
-    return np.asarray(verts, float), np.asarray(tris, int)
+    return np.asarray(verts, float), np.asarray(tris, int), np.asarray(group, int)

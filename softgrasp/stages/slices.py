@@ -25,7 +25,7 @@ from softgrasp.stages.base import RunContext
 from softgrasp.stages.cones import Silhouettes
 
 __all__ = ["Slice", "Slices", "view_height", "slice_heights", "needs_slices", "reachable", "support_mm",
-           "lean_deg", "loft", "score_slices", "true_stack", "TABLE_CLEARANCE_MM"]
+           "lean_deg", "loft", "score_slices", "true_stack", "true_mesh", "TABLE_CLEARANCE_MM"]
 
 #: a fingertip must pass this far above the table (beyond its radius): a soft tip compresses ~1 mm
 #: under the grip (docs/physics.md) and the table is not perfectly flat
@@ -341,3 +341,21 @@ def true_stack(truth, step_mm: float = 5.0) -> list[tuple[float, np.ndarray]]:
         out.append((float(z), np.asarray(orient(MultiPoint(poly).convex_hull, 1.0).exterior.coords)[:-1]))
     return out
 
+
+def true_mesh(truth) -> tuple[np.ndarray, np.ndarray] | None:
+    """The true object's convex pieces (a slice's ``whole``: a simulated solid, or a dataset's
+    truth.mesh) as one triangle mesh, (V, 3) world mm and (T, 3), for the recording; None without."""
+    from softgrasp.hardware.mujoco.world import convex_vertices
+    from softgrasp.io.mesh import convex_piece_mesh
+
+    whole = getattr(truth, "whole", None)
+    pieces = () if whole is None else getattr(whole.solid, "solids", ())
+    if not pieces:
+        return None
+    verts, tris, base = [], [], 0
+    for piece in pieces:
+        V, T = convex_piece_mesh(convex_vertices(piece.A, piece.b))
+        verts.append(V)
+        tris.append(T + base)
+        base += len(V)
+    return np.concatenate(verts), np.concatenate(tris)

@@ -13,7 +13,8 @@ and the dataset written atomically (softgrasp/io/dataset.py, docs/formats.md):
 - the truth when the backend knows it: the cross-section, its corners, the object's
   label (``truth.object``) and height, and the true camera poses (simulator); for an object
   that is not a prism (a frustum, a cone, a bottle) the cross-section is its footprint, and
-  ``truth.sections`` its exact section at each height the views were taken at
+  ``truth.sections`` its exact section at each height the views were taken at, and ``truth.mesh``
+  (``object.obj``) its convex pieces, for physics on replay
   (``capture.heights_mm``: n views at each);
 - ``provenance:`` the exact command, the backend, the softgrasp version, the skipped views.
 
@@ -173,6 +174,7 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
              for c in kept]
     truth = rig.truth
     sections = None if truth is None or truth.is_prism else _sections(truth, views)
+    mesh = None if truth is None or truth.is_prism else _true_mesh(truth)
     provenance = {
         "command": command, "backend": str(cfg.capture._target_), "softgrasp_version": softgrasp_version(),
         "recorded_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -191,11 +193,21 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
                   truth_corners=None if truth is None else [bool(b) for b in truth.corners],
                   truth_height_mm=None if truth is None else float(truth.height_mm),
                   provenance=provenance, png_params=PNG_SMALL, jpeg_quality=int(jpeg_quality),
-                  jpeg_sampling=str(jpeg_sampling), truth_sections=sections,
+                  jpeg_sampling=str(jpeg_sampling), truth_sections=sections, truth_mesh=mesh,
                   backgrounds=[c.frame.background for c in kept] if any(c.frame.background is not None for c in kept)
                   else None)
     return {"out": out, "views": len(kept), "skipped": skipped, "truth": None if truth is None else truth.name,
             "seconds": time.perf_counter() - t0}
+
+
+def _true_mesh(truth) -> list | None:
+    """``truth.mesh`` of an object that is not a prism: its convex pieces as triangle meshes (world mm),
+    what execute=mujoco simulates; None when it has none."""
+    from softgrasp.hardware.mujoco.world import convex_vertices
+    from softgrasp.io.mesh import convex_piece_mesh
+
+    pieces = getattr(truth.solid, "solids", ())
+    return [convex_piece_mesh(convex_vertices(p.A, p.b)) for p in pieces] or None
 
 
 def _sections(truth, views) -> list:

@@ -347,6 +347,16 @@ class RunRecorder:
                 self._log(f"world/slices/{name}", rr.Mesh3D(vertex_positions=verts, triangle_indices=tris,
                                                             albedo_factor=rgba), static=True)
 
+    def true_mesh(self, mesh: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """The object's true shape where it is known (a simulated solid, a dataset's truth.mesh): its
+        convex pieces as one mesh, ``world/slices/true_mesh``, static, translucent."""
+        if self.stream is None or mesh is None:
+            return
+        verts, tris = mesh
+        self._log("world/slices/true_mesh", rr.Mesh3D(vertex_positions=np.asarray(verts, np.float32),
+                                                      triangle_indices=np.asarray(tris, np.uint32),
+                                                      albedo_factor=(60, 200, 90, 50)), static=True)
+
     def grasp(self, z: float, contacts: np.ndarray, centroid: np.ndarray, tips: np.ndarray | None,
               tip_radius: float | None, label: str) -> None:
         if self.stream is None:

@@ -83,11 +83,16 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
     def __call__(self, x, ctx: RunContext) -> Execution:
         grasp = self.grasp_of(x)
         truth = ctx.truth
-        if truth is None:
+        whole = None if truth is None else truth.whole
+        shapeless = whole is not None and not whole.solid.solids
+        if truth is None or shapeless:
             # a real rig (or a dataset recorded without truth) gives the shape to find, not one
-            # MuJoCo could be handed: plan and check only
-            ctx.note("execute=mujoco needs the object's true shape, which this capture does not "
-                     "know: the grasp is planned and checked only, as with execute=dryrun")
+            # MuJoCo could be handed; a dataset of an object that is not a prism, with its sections
+            # but no truth.mesh, knows the shape at its views' heights only: plan and check only
+            ctx.note("execute=mujoco needs the object's true shape, which this capture does not know"
+                     + (" (the dataset gives its sections at the views' heights but no truth.mesh: "
+                        "re-record it with this softgrasp, which writes object.obj)" if shapeless else "")
+                     + ": the grasp is planned and checked only, as with execute=dryrun")
             dry = DryRunExecute(tip_radius_mm=self.tip_radius_mm, open_margin_mm=self.open_margin_mm,
                                 clearance_mm=self.clearance_mm, lift_mm=self.lift_mm,
                                 max_aperture_mm=self.max_aperture_mm)
@@ -101,7 +106,6 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
         normals_out = -np.asarray(g.normals_in, float)  # the normals the criterion scored
         # a slice of an object that is not a prism (a frustum, a bottle): MuJoCo gets the whole object, its
         # convex pieces as they are; truth.polygon is then the section at the grasp's height
-        whole = truth.whole
         solids = None if whole is None else [convex_vertices(p.A, p.b) for p in whole.solid.solids]
         res = simulate_grasp(np.asarray(truth.polygon, float), float(truth.height_mm), contacts, float(ctx.z_mm),
                              hand, record_trace=bool(self.record_trace), contact_normals_out=normals_out,
