@@ -106,7 +106,8 @@ def _inside_point(apex: np.ndarray, d_s: np.ndarray, d_e: np.ndarray) -> np.ndar
 
 def _halfplane_intersection(N: np.ndarray, c: np.ndarray, p: np.ndarray) -> np.ndarray | None:
     """The vertices (m, 2), CCW, of {x : N·x <= c}, given a point ``p`` strictly inside every
-    half-plane; None when the intersection is unbounded.
+    half-plane; None when the intersection is unbounded, or when the duals' hull is not one this
+    can read (the caller then asks GEOS).
 
     By polar duality about p, the half-plane N_i·(x - p) <= s_i (s_i > 0) is the point N_i / s_i, and
     the intersection's edges are the lines whose points are vertices of those points' convex hull, in
@@ -116,6 +117,8 @@ def _halfplane_intersection(N: np.ndarray, c: np.ndarray, p: np.ndarray) -> np.n
     """
     slack = c - N @ p
     q = N / slack[:, None]
+    # (GEOS's hull of points given twice, a view repeated, can come back as a ring through every copy,
+    # turning both ways: the test below and the caller's check of the vertices send it to the overlay)
     ring = shapely.convex_hull(shapely.multipoints(q))
     if ring.geom_type != "Polygon":  # all the lines' duals on one line: no closed intersection
         return None
@@ -125,7 +128,10 @@ def _halfplane_intersection(N: np.ndarray, c: np.ndarray, p: np.ndarray) -> np.n
         return None
     hq = hq[:-1]
     # the hull's points are the input's own coordinates: look their lines up
-    idx = np.argmax((hq[:, None, 0] == q[None, :, 0]) & (hq[:, None, 1] == q[None, :, 1]), axis=1)
+    same = (hq[:, None, 0] == q[None, :, 0]) & (hq[:, None, 1] == q[None, :, 1])
+    if not same.any(axis=1).all():
+        return None
+    idx = np.argmax(same, axis=1)
     order = np.arange(1, len(idx) + 1) % len(idx)
     Na, ca = N[idx], c[idx]
     Nb, cb = Na[order], ca[order]
@@ -163,12 +169,15 @@ def visual_hull(cones: list[Cone]) -> Hull:
     reach = 20.0 * (float(np.ptp(apexes, axis=0).max()) + 1.0)
     N, c = halfplanes(apexes, d_s, d_e)
     p = _inside_point(apexes, d_s, d_e)
+    verts = None
     if np.isfinite(p).all() and (c - N @ p > 1e-9 * reach).all():
         raw = _halfplane_intersection(N, c, p)
-        if raw is None:
-            raise StageError("hull", _UNBOUNDED)
-        verts = _drop_straight(_drop_repeats(raw))
-    else:
+        if raw is not None:
+            verts = _drop_straight(_drop_repeats(raw))
+            # every vertex inside every half-plane (to rounding), or it is not the intersection
+            if not (np.isfinite(verts).all() and (N @ verts.T <= c[:, None] + 1e-9 * reach).all()):
+                verts = None
+    if verts is None:  # no point inside every wedge found, or the duals' hull unreadable: GEOS's overlay
         verts = _geos_hull(cones, reach)
     if np.linalg.norm(verts - apexes.mean(axis=0), axis=1).max() > 0.25 * reach:
         # far beyond the cameras: nothing closes the hull on some side

@@ -149,3 +149,16 @@ def test_many_lines_through_one_corner_give_one_vertex():
     assert d[~np.eye(len(d), dtype=bool)].min() > 1e-6
     for corner in sq:  # each corner once, to rounding
         assert (np.linalg.norm(hull.vertices - corner, axis=1) < 1e-9).sum() == 1
+
+
+def test_views_given_twice_give_the_same_hull():
+    """Regression (a review of the half-plane hull): every view of a thin object twice (the same pose at
+    several heights gives that to the exact-cone reference) made GEOS's convex hull of the duals a ring
+    through every copy, turning both ways, which read as "not bounded"; such a hull now goes to GEOS's
+    overlay of the wedges, and gives the hull of the views once."""
+    flat = np.array([[-28.5, -0.2], [0.0, -0.22], [28.5, 0.0], [10.0, 0.22], [-20.0, 0.1]])
+    a = np.deg2rad(np.arange(36) * 10.0 + 3.0)
+    cones = [tangent_cone(flat, 200 * np.array([np.cos(x), np.sin(x)]), i) for i, x in enumerate(a)]
+    once, twice = visual_hull(cones), visual_hull(cones + cones)
+    assert twice.vertices.shape == once.vertices.shape
+    np.testing.assert_allclose(twice.vertices, once.vertices, atol=1e-9, rtol=0)

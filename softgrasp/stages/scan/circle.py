@@ -140,7 +140,7 @@ class _Params:
         d = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else None
         get = d.__getitem__ if d is not None else lambda k: getattr(cfg, k)
         lv = get("level_px")
-        rw = get("row_window_px")
+        rw = d.get("row_window_px") if d is not None else getattr(cfg, "row_window_px", None)  # opt-in: may be absent
         return cls(str(get("method")), int(get("samples")), float(get("window_px")), (float(lv[0]), float(lv[1])),
                    float(get("merge_gap_deg")), float(get("min_arc_deg")), None if rw is None else float(rw))
 
