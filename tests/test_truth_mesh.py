@@ -106,6 +106,8 @@ def test_sections_without_a_mesh_plan_and_check_only(frustum_ds, tmp_path):
      r"truth\.mesh: need a file name inside the dataset folder"),
     (lambda d: _sub(d / "object.obj", "\nv ", "\nv x ", 1), "object.obj", r"object\.obj:\d+: a vertex needs three numbers"),
     (lambda d: _flip_faces(d / "object.obj"), "object.obj", r"piece 0 .* encloses no volume \(its faces turn inward\)"),
+    (lambda d: write_obj(d / "object.obj", [_notched_box()]), "object.obj", r"piece 0 is not convex: its convex hull "
+                                                                           r"holds 20\.00 % more volume"),
 ])
 def test_a_bad_truth_mesh_is_refused_naming_the_file(frustum_ds, tmp_path, edit, where, match):
     import shutil
@@ -133,3 +135,25 @@ def test_a_prism_recorded_over_a_frustum_leaves_no_stale_mesh(tmp_path):
     assert (out / "object.obj").is_file()
     _record(out, "object=rect_prism", "n=3", "noise=none", "overwrite=true")
     assert not (out / "object.obj").exists() and read_dataset(out).truth_mesh is None
+
+
+def _notched_box():
+    """A 3 × 1 × 1 box with its middle third's top lowered to half height (a prism of U section), as a
+    closed triangle mesh: volume 2.5, its convex hull's 3 (20 % more)."""
+    from softgrasp.solids import _mesh_volume
+
+    # the section in x-z (a U), extruded along y from 0 to 1
+    sec = np.array([[0, 0], [3, 0], [3, 1], [2, 1], [2, 0.5], [1, 0.5], [1, 1], [0, 1]], float)
+    k = len(sec)
+    V = np.array([[x, y, z] for y in (0.0, 1.0) for x, z in sec])
+    tris = []
+    for i in range(k):  # the sides
+        j = (i + 1) % k
+        tris += [[i, j, k + j], [i, k + j, k + i]]
+    # the two U-shaped caps, as triangles of its convex parts: [0,1,6,7] split at x=1 and x=2
+    cap = [[0, 1, 4], [0, 4, 5], [0, 5, 6], [0, 6, 7], [1, 2, 3], [1, 3, 4]]
+    tris += [t[::-1] for t in cap] + [[k + a, k + b, k + c] for a, b, c in cap]
+    T = np.array(tris)
+    if _mesh_volume(V, T) < 0:
+        T = T[:, ::-1]
+    return V, T

@@ -386,6 +386,9 @@ def _parse_mesh(root: Path, rel: Any, path: Path, line: int | None) -> TruthMesh
     f = root / rel
     if not f.is_file():
         raise InputError(path, f"truth.mesh: {rel} is not in the dataset folder", line)
+    from scipy.spatial import ConvexHull
+    from scipy.spatial import QhullError
+
     pieces = read_obj_pieces(f)
     for i, (V, T) in enumerate(pieces):
         vol = _mesh_volume(V, T)
@@ -393,6 +396,13 @@ def _parse_mesh(root: Path, rel: Any, path: Path, line: int | None) -> TruthMesh
             raise InputError(f, f"piece {i} ({len(V)} vertices) encloses no volume "
                                 f"({'its faces turn inward' if vol < 0 else 'flat or open'}): each group must be "
                                 "a closed convex piece, faces counter-clockwise seen from outside")
+        try:
+            excess = ConvexHull(V).volume / vol - 1.0
+        except QhullError:  # pragma: no cover - a piece with volume has a hull
+            excess = np.inf
+        if excess > 1e-6:  # MuJoCo would simulate its hull, not it
+            raise InputError(f, f"piece {i} is not convex: its convex hull holds {100 * excess:.2f} % more volume "
+                                "(split it into convex pieces, a group each)")
     return TruthMesh(rel, tuple(pieces))
 
 

@@ -103,7 +103,7 @@ def _parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         parts = line.split("#", 1)[0].split()
         if not parts:
             continue
-        if parts[0] in ("o", "g") and tris and (not group or group[-1] == g):
+        if parts[0] in ("o", "g") and group and group[-1] == g:
             g += 1  # a new piece (a group line before any face of the current one starts nothing)
         if parts[0] == "v":
             try:

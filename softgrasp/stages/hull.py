@@ -141,20 +141,22 @@ def _halfplane_intersection(N: np.ndarray, c: np.ndarray, p: np.ndarray) -> np.n
     return np.stack([x, y], axis=1)
 
 
+_NO_COMMON_AREA = ("the silhouette cones have no common area (inconsistent poses, calibration, or a "
+                   "different object in some views)")
+_UNBOUNDED = ("the visual hull is not bounded by the views (are the cameras all on one side of the "
+              "object?)")
+
+
 def _geos_hull(cones: list[Cone], reach: float) -> np.ndarray:
     """The wedges' intersection by GEOS (each truncated at ``reach``): CCW vertices, cleaned.  The
-    path when no point lies inside every wedge (an empty intersection says so)."""
+    path when no point inside every wedge was found (an empty intersection says so) or the duals'
+    hull could not be read."""
     inter = shapely.intersection_all(wedge_polygons(cones, reach))
     if inter.is_empty or inter.area <= 1e-9:
-        raise StageError("hull", "the silhouette cones have no common area (inconsistent poses, "
-                         "calibration, or a different object in some views)")
+        raise StageError("hull", _NO_COMMON_AREA)
     if inter.geom_type != "Polygon":
         inter = max(shapely.get_parts(inter), key=lambda g: g.area)
     return ccw_vertices(inter)
-
-
-_UNBOUNDED = ("the visual hull is not bounded by the views (are the cameras all on one side of the "
-              "object?)")
 
 
 def visual_hull(cones: list[Cone]) -> Hull:
@@ -186,8 +188,7 @@ def visual_hull(cones: list[Cone]) -> Hull:
     verts = np.concatenate([verts[first:], verts[:first]])
     poly = Polygon(verts)
     if not poly.area > 1e-9:
-        raise StageError("hull", "the silhouette cones have no common area (inconsistent poses, "
-                         "calibration, or a different object in some views)")
+        raise StageError("hull", _NO_COMMON_AREA)
     cen = poly.centroid
     lines = np.empty((2 * len(cones), 4))
     lines[:, :2] = np.repeat(apexes, 2, axis=0)
