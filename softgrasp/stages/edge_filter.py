@@ -44,6 +44,8 @@ where a silhouette line passes with noise=paper (bearing σ ≈ 0.03° at 200 mm
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 from typing import Any
@@ -160,8 +162,20 @@ def _common_points(W: np.ndarray, lines: np.ndarray) -> np.ndarray:
 
 
 def _common_point(lines: np.ndarray) -> np.ndarray:
-    """Least-squares point nearest to all lines (L, 4), mm."""
-    return _common_points(np.ones((1, len(lines))), lines)[0]
+    """Least-squares point nearest to all lines (L, 4), mm: :func:`_common_points` of one row of ones,
+    summed in Python floats (a cluster's few lines cost less that way than a dozen numpy calls)."""
+    a = b = c = r0 = r1 = 0.0
+    for x0, y0, dx, dy in np.asarray(lines, float).tolist():
+        a += 1.0 - dx * dx
+        b -= dx * dy
+        c += 1.0 - dy * dy
+        t = dx * x0 + dy * y0
+        r0 += x0 - dx * t
+        r1 += y0 - dy * t
+    det = a * c - b * b
+    if det == 0:
+        raise np.linalg.LinAlgError("Singular matrix: the lines are parallel")
+    return np.array([(c * r0 - b * r1) / det, (a * r1 - b * r0) / det])
 
 
 def view_spacing_deg(lines: np.ndarray, centre: np.ndarray) -> float:
@@ -198,25 +212,38 @@ def arc_radius_fit(lines: np.ndarray, point: np.ndarray, centre: np.ndarray) -> 
     >>> round(arc_radius_fit(L, _common_point(L), np.zeros(2))[0], 9)
     18.0
     """
-    lines = np.asarray(lines, float)
-    d = lines[:, 2:]
-    nrm = np.stack([d[:, 1], -d[:, 0]], axis=1)
-    side = np.einsum("ij,ij->i", nrm, lines[:, :2] - centre)
-    nrm[side < 0] *= -1.0  # outward: away from the inside
-    a, b, c = float(nrm[:, 0] @ nrm[:, 0]), float(nrm[:, 0] @ nrm[:, 1]), float(nrm[:, 1] @ nrm[:, 1])
+    # in Python floats: a cluster's few lines cost less that way than two dozen numpy calls
+    cx, cy = (float(v) for v in np.asarray(centre, float))
+    px, py = (float(v) for v in np.asarray(point, float))
+    nrm = []  # each line's outward normal and its signed miss of the point, mm
+    a = b = c = r0 = r1 = 0.0
+    for x0, y0, dx, dy in np.asarray(lines, float).tolist():
+        nx, ny = dy, -dx
+        if nx * (x0 - cx) + ny * (y0 - cy) < 0:  # outward: away from the inside
+            nx, ny = -nx, -ny
+        nrm.append((nx, ny, nx * (px - x0) + ny * (py - y0)))
+        a += nx * nx
+        b += nx * ny
+        c += ny * ny
+        r0 += nx
+        r1 += ny
     # the 2-norm condition number of the symmetric A = nrm.T @ nrm: the ratio of its eigenvalues
-    half_gap = np.hypot(0.5 * (a - c), b)
+    half_gap = math.hypot(0.5 * (a - c), b)
     lo, hi = 0.5 * (a + c) - half_gap, 0.5 * (a + c) + half_gap
     if not lo > 0 or hi / lo > 1e12:
         return 0.0, 0.0
-    r = nrm.sum(axis=0)
-    qx, qy = _solve_sym2(a, b, c, r[0], r[1])
-    g = nrm[:, 0] * qx + nrm[:, 1] * qy - 1.0
-    gg = float(g @ g)
+    det = a * c - b * b
+    if det == 0:
+        raise np.linalg.LinAlgError("Singular matrix: the lines are parallel")
+    qx, qy = (c * r0 - b * r1) / det, (a * r1 - b * r0) / det
+    gg = sg = 0.0
+    for nx, ny, miss in nrm:
+        g = nx * qx + ny * qy - 1.0
+        gg += g * g
+        sg += miss * g
     if gg <= 1e-24:
         return 0.0, 0.0
-    s = nrm @ np.asarray(point, float) - np.einsum("ij,ij->i", nrm, lines[:, :2])  # signed misses, mm
-    return float(s @ g / gg), float(np.sqrt(gg))
+    return sg / gg, math.sqrt(gg)
 
 
 #: the least distance (mm) within which a line counts as passing through a point: only exact lines
@@ -375,10 +402,11 @@ def _add_corner(corners: list[dict], here: dict, vertices: np.ndarray, lines: np
     tol of one point, or when each lies within what the views can place it of the other.  The merged
     corner is where all its lines meet: the vertex of either nearest that point is reported."""
     for j, q in enumerate(corners):
-        both = np.union1d(q["lines"], here["lines"])
+        # np.union1d's sorted union, a few dozen indices: cheaper through a Python set
+        both = np.array(sorted(set(q["lines"].tolist()) | set(here["lines"].tolist())), dtype=np.asarray(q["lines"]).dtype)
         pq = _common_point(lines[both])
         if (line_distances(pq[None], lines[both])[0].max() <= tol
-                or np.linalg.norm(q["point"] - here["point"]) <= q["u"] + here["u"]):
+                or math.dist(q["point"], here["point"]) <= q["u"] + here["u"]):
             keep = q if q["n"] >= here["n"] else here
             pool = np.concatenate([q["members"], here["members"]])
             best = pool[np.argmin(np.linalg.norm(vertices[pool] - pq, axis=1))]
