@@ -50,10 +50,11 @@ def build_capture_world(obj: SceneObject, w, keep_out_mm: float, object_look: di
     if obj.solid is None:
         world.add_object(spec, convex_pieces(np.asarray(obj.polygon, float)), obj.height_mm, obj.centroid,
                          density=500.0, friction=0.5, free=False, look=True, **object_look)
-    else:  # a frustum, a bottle, a mesh: its convex pieces as they are, in its colour
+    else:  # a frustum, a bottle, a mesh: its convex pieces as they are, in its colour or texture
         world.add_solid_object(spec, [world.convex_vertices(p.A, p.b) for p in obj.solid.solids],
                                obj.solid.axis_mm, density=500.0, friction=0.5, free=False,
-                               color_bgr=object_look["color_bgr"], specular=object_look["specular"])
+                               color_bgr=object_look["color_bgr"], specular=object_look["specular"],
+                               texture=object_look.get("texture"))
     world.add_room(spec, look, keep_out_mm)
     settings = settings or _settings(w)
     hand = spec.worldbody.add_body(name="hand", mocap=True)
@@ -116,9 +117,6 @@ class MujocoRig(SimRig):
     walls = ("plain", "stripes", "checker")
 
     def __init__(self, capture_cfg, camera: CameraModel, obj: SceneObject | None, noise, seed: int):
-        if obj is not None and not obj.is_prism and (obj.meta or {}).get("texture"):
-            raise ConfigError("object.texture", f"capture=mujoco maps textures on a prism's faces only, and "
-                                                f"{obj.name} is not one: give it a colour (object.color_bgr)")
         super().__init__(capture_cfg, camera, obj, noise, seed)
         self.world_cfg = capture_cfg.get("world") or WorldConfig()
         self.look, self.settings = _look(self.world_cfg), _settings(self.world_cfg)  # checked before any view

@@ -182,27 +182,54 @@ def convex_vertices(A: np.ndarray, b: np.ndarray, tol_mm: float = 1e-6) -> np.nd
     return keep
 
 
+def _wrapped_texcoords(verts_m: np.ndarray, faces: np.ndarray, tile_m: float) -> tuple[list[float], list[int]]:
+    """Texture coordinates of a convex piece's triangles (``verts_m`` (V, 3) about the object's vertical
+    axis, metres): the surface unrolled round the axis (s: arc length at the object's mean radius) and
+    up it (t: height), one texture tile ``tile_m``; each face corner its own entry, so a triangle across
+    the unrolling's seam (at -x) takes its corners' angles from one side of it.  Returns (texcoords, 2
+    per entry; an index per face corner)."""
+    ang = np.arctan2(verts_m[:, 1], verts_m[:, 0])
+    r = float(np.mean(np.hypot(verts_m[:, 0], verts_m[:, 1]))) or tile_m
+    a = ang[faces]  # (T, 3)
+    seam = a.max(axis=1) - a.min(axis=1) > np.pi  # corners on both sides of ±π
+    a = np.where(seam[:, None] & (a < 0), a + 2 * np.pi, a)
+    st = np.stack([a * r / tile_m, verts_m[faces, 2] / tile_m], axis=2)  # (T, 3, 2)
+    return st.ravel().tolist(), list(range(3 * len(faces)))
+
+
 def add_solid_object(spec: mujoco.MjSpec, vertex_sets_mm: Sequence[np.ndarray], origin_mm: np.ndarray, *,
                      density: float, friction: float, free: bool = True, color_bgr: Sequence[int] | None = None,
-                     specular: float = 0.3) -> mujoco.MjsBody:
+                     specular: float = 0.3, texture: str | None = None) -> mujoco.MjsBody:
     """An object that is not a prism: one body at ``origin_mm`` (x, y) on the table, one convex mesh
     per piece from its 3-D vertices (world mm, e.g. :func:`convex_vertices` of each of
     ``Solid.solids``).  MuJoCo builds each mesh as the convex hull of its vertices, which is the
     piece itself; its mass is ``density`` × the pieces' volume, as :func:`add_object`'s.
     With ``color_bgr`` (the camera's world) the pieces get a material of that colour with
-    ``specular`` highlights (no texture: textures are mapped on a prism's faces only).
+    ``specular`` highlights; with ``texture`` too (``"wood"``, ``"checker"``, ``"print"``) that
+    texture, wrapped round the vertical axis through ``origin_mm`` (:func:`_wrapped_texcoords`;
+    each piece is then given as its triangles, the convex hull's, turned outward).
     """
     o = np.array([float(origin_mm[0]), float(origin_mm[1]), 0.0])
     body = spec.worldbody.add_body(name="object", pos=(o * MM).tolist())
     if free:
         body.add_freejoint(name="object_free")
     look: dict = {"rgba": [200 / 255, 40 / 255, 40 / 255, 1.0]}
-    if color_bgr is not None:  # the geom's rgba (not the default) overrides the material's colour
+    if color_bgr is not None and texture:
+        _material(spec, "object", texture_image(texture, color_bgr), specular=float(specular), shininess=0.6)
+        look = {"material": "object", "rgba": [1, 1, 1, 1]}
+    elif color_bgr is not None:  # the geom's rgba (not the default) overrides the material's colour
         spec.add_material(name="object", specular=float(specular), shininess=0.6)
         look = {"material": "object", "rgba": [c / 255.0 for c in reversed(list(color_bgr))] + [1.0]}
     for i, v in enumerate(vertex_sets_mm):
         verts = (np.asarray(v, float) - o) * MM
-        spec.add_mesh(name=f"object_mesh{i}", uservert=verts.ravel().tolist())
+        if color_bgr is not None and texture:
+            from softgrasp.io.mesh import convex_piece_mesh
+
+            P, T = convex_piece_mesh(verts)
+            mesh = spec.add_mesh(name=f"object_mesh{i}", uservert=P.ravel().tolist(), userface=T.ravel().tolist())
+            mesh.usertexcoord, mesh.userfacetexcoord = _wrapped_texcoords(P, T, 0.06)
+        else:
+            spec.add_mesh(name=f"object_mesh{i}", uservert=verts.ravel().tolist())
         # as add_object's: the fingertips' priority gives tip–object contacts the tip's μ_f and condim
         body.add_geom(name=f"object{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_mesh{i}",
                       density=density, friction=[friction, 0.005, 0.0001], group=OBJECT_GROUP, **look)
