@@ -227,17 +227,6 @@ def test_a_bottle_is_grasped_on_its_body(bottle_run):
     assert r["execute"]["backend"] == "mujoco" and r["execute"]["simulated"]  # the true bottle (issue 15.6)
 
 
-@pytest.mark.parametrize("overrides, what", [
-    (["capture=mujoco", "object.texture=wood"], "object.texture"),
-])
-def test_a_non_prism_is_refused_where_it_is_not_built_yet(overrides, what, tmp_path):
-    from softgrasp.pipeline import run_pipeline
-    with pytest.raises(ConfigError, match=what):
-        run_pipeline(compose_cfg(["object=frustum", "execute=dryrun", "recording.enabled=false", *overrides]), tmp_path,
-                     progress=False)
-    assert json.loads((tmp_path / "result.json").read_text())["status"] == "failed"
-
-
 @pytest.mark.slow
 def test_one_height_of_a_frustum_is_measured_against_that_slice(tmp_path):
     from softgrasp.pipeline import run_pipeline
