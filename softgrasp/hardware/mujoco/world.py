@@ -184,8 +184,8 @@ def convex_vertices(A: np.ndarray, b: np.ndarray, tol_mm: float = 1e-6) -> np.nd
 
 def _wrapped_texcoords(verts_m: np.ndarray, faces: np.ndarray, tile_m: float) -> tuple[list[float], list[int]]:
     """Texture coordinates of a convex piece's triangles (``verts_m`` (V, 3) about the object's vertical
-    axis, metres): the surface unrolled round the axis (s: arc length at the object's mean radius) and
-    up it (t: height), one texture tile ``tile_m``; each face corner its own entry, so a triangle across
+    axis, metres): the surface unrolled round the axis (s: arc length at the piece's mean radius, so a
+    bottle's pieces each keep their own scale) and up it (t: height), one texture tile ``tile_m``; each face corner its own entry, so a triangle across
     the unrolling's seam (at -x) takes its corners' angles from one side of it.  Returns (texcoords, 2
     per entry; an index per face corner)."""
     ang = np.arctan2(verts_m[:, 1], verts_m[:, 0])
