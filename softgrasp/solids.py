@@ -227,6 +227,39 @@ def _mesh_volume(V: np.ndarray, T: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
+def convex_piece(V: np.ndarray, hull=None) -> ConvexSolid:
+    """The convex polyhedron {p : A p <= b} that the points ``V`` (K, 3) span, world mm (scipy's ConvexHull
+    of them, or ``hull`` when already made: its facets' outward unit normals and offsets); raises scipy's
+    QhullError or ValueError when flat."""
+    from scipy.spatial import ConvexHull
+
+    V = np.asarray(V, float)
+    eq = (ConvexHull(V) if hull is None else hull).equations  # n·x + d <= 0 inside, n unit
+    return ConvexSolid(eq[:, :3].copy(), -eq[:, 3].copy(), float(V[:, 2].min()), float(V[:, 2].max()))
+
+
+def hull_excess(V: np.ndarray, T: np.ndarray) -> tuple[float, float]:
+    """A closed triangle mesh's signed volume (mm³, positive when its faces turn outward) and how much
+    more its convex hull holds, as a fraction (0 for a convex mesh; inf when the hull is flat)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    vol = _mesh_volume(V, T)
+    try:
+        hull = ConvexHull(V).volume
+    except (QhullError, ValueError):
+        return vol, np.inf
+    return vol, (hull / abs(vol) - 1.0) if vol else np.inf
+
+
+def piece_meshes(solid) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A solid's convex pieces (``solid.solids``; none for one known by its sections only) as triangle
+    meshes: (vertices (V, 3) world mm, triangles (T, 3) turned outward) each."""
+    from softgrasp.hardware.mujoco.world import convex_vertices
+    from softgrasp.io.mesh import convex_piece_mesh
+
+    return [convex_piece_mesh(convex_vertices(p.A, p.b)) for p in getattr(solid, "solids", ())]
+
+
 def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "object.file") -> Solid:
     """A convex triangle mesh (vertices (V, 3) world mm, standing on the table; triangles (T, 3)) as one
     convex polyhedron: its convex hull's facets are the renderer's half-spaces and its section at z is
@@ -246,8 +279,8 @@ def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "ob
         what = "not convex, or not closed" if excess > 0 else "not closed (faces missing or doubled)"
         raise ConfigError(key, f"the mesh is {what}: its convex hull holds {100 * excess:+.2f} % of its volume "
                                "more; softgrasp renders convex meshes only (split it into convex parts)")
-    A, b = hull.equations[:, :3], -hull.equations[:, 3]  # n·x + d <= 0 inside, n unit
-    z0, z1 = float(V[:, 2].min()), float(V[:, 2].max())
+    piece = convex_piece(V, hull)
+    z1 = piece.z1
     edges = np.unique(np.sort(np.concatenate([hull.simplices[:, [0, 1]], hull.simplices[:, [1, 2]],
                                               hull.simplices[:, [0, 2]]]), axis=1), axis=0)
     P, Q = V[edges[:, 0]], V[edges[:, 1]]
@@ -266,5 +299,5 @@ def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "ob
         return pts[h2.vertices]  # counter-clockwise for 2-D input
 
     r = float(np.hypot(*(V[:, :2] - axis_mm).T).max())
-    return Solid("mesh", z1, section, (ConvexSolid(A, b, z0, z1),), False, r, np.asarray(axis_mm, float))
+    return Solid("mesh", z1, section, (piece,), False, r, np.asarray(axis_mm, float))
 

@@ -40,7 +40,7 @@ from softgrasp.camera.model import CameraModel
 from softgrasp.io.dataset import Dataset, height_key, read_dataset, resolve_dataset
 from softgrasp.errors import ConfigError, DeviceError
 from softgrasp.objects import SceneObject, build_object
-from softgrasp.solids import ConvexSolid, listed_sections
+from softgrasp.solids import convex_piece, listed_sections
 from softgrasp.hardware.base import CaptureRig, Frame, Pose
 
 __all__ = ["ReplayRig", "subset_indices", "subset_per_height", "truth_object"]
@@ -118,18 +118,11 @@ def truth_object(ds: Dataset, default_height_mm: float | None = None) -> SceneOb
                                                                f"section at {top:g} mm (give truth.height_mm)")
         solid = listed_sections(height, [(s.z_mm, s.cross_section_mm, s.corners) for s in ds.truth_sections])
         if ds.truth_mesh is not None:  # its true shape, for physics (execute=mujoco)
-            solid = dataclasses.replace(solid, solids=tuple(_convex_piece(V) for V, _ in ds.truth_mesh.pieces),
+            solid = dataclasses.replace(solid, solids=tuple(convex_piece(V) for V, _ in ds.truth_mesh.pieces),
                                         kind=f"{ds.truth_object or 'object'} ({ds.truth_mesh.file})")
         obj = dataclasses.replace(obj, solid=solid)
     return obj
 
-
-def _convex_piece(V: np.ndarray) -> ConvexSolid:
-    """A truth.mesh piece (its vertices, world mm) as the convex polyhedron {p : A p <= b} they span."""
-    from scipy.spatial import ConvexHull
-
-    eq = ConvexHull(np.asarray(V, float)).equations  # outward unit normals and offsets: n·p + d <= 0
-    return ConvexSolid(eq[:, :3].copy(), -eq[:, 3].copy(), float(np.min(V[:, 2])), float(np.max(V[:, 2])))
 
 
 class ReplayRig(CaptureRig):

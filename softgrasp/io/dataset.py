@@ -379,27 +379,20 @@ def _parse_mesh(root: Path, rel: Any, path: Path, line: int | None) -> TruthMesh
     """``truth.mesh``: an OBJ file in the dataset folder (world mm), each group a convex piece that
     encloses volume (its faces turned outward), as MuJoCo simulates it."""
     from softgrasp.io.mesh import read_obj_pieces
-    from softgrasp.solids import _mesh_volume
+    from softgrasp.solids import hull_excess
 
     if not isinstance(rel, str) or not _safe_relpath(rel):
         raise InputError(path, f"truth.mesh: need a file name inside the dataset folder, got {rel!r}", line)
     f = root / rel
     if not f.is_file():
         raise InputError(path, f"truth.mesh: {rel} is not in the dataset folder", line)
-    from scipy.spatial import ConvexHull
-    from scipy.spatial import QhullError
-
     pieces = read_obj_pieces(f)
     for i, (V, T) in enumerate(pieces):
-        vol = _mesh_volume(V, T)
+        vol, excess = hull_excess(V, T)
         if not vol > 1e-9:
             raise InputError(f, f"piece {i} ({len(V)} vertices) encloses no volume "
                                 f"({'its faces turn inward' if vol < 0 else 'flat or open'}): each group must be "
                                 "a closed convex piece, faces counter-clockwise seen from outside")
-        try:
-            excess = ConvexHull(V).volume / vol - 1.0
-        except QhullError:  # pragma: no cover - a piece with volume has a hull
-            excess = np.inf
         if excess > 1e-6:  # MuJoCo would simulate its hull, not it
             raise InputError(f, f"piece {i} is not convex: its convex hull holds {100 * excess:.2f} % more volume "
                                 "(split it into convex pieces, a group each)")

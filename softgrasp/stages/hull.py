@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -57,22 +56,6 @@ def _drop_straight(v: np.ndarray, sin_tol: float = 1e-9) -> np.ndarray:
             break
         v = np.delete(v, int(np.flatnonzero(straight)[0]), axis=0)
     return v
-
-
-def _drop_repeats(v: np.ndarray, dup_mm: float = 1e-6) -> np.ndarray:
-    """``v`` (m, 2), a closed ring without its closing repeat, with each vertex within ``dup_mm`` of the
-    last one kept dropped (the ring's first vertex is kept, and the last ones within ``dup_mm`` of it
-    dropped too)."""
-    d = np.hypot(*(np.diff(v, axis=0).T))
-    if not (d <= dup_mm).any() and math.hypot(*(v[-1] - v[0])) > dup_mm:
-        return v
-    keep = [0]
-    for i in range(1, len(v)):  # rare: only where many lines pass within a micrometre of a corner
-        if math.hypot(*(v[i] - v[keep[-1]])) > dup_mm:
-            keep.append(i)
-    while len(keep) > 1 and math.hypot(*(v[keep[-1]] - v[0])) <= dup_mm:
-        keep.pop()
-    return v[keep]
 
 
 def _cone_arrays(cones: list[Cone]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -175,7 +158,7 @@ def visual_hull(cones: list[Cone]) -> Hull:
     if np.isfinite(p).all() and (c - N @ p > 1e-9 * reach).all():
         raw = _halfplane_intersection(N, c, p)
         if raw is not None:
-            verts = _drop_straight(_drop_repeats(raw))
+            verts = ccw_vertices(Polygon(raw)) if np.isfinite(raw).all() else raw
             # every vertex inside every half-plane (to rounding), or it is not the intersection
             if not (np.isfinite(verts).all() and (N @ verts.T <= c[:, None] + 1e-9 * reach).all()):
                 verts = None

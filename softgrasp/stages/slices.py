@@ -345,16 +345,14 @@ def true_stack(truth, step_mm: float = 5.0) -> list[tuple[float, np.ndarray]]:
 def true_mesh(truth) -> tuple[np.ndarray, np.ndarray] | None:
     """The true object's convex pieces (a slice's ``whole``: a simulated solid, or a dataset's
     truth.mesh) as one triangle mesh, (V, 3) world mm and (T, 3), for the recording; None without."""
-    from softgrasp.hardware.mujoco.world import convex_vertices
-    from softgrasp.io.mesh import convex_piece_mesh
+    from softgrasp.solids import piece_meshes
 
     whole = getattr(truth, "whole", None)
-    pieces = () if whole is None else getattr(whole.solid, "solids", ())
+    pieces = [] if whole is None else piece_meshes(whole.solid)
     if not pieces:
         return None
     verts, tris, base = [], [], 0
-    for piece in pieces:
-        V, T = convex_piece_mesh(convex_vertices(piece.A, piece.b))
+    for V, T in pieces:
         verts.append(V)
         tris.append(T + base)
         base += len(V)

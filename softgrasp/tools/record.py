@@ -203,11 +203,9 @@ def record(cfg, out: Path, overwrite: bool = False, progress: bool = True, comma
 def _true_mesh(truth) -> list | None:
     """``truth.mesh`` of an object that is not a prism: its convex pieces as triangle meshes (world mm),
     what execute=mujoco simulates; None when it has none."""
-    from softgrasp.hardware.mujoco.world import convex_vertices
-    from softgrasp.io.mesh import convex_piece_mesh
+    from softgrasp.solids import piece_meshes
 
-    pieces = getattr(truth.solid, "solids", ())
-    return [convex_piece_mesh(convex_vertices(p.A, p.b)) for p in pieces] or None
+    return piece_meshes(truth.solid) or None
 
 
 def _sections(truth, views) -> list:
