@@ -165,45 +165,110 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 ANGLE_ZERO_DEG = 1e-12
 
 
-def _alpha(V, e, L, n_in, real, k, s, chord, capture, face_n=None):
-    """α_i (deg) and whether the contact holds a vertex, for contacts on edge k at param s."""
-    m = len(V)
-    k0, k1 = (k - 1) % m, (k + 1) % m
-    at_start = (s * L[k] <= capture) & real[k]
-    at_end = ((1 - s) * L[k] <= capture) & real[k1] & ~at_start
+class _Boundary:
+    """A hull prepared for many lines through one point p: what :func:`evaluate_lines` reads per edge,
+    computed once per hull instead of once a pass (the grasp score makes three).
+
+    Per edge k: its vector, length and inward normal; the normal's angle and unit vector (a face
+    normal where one is inferred, ``face_n``); and per edge and side (index 2k + side, side 0 for a
+    contact nearer the edge's start, 1 nearer its end) the neighbouring edge across that vertex,
+    whether the boundary is smooth there (a fake vertex), half the two edges' lengths and how far the
+    normal turns to the neighbour's (0 where it does not turn).  Each entry is computed as the
+    per-contact arithmetic computed it, so the contacts' values are the same to the bit."""
+
+    def __init__(self, V: np.ndarray, real: np.ndarray, p: np.ndarray, face_n: np.ndarray | None):
+        self.V, self.real, self.p = V, real, p
+        self.e, self.L, self.n_in = _edges(V)
+        self.polar = _polar(V, p)
+        m = self.m = len(V)
+        i = np.arange(m)
+        self.prev, self.next = (i - 1) % m, (i + 1) % m
+        self.real_next = real[self.next]
+        ang = self.ang = np.arctan2(self.n_in[:, 1], self.n_in[:, 0])
+        kk, nb = np.repeat(i, 2), np.stack([self.prev, self.next], 1).ravel()
+        self.smooth2 = ~np.stack([real, self.real_next], 1).ravel()
+        self.span2 = 0.5 * (self.L[kk] + self.L[nb])
+        self.dang2 = (ang[nb] - ang[kk] + np.pi) % (2 * np.pi) - np.pi
+        self.nx, self.ny = np.cos(ang), np.sin(ang)
+        self.turns2 = self.smooth2.copy()  # the contacts whose normal is interpolated
+        if face_n is not None:  # a face inferred under a cap of fake vertices: its normal, not the tent's
+            has = np.isfinite(face_n[:, 0])
+            self.nx, self.ny = np.where(has, face_n[:, 0], self.nx), np.where(has, face_n[:, 1], self.ny)
+            self.turns2 &= ~np.repeat(has, 2)
+        # the convex path's edge lookup: the vertex order from the first by angle, the last one first
+        # (a direction before the first vertex's angle is on the last vertex's edge)
+        w, _, _, order, _ = self.polar
+        self.order_ext = np.concatenate([order[-1:], order])
+        self.wx, self.wy = np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1])
+        self.ex, self.ey = np.ascontiguousarray(self.e[:, 0]), np.ascontiguousarray(self.e[:, 1])
+
+
+def _wrap_2pi(x: np.ndarray) -> np.ndarray:
+    """x % 2π for x in (−2π, 2π), as numpy's remainder gives it (x + 2π below 0), without its cost."""
+    return np.where(x < 0, x + 2 * np.pi, x)
+
+
+def _convex_hits_xy(b: _Boundary, ux: np.ndarray, uy: np.ndarray):
+    """:func:`_convex_hits` on component arrays: (k, s, t, good) for the directions (ux, uy)."""
+    _, ang0, rel_o, _, _ = b.polar
+    ua = _wrap_2pi(np.arctan2(uy, ux) - ang0)
+    k = np.take(b.order_ext, np.searchsorted(rel_o, ua, side="right"))
+    ekx, eky, wkx, wky = np.take(b.ex, k), np.take(b.ey, k), np.take(b.wx, k), np.take(b.wy, k)
+    den = ux * eky - uy * ekx
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wkx * eky - wky * ekx) / den
+        s = (wkx * uy - wky * ux) / den
+    return k, s, t, np.isfinite(t) & (t > 0) & (s > -1e-9) & (s < 1 + 1e-9)
+
+
+def _angle_xy(ax, ay, bx, by) -> np.ndarray:
+    """:func:`_angle` on component arrays (the same arithmetic, in the same order)."""
+    ang = np.rad2deg(np.arctan2(np.abs(ax * by - ay * bx), ax * bx + ay * by))
+    return np.where(ang < ANGLE_ZERO_DEG, 0.0, ang)
+
+
+def _alpha(b: _Boundary, k, s, cx, cy, capture):
+    """α_i (deg), whether the contact holds a vertex, and the normal it meets (N, (C, 2)), for contacts
+    on edge k at param s whose chord towards the other contact is (cx, cy)."""
+    Lk = np.take(b.L, k)
     # Smooth boundary across fake vertices: each hull edge is tangent to the object near
     # its midpoint, and between neighbouring midpoints the normal turns linearly with
     # arclength, as on a circle.  At a real vertex the edge keeps its own normal.
-    ang = np.arctan2(n_in[:, 1], n_in[:, 0])
-    first = s < 0.5
-    nb = np.where(first, k0, k1)  # the neighbouring edge on the contact's side
-    smooth = ~np.where(first, real[k], real[k1])
-    span = 0.5 * (L[k] + L[nb])
-    f = np.where(first, (0.5 - s) * L[k], (s - 0.5) * L[k]) / span  # 0 at this midpoint, 1 at the other
-    dang = (ang[nb] - ang[k] + np.pi) % (2 * np.pi) - np.pi
-    a = ang[k] + np.where(smooth, f, 0.0) * dang
-    N = np.stack([np.cos(a), np.sin(a)], axis=1)
-    if face_n is not None:  # a face inferred under a cap of fake vertices
-        has = np.isfinite(np.take(face_n[:, 0], k))
-        put_rows(N, np.flatnonzero(has), rows(face_n, k[has]))
+    Nx, Ny = np.take(b.nx, k), np.take(b.ny, k)
+    j = 2 * k + (s >= 0.5)  # the contact's side of its edge
+    t = np.flatnonzero(np.take(b.turns2, j))
+    if len(t):
+        st, jt = np.take(s, t), np.take(j, t)
+        f = np.abs(st - 0.5) * np.take(Lk, t) / np.take(b.span2, jt)  # 0 at this midpoint, 1 at the other
+        a = np.take(b.ang, np.take(k, t)) + f * np.take(b.dang2, jt)
+        Nx[t], Ny[t] = np.cos(a), np.sin(a)
     # an edge's own normal is within 90° of the chord that crosses it, but one interpolated towards
     # a neighbour far round a sharp fake vertex can turn past it: the finger then meets the
     # boundary no better than tangentially, and 90° is the worst α there is
-    alpha = np.minimum(_angle(N, chord), 90.0)
-    vtx = np.where(at_start, k, np.where(at_end, k1, -1))
-    on_v = vtx >= 0
-    if on_v.any():
-        j = vtx[on_v]
-        na, nb = rows(n_in, (j - 1) % m), rows(n_in, j)  # normals of the incoming and outgoing edges
-        c = rows_where(chord, on_v)
+    alpha = np.minimum(_angle_xy(Nx, Ny, cx, cy), 90.0)
+    N = np.stack([Nx, Ny], axis=1)
+    on_v = np.zeros(len(k), bool)
+    sL, eL = s * Lk, (1 - s) * Lk
+    near = np.flatnonzero((sL <= capture) | (eL <= capture))
+    if len(near):
+        kn = np.take(k, near)
+        at_start = (np.take(sL, near) <= capture) & np.take(b.real, kn)
+        at_end = (np.take(eL, near) <= capture) & np.take(b.real_next, kn) & ~at_start
+        hold = at_start | at_end
+        near, at_start, kn = near[hold], at_start[hold], kn[hold]
+    if len(near):
+        on_v[near] = True
+        vtx = np.where(at_start, kn, np.take(b.next, kn))
+        na, nb = rows(b.n_in, np.take(b.prev, vtx)), rows(b.n_in, vtx)  # the incoming and outgoing edges' normals
+        c = np.stack([np.take(cx, near), np.take(cy, near)], axis=1)
         a_a = np.arctan2(na[:, 1], na[:, 0])
         beta = (np.arctan2(nb[:, 1], nb[:, 0]) - a_a) % (2 * np.pi)  # exterior angle, CCW
         delta = (np.arctan2(c[:, 1], c[:, 0]) - a_a) % (2 * np.pi)
         inside = delta <= beta + 1e-12
         aa, ab = _angle(na, c), _angle(nb, c)
-        alpha[on_v] = np.where(inside, 0.0, np.minimum(aa, ab))
+        alpha[near] = np.where(inside, 0.0, np.minimum(aa, ab))
         # the normal the finger meets: the chord itself inside the interval, else the nearer edge's
-        put_rows(N, np.flatnonzero(on_v), np.where(inside[:, None], c, np.where((aa <= ab)[:, None], na, nb)))
+        put_rows(N, near, np.where(inside[:, None], c, np.where((aa <= ab)[:, None], na, nb)))
     return alpha, on_v, N
 
 
@@ -219,7 +284,7 @@ def with_lean(alpha_deg: np.ndarray, lean_deg: np.ndarray) -> np.ndarray:
 
 def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,
                    scale: float, capture_mm: float = 0.0, face_normals: np.ndarray | None = None,
-                   lean=None) -> dict:
+                   lean=None, boundary: _Boundary | None = None, units: tuple | None = None) -> dict:
     """J and its parts for lines through p at directions phi (rad), vectorised.
 
     V: (m, 2) CCW convex polygon, mm; real: (m,) bool; scale: what d is divided by.
@@ -227,19 +292,29 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
     lean: optional callable, outward unit directions (K, 2) -> the boundary's lean from the vertical
     facing them (deg, from the neighbouring slices: softgrasp.stages.slices.lean_deg); each α_i
     becomes the angle to the contact's 3-D normal (:func:`with_lean`).
+    boundary: the :class:`_Boundary` of (V, real, p, face_normals) when the caller evaluates the same
+    hull again; units: (cos phi, sin phi) when the caller has them.
     Returns arrays J, d_mm, alpha, alphas (K, 2), c1, c2 (K, 2), vertex flags (K, 2),
     n1, n2 (K, 2): the inward normals the fingers meet at c1, c2, and leans (K, 2) deg (0 without lean).
     """
-    e, L, n_in = _edges(V)
-    u = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    b = _Boundary(V, real, p, face_normals) if boundary is None else boundary
+    ux, uy = (np.cos(phi), np.sin(phi)) if units is None else units
     K = len(phi)
     # both contacts of every line in the same calls (each row's arithmetic is its own: the same values
-    # as one call a contact, at half the calls' overhead)
-    (ka, sa, ta), (kb, sb, tb) = _hits_both(V, e, p, u)
-    c1, c2 = p + ta[:, None] * u, p - tb[:, None] * u
+    # as one call a contact, at half the calls' overhead): the chord at c1 points back along −u
+    cx, cy = np.concatenate([-ux, ux]), np.concatenate([-uy, uy])
+    hit = _convex_hits_xy(b, -cx, -cy) if b.polar[-1] else None
+    if hit is not None and np.all(hit[3]):
+        k, s, t = hit[0], np.clip(hit[1], 0.0, 1.0), hit[2]
+    else:  # a non-convex polygon, or a direction off the convex path: each half as _hits_both takes it
+        u = np.stack([ux, uy], axis=1)
+        (ka, sa, ta), (kb, sb, tb) = _hits_both(V, b.e, p, u)
+        k, s, t = np.concatenate([ka, kb]), np.concatenate([sa, sb]), np.concatenate([ta, tb])
+    ta, tb = t[:K], t[K:]
+    c1 = np.stack([p[0] + ta * ux, p[1] + ta * uy], axis=1)
+    c2 = np.stack([p[0] - tb * ux, p[1] - tb * uy], axis=1)
     cap = max(float(capture_mm), 1e-7)
-    a, v, N = _alpha(V, e, L, n_in, real, np.concatenate([ka, kb]), np.concatenate([sa, sb]),
-                     np.concatenate([-u, u]), cap, face_normals)
+    a, v, N = _alpha(b, k, s, cx, cy, cap)
     a1, a2, v1, v2, N1, N2 = a[:K], a[K:], v[:K], v[K:], N[:K], N[K:]
     d_mm = ta + tb
     leans = np.zeros((len(phi), 2))
@@ -257,6 +332,20 @@ def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
     e, _, _ = _edges(V)
     _, _, t = _hits(V, e, p, np.stack([np.cos(theta), np.sin(theta)], axis=1))
     return t
+
+
+_GRID_UNITS: dict[int, tuple] = {}
+
+
+def _grid_units(G: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """The grid's G directions over [0, π) (rad) and their unit vectors, computed once per G (every run
+    scores its hull on the same grid; cos and sin are most of a pass's arithmetic)."""
+    if G not in _GRID_UNITS:
+        grid = np.arange(G) * (np.pi / G)
+        for a in (grid, c := np.cos(grid), s := np.sin(grid)):
+            a.flags.writeable = False
+        _GRID_UNITS[G] = (grid, (c, s))
+    return _GRID_UNITS[G]
 
 
 def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float, cfg,
@@ -284,16 +373,18 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         raise StageError("grasp_score", "the hull has no extent")
     cap = float(cfg.vertex_capture_mm)
     G = int(cfg.grid)
-    grid = np.arange(G) * (np.pi / G)
+    grid, (gx, gy) = _grid_units(G)
     vdir = np.arctan2(V[:, 1] - p[1], V[:, 0] - p[0]) % np.pi
-    ev = evaluate_lines(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap, face_normals, lean)
+    b = _Boundary(V, real, p, face_normals)  # the three passes below evaluate the same hull
+    units = (np.concatenate([gx, np.cos(vdir)]), np.concatenate([gy, np.sin(vdir)]))
+    ev = evaluate_lines(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap, face_normals, lean, b, units)
     Jg = ev["J"][:G]
     # refine the continuous minimum between grid neighbours (twice, 1/200 of a step each time)
     j = int(np.argmin(Jg))
     lo, hi = grid[j] - np.pi / G, grid[j] + np.pi / G
     for _ in range(2):
         fine = np.linspace(lo, hi, 201)
-        ef = evaluate_lines(V, real, p, fine, k1, k2, scale, cap, face_normals, lean)
+        ef = evaluate_lines(V, real, p, fine, k1, k2, scale, cap, face_normals, lean, b)
         i = int(np.argmin(ef["J"]))
         best_phi, best = [fine[i]], {key: val[i:i + 1] for key, val in ef.items()}
         w = (hi - lo) / 200
