@@ -98,9 +98,18 @@ def line_distances(points: np.ndarray, lines: np.ndarray) -> np.ndarray:
     return np.abs(rel[..., 0] * lines[None, :, 3] - rel[..., 1] * lines[None, :, 2])
 
 
+def _row_norms(d: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(d, axis=1) of (K, 2) rows, the same arithmetic (sqrt(x² + y²)) without its overhead."""
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+
+
 def turning_angles(vertices: np.ndarray) -> np.ndarray:
     """Exterior angle (deg, positive for a convex CCW turn) at each polygon vertex (objects.turn_deg)."""
     return turn_deg(vertices)
+
+
+#: deg: two lines closer in direction than this are one piece of evidence (period 180°)
+SAME_DIRECTION_DEG = 1.0
 
 
 class _LineSet:
@@ -112,10 +121,40 @@ class _LineSet:
         self.angle_deg = np.rad2deg(np.arctan2(lines[:, 3], lines[:, 2])) % 180.0  # period 180°
         self._dirs: dict[bytes, tuple[int, float]] = {}
         self._arcs: dict[bytes, tuple[float, float]] = {}
+        # each line's share of a common point's and an arc fit's sums, in Python floats: a cluster's few
+        # lines are summed in a Python loop (cheaper than a dozen numpy calls), the same arithmetic as
+        # _common_point and arc_radius_fit on the cluster's rows
+        self.rows = lines.tolist()
+        self._point_terms = _point_terms(self.rows)
+        self._arc_terms = _arc_terms(self.rows, centre)
+        self.projector_terms = _projector_terms(lines)
 
-    def directions(self, sel: np.ndarray, sep_deg: float = 1.0) -> tuple[int, float]:
+    def prime(self, fits: list) -> None:
+        """:meth:`directions` of every fit's lines at once (a fit list's clusters are asked about in turn
+        by the line tolerance, the ownership and the reasons): the same arithmetic, row by row."""
+        sels = [np.asarray(sel) for sel, _ in fits]
+        keys = [sel.tobytes() for sel in sels]
+        todo = [i for i, key in enumerate(keys) if key not in self._dirs and len(sels[i])]
+        if not todo:
+            return
+        n = np.array([len(sels[i]) for i in todo])
+        a = np.full((len(todo), int(n.max()) + 1), np.inf)  # each row's angles, sorted, then padding
+        a[np.repeat(np.arange(len(todo)), n), np.concatenate([np.arange(k) for k in n])] = \
+            np.take(self.angle_deg, np.concatenate([sels[i] for i in todo]))
+        a.sort(axis=1)
+        r = np.arange(len(todo))
+        a[r, n] = a[:, 0] + 180.0  # the wrap-round gap closes each row, as directions() appends it
+        with np.errstate(invalid="ignore"):  # (the padding's inf − inf, masked next)
+            gaps = np.diff(a, axis=1)
+        gaps[np.arange(a.shape[1] - 1)[None, :] >= n[:, None]] = -np.inf  # past the row's own gaps
+        count = np.maximum(1, np.sum(gaps > SAME_DIRECTION_DEG, axis=1)).tolist()
+        span = (180.0 - gaps.max(axis=1)).tolist()
+        for j, i in enumerate(todo):
+            self._dirs[keys[i]] = (count[j], span[j] if n[j] > 1 else 0.0)
+
+    def directions(self, sel: np.ndarray) -> tuple[int, float]:
         """Of the lines ``sel`` (indices): how many different directions (period 180°) they have, closer
-        than ``sep_deg`` counted once (the left silhouette of one view and the right of another can be the
+        than SAME_DIRECTION_DEG counted once (the left silhouette of one view and the right of another can be the
         same line to a fraction of a degree: one piece of evidence, not two); and their span, the smallest
         arc (deg) holding every direction (0 for fewer than 2 lines)."""
         key = np.asarray(sel).tobytes()
@@ -125,7 +164,7 @@ class _LineSet:
                 self._dirs[key] = (0, 0.0)
             else:
                 gaps = np.diff(np.concatenate([a, [a[0] + 180.0]]))
-                self._dirs[key] = (max(1, int(np.sum(gaps > sep_deg))), float(180.0 - gaps.max()) if len(a) > 1 else 0.0)
+                self._dirs[key] = (max(1, int(np.sum(gaps > SAME_DIRECTION_DEG))), float(180.0 - gaps.max()) if len(a) > 1 else 0.0)
         return self._dirs[key]
 
     def distinct(self, sel: np.ndarray) -> int:
@@ -136,8 +175,25 @@ class _LineSet:
         """arc_radius_fit of the lines ``sel`` about ``point``."""
         key = np.asarray(sel).tobytes() + np.asarray(point, float).tobytes()
         if key not in self._arcs:
-            self._arcs[key] = arc_radius_fit(self.lines[sel], point, self.centre)
+            t = self._arc_terms
+            self._arcs[key] = _arc_fit([t[i] for i in np.asarray(sel).tolist()], *np.asarray(point, float).tolist())
         return self._arcs[key]
+
+    def point(self, sel: np.ndarray) -> np.ndarray:
+        """_common_point of the lines ``sel``."""
+        t = self._point_terms
+        return _solve_point(t[i] for i in np.asarray(sel).tolist())
+
+    def all_within(self, sel: np.ndarray, point: np.ndarray, tol: float) -> bool:
+        """Whether every line of ``sel`` passes within ``tol`` (mm) of ``point``: line_distances' arithmetic in
+        Python floats, stopping at the first that does not (two corners' lines mostly fail at once)."""
+        px, py = np.asarray(point, float).tolist()
+        rows = self.rows
+        for i in np.asarray(sel).tolist():
+            x0, y0, dx, dy = rows[i]
+            if not abs((px - x0) * dy - (py - y0) * dx) <= tol:
+                return False
+        return True
 
 
 def _solve_sym2(a, b, c, r0, r1):
@@ -149,33 +205,54 @@ def _solve_sym2(a, b, c, r0, r1):
     return (c * r0 - b * r1) / det, (a * r1 - b * r0) / det
 
 
-def _common_points(W: np.ndarray, lines: np.ndarray) -> np.ndarray:
-    """(C, 2): for each row of the weights W (C, L), 1 on the lines (L, 4) it holds, the least-squares
-    point nearest to those lines: Σ (I − d dᵀ) p = Σ (I − d dᵀ) x over the row's lines."""
+def _projector_terms(lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each line's d dᵀ (L, 3: xx, xy, yy) and (I − d dᵀ) x (L, 2), what :func:`_common_points` sums."""
     d, x = lines[:, 2:], lines[:, :2]
     dd = np.stack([d[:, 0] * d[:, 0], d[:, 0] * d[:, 1], d[:, 1] * d[:, 1]], axis=1)  # (L, 3)
     along = d * (d[:, 0] * x[:, 0] + d[:, 1] * x[:, 1])[:, None]  # d (d·x), (L, 2)
+    return dd, x - along
+
+
+def _common_points(W: np.ndarray, lines: np.ndarray, terms: tuple | None = None) -> np.ndarray:
+    """(C, 2): for each row of the weights W (C, L), 1 on the lines (L, 4) it holds, the least-squares
+    point nearest to those lines: Σ (I − d dᵀ) p = Σ (I − d dᵀ) x over the row's lines.  ``terms``:
+    :func:`_projector_terms` of the lines, when the caller has them."""
+    dd, xa = _projector_terms(lines) if terms is None else terms
     W = np.asarray(W, float)
-    k, S, b = W.sum(axis=1), W @ dd, W @ (x - along)
+    k, S, b = W.sum(axis=1), W @ dd, W @ xa
     px, py = _solve_sym2(k - S[:, 0], -S[:, 1], k - S[:, 2], b[:, 0], b[:, 1])
     return np.stack([px, py], axis=1)
+
+
+def _point_terms(rows: list) -> list[tuple[float, float, float, float, float]]:
+    """Each line's (x0, y0, dx, dy) share of its least-squares point's sums: the rows of I − d dᵀ and of
+    (I − d dᵀ) x."""
+    out = []
+    for x0, y0, dx, dy in rows:
+        t = dx * x0 + dy * y0
+        out.append((1.0 - dx * dx, dx * dy, 1.0 - dy * dy, x0 - dx * t, y0 - dy * t))
+    return out
+
+
+def _solve_point(terms) -> np.ndarray:
+    """The least-squares point of the lines whose :func:`_point_terms` are ``terms``, summed in order."""
+    a = b = c = r0 = r1 = 0.0
+    for ta, tb, tc, t0, t1 in terms:
+        a += ta
+        b -= tb
+        c += tc
+        r0 += t0
+        r1 += t1
+    det = a * c - b * b
+    if det == 0:
+        raise np.linalg.LinAlgError("Singular matrix: the lines are parallel")
+    return np.array([(c * r0 - b * r1) / det, (a * r1 - b * r0) / det])
 
 
 def _common_point(lines: np.ndarray) -> np.ndarray:
     """Least-squares point nearest to all lines (L, 4), mm: :func:`_common_points` of one row of ones,
     summed in Python floats (a cluster's few lines cost less that way than a dozen numpy calls)."""
-    a = b = c = r0 = r1 = 0.0
-    for x0, y0, dx, dy in np.asarray(lines, float).tolist():
-        a += 1.0 - dx * dx
-        b -= dx * dy
-        c += 1.0 - dy * dy
-        t = dx * x0 + dy * y0
-        r0 += x0 - dx * t
-        r1 += y0 - dy * t
-    det = a * c - b * b
-    if det == 0:
-        raise np.linalg.LinAlgError("Singular matrix: the lines are parallel")
-    return np.array([(c * r0 - b * r1) / det, (a * r1 - b * r0) / det])
+    return _solve_point(_point_terms(np.asarray(lines, float).tolist()))
 
 
 def view_spacing_deg(lines: np.ndarray, centre: np.ndarray) -> float:
@@ -189,7 +266,9 @@ def view_spacing_deg(lines: np.ndarray, centre: np.ndarray) -> float:
     >>> round(view_spacing_deg(np.hstack([cams, np.zeros((36, 2))]), np.zeros(2)), 6)
     10.0
     """
-    apex = np.unique(np.round(np.asarray(lines, float)[:, :2], 9), axis=0)
+    r = np.round(np.asarray(lines, float)[:, :2], 9)
+    apex = np.unique(r[:, 0] + 1j * r[:, 1])  # the distinct centres (np.unique's axis=0 costs 10× this)
+    apex = np.stack([apex.real, apex.imag], axis=1)
     if len(apex) < 2:
         return 360.0
     a = np.sort(np.rad2deg(np.arctan2(*(apex - centre).T[::-1])) % 360.0)
@@ -212,15 +291,27 @@ def arc_radius_fit(lines: np.ndarray, point: np.ndarray, centre: np.ndarray) -> 
     >>> round(arc_radius_fit(L, _common_point(L), np.zeros(2))[0], 9)
     18.0
     """
-    # in Python floats: a cluster's few lines cost less that way than two dozen numpy calls
+    return _arc_fit(_arc_terms(np.asarray(lines, float).tolist(), centre), *np.asarray(point, float).tolist())
+
+
+def _arc_terms(rows: list, centre: np.ndarray) -> list[tuple[float, float, float, float]]:
+    """Each line's (x0, y0, dx, dy) outward normal (away from ``centre``, inside the hull) and its (x0, y0)."""
     cx, cy = (float(v) for v in np.asarray(centre, float))
-    px, py = (float(v) for v in np.asarray(point, float))
-    nrm = []  # each line's outward normal and its signed miss of the point, mm
-    a = b = c = r0 = r1 = 0.0
-    for x0, y0, dx, dy in np.asarray(lines, float).tolist():
+    out = []
+    for x0, y0, dx, dy in rows:
         nx, ny = dy, -dx
         if nx * (x0 - cx) + ny * (y0 - cy) < 0:  # outward: away from the inside
             nx, ny = -nx, -ny
+        out.append((nx, ny, x0, y0))
+    return out
+
+
+def _arc_fit(terms: list, px: float, py: float) -> tuple[float, float]:
+    """:func:`arc_radius_fit` of the lines whose :func:`_arc_terms` are ``terms`` about (px, py), in Python
+    floats (a cluster's few lines cost less that way than two dozen numpy calls)."""
+    nrm = []  # each line's outward normal and its signed miss of the point, mm
+    a = b = c = r0 = r1 = 0.0
+    for nx, ny, x0, y0 in terms:
         nrm.append((nx, ny, nx * (px - x0) + ny * (py - y0)))
         a += nx * nx
         b += nx * ny
@@ -265,19 +356,21 @@ def _line_scatter(fits, ls: _LineSet, at_least: int, edge_r: float, tol: float) 
     sqrt(Σ d² / Σ (k − 2)), d the distances of each cluster's k lines from their least-squares point
     (the point takes 2 of the k degrees of freedom: the plain RMS reads σ·sqrt(1/3) low at 3 lines).
     None when those clusters hold fewer than MIN_SCATTER_DOF degrees of freedom in all."""
-    ss, dof = 0.0, 0
-    for sel, p in fits:
+    ss, dof, d = 0.0, 0, None
+    for c, (sel, p) in enumerate(fits):
         if len(sel) < 3 or ls.directions(sel)[0] < at_least:
             continue
         rho, g = ls.arc(sel, p)
         if g > 0 and abs(rho) + 2.0 * (tol / 4.0) / g < edge_r:
-            ss += float(np.sum(line_distances(p[None], ls.lines[sel])[0] ** 2))
+            if d is None:  # every fit's point to every line, once
+                d = line_distances(np.array([q for _, q in fits]), ls.lines)
+            ss += float(np.sum(np.take(d[c], sel) ** 2))
             dof += len(sel) - 2
     return float(np.sqrt(ss / dof)) if dof >= MIN_SCATTER_DOF else None
 
 
 def _cluster_fits(vertices: np.ndarray, cluster: np.ndarray, ids: np.ndarray, dist: np.ndarray,
-                  lines: np.ndarray, tol: float) -> list[tuple[np.ndarray, np.ndarray]]:
+                  lines: np.ndarray, tol: float, terms: tuple | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Every cluster's lines and their common point, all clusters at once: the lines within tol of a
     member, refitted twice on those within tol of the least-squares point (a cluster stops refitting
     when fewer than 2 lines pass that close).  A cluster with fewer than 2 lines keeps its first
@@ -287,15 +380,17 @@ def _cluster_fits(vertices: np.ndarray, cluster: np.ndarray, ids: np.ndarray, di
     p = vertices[np.argmax(member, axis=1)].astype(float)  # each cluster's first member
     active = sel.sum(axis=1) >= 2
     if active.any():
-        p[active] = _common_points(sel[active], lines)
+        p[active] = _common_points(sel[active], lines, terms)
     for _ in range(2):  # refit on the lines that really pass through the common point
         near = line_distances(p, lines) <= tol
         active &= near.sum(axis=1) >= 2
         if not active.any():
             break
         sel[active] = near[active]
-        p[active] = _common_points(near[active], lines)
-    return [(np.flatnonzero(row), q) for row, q in zip(sel, p)]
+        p[active] = _common_points(near[active], lines, terms)
+    r, cols = np.nonzero(sel)  # every cluster's line indices at once, cut into rows
+    cut = np.searchsorted(r, np.arange(len(sel) + 1)).tolist()
+    return [(cols[a:b], q) for a, b, q in zip(cut[:-1], cut[1:], p)]
 
 
 def _placement_mm(tol: float, span_deg: float) -> float:
@@ -360,7 +455,7 @@ def _own_lines(fits, ls: _LineSet, tol: float, min_lines: int) -> list:
         if len(sel) >= 2:
             own = sel[same[k, nearest[sel]] | ~cand[k]]
             if ls.directions(own)[0] >= 2 and len(own) < len(sel):
-                sel, p = own, _common_point(lines[own])
+                sel, p = own, ls.point(own)
         out.append((sel, p))
     return out
 
@@ -396,7 +491,7 @@ def _fake_reason(sel: np.ndarray, p: np.ndarray, turn_deg: float, ls: _LineSet, 
     return ""
 
 
-def _add_corner(corners: list[dict], here: dict, vertices: np.ndarray, lines: np.ndarray, tol: float) -> None:
+def _add_corner(corners: list[dict], here: dict, vertices: np.ndarray, ls: _LineSet, tol: float) -> None:
     """Add a real cluster to ``corners``, or merge it into the corner it is: a corner split into
     neighbouring clusters by noise or discretisation is one corner when the lines of both pass within
     tol of one point, or when each lies within what the views can place it of the other.  The merged
@@ -404,12 +499,12 @@ def _add_corner(corners: list[dict], here: dict, vertices: np.ndarray, lines: np
     for j, q in enumerate(corners):
         # np.union1d's sorted union, a few dozen indices: cheaper through a Python set
         both = np.array(sorted(set(q["lines"].tolist()) | set(here["lines"].tolist())), dtype=np.asarray(q["lines"]).dtype)
-        pq = _common_point(lines[both])
-        if (line_distances(pq[None], lines[both])[0].max() <= tol
+        pq = ls.point(both)
+        if (ls.all_within(both, pq, tol)
                 or math.dist(q["point"], here["point"]) <= q["u"] + here["u"]):
             keep = q if q["n"] >= here["n"] else here
             pool = np.concatenate([q["members"], here["members"]])
-            best = pool[np.argmin(np.linalg.norm(vertices[pool] - pq, axis=1))]
+            best = pool[np.argmin(_row_norms(vertices[pool] - pq))]
             corners[j] = {**keep, "lines": both, "members": pool, "vertex": vertices[best]}
             return
     corners.append(here)
@@ -434,7 +529,8 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
 
     def refit(t: float) -> list:  # (the line tolerance asks for the same t more than once)
         if t not in fits_at:
-            fits_at[t] = _cluster_fits(vertices, cluster, ids, dist, lines, t)
+            fits_at[t] = _cluster_fits(vertices, cluster, ids, dist, lines, t, ls.projector_terms)
+            ls.prime(fits_at[t])
         return fits_at[t]
 
     ls = _LineSet(lines, centre)
@@ -453,16 +549,16 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
         near = np.zeros(m, bool)
         near[members] = True
         if n_lines >= int(cfg.min_lines) and span > 0:  # (a vertex of 2 lines is decided by its count alone)
-            near |= np.linalg.norm(vertices - p, axis=1) <= 2 * u
+            near |= _row_norms(vertices - p) <= 2 * u
         turn_c = float(turn[near].sum())
         reason = _fake_reason(sel, p, turn_c, ls, spacing, tol, tol_why, cfg)
         if not reason:
             is_real[members] = True
             # the corner as the hull vertex nearest the lines' common point: exactly the corner for
             # exact cones, and the point the grasp can use
-            vertex = vertices[members[np.argmin(np.linalg.norm(vertices[members] - p, axis=1))]]
+            vertex = vertices[members[np.argmin(_row_norms(vertices[members] - p))]]
             _add_corner(corners, {"lines": sel, "point": p, "vertex": vertex, "n": n_lines, "u": u,
-                                  "members": members}, vertices, lines, tol)
+                                  "members": members}, vertices, ls, tol)
         evidence += [VertexEvidence(int(i), int(c), int(n_lines), span, turn_c, not reason, reason) for i in members]
     evidence.sort(key=lambda e: e.index)
     return EdgeFilterResult(is_real=is_real, evidence=evidence,
@@ -488,14 +584,14 @@ def _cap_normals(vertices: np.ndarray, lines: np.ndarray, is_real: np.ndarray, d
     real_idx = np.flatnonzero(is_real)
     if len(real_idx) < 2:
         return out
-    for a, b in zip(real_idx, np.roll(real_idx, -1)):
+    through = line_distances(vertices[real_idx], lines) <= tol  # (real vertices, lines)
+    makes = dist <= tol  # the lines that make each vertex
+    for i, (a, b) in enumerate(zip(real_idx.tolist(), np.roll(real_idx, -1).tolist())):
         run = (np.arange(a + 1, a + (b - a) % m) % m)
         if len(run) == 0:
             continue
         pa, pb = vertices[a], vertices[b]
-        near_a = line_distances(pa[None], lines)[0] <= tol
-        near_b = line_distances(pb[None], lines)[0] <= tol
-        if all(np.all((near_a | near_b)[dist[v] <= tol]) for v in run):
+        if not np.any(makes[run] & ~(through[i] | through[(i + 1) % len(real_idx)])):
             e = pb - pa
             n = np.array([-e[1], e[0]]) / np.linalg.norm(e)
             out[np.arange(a, a + (b - a) % m) % m] = n

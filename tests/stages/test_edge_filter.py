@@ -277,3 +277,21 @@ def test_a_negative_fitted_radius_is_called_the_lines_scatter():
     negative = [r for r in reasons if "a radius of -" in r]
     assert negative and all("below 0: the lines' scatter" in r for r in negative)
     assert not any("an arc of -" in r or "a -" in r for r in reasons)
+
+
+def test_the_directions_of_a_whole_fit_list_are_those_of_each_fit_alone():
+    """_LineSet.prime computes every fit's direction count and span in one pass; each must equal what
+    directions() computes for that fit alone (lines 0.5° apart count once, a span across 180° wraps,
+    one line has span 0), to the bit."""
+    from softgrasp.stages.edge_filter import _LineSet
+
+    rng = np.random.default_rng(11)
+    a = np.deg2rad(np.concatenate([rng.uniform(0, 360, 40), [10.0, 10.5, 190.2, 179.8, 0.1]]))
+    lines = np.hstack([rng.normal(0, 50, (len(a), 2)), np.stack([np.cos(a), np.sin(a)], 1)])
+    sels = [np.sort(rng.choice(len(a), k, replace=False)) for k in (1, 2, 3, 7, 20, 45)]
+    sels += [np.array([40, 41]), np.array([42, 43, 44]), np.array([40, 42])]
+    alone, primed = _LineSet(lines, np.zeros(2)), _LineSet(lines, np.zeros(2))
+    want = [alone.directions(s) for s in sels]
+    primed.prime([(s, None) for s in sels])
+    assert [primed._dirs[s.tobytes()] for s in sels] == want
+    assert want[0] == (1, 0.0) and want[-3][0] == 1 and want[-2][0] == 2  # 10° and 10.5°: one; 190.2/179.8/0.1°
