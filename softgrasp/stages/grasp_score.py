@@ -195,12 +195,19 @@ class _Boundary:
             has = np.isfinite(face_n[:, 0])
             self.nx, self.ny = np.where(has, face_n[:, 0], self.nx), np.where(has, face_n[:, 1], self.ny)
             self.turns2 &= ~np.repeat(has, 2)
-        # the convex path's edge lookup: the vertex order from the first by angle, the last one first
-        # (a direction before the first vertex's angle is on the last vertex's edge)
-        w, _, _, order, _ = self.polar
+        self.look = _PolarLookup(self.e, self.polar)
+
+
+class _PolarLookup:
+    """The convex path's edge lookup from :func:`_polar` of a polygon: the vertex order from the first by
+    angle with the last one first (a direction before the first vertex's angle is on the last vertex's
+    edge), and the vertices seen from p and the edges as component arrays."""
+
+    def __init__(self, e: np.ndarray, polar):
+        w, self.ang0, self.rel_o, order, self.convex = polar
         self.order_ext = np.concatenate([order[-1:], order])
         self.wx, self.wy = np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1])
-        self.ex, self.ey = np.ascontiguousarray(self.e[:, 0]), np.ascontiguousarray(self.e[:, 1])
+        self.ex, self.ey = np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1])
 
 
 def _wrap_2pi(x: np.ndarray) -> np.ndarray:
@@ -208,11 +215,10 @@ def _wrap_2pi(x: np.ndarray) -> np.ndarray:
     return np.where(x < 0, x + 2 * np.pi, x)
 
 
-def _convex_hits_xy(b: _Boundary, ux: np.ndarray, uy: np.ndarray):
+def _convex_hits_xy(b: _PolarLookup, ux: np.ndarray, uy: np.ndarray):
     """:func:`_convex_hits` on component arrays: (k, s, t, good) for the directions (ux, uy)."""
-    _, ang0, rel_o, _, _ = b.polar
-    ua = _wrap_2pi(np.arctan2(uy, ux) - ang0)
-    k = np.take(b.order_ext, np.searchsorted(rel_o, ua, side="right"))
+    ua = _wrap_2pi(np.arctan2(uy, ux) - b.ang0)
+    k = np.take(b.order_ext, np.searchsorted(b.rel_o, ua, side="right"))
     ekx, eky, wkx, wky = np.take(b.ex, k), np.take(b.ey, k), np.take(b.wx, k), np.take(b.wy, k)
     den = ux * eky - uy * ekx
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -303,7 +309,7 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
     # both contacts of every line in the same calls (each row's arithmetic is its own: the same values
     # as one call a contact, at half the calls' overhead): the chord at c1 points back along −u
     cx, cy = np.concatenate([-ux, ux]), np.concatenate([-uy, uy])
-    hit = _convex_hits_xy(b, -cx, -cy) if b.polar[-1] else None
+    hit = _convex_hits_xy(b.look, -cx, -cy) if b.polar[-1] else None
     if hit is not None and np.all(hit[3]):
         k, s, t = hit[0], np.clip(hit[1], 0.0, 1.0), hit[2]
     else:  # a non-convex polygon, or a direction off the convex path: each half as _hits_both takes it
@@ -329,9 +335,14 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
 
 def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """h(θ): distance (mm) from p to the boundary along directions θ (rad, CCW from +x)."""
-    e, _, _ = _edges(V)
-    _, _, t = _hits(V, e, p, np.stack([np.cos(theta), np.sin(theta)], axis=1))
-    return t
+    e = np.roll(V, -1, axis=0) - V
+    polar = _polar(V, p)
+    ux, uy = np.cos(theta), np.sin(theta)
+    if polar[-1]:  # the convex path, as _hits takes it
+        _, _, t, good = _convex_hits_xy(_PolarLookup(e, polar), ux, uy)
+        if np.all(good):
+            return t
+    return _hits(V, e, p, np.stack([ux, uy], axis=1), polar)[2]
 
 
 _GRID_UNITS: dict[int, tuple] = {}
@@ -392,31 +403,47 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     # the candidates: the refined minimum, then every vertex direction and the grid, all of whose lines
     # are evaluated already (each line's values are its own: evaluated again they come out the same)
     cand = np.concatenate([best_phi, vdir, grid])
-    ec = {key: np.concatenate([best[key], ev[key][G:], ev[key][:G]]) for key in ev}
-    ranked = np.argsort(ec["J"], kind="stable")
-    i, rejected = int(ranked[0]), 0
+    Jc = np.concatenate([best["J"], ev["J"][G:], ev["J"][:G]])
+    nv = len(vdir)
+
+    def at(j: int) -> dict:  # candidate j's values: the refined minimum, then the vertex directions, then the grid
+        src, r = (best, 0) if j == 0 else (ev, G + j - 1) if j <= nv else (ev, j - 1 - nv)
+        return {key: val[r] for key, val in src.items()}
+
+    # the best line: the first of the least J (what a stable ranking puts first); the whole ranking only
+    # when the hand cannot execute it
+    i, rejected = int(np.argmin(Jc)), 0
+    ranked = np.argsort(Jc, kind="stable") if np.isnan(Jc[i]) else None
+    i = int(ranked[0]) if ranked is not None else i
     if feasible is not None:  # the best line the hand can actually execute
-        for j in ranked:
-            if feasible(np.stack([ec["c1"][j], ec["c2"][j]]), np.stack([ec["n1"][j], ec["n2"][j]])):
-                i = int(j)
-                break
-            rejected += 1
-        else:
-            raise StageError("grasp_score", "no line through the centroid gives a grasp the hand can execute "
-                             f"(all {len(ranked)} candidates rejected: aperture or approach)")
+        c = at(i)
+        if not feasible(np.stack([c["c1"], c["c2"]]), np.stack([c["n1"], c["n2"]])):
+            ranked = np.argsort(Jc, kind="stable") if ranked is None else ranked
+            for j in ranked:
+                c = at(int(j))
+                if feasible(np.stack([c["c1"], c["c2"]]), np.stack([c["n1"], c["n2"]])):
+                    i = int(j)
+                    break
+                rejected += 1
+            else:
+                raise StageError("grasp_score", "no line through the centroid gives a grasp the hand can execute "
+                                 f"(all {len(ranked)} candidates rejected: aperture or approach)")
+    ec = at(i)
     phi = float(cand[i] % np.pi)
-    order = np.argsort(np.concatenate([grid, vdir]))
+    # the curve in angle order (grid and vertex lines at the same angle are the same line, so the order
+    # among equal angles does not change a value; the stable sort runs through the sorted grid at once)
+    order = np.argsort(np.concatenate([grid, vdir]), kind="stable")
     allphi = np.concatenate([grid, vdir])[order]
     return GraspResult(
         theta_deg=float(np.rad2deg(phi)) % 180.0,
-        contacts=np.stack([ec["c1"][i], ec["c2"][i]]),
-        d_mm=float(ec["d_mm"][i]), d=float(ec["d_mm"][i] / scale), alpha_deg=float(ec["alpha"][i]),
-        alphas_deg=ec["alphas"][i], J=float(ec["J"][i]),
-        contact_kinds=tuple("vertex" if v else "edge" for v in ec["vertex"][i]),
-        normals_in=np.stack([ec["n1"][i], ec["n2"][i]]),
+        contacts=np.stack([ec["c1"], ec["c2"]]),
+        d_mm=float(ec["d_mm"]), d=float(ec["d_mm"] / scale), alpha_deg=float(ec["alpha"]),
+        alphas_deg=ec["alphas"].copy(), J=float(ec["J"]),
+        contact_kinds=tuple("vertex" if v else "edge" for v in ec["vertex"]),
+        normals_in=np.stack([ec["n1"], ec["n2"]]),
         scale_mm=scale, centroid=p,
         curve_phi_deg=np.rad2deg(allphi), curve_J=ev["J"][order], curve_d=ev["d_mm"][order],
-        curve_alpha=ev["alpha"][order], rejected=rejected, leans_deg=ec["leans"][i] if lean is not None else np.zeros(0),
+        curve_alpha=ev["alpha"][order], rejected=rejected, leans_deg=ec["leans"].copy() if lean is not None else np.zeros(0),
     )
 
 
