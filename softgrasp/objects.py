@@ -30,7 +30,8 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from softgrasp.errors import ConfigError
-from softgrasp.solids import SOLID_KINDS, bottle_solid, check_profile, frustum_solid, inscribed_sides, mesh_solid
+from softgrasp.solids import (PARTS_GRID_MM, SOLID_KINDS, bottle_solid, check_profile, frustum_solid, inscribed_sides,
+                              hull_excess, mesh_solid, parts_solid)
 
 __all__ = ["ConvexPiece", "SceneObject", "build_object", "convex_pieces", "convex_dent_mm", "polygon_corners",
            "turn_deg", "PAPER_OBJECTS", "CONVEX_TOL_MM", "SECTION_TOL_MM", "CONTACT_TOL_MM",
@@ -366,17 +367,29 @@ def build_object(cfg) -> SceneObject:
 def _mesh(cfg, t: np.ndarray, place) -> tuple:
     """``object=mesh``: the OBJ file's vertices (mm, the object's frame, z up) turned by the pose's yaw,
     moved to its (x, y) and set down on the table (lowest point at z = 0); ``object.height_mm`` is the
-    mesh's own height then (build_object takes it from the solid)."""
+    mesh's own height then (build_object takes it from the solid).  One group: a convex mesh; several
+    (``o``/``g`` lines): the object's convex parts (:func:`softgrasp.solids.parts_solid`)."""
+    import shapely
     from shapely.geometry import MultiPoint
 
-    from softgrasp.io.mesh import read_obj, resolve_mesh
+    from softgrasp.io.mesh import read_obj, read_obj_pieces, resolve_mesh
 
     if not cfg.get("file"):
         raise ConfigError("object.file", "object=mesh needs a mesh file: object.file=<path.obj> (mm)")
-    V, T = read_obj(resolve_mesh(str(cfg.file)))
-    V = np.column_stack([place(V[:, :2]), V[:, 2] - V[:, 2].min()])
-    solid = mesh_solid(V, T, t)
-    foot = MultiPoint([tuple(p) for p in V[:, :2]]).convex_hull
+    path = resolve_mesh(str(cfg.file))
+    whole, parts = read_obj(path), read_obj_pieces(path)
+    z0 = float(whole[0][:, 2].min())
+    whole, parts = [[(np.column_stack([place(V[:, :2]), V[:, 2] - z0]), T) for V, T in m] for m in ([whole], parts)]
+    # convex as a whole (however its faces are grouped: an exporter's groups per material): one polyhedron
+    vol, excess = hull_excess(*whole[0])
+    if len(parts) == 1 or (vol > 0 and abs(excess) <= 1e-6):
+        parts = whole
+    solid = mesh_solid(*parts[0], t) if len(parts) == 1 else parts_solid(parts, t)
+    # the footprint, what the object covers seen from above: the union of the parts' shadows
+    shadows = [MultiPoint([tuple(p) for p in V[:, :2]]).convex_hull for V, _ in parts]
+    foot = shapely.union_all(shadows, grid_size=PARTS_GRID_MM) if len(parts) > 1 else shadows[0]
+    if foot.geom_type != "Polygon":  # parts apart in plan view: their common hull
+        foot = MultiPoint([tuple(p) for V, _ in parts for p in V[:, :2]]).convex_hull
     poly = _ccw(np.asarray(foot.exterior.coords)[:-1])
     return poly, polygon_corners(poly), (), solid
 

@@ -34,7 +34,7 @@ import numpy as np
 from softgrasp.errors import ConfigError
 
 __all__ = ["ConvexSolid", "Solid", "frustum_solid", "bottle_solid", "SOLID_KINDS", "inscribed_sides",
-           "ListedSections", "listed_sections", "mesh_solid"]
+           "ListedSections", "listed_sections", "mesh_solid", "parts_solid"]
 
 SOLID_KINDS = ("frustum", "cone", "bottle", "mesh")
 
@@ -260,32 +260,30 @@ def piece_meshes(solid) -> list[tuple[np.ndarray, np.ndarray]]:
     return [convex_piece_mesh(convex_vertices(p.A, p.b)) for p in getattr(solid, "solids", ())]
 
 
-def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "object.file") -> Solid:
-    """A convex triangle mesh (vertices (V, 3) world mm, standing on the table; triangles (T, 3)) as one
-    convex polyhedron: its convex hull's facets are the renderer's half-spaces and its section at z is
-    where the hull's edges cross the plane z, exactly.  A mesh that is not convex is refused: the
-    renderer intersects convex pieces, and a hull would be another object."""
+def _convex_mesh_piece(V: np.ndarray, T: np.ndarray, key: str, what: str = "the mesh"):
+    """(its convex polyhedron, its exact section at z as a callable) of a closed convex triangle mesh
+    (vertices (V, 3) world mm, triangles (T, 3)); ConfigError under ``key`` naming ``what`` otherwise."""
     from scipy.spatial import ConvexHull, QhullError
 
     try:
         hull = ConvexHull(V)
     except (QhullError, ValueError) as e:
-        raise ConfigError(key, f"the mesh has no volume (flat or degenerate: {str(e).splitlines()[0]})") from None
+        raise ConfigError(key, f"{what} has no volume (flat or degenerate: {str(e).splitlines()[0]})") from None
     vol = abs(_mesh_volume(V, T))
     if not vol > 0:
-        raise ConfigError(key, "the mesh encloses no volume (is it closed?)")
+        raise ConfigError(key, f"{what} encloses no volume (is it closed?)")
     excess = hull.volume / vol - 1.0
     if abs(excess) > 1e-6:
-        what = "not convex, or not closed" if excess > 0 else "not closed (faces missing or doubled)"
-        raise ConfigError(key, f"the mesh is {what}: its convex hull holds {100 * excess:+.2f} % of its volume "
-                               "more; softgrasp renders convex meshes only (split it into convex parts)")
-    piece = convex_piece(V, hull)
-    z1 = piece.z1
+        kind = "not convex, or not closed" if excess > 0 else "not closed (faces missing or doubled)"
+        raise ConfigError(key, f"{what} is {kind}: its convex hull holds {100 * excess:+.2f} % of its volume more; "
+                               "softgrasp reads a mesh as convex parts, one OBJ group (o or g line) each: split "
+                               "it into convex parts (e.g. with a convex decomposition such as CoACD or V-HACD)")
     edges = np.unique(np.sort(np.concatenate([hull.simplices[:, [0, 1]], hull.simplices[:, [1, 2]],
                                               hull.simplices[:, [0, 2]]]), axis=1), axis=0)
     P, Q = V[edges[:, 0]], V[edges[:, 1]]
 
     def section(z: float) -> np.ndarray:
+        """Where the hull's edges cross the plane z, exactly (CCW; empty off the piece)."""
         zp, zq = P[:, 2] - z, Q[:, 2] - z
         cross = (zp * zq <= 0) & (zp != zq)
         t = zp[cross] / (zp[cross] - zq[cross])
@@ -298,6 +296,59 @@ def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "ob
             return pts[:0]
         return pts[h2.vertices]  # counter-clockwise for 2-D input
 
-    r = float(np.hypot(*(V[:, :2] - axis_mm).T).max())
-    return Solid("mesh", z1, section, (piece,), False, r, np.asarray(axis_mm, float))
+    return convex_piece(V, hull), section
 
+
+def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "object.file") -> Solid:
+    """A convex triangle mesh (vertices (V, 3) world mm, standing on the table; triangles (T, 3)) as one
+    convex polyhedron: its convex hull's facets are the renderer's half-spaces and its section at z is
+    where the hull's edges cross the plane z, exactly.  A mesh that is not convex is refused: the
+    renderer intersects convex pieces, and a hull would be another object (:func:`parts_solid` reads
+    one given as convex parts)."""
+    piece, section = _convex_mesh_piece(V, T, key)
+    r = float(np.hypot(*(V[:, :2] - axis_mm).T).max())
+    return Solid("mesh", piece.z1, section, (piece,), False, r, np.asarray(axis_mm, float))
+
+
+#: mm: the parts' sections are joined on this grid (their shared faces' crossings, computed from each
+#: part's own edges, agree only to rounding; unsnapped, the union keeps slivers between them)
+PARTS_GRID_MM = 1e-6
+
+
+def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray, key: str = "object.file") -> Solid:
+    """An object given as convex parts (each (vertices (V, 3) world mm, triangles (T, 3)): one OBJ group
+    each, e.g. a convex decomposition of a mesh that is not convex): each part one convex polyhedron for
+    the renderers and MuJoCo, the section at z the union of the parts' exact sections (joined on a
+    PARTS_GRID_MM grid).  A section is the outer boundary of that union (a hole, such as a cup's inside,
+    cannot show on any silhouette and no finger reaches it from outside); one that falls apart into
+    separate pieces at a height is refused there (ValueError, which a slice reports naming
+    capture.heights_mm): the method grasps one connected slice.  Parts should not overlap (MuJoCo
+    counts an overlap's volume twice in the mass)."""
+    import shapely
+    from shapely.geometry import Polygon
+
+    pieces, sections = [], []
+    for i, (V, T) in enumerate(parts):
+        piece, sec = _convex_mesh_piece(np.asarray(V, float), np.asarray(T, int), key,
+                                        f"part {i} (the OBJ file's group {i + 1})")
+        pieces.append(piece)
+        sections.append(sec)
+    z1 = max(p.z1 for p in pieces)
+
+    def section(z: float) -> np.ndarray:
+        polys = [Polygon(r) for r in (sec(z) for sec in sections) if len(r) >= 3]
+        polys = [q for q in polys if q.area > 0]
+        if not polys:
+            return np.zeros((0, 2))
+        u = shapely.union_all(polys, grid_size=PARTS_GRID_MM)
+        if u.geom_type == "MultiPolygon":
+            parts_at = sorted((g for g in u.geoms), key=lambda g: -g.area)
+            raise ValueError(f"at {z:g} mm the section falls apart into {len(parts_at)} separate pieces ("
+                             f"{', '.join(f'{g.area:.0f}' for g in parts_at)} mm²): softgrasp grasps a connected "
+                             "slice; choose capture.heights_mm where the parts meet")
+        ring = np.asarray(u.exterior.coords, float)[:-1]
+        return ring if u.exterior.is_ccw else ring[::-1]
+
+    allv = np.vstack([np.asarray(V, float) for V, _ in parts])
+    r = float(np.hypot(*(allv[:, :2] - axis_mm).T).max())
+    return Solid("mesh", z1, section, tuple(pieces), False, r, np.asarray(axis_mm, float))

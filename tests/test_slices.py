@@ -335,6 +335,99 @@ def test_bad_meshes_are_refused_in_one_line(tmp_path):
         build_object(compose_cfg(["object=mesh", "object.file=nowhere.obj"]).object)
 
 
+def _box(x0, x1, y0, y1, z0, z1):
+    """A box as (vertices, outward triangles): one convex part."""
+    from softgrasp.io.mesh import convex_piece_mesh
+    return convex_piece_mesh(np.array([[x, y, z] for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)], float))
+
+
+def _placed(poly: Polygon, pose) -> Polygon:
+    """A polygon in the object's frame turned by the pose's yaw and moved to its (x, y), as build_object does."""
+    from shapely import affinity
+    return affinity.translate(affinity.rotate(poly, pose[2], origin=(0, 0)), pose[0], pose[1])
+
+
+def test_a_mesh_given_as_convex_parts_is_sliced_exactly():
+    """The shipped step_block.obj (two boxes, one OBJ group each; not convex as a whole): its section is
+    the 70 × 40 base below 50 mm and the 35 × 40 upper block above, at any pose; both parts are solids
+    for the renderers and MuJoCo."""
+    from shapely.geometry import box
+    from softgrasp.objects import build_object
+    pose = (12.0, -7.0, 25.0)
+    obj = build_object(compose_cfg(["object=mesh", "object.file=step_block.obj", f"object.pose.x_mm={pose[0]}",
+                                    f"object.pose.y_mm={pose[1]}", f"object.pose.yaw_deg={pose[2]}"]).object)
+    assert obj.height_mm == pytest.approx(110.0) and len(obj.solid.solids) == 2
+    for z, want in ((0.0, box(-35, -20, 35, 20)), (30.0, box(-35, -20, 35, 20)), (50.0, box(-35, -20, 35, 20)),
+                    (50.5, box(0, -20, 35, 20)), (109.0, box(0, -20, 35, 20))):
+        got, want = Polygon(obj.slice(z).polygon), _placed(want, pose)
+        assert got.is_valid and got.symmetric_difference(want).area < 1e-6 * want.area, z
+    assert Polygon(obj.polygon).symmetric_difference(_placed(box(-35, -20, 35, 20), pose)).area < 1e-6 * 2800
+
+
+def test_convex_parts_join_into_a_section_that_is_not_convex(tmp_path):
+    """A T of two boxes side by side at the same heights: its section is the T (900 mm², its two inner
+    corners included), one ring, not the T's hull."""
+    from shapely.geometry import box
+    from softgrasp.io.mesh import write_obj
+    from softgrasp.objects import build_object
+    f = tmp_path / "tee.obj"
+    write_obj(f, [_box(-30, 30, 10, 20, 0, 40), _box(-5, 5, -20, 10, 0, 40)])
+    obj = build_object(compose_cfg(["object=mesh", f"object.file={f}", "object.pose.x_mm=0", "object.pose.y_mm=0",
+                                    "object.pose.yaw_deg=0"]).object)
+    got = Polygon(obj.slice(20.0).polygon)
+    want = box(-30, 10, 30, 20).union(box(-5, -20, 5, 10))
+    assert got.area == pytest.approx(900.0, rel=1e-9) and got.symmetric_difference(want).area < 1e-6
+    assert len(obj.slice(20.0).pieces) > 1  # not convex: the renderer's 2-D pieces are its decomposition
+
+
+def test_convex_parts_refused_where_they_must_be(tmp_path):
+    """A part that is not convex is refused naming it; a section that falls apart into separate pieces
+    is refused at that height naming capture.heights_mm; groups that make one convex whole (an
+    exporter's groups) are read as one polyhedron."""
+    from softgrasp.io.mesh import write_obj
+    from softgrasp.objects import build_object
+    f = tmp_path / "parts.obj"
+
+    def load():
+        return build_object(compose_cfg(["object=mesh", f"object.file={f}"]).object)
+
+    # two posts on a base: one connected section below 20 mm, two squares above
+    write_obj(f, [_box(-30, 30, -10, 10, 0, 20), _box(-30, -20, -10, 10, 20, 60), _box(20, 30, -10, 10, 20, 60)])
+    obj = load()
+    assert len(obj.solid.solids) == 3 and Polygon(obj.slice(10.0).polygon).area == pytest.approx(1200.0)
+    with pytest.raises(ConfigError, match=r"capture.heights_mm.*at 40 mm the section falls apart into 2 separate "
+                                          r"pieces \(200, 200 mm²\)"):
+        obj.slice(40.0)
+    # the second group an L (two boxes' worth in one group): not convex
+    V1, T1 = _box(0, 40, 0, 10, 0, 20)
+    V2, T2 = _box(0, 10, 10, 30, 0, 20)
+    write_obj(f, [_box(-50, -10, 0, 10, 0, 20), (np.vstack([V1, V2]), np.vstack([T1, T2 + len(V1)]))])
+    with pytest.raises(ConfigError, match=r"'object.file': part 1 \(the OBJ file's group 2\) is not convex"):
+        load()
+    # a box cut into two groups: convex as a whole, one polyhedron as before groups were read
+    write_obj(f, [_box(-20, 0, -10, 10, 0, 30), _box(0, 20, -10, 10, 0, 30)])
+    assert len(load().solid.solids) == 1
+
+
+@pytest.mark.slow
+def test_every_slice_of_a_mesh_of_convex_parts_is_within_001_of_its_exact_cone_slice(tmp_path):
+    """step_block.obj at 25 and 80 mm, n = 24: each slice's hull against the exact-cone hull of the
+    rectangle the test writes (not the project's section), with the rectangle's 4 corners found."""
+    from shapely.geometry import box
+    from softgrasp.pipeline import run_pipeline
+    pose = (6.0, -4.0, 10.0)
+    r = run_pipeline(compose_cfg(["object=mesh", "object.file=step_block.obj", "capture.heights_mm=[25,80]", "n=24",
+                                  "execute=dryrun", "segment=background", "capture.backgrounds=true",
+                                  "recording.enabled=false", "recording.plots=false"]),
+                     tmp_path, progress=False)
+    assert r["status"] == "ok", r["error"]
+    for s in r["slices"]:
+        rect = box(-35, -20, 35, 20) if s["z_mm"] < 50 else box(0, -20, 35, 20)
+        truth = np.asarray(_placed(rect, pose).exterior.coords)[:-1]
+        assert iou(Polygon(s["hull"]["vertices_mm"]), exact_cone_hull(truth, circle_positions(24))) >= 0.99, s["z_mm"]
+        assert s["edges"]["n_real"] == 4, s["z_mm"]
+
+
 @pytest.mark.slow
 def test_every_slice_of_a_mesh_is_within_001_of_its_exact_cone_slice(tmp_path):
     from softgrasp.pipeline import run_pipeline

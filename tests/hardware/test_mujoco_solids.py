@@ -116,3 +116,22 @@ def test_a_frustum_run_with_execute_mujoco_lifts_the_true_frustum(tmp_path):
     assert ex["slip_mm"] < 2.0 and ex["rotation_deg"] < 2.0
     assert min(ex["peak_contact_force_n"]) > 10.0  # both fingers squeeze (grip 15 N)
     assert not any("planned and checked only" in n for n in r["notes"])
+
+
+@pytest.mark.slow
+def test_a_mesh_of_convex_parts_is_simulated_part_by_part(tmp_path):
+    """step_block.obj (two boxes, one OBJ group each) with execute=mujoco: MuJoCo gets both parts, the
+    mass is the density times both boxes' volume (70·40·50 + 35·40·60 mm³ at 500 kg/m³), and the grasp
+    the slices chose lifts it."""
+    from softgrasp.pipeline import run_pipeline
+
+    cfg = compose_cfg(["object=mesh", "object.file=step_block.obj", "capture.heights_mm=[25,80]", "n=12",
+                       "execute=mujoco", "execute.record_trace=false", "recording.enabled=false",
+                       "recording.plots=false"])
+    run_pipeline(cfg, tmp_path, progress=False)
+    r = json.loads((tmp_path / "result.json").read_text())
+    assert r["status"] == "ok", r["error"]
+    ex = r["execute"]
+    assert ex["object_model"].startswith("the true mesh: 2 convex piece(s), 16 vertices, 110 mm tall")
+    assert ex["object_mass_kg"] == pytest.approx(500 * (70 * 40 * 50 + 35 * 40 * 60) * 1e-9, rel=1e-6)
+    assert ex["success"] is True and ex["lift_mm"] == pytest.approx(50.0, abs=1.0), ex["reason"]
