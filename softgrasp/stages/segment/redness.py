@@ -152,8 +152,9 @@ def _restore_thin(raw: np.ndarray, opened: np.ndarray, band: np.ndarray, open_px
     if not cv2.countNonZero(on):
         return opened
     nc, cross = cv2.connectedComponents(on, connectivity=8)
-    kept = np.unique(cross[(opened > 0) & (on > 0)])
-    erased = np.setdiff1d(np.arange(1, nc), kept)
+    kept = np.zeros(nc, bool)
+    kept[cross[(opened > 0) & (on > 0)]] = True  # the crossings the opening kept a pixel of
+    erased = np.flatnonzero(~kept[1:]) + 1  # the others, ascending (np.setdiff1d's, at a tenth of its cost)
     if not len(erased):
         return opened
     need = max(int(min_area_px), (2 * int(open_px) + 1) ** 2)
