@@ -372,19 +372,22 @@ def _mesh(cfg, t: np.ndarray, place) -> tuple:
     import shapely
     from shapely.geometry import MultiPoint
 
-    from softgrasp.io.mesh import read_obj, read_obj_pieces, resolve_mesh
+    from softgrasp.io.mesh import read_obj, read_obj_groups, resolve_mesh
 
     if not cfg.get("file"):
         raise ConfigError("object.file", "object=mesh needs a mesh file: object.file=<path.obj> (mm)")
     path = resolve_mesh(str(cfg.file))
-    whole, parts = read_obj(path), read_obj_pieces(path)
+    whole, groups = read_obj(path), read_obj_groups(path)
     z0 = float(whole[0][:, 2].min())
-    whole, parts = [[(np.column_stack([place(V[:, :2]), V[:, 2] - z0]), T) for V, T in m] for m in ([whole], parts)]
-    # convex as a whole (however its faces are grouped: an exporter's groups per material): one polyhedron
+    whole, parts = [[(np.column_stack([place(V[:, :2]), V[:, 2] - z0]), T) for V, T in m]
+                    for m in ([whole], [(V, T) for _, V, T in groups])]
+    # convex as a whole (however its faces are grouped: an exporter's groups per material; its faces
+    # turned either way, as one group's may be): one polyhedron
     vol, excess = hull_excess(*whole[0])
-    if len(parts) == 1 or (vol > 0 and abs(excess) <= 1e-6):
+    if len(parts) == 1 or (vol != 0 and abs(excess) <= 1e-6):
         parts = whole
-    solid = mesh_solid(*parts[0], t) if len(parts) == 1 else parts_solid(parts, t)
+    solid = (mesh_solid(*parts[0], t) if len(parts) == 1 else
+             parts_solid(parts, t, labels=[f"{path.name}: part {i} ({g[0]})" for i, g in enumerate(groups)]))
     # the footprint, what the object covers seen from above: the union of the parts' shadows
     shadows = [MultiPoint([tuple(p) for p in V[:, :2]]).convex_hull for V, _ in parts]
     foot = shapely.union_all(shadows, grid_size=PARTS_GRID_MM) if len(parts) > 1 else shadows[0]

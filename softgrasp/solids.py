@@ -315,7 +315,8 @@ def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "ob
 PARTS_GRID_MM = 1e-6
 
 
-def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray, key: str = "object.file") -> Solid:
+def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray, key: str = "object.file",
+                labels: list[str] | None = None) -> Solid:
     """An object given as convex parts (each (vertices (V, 3) world mm, triangles (T, 3)): one OBJ group
     each, e.g. a convex decomposition of a mesh that is not convex): each part one convex polyhedron for
     the renderers and MuJoCo, the section at z the union of the parts' exact sections (joined on a
@@ -323,14 +324,15 @@ def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray,
     cannot show on any silhouette and no finger reaches it from outside); one that falls apart into
     separate pieces at a height is refused there (ValueError, which a slice reports naming
     capture.heights_mm): the method grasps one connected slice.  Parts should not overlap (MuJoCo
-    counts an overlap's volume twice in the mass)."""
+    counts an overlap's volume twice in the mass).  ``labels``: how an error names each part (its file
+    and OBJ group)."""
     import shapely
     from shapely.geometry import Polygon
 
     pieces, sections = [], []
     for i, (V, T) in enumerate(parts):
         piece, sec = _convex_mesh_piece(np.asarray(V, float), np.asarray(T, int), key,
-                                        f"part {i} (the OBJ file's group {i + 1})")
+                                        labels[i] if labels is not None else f"part {i}")
         pieces.append(piece)
         sections.append(sec)
     z1 = max(p.z1 for p in pieces)
@@ -339,6 +341,9 @@ def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray,
         polys = [Polygon(r) for r in (sec(z) for sec in sections) if len(r) >= 3]
         polys = [q for q in polys if q.area > 0]
         if not polys:
+            if 0.0 < z < z1:  # inside the object's height, yet no part there
+                raise ValueError(f"at {z:g} mm no part of the mesh is cut (a gap between its parts): "
+                                 "choose capture.heights_mm where the object is")
             return np.zeros((0, 2))
         u = shapely.union_all(polys, grid_size=PARTS_GRID_MM)
         if u.geom_type == "MultiPolygon":

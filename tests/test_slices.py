@@ -402,8 +402,16 @@ def test_convex_parts_refused_where_they_must_be(tmp_path):
     V1, T1 = _box(0, 40, 0, 10, 0, 20)
     V2, T2 = _box(0, 10, 10, 30, 0, 20)
     write_obj(f, [_box(-50, -10, 0, 10, 0, 20), (np.vstack([V1, V2]), np.vstack([T1, T2 + len(V1)]))])
-    with pytest.raises(ConfigError, match=r"'object.file': part 1 \(the OBJ file's group 2\) is not convex"):
+    with pytest.raises(ConfigError, match=r"'object.file': parts.obj: part 1 \(o piece1 \(line \d+\)\) is not convex"):
         load()
+    # a part floating above a gap: the gap's heights are refused naming it
+    write_obj(f, [_box(-20, 20, -10, 10, 0, 20), _box(-20, 20, -10, 10, 30, 50)])
+    with pytest.raises(ConfigError, match=r"capture.heights_mm.*at 25 mm no part of the mesh is cut \(a gap"):
+        load().slice(25.0)
+    # a box cut into two groups whose faces turn inward (an exporter's winding): still one polyhedron
+    inward = [(V, T[:, ::-1]) for V, T in (_box(-20, 0, -10, 10, 0, 30), _box(0, 20, -10, 10, 0, 30))]
+    write_obj(f, inward)
+    assert len(load().solid.solids) == 1
     # a box cut into two groups: convex as a whole, one polyhedron as before groups were read
     write_obj(f, [_box(-20, 0, -10, 10, 0, 30), _box(0, 20, -10, 10, 0, 30)])
     assert len(load().solid.solids) == 1
@@ -417,8 +425,9 @@ def test_every_slice_of_a_mesh_of_convex_parts_is_within_001_of_its_exact_cone_s
     from softgrasp.pipeline import run_pipeline
     pose = (6.0, -4.0, 10.0)
     r = run_pipeline(compose_cfg(["object=mesh", "object.file=step_block.obj", "capture.heights_mm=[25,80]", "n=24",
-                                  "execute=dryrun", "segment=background", "capture.backgrounds=true",
-                                  "recording.enabled=false", "recording.plots=false"]),
+                                  f"object.pose.x_mm={pose[0]}", f"object.pose.y_mm={pose[1]}",
+                                  f"object.pose.yaw_deg={pose[2]}", "execute=dryrun", "segment=background",
+                                  "capture.backgrounds=true", "recording.enabled=false", "recording.plots=false"]),
                      tmp_path, progress=False)
     assert r["status"] == "ok", r["error"]
     for s in r["slices"]:

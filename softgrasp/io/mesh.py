@@ -16,7 +16,7 @@ import numpy as np
 
 from softgrasp.errors import InputError
 
-__all__ = ["read_obj", "read_obj_pieces", "write_obj", "convex_piece_mesh", "resolve_mesh", "MESH_DIR",
+__all__ = ["read_obj", "read_obj_pieces", "read_obj_groups", "write_obj", "convex_piece_mesh", "resolve_mesh", "MESH_DIR",
            "MAX_TRIANGLES"]
 
 #: meshes shipped with softgrasp, found by file name (``object.file=twisted_hex.obj``)
@@ -41,19 +41,25 @@ def resolve_mesh(name: str) -> Path:
 
 def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (V, 3) float, triangles (T, 3) int) of an OBJ file."""
-    verts, tris, _ = _parse_obj(Path(path))
+    verts, tris, _, _ = _parse_obj(Path(path))
     return verts, tris
 
 
 def read_obj_pieces(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
     """The OBJ file's groups (``o``/``g`` lines; faces before the first group are one piece) as
     (vertices (V, 3), triangles (T, 3) indexing them), each with the vertices its faces use."""
-    verts, tris, group = _parse_obj(Path(path))
+    return [(V, T) for _, V, T in read_obj_groups(path)]
+
+
+def read_obj_groups(path: str | Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """:func:`read_obj_pieces` with each group's label: its ``o``/``g`` line as written (``o piece0``),
+    or "the faces before the first o/g line"."""
+    verts, tris, group, label = _parse_obj(Path(path))
     out = []
     for g in dict.fromkeys(group.tolist()):
         t = tris[group == g]
         used, inv = np.unique(t, return_inverse=True)
-        out.append((verts[used], inv.reshape(t.shape)))
+        out.append((label.get(g, "the faces before the first o/g line"), verts[used], inv.reshape(t.shape)))
     return out
 
 
@@ -89,8 +95,8 @@ def write_obj(path: str | Path, pieces: list[tuple[np.ndarray, np.ndarray]], com
     write_text(Path(path), "\n".join(lines) + "\n")
 
 
-def _parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(vertices, triangles, each triangle's group number) of an OBJ file, checked."""
+def _parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, str]]:
+    """(vertices, triangles, each triangle's group number, each group's o/g line) of an OBJ file, checked."""
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as e:
@@ -98,6 +104,7 @@ def _parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     verts: list[list[float]] = []
     tris: list[list[int]] = []
     group: list[int] = []
+    label: dict[int, str] = {}
     g = 0
     for ln, line in enumerate(text.splitlines(), start=1):
         parts = line.split("#", 1)[0].split()
@@ -105,6 +112,8 @@ def _parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             continue
         if parts[0] in ("o", "g") and group and group[-1] == g:
             g += 1  # a new piece (a group line before any face of the current one starts nothing)
+        if parts[0] in ("o", "g"):
+            label[g] = f"{' '.join(parts)} (line {ln})"  # the last such line before the group's faces
         if parts[0] == "v":
             try:
                 xyz = [float(t) for t in parts[1:4]]
@@ -134,4 +143,4 @@ def _parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if len(verts) < 4 or not tris:
         raise InputError(str(path), f"need a closed mesh (at least 4 vertices and a face), got {len(verts)} "
                                     f"vertices and {len(tris)} triangles")
-    return np.asarray(verts, float), np.asarray(tris, int), np.asarray(group, int)
+    return np.asarray(verts, float), np.asarray(tris, int), np.asarray(group, int), label

@@ -128,10 +128,13 @@ class _LineSet:
         self._point_terms = _point_terms(self.rows)
         self._arc_terms = _arc_terms(self.rows, centre)
         self.projector_terms = _projector_terms(lines)
+        self._finite = bool(np.isfinite(self.angle_deg).all())
 
     def prime(self, fits: list) -> None:
         """:meth:`directions` of every fit's lines at once (a fit list's clusters are asked about in turn
         by the line tolerance, the ownership and the reasons): the same arithmetic, row by row."""
+        if not self._finite:  # (a line of no direction: directions() decides each alone)
+            return
         sels = [np.asarray(sel) for sel, _ in fits]
         keys = [sel.tobytes() for sel in sels]
         todo = [i for i, key in enumerate(keys) if key not in self._dirs and len(sels[i])]
@@ -266,9 +269,9 @@ def view_spacing_deg(lines: np.ndarray, centre: np.ndarray) -> float:
     >>> round(view_spacing_deg(np.hstack([cams, np.zeros((36, 2))]), np.zeros(2)), 6)
     10.0
     """
-    r = np.round(np.asarray(lines, float)[:, :2], 9)
-    apex = np.unique(r[:, 0] + 1j * r[:, 1])  # the distinct centres (np.unique's axis=0 costs 10× this)
-    apex = np.stack([apex.real, apex.imag], axis=1)
+    r = np.ascontiguousarray(np.round(np.asarray(lines, float)[:, :2], 9))
+    # the distinct centres, each (x, y) pair read as one complex number (np.unique's axis=0 costs 10× this)
+    apex = np.unique(r.view(np.complex128).ravel(), equal_nan=False).view(np.float64).reshape(-1, 2)
     if len(apex) < 2:
         return 360.0
     a = np.sort(np.rad2deg(np.arctan2(*(apex - centre).T[::-1])) % 360.0)

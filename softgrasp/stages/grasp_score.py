@@ -189,12 +189,16 @@ class _Boundary:
         self.smooth2 = ~np.stack([real, self.real_next], 1).ravel()
         self.span2 = 0.5 * (self.L[kk] + self.L[nb])
         self.dang2 = (ang[nb] - ang[kk] + np.pi) % (2 * np.pi) - np.pi
-        self.nx, self.ny = np.cos(ang), np.sin(ang)
+        # a contact's normal where it does not turn: the edge's, at the angle the interpolation gives
+        # with no turn (ang + 0·dang: NaN beside an edge of no length, +0 for −0), per edge and side
+        a2 = ang[kk] + 0.0 * self.dang2
+        self.nx2, self.ny2 = np.cos(a2), np.sin(a2)
         self.turns2 = self.smooth2.copy()  # the contacts whose normal is interpolated
         if face_n is not None:  # a face inferred under a cap of fake vertices: its normal, not the tent's
-            has = np.isfinite(face_n[:, 0])
-            self.nx, self.ny = np.where(has, face_n[:, 0], self.nx), np.where(has, face_n[:, 1], self.ny)
-            self.turns2 &= ~np.repeat(has, 2)
+            has = np.repeat(np.isfinite(face_n[:, 0]), 2)
+            self.nx2 = np.where(has, np.repeat(face_n[:, 0], 2), self.nx2)
+            self.ny2 = np.where(has, np.repeat(face_n[:, 1], 2), self.ny2)
+            self.turns2 &= ~has
         self.look = _PolarLookup(self.e, self.polar)
 
 
@@ -211,8 +215,9 @@ class _PolarLookup:
 
 
 def _wrap_2pi(x: np.ndarray) -> np.ndarray:
-    """x % 2π for x in (−2π, 2π), as numpy's remainder gives it (x + 2π below 0), without its cost."""
-    return np.where(x < 0, x + 2 * np.pi, x)
+    """x % 2π for x in (−2π, 2π], as numpy's remainder gives it (x + 2π below 0, 0 at 2π: a direction
+    at π seen from a vertex at −π), without its cost."""
+    return np.where(x < 0, x + 2 * np.pi, np.where(x >= 2 * np.pi, x - 2 * np.pi, x))
 
 
 def _convex_hits_xy(b: _PolarLookup, ux: np.ndarray, uy: np.ndarray):
@@ -228,8 +233,9 @@ def _convex_hits_xy(b: _PolarLookup, ux: np.ndarray, uy: np.ndarray):
 
 
 def _angle_xy(ax, ay, bx, by) -> np.ndarray:
-    """:func:`_angle` on component arrays (the same arithmetic, in the same order)."""
-    ang = np.rad2deg(np.arctan2(np.abs(ax * by - ay * bx), ax * bx + ay * by))
+    """:func:`_angle` on component arrays (the same arithmetic, in the same order: einsum's sum starts
+    from +0, which the + 0.0 repeats for a dot product of −0)."""
+    ang = np.rad2deg(np.arctan2(np.abs(ax * by - ay * bx), ax * bx + ay * by + 0.0))
     return np.where(ang < ANGLE_ZERO_DEG, 0.0, ang)
 
 
@@ -240,8 +246,8 @@ def _alpha(b: _Boundary, k, s, cx, cy, capture):
     # Smooth boundary across fake vertices: each hull edge is tangent to the object near
     # its midpoint, and between neighbouring midpoints the normal turns linearly with
     # arclength, as on a circle.  At a real vertex the edge keeps its own normal.
-    Nx, Ny = np.take(b.nx, k), np.take(b.ny, k)
     j = 2 * k + (s >= 0.5)  # the contact's side of its edge
+    Nx, Ny = np.take(b.nx2, j), np.take(b.ny2, j)
     t = np.flatnonzero(np.take(b.turns2, j))
     if len(t):
         st, jt = np.take(s, t), np.take(j, t)
@@ -419,7 +425,8 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         c = at(i)
         if not feasible(np.stack([c["c1"], c["c2"]]), np.stack([c["n1"], c["n2"]])):
             ranked = np.argsort(Jc, kind="stable") if ranked is None else ranked
-            for j in ranked:
+            rejected = 1  # ranked[0] is i, just rejected: each candidate is asked once, as before
+            for j in ranked[1:]:
                 c = at(int(j))
                 if feasible(np.stack([c["c1"], c["c2"]]), np.stack([c["n1"], c["n2"]])):
                     i = int(j)

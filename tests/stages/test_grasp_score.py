@@ -114,3 +114,39 @@ def test_polar_radius_of_a_square():
 def test_paper_angle_convention():
     assert paper_angle_deg(90.0) == 0.0  # a line along north is the image's upward vertical
     assert paper_angle_deg(120.0) == 150.0  # the paper's rectangular-prism grasp
+
+
+def test_the_polar_lookup_wraps_angles_as_numpys_remainder_does():
+    """_wrap_2pi stands in for x % 2π on the convex path's angles, which lie in (−2π, 2π]: 2π itself
+    (a direction at π seen from a vertex at −π) must wrap to 0, or the contact is taken on the
+    neighbouring edge."""
+    from softgrasp.stages.grasp_score import _wrap_2pi
+
+    x = np.concatenate([[2 * np.pi, np.nextafter(2 * np.pi, 0), np.pi, 1e-300, 0.0, -1e-300, -1e-17, -np.pi,
+                         np.nextafter(-2 * np.pi, 0)], np.random.default_rng(3).uniform(-2 * np.pi, 2 * np.pi, 1000)])
+    assert np.array_equal(_wrap_2pi(x), np.remainder(x, 2 * np.pi))
+
+
+def test_a_line_at_180_deg_through_a_vertex_at_minus_180_deg_meets_the_boundary_as_the_loop_does():
+    """A direction at exactly π seen from p, with a hull vertex at exactly −π from p (on p's horizontal,
+    y written as −0.0): the vectorised lookup gives the contacts, d, α and J of the per-angle loop
+    (softgrasp.baselines.grasp_loop: every edge intersected in Python)."""
+    from shapely.geometry import Polygon
+
+    from softgrasp.baselines.grasp_loop import LoopScorer
+
+    a = np.deg2rad(np.arange(52) * 360.0 / 52)
+    gon = np.stack([25 * np.cos(a), 25 * np.sin(a)], 1)
+    gon[26, 1] = -0.0  # the vertex at 180°
+    diamond = np.array([[1.0, -0.0], [0.0, 1.0], [-1.0, -0.0], [0.0, -1.0]])
+    for V, real, cap in ((gon, np.ones(52, bool), 0.0), (gon, np.zeros(52, bool), 0.0),
+                         (diamond, np.zeros(4, bool), 0.0), (diamond, np.ones(4, bool), 0.5)):
+        p = np.array(Polygon(V).centroid.coords[0])
+        p[1] = 0.0  # the vertex at 180° lies exactly on p's horizontal
+        phi = np.array([0.0, np.pi / 2, np.pi, np.nextafter(np.pi, 0), 2 * np.pi])
+        ev = evaluate_lines(V, real, p, phi, 1.0, 0.01, 1.0, cap)
+        loop = LoopScorer(V, real, p, 1.0, 0.01, 1.0, cap)
+        for i, f in enumerate(phi):
+            J, d, alpha = loop.J(float(f))
+            assert ev["d_mm"][i] == pytest.approx(d, abs=1e-12), (len(V), f)
+            assert ev["alpha"][i] == pytest.approx(alpha, abs=1e-9) and ev["J"][i] == pytest.approx(J, abs=1e-12)
