@@ -34,7 +34,7 @@ import numpy as np
 from softgrasp.errors import ConfigError
 
 __all__ = ["ConvexSolid", "Solid", "frustum_solid", "bottle_solid", "SOLID_KINDS", "inscribed_sides",
-           "ListedSections", "listed_sections", "mesh_solid", "parts_solid"]
+           "ListedSections", "listed_sections", "mesh_solid", "parts_solid", "pieces_overlap_mm3"]
 
 SOLID_KINDS = ("frustum", "cone", "bottle", "mesh")
 
@@ -65,6 +65,7 @@ class Solid:
     circular: bool
     radius_max_mm: float  # the largest distance of the object from its axis, mm
     axis_mm: np.ndarray  # (2,) the vertical axis sections scale (a frustum) or turn (a bottle) about: the pose's x, y
+    overlap_mm3: float = 0.0  # how much of its pieces' volume lies in two of them (parts_solid), mm³
 
     def section(self, z_mm: float) -> np.ndarray:
         if not 0.0 <= float(z_mm) <= self.height_mm:
@@ -323,8 +324,8 @@ def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray,
     PARTS_GRID_MM grid).  A section is the outer boundary of that union (a hole, such as a cup's inside,
     cannot show on any silhouette and no finger reaches it from outside); one that falls apart into
     separate pieces at a height is refused there (ValueError, which a slice reports naming
-    capture.heights_mm): the method grasps one connected slice.  Parts should not overlap (MuJoCo
-    counts an overlap's volume twice in the mass).  ``labels``: how an error names each part (its file
+    capture.heights_mm): the method grasps one connected slice.  Parts may overlap; the volume pairs of
+    them share is ``overlap_mm3`` (MuJoCo's mass counts it more than once: execute says so).  ``labels``: how an error names each part (its file
     and OBJ group)."""
     import shapely
     from shapely.geometry import Polygon
@@ -356,4 +357,35 @@ def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray,
 
     allv = np.vstack([np.asarray(V, float) for V, _ in parts])
     r = float(np.hypot(*(allv[:, :2] - axis_mm).T).max())
-    return Solid("mesh", z1, section, tuple(pieces), False, r, np.asarray(axis_mm, float))
+    return Solid("mesh", z1, section, tuple(pieces), False, r, np.asarray(axis_mm, float),
+                 overlap_mm3=pieces_overlap_mm3(pieces, [np.asarray(V, float) for V, _ in parts]))
+
+
+def pieces_overlap_mm3(pieces: list[ConvexSolid], vertices: list[np.ndarray]) -> float:
+    """The volume (mm³) that pairs of convex pieces share (each pair's intersection, a convex polyhedron:
+    the half-spaces of both about a point deepest inside them, scipy's linprog and
+    HalfspaceIntersection); pairs whose bounding boxes do not overlap by 1e-6 mm are skipped.  A shared
+    face is no overlap.  ``vertices``: each piece's points (their boxes)."""
+    from scipy.optimize import linprog
+    from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+    lo = [v.min(axis=0) for v in vertices]
+    hi = [v.max(axis=0) for v in vertices]
+    total = 0.0
+    for i in range(len(pieces)):
+        for j in range(i + 1, len(pieces)):
+            if np.any(np.minimum(hi[i], hi[j]) - np.maximum(lo[i], lo[j]) <= 1e-6):
+                continue
+            A = np.vstack([pieces[i].A, pieces[j].A])
+            b = np.concatenate([pieces[i].b, pieces[j].b])
+            # the largest ball inside both: max r with A x + r |A_k| <= b (the rows are unit normals)
+            res = linprog(np.r_[0.0, 0.0, 0.0, -1.0], A_ub=np.column_stack([A, np.ones(len(A))]), b_ub=b,
+                          bounds=[(None, None)] * 3 + [(0, None)], method="highs")
+            if not res.success or res.x[3] <= 1e-6:
+                continue
+            try:
+                hs = HalfspaceIntersection(np.column_stack([A, -b]), res.x[:3])
+                total += float(ConvexHull(hs.intersections).volume)
+            except (QhullError, ValueError):
+                continue
+    return total

@@ -417,6 +417,24 @@ def test_convex_parts_refused_where_they_must_be(tmp_path):
     assert len(load().solid.solids) == 1
 
 
+def test_the_volume_convex_parts_share_is_measured(tmp_path):
+    """Parts that overlap (a convex decomposition's hulls often do) are read, and how much they share is
+    measured, since MuJoCo's mass counts it twice: two 20 mm boxes overlapping by half share 20·20·10
+    mm³; the step block's parts only touch (0); a third box overlapping both adds its two overlaps."""
+    from softgrasp.io.mesh import write_obj
+    from softgrasp.objects import build_object
+    f = tmp_path / "lap.obj"
+
+    def load():
+        return build_object(compose_cfg(["object=mesh", f"object.file={f}", "object.pose.yaw_deg=33"]).object)
+
+    write_obj(f, [_box(0, 20, 0, 20, 0, 20), _box(10, 30, 0, 20, 0, 20)])
+    assert load().solid.overlap_mm3 == pytest.approx(4000.0, rel=1e-9)
+    write_obj(f, [_box(0, 20, 0, 20, 0, 20), _box(10, 30, 0, 20, 0, 20), _box(5, 25, 15, 25, 0, 10)])
+    assert load().solid.overlap_mm3 == pytest.approx(4000.0 + 15 * 5 * 10 + 15 * 5 * 10, rel=1e-9)
+    assert build_object(compose_cfg(["object=mesh", "object.file=step_block.obj"]).object).solid.overlap_mm3 == 0.0
+
+
 @pytest.mark.slow
 def test_every_slice_of_a_mesh_of_convex_parts_is_within_001_of_its_exact_cone_slice(tmp_path):
     """step_block.obj at 25 and 80 mm, n = 24: each slice's hull against the exact-cone hull of the

@@ -141,6 +141,10 @@ class MujocoExecute(MujocoHandConfig, ExecuteStage):
         if solids is not None:
             out["object_model"] = (f"the true {whole.solid.kind}: {len(solids)} convex piece(s), "
                                    f"{sum(len(v) for v in solids)} vertices, {truth.height_mm:g} mm tall")
+            lap = float(getattr(whole.solid, "overlap_mm3", 0.0))
+            if lap > 0:  # MuJoCo's mass is the density times each piece's volume: an overlap counts twice
+                out["object_model"] += (f"; pairs of its pieces share {lap:.0f} mm³, which the mass counts more than "
+                                        f"once (up to {lap * float(hand.density_kg_m3) * 1e-6:.3g} g too heavy)")
         # the recording draws the object as an outline extruded: a prism's only (a non-prism's pose alone)
         local = (np.asarray(truth.polygon, float) - np.asarray(Polygon(truth.polygon).centroid.coords[0])
                  if solids is None else None)
