@@ -26,7 +26,7 @@ from shapely.geometry import Polygon
 from typing import Any
 
 from softgrasp.errors import ConfigError, StageError
-from softgrasp.rows import put_rows, rows, rows_where
+from softgrasp.rows import put_rows, rows
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 
 __all__ = ["Grasp", "PaperCriterion", "GraspResult", "evaluate_lines", "score_grasp", "polar_radius"]
@@ -169,18 +169,19 @@ class _Boundary:
     """A hull prepared for many lines through one point p: what :func:`evaluate_lines` reads per edge,
     computed once per hull instead of once a pass (the grasp score makes three).
 
-    Per edge k: its vector, length and inward normal; the normal's angle and unit vector (a face
-    normal where one is inferred, ``face_n``); and per edge and side (index 2k + side, side 0 for a
-    contact nearer the edge's start, 1 nearer its end) the neighbouring edge across that vertex,
-    whether the boundary is smooth there (a fake vertex), half the two edges' lengths and how far the
-    normal turns to the neighbour's (0 where it does not turn).  Each entry is computed as the
-    per-contact arithmetic computed it, so the contacts' values are the same to the bit."""
+    Per edge k: its vector, length, inward normal and the normal's angle; the polar lookup of the
+    convex path; and per edge and side (index 2k + side, side 0 for a contact nearer the edge's start,
+    1 nearer its end): whether the boundary is smooth across that vertex (a fake vertex: the normal
+    turns), half the two edges' lengths, how far the normal turns to the neighbour's, and the unit
+    normal a contact there meets when it does not turn (the edge's, or a face normal inferred under a
+    cap, ``face_n``).  Each entry is computed as the per-contact arithmetic computed it, so the
+    contacts' values are the same to the bit."""
 
     def __init__(self, V: np.ndarray, real: np.ndarray, p: np.ndarray, face_n: np.ndarray | None):
-        self.V, self.real, self.p = V, real, p
+        self.real = real
         self.e, self.L, self.n_in = _edges(V)
         self.polar = _polar(V, p)
-        m = self.m = len(V)
+        m = len(V)
         i = np.arange(m)
         self.prev, self.next = (i - 1) % m, (i + 1) % m
         self.real_next = real[self.next]
