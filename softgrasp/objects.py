@@ -386,7 +386,7 @@ def _mesh(cfg, t: np.ndarray, place) -> tuple:
     vol, excess = hull_excess(*whole[0])
     if len(parts) == 1 or (vol != 0 and abs(excess) <= 1e-6):
         parts = whole
-    solid = (mesh_solid(*parts[0], t) if len(parts) == 1 else
+    solid = (mesh_solid(*parts[0], t, what=f"the mesh {path.name}") if len(parts) == 1 else
              parts_solid(parts, t, labels=[f"{path.name}: part {i} ({g[0]})" for i, g in enumerate(groups)]))
     # the footprint, what the object covers seen from above: the union of the parts' shadows
     shadows = [MultiPoint([tuple(p) for p in V[:, :2]]).convex_hull for V, _ in parts]

@@ -300,13 +300,14 @@ def _convex_mesh_piece(V: np.ndarray, T: np.ndarray, key: str, what: str = "the 
     return convex_piece(V, hull), section
 
 
-def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "object.file") -> Solid:
+def mesh_solid(V: np.ndarray, T: np.ndarray, axis_mm: np.ndarray, key: str = "object.file",
+               what: str = "the mesh") -> Solid:
     """A convex triangle mesh (vertices (V, 3) world mm, standing on the table; triangles (T, 3)) as one
     convex polyhedron: its convex hull's facets are the renderer's half-spaces and its section at z is
     where the hull's edges cross the plane z, exactly.  A mesh that is not convex is refused: the
     renderer intersects convex pieces, and a hull would be another object (:func:`parts_solid` reads
-    one given as convex parts)."""
-    piece, section = _convex_mesh_piece(V, T, key)
+    one given as convex parts).  ``what``: how an error names it (its file)."""
+    piece, section = _convex_mesh_piece(V, T, key, what)
     r = float(np.hypot(*(V[:, :2] - axis_mm).T).max())
     return Solid("mesh", piece.z1, section, (piece,), False, r, np.asarray(axis_mm, float))
 
