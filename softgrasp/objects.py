@@ -372,12 +372,12 @@ def _mesh(cfg, t: np.ndarray, place) -> tuple:
     import shapely
     from shapely.geometry import MultiPoint
 
-    from softgrasp.io.mesh import read_obj, read_obj_groups, resolve_mesh
+    from softgrasp.io.mesh import read_obj_whole_and_groups, resolve_mesh
 
     if not cfg.get("file"):
         raise ConfigError("object.file", "object=mesh needs a mesh file: object.file=<path.obj> (mm)")
     path = resolve_mesh(str(cfg.file))
-    whole, groups = read_obj(path), read_obj_groups(path)
+    whole, groups = read_obj_whole_and_groups(path)
     z0 = float(whole[0][:, 2].min())
     whole, parts = [[(np.column_stack([place(V[:, :2]), V[:, 2] - z0]), T) for V, T in m]
                     for m in ([whole], [(V, T) for _, V, T in groups])]

@@ -27,6 +27,7 @@ its views were taken at: :class:`ListedSections` gives those sections and refuse
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,7 +66,14 @@ class Solid:
     circular: bool
     radius_max_mm: float  # the largest distance of the object from its axis, mm
     axis_mm: np.ndarray  # (2,) the vertical axis sections scale (a frustum) or turn (a bottle) about: the pose's x, y
-    overlap_mm3: float = 0.0  # how much of its pieces' volume lies in two of them (parts_solid), mm³
+
+    @functools.cached_property
+    def overlap_mm3(self) -> float:
+        """The volume (mm³) pairs of its convex pieces share (:func:`pieces_overlap_mm3`): measured when
+        asked (execute=mujoco says what it does to the mass), not each time an object is built."""
+        from softgrasp.hardware.mujoco.world import convex_vertices
+
+        return pieces_overlap_mm3(list(self.solids), [convex_vertices(p.A, p.b) for p in self.solids])
 
     def section(self, z_mm: float) -> np.ndarray:
         if not 0.0 <= float(z_mm) <= self.height_mm:
@@ -358,8 +366,7 @@ def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray,
 
     allv = np.vstack([np.asarray(V, float) for V, _ in parts])
     r = float(np.hypot(*(allv[:, :2] - axis_mm).T).max())
-    return Solid("mesh", z1, section, tuple(pieces), False, r, np.asarray(axis_mm, float),
-                 overlap_mm3=pieces_overlap_mm3(pieces, [np.asarray(V, float) for V, _ in parts]))
+    return Solid("mesh", z1, section, tuple(pieces), False, r, np.asarray(axis_mm, float))
 
 
 def pieces_overlap_mm3(pieces: list[ConvexSolid], vertices: list[np.ndarray]) -> float:

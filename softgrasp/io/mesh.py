@@ -16,7 +16,7 @@ import numpy as np
 
 from softgrasp.errors import InputError
 
-__all__ = ["read_obj", "read_obj_pieces", "read_obj_groups", "write_obj", "convex_piece_mesh", "resolve_mesh", "MESH_DIR",
+__all__ = ["read_obj", "read_obj_pieces", "read_obj_groups", "read_obj_whole_and_groups", "write_obj", "convex_piece_mesh", "resolve_mesh", "MESH_DIR",
            "MAX_TRIANGLES"]
 
 #: meshes shipped with softgrasp, found by file name (``object.file=twisted_hex.obj``)
@@ -54,7 +54,17 @@ def read_obj_pieces(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
 def read_obj_groups(path: str | Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """:func:`read_obj_pieces` with each group's label: its ``o``/``g`` line as written (``o piece0``),
     or "the faces before the first o/g line"."""
+    return read_obj_whole_and_groups(path)[1]
+
+
+def read_obj_whole_and_groups(path: str | Path) -> tuple[tuple[np.ndarray, np.ndarray], list]:
+    """(:func:`read_obj`, :func:`read_obj_groups`) of one reading of the file."""
     verts, tris, group, label = _parse_obj(Path(path))
+    return (verts, tris), _groups(verts, tris, group, label)
+
+
+def _groups(verts: np.ndarray, tris: np.ndarray, group: np.ndarray, label: dict[int, str]) -> list:
+    """Each group's (label, its vertices, its triangles indexing them)."""
     out = []
     for g in dict.fromkeys(group.tolist()):
         t = tris[group == g]

@@ -95,17 +95,35 @@ def _polar(V: np.ndarray, p: np.ndarray):
     return w, ang[start], rel[order], order, bool(np.all(np.diff(rel[order]) > 0))
 
 
-def _convex_hits(e: np.ndarray, polar, u: np.ndarray):
-    """The convex path of :func:`_hits`: each direction's edge by binary search over the vertices' angles;
-    (k, s, t, good): ``good`` where the hit is on its edge in front of p."""
-    w, ang0, rel_o, order, _ = polar
-    ua = (np.arctan2(u[:, 1], u[:, 0]) - ang0) % (2 * np.pi)
-    k = order[(np.searchsorted(rel_o, ua, side="right") - 1) % len(order)]
-    ek, wk = rows(e, k), rows(w, k)
-    den = u[:, 0] * ek[:, 1] - u[:, 1] * ek[:, 0]
+class _PolarLookup:
+    """The convex path's edge lookup from :func:`_polar` of a polygon: the vertex order from the first by
+    angle with the last one first (a direction before the first vertex's angle is on the last vertex's
+    edge), and the vertices seen from p and the edges as component arrays."""
+
+    def __init__(self, e: np.ndarray, polar):
+        w, self.ang0, self.rel_o, order, self.convex = polar
+        self.order_ext = np.concatenate([order[-1:], order])
+        self.wx, self.wy = np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1])
+        self.ex, self.ey = np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1])
+
+
+def _wrap_2pi(x: np.ndarray) -> np.ndarray:
+    """x % 2π for x in (−2π, 2π], as numpy's remainder gives it (x + 2π below 0, 0 at 2π: a direction
+    at π seen from a vertex at −π), without its cost."""
+    return np.where(x < 0, x + 2 * np.pi, np.where(x >= 2 * np.pi, x - 2 * np.pi, x))
+
+
+def _convex_hits_xy(b: _PolarLookup, ux: np.ndarray, uy: np.ndarray):
+    """The convex path of :func:`_hits`, on component arrays: each direction (ux, uy)'s edge by binary
+    search over the vertices' angles; (k, s, t, good): ``good`` where the hit is on its edge in front
+    of p."""
+    ua = _wrap_2pi(np.arctan2(uy, ux) - b.ang0)
+    k = np.take(b.order_ext, np.searchsorted(b.rel_o, ua, side="right"))
+    ekx, eky, wkx, wky = np.take(b.ex, k), np.take(b.ey, k), np.take(b.wx, k), np.take(b.wy, k)
+    den = ux * eky - uy * ekx
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (wk[:, 0] * ek[:, 1] - wk[:, 1] * ek[:, 0]) / den
-        s = (wk[:, 0] * u[:, 1] - wk[:, 1] * u[:, 0]) / den
+        t = (wkx * eky - wky * ekx) / den
+        s = (wkx * uy - wky * ux) / den
     return k, s, t, np.isfinite(t) & (t > 0) & (s > -1e-9) & (s < 1 + 1e-9)
 
 
@@ -119,7 +137,7 @@ def _hits(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray, polar=None
     """
     polar = _polar(V, p) if polar is None else polar
     if polar[-1]:
-        k, s, t, good = _convex_hits(e, polar, u)
+        k, s, t, good = _convex_hits_xy(_PolarLookup(e, polar), u[:, 0], u[:, 1])
         if np.all(good):
             return k, np.clip(s, 0.0, 1.0), t
     wb = polar[0][None, :, :]
@@ -143,7 +161,8 @@ def _hits_both(V: np.ndarray, e: np.ndarray, p: np.ndarray, u: np.ndarray):
     polar = _polar(V, p)
     if not polar[-1]:
         return _hits(V, e, p, u, polar), _hits(V, e, p, -u, polar)
-    k, s, t, good = _convex_hits(e, polar, np.concatenate([u, -u]))
+    k, s, t, good = _convex_hits_xy(_PolarLookup(e, polar), np.concatenate([u[:, 0], -u[:, 0]]),
+                                    np.concatenate([u[:, 1], -u[:, 1]]))
     K, out = len(u), []
     for half, sign in ((slice(0, K), 1.0), (slice(K, 2 * K), -1.0)):
         out.append((k[half], np.clip(s[half], 0.0, 1.0), t[half]) if np.all(good[half])
@@ -157,8 +176,7 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     at α = 0.0007° one rounding of the cosine moves it by 5e-10°, and below 1e-6° it is 0).  Angles
     under ANGLE_ZERO_DEG are 0: the rounding of the unit vectors themselves, so that two contacts
     square to their faces by construction tie exactly, as they did under arccos."""
-    ang = np.rad2deg(np.arctan2(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.einsum("ij,ij->i", a, b)))
-    return np.where(ang < ANGLE_ZERO_DEG, 0.0, ang)
+    return _angle_xy(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
 
 
 #: deg: an angle between unit vectors below this is rounding (their components' 1e-16 is 6e-15°)
@@ -203,39 +221,9 @@ class _Boundary:
         self.look = _PolarLookup(self.e, self.polar)
 
 
-class _PolarLookup:
-    """The convex path's edge lookup from :func:`_polar` of a polygon: the vertex order from the first by
-    angle with the last one first (a direction before the first vertex's angle is on the last vertex's
-    edge), and the vertices seen from p and the edges as component arrays."""
-
-    def __init__(self, e: np.ndarray, polar):
-        w, self.ang0, self.rel_o, order, self.convex = polar
-        self.order_ext = np.concatenate([order[-1:], order])
-        self.wx, self.wy = np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1])
-        self.ex, self.ey = np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1])
-
-
-def _wrap_2pi(x: np.ndarray) -> np.ndarray:
-    """x % 2π for x in (−2π, 2π], as numpy's remainder gives it (x + 2π below 0, 0 at 2π: a direction
-    at π seen from a vertex at −π), without its cost."""
-    return np.where(x < 0, x + 2 * np.pi, np.where(x >= 2 * np.pi, x - 2 * np.pi, x))
-
-
-def _convex_hits_xy(b: _PolarLookup, ux: np.ndarray, uy: np.ndarray):
-    """:func:`_convex_hits` on component arrays: (k, s, t, good) for the directions (ux, uy)."""
-    ua = _wrap_2pi(np.arctan2(uy, ux) - b.ang0)
-    k = np.take(b.order_ext, np.searchsorted(b.rel_o, ua, side="right"))
-    ekx, eky, wkx, wky = np.take(b.ex, k), np.take(b.ey, k), np.take(b.wx, k), np.take(b.wy, k)
-    den = ux * eky - uy * ekx
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (wkx * eky - wky * ekx) / den
-        s = (wkx * uy - wky * ux) / den
-    return k, s, t, np.isfinite(t) & (t > 0) & (s > -1e-9) & (s < 1 + 1e-9)
-
-
 def _angle_xy(ax, ay, bx, by) -> np.ndarray:
-    """:func:`_angle` on component arrays (the same arithmetic, in the same order: einsum's sum starts
-    from +0, which the + 0.0 repeats for a dot product of −0)."""
+    """:func:`_angle` on component arrays (the dot product + 0.0: a sum of two −0 products is +0, as
+    numpy's einsum gave it before)."""
     ang = np.rad2deg(np.arctan2(np.abs(ax * by - ay * bx), ax * bx + ay * by + 0.0))
     return np.where(ang < ANGLE_ZERO_DEG, 0.0, ang)
 
@@ -342,14 +330,7 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
 
 def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """h(θ): distance (mm) from p to the boundary along directions θ (rad, CCW from +x)."""
-    e = np.roll(V, -1, axis=0) - V
-    polar = _polar(V, p)
-    ux, uy = np.cos(theta), np.sin(theta)
-    if polar[-1]:  # the convex path, as _hits takes it
-        _, _, t, good = _convex_hits_xy(_PolarLookup(e, polar), ux, uy)
-        if np.all(good):
-            return t
-    return _hits(V, e, p, np.stack([ux, uy], axis=1), polar)[2]
+    return _hits(V, np.roll(V, -1, axis=0) - V, p, np.stack([np.cos(theta), np.sin(theta)], axis=1))[2]
 
 
 _GRID_UNITS: dict[int, tuple] = {}
@@ -364,6 +345,28 @@ def _grid_units(G: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
             a.flags.writeable = False
         _GRID_UNITS[G] = (grid, (c, s))
     return _GRID_UNITS[G]
+
+
+def _choose(J: np.ndarray, at, feasible) -> tuple[int, int]:
+    """(the candidate chosen, how many better ones the hand rejected): the first of the least J (what a
+    stable ranking puts first), the whole ranking made only when ``feasible`` rejects it; each candidate
+    is asked once.  ``at(j)``: candidate j's values (c1, c2, n1, n2, ...)."""
+    i = int(np.argmin(J))
+    ranked = np.argsort(J, kind="stable") if np.isnan(J[i]) else None
+    i = int(ranked[0]) if ranked is not None else i
+
+    def ok(j: int) -> bool:
+        c = at(j)
+        return feasible(np.stack([c["c1"], c["c2"]]), np.stack([c["n1"], c["n2"]]))
+
+    if feasible is None or ok(i):
+        return i, 0
+    ranked = np.argsort(J, kind="stable") if ranked is None else ranked
+    for rejected, j in enumerate(ranked[1:].tolist(), start=1):  # ranked[0] is i, just rejected
+        if ok(j):
+            return j, rejected
+    raise StageError("grasp_score", "no line through the centroid gives a grasp the hand can execute "
+                     f"(all {len(ranked)} candidates rejected: aperture or approach)")
 
 
 def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float, cfg,
@@ -417,25 +420,7 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         src, r = (best, 0) if j == 0 else (ev, G + j - 1) if j <= nv else (ev, j - 1 - nv)
         return {key: val[r] for key, val in src.items()}
 
-    # the best line: the first of the least J (what a stable ranking puts first); the whole ranking only
-    # when the hand cannot execute it
-    i, rejected = int(np.argmin(Jc)), 0
-    ranked = np.argsort(Jc, kind="stable") if np.isnan(Jc[i]) else None
-    i = int(ranked[0]) if ranked is not None else i
-    if feasible is not None:  # the best line the hand can actually execute
-        c = at(i)
-        if not feasible(np.stack([c["c1"], c["c2"]]), np.stack([c["n1"], c["n2"]])):
-            ranked = np.argsort(Jc, kind="stable") if ranked is None else ranked
-            rejected = 1  # ranked[0] is i, just rejected: each candidate is asked once, as before
-            for j in ranked[1:]:
-                c = at(int(j))
-                if feasible(np.stack([c["c1"], c["c2"]]), np.stack([c["n1"], c["n2"]])):
-                    i = int(j)
-                    break
-                rejected += 1
-            else:
-                raise StageError("grasp_score", "no line through the centroid gives a grasp the hand can execute "
-                                 f"(all {len(ranked)} candidates rejected: aperture or approach)")
+    i, rejected = _choose(Jc, at, feasible)
     ec = at(i)
     phi = float(cand[i] % np.pi)
     # the curve in angle order (grid and vertex lines at the same angle are the same line, so the order
