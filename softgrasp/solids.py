@@ -334,8 +334,8 @@ def parts_solid(parts: list[tuple[np.ndarray, np.ndarray]], axis_mm: np.ndarray,
     cannot show on any silhouette and no finger reaches it from outside); one that falls apart into
     separate pieces at a height is refused there (ValueError, which a slice reports naming
     capture.heights_mm): the method grasps one connected slice.  Parts may overlap; the volume pairs of
-    them share is ``overlap_mm3`` (MuJoCo's mass counts it more than once: execute says so).  ``labels``: how an error names each part (its file
-    and OBJ group)."""
+    them share is ``overlap_mm3`` (MuJoCo's mass counts it more than once: execute says so).
+    ``labels``: how an error names each part (its file and OBJ group)."""
     import shapely
     from shapely.geometry import Polygon
 
