@@ -22,6 +22,7 @@ extra:
   frame_start: 0       # video files: frame of view 0 ...
   frame_step: 1        # ... and the frames between views
   poses: arm           # arm | turntable
+  background: null     # the empty scene for segment=background: null | empty.png (a fixed camera) | empty.avi or empty/%03d.png (the same poses) | pass (the arm walks the poses first; docs/hardware.md)
   arm:                 # poses=arm: the arm's driver, a softgrasp.hardware.base.Arm subclass, and its arguments
     _target_: null     #   capture.extra.arm._target_=mylab.devices.LabArm +capture.extra.arm.host=10.0.0.2
   hand:                # optional: a softgrasp.hardware.base.Hand subclass; opened on connect and on every exit

@@ -6,4 +6,4 @@ window_px: 1.6         # half-width over which coverage is integrated
 level_px: [1.6, 3.0]   # where the object / background colours are read
 merge_gap_deg: 1.0     # arcs closer than this are one
 min_arc_deg: 0.5       # arcs narrower than this are noise
-row_window_px: null    # px, opt-in (1.0): without a background pass, each row's crossing summed again that close to its first estimate (docs/method.md)
+row_window_px: null    # px, opt-in (1.0, lossless images): each row's crossing summed again that close to its first estimate (docs/method.md)

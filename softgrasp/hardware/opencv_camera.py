@@ -38,6 +38,19 @@ Two pieces, after LeRobot's camera backends (one small class per device kind):
 For video files the frame of each view is read by index (seeking when needed); for a
 live device or stream each view takes a fresh frame (``flush_frames`` buffered frames
 are dropped first, so the frame is not older than the move).
+
+The background pass (``segment=background`` reads it), ``capture.extra.background``:
+
+- ``null`` (default): none.
+- an image file (``empty.png``): the empty scene of a fixed camera, every view's background
+  (``poses=turntable``: the room does not turn with the object).
+- a video file or an image sequence (``empty.avi``, ``empty/%03d.png``): the empty scene taken
+  along the same poses before the object was placed, the frame of each view read at that view's
+  frame index (``frame_start + k * frame_step``, or the turntable's frames).
+- ``pass`` (``poses=arm``, a live camera): before the first view the arm walks every planned
+  pose with the empty scene and takes ``capture.background_frames`` frames at each (their
+  per-pixel median), then the rig waits for the object (:meth:`OpenCVRig.place_object`: Enter
+  on the terminal; a lab's subclass may have a robot place it).
 """
 
 from __future__ import annotations
@@ -45,6 +58,7 @@ from __future__ import annotations
 import csv
 import logging
 import math
+import sys
 import threading
 from pathlib import Path
 from typing import Any, Callable
@@ -53,11 +67,11 @@ import cv2
 import numpy as np
 
 from softgrasp.camera.model import CameraModel
-from softgrasp.errors import ConfigError
+from softgrasp.errors import ConfigError, InputError
 from softgrasp.hardware.base import (Arm, BadFrameError, Camera, DeviceRig, DeviceTimeoutError, Frame, Hand, Pose,
                    device_from_config, view_heights)
 from softgrasp.hardware.replay import subset_indices
-from softgrasp.hardware.sim.rig import circle_poses
+from softgrasp.hardware.sim.rig import circle_poses, median_frame
 
 __all__ = ["OpenCVCamera", "OpenCVRig", "turntable_pose", "parse_source"]
 
@@ -303,6 +317,102 @@ class OpenCVRig(DeviceRig):
             self._tt = self._turntable_cfg(extra.get("turntable") or {})
         else:
             raise ConfigError("capture.extra.poses", f"unknown {self.mode!r} (arm, turntable)")
+        self._background_source(extra.get("background"), capture_factory)
+
+    # ----------------------------------------------------------- background
+    def _background_source(self, bg, capture_factory) -> None:
+        """Read ``capture.extra.background`` (the module docstring) into the rig's background mode."""
+        key = "capture.extra.background"
+        self.background_mode: str | None = None
+        self._bg_camera: OpenCVCamera | None = None
+        self._bg_image: np.ndarray | None = None
+        self._bg_pass: dict[int, np.ndarray] = {}
+        self._planned: list[Pose] = []
+        self._bg_done = False
+        frames = int(self.cfg.get("background_frames", 1))
+        if bg is None or (isinstance(bg, str) and not bg.strip()):
+            return
+        if isinstance(bg, str) and bg.strip() == "pass":
+            if self.mode != "arm":
+                raise ConfigError(key, "pass walks the arm's poses with the empty scene; a turntable's camera stays "
+                                       "where it is: give one image of the empty scene (background=empty.png)")
+            if self.camera.is_file:
+                raise ConfigError(key, f"pass takes frames from a live camera, but capture.extra.source is the file "
+                                       f"{self.camera.source!r}: give the background pass's own video or images")
+            self.background_mode = "pass"
+            return
+        if frames != 1:
+            raise ConfigError("capture.background_frames", f"is {frames}, but a recorded background ({key}) has one "
+                                                           "frame per view: it applies to background=pass")
+        path = Path(str(bg)).expanduser()
+        if path.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff") and "%" not in str(bg):
+            if self.mode != "turntable":
+                raise ConfigError(key, f"one image ({str(bg)!r}) is the empty scene of a fixed camera "
+                                       "(poses=turntable); an arm moves the camera: give a video or an image sequence "
+                                       "of the empty scene along the same poses, or background=pass")
+            if not path.is_file():
+                raise ConfigError(key, f"no such image {str(bg)!r}")
+            img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if img is None:
+                raise InputError(path, "not an image OpenCV can read (the background of every view)")
+            if img.shape[:2] != (self.camera.height, self.camera.width):
+                raise InputError(path, f"is {img.shape[1]}x{img.shape[0]}, the camera model says "
+                                       f"{self.camera.width}x{self.camera.height}")
+            img.flags.writeable = False  # every view's Frame shares it
+            self.background_mode, self._bg_image = "image", img
+            return
+        src = parse_source(bg, key)
+        if isinstance(src, int) or "://" in str(src):
+            raise ConfigError(key, f"{bg!r} is a live source; the background is a recording (an image, a video, an "
+                                   "image sequence) or background=pass")
+        self.background_mode = "video"
+        self._bg_camera = OpenCVCamera(src, self.camera.width, self.camera.height, timeout_ms=self.camera.timeout_ms,
+                                       api=str((self.cfg.get("extra") or {}).get("api", "any")),
+                                       capture_factory=capture_factory)
+
+    def connect(self) -> None:
+        if (self.background_mode == "pass" and type(self).place_object is OpenCVRig.place_object
+                and not (sys.stdin and sys.stdin.isatty())):  # say so before the arm walks the whole pass
+            raise ConfigError("capture.extra.background", "pass waits for Enter once the empty scene is taken, but "
+                                                          "stdin is not a terminal: record the pass as a video first "
+                                                          "(background=empty.avi)")
+        super().connect()
+        if self._bg_camera is not None:
+            try:
+                self._stack.enter_context(self._bg_camera)
+            except BaseException as e:
+                stack, self._stack = self._stack, None
+                stack.__exit__(type(e), e, e.__traceback__)
+                raise
+
+    def place_object(self) -> None:
+        """Called once the background pass is taken: the object goes on the table now.  Waits for
+        Enter on the terminal; a lab whose robot places the object overrides this."""
+        input(f"softgrasp: background pass taken at {len(self._bg_pass)} poses: place the object, then press Enter ")
+
+    def _take_background_pass(self) -> None:
+        """Every planned pose with the empty scene, ``capture.background_frames`` frames each (their
+        median); a view retried after a camera fault resumes the pass where it stopped."""
+        k = int(self.cfg.get("background_frames", 1))
+        for v, pose in enumerate(self._planned):
+            if v in self._bg_pass:
+                continue
+            self.check_hand_clear(v)
+            self.move_arm(v, pose)
+            self._bg_pass[v] = median_frame([self.camera.read() for _ in range(k)])
+        self.place_object()
+        self._bg_done = True
+
+    def _background(self, view: int, frame_index: int | None) -> np.ndarray | None:
+        if self.background_mode == "image":
+            return self._bg_image
+        if self.background_mode == "video":
+            if frame_index is None:  # a live camera's view: its pose's frame of the recorded pass
+                frame_index = self._frames[view] if view < len(self._frames) else view
+            return self._bg_camera.read(frame_index=frame_index)
+        if self.background_mode == "pass":
+            return self._bg_pass.get(view)
+        return None
 
     # ------------------------------------------------------------ turntable
     def _turntable_cfg(self, tt) -> dict:
@@ -361,18 +471,21 @@ class OpenCVRig(DeviceRig):
         if self.mode == "arm":
             heights, _ = view_heights(self.cfg)
             self._frames = [self._frame_start + k * self._frame_step for k in range(n * len(heights))]
-            return [p for z in heights for p in circle_poses(self.cfg.path, n, z)]
+            self._planned = [p for z in heights for p in circle_poses(self.cfg.path, n, z)]
+            return list(self._planned)
         angles, self._frames = self.turntable_angles(n)
         self.angles_deg = angles
         return [turntable_pose(self._tt["camera"], self._tt["center"], a) for a in angles]
 
     def capture(self, view: int, pose: Pose) -> Frame:
+        if self.background_mode == "pass" and not self._bg_done:
+            self._take_background_pass()
         frame_index = self._frames[view] if self.camera.is_file and view < len(self._frames) else None
         if self.mode == "arm":
             self.check_hand_clear(view)
             pose = self.move_arm(view, pose)
         img = self.camera.read(frame_index=frame_index)
-        return Frame(view, img, pose)
+        return Frame(view, img, pose, background=self._background(view, frame_index))
 
 
 def _read_angles(path: Path) -> tuple[list[int], list[float]]:

@@ -192,12 +192,27 @@ def test_background_segmentation_of_a_wood_prism_before_stripes(tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall: 0.950 "
-                   "with 1 of 4 corners. Not the method: the same scene at noise=none gives 0.995 (4/4). The "
-                   "coverage is read from hue, 4-5° apart here, so σ = 2 levels becomes 1.2 px of scatter per row "
-                   "(wood 0.25 px, blue 0.09 px); and 18 of 72 ends lie where the shaded face is within 10 levels "
-                   "of the wall")
+                   "with 3 of 4 corners here (seeds 1, 2: 0.904, and the views disagree). Not the method: the same "
+                   "scene at noise=none gives 0.995 (4/4). The coverage is read from hue, 4-5° apart here, so σ = 2 "
+                   "levels becomes 1.2 px of scatter per row (wood 0.25 px, blue 0.09 px); and 18 of 72 ends lie "
+                   "where the shaded face is within 10 levels of the wall. The best measured, "
+                   "capture.background_frames=4 with scan.row_window_px=1.0: 0.965-0.981 over 3 seeds (the test below)")
 def test_background_segmentation_of_a_white_prism_before_stripes(tmp_path):
     _every_corner_at(_run36(WHITE, tmp_path, "background"), 0.985)
+
+
+def test_a_white_prisms_rows_read_near_the_edge_over_a_median_background(tmp_path):
+    """A white prism before the off-white wall, its background pass the median of 4 frames
+    (capture.background_frames=4), replayed with and without scan.row_window_px=1.0: each row's
+    crossing summed over the pixels within 1 px of it leaves out the hue noise of the row's other
+    pixels.  Measured: 0.942 -> 0.981 here; over seeds 0-2, 0.917-0.946 -> 0.965-0.981, no run failed
+    (with one background frame, seed 2 fails: the views disagree)."""
+    ds = _record(tmp_path / "ds", SCENE36 + WHITE + ["capture.background_frames=4"])
+    whole = _replay(ds, tmp_path / "whole", "segment=background")
+    near = _replay(ds, tmp_path / "near", "segment=background", "scan.row_window_px=1.0")
+    assert whole["status"] == near["status"] == "ok"
+    assert near["metrics"]["iou_vs_exact"] >= 0.975
+    assert near["metrics"]["iou_vs_exact"] >= whole["metrics"]["iou_vs_exact"] + 0.02
 
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met by the paper's segment=redness before stripes: "

@@ -35,7 +35,8 @@ def _painted(background, *args, **kw) -> np.ndarray:
         BG[:] = saved
 
 
-def _noisy_scan(colour, wall, seed: int, monkeypatch, rows: int = 16, known_background: bool = True):
+def _noisy_scan(colour, wall, seed: int, monkeypatch, rows: int = 16, known_background: bool = True,
+                row_window_px: float | None = None):
     """One view of the sector before ``wall`` with σ = 2 levels of noise in the view and in its
     background pass, segmented against the background and scanned with ``rows`` rows across each
     edge (and each pixel's background colour unless not ``known_background``); (θ_s error, θ_e
@@ -46,7 +47,7 @@ def _noisy_scan(colour, wall, seed: int, monkeypatch, rows: int = 16, known_back
     img = np.clip(np.rint(clean + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     bg = np.clip(np.rint(empty + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     seg = BackgroundSegment().segment(img, bg)
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img,
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(row_window_px=row_window_px), view=7, image_bgr=img,
                   background_bgr=seg.background if known_background else None)
     return np.rad2deg(s.theta_s) - A, np.rad2deg(s.theta_e) - B, s.method
 
@@ -61,6 +62,23 @@ def test_a_white_object_before_an_off_white_wall_is_read_over_wide_rows(monkeypa
     rms_six, rms_wide = np.sqrt((e_six ** 2).mean()), np.sqrt((e_wide ** 2).mean())
     assert rms_wide < 0.8 * rms_six
     assert rms_wide < 0.11 and abs(e_wide.mean()) < 0.04
+
+
+@pytest.mark.slow
+def test_the_row_window_leaves_out_the_noise_of_the_pixels_beyond_a_white_edge(monkeypatch):
+    """scan.row_window_px with each pixel's background: the coverage is unclipped (unbiased), but
+    every pixel of a row adds its hue noise to the row's sum; the edge straddles only the pixels
+    within 1 px of its crossing, so summing those (the rest counted whole) keeps the crossing and
+    drops most of the noise."""
+    whole = [_noisy_scan(WHITE, WALL, k, monkeypatch) for k in range(12)]
+    win = [_noisy_scan(WHITE, WALL, k, monkeypatch, row_window_px=1.0) for k in range(12)]
+    assert all(m == "coverage" for *_, m in win)
+    e_whole, e_win = (np.array([e[:2] for e in r]).ravel() for r in (whole, win))
+    rms_whole, rms_win = np.sqrt((e_whole ** 2).mean()), np.sqrt((e_win ** 2).mean())
+    # about sqrt(3/13) of the whole row's noise: the window sums the straddling pixel and its two
+    # neighbours of a row's 13 (measured 0.093° -> 0.033°)
+    assert rms_win < 0.5 * rms_whole
+    assert rms_win < 0.05 and abs(e_win.mean()) < 0.02
 
 
 def test_without_each_pixels_background_six_rows_are_read_as_before(monkeypatch):

@@ -23,7 +23,7 @@ from softgrasp.hardware.sim.arm import SimArm
 from softgrasp.hardware.sim.hand import SimHand
 from softgrasp.hardware.sim.render import Scene, empty_scene, render_view
 
-__all__ = ["SimRig", "circle_poses", "apply_image_noise"]
+__all__ = ["SimRig", "circle_poses", "apply_image_noise", "median_frame"]
 
 
 #: the smallest object a simulated run accepts: its largest width, in pixels of the scan curve at
@@ -185,6 +185,13 @@ def apply_image_noise(img: np.ndarray, noise, rng: np.random.Generator, box: tup
         inside = (yy >= y0) & (yy < y1) & (xx >= x0) & (xx < x1)
         out[yy[inside] - y0, xx[inside] - x0] = vals[inside][:, None]
     return out
+
+
+def median_frame(frames: list[np.ndarray]) -> np.ndarray:
+    """The per-pixel median of same-sized uint8 frames, rounded to uint8 (half to even, as ``np.rint``)."""
+    if len(frames) == 1:
+        return frames[0]
+    return np.rint(np.median(np.stack(frames), axis=0)).astype(np.uint8)
 
 
 class SimRig(DeviceRig):
@@ -454,6 +461,11 @@ class SimRig(DeviceRig):
         """The empty scene (no object) from the same true pose, with its own image noise (seeded per
         view, independent of the view's): the pass a lab records before placing the object.
 
+        ``capture.background_frames`` k > 1: k frames, each with its own noise, combined by their
+        per-pixel median (rounded to 8 bits), as a lab takes a few frames at each pose of its
+        background pass: the pass's noise falls by about 1/sqrt(k) (the median of k is ~0.7-0.8 as
+        efficient as their mean) and a salt or pepper pixel of one frame is voted out.  Frame 0 is
+        drawn as the single frame is, so k = 1 is the background it always was.
         The render is cached per pose (a retried view does not render it twice); the noise is not.
         """
         key = (tuple(float(t) for t in true_pose), bool(self.cfg.supersample), box)
@@ -462,8 +474,10 @@ class SimRig(DeviceRig):
             cache.clear()  # one pose at a time: the views of a run are all different
             cache[key] = (self.render(true_pose, empty=True) if box is None else
                           self.render(true_pose, empty=True, box=self._grown(box)))
-        rng = np.random.default_rng([self.seed, 4, view])
-        return self._noisy(cache[key], rng, box)
+        k = int(self.cfg.get("background_frames", 1))
+        frames = [self._noisy(cache[key], np.random.default_rng([self.seed, 4, view] + ([i] if i else [])), box)
+                  for i in range(k)]
+        return frames[0] if k == 1 else median_frame(frames)
 
     def render(self, true_pose: tuple, empty: bool = False, box: tuple | None = None) -> np.ndarray:
         """The noise-free view (H, W, 3) float32 BGR 0..255 from ``true_pose`` (x, y, z mm, yaw deg);

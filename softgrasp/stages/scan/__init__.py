@@ -38,8 +38,8 @@ class CircleScan(ViewStage):
     level_px: List[float] = field(default_factory=lambda: [1.6, 3.0])  # where object/background colours are read
     merge_gap_deg: float = 1.0  # arcs closer than this are one (pepper noise inside the object)
     min_arc_deg: float = 0.5  # arcs narrower than this are noise
-    # px, opt-in: without a per-pixel background, each row's crossing summed again over the pixels this
-    # close to its first estimate (circle._window_share); None (default): over the whole row
+    # px, opt-in: each row's crossing summed again over the pixels this close to its first estimate
+    # (circle._window_share; lossless images: JPEG's chroma spreads wider); None (default): the whole row
     row_window_px: Optional[float] = None
 
     def __post_init__(self) -> None:

@@ -489,8 +489,8 @@ def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, f
     Each row's colours are unmixed between the object's and the background's (medians
     over the row's pixels well inside each; with ``background``, each pixel's own
     background colour); an edge with a row that lacks either colour is not measured at all.
-    ``row_window_px`` (without ``background``): the crossing is summed again over the pixels
-    within that many px of the row's first estimate (:func:`_window_share`).
+    ``row_window_px``: the crossing is summed again over the pixels within that many px of the
+    row's first estimate (:func:`_window_share`).
     """
     lv0, lv1 = level_px
     K = 2 * win + 1
@@ -522,7 +522,7 @@ def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, f
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
     e = -0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)
-    if background is None and row_window_px is not None:
+    if row_window_px is not None:
         e = _window_share(c, keep, np.array(rows.sides)[use] > 0, e, row_window_px)
     for r, ok_r, e_r in zip(use, clean, e.tolist()):
         if ok_r:
@@ -544,8 +544,11 @@ def _window_share(c: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.
     next), so the pixels further out carry only their coverage's noise and, clipped to [0, 1],
     a bias towards the object: a pixel of the background reads ≥ 0 and one of the object ≤ 1.
     Without a per-pixel background (redness, color) the noise of the two colours read beside
-    the edge makes that bias the rows' largest error; with one (segment=background) the coverage
-    is unclipped, and JPEG's chroma spreads over more than the window, so it keeps the whole row.
+    the edge makes that bias the rows' largest error.  With one (segment=background) the coverage
+    is unclipped and unbiased, but each pixel beyond the edge adds its noise to the sum: where the
+    two colours are close in hue (a white object before an off-white wall) that noise is the rows'
+    largest error, and the window leaves it out.  JPEG's chroma spreads an edge over more than the
+    window, so on JPEG images the whole row is better (the option is off by default).
     """
     U, K = c.shape
     ar = np.arange(K)

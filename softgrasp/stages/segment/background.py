@@ -221,7 +221,8 @@ class BackgroundSegment(ViewStage):
         if bg is None:
             raise StageError("segment", "the view has no background (the empty scene at its pose): "
                                         "record a background pass (the dataset's background column; "
-                                        "capture.backgrounds=true in the simulator) or use segment=color",
+                                        "capture.backgrounds=true in the simulator; capture.extra.background "
+                                        "for capture=opencv) or use segment=color",
                              view.index)
         if img.ndim != 3 or img.shape[2] != 3 or img.size == 0:
             raise ValueError(f"segment: need an (H, W, 3) colour image, got shape {img.shape}")

@@ -1,0 +1,249 @@
+"""capture=opencv's background pass (capture.extra.background; softgrasp/hardware/opencv_camera.py):
+one image of a fixed camera's empty scene, a recorded pass along the same poses, or a live pass the
+arm walks before the object is placed.  The object is blue, which segment=redness cannot see, so the
+hulls here come from segment=background alone; the references are the exact-cone hulls of the true
+object from the true poses (softgrasp.stages.evaluate), independent of the segmentation."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+from shapely.geometry import Polygon
+
+from softgrasp.errors import ConfigError, StageError
+from softgrasp.hardware.base import Pose
+from softgrasp.hardware.opencv_camera import OpenCVRig, turntable_pose
+from softgrasp.hardware.sim.render import Scene, empty_scene, render_view
+from softgrasp.hardware.sim.rig import circle_poses
+from softgrasp.objects import build_object
+from softgrasp.pipeline import build_camera, run_pipeline
+from softgrasp.stages.evaluate import exact_cone_hull
+
+from ..conftest import compose_cfg
+from . import fake_lab_driver
+
+N = 8
+BLUE = "object.color_bgr=[200,80,40]"
+OBJ = ["object=tri_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17", BLUE]
+
+
+def _u8(img: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def _iou(a, b) -> float:
+    a, b = Polygon(a), Polygon(b)
+    return a.intersection(b).area / a.union(b).area
+
+
+def _write_frames(folder, frames) -> str:
+    """Lossless frames as an image sequence (what a lab's grabber or ``ffmpeg -i v.avi %03d.png`` gives)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for k, f in enumerate(frames):
+        assert cv2.imwrite(str(folder / f"{k:03d}.png"), f)
+    return str(folder / "%03d.png")
+
+
+@pytest.fixture(scope="module")
+def circle_renders():
+    """The blue prism and the empty scene from the arm's N poses (noise-free renders, float BGR)."""
+    base = compose_cfg(OBJ)
+    cam = build_camera(base)
+    poses = circle_poses(base.capture.path, N, 69.0)
+    scene = Scene(build_object(base.object))
+    views = [render_view(cam, scene, p.as_tuple(), supersample=True) for p in poses]
+    empties = [render_view(cam, empty_scene(scene), p.as_tuple(), supersample=True) for p in poses]
+    return base, poses, views, empties
+
+
+class StagedLiveRig(OpenCVRig):
+    """capture=opencv on a live camera (a stand-in for cv2.VideoCapture) that sees, from wherever the
+    arm is, the empty scene until :meth:`place_object` and the object after, each read with its own
+    σ = 2 levels of pixel noise."""
+
+    renders: dict = {}  # (x, y) of a pose, rounded to 0.1 mm -> (empty, with the object): float BGR
+    instances: list["StagedLiveRig"] = []
+
+    def __init__(self, capture_cfg, camera, obj=None, noise=None, seed=0):
+        self.placed_after: int | None = None  # the arm's moves when the object was placed
+        self.rng = np.random.default_rng(7)
+        super().__init__(capture_cfg, camera, obj, noise, seed, capture_factory=lambda src, api: _LiveStandIn(self))
+        StagedLiveRig.instances.append(self)
+
+    def place_object(self) -> None:
+        self.placed_after = len(self.arm.moves)
+
+    def frame(self) -> np.ndarray:
+        p = self.arm.current_pose()
+        empty, full = self.renders[(round(p.x_mm, 1), round(p.y_mm, 1))]
+        clean = full if self.placed_after is not None else empty
+        return _u8(clean + self.rng.normal(0.0, 2.0, clean.shape))
+
+
+class _LiveStandIn:
+    def __init__(self, rig: StagedLiveRig):
+        self.rig = rig
+
+    def isOpened(self) -> bool:  # noqa: N802 - cv2.VideoCapture's names
+        return True
+
+    def set(self, *a) -> bool:
+        return True
+
+    def get(self, *a) -> float:
+        return 0.0
+
+    def grab(self) -> bool:
+        return True
+
+    def read(self):
+        return True, self.rig.frame()
+
+    def release(self) -> None:
+        pass
+
+
+@pytest.mark.slow
+def test_a_live_pass_before_the_object_is_placed(circle_renders, tmp_path, monkeypatch):
+    """background=pass: the arm walks the N poses with the empty scene (3 frames each, their median),
+    the object is placed, then the views are taken; every view gets its own pose's empty scene."""
+    base, poses, views, empties = circle_renders
+    StagedLiveRig.renders = {(round(p.x_mm, 1), round(p.y_mm, 1)): (e, v) for p, v, e in zip(poses, views, empties)}
+    StagedLiveRig.instances.clear()
+    fake_lab_driver.LabArm.instances.clear()
+    cfg = compose_cfg([*OBJ, "capture=opencv", "capture.extra.source=0",
+                       "capture._target_=tests.hardware.test_opencv_background.StagedLiveRig",
+                       "capture.extra.arm._target_=tests.hardware.fake_lab_driver.LabArm",
+                       "+capture.extra.arm.resolution_mm=0.001", "capture.extra.flush_frames=0",
+                       "capture.extra.background=pass", "capture.background_frames=3",
+                       "segment=background", f"n={N}", "execute=dryrun"])
+    res = run_pipeline(cfg, tmp_path, progress=False)
+    rig, arm = StagedLiveRig.instances[-1], fake_lab_driver.LabArm.instances[-1]
+    assert res["status"] == "ok"
+    assert rig.placed_after == N and len(arm.moves) == 2 * N  # the pass, the object placed, the views
+    assert [(round(p.x_mm, 3), round(p.y_mm, 3)) for p in arm.moves[:N]] == \
+        [(round(p.x_mm, 3), round(p.y_mm, 3)) for p in poses]
+    # each pose's background is the median of its 3 noisy frames: σ ≈ 2·0.67 (a median of 3 of normal noise)
+    for v, e in enumerate(empties):
+        lit = (e > 10) & (e < 245)  # not the black beyond the lens's circle, where the noise is clipped
+        d = rig._bg_pass[v].astype(float)[lit] - e[lit]
+        assert 1.0 < d.std() < 1.6 and abs(d.mean()) < 0.05
+    exact = exact_cone_hull(build_object(base.object), np.array([[p.x_mm, p.y_mm] for p in poses]))
+    assert _iou(res["hull"]["vertices_mm"], exact.vertices) >= 0.99  # measured 0.9965
+    assert res["edges"]["n_real"] == 3
+
+
+@pytest.mark.slow
+def test_a_recorded_pass_along_the_same_poses(circle_renders, tmp_path):
+    """background=empty/%03d.png: the empty scene recorded along the arm's circle, read at each view's
+    frame; the views themselves from another sequence."""
+    base, poses, views, empties = circle_renders
+    src = _write_frames(tmp_path / "views", [_u8(v) for v in views])
+    bg = _write_frames(tmp_path / "empty", [_u8(e) for e in empties])
+    cfg = compose_cfg([*OBJ, "capture=opencv", f"capture.extra.source={src}",
+                       "capture.extra.arm._target_=tests.hardware.fake_lab_driver.LabArm",
+                       "+capture.extra.arm.resolution_mm=0.001", f"capture.extra.background={bg}",
+                       "segment=background", f"n={N}", "execute=dryrun"])
+    res = run_pipeline(cfg, tmp_path / "run", progress=False)
+    assert res["status"] == "ok"
+    exact = exact_cone_hull(build_object(base.object), np.array([[p.x_mm, p.y_mm] for p in poses]))
+    assert _iou(res["hull"]["vertices_mm"], exact.vertices) >= 0.99
+    # the same views without their backgrounds: segment=background says what it needs
+    cfg.capture.extra.background = None
+    with pytest.raises(StageError, match="no background .* in 8 of 8 views: .* capture.extra.background for "
+                                         "capture=opencv"):
+        run_pipeline(cfg, tmp_path / "run2", progress=False)
+
+
+@pytest.mark.slow
+def test_one_image_is_a_turntables_background(tmp_path):
+    """The object turns, the camera stays: one image of the empty turntable is every view's background."""
+    base = compose_cfg(OBJ)
+    cam = build_camera(base)
+    fixed = circle_poses(base.capture.path, 1, 69.0)[0]
+    frames = []
+    for k in range(N):
+        phi = math.radians(k * 360.0 / N)
+        oc = OmegaConf.to_container(base.object, resolve=True)
+        oc["pose"] = {"x_mm": math.cos(phi) * 13 + math.sin(phi) * 8, "y_mm": math.sin(phi) * 13 - math.cos(phi) * 8,
+                      "yaw_deg": 17 + k * 360.0 / N}
+        frames.append(_u8(render_view(cam, Scene(build_object(OmegaConf.create(oc))), fixed.as_tuple(),
+                                      supersample=True)))
+    empty = _u8(render_view(cam, empty_scene(Scene(build_object(base.object))), fixed.as_tuple(), supersample=True))
+    assert cv2.imwrite(str(tmp_path / "empty.png"), empty)
+    src = _write_frames(tmp_path / "turn", frames)
+    cfg = compose_cfg([*OBJ, "capture=opencv", f"capture.extra.source={src}", "capture.extra.poses=turntable",
+                       f"capture.extra.background={tmp_path / 'empty.png'}", "segment=background", f"n={N}",
+                       "execute=dryrun"])
+    res = run_pipeline(cfg, tmp_path / "run", progress=False)
+    assert res["status"] == "ok"
+    poses = np.array([turntable_pose(fixed, (0.0, 0.0), k * 360.0 / N).as_tuple()[:2] for k in range(N)])
+    exact = exact_cone_hull(build_object(base.object), poses)
+    assert _iou(res["hull"]["vertices_mm"], exact.vertices) >= 0.99
+
+
+def _rig(tmp_path, *overrides) -> OpenCVRig:
+    cfg = compose_cfg(["capture=opencv", *overrides])
+    return OpenCVRig(cfg.capture, build_camera(cfg))
+
+
+def test_background_sources_are_checked(tmp_path, monkeypatch):
+    img = tmp_path / "empty.png"
+    assert cv2.imwrite(str(img), np.zeros((480, 640, 3), np.uint8))
+    small = tmp_path / "small.png"
+    assert cv2.imwrite(str(small), np.zeros((240, 320, 3), np.uint8))
+    video = _write_frames(tmp_path / "v", [np.zeros((480, 640, 3), np.uint8)])
+    arm = ["capture.extra.arm._target_=tests.hardware.fake_lab_driver.LabArm"]
+    tt = ["capture.extra.poses=turntable", f"capture.extra.source={video}"]
+    with pytest.raises(ConfigError, match="capture.extra.background': one image .* fixed camera"):
+        _rig(tmp_path, "capture.extra.source=0", *arm, f"capture.extra.background={img}")
+    with pytest.raises(ConfigError, match="capture.extra.background': pass walks the arm's poses"):
+        _rig(tmp_path, *tt, "capture.extra.background=pass")
+    with pytest.raises(ConfigError, match="pass takes frames from a live camera"):
+        _rig(tmp_path, f"capture.extra.source={video}", *arm, "capture.extra.background=pass")
+    with pytest.raises(ConfigError, match="capture.extra.background': no such image"):
+        _rig(tmp_path, *tt, f"capture.extra.background={tmp_path / 'nope.png'}")
+    with pytest.raises(ConfigError, match="is a live source"):
+        _rig(tmp_path, *tt, "capture.extra.background=1")
+    with pytest.raises(ConfigError, match="capture.background_frames': is 4, but a recorded background"):
+        _rig(tmp_path, *tt, f"capture.extra.background={video}", "capture.background_frames=4")
+    with pytest.raises(Exception, match="small.png: is 320x240, the camera model says 640x480"):
+        _rig(tmp_path, *tt, f"capture.extra.background={small}")
+    assert _rig(tmp_path, *tt, f"capture.extra.background={img}").background_mode == "image"
+    # a live pass waits for Enter: without a terminal it says so at connect, before the arm moves
+    monkeypatch.setattr("sys.stdin", None)
+    fake_lab_driver.LabArm.instances.clear()
+    rig = _rig(tmp_path, "capture.extra.source=0", *arm, "capture.extra.background=pass")
+    with pytest.raises(ConfigError, match="stdin is not a terminal"):
+        rig.connect()
+    assert fake_lab_driver.LabArm.instances[-1].moves == []
+
+
+# ------------------------------------------------------------ the simulators
+def test_the_simulators_background_pass_takes_the_median_of_its_frames():
+    """capture.background_frames=k: k frames of the empty scene, each with its own noise, combined by
+    their median; k = 1 is the single noisy frame it always was (frame 0 is drawn the same way)."""
+    from softgrasp.hardware.sim.rig import SimRig
+
+    def rig(k: int) -> SimRig:
+        cfg = compose_cfg([*OBJ, "noise=paper", f"capture.background_frames={k}"])
+        return SimRig(cfg.capture, build_camera(cfg), build_object(cfg.object), cfg.noise, 0)
+
+    one, five = rig(1), rig(5)
+    pose = (0.0, -200.0, 69.0, 0.0)
+    clean = one.render(pose, empty=True)
+    clean = cv2.GaussianBlur(clean, (0, 0), float(one.noise.blur_sigma_px))  # what the noise presets blur first
+    lit = (clean > 10) & (clean < 245)
+    b1, b5 = one.background(3, pose), five.background(3, pose)
+    assert b1.dtype == b5.dtype == np.uint8
+    first = five._noisy(five.render(pose, empty=True), np.random.default_rng([0, 4, 3]), None)
+    assert np.array_equal(b1, first)  # k = 1: frame 0 alone, drawn as before
+    e1, e5 = b1[lit] - clean[lit], b5[lit] - clean[lit]
+    # a median of 5 normal draws has ~0.54 the variance of one (efficiency 0.74 of the mean's 0.2)
+    # salt and pepper (noise=paper) is voted out of the median, so only the single frame's tail is heavy
+    assert np.median(np.abs(e5)) < 0.8 * np.median(np.abs(e1))
+    assert np.abs(e5).max() < 40 < np.abs(e1).max()
