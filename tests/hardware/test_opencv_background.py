@@ -152,6 +152,18 @@ def test_a_recorded_pass_along_the_same_poses(circle_renders, tmp_path):
     assert res["status"] == "ok"
     exact = exact_cone_hull(build_object(base.object), np.array([[p.x_mm, p.y_mm] for p in poses]))
     assert _iou(res["hull"]["vertices_mm"], exact.vertices) >= 0.99
+    # recorded, the dataset carries each view's background and replays to the same hull
+    from softgrasp.io.dataset import read_dataset
+    from softgrasp.tools.record import main as record
+    over = [*OBJ, "capture=opencv", f"capture.extra.source={src}",
+            "capture.extra.arm._target_=tests.hardware.fake_lab_driver.LabArm", "+capture.extra.arm.resolution_mm=0.001",
+            f"capture.extra.background={bg}", f"n={N}"]
+    assert record([*over, f"out={tmp_path / 'ds'}"]) == 0
+    ds = read_dataset(tmp_path / "ds")
+    assert all(np.array_equal(ds.load_background(i), _u8(e)) for i, e in enumerate(empties))
+    again = run_pipeline(compose_cfg([*OBJ, "capture=replay", f"capture.dataset={tmp_path / 'ds'}",
+                                      "segment=background", "execute=dryrun"]), tmp_path / "replay", progress=False)
+    assert again["hull"]["vertices_mm"] == pytest.approx(res["hull"]["vertices_mm"], abs=1e-9)
     # the same views without their backgrounds: segment=background says what it needs
     cfg.capture.extra.background = None
     with pytest.raises(StageError, match="no background .* in 8 of 8 views: .* capture.extra.background for "
