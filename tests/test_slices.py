@@ -154,7 +154,8 @@ def test_every_frustum_slice_is_within_001_of_its_exact_cone_slice(frustum_run, 
 @pytest.mark.xfail(strict=True, reason="issue 15 target not met with the paper's segment=redness at a 30 mm camera "
                    "height: 0.982 (60 and 90 mm: 0.997, 0.995; segment=background 0.998 at all three). Not the slicing: "
                    "a prism's views at 30 mm give 0.985 with redness too (0.994 at 60 mm; 0.998 with segment=background):"
-                   " its bearings are biased by +0.04° there, where the table and the floor lie 2-3 px below the horizon")
+                   " its bearings are biased by +0.04° there, where the table and the floor lie 2-3 px below the horizon;"
+                   " the opt-in scan.row_window_px=1.0 gives 0.992 (it costs the curved objects: docs/method.md)")
 def test_the_lowest_frustum_slice_with_redness_is_within_001_of_its_exact_cone_slice(tmp_path):
     s = _slice(_frustum(tmp_path), 30.0)
     ref = exact_cone_hull(frustum_section(30.0), circle_positions(24))
