@@ -89,6 +89,22 @@ def low_contrast_edges(views: list, below: float) -> list[tuple[int, list[str]]]
     return out
 
 
+def _why_disagree(sil, low: int, below: float) -> str:
+    """What the views' disagreement most likely is, and what to try: an object close to the
+    background's colour (many ends placed at low contrast) or a segmentation that finds different
+    things in different views."""
+    used = len(sil.used)
+    if low and low >= 0.1 * 2 * used:
+        frames = any(getattr(v, "background", None) is not None for v in sil.used)
+        more = (" more frames of the background pass (capture.background_frames=4) and, on lossless images, "
+                "scan.row_window_px=1.0, or" if frames else "")
+        return (f"{low} of {2 * used} edges were placed where the object differs from the background by less "
+                f"than {below:g} (the score's units), an object that close to the background's colour; "
+                f"try{more} a more contrasting background or light")
+    return ("the segmentation does not find the same object in every view; check the recording's segment/mask, "
+            "try another segmentation, or a plainer or more contrasting background")
+
+
 @register("checks", "views")
 @dataclass
 class ViewChecks(RunStage):
@@ -163,11 +179,9 @@ class ViewChecks(RunStage):
             views = sorted({int(c.view) for c, row in zip(sil.cones, far) if row.any()})
             err = StageError(self.name, f"the views disagree: {int(far.sum())} of {gaps.size} silhouette edges lie "
                                         f"more than {float(self.max_edge_gap_deg):g}° outside the hull the other "
-                                        f"views allow (up to {gaps.max():.1f}°; views {_ranges(views)}): the "
-                                        "segmentation does not find the same object in every view; check the "
-                                        "recording's segment/mask, try another segmentation, or a plainer or more "
-                                        f"contrasting background (checks.max_edge_gap_deg="
-                                        f"{float(self.max_edge_gap_deg):g})")
+                                        f"views allow (up to {gaps.max():.1f}°; views {_ranges(views)}): "
+                                        f"{_why_disagree(sil, report['edges_low_contrast'], float(self.low_contrast))}"
+                                        f" (checks.max_edge_gap_deg={float(self.max_edge_gap_deg):g})")
             err.partial_result = result
             raise err
         return result

@@ -182,3 +182,23 @@ def test_low_contrast_edges_are_the_ends_placed_where_object_and_background_bare
              NS(index=6, scan=NS(method="coverage", contrast=(14.1, 19.99)))]
     assert low_contrast_edges(views, 20.0) == [(3, ["e"]), (4, ["s"]), (6, ["s", "e"])]
     assert low_contrast_edges(views, 0.0) == []
+
+
+def test_views_that_disagree_where_the_object_is_close_to_the_background_say_so():
+    """Many ends placed at low contrast: the disagreement is the object's colour, not the segmentation;
+    the message says how many and what to try (with a background pass: more frames of it)."""
+    from types import SimpleNamespace
+    sil = _widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1, 4], 10.0)
+    for v in sil.views:
+        v.scan = SimpleNamespace(contrast=(5.0, 50.0) if v.index < 3 else (60.0, 50.0), method="coverage")
+    with pytest.raises(StageError) as e:
+        ViewChecks()(_hull_of(sil), RunContext(camera=None, z_mm=69.0, seed=0))
+    msg = str(e.value)
+    assert msg.startswith("checks: the views disagree: 2 of 12 silhouette edges")
+    assert "3 of 12 edges were placed where the object differs from the background by less than 20" in msg
+    assert "capture.background_frames" not in msg  # no background pass to take more frames of
+    for v in sil.views:
+        v.background = np.zeros((4, 4, 3), np.uint8)
+    with pytest.raises(StageError) as e:
+        ViewChecks()(_hull_of(sil), RunContext(camera=None, z_mm=69.0, seed=0))
+    assert "capture.background_frames=4" in str(e.value) and "\n" not in str(e.value)
