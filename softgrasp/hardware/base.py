@@ -375,25 +375,29 @@ class DeviceRig(CaptureRig):
         if stack is not None:
             stack.close()
 
-    def check_hand_clear(self, view: int) -> None:
-        """Before a view: the hand must be open (its fingers out of the camera's view)."""
+    def check_hand_clear(self, view: int, what: str | None = None) -> None:
+        """Before a view (``what`` names it otherwise): the hand must be open (its fingers out of the
+        camera's view)."""
         if self.hand is None:
             return
-        with hand_call(f"state before view {view}"):
+        what = what or f"view {view}"
+        with hand_call(f"state before {what}"):
             st = self.hand.state()
         if not st.is_open:
-            raise HandError(f"hand: not open before view {view} (aperture {st.aperture_mm:g} mm, "
+            raise HandError(f"hand: not open before {what} (aperture {st.aperture_mm:g} mm, "
                             f"force {st.force_n:g} N): the fingers would block the camera")
 
-    def move_arm(self, view: int, pose: Pose) -> Pose:
-        """Move the camera to ``pose`` with the arm; the reached (reported) pose."""
+    def move_arm(self, view: int, pose: Pose, what: str | None = None) -> Pose:
+        """Move the camera to ``pose`` with the arm (for view ``view``, or what ``what`` names); the
+        reached (reported) pose."""
         if self.arm is None:
             return pose
-        with arm_call(f"move to view {view} (x {pose.x_mm:.1f}, y {pose.y_mm:.1f}, z {pose.z_mm:.1f} mm, "
+        what = what or f"view {view}"
+        with arm_call(f"move to {what} (x {pose.x_mm:.1f}, y {pose.y_mm:.1f}, z {pose.z_mm:.1f} mm, "
                       f"yaw {pose.yaw_deg:.1f}°)"):
             reached = self.arm.move_to(pose, "camera")
             if not isinstance(reached, Pose) or not reached.is_finite():
-                raise ArmError(f"arm: move to view {view}: the driver reported {reached!r}, not a finite Pose")
+                raise ArmError(f"arm: move to {what}: the driver reported {reached!r}, not a finite Pose")
         return reached
 
 

@@ -67,7 +67,7 @@ import cv2
 import numpy as np
 
 from softgrasp.camera.model import CameraModel
-from softgrasp.errors import ConfigError, InputError
+from softgrasp.errors import ConfigError, DeviceError, InputError, StageError
 from softgrasp.hardware.base import (Arm, BadFrameError, Camera, DeviceRig, DeviceTimeoutError, Frame, Hand, Pose,
                    device_from_config, view_heights)
 from softgrasp.hardware.replay import subset_indices
@@ -345,13 +345,17 @@ class OpenCVRig(DeviceRig):
             raise ConfigError("capture.background_frames", f"is {frames}, but a recorded background ({key}) has one "
                                                            "frame per view: it applies to background=pass")
         path = Path(str(bg)).expanduser()
-        if path.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff") and "%" not in str(bg):
+        if path.is_dir():
+            raise ConfigError(key, f"{str(bg)!r} is a folder: give an image sequence pattern (e.g. "
+                                   f"{str(path / '%03d.png')!r}), a video or one image")
+        is_image = path.is_file() and cv2.haveImageReader(str(path))  # what OpenCV reads as an image, '%' or not
+        if not path.exists() and "%" not in str(bg) and "://" not in str(bg) and not str(bg).strip().isdigit():
+            raise ConfigError(key, f"no such file {str(bg)!r} (an image, a video or an image sequence pattern)")
+        if is_image:
             if self.mode != "turntable":
                 raise ConfigError(key, f"one image ({str(bg)!r}) is the empty scene of a fixed camera "
                                        "(poses=turntable); an arm moves the camera: give a video or an image sequence "
                                        "of the empty scene along the same poses, or background=pass")
-            if not path.is_file():
-                raise ConfigError(key, f"no such image {str(bg)!r}")
             img = cv2.imread(str(path), cv2.IMREAD_COLOR)
             if img is None:
                 raise InputError(path, "not an image OpenCV can read (the background of every view)")
@@ -373,33 +377,83 @@ class OpenCVRig(DeviceRig):
     def connect(self) -> None:
         if (self.background_mode == "pass" and type(self).place_object is OpenCVRig.place_object
                 and not (sys.stdin and sys.stdin.isatty())):  # say so before the arm walks the whole pass
-            raise ConfigError("capture.extra.background", "pass waits for Enter once the empty scene is taken, but "
-                                                          "stdin is not a terminal: record the pass as a video first "
-                                                          "(background=empty.avi)")
-        super().connect()
-        if self._bg_camera is not None:
+            raise ConfigError("capture.extra.background", "pass asks on the terminal to clear the table and to "
+                                                          "place the object, but stdin is not a terminal: record "
+                                                          "the empty scene first (python -m softgrasp record ... "
+                                                          "out=empty, without the object) and give "
+                                                          "background=empty/images/%03d.png")
+        bg = self._bg_camera
+        if bg is not None:  # the recorded pass is opened and checked before the arm or the hand moves
+            bg.connect()
             try:
-                self._stack.enter_context(self._bg_camera)
-            except BaseException as e:
-                stack, self._stack = self._stack, None
-                stack.__exit__(type(e), e, e.__traceback__)
+                self._check_background_video()
+            except BaseException:
+                bg.disconnect()
                 raise
+        try:
+            super().connect()
+        except BaseException:
+            if bg is not None:
+                bg.disconnect()
+            raise
+        if bg is not None:
+            self._stack.callback(bg.disconnect)
+
+    def _check_background_video(self) -> None:
+        """The recorded pass's first frame has the camera model's size (else one ConfigError, not a
+        skipped view each)."""
+        try:
+            self._bg_camera.read(frame_index=0)
+        except DeviceError as e:
+            raise ConfigError("capture.extra.background", str(e)) from None
+
+    def _check_background_frames(self) -> None:
+        """The recorded pass has a frame for every planned view (when the video says how many it has)."""
+        bg = self._bg_camera
+        if bg is None or not bg.is_connected or bg.frame_count is None or not self._frames:
+            return
+        last = max(f for f in self._frames if f is not None)
+        if last >= bg.frame_count:
+            raise ConfigError("capture.extra.background", f"{bg.source!r} has {bg.frame_count} frames, but the views "
+                                                          f"read frames up to {last} (frame_start + k·frame_step, or "
+                                                          "the turntable's frames, index the background too)")
+
+    def clear_table(self) -> None:
+        """Called before the background pass: the table must be empty.  Waits for Enter on the
+        terminal; a lab whose robot clears the table overrides this."""
+        self._ask(f"softgrasp: background pass at {len(self._planned)} poses: the object must NOT be on the table; "
+                  "press Enter to start ")
 
     def place_object(self) -> None:
         """Called once the background pass is taken: the object goes on the table now.  Waits for
         Enter on the terminal; a lab whose robot places the object overrides this."""
-        input(f"softgrasp: background pass taken at {len(self._bg_pass)} poses: place the object, then press Enter ")
+        self._ask(f"softgrasp: background pass taken at {len(self._bg_pass)} poses: place the object, then press "
+                  "Enter ")
+
+    @staticmethod
+    def _ask(prompt: str) -> None:
+        try:
+            input(prompt)
+        except EOFError:
+            raise StageError("capture", "the terminal closed (end of input) at the background pass's prompt; "
+                                        "nothing with the object was captured") from None
 
     def _take_background_pass(self) -> None:
         """Every planned pose with the empty scene, ``capture.background_frames`` frames each (their
         median); a view retried after a camera fault resumes the pass where it stopped."""
         k = int(self.cfg.get("background_frames", 1))
+        if not self._bg_pass:
+            self.clear_table()
         for v, pose in enumerate(self._planned):
             if v in self._bg_pass:
                 continue
-            self.check_hand_clear(v)
-            self.move_arm(v, pose)
-            self._bg_pass[v] = median_frame([self.camera.read() for _ in range(k)])
+            self.check_hand_clear(v, what=f"the background pass's pose {v}")
+            self.move_arm(v, pose, what=f"the background pass's pose {v}")
+            try:
+                frames = [self.camera.read() for _ in range(k)]
+            except DeviceError as e:  # retried with the view that asked for the pass, which resumes here
+                raise type(e)(f"background pass, pose {v}: {e}") from e
+            self._bg_pass[v] = median_frame(frames)
         self.place_object()
         self._bg_done = True
 
@@ -472,8 +526,10 @@ class OpenCVRig(DeviceRig):
             heights, _ = view_heights(self.cfg)
             self._frames = [self._frame_start + k * self._frame_step for k in range(n * len(heights))]
             self._planned = [p for z in heights for p in circle_poses(self.cfg.path, n, z)]
+            self._check_background_frames()
             return list(self._planned)
         angles, self._frames = self.turntable_angles(n)
+        self._check_background_frames()
         self.angles_deg = angles
         return [turntable_pose(self._tt["camera"], self._tt["center"], a) for a in angles]
 

@@ -14,7 +14,7 @@ import pytest
 from omegaconf import OmegaConf
 from shapely.geometry import Polygon
 
-from softgrasp.errors import ConfigError, StageError
+from softgrasp.errors import ConfigError, InputError, StageError
 from softgrasp.hardware.base import Pose
 from softgrasp.hardware.opencv_camera import OpenCVRig, turntable_pose
 from softgrasp.hardware.sim.render import Scene, empty_scene, render_view
@@ -70,17 +70,30 @@ class StagedLiveRig(OpenCVRig):
 
     def __init__(self, capture_cfg, camera, obj=None, noise=None, seed=0):
         self.placed_after: int | None = None  # the arm's moves when the object was placed
+        self.cleared_after: int | None = None  # ... and when the table was cleared
+        self.reads = 0
+        self.fail_reads = set(capture_cfg.extra.get("fail_reads", []))  # reads that give no frame
         self.rng = np.random.default_rng(7)
-        super().__init__(capture_cfg, camera, obj, noise, seed, capture_factory=lambda src, api: _LiveStandIn(self))
+        super().__init__(capture_cfg, camera, obj, noise, seed, capture_factory=self._open)
+        self.object_there = self.background_mode != "pass"  # without a live pass the object is already placed
         StagedLiveRig.instances.append(self)
+
+    def _open(self, src, api):
+        """The live device 0 is the stand-in; a recorded background is opened by OpenCV."""
+        return _LiveStandIn(self) if src == 0 else cv2.VideoCapture(src, api)
+
+    def clear_table(self) -> None:
+        assert self.cleared_after is None, "the table is cleared once, before the pass"
+        self.cleared_after = len(self.arm.moves)
 
     def place_object(self) -> None:
         self.placed_after = len(self.arm.moves)
+        self.object_there = True
 
     def frame(self) -> np.ndarray:
         p = self.arm.current_pose()
         empty, full = self.renders[(round(p.x_mm, 1), round(p.y_mm, 1))]
-        clean = full if self.placed_after is not None else empty
+        clean = full if self.object_there else empty
         return _u8(clean + self.rng.normal(0.0, 2.0, clean.shape))
 
 
@@ -101,30 +114,38 @@ class _LiveStandIn:
         return True
 
     def read(self):
+        self.rig.reads += 1
+        if self.rig.reads in self.rig.fail_reads:
+            return False, None
         return True, self.rig.frame()
 
     def release(self) -> None:
         pass
 
 
+def _live(*extra):
+    return compose_cfg([*OBJ, "capture=opencv", "capture.extra.source=0",
+                        "capture._target_=tests.hardware.test_opencv_background.StagedLiveRig",
+                        "capture.extra.arm._target_=tests.hardware.fake_lab_driver.LabArm",
+                        "+capture.extra.arm.resolution_mm=0.001", "capture.extra.flush_frames=0",
+                        "segment=background", f"n={N}", "execute=dryrun", *extra])
+
+
 @pytest.mark.slow
 def test_a_live_pass_before_the_object_is_placed(circle_renders, tmp_path, monkeypatch):
-    """background=pass: the arm walks the N poses with the empty scene (3 frames each, their median),
-    the object is placed, then the views are taken; every view gets its own pose's empty scene."""
+    """background=pass: the table cleared, the arm walks the N poses with the empty scene (3 frames
+    each, their median), the object is placed, then the views are taken; every view gets its own
+    pose's empty scene."""
     base, poses, views, empties = circle_renders
     StagedLiveRig.renders = {(round(p.x_mm, 1), round(p.y_mm, 1)): (e, v) for p, v, e in zip(poses, views, empties)}
     StagedLiveRig.instances.clear()
     fake_lab_driver.LabArm.instances.clear()
-    cfg = compose_cfg([*OBJ, "capture=opencv", "capture.extra.source=0",
-                       "capture._target_=tests.hardware.test_opencv_background.StagedLiveRig",
-                       "capture.extra.arm._target_=tests.hardware.fake_lab_driver.LabArm",
-                       "+capture.extra.arm.resolution_mm=0.001", "capture.extra.flush_frames=0",
-                       "capture.extra.background=pass", "capture.background_frames=3",
-                       "segment=background", f"n={N}", "execute=dryrun"])
+    cfg = _live("capture.extra.background=pass", "capture.background_frames=3")
     res = run_pipeline(cfg, tmp_path, progress=False)
     rig, arm = StagedLiveRig.instances[-1], fake_lab_driver.LabArm.instances[-1]
     assert res["status"] == "ok"
-    assert rig.placed_after == N and len(arm.moves) == 2 * N  # the pass, the object placed, the views
+    assert rig.cleared_after == 0 and rig.placed_after == N  # cleared, the pass, the object placed, the views
+    assert len(arm.moves) == 2 * N
     assert [(round(p.x_mm, 3), round(p.y_mm, 3)) for p in arm.moves[:N]] == \
         [(round(p.x_mm, 3), round(p.y_mm, 3)) for p in poses]
     # each pose's background is the median of its 3 noisy frames: σ ≈ 2·0.67 (a median of 3 of normal noise)
@@ -135,6 +156,47 @@ def test_a_live_pass_before_the_object_is_placed(circle_renders, tmp_path, monke
     exact = exact_cone_hull(build_object(base.object), np.array([[p.x_mm, p.y_mm] for p in poses]))
     assert _iou(res["hull"]["vertices_mm"], exact.vertices) >= 0.99  # measured 0.9965
     assert res["edges"]["n_real"] == 3
+
+
+@pytest.mark.slow
+def test_a_camera_fault_in_the_live_pass_is_retried_and_the_pass_resumes(circle_renders, tmp_path):
+    """Reads 3-4 (the pass's poses 2 and 3 at 1 frame each) give no frame: the view that started the
+    pass is retried (capture.retries=2), the pass resumes at pose 3 and every view keeps its own
+    pose's background; no view is skipped."""
+    base, poses, views, empties = circle_renders
+    StagedLiveRig.renders = {(round(p.x_mm, 1), round(p.y_mm, 1)): (e, v) for p, v, e in zip(poses, views, empties)}
+    StagedLiveRig.instances.clear()
+    res = run_pipeline(_live("capture.extra.background=pass", "+capture.extra.fail_reads=[3,4]"), tmp_path,
+                       progress=False)
+    rig = StagedLiveRig.instances[-1]
+    assert res["status"] == "ok" and all(v["status"] == "used" for v in res["views"])
+    assert rig.placed_after is not None and sorted(rig._bg_pass) == list(range(N))
+    assert rig.reads == 2 * N + 2  # the pass's N frames and the views' N, and the two that failed
+    for v, e in enumerate(empties):
+        lit = (e > 10) & (e < 245)
+        assert np.abs(rig._bg_pass[v].astype(float)[lit] - e[lit]).mean() < 2.5  # σ 2 of its own pose's scene
+
+
+@pytest.mark.slow
+def test_a_live_camera_reads_its_poses_frames_of_a_recorded_pass(circle_renders, tmp_path):
+    """A live camera with the pass recorded earlier: view k reads the pass's frame
+    frame_start + k·frame_step (here 2 + k: two frames lead the sequence)."""
+    base, poses, views, empties = circle_renders
+    StagedLiveRig.renders = {(round(p.x_mm, 1), round(p.y_mm, 1)): (e, v) for p, v, e in zip(poses, views, empties)}
+    lead = [np.zeros((480, 640, 3), np.uint8)] * 2
+    bg = _write_frames(tmp_path / "empty", lead + [_u8(e) for e in empties])
+    StagedLiveRig.instances.clear()
+    rig_cfg = _live(f"capture.extra.background={bg}", "capture.extra.frame_start=2")
+    res = run_pipeline(rig_cfg, tmp_path / "run", progress=False)
+    rig = StagedLiveRig.instances[-1]
+    assert res["status"] == "ok" and rig.placed_after is None  # nothing to wait for
+    exact = exact_cone_hull(build_object(base.object), np.array([[p.x_mm, p.y_mm] for p in poses]))
+    assert _iou(res["hull"]["vertices_mm"], exact.vertices) >= 0.99
+    # the same pass without its two lead frames ends at frame 7: view 7 would read frame 9
+    short = _write_frames(tmp_path / "short", [_u8(e) for e in empties])
+    with pytest.raises(ConfigError, match=r"has 8 frames, but the views read frames up to 9"):
+        run_pipeline(_live(f"capture.extra.background={short}", "capture.extra.frame_start=2"), tmp_path / "r2",
+                     progress=False)
 
 
 @pytest.mark.slow
@@ -217,22 +279,44 @@ def test_background_sources_are_checked(tmp_path, monkeypatch):
         _rig(tmp_path, *tt, "capture.extra.background=pass")
     with pytest.raises(ConfigError, match="pass takes frames from a live camera"):
         _rig(tmp_path, f"capture.extra.source={video}", *arm, "capture.extra.background=pass")
-    with pytest.raises(ConfigError, match="capture.extra.background': no such image"):
+    with pytest.raises(ConfigError, match="capture.extra.background': no such file"):
         _rig(tmp_path, *tt, f"capture.extra.background={tmp_path / 'nope.png'}")
+    with pytest.raises(ConfigError, match="is a folder: give an image sequence pattern"):
+        _rig(tmp_path, *tt, f"capture.extra.background={tmp_path / 'v'}")
+    # an image is what OpenCV reads as one, whatever its suffix or a '%' in its path
+    odd = tmp_path / "100%" / "empty.ppm"
+    odd.parent.mkdir()
+    assert cv2.imwrite(str(odd), np.zeros((480, 640, 3), np.uint8))
+    assert _rig(tmp_path, *tt, f"capture.extra.background={odd}").background_mode == "image"
+    with pytest.raises(ConfigError, match="one image .* fixed camera"):
+        _rig(tmp_path, "capture.extra.source=0", *arm, f"capture.extra.background={odd}")
     with pytest.raises(ConfigError, match="is a live source"):
         _rig(tmp_path, *tt, "capture.extra.background=1")
     with pytest.raises(ConfigError, match="capture.background_frames': is 4, but a recorded background"):
         _rig(tmp_path, *tt, f"capture.extra.background={video}", "capture.background_frames=4")
-    with pytest.raises(Exception, match="small.png: is 320x240, the camera model says 640x480"):
+    with pytest.raises(InputError, match="small.png: is 320x240, the camera model says 640x480"):
         _rig(tmp_path, *tt, f"capture.extra.background={small}")
+    small_seq = _write_frames(tmp_path / "s", [np.zeros((240, 320, 3), np.uint8)])
+    rig = _rig(tmp_path, *tt, f"capture.extra.background={small_seq}")
+    with pytest.raises(ConfigError, match="capture.extra.background': .*320x240, the camera model says 640x480"):
+        rig.connect()  # the recorded pass is checked once, not view by view
+    assert not rig.camera.is_connected and not rig._bg_camera.is_connected
     assert _rig(tmp_path, *tt, f"capture.extra.background={img}").background_mode == "image"
-    # a live pass waits for Enter: without a terminal it says so at connect, before the arm moves
+    # a live pass waits for Enter: without a terminal it says so at connect, before the arm connects
     monkeypatch.setattr("sys.stdin", None)
     fake_lab_driver.LabArm.instances.clear()
     rig = _rig(tmp_path, "capture.extra.source=0", *arm, "capture.extra.background=pass")
-    with pytest.raises(ConfigError, match="stdin is not a terminal"):
+    with pytest.raises(ConfigError, match="stdin is not a terminal: record the empty scene first"):
         rig.connect()
-    assert fake_lab_driver.LabArm.instances[-1].moves == []
+    assert not fake_lab_driver.LabArm.instances[-1].is_connected
+
+
+def test_end_of_input_at_the_passs_prompt_is_one_line(monkeypatch):
+    def eof(prompt):
+        raise EOFError
+    monkeypatch.setattr("builtins.input", eof)
+    with pytest.raises(StageError, match="end of input.* nothing with the object was captured"):
+        OpenCVRig._ask("place the object")
 
 
 # ------------------------------------------------------------ the simulators

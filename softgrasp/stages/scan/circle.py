@@ -537,7 +537,8 @@ def _window_share(c: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.
     """The rows' background shares (U,) summed again over the pixels within ``half_px`` of the
     estimate ``e`` (U,), the pixels beyond counted as wholly background or object.
 
-    ``c`` (U, K) is each pixel's clipped coverage, ``keep`` (U, K) the pixels the first sum read,
+    ``c`` (U, K) is each pixel's coverage (clipped to [0, 1] without a per-pixel background, unclipped
+    with one), ``keep`` (U, K) the pixels the first sum read,
     ``obj_right`` (U,) whether the object lies at larger pixel index.  A pixel k (counted from
     the row's background end) spans [k - 0.5, k + 0.5] in the share's units.  Why: in a row the
     straight edge crosses one or two pixels (blur σ 0.5 px spreads it by a few percent into the
