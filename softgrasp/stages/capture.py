@@ -167,7 +167,22 @@ class Capture(RunStage):
         if len(caps) != self.n * heights:
             ctx.note(f"n={self.n} asked{f' at each of {heights} heights' if heights > 1 else ''}, {len(caps)} "
                      "views available from the capture backend")
+        self._note_background_frames(rig, caps, ctx)
         return self._views(caps, rig)
+
+    def _note_background_frames(self, rig: CaptureRig, caps: list[ViewCapture], ctx: RunContext) -> None:
+        """``capture.background_frames`` > 1 where it does nothing is said, not silently ignored."""
+        k = int(self.cfg.get("background_frames", 1)) if hasattr(self.cfg, "get") else 1
+        if k <= 1:
+            return
+        from softgrasp.hardware.replay import ReplayRig
+
+        if isinstance(rig, ReplayRig):
+            ctx.note(f"capture.background_frames={k} has no effect on a replay: it reads the background pass its "
+                     "dataset recorded")
+        elif not any(c.frame is not None and c.frame.background is not None for c in caps):
+            ctx.note(f"capture.background_frames={k} has no effect: no background pass was taken (capture.backgrounds="
+                     "true in the simulator; capture.extra.background=pass for capture=opencv)")
 
     def into_context(self, rig: CaptureRig, caps: list[ViewCapture], ctx: RunContext) -> None:
         """What the rig knows, into the run's context: truth, grasp plane, camera model, its notes, true poses."""

@@ -7,6 +7,7 @@ object from the true poses (softgrasp.stages.evaluate), independent of the segme
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -343,3 +344,20 @@ def test_the_simulators_background_pass_takes_the_median_of_its_frames():
     # salt and pepper (noise=paper) is voted out of the median, so only the single frame's tail is heavy
     assert np.median(np.abs(e5)) < 0.8 * np.median(np.abs(e1))
     assert np.abs(e5).max() < 40 < np.abs(e1).max()
+
+
+def test_background_frames_where_no_pass_is_taken_is_said(tmp_path):
+    """capture.background_frames > 1 with no background pass, or on a replay (which reads the pass its
+    dataset recorded), does nothing: the run says so instead of ignoring it silently."""
+    red = [o for o in OBJ if o != BLUE]
+    sim = run_pipeline(compose_cfg([*red, "n=4", "execute=dryrun", "recording=off", "capture.background_frames=3"]),
+                       tmp_path / "sim", progress=False)
+    assert any("capture.background_frames=3 has no effect: no background pass was taken" in n for n in sim["notes"])
+    ds = Path(__file__).resolve().parents[2] / "datasets" / "tri_prism_paper"
+    rep = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={ds}", "execute=dryrun", "recording=off",
+                                    "capture.background_frames=3"]), tmp_path / "rep", progress=False)
+    assert any("has no effect on a replay" in n for n in rep["notes"])
+    taken = run_pipeline(compose_cfg([*OBJ, "n=4", "execute=dryrun", "recording=off", "capture.backgrounds=true",
+                                      "capture.background_frames=3", "segment=background"]), tmp_path / "bg",
+                         progress=False)
+    assert not any("background_frames" in n for n in taken["notes"])
