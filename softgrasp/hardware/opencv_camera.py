@@ -47,10 +47,11 @@ The background pass (``segment=background`` reads it), ``capture.extra.backgroun
 - a video file or an image sequence (``empty.avi``, ``empty/%03d.png``): the empty scene taken
   along the same poses before the object was placed, the frame of each view read at that view's
   frame index (``frame_start + k * frame_step``, or the turntable's frames).
-- ``pass`` (``poses=arm``, a live camera): before the first view the arm walks every planned
-  pose with the empty scene and takes ``capture.background_frames`` frames at each (their
-  per-pixel median), then the rig waits for the object (:meth:`OpenCVRig.place_object`: Enter
-  on the terminal; a lab's subclass may have a robot place it).
+- ``pass`` (``poses=arm``, a live camera): before the first view the rig asks for an empty table
+  (:meth:`OpenCVRig.clear_table`), the arm walks every planned pose and takes
+  ``capture.background_frames`` frames at each (their per-pixel median), then the rig waits for
+  the object (:meth:`OpenCVRig.place_object`).  Both wait for Enter on the terminal; a lab's
+  subclass may have a robot do them.
 """
 
 from __future__ import annotations
@@ -375,8 +376,9 @@ class OpenCVRig(DeviceRig):
                                        capture_factory=capture_factory)
 
     def connect(self) -> None:
-        if (self.background_mode == "pass" and type(self).place_object is OpenCVRig.place_object
-                and not (sys.stdin and sys.stdin.isatty())):  # say so before the arm walks the whole pass
+        prompts = (type(self).place_object is OpenCVRig.place_object or type(self).clear_table is OpenCVRig.clear_table)
+        if self.background_mode == "pass" and prompts and not (sys.stdin and sys.stdin.isatty()):
+            # said before the arm connects, not after it has walked the whole pass
             raise ConfigError("capture.extra.background", "pass asks on the terminal to clear the table and to "
                                                           "place the object, but stdin is not a terminal: record "
                                                           "the empty scene first (python -m softgrasp record ... "

@@ -464,7 +464,7 @@ class SimRig(DeviceRig):
         ``capture.background_frames`` k > 1: k frames, each with its own noise, combined by their
         per-pixel median (rounded to 8 bits), as a lab takes a few frames at each pose of its
         background pass: the pass's noise falls by about 1/sqrt(k) (the median of k is ~0.7-0.8 as
-        efficient as their mean) and a salt or pepper pixel of one frame is voted out.  Frame 0 is
+        efficient as their mean) and, from 3 frames on, a salt or pepper pixel of one frame is voted out.  Frame 0 is
         drawn as the single frame is, so k = 1 is the background it always was.
         The render is cached per pose (a retried view does not render it twice); the noise is not.
         """
