@@ -216,7 +216,7 @@ def test_a_white_prisms_rows_read_near_the_edge_over_a_median_background(tmp_pat
 
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met by the paper's segment=redness before stripes: "
-                   "0.980 with 3 of 4 corners (0.986 before the plain wall): with no background pass, a row's "
+                   "0.980 with 3 of 4 corners (seeds 1, 2: 0.986; 0.986 before the plain wall): with no background pass, a row's "
                    "background colour is its median beside the edge, where a stripe's edge can be; "
                    "scan.row_window_px=1.0 reaches 0.987 (the test below), opt-in: see docs/method.md")
 def test_redness_segmentation_of_a_red_prism_before_stripes(red36, tmp_path):
