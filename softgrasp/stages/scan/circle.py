@@ -227,6 +227,54 @@ def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray,
     obj_col, bg_col = np.asarray(obj_col, float), np.asarray(bg_col, float)
     if obj_col.shape != lead + (3,) or bg_col.shape != lead + (3,):
         obj_col, bg_col = np.broadcast_to(obj_col, lead + (3,)), np.broadcast_to(bg_col, lead + (3,))
+    if obj_col.size > 3 * _UNMIX_IN_PYTHON:
+        a, degenerate = _unmix_vectors(obj_col.reshape(-1, 3), bg_col.reshape(-1, 3))
+        a = a.reshape(lead + (8,))
+    else:
+        a, degenerate = _unmix_vectors_py(obj_col, bg_col, lead)
+    # (P - B)·v = P·v - B·v; B·v is -1 and B·n 0 up to rounding, so nothing cancels
+    r = colors @ a[..., :6].reshape(lead + (2, 3)).swapaxes(-1, -2) - a[..., None, 6:]  # (..., K, 2)
+    c = np.minimum(np.maximum(r[..., 0], 0.0), 1.0) if clip else r[..., 0]
+    res = np.abs(r[..., 1]) if resid else None
+    if degenerate:
+        c, res = c.reshape(-1, colors.shape[-2]), None if res is None else res.reshape(-1, colors.shape[-2])
+        flat_c, flat_o, flat_b = colors.reshape(-1, *colors.shape[-2:]), obj_col.reshape(-1, 3), bg_col.reshape(-1, 3)
+        for s in degenerate:
+            c[s], r_s = _unmix_lstsq(flat_c[s], flat_o[s], flat_b[s], clip)
+            if res is not None:
+                res[s] = r_s
+        c, res = c.reshape(lead + c.shape[-1:]), None if res is None else res.reshape(lead + res.shape[-1:])
+    return c, res
+
+
+#: stacks up to this many get their unmixing vectors in Python floats (a view's few), more in numpy
+_UNMIX_IN_PYTHON = 16
+
+
+def _unmix_vectors(o: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """:func:`_unmix_vectors_py` for many stacks (S, 3) at once: the same operations in the same
+    order on arrays (each correctly rounded, as on Python floats), the norms by ``math.hypot``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        no = np.maximum(np.array([math.hypot(*x) for x in o.tolist()]), 1e-9)
+        nb = np.array([math.hypot(*x) for x in b.tolist()])
+        o0, o1, o2 = o[:, 0] / no, o[:, 1] / no, o[:, 2] / no
+        pos = nb > 0
+        u0, u1, u2 = (np.where(pos, b[:, i] / nb, 0.0) for i in range(3))
+        g, uu, h = o0 * o0 + o1 * o1 + o2 * o2, u0 * u0 + u1 * u1 + u2 * u2, o0 * u0 + o1 * u1 + o2 * u2
+        det = g * uu - h * h
+        bad = ~(det > 1e-6 * g * uu)
+        k, rs = 1.0 / (det * nb), 1.0 / np.sqrt(det)
+        v0, v1, v2 = (h * o0 - g * u0) * k, (h * o1 - g * u1) * k, (h * o2 - g * u2) * k
+        n0, n1, n2 = (o1 * u2 - o2 * u1) * rs, (o2 * u0 - o0 * u2) * rs, (o0 * u1 - o1 * u0) * rs
+        a = np.stack([v0, v1, v2, n0, n1, n2, b[:, 0] * v0 + b[:, 1] * v1 + b[:, 2] * v2,
+                      b[:, 0] * n0 + b[:, 1] * n1 + b[:, 2] * n2], axis=1)
+    a[bad] = 0.0
+    return a, np.flatnonzero(bad).tolist()
+
+
+def _unmix_vectors_py(obj_col: np.ndarray, bg_col: np.ndarray, lead: tuple) -> tuple[np.ndarray, list[int]]:
+    """Per stack, the unmixing's vectors v, n and B·v, B·n (8 numbers; zeros where the colours are
+    (nearly) parallel, listed as degenerate), in Python floats: cheaper than numpy calls on a few."""
     vecs, degenerate = [], []
     for s, (o3, b3) in enumerate(zip(obj_col.reshape(-1, 3).tolist(), bg_col.reshape(-1, 3).tolist())):
         no, nb = max(math.hypot(*o3), 1e-9), math.hypot(*b3)
@@ -242,20 +290,7 @@ def _unmix(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray,
         v = ((h * o0 - g * u0) * k, (h * o1 - g * u1) * k, (h * o2 - g * u2) * k)
         n = ((o1 * u2 - o2 * u1) * rs, (o2 * u0 - o0 * u2) * rs, (o0 * u1 - o1 * u0) * rs)
         vecs.append(v + n + (b3[0] * v[0] + b3[1] * v[1] + b3[2] * v[2], b3[0] * n[0] + b3[1] * n[1] + b3[2] * n[2]))
-    a = np.array(vecs).reshape(lead + (8,))
-    # (P - B)·v = P·v - B·v; B·v is -1 and B·n 0 up to rounding, so nothing cancels
-    r = colors @ a[..., :6].reshape(lead + (2, 3)).swapaxes(-1, -2) - a[..., None, 6:]  # (..., K, 2)
-    c = np.minimum(np.maximum(r[..., 0], 0.0), 1.0) if clip else r[..., 0]
-    res = np.abs(r[..., 1]) if resid else None
-    if degenerate:
-        c, res = c.reshape(-1, colors.shape[-2]), None if res is None else res.reshape(-1, colors.shape[-2])
-        flat_c, flat_o, flat_b = colors.reshape(-1, *colors.shape[-2:]), obj_col.reshape(-1, 3), bg_col.reshape(-1, 3)
-        for s in degenerate:
-            c[s], r_s = _unmix_lstsq(flat_c[s], flat_o[s], flat_b[s], clip)
-            if res is not None:
-                res[s] = r_s
-        c, res = c.reshape(lead + c.shape[-1:]), None if res is None else res.reshape(lead + res.shape[-1:])
-    return c, res
+    return np.array(vecs).reshape(lead + (8,)), degenerate
 
 
 def _unmix_lstsq(colors: np.ndarray, obj_col: np.ndarray, bg_col: np.ndarray, clip: bool = True
@@ -284,7 +319,8 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
     (a wall's stripe) then does not leak in.  The ends are independent; each step
     reads, sorts and unmixes the samples of all of them in the same numpy calls.  With
     ``bg_colors`` (n, 3), each sample's own background colour, a sample is unmixed against it
-    rather than against the background's median beside the edge.
+    rather than against the background's median beside the edge.  :func:`_edges_views` gives
+    the same numbers for the ends of many views at once.
     """
     n = len(score)
     j_edge = [int(j) for j in j_edge]
@@ -351,6 +387,136 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
     return np.array(pos, float), np.array(contrast, float), np.array(ok, bool)
 
 
+def _edges_views(data: np.ndarray, has_colors: bool, f32: type, bg_colors: np.ndarray | None, view: np.ndarray,
+                 j_edge: np.ndarray, into: np.ndarray, p: _Params, step_px: float, arc_len: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_edges` of ends on several views' curves at once: ``data`` (V, n, C) each view's curve
+    samples (BGR then the score, or the score alone; float64), ``f32`` the score's dtype,
+    ``bg_colors`` (V, n, 3) or None, ``view`` (E,) each end's view, ``arc_len`` (E,) its arc's."""
+    n = data.shape[1]
+    j_edge = np.asarray(j_edge, np.int64)
+    sgn = np.asarray(into, np.int64)
+    E = len(j_edge)
+    lv0, lv1 = (v / step_px for v in p.level_px)
+    w = p.window_px / step_px
+    cw = int(np.ceil(w))
+    # the object's level samples stay inside half the arc: ends of arcs of one length share them
+    half = [max(1.0, 0.5 * int(a)) for a in np.asarray(arc_len).tolist()]
+    reach = [(int(min(lv0, h - 1)), int(min(lv1, h))) for h in half]
+    pos, contrast, ok = np.zeros(E), np.zeros(E), np.zeros(E, bool)
+    for r in sorted(set(reach)):
+        g = np.array([k for k in range(E) if reach[k] == r], np.int64)
+        pos[g], contrast[g], ok[g] = _edges_group(data, has_colors, f32, bg_colors, np.asarray(view)[g], j_edge[g],
+                                                  sgn[g], np.arange(r[0], r[1] + 1),
+                                                  np.arange(int(lv0), int(lv1) + 1), cw, w, p.method, n)
+    return pos, contrast, ok
+
+
+def _edges_group(data, has_colors, f32, bg_colors, view, j_edge, sgn, inner, outer, cw: int, w: float, method: str,
+                 n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_edges_views` for ends that read the same level samples (``inner``, ``outer``)."""
+    E = len(j_edge)
+    ki, kb = len(inner), len(outer)
+    # per end, the offsets of the object's level samples, the background's, and the window
+    s_col = sgn[:, None]
+    offs = np.concatenate([s_col * inner, -s_col * outer, np.broadcast_to(np.arange(-cw, cw + 1), (E, 2 * cw + 1))],
+                          axis=1)
+    # the score is the last channel, so that one sort gives both levels.  Its median is taken
+    # in float64 and rounded to the score's float32: exactly the float32 median np.median gives
+    pos = j_edge - 0.5 * sgn  # the mask's edge, between samples
+    contrast = np.zeros(E)
+    ok = np.zeros(E, bool)
+    act = np.arange(E)
+    for _ in range(3):
+        m = len(act)
+        e = np.rint(pos[act]).astype(np.int64)  # round half to even, as round() on each
+        at = (e[:, None] + offs[act]) % n  # (m, ki + kb + K) samples
+        d = data[view[act][:, None], at]  # (m, ki + kb + K, C)
+        if ki == kb:
+            lev = _median(d[:, :2 * ki].reshape(m, 2, ki, -1))  # (m, 2, C): object, background
+        else:
+            lev = np.stack([_median(d[:, :ki]), _median(d[:, ki:ki + kb])], axis=1)
+        s_obj = lev[:, 0, -1].astype(f32).astype(float)  # the score's own dtype, as np.median on it
+        s_bg = lev[:, 1, -1].astype(f32).astype(float)
+        con = s_obj - s_bg
+        contrast[act] = con
+        measured = con >= 10.0
+        # a black background carries no colour to unmix against: those ends use the score
+        by_colour = measured & (np.array([math.hypot(*b[:3]) > 20.0 for b in lev[:, 1].tolist()])
+                                if has_colors else np.zeros(m, bool))
+        new, good, found = pos[act].copy(), np.zeros(m, bool), np.zeros(m, bool)
+        rows = np.flatnonzero(by_colour)
+        if len(rows) > _STEPS_IN_PYTHON:
+            cov = _window_coverage(d, rows, lev, ki + kb, bg_colors, view[act], at)
+            i = act[rows]
+            new[rows], good[rows], found[rows] = _steps(cov, sgn[i] < 0, e[rows] - cw, pos[i], w, method)
+        elif len(rows):  # a view's two ends: the same steps, cheaper in Python floats than numpy calls
+            cov = _window_coverage(d, rows, lev, ki + kb, bg_colors, view[act], at)
+            for q, r in enumerate(rows.tolist()):
+                i = int(act[r])
+                step = _step(cov[q], bool(sgn[i] < 0), int(e[r]) - cw, float(pos[i]), w, method)
+                if step is not None:
+                    new[r], good[r], found[r] = step[0], step[1], True
+        for r in np.flatnonzero(measured & ~by_colour).tolist():  # the score's float32 profile, one at a time
+            i = int(act[r])
+            c = np.clip((d[r, ki + kb:, -1].astype(f32) - f32(s_bg[r])) / f32(con[r]), 0.0, 1.0)
+            step = _step(c, sgn[i] < 0, int(e[r]) - cw, float(pos[i]), w, method)
+            if step is not None:
+                new[r], good[r], found[r] = step[0], step[1], True
+        lost = act[~found]  # no contrast, or no crossing: the mask's end
+        pos[lost], ok[lost] = j_edge[lost], False
+        kept = act[found]
+        pos[kept], ok[kept] = new[found], good[found]
+        act = kept
+        if not len(act):
+            break
+    return pos, contrast, ok
+
+
+#: a step's ends up to this many are stepped one by one in Python floats (a view's two), more at once in numpy
+_STEPS_IN_PYTHON = 4
+
+
+def _window_coverage(d: np.ndarray, rows: np.ndarray, lev: np.ndarray, k0: int, bg_colors: np.ndarray | None,
+                     view: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The coverage of the window samples (``d[:, k0:]``) of the ends ``rows``, unmixed against the
+    median colours beside each edge (``lev``), or each sample against its own background colour."""
+    if bg_colors is None:
+        return _unmix(d[rows, k0:, :3], lev[rows, 0, :3], lev[rows, 1, :3], resid=False)[0]
+    win_c, win_b = d[rows, k0:, :3], bg_colors[view[rows][:, None], at[rows, k0:]]
+    K = win_c.shape[1]
+    obj = np.repeat(lev[rows, 0, :3], K, axis=0)
+    return _unmix(win_c.reshape(-1, 1, 3), obj, win_b.reshape(-1, 3), resid=False, clip=False)[0].reshape(-1, K)
+
+
+def _steps(c: np.ndarray, flip: np.ndarray, idx0: np.ndarray, pos: np.ndarray, w: float, method: str
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_step` of float64 profiles ``c`` (m, K), each with its ``flip``, ``idx0`` and ``pos``:
+    (position, ok, found) arrays, the same numbers as :func:`_step` row by row (where ``found`` is
+    False, :func:`_step` returns None and the others are meaningless).  The window's share is a
+    running sum from its first sample, so it adds the same values in the same order."""
+    m, K = c.shape
+    cl = np.where(flip[:, None], 1.0 - c, c)  # the profile now rises with the index: background -> object
+    cross = (cl[:, :-1] < 0.5) & (0.5 <= cl[:, 1:])
+    found = cross.any(axis=1)
+    # the crossing nearest the estimate (the first of equals, as min() takes)
+    dist = np.abs((np.arange(K - 1)[None, :] + idx0[:, None]) - pos[:, None])
+    k = np.argmin(np.where(cross, dist, np.inf), axis=1)
+    r = np.arange(m)
+    a, b = cl[r, k], cl[r, np.minimum(k + 1, K - 1)]
+    x50 = (idx0 + k) + (0.5 - a) / np.maximum(b - a, 1e-9)
+    if method == "crossing":
+        return x50, found.copy(), found
+    # coverage integrated over the window: the step sits where the background's share ends
+    lo = np.minimum(np.maximum(np.rint(x50 - w).astype(np.int64) - idx0, 0), K - 1)
+    hi = np.minimum(np.maximum(np.rint(x50 + w).astype(np.int64) - idx0, 0), K - 1)
+    kk = np.arange(K)[None, :]
+    share = np.cumsum(np.where((kk >= lo[:, None]) & (kk <= hi[:, None]), 1.0 - cl, 0.0), axis=1)[:, -1]
+    new = ((idx0 + lo) - 0.5) + share
+    ok = np.abs(new - x50) < w
+    return np.where(ok, new, x50), ok & found, found
+
+
 def _step(c: np.ndarray, flip: bool, idx0: int, pos: float, w: float, method: str) -> tuple[float, bool] | None:
     """One refinement of an arc end from its coverage profile ``c`` (K,) over the samples
     idx0 .. idx0 + K - 1 (``flip``: it falls from background to object); None without a
@@ -401,36 +567,53 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     edge (the object at larger θ), -1 for a leaving one; the rows of all the edges are
     read, sorted and unmixed together.  Returns, for each, the refined θ (rad) and its
     pixel on the curve (None if Newton did not settle), or None where it cannot be measured.
-    ``background`` (H, W, 3): each pixel's own background colour, when known.
+    ``background`` (H, W, 3): each pixel's own background colour, when known.  One view's
+    edges: :func:`_refine_2d_views` takes many views' at once.
     """
-    theta0 = np.asarray(theta0, float)
-    E = len(theta0)
-    out: list = [None] * E
+    return _refine_2d_views([(image, np.asarray(theta0, float), into, max_obj_px, background)], cam, p)[0]
+
+
+def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params) -> list[list]:
+    """:func:`_refine_2d` of several views' edges at once, each item (image, theta0, into,
+    max_obj_px, background) of a view; the same numbers edge by edge, in the same numpy calls
+    for all of them."""
+    out: list[list] = [[None] * len(it[1]) for it in items]
     lv0, lv1 = p.level_px
-    obj_reach = min(lv1 + 1.5, float(max_obj_px))
-    if obj_reach < lv0 + 1.0:
-        return out
     win = int(np.ceil(p.window_px + lv1 + 1))
+    todo = [k for k, it in enumerate(items) if len(it[1]) and min(lv1 + 1.5, float(it[3])) >= lv0 + 1.0]
+    if not todo:
+        return out
+    theta0 = np.concatenate([np.asarray(items[k][1], float) for k in todo])
     # each scan point with θ + 1e-4 (the curve's direction) and θ + 1e-6 (Newton's first step)
     qq = _curve_points(cam, theta0[:, None] + _PROBE)  # (E, 3, 2)
-    # with each pixel's own background colour known (segment=background), WIDE_ROWS rows are read:
-    # a change of the background along the edge (a table's edge, a stripe) is unmixed pixel by
-    # pixel, and the straight-edge fit averages the coverage's noise over them (see WIDE_ROWS)
-    wide = background is not None
-    setup, rows = _edge_rows(qq, into, image.shape[:2], win, half=WIDE_ROWS // 2 if wide else 3)
+    rows, setup, reach, fits, owner = _EdgeRows(), [], [], [], []
+    for g, k in enumerate(todo):
+        image, th0, into, max_obj_px, background = items[k]
+        m0 = len(setup)
+        # with each pixel's own background colour known (segment=background), WIDE_ROWS rows are read:
+        # a change of the background along the edge (a table's edge, a stripe) is unmixed pixel by
+        # pixel, and the straight-edge fit averages the coverage's noise over them (see WIDE_ROWS)
+        wide = background is not None
+        setup += _edge_rows(qq[m0:m0 + len(th0)], into, image.shape[:2], win, half=WIDE_ROWS // 2 if wide else 3,
+                            found=rows, m0=m0, img=g)
+        reach += [min(lv1 + 1.5, float(max_obj_px))] * len(th0)
+        fits += [(dict(drops=WIDE_ROWS // 2 - 1, bend_px=WIDE_BEND_PX, noise_sigmas=3.0), WIDE_ROWS // 2) if wide
+                 else ({}, 3)] * len(th0)
+        owner += [(k, e) for e in range(len(th0))]
     if not rows.where:
         return out
-    pts = _row_crossings(image, rows, setup, E, win, p.level_px, obj_reach, background, p.row_window_px)
-    fit = dict(drops=WIDE_ROWS // 2 - 1, bend_px=WIDE_BEND_PX, noise_sigmas=3.0) if wide else {}
-    least = WIDE_ROWS // 2 if wide else 3
-    lines = {m: _fit_edge_line(*pts[m], **fit) for m in range(E) if len(pts[m][0]) >= least}
+    E = len(setup)
+    pts = _row_crossings([items[k][0] for k in todo], rows, setup, E, win, p.level_px, reach,
+                         [items[k][4] for k in todo], p.row_window_px)
+    lines = {m: _fit_edge_line(*pts[m], **fits[m][0]) for m in range(E) if len(pts[m][0]) >= fits[m][1]}
     lines = {m: ln for m, ln in lines.items() if ln is not None}
     if not lines:
         return out
     th, root = _curve_on_lines(cam, qq, theta0, lines, setup)
     for m in lines:
         if abs(th[m] - theta0[m]) <= p.window_px / max(setup[m][1] / 1e-4, 1e-9):
-            out[m] = (float(th[m]), root[m])
+            k, e = owner[m]
+            out[k][e] = (float(th[m]), root[m])
     return out
 
 
@@ -444,19 +627,24 @@ class _EdgeRows:
     step_y: list[int] = field(default_factory=list)  # 0/1: along x (a row) or y (a column)
     step_x: list[int] = field(default_factory=list)
     sides: list[float] = field(default_factory=list)  # +1 where the object is at larger pixel index
+    img: list[int] = field(default_factory=list)  # which of the images the row is read in
 
 
-def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], win: int, half: int = 3
-               ) -> tuple[list[tuple[bool, float, bool]], _EdgeRows]:
+def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], win: int, half: int = 3,
+               found: _EdgeRows | None = None, m0: int = 0, img: int = 0
+               ) -> tuple[list[tuple[bool, float, bool]], _EdgeRows] | list[tuple[bool, float, bool]]:
     """Per edge (rows or columns, |dq/dθ|·1e-4 px, object to the right), and the rows around it.
 
     Rows when the edge crosses them more squarely than columns; 2·``half`` of them around the
     scan point (six by default), each centred where the edge (perpendicular to the curve) crosses
-    it and 2·win + 1 pixels long, those running off the image left out.
+    it and 2·win + 1 pixels long, those running off the image left out.  With ``found`` the rows
+    are added to it (the edges numbered from ``m0``, read in image ``img``) and only the setups
+    are returned.
     """
     h, w = shape
     setup: list[tuple[bool, float, bool]] = []
-    found = _EdgeRows()
+    into_found = found is not None
+    found = _EdgeRows() if found is None else found
     for m, ((qx, qy), (px, py), _) in enumerate(np.asarray(qq).tolist()):
         dx, dy = px - qx, py - qy
         nd = math.hypot(dx, dy)
@@ -472,58 +660,80 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
             j0 = int(round(xc)) - win
             if i < 0 or i >= n_along or j0 < 0 or j0 + 2 * win >= n_across:
                 continue
-            found.where.append((m, i, j0, xc))
+            found.where.append((m0 + m, i, j0, xc))
             found.base_y.append(i if rows else j0)
             found.base_x.append(j0 if rows else i)
             found.step_y.append(0 if rows else 1)
             found.step_x.append(1 if rows else 0)
             found.sides.append(1.0 if obj_right else -1.0)
-    return setup, found
+            found.img.append(img)
+    return setup if into_found else (setup, found)
 
 
-def _row_crossings(image: np.ndarray, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int, win: int,
-                   level_px: tuple[float, float], obj_reach: float, background: np.ndarray | None = None,
-                   row_window_px: float | None = None) -> list[tuple[list, list]]:
+def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int,
+                   win: int, level_px: tuple[float, float], obj_reach: float | list[float],
+                   backgrounds: np.ndarray | list | None = None, row_window_px: float | None = None
+                   ) -> list[tuple[list, list]]:
     """Per edge, the (across, along) pixel positions where its clean rows cross it.
 
     Each row's colours are unmixed between the object's and the background's (medians
     over the row's pixels well inside each; with ``background``, each pixel's own
     background colour); an edge with a row that lacks either colour is not measured at all.
     ``row_window_px``: the crossing is summed again over the pixels within that many px of the
-    row's first estimate (:func:`_window_share`).
+    row's first estimate (:func:`_window_share`).  ``images`` is one image or a list (each row
+    read in ``rows.img``'s), ``backgrounds`` likewise; ``obj_reach`` one number or one per edge.
     """
+    if not isinstance(images, list):
+        images, backgrounds = [images], [backgrounds]
+    backgrounds = backgrounds if backgrounds is not None else [None] * len(images)
     lv0, lv1 = level_px
     K = 2 * win + 1
     ar = np.arange(K)
+    R = len(rows.where)
     ry = np.array(rows.base_y)[:, None] + np.array(rows.step_y)[:, None] * ar
     rx = np.array(rows.base_x)[:, None] + np.array(rows.step_x)[:, None] * ar
-    seg = image[ry, rx].astype(np.float64)  # (R, K, 3)
+    img_of = np.array(rows.img) if rows.img else np.zeros(R, np.int64)
+    if len(images) == 1:
+        seg = images[0][ry, rx].astype(np.float64)  # (R, K, 3)
+    else:
+        seg = np.empty((R, K, 3))
+        for g, image in enumerate(images):
+            sel = np.flatnonzero(img_of == g)
+            seg[sel] = image[ry[sel], rx[sel]]
+    edge_of = np.array([w[0] for w in rows.where])
+    reach = (np.asarray(obj_reach, float)[edge_of] if np.ndim(obj_reach) else np.full(R, float(obj_reach)))[:, None]
     _, _, j0s, xcs = zip(*rows.where)
     near_obj = (np.array(j0s)[:, None] + ar - np.array(xcs)[:, None]) * np.array(rows.sides)[:, None]
-    o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= obj_reach)
+    o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= reach)
     b_sel = (-near_obj >= lv0 + 0.5) & (-near_obj <= lv1 + 1.5)
-    R = len(rows.where)
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
     use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), rows.where, E)
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
     if not use:
         return pts
-    keep = near_obj[use] <= obj_reach
-    if background is None:
-        c, resid = _unmix(seg[use], obj_col[use], bg_col[use])
-    else:  # every pixel against its own background colour
-        bgs = np.asarray(background, np.float64)[ry[use], rx[use]]  # (U, K, 3)
-        U = len(use)
-        c, resid = _unmix(seg[use].reshape(-1, 1, 3), np.repeat(obj_col[use], K, axis=0), bgs.reshape(-1, 3),
-                          clip=False)
-        c, resid = c.reshape(U, K), resid.reshape(U, K)
+    use_a = np.array(use)
+    keep = near_obj[use_a] <= reach[use_a]
+    known = np.array([backgrounds[g] is not None for g in img_of[use_a].tolist()])
+    c, resid = np.empty((len(use), K)), np.empty((len(use), K))
+    if not known.all():  # against the median colours beside the edge
+        u = use_a[~known]
+        c[~known], resid[~known] = _unmix(seg[u], obj_col[u], bg_col[u])
+    if known.any():  # every pixel against its own background colour
+        q = np.flatnonzero(known)
+        u = use_a[q]
+        bgs = np.empty((len(u), K, 3))
+        for g in set(img_of[u].tolist()):
+            sel = np.flatnonzero(img_of[u] == g)
+            bgs[sel] = np.asarray(backgrounds[g])[ry[u[sel]], rx[u[sel]]]  # (converted to float64 by the copy)
+        cq, rq = _unmix(seg[u].reshape(-1, 1, 3), np.repeat(obj_col[u], K, axis=0), bgs.reshape(-1, 3), clip=False)
+        c[q], resid[q] = cq.reshape(-1, K), rq.reshape(-1, K)
     # a salt or pepper pixel (or another object) in a row: skip that row
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
     e = -0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)
     if row_window_px is not None:
-        e = _window_share(c, keep, np.array(rows.sides)[use] > 0, e, row_window_px)
+        e = _window_share(c, keep, np.array(rows.sides)[use_a] > 0, e, row_window_px)
     for r, ok_r, e_r in zip(use, clean, e.tolist()):
         if ok_r:
             m, i, j0, _ = rows.where[r]
@@ -701,19 +911,38 @@ def _method_label(refined: tuple, mask_end: tuple[bool, bool]) -> str:
     return "coverage-curve" if src == ["curve", "curve"] else "coverage-mixed"
 
 
-def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
-              image_bgr: np.ndarray | None = None, no_object: str = "nothing red",
-              background_bgr: np.ndarray | None = None) -> ScanResult:
-    """Walk the scan curve of one view.  ``cfg`` is a scan stage (CoverageScan, ...) or anything with its fields; angles in radians.
+@dataclass
+class _Curve:
+    """One view read along the scan curve (scan_view's first step): the samples and the chosen arc."""
 
-    mask and score come from ``segment``; with ``image_bgr`` the edges are placed by
-    colour unmixing (shading-independent), without it by the score alone.  ``no_object``: what
-    the error says was found when no object crosses the curve (the segmentation's
-    ``Segmentation.no_object``: "nothing red", "nothing differs from the background", ...).
-    ``background_bgr`` (H, W, 3): each pixel's colour without the object, when known
-    (segment=background): then every sample is unmixed against its own background colour.
-    """
-    p = _Params.of(cfg)
+    view: int | None
+    th: np.ndarray  # (n,) θ of the samples
+    s: np.ndarray  # (n,) the score (float32)
+    colors: np.ndarray | None  # (n, 3) BGR float64, with the image
+    bg_colors: np.ndarray | None  # (n, 3) each sample's background colour, when known
+    step_px: float
+    arcs: list[tuple[int, int]]
+    chosen: int
+    image_bgr: np.ndarray | None
+    background_bgr: np.ndarray | None
+
+    @property
+    def ends(self) -> tuple[int, int]:
+        return self.arcs[self.chosen]
+
+    @property
+    def arc_len(self) -> int:
+        f, l = self.ends
+        return (l - f) % len(self.th) + 1
+
+
+def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Params, view: int | None,
+                image_bgr: np.ndarray | None, no_object: str, background_bgr: np.ndarray | None,
+                out: np.ndarray | None = None, bg_out: np.ndarray | None = None) -> _Curve:
+    """The curve's samples of the view and its arcs, the object's chosen (StageError when there is none).
+
+    ``out`` (n, 4) float64: where the colours (and, last, the score) are written (a batch's rows, so
+    that the views' samples need no stacking); ``bg_out`` (n, 3) likewise the background's."""
     th, pts, step_px = scan_curve_samples(cam, p.samples)
     n = len(th)
     # only the band of pixels around the curve is read (and converted)
@@ -723,11 +952,21 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     colors = None
     if image_bgr is not None:
         colors = cv2.remap(image_bgr[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
+                           borderMode=cv2.BORDER_REPLICATE)[0]
+        if out is not None:
+            out[:, :3], out[:, 3] = colors, s
+            colors = out[:, :3]
+        else:
+            colors = colors.astype(np.float64)
     bg_colors = None
     if image_bgr is not None and background_bgr is not None:
         bg_colors = cv2.remap(np.asarray(background_bgr, np.float32)[y0:y1, x0:x1], mx, my, cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
+                              borderMode=cv2.BORDER_REPLICATE)[0]
+        if bg_out is not None:
+            bg_out[:] = bg_colors
+            bg_colors = bg_out
+        else:
+            bg_colors = bg_colors.astype(np.float64)
     inside = cv2.remap(mask[y0:y1, x0:x1].astype(np.uint8), mx, my, cv2.INTER_NEAREST,
                        borderMode=cv2.BORDER_CONSTANT)[0] > 0
     if inside.all():
@@ -749,20 +988,36 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
         raise StageError("scan_circle", "the object covers the whole scan circle", view)
     # the object is the arc with the most redness mass: noise blobs are small and pale
     mass = [np.maximum(s[f:l + 1] if f <= l else np.concatenate((s[f:], s[:l + 1])), 0).sum() for f, l in arcs]
-    chosen = int(np.argmax(mass))
-    f, l = arcs[chosen]
-    arc_len = (l - f) % n + 1
+    return _Curve(view, th, s, colors, bg_colors, step_px, arcs, int(np.argmax(mass)), image_bgr, background_bgr)
+
+
+@dataclass
+class _Ends:
+    """Where the curve's estimate put the chosen arc's ends (scan_view's second step)."""
+
+    theta_s: float
+    theta_e: float
+    method: str
+    mask_end: tuple[bool, bool]  # an end left at the mask's whole-pixel edge
+    contrast: tuple[float, float]
+
+
+def _curve_ends(c: _Curve, p: _Params, placed: tuple | None) -> _Ends:
+    """The arc's ends from the curve's estimate ``placed`` (position, contrast, ok of the two ends;
+    None for scan=binary): an end with no contrast restarted inside a faint fringe, else the mask's."""
+    f, l = c.ends
+    n = len(c.th)
     method = p.method
-    mask_end = (False, False)  # an end left at the mask's whole-pixel edge
+    mask_end = (False, False)
     if method == "binary":
         pos_s, pos_e, cs, ce = float(f), float(l), 0.0, 0.0
     else:
-        pos, con, ok = _edges(s, colors, np.array([f, l]), np.array([+1, -1]), p, step_px, arc_len, bg_colors)
+        pos, con, ok = placed
         if not ok.all():
-            pos, con, ok = _retry_inside(s, colors, (f, l), pos, con, ok, p, step_px, arc_len, bg_colors)
+            pos, con, ok = _retry_inside(c.s, c.colors, (f, l), pos, con, ok, p, c.step_px, c.arc_len, c.bg_colors)
         pos_s, pos_e = float(pos[0]), float(pos[1])
         cs, ce = float(con[0]), float(con[1])
-        if not ok.all() and (background_bgr is None or image_bgr is None):
+        if not ok.all() and (c.background_bgr is None or c.image_bgr is None):
             method = "binary"
             pos_s, pos_e = float(f), float(l)
         elif not ok.all():
@@ -771,24 +1026,108 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
             # the other end keeps its sub-pixel place
             mask_end = (not bool(ok[0]), not bool(ok[1]))
             pos_s, pos_e = (float(f) if mask_end[0] else pos_s), (float(l) if mask_end[1] else pos_e)
-    theta_s = (pos_s * _TWO_PI / n) % _TWO_PI
-    theta_e = (pos_e * _TWO_PI / n) % _TWO_PI
+    return _Ends((pos_s * _TWO_PI / n) % _TWO_PI, (pos_e * _TWO_PI / n) % _TWO_PI, method, mask_end, (cs, ce))
+
+
+def _rows_wanted(c: _Curve, e: _Ends) -> bool:
+    """Whether the pixel rows are to place the ends (the coverage scan with the image)."""
+    return e.method == "coverage" and c.image_bgr is not None
+
+
+def _result(c: _Curve, e: _Ends, cam: CameraModel, refined: list | None) -> ScanResult:
+    """The ScanResult of the view: the rows' ends where they measured them (``refined``, from
+    :func:`_refine_2d`), the curve's elsewhere."""
+    theta_s, theta_e, method = e.theta_s, e.theta_e, e.method
     p_se = None
-    if method == "coverage" and image_bgr is not None:
-        half_px = 0.5 * arc_len * step_px
-        rs, re_ = _refine_2d(image_bgr, cam, np.array([theta_s, theta_e]), np.array([+1, -1]), p, half_px,
-                             background_bgr)
+    if refined is not None:
+        rs, re_ = refined
         # an end the rows cannot measure (a narrow arc, a noisy row) keeps its curve estimate
         if rs is not None:
             theta_s = rs[0] % _TWO_PI
         if re_ is not None:
             theta_e = re_[0] % _TWO_PI
         if rs is None or re_ is None:
-            method = _method_label((rs, re_), mask_end)
+            method = _method_label((rs, re_), e.mask_end)
         elif rs[1] is not None and re_[1] is not None:
             p_se = np.array([rs[1], re_[1]])
     if p_se is None:
         p_se = _curve_points(cam, np.array([theta_s, theta_e]))
+    deg = np.rad2deg(_TWO_PI / len(c.th))
     return ScanResult(theta_s=float(theta_s), theta_e=float(theta_e), p_s=p_se[0], p_e=p_se[1],
-                      arcs_deg=[(float(a * deg), float(b * deg)) for a, b in arcs], chosen=chosen,
-                      method=method, contrast=(cs, ce), profile_theta=th, profile_score=s)
+                      arcs_deg=[(float(a * deg), float(b * deg)) for a, b in c.arcs], chosen=c.chosen,
+                      method=method, contrast=e.contrast, profile_theta=c.th, profile_score=c.s)
+
+
+def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: int | None = None,
+              image_bgr: np.ndarray | None = None, no_object: str = "nothing red",
+              background_bgr: np.ndarray | None = None) -> ScanResult:
+    """Walk the scan curve of one view.  ``cfg`` is a scan stage (CoverageScan, ...) or anything with its fields; angles in radians.
+
+    mask and score come from ``segment``; with ``image_bgr`` the edges are placed by
+    colour unmixing (shading-independent), without it by the score alone.  ``no_object``: what
+    the error says was found when no object crosses the curve (the segmentation's
+    ``Segmentation.no_object``: "nothing red", "nothing differs from the background", ...).
+    ``background_bgr`` (H, W, 3): each pixel's colour without the object, when known
+    (segment=background): then every sample is unmixed against its own background colour.
+    :func:`scan_views` gives the same results for many views at once.
+    """
+    p = _Params.of(cfg)
+    c = _read_curve(mask, score, cam, p, view, image_bgr, no_object, background_bgr)
+    placed = None
+    if p.method != "binary":
+        placed = _edges(c.s, c.colors, np.array(c.ends), np.array([+1, -1]), p, c.step_px, c.arc_len, c.bg_colors)
+    e = _curve_ends(c, p, placed)
+    refined = None
+    if _rows_wanted(c, e):
+        refined = _refine_2d(c.image_bgr, cam, np.array([e.theta_s, e.theta_e]), np.array([+1, -1]), p,
+                             0.5 * c.arc_len * c.step_px, c.background_bgr)
+    return _result(c, e, cam, refined)
+
+
+def scan_views(inputs: list[tuple], cam: CameraModel, cfg) -> list[ScanResult | StageError]:
+    """:func:`scan_view` of many views of one camera at once, each input (mask, score, view,
+    image_bgr, no_object, background_bgr); a view the scan refuses gives its StageError in its place.
+
+    The same numbers as view by view: the ends of all the views are placed along the curve, then
+    in the pixel rows, in the same numpy calls (the per-call cost, not the arithmetic, is what a
+    view's scan spends).
+    """
+    p = _Params.of(cfg)
+    V = len(inputs)
+    out: list = [None] * V
+    curves: dict[int, _Curve] = {}
+    # every view's colour samples (and score) and background samples written into one array each
+    slab = np.empty((V, p.samples, 4)) if any(inp[3] is not None for inp in inputs) else None
+    bg_slab = np.empty((V, p.samples, 3)) if any(inp[3] is not None and inp[5] is not None for inp in inputs) else None
+    for k, (mask, score, view, image_bgr, no_object, background_bgr) in enumerate(inputs):
+        try:
+            curves[k] = _read_curve(mask, score, cam, p, view, image_bgr, no_object, background_bgr,
+                                    None if slab is None else slab[k], None if bg_slab is None else bg_slab[k])
+        except StageError as err:
+            out[k] = err
+    placed: dict[int, tuple] = {}
+    if p.method != "binary":
+        groups: dict[tuple, list[int]] = {}
+        for k, c in curves.items():  # views whose samples stack (the same channels)
+            groups.setdefault((c.colors is None, c.bg_colors is None, c.s.dtype.str), []).append(k)
+        for (no_colors, no_bg, _), ks in groups.items():
+            cs = [curves[k] for k in ks]
+            if no_colors:
+                data, view = np.stack([c.s[:, None].astype(float) for c in cs]), np.arange(len(ks))
+            else:  # the slab's rows, by view
+                data, view = slab, np.array(ks)
+            bg = None if no_bg else bg_slab
+            pos, con, ok = _edges_views(data, not no_colors, cs[0].s.dtype.type, bg, np.repeat(view, 2),
+                                        np.array([e for c in cs for e in c.ends]), np.tile([+1, -1], len(cs)), p,
+                                        cs[0].step_px, np.repeat([c.arc_len for c in cs], 2))
+            for q, k in enumerate(ks):
+                placed[k] = (pos[2 * q:2 * q + 2], con[2 * q:2 * q + 2], ok[2 * q:2 * q + 2])
+    ends = {k: _curve_ends(c, p, placed.get(k)) for k, c in curves.items()}
+    rows = [k for k, c in curves.items() if _rows_wanted(c, ends[k])]
+    refined = _refine_2d_views([(curves[k].image_bgr, np.array([ends[k].theta_s, ends[k].theta_e]), np.array([1, -1]),
+                                 0.5 * curves[k].arc_len * curves[k].step_px, curves[k].background_bgr)
+                                for k in rows], cam, p)
+    got = dict(zip(rows, refined))
+    for k, c in curves.items():
+        out[k] = _result(c, ends[k], cam, got.get(k))
+    return out
