@@ -66,19 +66,38 @@ def _tilt(cam: CameraModel) -> np.ndarray:
     return _TILTS[key]
 
 
-def cone_from_pixels(cam: CameraModel, pose_xyz_yaw, p_s: np.ndarray, p_e: np.ndarray, view: int) -> Cone:
+def cone_from_pixels(cam: CameraModel, pose_xyz_yaw, p_s: np.ndarray, p_e: np.ndarray, view: int,
+                     lifted: np.ndarray | None = None) -> Cone:
     """Lift the scan's two pixels (u, v) to world half-lines from the camera at ``pose``.
 
-    ``pose_xyz_yaw`` = (x_mm, y_mm, z_mm, yaw_deg) of the camera centre.
+    ``pose_xyz_yaw`` = (x_mm, y_mm, z_mm, yaw_deg) of the camera centre.  ``lifted`` (2, 3): the two
+    pixels' camera rays when already lifted (:func:`cones_from_pixels` lifts many views' at once).
     """
     x, y, _, yaw = pose_xyz_yaw
     R = camera_to_world(np.deg2rad(yaw), _tilt(cam))
-    rays = cam.lift(np.stack([p_s, p_e])) @ R.T
+    rays = (cam.lift(np.stack([p_s, p_e])) if lifted is None else lifted) @ R.T
     cone = Cone(view, np.array([x, y], float), _horizontal(rays[0], view), _horizontal(rays[1], view))
     if not (0.0 < cone.width_rad < np.pi):
         raise StageError("cones", f"the silhouette spans {np.rad2deg(cone.width_rad):.1f}°, "
                          "not a wedge narrower than 180° (camera inside the object?)", view)
     return cone
+
+
+def cones_from_pixels(cam: CameraModel, poses: list, pixels: list[tuple[np.ndarray, np.ndarray]], views: list[int]
+                      ) -> list[Cone | StageError]:
+    """:func:`cone_from_pixels` of many views of one camera, their pixels lifted in one call (the same
+    rays: lifting is row by row, unless the lens's distortion is undone by iterations that stop on the
+    whole batch's convergence; then each view is lifted alone)."""
+    lifted = None
+    if not any(cam.dist):
+        lifted = cam.lift(np.array([[p_s, p_e] for p_s, p_e in pixels], float).reshape(-1, 2)).reshape(-1, 2, 3)
+    out: list = []
+    for q, (pose, (p_s, p_e), view) in enumerate(zip(poses, pixels, views)):
+        try:
+            out.append(cone_from_pixels(cam, pose, p_s, p_e, view, None if lifted is None else lifted[q]))
+        except StageError as e:
+            out.append(e)
+    return out
 
 
 def cone_from_bearings(apex: np.ndarray, angle_s: float, angle_e: float, view: int = -1) -> Cone:
@@ -140,3 +159,21 @@ class SilhouetteCones(ViewStage):
             raise StageError(self.name, "no scan of this view (is a scan stage before the cones in "
                                         "pipeline.stages?)", view.index)
         return cone_from_pixels(view.camera, view.pose.as_tuple(), sc.p_s, sc.p_e, view.index)
+
+    def batch(self, views: list[View]) -> list[Cone | StageError]:
+        """The cones of many views at once (:func:`cones_from_pixels`), each as ``self(view)`` gives
+        it, or the StageError it raises, in its place."""
+        out: list = [None] * len(views)
+        groups: dict[int, list[int]] = {}
+        for k, v in enumerate(views):
+            if v.scan is None:
+                out[k] = StageError(self.name, "no scan of this view (is a scan stage before the cones in "
+                                               "pipeline.stages?)", v.index)
+            else:
+                groups.setdefault(id(v.camera), []).append(k)
+        for ks in groups.values():
+            got = cones_from_pixels(views[ks[0]].camera, [views[k].pose.as_tuple() for k in ks],
+                                    [(views[k].scan.p_s, views[k].scan.p_e) for k in ks], [views[k].index for k in ks])
+            for k, r in zip(ks, got):
+                out[k] = r
+        return out

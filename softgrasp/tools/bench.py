@@ -195,6 +195,42 @@ def _time_pass(stages: list, views: list, prepare=None) -> tuple[list[float], li
     return wall, cpu, out
 
 
+def _time_stages(stages: list, views: list, prepare=None) -> tuple[list[float], list[float], list]:
+    """One pass of the view stages over ``views`` as the pipeline's band path runs them: one stage at
+    a time over all the views, a stage with ``batch`` (the scan) in one call (pipeline._stage_by_stage).
+
+    Returns each stage's wall and CPU time (ms) and the views with their results; ``prepare``'s time
+    counts to the first stage's, as in :func:`_time_pass`.
+    """
+    from softgrasp.errors import StageError
+
+    wall, cpu = [0.0] * len(stages), [0.0] * len(stages)
+    t0, c0 = time.perf_counter(), time.process_time()
+    active = [view if prepare is None else prepare(view) for view in views]
+    out = list(active)
+    for k, st in enumerate(stages):
+        if hasattr(st, "batch"):
+            results = st.batch(active)
+        else:
+            results = []
+            for v in active:
+                try:
+                    results.append(st(v))
+                except StageError as e:
+                    results.append(e)
+        for v, r in zip(active, results):
+            if not isinstance(r, StageError):
+                v.attach(r)
+        active = [v for v, r in zip(active, results) if not isinstance(r, StageError)]
+        t1, c1 = time.perf_counter(), time.process_time()
+        wall[k] += 1e3 * (t1 - t0)
+        cpu[k] += 1e3 * (c1 - c0)
+        t0, c0 = t1, c1
+    for v in out:
+        v.status = "used" if v.cone is not None else "skipped"
+    return wall, cpu, out
+
+
 def _silhouettes(views: list):
     """What the pipeline hands the hull after the view stages (every view used)."""
     from softgrasp.stages.cones import Silhouettes
@@ -387,9 +423,10 @@ class _Bench:
         return views
 
     def _perception_passes(self, cam, images, poses, crop):
-        """R_slow passes (after one that warms the caches), each over the whole images and then
-        over their band crops: per path, per view stage, the samples (wall, CPU; ms per pass);
-        and the views of the last pass of each path."""
+        """R_slow passes (after one that warms the caches), each over the whole images (view by view,
+        as a recorded run streams them) and then over their band crops (stage by stage, the scan of
+        all the views in one call, as the band path runs them): per path, per view stage, the
+        samples (wall, CPU; ms per pass); and the views of the last pass of each path."""
         from softgrasp.baselines.band import band_view
 
         stages, k = self.view_stages, len(self.view_stages)
@@ -398,7 +435,7 @@ class _Bench:
         views = band_views = None
         for r in range(self.R_slow + 1):
             fw, fc, views = _time_pass(stages, _views(images, poses, cam), None)
-            bw, bc, band_views = _time_pass(stages, _views(images, poses, cam), lambda v: band_view(v, crop))
+            bw, bc, band_views = _time_stages(stages, _views(images, poses, cam), lambda v: band_view(v, crop))
             if not r:
                 continue
             for path, w, c in (("full", fw, fc), ("band", bw, bc)):

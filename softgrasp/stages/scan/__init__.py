@@ -14,7 +14,7 @@ import numpy as np
 
 from softgrasp.errors import ConfigError, StageError
 from softgrasp.stages.base import View, ViewStage, register
-from softgrasp.stages.scan.circle import ScanResult, scan_curve_samples, scan_view
+from softgrasp.stages.scan.circle import ScanResult, scan_curve_samples, scan_view, scan_views
 from softgrasp.stages.segment.base import NO_OBJECT
 
 __all__ = ["ScanResult", "CircleScan", "CoverageScan", "CrossingScan", "BinaryScan"]
@@ -76,6 +76,26 @@ class CircleScan(ViewStage):
         return scan_view(seg.mask, seg.score, view.camera, self, view=view.index, image_bgr=view.image,
                          no_object=getattr(seg, "no_object", NO_OBJECT),
                          background_bgr=getattr(seg, "background", None))
+
+    def batch(self, views: list[View]) -> list[ScanResult | StageError]:
+        """The scan of many views at once (:func:`~softgrasp.stages.scan.circle.scan_views`): each
+        view's result as ``self(view)`` gives it, or the StageError it raises, in its place.  Views
+        of one camera model (the band path's crop) are scanned together."""
+        out: list = [None] * len(views)
+        groups: dict[int, list[int]] = {}
+        for k, v in enumerate(views):
+            if v.segmentation is None:
+                out[k] = StageError(self.name, "no segmentation of this view to scan (is a segment stage before "
+                                               "the scan in pipeline.stages?)", v.index)
+            else:
+                groups.setdefault(id(v.camera), []).append(k)
+        for ks in groups.values():
+            inputs = [(views[k].segmentation.mask, views[k].segmentation.score, views[k].index, views[k].image,
+                       getattr(views[k].segmentation, "no_object", NO_OBJECT),
+                       getattr(views[k].segmentation, "background", None)) for k in ks]
+            for k, r in zip(ks, scan_views(inputs, views[ks[0]].camera, self)):
+                out[k] = r
+        return out
 
 
 @register("scan", "coverage")

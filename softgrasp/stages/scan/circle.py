@@ -18,6 +18,7 @@ continuous score places each end to a few hundredths of a pixel:
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import cv2
@@ -96,16 +97,21 @@ def find_arcs(inside: np.ndarray) -> list[tuple[int, int]]:
     []
     """
     n = len(inside)
-    if inside.all():
-        return [(0, n - 1)]
-    if not inside.any():
-        return []
-    x = np.asarray(inside, bool).view(np.int8)
-    start = int(np.argmin(x))  # begin the walk outside the object
-    walk = np.concatenate(([0], x[start:], x[:start], [0]))
-    d = walk[1:] - walk[:-1]
-    firsts, lasts = (np.flatnonzero(d == 1) + start).tolist(), (np.flatnonzero(d == -1) + (start - 1)).tolist()
-    return [(f % n, l % n) for f, l in zip(firsts, lasts)]
+    x = np.asarray(inside, bool)
+    t = (np.flatnonzero(x[1:] != x[:-1]) + 1).tolist()  # q: x[q] differs from x[q - 1]
+    if x[0] != x[-1]:
+        t.append(0)  # the wrap from the last sample to the first
+    if not t:
+        return [(0, n - 1)] if n and x[0] else []
+    start = int(np.argmin(x))  # the first sample outside the object: the walk begins there
+    t.sort(key=lambda q: (q - start - 1) % n)  # (a run that ends at the start closes the walk)
+    out, first = [], 0
+    for q, enters in zip(t, x[t].tolist()):  # entering: the run begins at q; else it ended at q - 1
+        if enters:
+            first = q
+        else:
+            out.append((first, (q - 1) % n))
+    return out
 
 
 def _merge_arcs(arcs: list[tuple[int, int]], n: int, gap: int, min_len: int) -> list[tuple[int, int]]:
@@ -600,7 +606,7 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params) -> list[l
         fits += [(dict(drops=WIDE_ROWS // 2 - 1, bend_px=WIDE_BEND_PX, noise_sigmas=3.0), WIDE_ROWS // 2) if wide
                  else ({}, 3)] * len(th0)
         owner += [(k, e) for e in range(len(th0))]
-    if not rows.where:
+    if not rows.rows:
         return out
     E = len(setup)
     pts = _row_crossings([items[k][0] for k in todo], rows, setup, E, win, p.level_px, reach,
@@ -619,15 +625,16 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params) -> list[l
 
 @dataclass
 class _EdgeRows:
-    """The pixel rows (or columns) read around the edges: one entry per row in each list."""
+    """The pixel rows (or columns) read around the edges: one tuple per row, (edge, row, first pixel,
+    edge's x, image index y and x of the row's first pixel, its steps along y and x (0/1: a row runs
+    along x, a column along y), +1 where the object is at larger pixel index, the image it is read in)."""
 
-    where: list[tuple[int, int, int, float]] = field(default_factory=list)  # (edge, row, first pixel, edge's x)
-    base_y: list[int] = field(default_factory=list)  # image index of the row's first pixel
-    base_x: list[int] = field(default_factory=list)
-    step_y: list[int] = field(default_factory=list)  # 0/1: along x (a row) or y (a column)
-    step_x: list[int] = field(default_factory=list)
-    sides: list[float] = field(default_factory=list)  # +1 where the object is at larger pixel index
-    img: list[int] = field(default_factory=list)  # which of the images the row is read in
+    rows: list[tuple] = field(default_factory=list)
+
+    @property
+    def where(self) -> list[tuple[int, int, int, float]]:
+        """(edge, row, first pixel, edge's x) of each row."""
+        return [r[:4] for r in self.rows]
 
 
 def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], win: int, half: int = 3,
@@ -660,13 +667,8 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
             j0 = int(round(xc)) - win
             if i < 0 or i >= n_along or j0 < 0 or j0 + 2 * win >= n_across:
                 continue
-            found.where.append((m0 + m, i, j0, xc))
-            found.base_y.append(i if rows else j0)
-            found.base_x.append(j0 if rows else i)
-            found.step_y.append(0 if rows else 1)
-            found.step_x.append(1 if rows else 0)
-            found.sides.append(1.0 if obj_right else -1.0)
-            found.img.append(img)
+            found.rows.append((m0 + m, i, j0, xc, i if rows else j0, j0 if rows else i, 0 if rows else 1,
+                               1 if rows else 0, 1.0 if obj_right else -1.0, img))
     return setup if into_found else (setup, found)
 
 
@@ -681,7 +683,7 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     background colour); an edge with a row that lacks either colour is not measured at all.
     ``row_window_px``: the crossing is summed again over the pixels within that many px of the
     row's first estimate (:func:`_window_share`).  ``images`` is one image or a list (each row
-    read in ``rows.img``'s), ``backgrounds`` likewise; ``obj_reach`` one number or one per edge.
+    read in the image its tuple names), ``backgrounds`` likewise; ``obj_reach`` one number or one per edge.
     """
     if not isinstance(images, list):
         images, backgrounds = [images], [backgrounds]
@@ -689,10 +691,13 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     lv0, lv1 = level_px
     K = 2 * win + 1
     ar = np.arange(K)
-    R = len(rows.where)
-    ry = np.array(rows.base_y)[:, None] + np.array(rows.step_y)[:, None] * ar
-    rx = np.array(rows.base_x)[:, None] + np.array(rows.step_x)[:, None] * ar
-    img_of = np.array(rows.img) if rows.img else np.zeros(R, np.int64)
+    where = rows.where
+    R = len(where)
+    edge_of, _, j0s, by, bx, sy, sx, img_of = (np.array(col) for col in zip(*(r[:3] + r[4:8] + r[9:] for r in rows.rows)))
+    xcs = np.array([r[3] for r in rows.rows])
+    sides = np.array([r[8] for r in rows.rows])
+    ry = by[:, None] + sy[:, None] * ar
+    rx = bx[:, None] + sx[:, None] * ar
     if len(images) == 1:
         seg = images[0][ry, rx].astype(np.float64)  # (R, K, 3)
     else:
@@ -700,15 +705,13 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
         for g, image in enumerate(images):
             sel = np.flatnonzero(img_of == g)
             seg[sel] = image[ry[sel], rx[sel]]
-    edge_of = np.array([w[0] for w in rows.where])
     reach = (np.asarray(obj_reach, float)[edge_of] if np.ndim(obj_reach) else np.full(R, float(obj_reach)))[:, None]
-    _, _, j0s, xcs = zip(*rows.where)
-    near_obj = (np.array(j0s)[:, None] + ar - np.array(xcs)[:, None]) * np.array(rows.sides)[:, None]
+    near_obj = (j0s[:, None] + ar - xcs[:, None]) * sides[:, None]
     o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= reach)
     b_sel = (-near_obj >= lv0 + 0.5) & (-near_obj <= lv1 + 1.5)
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
-    use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), rows.where, E)
+    use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), where, E)
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
     if not use:
         return pts
@@ -733,10 +736,10 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     # each row crosses background then object: the edge is where the background's share ends
     e = -0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)
     if row_window_px is not None:
-        e = _window_share(c, keep, np.array(rows.sides)[use_a] > 0, e, row_window_px)
+        e = _window_share(c, keep, sides[use_a] > 0, e, row_window_px)
     for r, ok_r, e_r in zip(use, clean, e.tolist()):
         if ok_r:
-            m, i, j0, _ = rows.where[r]
+            m, i, j0, _ = where[r]
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
     return pts
@@ -778,15 +781,13 @@ def _measurable_rows(levels: list[list[float]], has: list[bool], where: list[tup
     shows two colours (at least 20 apart, the background's not black); ``levels`` are the
     R rows' object colours, then their R background colours."""
     R = len(where)
-    dead = [False] * E
-    use = []
-    for r, (m, *_) in enumerate(where):
-        if has[r]:
-            o_r, b_r = levels[r], levels[R + r]
-            if math.dist(o_r, b_r) < 20 or math.hypot(*b_r) < 20:  # a row without the two colours:
-                dead[m] = True  # the edge is not measurable here
-            use.append(r)
-    return [r for r in use if not dead[where[r][0]]]
+    # a row without the two colours: its edge is not measurable here
+    flat = [math.dist(o_r, b_r) < 20 or math.hypot(*b_r) < 20 for o_r, b_r in zip(levels[:R], levels[R:])]
+    edge = np.array([w[0] for w in where])
+    has_a = np.asarray(has, bool)
+    dead = np.zeros(E, bool)
+    dead[edge[has_a & np.asarray(flat, bool)]] = True
+    return np.flatnonzero(has_a & ~dead[edge]).tolist()
 
 
 def _curve_on_lines(cam: CameraModel, qq: np.ndarray, theta0: np.ndarray, lines: dict[int, tuple[float, float]],
@@ -911,6 +912,20 @@ def _method_label(refined: tuple, mask_end: tuple[bool, bool]) -> str:
     return "coverage-curve" if src == ["curve", "curve"] else "coverage-mixed"
 
 
+_F32 = threading.local()
+
+
+def _as_float32(a: np.ndarray) -> np.ndarray:
+    """``a.astype(np.float32)`` into a buffer kept per thread and shape (the band's crop is the same
+    every view): the same values without a fresh quarter-megabyte allocation each view.  Valid until
+    the next call on this thread."""
+    buf = getattr(_F32, "buf", None)
+    if buf is None or buf.shape != a.shape:
+        buf = _F32.buf = np.empty(a.shape, np.float32)
+    np.copyto(buf, a, casting="unsafe")
+    return buf
+
+
 @dataclass
 class _Curve:
     """One view read along the scan curve (scan_view's first step): the samples and the chosen arc."""
@@ -947,11 +962,12 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
     n = len(th)
     # only the band of pixels around the curve is read (and converted)
     (y0, y1, x0, x1), mx, my = _sample_maps(cam, p.samples, mask.shape[:2])
-    s = cv2.remap(score[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
+    # (np.asarray: a float32 score or a uint8 mask is read in place, not copied first)
+    s = cv2.remap(np.asarray(score[y0:y1, x0:x1], np.float32), mx, my, cv2.INTER_LINEAR,
                   borderMode=cv2.BORDER_REPLICATE)[0]
     colors = None
     if image_bgr is not None:
-        colors = cv2.remap(image_bgr[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
+        colors = cv2.remap(_as_float32(image_bgr[y0:y1, x0:x1]), mx, my, cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_REPLICATE)[0]
         if out is not None:
             out[:, :3], out[:, 3] = colors, s
@@ -967,7 +983,7 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
             bg_colors = bg_out
         else:
             bg_colors = bg_colors.astype(np.float64)
-    inside = cv2.remap(mask[y0:y1, x0:x1].astype(np.uint8), mx, my, cv2.INTER_NEAREST,
+    inside = cv2.remap(np.asarray(mask[y0:y1, x0:x1], np.uint8), mx, my, cv2.INTER_NEAREST,
                        borderMode=cv2.BORDER_CONSTANT)[0] > 0
     if inside.all():
         raise StageError("scan_circle", "the object covers the whole scan circle "

@@ -9,6 +9,7 @@ information the scan needs (docs/accuracy.md).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -27,6 +28,8 @@ NO_RED = "nothing red"
 NO_RED_HINT = ("is the object what the segmentation looks for (segment=redness finds a red object)? "
                "try segment=background with a background pass, or segment=color")
 _BAND_ROWS = 64
+#: images up to this many pixels (a band's crop, ~231 x 231 on the paper's camera) are converted in one pass
+_ONE_PASS_PX = 256 * 256
 
 
 def redness(image_bgr: np.ndarray) -> np.ndarray:
@@ -38,6 +41,8 @@ def redness(image_bgr: np.ndarray) -> np.ndarray:
     # float32 a band of rows at a time so the intermediate stays in cache.  Exact: every term
     # is a multiple of 1/2 below 2**9, whatever the order of the sum
     h, w = image_bgr.shape[:2]
+    if h * w <= _ONE_PASS_PX:  # a band's crop: one conversion and one transform cost less than the bands'
+        return cv2.transform(image_bgr.astype(np.float32), _REDNESS)
     out = np.empty((h, w), np.float32)
     buf = np.empty((min(h, _BAND_ROWS), w, 3), np.float32)
     for r0 in range(0, h, _BAND_ROWS):
@@ -47,10 +52,13 @@ def redness(image_bgr: np.ndarray) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=32)
 def _disk(r: int) -> np.ndarray:
     # a 3x3 "ellipse" is a cross, which would eat the corners of every blob
     shape = cv2.MORPH_RECT if r <= 1 else cv2.MORPH_ELLIPSE
-    return cv2.getStructuringElement(shape, (2 * r + 1, 2 * r + 1))
+    k = cv2.getStructuringElement(shape, (2 * r + 1, 2 * r + 1))
+    k.flags.writeable = False  # one kernel per radius, shared by every call
+    return k
 
 
 def _drop_small_blobs(mask: np.ndarray, min_area: int) -> None:
