@@ -18,7 +18,6 @@ continuous score places each end to a few hundredths of a pixel:
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass, field
 
 import cv2
@@ -912,20 +911,6 @@ def _method_label(refined: tuple, mask_end: tuple[bool, bool]) -> str:
     return "coverage-curve" if src == ["curve", "curve"] else "coverage-mixed"
 
 
-_F32 = threading.local()
-
-
-def _as_float32(a: np.ndarray) -> np.ndarray:
-    """``a.astype(np.float32)`` into a buffer kept per thread and shape (the band's crop is the same
-    every view): the same values without a fresh quarter-megabyte allocation each view.  Valid until
-    the next call on this thread."""
-    buf = getattr(_F32, "buf", None)
-    if buf is None or buf.shape != a.shape:
-        buf = _F32.buf = np.empty(a.shape, np.float32)
-    np.copyto(buf, a, casting="unsafe")
-    return buf
-
-
 @dataclass
 class _Curve:
     """One view read along the scan curve (scan_view's first step): the samples and the chosen arc."""
@@ -967,7 +952,7 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
                   borderMode=cv2.BORDER_REPLICATE)[0]
     colors = None
     if image_bgr is not None:
-        colors = cv2.remap(_as_float32(image_bgr[y0:y1, x0:x1]), mx, my, cv2.INTER_LINEAR,
+        colors = cv2.remap(image_bgr[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_REPLICATE)[0]
         if out is not None:
             out[:, :3], out[:, 3] = colors, s
