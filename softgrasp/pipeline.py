@@ -22,7 +22,7 @@ from softgrasp.camera.model import build_camera
 from softgrasp.config import validate
 from softgrasp.errors import ConfigError, SoftgraspError, StageError
 from softgrasp.results import RunResult
-from softgrasp.stages.base import RunContext, View
+from softgrasp.stages.base import RunContext, View, run_together, settle_view
 from softgrasp.stages.build import build_pipeline
 from softgrasp.stages import band
 from softgrasp.stages.capture import Capture, ViewCapture, Views, capture_one
@@ -184,7 +184,7 @@ def _per_view(stages: list, views: Views, ctx: RunContext, res: RunResult, rec: 
     # the band path (no image recorded, uniform views): the views go through the stages together
     together = bool(todo) and all("crop" in v.extras for v in todo)
     if together:
-        _stage_by_stage(stages, todo, res)
+        run_together(stages, todo, lambda k, st: res.timed(st.name))
     ran = {id(v) for v in todo}
     for v in views.views:
         if id(v) in ran and not together:
@@ -438,41 +438,6 @@ def _file(y, ctx: RunContext, res: RunResult, rec: RunRecorder):
     return y
 
 
-def _stage_by_stage(stages: list, views: list[View], res: RunResult) -> None:
-    """The view stages over all ``views``, one stage at a time: a stage with ``batch(views)`` (the
-    scan) takes them all in one call, the others view by view.  Each view ends as :func:`_one_view`
-    leaves it (a StageError skips it, with the stage and the reason); the numbers are the same."""
-    active = list(views)
-    for st in stages:
-        with res.timed(st.name):
-            if hasattr(st, "batch"):
-                outs = st.batch(active)
-            else:
-                outs = []
-                for v in active:
-                    try:
-                        outs.append(st(v))
-                    except StageError as e:
-                        outs.append(e)
-        kept = []
-        for v, r in zip(active, outs):
-            if isinstance(r, StageError):
-                v.status, v.error = "skipped", str(r)
-            else:
-                v.attach(r)
-                kept.append(v)
-        active = kept
-    for v in active:
-        _settle(v)
-
-
-def _settle(v: View) -> None:
-    """A view through every view stage: used with its cone, else skipped saying why."""
-    v.status = "used" if v.cone is not None else "skipped"
-    if v.cone is None:
-        v.error = "no silhouette cone: the view stages gave none (is a cones stage in pipeline.stages?)"
-
-
 def _one_view(stages: list, v: View, res: RunResult) -> None:
     """One view through the view stages; a StageError skips it, with the stage and the reason."""
     try:
@@ -482,4 +447,4 @@ def _one_view(stages: list, v: View, res: RunResult) -> None:
     except StageError as e:
         v.status, v.error = "skipped", str(e)
         return
-    _settle(v)
+    settle_view(v)

@@ -115,6 +115,10 @@ class ViewStage(Stage):
     #: band instead of the whole image (the band path, softgrasp/stages/band.py).  False: it reads the
     #: whole image (a statistic over every pixel), and a run with it renders and reads the whole image.
     band_ok: ClassVar[bool] = False
+    #: ``batch(views) -> [result or StageError, ...]``: the stage of many views at once, each view's
+    #: result what ``stage(view)`` gives (the band path runs the views together: :func:`run_together`);
+    #: None: view by view
+    batch: ClassVar[Any] = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -122,9 +126,53 @@ class ViewStage(Stage):
         # handed the whole image: a lab's RednessSegment with a global statistic must not get the crop
         if "__call__" in cls.__dict__ and "band_ok" not in cls.__dict__:
             cls.band_ok = False
+        # ... and its own __call__ is what runs, never a batch of the class it came from
+        if "__call__" in cls.__dict__ and "batch" not in cls.__dict__:
+            cls.batch = None
 
     def __call__(self, view: View) -> Any:  # pragma: no cover - the protocol
         raise NotImplementedError
+
+
+def settle_view(v: View) -> None:
+    """A view through every view stage: used with its cone, else skipped saying why."""
+    v.status = "used" if v.cone is not None else "skipped"
+    if v.cone is None:
+        v.error = "no silhouette cone: the view stages gave none (is a cones stage in pipeline.stages?)"
+
+
+def run_together(stages: list, views: list[View], timed=None) -> None:
+    """The view stages over all ``views``, one stage at a time: a stage with a ``batch`` takes them all in
+    one call, the others view by view.  Each view ends as running the stages one view at a time leaves
+    it: the results attached, or skipped with a StageError's message (the later stages do not see it),
+    then used or skipped by its cone (:func:`settle_view`).  ``timed(k, stage)``: a context manager
+    around stage k's calls (the run's timings, the bench's)."""
+    from contextlib import nullcontext
+
+    from softgrasp.errors import StageError
+
+    active = list(views)
+    for k, st in enumerate(stages):
+        with timed(k, st) if timed is not None else nullcontext():
+            if getattr(st, "batch", None) is not None:
+                outs = st.batch(active)
+            else:
+                outs = []
+                for v in active:
+                    try:
+                        outs.append(st(v))
+                    except StageError as e:
+                        outs.append(e)
+        kept = []
+        for v, r in zip(active, outs):
+            if isinstance(r, StageError):
+                v.status, v.error = "skipped", str(r)
+            else:
+                v.attach(r)
+                kept.append(v)
+        active = kept
+    for v in active:
+        settle_view(v)
 
 
 class RunStage(Stage):

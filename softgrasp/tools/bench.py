@@ -196,38 +196,31 @@ def _time_pass(stages: list, views: list, prepare=None) -> tuple[list[float], li
 
 
 def _time_stages(stages: list, views: list, prepare=None) -> tuple[list[float], list[float], list]:
-    """One pass of the view stages over ``views`` as the pipeline's band path runs them: one stage at
-    a time over all the views, a stage with ``batch`` (the scan) in one call (pipeline._stage_by_stage).
+    """One pass of the view stages over ``views`` as the pipeline's band path runs them
+    (:func:`~softgrasp.stages.base.run_together`: one stage at a time over all the views, the scan
+    and the cones in one call each).
 
     Returns each stage's wall and CPU time (ms) and the views with their results; ``prepare``'s time
     counts to the first stage's, as in :func:`_time_pass`.
     """
-    from softgrasp.errors import StageError
+    import contextlib
+
+    from softgrasp.stages.base import run_together
 
     wall, cpu = [0.0] * len(stages), [0.0] * len(stages)
     t0, c0 = time.perf_counter(), time.process_time()
-    active = [view if prepare is None else prepare(view) for view in views]
-    out = list(active)
-    for k, st in enumerate(stages):
-        if hasattr(st, "batch"):
-            results = st.batch(active)
-        else:
-            results = []
-            for v in active:
-                try:
-                    results.append(st(v))
-                except StageError as e:
-                    results.append(e)
-        for v, r in zip(active, results):
-            if not isinstance(r, StageError):
-                v.attach(r)
-        active = [v for v, r in zip(active, results) if not isinstance(r, StageError)]
-        t1, c1 = time.perf_counter(), time.process_time()
-        wall[k] += 1e3 * (t1 - t0)
-        cpu[k] += 1e3 * (c1 - c0)
-        t0, c0 = t1, c1
-    for v in out:
-        v.status = "used" if v.cone is not None else "skipped"
+    out = [view if prepare is None else prepare(view) for view in views]
+
+    @contextlib.contextmanager
+    def timed(k, _):
+        nonlocal t0, c0
+        if k:
+            t0, c0 = time.perf_counter(), time.process_time()
+        yield
+        wall[k] += 1e3 * (time.perf_counter() - t0)
+        cpu[k] += 1e3 * (time.process_time() - c0)
+
+    run_together(stages, out, timed)
     return wall, cpu, out
 
 

@@ -68,3 +68,16 @@ def test_views_without_their_images_scan_on_the_score():
     inputs = [(m, s, v, None, n, None) for m, s, v, _, n, _ in _views()[:3]]
     ref = [scan_view(m, s, CAM, CoverageScan(), view=v) for m, s, v, _, _, _ in inputs]
     assert all(_same(a, b) for a, b in zip(ref, scan_views(inputs, CAM, CoverageScan())))
+
+
+def test_a_stage_that_scans_its_own_way_is_called_view_by_view():
+    """A subclass with its own __call__ is not batched by the class it came from (band path)."""
+    class MyScan(CoverageScan):
+        def __call__(self, view):
+            return super().__call__(view)
+
+    class MyBatched(CoverageScan):
+        pass
+
+    assert CoverageScan().batch is not None and MyBatched().batch is not None
+    assert MyScan().batch is None
