@@ -126,9 +126,6 @@ class ViewStage(Stage):
         # handed the whole image: a lab's RednessSegment with a global statistic must not get the crop
         if "__call__" in cls.__dict__ and "band_ok" not in cls.__dict__:
             cls.band_ok = False
-        # ... and its own __call__ is what runs, never a batch of the class it came from
-        if "__call__" in cls.__dict__ and "batch" not in cls.__dict__:
-            cls.batch = None
 
     def __call__(self, view: View) -> Any:  # pragma: no cover - the protocol
         raise NotImplementedError
@@ -141,9 +138,22 @@ def settle_view(v: View) -> None:
         v.error = "no silhouette cone: the view stages gave none (is a cones stage in pipeline.stages?)"
 
 
+def batch_of(stage) -> Any:
+    """The stage's ``batch`` when it is the one that goes with the ``__call__`` that runs (both from
+    the same class), else None: a subclass or a mixin that reads the view its own way is called view by
+    view, and an attribute that happens to be named ``batch`` (a config key) is not called."""
+    b = getattr(stage, "batch", None)
+    if not callable(b):
+        return None
+    mro = type(stage).__mro__
+    own_b = next((c for c in mro if "batch" in c.__dict__), None)
+    own_c = next((c for c in mro if "__call__" in c.__dict__), None)
+    return b if own_b is own_c else None
+
+
 def run_together(stages: list, views: list[View], timed=None) -> None:
-    """The view stages over all ``views``, one stage at a time: a stage with a ``batch`` takes them all in
-    one call, the others view by view.  Each view ends as running the stages one view at a time leaves
+    """The view stages over all ``views``, one stage at a time: a stage with a ``batch``
+    (:func:`batch_of`) takes them all in one call, the others view by view.  Each view ends as running the stages one view at a time leaves
     it: the results attached, or skipped with a StageError's message (the later stages do not see it),
     then used or skipped by its cone (:func:`settle_view`).  ``timed(k, stage)``: a context manager
     around stage k's calls (the run's timings, the bench's)."""
@@ -154,9 +164,18 @@ def run_together(stages: list, views: list[View], timed=None) -> None:
     active = list(views)
     for k, st in enumerate(stages):
         with timed(k, st) if timed is not None else nullcontext():
-            if getattr(st, "batch", None) is not None:
-                outs = st.batch(active)
-            else:
+            batch = batch_of(st)
+            outs = None
+            if batch is not None:
+                try:
+                    outs = batch(active)
+                except StageError:  # a batch that refuses them all: each view says for itself
+                    outs = None
+                else:
+                    if len(outs) != len(active):
+                        raise RuntimeError(f"{type(st).__name__}.batch returned {len(outs)} results for "
+                                           f"{len(active)} views")
+            if outs is None:
                 outs = []
                 for v in active:
                     try:

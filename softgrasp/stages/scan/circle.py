@@ -96,6 +96,8 @@ def find_arcs(inside: np.ndarray) -> list[tuple[int, int]]:
     []
     """
     n = len(inside)
+    if not n:
+        return []
     x = np.asarray(inside, bool)
     t = (np.flatnonzero(x[1:] != x[:-1]) + 1).tolist()  # q: x[q] differs from x[q - 1]
     if x[0] != x[-1]:
@@ -445,7 +447,7 @@ def _edges_group(data, has_colors, f32, bg_colors, view, j_edge, sgn, inner, out
         s_bg = lev[:, 1, -1].astype(f32).astype(float)
         con = s_obj - s_bg
         contrast[act] = con
-        measured = con >= 10.0
+        measured = ~(con < 10.0)  # as _edges: only a contrast below 10 is none (a NaN one is not)
         # a black background carries no colour to unmix against: those ends use the score
         by_colour = measured & (np.array([math.hypot(*b[:3]) > 20.0 for b in lev[:, 1].tolist()])
                                 if has_colors else np.zeros(m, bool))
@@ -549,7 +551,12 @@ def _step(c: np.ndarray, flip: bool, idx0: int, pos: float, w: float, method: st
     # coverage integrated over the window: the step sits where the background's share ends
     lo = min(max(round(x50 - w) - idx0, 0), len(cl) - 1)
     hi = min(max(round(x50 + w) - idx0, 0), len(cl) - 1)
-    share = sum(1.0 - v for v in cl[lo:hi + 1]) if exact else float((1.0 - c[lo:hi + 1]).sum())
+    if exact:  # added in order, one by one (as _steps' running sum; Python 3.12's sum() would compensate)
+        share = 0.0
+        for v in cl[lo:hi + 1]:
+            share += 1.0 - v
+    else:
+        share = float((1.0 - c[lo:hi + 1]).sum())
     new = idx0 + lo - 0.5 + share
     ok = abs(new - x50) < w
     return (new if ok else x50), ok
@@ -782,7 +789,7 @@ def _measurable_rows(levels: list[list[float]], has: list[bool], where: list[tup
     R = len(where)
     # a row without the two colours: its edge is not measurable here
     flat = [math.dist(o_r, b_r) < 20 or math.hypot(*b_r) < 20 for o_r, b_r in zip(levels[:R], levels[R:])]
-    edge = np.array([w[0] for w in where])
+    edge = np.array([w[0] for w in where], np.int64)
     has_a = np.asarray(has, bool)
     dead = np.zeros(E, bool)
     dead[edge[has_a & np.asarray(flat, bool)]] = True
