@@ -153,10 +153,11 @@ def batch_of(stage) -> Any:
 
 def run_together(stages: list, views: list[View], timed=None) -> None:
     """The view stages over all ``views``, one stage at a time: a stage with a ``batch``
-    (:func:`batch_of`) takes them all in one call, the others view by view.  Each view ends as running the stages one view at a time leaves
-    it: the results attached, or skipped with a StageError's message (the later stages do not see it),
-    then used or skipped by its cone (:func:`settle_view`).  ``timed(k, stage)``: a context manager
-    around stage k's calls (the run's timings, the bench's)."""
+    (:func:`batch_of`) takes them all in one call, the others view by view.  Each view ends as
+    running the stages one view at a time leaves it: the results attached, or skipped with a
+    StageError's message (the later stages do not see it), then used or skipped by its cone
+    (:func:`settle_view`).  ``timed(k, stage)``: a context manager around stage k's calls (the run's
+    timings, the bench's)."""
     from contextlib import nullcontext
 
     from softgrasp.errors import StageError
