@@ -138,6 +138,21 @@ def settle_view(v: View) -> None:
         v.error = "no silhouette cone: the view stages gave none (is a cones stage in pipeline.stages?)"
 
 
+def by_camera(views: list[View], missing) -> tuple[list, list[list[int]]]:
+    """For a stage's ``batch``: one slot a view, holding ``missing(view)`` (a StageError) where the view
+    lacks the stage's input (else None, to fill), and the other views' indices grouped by camera model
+    (one call of the batched function each)."""
+    out: list = [None] * len(views)
+    groups: dict[int, list[int]] = {}
+    for k, v in enumerate(views):
+        err = missing(v)
+        if err is not None:
+            out[k] = err
+        else:
+            groups.setdefault(id(v.camera), []).append(k)
+    return out, list(groups.values())
+
+
 def batch_of(stage) -> Any:
     """The stage's ``batch`` when it is the one that goes with the ``__call__`` that runs (both from
     the same class), else None: a subclass or a mixin that reads the view its own way is called view by

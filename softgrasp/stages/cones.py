@@ -18,7 +18,7 @@ from shapely.geometry import Polygon
 
 from softgrasp.camera.model import CameraModel, camera_to_world
 from softgrasp.errors import StageError
-from softgrasp.stages.base import View, ViewStage, register
+from softgrasp.stages.base import View, ViewStage, by_camera, register
 
 __all__ = ["Cone", "Silhouettes", "SilhouetteCones", "cone_from_pixels", "cone_from_bearings", "wedge_polygon",
            "wedge_polygons"]
@@ -163,15 +163,9 @@ class SilhouetteCones(ViewStage):
     def batch(self, views: list[View]) -> list[Cone | StageError]:
         """The cones of many views at once (:func:`cones_from_pixels`), each as ``self(view)`` gives
         it, or the StageError it raises, in its place."""
-        out: list = [None] * len(views)
-        groups: dict[int, list[int]] = {}
-        for k, v in enumerate(views):
-            if v.scan is None:
-                out[k] = StageError(self.name, "no scan of this view (is a scan stage before the cones in "
-                                               "pipeline.stages?)", v.index)
-            else:
-                groups.setdefault(id(v.camera), []).append(k)
-        for ks in groups.values():
+        out, groups = by_camera(views, lambda v: None if v.scan is not None else StageError(
+            self.name, "no scan of this view (is a scan stage before the cones in pipeline.stages?)", v.index))
+        for ks in groups:
             got = cones_from_pixels(views[ks[0]].camera, [views[k].pose.as_tuple() for k in ks],
                                     [(views[k].scan.p_s, views[k].scan.p_e) for k in ks], [views[k].index for k in ks])
             for k, r in zip(ks, got):

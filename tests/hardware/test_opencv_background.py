@@ -6,17 +6,14 @@ object from the true poses (softgrasp.stages.evaluate), independent of the segme
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 from shapely.geometry import Polygon
 
 from softgrasp.errors import ConfigError, InputError, StageError
-from softgrasp.hardware.base import Pose
 from softgrasp.hardware.opencv_camera import OpenCVRig, turntable_pose
 from softgrasp.hardware.sim.render import Scene, empty_scene, render_view
 from softgrasp.hardware.sim.rig import circle_poses
@@ -26,6 +23,7 @@ from softgrasp.stages.evaluate import exact_cone_hull
 
 from ..conftest import compose_cfg
 from . import fake_lab_driver
+from .test_opencv_camera import turntable_frames
 
 N = 8
 BLUE = "object.color_bgr=[200,80,40]"
@@ -239,15 +237,7 @@ def test_one_image_is_a_turntables_background(tmp_path):
     """The object turns, the camera stays: one image of the empty turntable is every view's background."""
     base = compose_cfg(OBJ)
     cam = build_camera(base)
-    fixed = circle_poses(base.capture.path, 1, 69.0)[0]
-    frames = []
-    for k in range(N):
-        phi = math.radians(k * 360.0 / N)
-        oc = OmegaConf.to_container(base.object, resolve=True)
-        oc["pose"] = {"x_mm": math.cos(phi) * 13 + math.sin(phi) * 8, "y_mm": math.sin(phi) * 13 - math.cos(phi) * 8,
-                      "yaw_deg": 17 + k * 360.0 / N}
-        frames.append(_u8(render_view(cam, Scene(build_object(OmegaConf.create(oc))), fixed.as_tuple(),
-                                      supersample=True)))
+    frames, fixed = turntable_frames(base, N)
     empty = _u8(render_view(cam, empty_scene(Scene(build_object(base.object))), fixed.as_tuple(), supersample=True))
     assert cv2.imwrite(str(tmp_path / "empty.png"), empty)
     src = _write_frames(tmp_path / "turn", frames)

@@ -273,12 +273,9 @@ def test_turntable_angles_from_a_log_a_list_or_steps(tmp_path, rect_video):
     assert [round(p.yaw_deg, 9) for p in poses] == [0.0, -90.0, -180.0, 90.0]  # in [-180, 180) as circle_poses
 
 
-@pytest.mark.slow
-def test_turntable_video_gives_the_hull(tmp_path):
-    """The object turns, the camera stays: frames rendered with the object rotated about the
-    turntable axis, seen from one fixed camera (the room does not turn)."""
-    n = 8
-    base = compose_cfg(["object=tri_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17"])
+def turntable_frames(base, n: int) -> tuple[list[np.ndarray], object]:
+    """n frames of ``base``'s object (at x 13, y -8 mm, yaw 17°) turned about the turntable axis by
+    360/n each, seen from one fixed camera on the path (the room does not turn); and that camera."""
     cam = build_camera(base)
     fixed = circle_poses(base.capture.path, 1, 69.0)[0]  # (0, -200), facing the axis
     frames = []
@@ -289,6 +286,16 @@ def test_turntable_video_gives_the_hull(tmp_path):
                       "yaw_deg": 17 + k * 360.0 / n}
         img = render_view(cam, Scene(build_object(OmegaConf.create(oc))), fixed.as_tuple(), supersample=True)
         frames.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    return frames, fixed
+
+
+@pytest.mark.slow
+def test_turntable_video_gives_the_hull(tmp_path):
+    """The object turns, the camera stays: frames rendered with the object rotated about the
+    turntable axis, seen from one fixed camera (the room does not turn)."""
+    n = 8
+    base = compose_cfg(["object=tri_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17"])
+    frames, fixed = turntable_frames(base, n)
     video = write_video(tmp_path / "turn.avi", frames)
     cfg = compose_cfg(["capture=opencv", f"capture.extra.source={video}", "capture.extra.poses=turntable",
                        f"n={n}", "execute=dryrun"])

@@ -13,7 +13,7 @@ from typing import ClassVar, List, Optional
 import numpy as np
 
 from softgrasp.errors import ConfigError, StageError
-from softgrasp.stages.base import View, ViewStage, register
+from softgrasp.stages.base import View, ViewStage, by_camera, register
 from softgrasp.stages.scan.circle import ScanResult, scan_curve_samples, scan_view, scan_views
 from softgrasp.stages.segment.base import NO_OBJECT
 
@@ -81,15 +81,10 @@ class CircleScan(ViewStage):
         """The scan of many views at once (:func:`~softgrasp.stages.scan.circle.scan_views`): each
         view's result as ``self(view)`` gives it, or the StageError it raises, in its place.  Views
         of one camera model (the band path's crop) are scanned together."""
-        out: list = [None] * len(views)
-        groups: dict[int, list[int]] = {}
-        for k, v in enumerate(views):
-            if v.segmentation is None:
-                out[k] = StageError(self.name, "no segmentation of this view to scan (is a segment stage before "
-                                               "the scan in pipeline.stages?)", v.index)
-            else:
-                groups.setdefault(id(v.camera), []).append(k)
-        for ks in groups.values():
+        out, groups = by_camera(views, lambda v: None if v.segmentation is not None else StageError(
+            self.name, "no segmentation of this view to scan (is a segment stage before the scan in "
+                       "pipeline.stages?)", v.index))
+        for ks in groups:
             inputs = [(views[k].segmentation.mask, views[k].segmentation.score, views[k].index, views[k].image,
                        getattr(views[k].segmentation, "no_object", NO_OBJECT),
                        getattr(views[k].segmentation, "background", None)) for k in ks]

@@ -326,72 +326,13 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
     (a wall's stripe) then does not leak in.  The ends are independent; each step
     reads, sorts and unmixes the samples of all of them in the same numpy calls.  With
     ``bg_colors`` (n, 3), each sample's own background colour, a sample is unmixed against it
-    rather than against the background's median beside the edge.  :func:`_edges_views` gives
-    the same numbers for the ends of many views at once.
+    rather than against the background's median beside the edge.  One view's ends through
+    :func:`_edges_views`, which takes the ends of many views at once.
     """
-    n = len(score)
-    j_edge = [int(j) for j in j_edge]
-    sgn = [int(s) for s in into]
-    E = len(j_edge)
-    lv0, lv1 = (v / step_px for v in p.level_px)
-    w = p.window_px / step_px
-    half_arc = max(1.0, 0.5 * arc_len)
-    inner = np.arange(int(min(lv0, half_arc - 1)), int(min(lv1, half_arc)) + 1)
-    outer = np.arange(int(lv0), int(lv1) + 1)
-    cw = int(np.ceil(w))
-    ki, kb = len(inner), len(outer)
-    # per end, the offsets of the object's level samples, the background's, and the window
-    s_col = np.array(sgn)[:, None]
-    offs = np.concatenate([s_col * inner, -s_col * outer, np.broadcast_to(np.arange(-cw, cw + 1), (E, 2 * cw + 1))],
-                          axis=1)
-    # the score as the last channel, so that one sort gives both levels.  Its median is taken
-    # in float64 and rounded to float32: exactly the float32 median np.median gives
     data = score[:, None].astype(float) if colors is None else np.concatenate([colors, score[:, None]], axis=1)
-    pos = [j - 0.5 * s for j, s in zip(j_edge, sgn)]  # the mask's edge, between samples
-    contrast = [0.0] * E
-    ok = [False] * E
-    act = list(range(E))
-    f32 = score.dtype.type
-    for _ in range(3):
-        e = [int(round(pos[i])) for i in act]
-        at = (np.array(e)[:, None] + (offs if len(act) == E else offs[act])) % n  # (m, ki + kb + K) samples
-        d = data[at]  # (m, ki + kb + K, C)
-        if ki == kb:
-            lev = _median(d[:, :2 * ki].reshape(len(act), 2, ki, -1))  # (m, 2, C): object, background
-        else:
-            lev = np.stack([_median(d[:, :ki]), _median(d[:, ki:ki + kb])], axis=1)
-        levels = lev.tolist()
-        cov = None
-        still = []
-        for r, i in enumerate(act):
-            (*obj_c, s_obj), (*bg_c, s_bg) = levels[r]
-            s_obj, s_bg = float(f32(s_obj)), float(f32(s_bg))  # the score's own dtype, as np.median on it
-            contrast[i] = con = s_obj - s_bg
-            if con < 10.0:
-                pos[i], ok[i] = float(j_edge[i]), False
-                continue
-            if colors is not None and math.hypot(*bg_c) > 20.0:
-                if cov is None and bg_colors is None:  # all the ends' windows at once
-                    cov = _unmix(d[:, ki + kb:, :3], lev[:, 0, :3], lev[:, 1, :3], resid=False)[0]
-                elif cov is None:  # every sample against its own background colour
-                    win_c, win_b = d[:, ki + kb:, :3], bg_colors[at[:, ki + kb:]]
-                    K = win_c.shape[1]
-                    obj = np.repeat(lev[:, 0, :3], K, axis=0)
-                    cov = _unmix(win_c.reshape(-1, 1, 3), obj, win_b.reshape(-1, 3), resid=False,
-                                 clip=False)[0].reshape(-1, K)
-                c = cov[r]
-            else:  # a black background carries no colour to unmix against: use the score
-                c = np.clip((d[r, ki + kb:, -1].astype(score.dtype) - f32(s_bg)) / f32(con), 0.0, 1.0)
-            step = _step(c, sgn[i] < 0, e[r] - cw, pos[i], w, p.method)
-            if step is None:
-                pos[i], ok[i] = float(j_edge[i]), False
-                continue
-            pos[i], ok[i] = step
-            still.append(i)
-        act = still
-        if not act:
-            break
-    return np.array(pos, float), np.array(contrast, float), np.array(ok, bool)
+    E = len(j_edge)
+    return _edges_views(data[None], colors is not None, score.dtype.type, None if bg_colors is None else
+                        bg_colors[None], np.zeros(E, np.int64), j_edge, into, p, step_px, np.full(E, int(arc_len)))
 
 
 def _edges_views(data: np.ndarray, has_colors: bool, f32: type, bg_colors: np.ndarray | None, view: np.ndarray,
