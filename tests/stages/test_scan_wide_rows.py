@@ -119,15 +119,12 @@ def _coverage(arcs, r_in=40.0, r_out=110.0):
 
 
 def test_an_end_without_contrast_does_not_take_the_other_end_to_the_whole_pixel_scan():
-    """Behind the entering edge the wall is painted 8 levels from the object (no contrast on the scan
-    curve: that end keeps the mask's whole-pixel edge); behind the leaving edge it contrasts by 39
-    levels.  With each pixel's background known, the leaving end keeps its sub-pixel place (it used to
-    fall back to the whole pixel with the other: 0.51° off)."""
-    near, far, obj = np.array([157.0, 163.0, 168.0]), np.array([120.0, 140.0, 160.0]), np.array([154.0, 159.0, 162.0])
-    stripe = _coverage([(0.0, 38.0)], r_in=0.0, r_out=400.0)  # the low-contrast paint behind the entering edge
-    wall = stripe * near + (1 - stripe) * far
-    cover = _coverage([(A, B)])
-    img, empty = (np.clip(np.rint(x), 0, 255).astype(np.uint8) for x in (cover * obj + (1 - cover) * wall, wall))
+    """Behind the entering edge the wall is painted 4 levels from the object (no contrast on the scan
+    curve, and below circle.APART_KNOWN in the rows: that end keeps the mask's whole-pixel edge); behind
+    the leaving edge it contrasts by 39 levels.  With each pixel's background known, the leaving end keeps
+    its sub-pixel place (it used to fall back to the whole pixel with the other: 0.51° off)."""
+    near, far, obj = np.array([156.0, 161.0, 165.0]), np.array([120.0, 140.0, 160.0]), np.array([154.0, 159.0, 162.0])
+    img, empty = _painted_behind(near, far, obj)
     seg = BackgroundSegment().segment(img, empty)
     s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
     assert s.contrast[0] < 10.0 <= s.contrast[1]
@@ -137,3 +134,68 @@ def test_an_end_without_contrast_does_not_take_the_other_end_to_the_whole_pixel_
     # without each pixel's background, as before: both ends at the mask's whole pixel
     s2 = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img)
     assert s2.method == "binary"
+
+
+def _painted_behind(near: np.ndarray, far: np.ndarray, obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sector (A, B) in colour ``obj`` before a wall painted ``near`` behind the entering edge (0-38°)
+    and ``far`` elsewhere: the view and the empty scene, uint8."""
+    stripe = _coverage([(0.0, 38.0)], r_in=0.0, r_out=400.0)
+    wall = stripe * near + (1 - stripe) * far
+    cover = _coverage([(A, B)])
+    return tuple(np.clip(np.rint(x), 0, 255).astype(np.uint8) for x in (cover * obj + (1 - cover) * wall, wall))
+
+
+def test_an_end_8_levels_from_its_background_is_measured_by_its_rows():
+    """The entering edge 8 levels from the paint behind it: no contrast on the scan curve, but each
+    pixel unmixed against its own background colour measures it (circle.APART_KNOWN = 5 levels; the
+    other segmentations' 20 left it at the mask's whole pixel, 0.09° a sample)."""
+    near, far, obj = np.array([157.0, 163.0, 168.0]), np.array([120.0, 140.0, 160.0]), np.array([154.0, 159.0, 162.0])
+    img, empty = _painted_behind(near, far, obj)
+    seg = BackgroundSegment().segment(img, empty)
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
+    assert s.contrast[0] < 10.0 <= s.contrast[1]
+    assert s.method == "coverage"
+    assert abs(np.rad2deg(s.theta_s) - A) < 0.01  # measured 0.006°
+    assert abs(np.rad2deg(s.theta_e) - B) < 0.01
+
+
+def test_rows_started_px_off_the_edge_are_read_again_where_they_put_it(monkeypatch):
+    """With each pixel's background known, rows centred 2-3 px off a blue edge (a mask's whole-pixel end
+    at low contrast can lie that far out) put it beyond scan.window_px of their start: they are read
+    again centred there and the edge kept where they put it again.  Without the background (the
+    other segmentations) such a start is refused as before."""
+    from softgrasp.stages.scan.circle import _Params, _refine_2d, scan_curve_samples
+
+    wall, blue = np.array([120.0, 140.0, 160.0]), np.array([200.0, 80.0, 40.0])
+    img, empty = _painted_behind(wall, wall, blue)
+    _, _, step_px = scan_curve_samples(CAM, 4096)
+    p = _Params.of(CoverageScan())
+
+    def entering(off_px: float, background) -> float | None:
+        th0 = np.deg2rad(A) + off_px / step_px * 2 * np.pi / 4096
+        r = _refine_2d(img, CAM, np.array([th0, np.deg2rad(B)]), np.array([1, -1]), p, 30.0, background)
+        return None if r[0] is None else float(np.rad2deg(r[0][0]) - A)
+
+    for off in (-2.0, 2.0, 3.0):
+        assert abs(entering(off, empty)) < 0.005  # measured 0.0013°
+        assert entering(off, None) is None
+    assert abs(entering(1.0, empty)) < 0.005  # within window_px: read once, as before
+    assert entering(6.0, empty) is None  # beyond RECENTRE_PX x window_px: not chased
+    monkeypatch.setattr(circle, "RECENTRE_PX", 0.0)
+    assert entering(2.0, empty) is None
+
+
+def test_a_refused_wide_fit_falls_back_to_the_six_rows_at_the_scan_point():
+    """Sixteen rows on a bend (a shoulder) are refused by the bend test; the six nearest the scan
+    point (the middle of the rows read) are fitted instead, within three times their scatter."""
+    from softgrasp.stages.scan.circle import _fit_central
+
+    y = np.arange(100.0, 116.0)
+    x = 40.0 + 0.2 * y + 0.02 * (y - 107.5) ** 2  # 1.1 px of bend over the rows
+    wide = dict(drops=7, bend_px=0.1, noise_sigmas=3.0)
+    assert _fit_edge_line(list(x), list(y), **wide) is None
+    mid = slice(5, 11)  # rows 105..110, the six around the scan point 107.5
+    b_ref, a_ref = np.polyfit(y[mid], x[mid], 1)
+    shuffled = np.random.default_rng(2).permutation(len(y))  # the rows in any order
+    assert _fit_central(list(x[shuffled]), list(y[shuffled])) == pytest.approx((a_ref, b_ref), abs=1e-9)
+    assert _fit_central(list(x[:2]), list(y[:2])) is None  # fewer than three rows: no line

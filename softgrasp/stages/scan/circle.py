@@ -526,10 +526,11 @@ def _refine_2d(image: np.ndarray, cam: CameraModel, theta0: np.ndarray, into: np
     return _refine_2d_views([(image, np.asarray(theta0, float), into, max_obj_px, background)], cam, p)[0]
 
 
-def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params) -> list[list]:
+def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params, again: bool = True) -> list[list]:
     """:func:`_refine_2d` of several views' edges at once, each item (image, theta0, into,
     max_obj_px, background) of a view; the same numbers edge by edge, in the same numpy calls
-    for all of them."""
+    for all of them.  ``again``: an edge read with its view's background whose fit lies beyond
+    ``window_px`` of its start is read once more there (:data:`RECENTRE_PX`)."""
     out: list[list] = [[None] * len(it[1]) for it in items]
     lv0, lv1 = p.level_px
     win = int(np.ceil(p.window_px + lv1 + 1))
@@ -558,15 +559,33 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params) -> list[l
     E = len(setup)
     pts = _row_crossings([items[k][0] for k in todo], rows, setup, E, win, p.level_px, reach,
                          [items[k][4] for k in todo], p.row_window_px)
-    lines = {m: _fit_edge_line(*pts[m], **fits[m][0]) for m in range(E) if len(pts[m][0]) >= fits[m][1]}
+    # (a wide fit is handed copies: it drops rows from the lists it is given, and its fallback reads them all)
+    lines = {m: _fit_edge_line(*((list(v) for v in pts[m]) if fits[m][0] else pts[m]), **fits[m][0])
+             for m in range(E) if len(pts[m][0]) >= fits[m][1]}
+    for m, ln in lines.items():
+        if ln is None and fits[m][0]:  # a wide fit refused: the rows nearest the scan point (:func:`_fit_central`)
+            lines[m] = _fit_central(*pts[m])
     lines = {m: ln for m, ln in lines.items() if ln is not None}
     if not lines:
         return out
     th, root = _curve_on_lines(cam, qq, theta0, lines, setup)
+    moved: dict[int, list[int]] = {}
     for m in lines:
-        if abs(th[m] - theta0[m]) <= p.window_px / max(setup[m][1] / 1e-4, 1e-9):
-            k, e = owner[m]
+        px = abs(th[m] - theta0[m]) * max(setup[m][1] / 1e-4, 1e-9)
+        k, e = owner[m]
+        if px <= p.window_px:
             out[k][e] = (float(th[m]), root[m])
+        elif again and fits[m][0] and px <= RECENTRE_PX * p.window_px:
+            moved.setdefault(k, []).append(m)
+    if moved:  # read again around where the rows put the edge: kept if they put it there again
+        ks = sorted(moved)
+        again_out = _refine_2d_views([(items[k][0], np.array([th[m] for m in moved[k]]),
+                                       np.array([items[k][2][owner[m][1]] for m in moved[k]]), items[k][3], items[k][4])
+                                      for k in ks], cam, p, again=False)
+        for k, got in zip(ks, again_out):
+            for m, r in zip(moved[k], got):
+                if r is not None:
+                    out[k][owner[m][1]] = r
     return out
 
 
@@ -658,13 +677,15 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     b_sel = (-near_obj >= lv0 + 0.5) & (-near_obj <= lv1 + 1.5)
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
-    use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), where, E)
+    known_r = np.array([backgrounds[g] is not None for g in range(len(images))])[img_of]
+    use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), where, E,
+                           known_r.tolist())
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
     if not use:
         return pts
     use_a = np.array(use)
     keep = near_obj[use_a] <= reach[use_a]
-    known = np.array([backgrounds[g] is not None for g in img_of[use_a].tolist()])
+    known = known_r[use_a]
     c, resid = np.empty((len(use), K)), np.empty((len(use), K))
     if not known.all():  # against the median colours beside the edge
         u = use_a[~known]
@@ -723,13 +744,15 @@ def _window_share(c: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.
 
 
 def _measurable_rows(levels: list[list[float]], has: list[bool], where: list[tuple[int, int, int, float]],
-                     E: int) -> list[int]:
+                     E: int, known: list[bool] | None = None) -> list[int]:
     """The rows to unmix: those with pixels on both sides, of the edges whose every such row
-    shows two colours (at least 20 apart, the background's not black); ``levels`` are the
-    R rows' object colours, then their R background colours."""
+    shows two colours (at least 20 apart, or ``APART_KNOWN`` where the row's per-pixel background
+    is ``known``; the background's not black); ``levels`` are the R rows' object colours, then
+    their R background colours."""
     R = len(where)
+    apart = [APART_KNOWN if k else 20.0 for k in known] if known is not None else [20.0] * R
     # a row without the two colours: its edge is not measurable here
-    flat = [math.dist(o_r, b_r) < 20 or math.hypot(*b_r) < 20 for o_r, b_r in zip(levels[:R], levels[R:])]
+    flat = [math.dist(o_r, b_r) < d or math.hypot(*b_r) < 20 for o_r, b_r, d in zip(levels[:R], levels[R:], apart)]
     edge = np.array([w[0] for w in where], np.int64)
     has_a = np.asarray(has, bool)
     dead = np.zeros(E, bool)
@@ -795,6 +818,18 @@ def _fit_edge_line(x: list[float], y: list[float], tol_px: float = 0.25, drops: 
     return None
 
 
+def _fit_central(x: list[float], y: list[float], rows: int = 6) -> tuple[float, float] | None:
+    """:func:`_fit_edge_line` of the ``rows`` crossings nearest the middle of the rows read (the
+    scan point: the rows are read symmetrically about it), within three times their own scatter,
+    one stray row dropped, no bend test: what a refused wide fit falls back to (WIDE_RETRY_ROWS)."""
+    order = sorted(range(len(y)), key=y.__getitem__)
+    k0 = max(0, len(order) // 2 - rows // 2)
+    sel = sorted(order[k0:k0 + rows])
+    if len(sel) < 3:
+        return None
+    return _fit_edge_line([x[i] for i in sel], [y[i] for i in sel], noise_sigmas=3.0)
+
+
 def _bends(x: list[float], y: list[float], bend_px: float) -> bool:
     """Whether rows' crossings (x at y) bend: the parabola's shift of their middle, c·mean((y-ȳ)²),
     exceeds ``bend_px`` and three of its standard errors (from the parabola's residuals)."""
@@ -819,9 +854,32 @@ def _bends(x: list[float], y: list[float], bend_px: float) -> bool:
 #: Measured on capture=mujoco at noise=paper (n=36, the striped wall), IoU against the exact-cone
 #: hull, six rows -> sixteen: wood 0.977 -> 0.988, blue 0.985 -> 0.987; JPEG 80: see README.
 WIDE_ROWS = 16
+#: levels: how far apart a row's median object and background colours must be for its edge to be
+#: measured, where each pixel's own background colour is known (20 without).  Without it a row is
+#: unmixed against those two medians, which must differ; with it each pixel is unmixed against its own
+#: background, and the medians only say that an object is there: a white object before an off-white
+#: wall lies 10-20 levels from it where its face is lit like the wall, and those edges (27-31 of 72 on
+#: capture=mujoco's white prism before stripes) fell back to the curve's estimate (rms 0.25° against
+#: the rows' 0.11°).  5 and 2 measure the same; 20 -> 5 with the row window and 4 frames of the
+#: background (seeds 0-2, stripes): 0.981 / 0.965 / 0.973 -> 0.982 / 0.978 / 0.975 (README)
+APART_KNOWN = 5.0
 #: px: a wide-row fit refuses rows that bend (dropping their ends would let a bend through the
 #: tolerance) where the bend moves the line's middle by more than this, beyond the rows' noise
 WIDE_BEND_PX = 0.1
+#: A wide fit (each pixel's background known) that puts the edge more than ``scan.window_px`` from where
+#: the rows were centred, and at most this many times it, is read again centred there, and kept if the
+#: rows put it within ``window_px`` of that again.  The start is the curve's estimate or, where the
+#: curve saw no contrast, the mask's whole-pixel edge, which at low contrast lies up to a few px off:
+#: on capture=mujoco's white prism (4 frames a view and of the background, the row window) one such end
+#: was left 1.34° out where its rows had found it to 0.15 px (seed 1: 0.983 -> README)
+RECENTRE_PX = 3.0
+#: A wide fit refused (rows that bend: a bottle's shoulder, or the strip of a face seen at grazing view;
+#: or that scatter beyond 1 px) is fitted again through the six rows nearest the scan point, as the
+#: other segmentations read, within three times their scatter (:func:`_fit_central`); only when that
+#: fails too does the end keep the curve's estimate, a reading along the curve itself, whose scatter
+#: is the rows' several times over (white prism: rms 0.25° against 0.11°).  Measured on capture=mujoco's
+#: white prism before stripes, 4 frames a view and of the background, the row window (seeds 1, 2):
+#: 4-6 of 72 ends fell back, 0.990 (3 of 4 corners) / 0.991 -> 0.992 (4) / 0.992 (README)
 
 #: px: the widest faint fringe an end may start again inside of (a JPEG block's ringing: 8 px)
 FRINGE_PX = 8.0
