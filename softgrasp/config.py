@@ -143,6 +143,9 @@ class CaptureConfig:
     # frames of the empty scene taken at each pose, combined by their per-pixel median (the background
     # pass's own sensor noise averages down; docs/hardware.md): the simulators and capture=opencv's live pass
     background_frames: int = 1
+    # frames taken at each view, combined by their per-pixel median (the view's own sensor noise averages
+    # down, as a still camera's frames do; docs/hardware.md): the simulators and capture=opencv's live camera
+    view_frames: int = 1
     # the simulator renders the planned whole views ahead on this many threads (0: auto, the machine's cores
     # up to 4 for whole images, 1 for the band's crop, which sweeps already spread over the cores)
     render_threads: int = 0
@@ -331,8 +334,8 @@ def _check_heights(cfg) -> None:
 
 
 def _check_band(cfg) -> None:
-    """``pipeline.band``, ``capture.band_rays``, ``capture.render_threads``, ``capture.background_frames``
-    and ``noise.draw``: one of their options."""
+    """``pipeline.band``, ``capture.band_rays``, ``capture.render_threads``, ``capture.background_frames``,
+    ``capture.view_frames`` and ``noise.draw``: one of their options."""
     from softgrasp.stages.band import BAND_MODES
 
     mode = str(cfg.pipeline.get("band", "auto"))
@@ -341,10 +344,12 @@ def _check_band(cfg) -> None:
     rays = str(cfg.capture.get("band_rays", "edges"))
     if rays not in ("edges", "all"):
         raise ConfigError("capture.band_rays", f"unknown {rays!r} (edges, all)")
-    frames = cfg.capture.get("background_frames", 1)
-    if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= BACKGROUND_FRAMES_MAX:
-        raise ConfigError("capture.background_frames", f"must be a whole number in [1, {BACKGROUND_FRAMES_MAX}] "
-                                                       f"(frames of the empty scene at each pose), got {frames!r}")
+    for key, what in (("background_frames", "frames of the empty scene at each pose"),
+                      ("view_frames", "frames taken at each view")):
+        frames = cfg.capture.get(key, 1)
+        if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= BACKGROUND_FRAMES_MAX:
+            raise ConfigError(f"capture.{key}", f"must be a whole number in [1, {BACKGROUND_FRAMES_MAX}] "
+                                                f"({what}), got {frames!r}")
     threads = int(cfg.capture.get("render_threads", 0))
     if not 0 <= threads <= RENDER_THREADS_MAX:
         raise ConfigError("capture.render_threads", f"must lie in [0, {RENDER_THREADS_MAX}] (0: auto), got {threads}")

@@ -14,6 +14,7 @@ grasp_plane_z_mm: 69.0
 supersample: true
 backgrounds: true     # the empty scene at each pose comes for free (the object's geoms hidden)
 background_frames: 1  # frames of the empty scene at each pose (each its own noise), combined by their median
+view_frames: 1        # frames taken at each view (each its own noise), combined by their median
 retries: 2
 world:
   wall: plain           # plain | stripes | checker

@@ -15,6 +15,8 @@ grasp_plane_z_mm: 69.0
 supersample: false
 retries: 2             # a timed-out or bad frame is read again this many times, then the view is skipped
 timeout_ms: 1000       # per read
+view_frames: 1         # a live camera: frames taken at each view, combined by their per-pixel median
+background_frames: 1   # background=pass: frames of the empty scene at each pose, likewise
 extra:
   source: null         # required: 0 (device index), path/to/video.avi, frames/%03d.png, rtsp://host/stream
   api: any             # cv2 backend: any, ffmpeg, gstreamer, v4l2, dshow, msmf, avfoundation, images

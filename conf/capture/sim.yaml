@@ -12,6 +12,7 @@ grasp_plane_z_mm: 69.0
 supersample: true
 backgrounds: false    # also render the empty scene at each pose (for segment=background)
 background_frames: 1  # frames of the empty scene at each pose, combined by their median (docs/hardware.md)
+view_frames: 1        # frames taken at each view, each its own noise, combined by their median
 render_threads: 0     # render the planned whole views ahead on this many threads (0: the cores, up to 4)
 retries: 2
 world:

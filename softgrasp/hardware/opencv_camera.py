@@ -285,7 +285,8 @@ class OpenCVRig(DeviceRig):
             (``arm`` | ``turntable``), ``extra.arm`` / ``extra.hand`` (drivers by
             ``_target_``), ``extra.turntable`` (see the module docstring), ``extra.api``,
             ``extra.flush_frames``, ``extra.frame_start``, ``extra.frame_step``;
-            ``timeout_ms``, ``grasp_plane_z_mm``, ``path``.
+            ``timeout_ms``, ``grasp_plane_z_mm``, ``path``; ``view_frames`` (a live camera: that many
+            frames at each view, their per-pixel median) and ``background_frames`` (the pass's, likewise).
         camera: the calibrated camera model (``camera=`` / ``camera.file=``).
         obj: the object when the run knows it (used as the truth for metrics), else None.
         noise, seed: unused (a real camera brings its own).
@@ -319,6 +320,11 @@ class OpenCVRig(DeviceRig):
         else:
             raise ConfigError("capture.extra.poses", f"unknown {self.mode!r} (arm, turntable)")
         self._background_source(extra.get("background"), capture_factory)
+        self._view_frames = int(capture_cfg.get("view_frames", 1))
+        if self._view_frames != 1 and self.camera.is_file:
+            raise ConfigError("capture.view_frames", f"is {self._view_frames}, but capture.extra.source "
+                                                     f"{self.camera.source!r} is a recording with one frame per "
+                                                     "view: it applies to a live camera")
 
     # ----------------------------------------------------------- background
     def _background_source(self, bg, capture_factory) -> None:
@@ -542,7 +548,10 @@ class OpenCVRig(DeviceRig):
         if self.mode == "arm":
             self.check_hand_clear(view)
             pose = self.move_arm(view, pose)
-        img = self.camera.read(frame_index=frame_index)
+        if self._view_frames == 1:
+            img = self.camera.read(frame_index=frame_index)
+        else:  # a live camera (checked at construction): k fresh frames at the pose, their per-pixel median
+            img = median_frame([self.camera.read() for _ in range(self._view_frames)])
         return Frame(view, img, pose, background=self._background(view, frame_index))
 
 

@@ -171,12 +171,16 @@ class Capture(RunStage):
         return self._views(caps, rig)
 
     def _note_background_frames(self, rig: CaptureRig, caps: list[ViewCapture], ctx: RunContext) -> None:
-        """``capture.background_frames`` > 1 where it does nothing is said, not silently ignored."""
+        """``capture.background_frames`` and ``capture.view_frames`` > 1 where they do nothing are said,
+        not silently ignored."""
+        from softgrasp.hardware.replay import ReplayRig
+
+        kv = int(self.cfg.get("view_frames", 1)) if hasattr(self.cfg, "get") else 1
+        if kv > 1 and isinstance(rig, ReplayRig):
+            ctx.note(f"capture.view_frames={kv} has no effect on a replay: it reads the views its dataset recorded")
         k = int(self.cfg.get("background_frames", 1)) if hasattr(self.cfg, "get") else 1
         if k <= 1:
             return
-        from softgrasp.hardware.replay import ReplayRig
-
         if isinstance(rig, ReplayRig):
             ctx.note(f"capture.background_frames={k} has no effect on a replay: it reads the background pass its "
                      "dataset recorded")

@@ -336,6 +336,63 @@ def test_the_simulators_background_pass_takes_the_median_of_its_frames():
     assert np.abs(e5).max() < 40 < np.abs(e1).max()
 
 
+def test_the_simulators_views_take_the_median_of_their_frames():
+    """capture.view_frames=k: k frames of the view, each with its own noise, combined by their median;
+    k = 1 is the frame it always was; the band's box of the median is the whole median's part."""
+    from softgrasp.hardware.base import Pose
+    from softgrasp.hardware.sim.rig import SimRig
+    from softgrasp.stages.band import band_crop
+
+    def rig(k: int) -> SimRig:
+        cfg = compose_cfg([*OBJ, "noise=paper", f"capture.view_frames={k}"])
+        return SimRig(cfg.capture, build_camera(cfg), build_object(cfg.object), cfg.noise, 0)
+
+    one, five, cropped = rig(1), rig(5), rig(5)
+    pose = Pose(0.0, -200.0, 69.0, 90.0)
+    cfg = compose_cfg([*OBJ, "noise=paper", "capture.view_frames=5"])
+    x0, y0, x1, y1 = box = band_crop(build_camera(cfg), cfg.scan, cfg.segment).box
+    with one, five, cropped:
+        f1, f5, part = one.capture(3, pose), five.capture(3, pose), cropped.capture(3, pose, box=box)
+    true = one.true_pose(3, f1.pose).as_tuple()
+    clean = cv2.GaussianBlur(one.render(true), (0, 0), float(one.noise.blur_sigma_px))
+    first = one._noisy(one.render(true), np.random.default_rng([0, 3, 3]), None)
+    assert np.array_equal(f1.image, first)  # k = 1: the single frame, drawn as before
+    lit = (clean > 10) & (clean < 245)
+    e1, e5 = f1.image[lit] - clean[lit], f5.image[lit] - clean[lit]
+    assert np.median(np.abs(e5)) < 0.8 * np.median(np.abs(e1))  # a median of 5: ~0.54 the variance of one
+    assert np.abs(e5).max() < 40 < np.abs(e1).max()  # salt and pepper voted out
+    assert np.array_equal(part.image, f5.image[y0:y1, x0:x1])
+
+
+def test_a_live_camera_takes_the_median_of_its_frames_at_each_view(circle_renders, tmp_path):
+    """capture=opencv, capture.view_frames=3 on a live camera: three fresh frames at each view, their
+    median (σ ≈ 2·0.67); on a recorded source (one frame per view) the option is refused at once."""
+    base, poses, views, empties = circle_renders
+    StagedLiveRig.renders = {(round(p.x_mm, 1), round(p.y_mm, 1)): (e, v) for p, v, e in zip(poses, views, empties)}
+    cfg = _live("capture.view_frames=3")
+    rig = StagedLiveRig(cfg.capture, build_camera(cfg))
+    with rig:
+        planned = rig.planned_poses(N)
+        frames = [rig.capture(v, p) for v, p in enumerate(planned[:3])]
+    assert rig.reads == 9
+    for f, clean in zip(frames, views):
+        lit = (clean > 10) & (clean < 245)
+        d = f.image.astype(float)[lit] - clean[lit]
+        assert 1.0 < d.std() < 1.6 and abs(d.mean()) < 0.1  # one frame: σ ≈ 2
+    video = _write_frames(tmp_path / "v", [_u8(views[0])])
+    with pytest.raises(ConfigError, match="capture.view_frames': is 3, but capture.extra.source .* is a recording"):
+        _rig(tmp_path, "capture.extra.poses=turntable", f"capture.extra.source={video}", "capture.view_frames=3")
+
+
+@pytest.mark.parametrize("key", ["view_frames", "background_frames"])
+@pytest.mark.parametrize("bad", ["0", "65", "-1"])  # (a non-integer is refused by the schema at composition)
+def test_frame_counts_are_whole_numbers_from_1_to_64(key, bad):
+    from softgrasp.config import validate
+
+    with pytest.raises(ConfigError, match=f"capture.{key}': must be a whole number in \\[1, 64\\]"):
+        validate(compose_cfg([f"capture.{key}={bad}"]))
+
+
 def test_background_frames_where_no_pass_is_taken_is_said(tmp_path):
     """capture.background_frames > 1 with no background pass, or on a replay (which reads the pass its
     dataset recorded), does nothing: the run says so instead of ignoring it silently."""
@@ -347,6 +404,9 @@ def test_background_frames_where_no_pass_is_taken_is_said(tmp_path):
     rep = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={ds}", "execute=dryrun", "recording=off",
                                     "capture.background_frames=3"]), tmp_path / "rep", progress=False)
     assert any("has no effect on a replay" in n for n in rep["notes"])
+    rep = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={ds}", "execute=dryrun", "recording=off",
+                                    "capture.view_frames=2"]), tmp_path / "rep2", progress=False)
+    assert any("capture.view_frames=2 has no effect on a replay" in n for n in rep["notes"])
     taken = run_pipeline(compose_cfg([*OBJ, "n=4", "execute=dryrun", "recording=off", "capture.backgrounds=true",
                                       "capture.background_frames=3", "segment=background"]), tmp_path / "bg",
                          progress=False)

@@ -372,13 +372,14 @@ class SimRig(DeviceRig):
 
     def capture(self, view: int, pose: Pose, box: tuple[int, int, int, int] | None = None) -> Frame:
         """The view from ``pose`` (noise applied); ``box`` (x0, y0, x1, y1, px): only that part of it,
-        every pixel as in the whole view (:attr:`renders_box`)."""
+        every pixel as in the whole view (:attr:`renders_box`).  ``capture.view_frames`` k > 1: k frames
+        of the view, each with its own noise, combined by their per-pixel median (as the background's,
+        :meth:`background`): a lab's still camera averaging its frames at each pose."""
         self.check_hand_clear(view)
         reached = self.move_arm(view, pose)
         true = self.true_pose(view, reached).as_tuple()
-        rng = np.random.default_rng([self.seed, 3, view])
         img = self._rendered(true, box)
-        frame = Frame(view, self._noisy(img, rng, box), reached)
+        frame = Frame(view, self._frames_of(img, 3, view, box, "view_frames"), reached)
         if bool(self.cfg.get("backgrounds", False)):
             frame.background = self.background(view, true, box)
         return frame
@@ -474,10 +475,16 @@ class SimRig(DeviceRig):
             cache.clear()  # one pose at a time: the views of a run are all different
             cache[key] = (self.render(true_pose, empty=True) if box is None else
                           self.render(true_pose, empty=True, box=self._grown(box)))
-        k = int(self.cfg.get("background_frames", 1))
-        frames = [self._noisy(cache[key], np.random.default_rng([self.seed, 4, view] + ([i] if i else [])), box)
+        return self._frames_of(cache[key], 4, view, box, "background_frames")
+
+    def _frames_of(self, img: np.ndarray, stream: int, view: int, box: tuple | None, key: str) -> np.ndarray:
+        """``capture.<key>`` frames of the noise-free render ``img``, each with its own image noise (frame i
+        of the view seeded [seed, stream, view, i], frame 0 [seed, stream, view]: one frame is the frame it
+        always was), combined by their per-pixel median (:func:`median_frame`)."""
+        k = int(self.cfg.get(key, 1))
+        frames = [self._noisy(img, np.random.default_rng([self.seed, stream, view] + ([i] if i else [])), box)
                   for i in range(k)]
-        return frames[0] if k == 1 else median_frame(frames)
+        return median_frame(frames)
 
     def render(self, true_pose: tuple, empty: bool = False, box: tuple | None = None) -> np.ndarray:
         """The noise-free view (H, W, 3) float32 BGR 0..255 from ``true_pose`` (x, y, z mm, yaw deg);
