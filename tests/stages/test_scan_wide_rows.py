@@ -199,3 +199,56 @@ def test_a_refused_wide_fit_falls_back_to_the_six_rows_at_the_scan_point():
     shuffled = np.random.default_rng(2).permutation(len(y))  # the rows in any order
     assert _fit_central(list(x[shuffled]), list(y[shuffled])) == pytest.approx((a_ref, b_ref), abs=1e-9)
     assert _fit_central(list(x[:2]), list(y[:2])) is None  # fewer than three rows: no line
+
+
+def _white_before_a_table(seed: int, row_window_px: float | None):
+    """The white sector before the wall, and beyond 3 px outside the scan circle (the rows on one side
+    of the horizon) before a "table" of the object's own hue (5 % darker): there a row's crossing is
+    mostly noise.  σ = 2 levels in the view and its background; (θ_s, θ_e) errors in degrees."""
+    h, w = CAM.height, CAM.width
+    jj, ii = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    table = (np.hypot(jj - CAM.cx, ii - CAM.cy) > 73.0)[..., None]  # the scan circle: r = 70 px
+    wall = np.where(table, 0.95 * WHITE + np.array([0.0, 0.0, 2.0]), WALL)
+    cover = _coverage([(A, B)])
+    rng = np.random.default_rng(seed)
+    img, bg = (np.clip(np.rint(x + rng.normal(0, 2, x.shape)), 0, 255).astype(np.uint8)
+               for x in (cover * WHITE + (1 - cover) * wall, wall + 0 * cover))
+    seg = BackgroundSegment().segment(img, bg)
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(row_window_px=row_window_px), view=7, image_bgr=img,
+                  background_bgr=seg.background)
+    return np.rad2deg(s.theta_s) - A, np.rad2deg(s.theta_e) - B
+
+
+def test_rows_predicted_noisy_are_left_out_of_the_fit(monkeypatch):
+    """With the row window, a row whose crossing is predicted more than circle.NOISY_ROW times as
+    noisy as its edge's median row (its background almost of the object's colour) is left out: rms
+    bearing error over 16 noise draws 0.216° -> 0.110° here.  Without the window the rows are fitted
+    as before, whatever NOISY_ROW says."""
+    quiet = np.array([_white_before_a_table(k, 1.0) for k in range(16)]).ravel()
+    whole = [_white_before_a_table(k, None) for k in range(4)]
+    monkeypatch.setattr(circle, "NOISY_ROW", 1e9)
+    every = np.array([_white_before_a_table(k, 1.0) for k in range(16)]).ravel()
+    assert whole == [_white_before_a_table(k, None) for k in range(4)]
+    rms_quiet, rms_every = np.sqrt((quiet ** 2).mean()), np.sqrt((every ** 2).mean())
+    assert rms_quiet < 0.6 * rms_every
+    assert rms_quiet < 0.13 and abs(quiet.mean()) < 0.04
+
+
+def test_quiet_rows_judges_each_edge_by_its_own_median_row():
+    from softgrasp.stages.scan.circle import _quiet_rows
+
+    K = 5
+    noise = np.ones((9, K))
+    noise[4] *= 5.0  # edge 0 (rows 0-5): a row 5x the median row's variance (2.2x its σ): out
+    noise[5] *= 3.0  # edge 0: 3x (1.7x its σ): kept
+    noise[6:] *= 10.0  # edge 1 (rows 6-8): ten times edge 0's, and one of them 5x its own median
+    noise[8] *= 5.0
+    keep, right = np.ones((9, K), bool), np.ones(9, bool)
+    e = np.full(9, 2.0)  # every crossing at the row's middle pixel: the window sums pixels 1-3
+    edge = np.array([0] * 6 + [1] * 3)
+    known, clean = np.ones(9, bool), [True] * 9
+    assert _quiet_rows(noise, keep, right, e, 1.0, edge, known, clean) == [True] * 4 + [False, True, True, True, False]
+    # a row without a known background, or already refused, is left as it was
+    known[4] = False
+    assert _quiet_rows(noise, keep, right, e, 1.0, edge, known, clean)[4] is True
+    assert _quiet_rows(noise, keep, right, e, 1.0, edge, np.ones(9, bool), [False] + [True] * 8)[0] is False

@@ -687,6 +687,7 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     keep = near_obj[use_a] <= reach[use_a]
     known = known_r[use_a]
     c, resid = np.empty((len(use), K)), np.empty((len(use), K))
+    noise = None  # with the row window, each known-background pixel's coverage variance per unit of noise
     if not known.all():  # against the median colours beside the edge
         u = use_a[~known]
         c[~known], resid[~known] = _unmix(seg[u], obj_col[u], bg_col[u])
@@ -699,18 +700,52 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
             bgs[sel] = np.asarray(backgrounds[g])[ry[u[sel]], rx[u[sel]]]  # (converted to float64 by the copy)
         cq, rq = _unmix(seg[u].reshape(-1, 1, 3), np.repeat(obj_col[u], K, axis=0), bgs.reshape(-1, 3), clip=False)
         c[q], resid[q] = cq.reshape(-1, K), rq.reshape(-1, K)
+        if row_window_px is not None:
+            # c = (P - B)·v with |v|² = 1 / (|B|² - (o·B)²), o the object's unit colour: 1 / (|B| sin θ)²
+            o = obj_col[u][:, None, :]
+            oo = np.maximum((o * o).sum(-1), 1e-9)
+            noise = np.zeros((len(use), K))
+            noise[q] = 1.0 / np.maximum((bgs * bgs).sum(-1) - (bgs * o).sum(-1) ** 2 / oo, 1e-6)
     # a salt or pepper pixel (or another object) in a row: skip that row
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
     e = -0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)
     if row_window_px is not None:
         e = _window_share(c, keep, sides[use_a] > 0, e, row_window_px)
+        if noise is not None:
+            clean = _quiet_rows(noise, keep, sides[use_a] > 0, e, row_window_px, edge_of[use_a], known, clean)
     for r, ok_r, e_r in zip(use, clean, e.tolist()):
         if ok_r:
             m, i, j0, _ = where[r]
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
     return pts
+
+
+def _quiet_rows(noise: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.ndarray, half_px: float,
+                edge: np.ndarray, known: np.ndarray, clean: list[bool]) -> list[bool]:
+    """``clean`` (U,) without the known-background rows whose crossing is predicted more than
+    ``NOISY_ROW`` times as noisy as its edge's median row.
+
+    A row's crossing sums the coverage of the pixels within ``half_px`` of it (the row window), each
+    of variance ∝ ``noise`` (U, K): 1 / (|B| sin θ)², B its background colour and θ the angle between
+    that and the object's.  Where the edge passes a part of the background almost of the object's
+    colour (the table below the horizon behind a white prism, a dark stripe), that row is mostly
+    noise: an unweighted fit, whose tolerance is three times the rows' scatter, would let it pull."""
+    U, K = noise.shape
+    k = np.where(obj_right[:, None], np.arange(K)[None, :], K - 1 - np.arange(K)[None, :])
+    var = np.where((np.abs(k - e[:, None]) <= half_px) & keep, noise, 0.0).sum(axis=1)
+    out = list(clean)
+    by_edge: dict[int, list[int]] = {}
+    for r, (m, kn, ok) in enumerate(zip(edge.tolist(), known.tolist(), clean)):
+        if kn and ok:
+            by_edge.setdefault(m, []).append(r)
+    for rs in by_edge.values():
+        med = float(np.median(var[rs]))
+        for r in rs:
+            if var[r] > NOISY_ROW ** 2 * med:
+                out[r] = False
+    return out
 
 
 def _window_share(c: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.ndarray, half_px: float,
@@ -866,6 +901,16 @@ APART_KNOWN = 5.0
 #: px: a wide-row fit refuses rows that bend (dropping their ends would let a bend through the
 #: tolerance) where the bend moves the line's middle by more than this, beyond the rows' noise
 WIDE_BEND_PX = 0.1
+#: With each pixel's background known and the row window on, a row whose crossing is predicted more than
+#: this many times as noisy as its edge's median row is left out of the edge's fit (:func:`_quiet_rows`).
+#: Measured on capture=mujoco's white prism before stripes (4 frames a view and of the background, the
+#: window; seeds 0-2): rms bearing error 0.09-0.10° -> 0.06-0.07°, IoU 0.986 / 0.983 / 0.975 -> 0.988 /
+#: 0.986 / 0.991 (plain wall 0.986 / 0.986 / 0.983 -> 0.991 / 0.990 / 0.989); the red, blue and wood
+#: prisms' rows have the same contrast along an edge and are unchanged.  Without the window every row
+#: sums the same 13 pixels' noise, the prediction tells the rows apart less, and leaving rows out cost
+#: the white prism's whole rows 0.00-0.013: it is not applied there.  Row weights instead (1 / the
+#: predicted variance) measured worse than leaving the rows out.
+NOISY_ROW = 2.0
 #: A wide fit (each pixel's background known) that puts the edge more than ``scan.window_px`` from where
 #: the rows were centred, and at most this many times it, is read again centred there, and kept if the
 #: rows put it within ``window_px`` of that again.  The start is the curve's estimate or, where the
