@@ -120,7 +120,7 @@ def _coverage(arcs, r_in=40.0, r_out=110.0):
 
 def test_an_end_without_contrast_does_not_take_the_other_end_to_the_whole_pixel_scan():
     """Behind the entering edge the wall is painted 4 levels from the object (no contrast on the scan
-    curve, and below circle.APART_KNOWN in the rows: that end keeps the mask's whole-pixel edge); behind
+    curve, and too close in the rows: that end keeps the mask's whole-pixel edge); behind
     the leaving edge it contrasts by 39 levels.  With each pixel's background known, the leaving end keeps
     its sub-pixel place (it used to fall back to the whole pixel with the other: 0.51° off)."""
     near, far, obj = np.array([156.0, 161.0, 165.0]), np.array([120.0, 140.0, 160.0]), np.array([154.0, 159.0, 162.0])
@@ -146,21 +146,25 @@ def _painted_behind(near: np.ndarray, far: np.ndarray, obj: np.ndarray) -> tuple
 
 
 def test_an_end_8_levels_from_its_background_is_measured_by_its_rows():
-    """The entering edge 8 levels from the paint behind it: no contrast on the scan curve, but each
-    pixel unmixed against its own background colour measures it (circle.APART_KNOWN = 5 levels; the
-    other segmentations' 20 left it at the mask's whole pixel, 0.09° a sample)."""
+    """The entering edge 8 levels from the paint behind it: no contrast on the scan curve, but with
+    the row window each pixel unmixed against its own background colour measures it
+    (circle.APART_KNOWN = 5 levels); whole rows keep the 20 (each row then sums every pixel's noise)
+    and leave it at the mask's whole pixel, 0.09° a sample."""
     near, far, obj = np.array([157.0, 163.0, 168.0]), np.array([120.0, 140.0, 160.0]), np.array([154.0, 159.0, 162.0])
     img, empty = _painted_behind(near, far, obj)
     seg = BackgroundSegment().segment(img, empty)
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(row_window_px=1.0), view=7, image_bgr=img,
+                  background_bgr=seg.background)
     assert s.contrast[0] < 10.0 <= s.contrast[1]
     assert s.method == "coverage"
     assert abs(np.rad2deg(s.theta_s) - A) < 0.01  # measured 0.006°
     assert abs(np.rad2deg(s.theta_e) - B) < 0.01
+    whole = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
+    assert whole.method == "coverage-binary" and abs(np.rad2deg(whole.theta_s) - A) < 0.1
 
 
 def test_rows_started_px_off_the_edge_are_read_again_where_they_put_it(monkeypatch):
-    """With each pixel's background known, rows centred 2-3 px off a blue edge (a mask's whole-pixel end
+    """With each pixel's background known and the row window, rows centred 2-3 px off a blue edge (a mask's whole-pixel end
     at low contrast can lie that far out) put it beyond scan.window_px of their start: they are read
     again centred there and the edge kept where they put it again.  Without the background (the
     other segmentations) such a start is refused as before."""
@@ -169,7 +173,8 @@ def test_rows_started_px_off_the_edge_are_read_again_where_they_put_it(monkeypat
     wall, blue = np.array([120.0, 140.0, 160.0]), np.array([200.0, 80.0, 40.0])
     img, empty = _painted_behind(wall, wall, blue)
     _, _, step_px = scan_curve_samples(CAM, 4096)
-    p = _Params.of(CoverageScan())
+    p = _Params.of(CoverageScan(row_window_px=1.0))  # (whole rows centred 2 px off read the background's colour
+    # beside the edge partly on the object, and their 20-level test refuses them: circle.APART_KNOWN)
 
     def entering(off_px: float, background) -> float | None:
         th0 = np.deg2rad(A) + off_px / step_px * 2 * np.pi / 4096

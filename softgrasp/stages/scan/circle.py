@@ -678,8 +678,9 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
     known_r = np.array([backgrounds[g] is not None for g in range(len(images))])[img_of]
+    # (APART_KNOWN: with the row window only)
     use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), where, E,
-                           known_r.tolist())
+                           known_r.tolist() if row_window_px is not None else None)
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
     if not use:
         return pts
@@ -890,13 +891,17 @@ def _bends(x: list[float], y: list[float], bend_px: float) -> bool:
 #: hull, six rows -> sixteen: wood 0.977 -> 0.988, blue 0.985 -> 0.987; JPEG 80: see README.
 WIDE_ROWS = 16
 #: levels: how far apart a row's median object and background colours must be for its edge to be
-#: measured, where each pixel's own background colour is known (20 without).  Without it a row is
-#: unmixed against those two medians, which must differ; with it each pixel is unmixed against its own
-#: background, and the medians only say that an object is there: a white object before an off-white
-#: wall lies 10-20 levels from it where its face is lit like the wall, and those edges (27-31 of 72 on
-#: capture=mujoco's white prism before stripes) fell back to the curve's estimate (rms 0.25° against
-#: the rows' 0.11°).  5 and 2 measure the same; 20 -> 5 with the row window and 4 frames of the
-#: background (seeds 0-2, stripes): 0.981 / 0.965 / 0.973 -> 0.982 / 0.978 / 0.975 (README)
+#: measured, where each pixel's own background colour is known and the row window is on (20 otherwise).
+#: Without a background a row is unmixed against those two medians, which must differ; with it each
+#: pixel is unmixed against its own background, and the medians only say that an object is there: a
+#: white object before an off-white wall lies 10-20 levels from it where its face is lit like the wall,
+#: and those edges (27-31 of 72 on capture=mujoco's white prism before stripes) fell back to the
+#: curve's estimate (rms 0.25° against the rows' 0.11°).  5 and 2 measure the same; 20 -> 5 with the
+#: row window and 4 frames of the background (seeds 0-2, stripes): 0.981 / 0.965 / 0.973 -> 0.982 /
+#: 0.978 / 0.975; the ray caster's white prism, window on: rms 0.159° -> 0.110° (plain wall), 0.233° ->
+#: 0.119° (stripes).  Whole rows sum every pixel's noise, and there such a row is worse than the curve's
+#: estimate (the ray caster's white prism before the plain wall, rms 0.175° -> 0.233°, IoU 0.978 ->
+#: 0.956): without the window the 20 stays.
 APART_KNOWN = 5.0
 #: px: a wide-row fit refuses rows that bend (dropping their ends would let a bend through the
 #: tolerance) where the bend moves the line's middle by more than this, beyond the rows' noise
