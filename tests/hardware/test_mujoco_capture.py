@@ -191,21 +191,34 @@ def test_background_segmentation_of_a_wood_prism_before_stripes(tmp_path):
     _every_corner_at(_run36(WOOD, tmp_path, "background"), 0.985)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall: 0.950 "
-                   "with 3 of 4 corners here (seeds 1, 2: 0.904, and the views disagree). Not the method: the same "
-                   "scene at noise=none gives 0.995 (4/4). The coverage is read from hue, 4-5° apart here, so σ = 2 "
-                   "levels becomes 1.2 px of scatter per row (wood 0.25 px, blue 0.09 px); and 18 of 72 ends lie "
-                   "where the shaded face is within 10 levels of the wall. The best measured, "
-                   "capture.background_frames=4 with scan.row_window_px=1.0: 0.965-0.981 over 3 seeds (the test below)")
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall with one "
+                   "frame a view: 0.945 with 2 of 4 corners here (seed 1: 0.909; seed 2: the views disagree). Not the "
+                   "method: the same scene at noise=none gives 0.995 (4/4), and without the pixel noise (the pose and "
+                   "calibration noise kept) 0.990-0.992 (seeds 1, 2). The coverage is read from hue, 4-5° apart here, so σ = 2 levels "
+                   "becomes ~0.45 px of scatter per row even summed near the edge; and 18 of 72 ends lie where the shaded "
+                   "face is within 10 levels of the wall. Frames averaged at each view and of the background, with the "
+                   "row window, reach it (the test below; seeds 0-2, README)")
 def test_background_segmentation_of_a_white_prism_before_stripes(tmp_path):
     _every_corner_at(_run36(WHITE, tmp_path, "background"), 0.985)
+
+
+def test_a_white_prism_with_four_frames_a_view_and_of_its_background(tmp_path):
+    """The white prism before stripes, the view and its background pass each the median of 4 frames
+    (capture.view_frames=4 capture.background_frames=4: a still camera's 130 ms at each pose), each
+    row's crossing summed near the edge (scan.row_window_px=1.0), the rows predicted noisy left out:
+    issue 12's 0.985 with every corner (measured 0.988; seeds 1, 2: 0.986, 0.991, every corner; the
+    plain wall 0.991 / 0.990 / 0.989; README)."""
+    ds = _record(tmp_path / "ds", SCENE36 + WHITE + ["capture.background_frames=4", "capture.view_frames=4"])
+    r = _replay(ds, tmp_path / "run", "segment=background", "scan.row_window_px=1.0")
+    _every_corner_at(r, 0.985)
+    assert r["metrics"]["edge_recall"] == r["metrics"]["edge_precision"] == 1.0  # the four called real are the true ones
 
 
 def test_a_white_prisms_rows_read_near_the_edge_over_a_median_background(tmp_path):
     """A white prism before the off-white wall, its background pass the median of 4 frames
     (capture.background_frames=4), replayed with and without scan.row_window_px=1.0: each row's
     crossing summed over the pixels within 1 px of it leaves out the hue noise of the row's other
-    pixels.  Measured: 0.942 -> 0.981 here; over seeds 0-2, 0.917-0.946 -> 0.965-0.981, no run failed
+    pixels.  Measured: 0.939 -> 0.982 here; over seeds 0-2, 0.909-0.953 -> 0.975-0.986, no run failed
     (with one background frame, seed 2 fails: the views disagree)."""
     ds = _record(tmp_path / "ds", SCENE36 + WHITE + ["capture.background_frames=4"])
     whole = _replay(ds, tmp_path / "whole", "segment=background")
