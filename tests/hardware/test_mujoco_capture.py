@@ -192,7 +192,7 @@ def test_background_segmentation_of_a_wood_prism_before_stripes(tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall with one "
-                   "frame a view: 0.945 with 2 of 4 corners here (seed 1: 0.909; seed 2: the views disagree). Not the "
+                   "frame a view: 0.951 with 3 of 4 corners here (seed 1: 0.904; seed 2: the views disagree). Not the "
                    "method: the same scene at noise=none gives 0.995 (4/4), and without the pixel noise (the pose and "
                    "calibration noise kept) 0.990-0.992 (seeds 1, 2). The coverage is read from hue, 4-5° apart here, so σ = 2 levels "
                    "becomes ~0.45 px of scatter per row even summed near the edge; and 18 of 72 ends lie where the shaded "
