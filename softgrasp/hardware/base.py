@@ -299,6 +299,9 @@ class CaptureRig(abc.ABC):
     #: ``capture(view, pose)`` takes any of ``planned_poses(n)`` in any order, each once
     #: (``capture.policy=nbv`` chooses the order and stops early); a simulation and a replay do
     chooses_poses: bool = False
+    #: ``capture.view_frames`` k > 1 is honoured: each view is the per-pixel median of k frames
+    #: (the simulators; capture=opencv on a live camera).  A lab rig that does so sets it True.
+    takes_view_frames: bool = False
 
     def __enter__(self) -> "CaptureRig":
         self.connect()

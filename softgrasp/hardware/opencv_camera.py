@@ -191,7 +191,7 @@ class OpenCVCamera(Camera):
         super().disconnect()
 
     # ---- the worker's side
-    def _grab(self, frame_index: int | None) -> np.ndarray | None:
+    def _grab(self, frame_index: int | None, flush: bool = True) -> np.ndarray | None:
         cap = self._cap
         if self.is_file and frame_index is not None:
             if self.frame_count is not None and frame_index >= self.frame_count:
@@ -203,7 +203,7 @@ class OpenCVCamera(Camera):
                     if not cap.grab():
                         raise BadFrameError(f"{self.name}: the video ended before frame {frame_index}")
             self._next_index = frame_index
-        elif not self.is_file:
+        elif not self.is_file and flush:
             for _ in range(self.flush_frames):
                 cap.grab()
         ok, img = cap.read()
@@ -230,8 +230,10 @@ class OpenCVCamera(Camera):
                                 f"says {self.width}x{self.height}")
         return np.ascontiguousarray(img)
 
-    def read(self, timeout_ms: float | None = None, frame_index: int | None = None) -> np.ndarray:
+    def read(self, timeout_ms: float | None = None, frame_index: int | None = None, flush: bool = True) -> np.ndarray:
         """The next frame (or, for a video file, frame ``frame_index``): (H, W, 3) uint8 BGR.
+        ``flush=False``: a live source's buffered frames are not dropped first (the next frames of a
+        still camera, after one read that did).
 
         Raises:
             DeviceNotConnectedError: outside a ``with`` block.
@@ -250,7 +252,7 @@ class OpenCVCamera(Camera):
             if not (self.is_file and p.frame_index == frame_index and p.error is None and frame_index is not None):
                 p = None  # stale: taken before the arm's latest move, or another frame
         if p is None:
-            p = _PendingRead(lambda: self._grab(frame_index), frame_index)
+            p = _PendingRead(lambda: self._grab(frame_index, flush), frame_index)
             if not p.done.wait(t / 1000.0):
                 self._pending = p
                 raise DeviceTimeoutError(f"{self.name}: no frame within {t:g} ms")
@@ -291,6 +293,8 @@ class OpenCVRig(DeviceRig):
         obj: the object when the run knows it (used as the truth for metrics), else None.
         noise, seed: unused (a real camera brings its own).
     """
+
+    takes_view_frames = True  # a live camera's k frames at each view (refused on a recorded source)
 
     def __init__(self, capture_cfg, camera: CameraModel, obj=None, noise=None, seed: int = 0,
                  capture_factory: Callable[[Any, int], Any] | None = None):
@@ -458,7 +462,7 @@ class OpenCVRig(DeviceRig):
             self.check_hand_clear(v, what=f"the background pass's pose {v}")
             self.move_arm(v, pose, what=f"the background pass's pose {v}")
             try:
-                frames = [self.camera.read() for _ in range(k)]
+                frames = [self.camera.read(flush=i == 0) for i in range(k)]
             except DeviceError as e:  # retried with the view that asked for the pass, which resumes here
                 raise type(e)(f"background pass, pose {v}: {e}") from e
             self._bg_pass[v] = median_frame(frames)
@@ -550,8 +554,9 @@ class OpenCVRig(DeviceRig):
             pose = self.move_arm(view, pose)
         if self._view_frames == 1:
             img = self.camera.read(frame_index=frame_index)
-        else:  # a live camera (checked at construction): k fresh frames at the pose, their per-pixel median
-            img = median_frame([self.camera.read() for _ in range(self._view_frames)])
+        else:  # a live camera (checked at construction): k frames at the pose, their per-pixel median; the
+            # buffer is flushed before the first only (the camera stands still between them)
+            img = median_frame([self.camera.read(flush=i == 0) for i in range(self._view_frames)])
         return Frame(view, img, pose, background=self._background(view, frame_index))
 
 

@@ -178,6 +178,9 @@ class Capture(RunStage):
         kv = int(self.cfg.get("view_frames", 1)) if hasattr(self.cfg, "get") else 1
         if kv > 1 and isinstance(rig, ReplayRig):
             ctx.note(f"capture.view_frames={kv} has no effect on a replay: it reads the views its dataset recorded")
+        elif kv > 1 and not getattr(rig, "takes_view_frames", False):
+            ctx.note(f"capture.view_frames={kv} has no effect: {type(rig).__name__} takes one frame a view (a rig "
+                     "that combines k frames says so: takes_view_frames = True, softgrasp/hardware/base.py)")
         k = int(self.cfg.get("background_frames", 1)) if hasattr(self.cfg, "get") else 1
         if k <= 1:
             return

@@ -48,3 +48,12 @@ def test_an_external_rig_is_picked_up(tmp_path, how):
     assert [v["x_mm"] for v in res["views"]] == [p.x_mm for p in rig.arm.moves]
     assert np.allclose([v["x_mm"] for v in res["views"]], [v.x_mm for v in ds.views], atol=0.005)
     assert _iou(res["hull"]["vertices_mm"], truth_object(ds)) == pytest.approx(0.768, abs=0.003)
+
+
+def test_a_lab_rig_that_takes_one_frame_a_view_says_view_frames_does_nothing(tmp_path):
+    """capture.view_frames=3 on a rig that does not combine frames (takes_view_frames False): the run
+    says so in a note rather than ignoring it silently."""
+    cfg = compose_cfg(["capture._target_=tests.hardware.fake_lab_driver.LabRig", f"+capture.extra.frames={DS / 'images'}",
+                       *COMMON, "capture.view_frames=3"])
+    res = run_pipeline(cfg, tmp_path, progress=False)
+    assert any(n.startswith("capture.view_frames=3 has no effect: LabRig takes one frame a view") for n in res["notes"])

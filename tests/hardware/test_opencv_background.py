@@ -71,6 +71,7 @@ class StagedLiveRig(OpenCVRig):
         self.placed_after: int | None = None  # the arm's moves when the object was placed
         self.cleared_after: int | None = None  # ... and when the table was cleared
         self.reads = 0
+        self.grabs = 0  # frames dropped (capture.extra.flush_frames) before reads
         self.fail_reads = set(capture_cfg.extra.get("fail_reads", []))  # reads that give no frame
         self.rng = np.random.default_rng(7)
         super().__init__(capture_cfg, camera, obj, noise, seed, capture_factory=self._open)
@@ -110,6 +111,7 @@ class _LiveStandIn:
         return 0.0
 
     def grab(self) -> bool:
+        self.rig.grabs += 1
         return True
 
     def read(self):
@@ -366,15 +368,16 @@ def test_the_simulators_views_take_the_median_of_their_frames():
 
 def test_a_live_camera_takes_the_median_of_its_frames_at_each_view(circle_renders, tmp_path):
     """capture=opencv, capture.view_frames=3 on a live camera: three fresh frames at each view, their
-    median (σ ≈ 2·0.67); on a recorded source (one frame per view) the option is refused at once."""
+    median (σ ≈ 2·0.67), the buffer flushed before the first of them only (the camera stands still);
+    on a recorded source (one frame per view) the option is refused at once."""
     base, poses, views, empties = circle_renders
     StagedLiveRig.renders = {(round(p.x_mm, 1), round(p.y_mm, 1)): (e, v) for p, v, e in zip(poses, views, empties)}
-    cfg = _live("capture.view_frames=3")
+    cfg = _live("capture.view_frames=3", "capture.extra.flush_frames=2")
     rig = StagedLiveRig(cfg.capture, build_camera(cfg))
     with rig:
         planned = rig.planned_poses(N)
         frames = [rig.capture(v, p) for v, p in enumerate(planned[:3])]
-    assert rig.reads == 9
+    assert rig.reads == 9 and rig.grabs == 3 * 2
     for f, clean in zip(frames, views):
         lit = (clean > 10) & (clean < 245)
         d = f.image.astype(float)[lit] - clean[lit]

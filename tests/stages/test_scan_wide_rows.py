@@ -190,20 +190,26 @@ def test_rows_started_px_off_the_edge_are_read_again_where_they_put_it(monkeypat
     assert entering(2.0, empty) is None
 
 
-def test_a_refused_wide_fit_falls_back_to_the_six_rows_at_the_scan_point():
-    """Sixteen rows on a bend (a shoulder) are refused by the bend test; the six nearest the scan
-    point (the middle of the rows read) are fitted instead, within three times their scatter."""
-    from softgrasp.stages.scan.circle import _fit_central
+def test_a_refused_wide_fit_falls_back_to_the_rows_tangent_at_the_scan_point():
+    """Sixteen rows on a bend (a shoulder, a disc) are refused by the bend test; the parabola through
+    them gives the silhouette's tangent at the scan point's row instead (a straight line through the
+    middle rows would cut inside the bend by c·mean((y - y0)²)), a stray row dropped."""
+    from softgrasp.stages.scan.circle import _fit_tangent
 
     y = np.arange(100.0, 116.0)
     x = 40.0 + 0.2 * y + 0.02 * (y - 107.5) ** 2  # 1.1 px of bend over the rows
     wide = dict(drops=7, bend_px=0.1, noise_sigmas=3.0)
     assert _fit_edge_line(list(x), list(y), **wide) is None
-    mid = slice(5, 11)  # rows 105..110, the six around the scan point 107.5
-    b_ref, a_ref = np.polyfit(y[mid], x[mid], 1)
-    shuffled = np.random.default_rng(2).permutation(len(y))  # the rows in any order
-    assert _fit_central(list(x[shuffled]), list(y[shuffled])) == pytest.approx((a_ref, b_ref), abs=1e-9)
-    assert _fit_central(list(x[:2]), list(y[:2])) is None  # fewer than three rows: no line
+    # the tangent at y0 = 107.5: x(y0) = 61.5, slope 0.2, so x = 40 + 0.2·y
+    assert _fit_tangent(list(x), list(y), 107.5) == pytest.approx((40.0, 0.2), abs=1e-9)
+    # at y0 = 105: x = 61.125, slope 0.2 + 0.04·(105 - 107.5) = 0.1
+    assert _fit_tangent(list(x), list(y), 105.0) == pytest.approx((61.125 - 0.1 * 105.0, 0.1), abs=1e-9)
+    stray = x.copy()
+    stray[3] += 3.0  # a salt row
+    keep = np.arange(len(y)) != 3
+    c2, c1, c0 = np.polyfit(y[keep] - 107.5, x[keep], 2)
+    assert _fit_tangent(list(stray), list(y), 107.5) == pytest.approx((c0 - c1 * 107.5, c1), abs=1e-9)
+    assert _fit_tangent(list(x[:5]), list(y[:5]), 102.0) is None  # fewer than six rows: no tangent
 
 
 def _white_before_a_table(seed: int, row_window_px: float | None):
@@ -253,7 +259,56 @@ def test_quiet_rows_judges_each_edge_by_its_own_median_row():
     edge = np.array([0] * 6 + [1] * 3)
     known, clean = np.ones(9, bool), [True] * 9
     assert _quiet_rows(noise, keep, right, e, 1.0, edge, known, clean) == [True] * 4 + [False, True, True, True, False]
-    # a row without a known background, or already refused, is left as it was
+    # a row without a known background is left as it was
     known[4] = False
     assert _quiet_rows(noise, keep, right, e, 1.0, edge, known, clean)[4] is True
-    assert _quiet_rows(noise, keep, right, e, 1.0, edge, np.ones(9, bool), [False] + [True] * 8)[0] is False
+    # rows already refused do not count in their edge's median: with rows 0-3 refused, edge 0's median
+    # row is row 5's (3x), and row 4 (5x) is within twice its σ
+    assert _quiet_rows(noise, keep, right, e, 1.0, edge, np.ones(9, bool), [False] * 4 + [True] * 5)[4] is True
+    # rows with no kept pixel in the window (no prediction) neither count nor are dropped
+    far = np.array([-5.0] * 4 + [2.0] * 5)
+    assert _quiet_rows(noise, keep, right, far, 1.0, edge, np.ones(9, bool), clean)[:6] == [True] * 6
+
+
+def _disc_errors(radius_px: float, seeds: int, row_window_px: float | None) -> np.ndarray:
+    """A blue disc of ``radius_px`` on the scan circle (its silhouette bends over the rows), area-
+    integrated (8 x 8 rays a pixel), σ = 2 levels in the view and its background: the two ends'
+    bearing errors (degrees) over ``seeds`` noise draws, against the exact crossings of the disc's
+    edge with the scan curve."""
+    from softgrasp.stages.scan.circle import _curve_points
+
+    h, w = CAM.height, CAM.width
+    cx, cy = CAM.cx + 70.0, CAM.cy + 5.0
+    x0, y0 = int(cx - radius_px) - 2, int(cy - radius_px) - 2
+    n = int(2 * radius_px) + 5
+    ss = 8
+    jj, ii = np.meshgrid(x0 + (np.arange(n * ss) + 0.5) / ss - 0.5, y0 + (np.arange(n * ss) + 0.5) / ss - 0.5)
+    cov = np.zeros((h, w, 1))
+    cov[y0:y0 + n, x0:x0 + n, 0] = (np.hypot(jj - cx, ii - cy) < radius_px).reshape(n, ss, n, ss).mean(axis=(1, 3))
+    th = np.deg2rad(np.linspace(40.0, 140.0, 400001))
+    q = np.asarray(_curve_points(CAM, th[:, None]))[:, 0, :]
+    d = np.hypot(q[:, 0] - cx, q[:, 1] - cy) - radius_px
+    truth = np.rad2deg(th[np.flatnonzero(np.diff(np.sign(d)) != 0)])
+    wall, blue = np.array([120.0, 140.0, 160.0]), np.array([200.0, 80.0, 40.0])
+    errs = []
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        img, bg = (np.clip(np.rint(x + rng.normal(0, 2.0, (h, w, 3))), 0, 255).astype(np.uint8)
+                   for x in (cov * blue + (1 - cov) * wall, wall + 0 * cov))
+        seg = BackgroundSegment().segment(img, bg)
+        s = scan_view(seg.mask, seg.score, CAM, CoverageScan(row_window_px=row_window_px), view=7, image_bgr=img,
+                      background_bgr=seg.background)
+        errs += [np.rad2deg(s.theta_s) - truth[0], np.rad2deg(s.theta_e) - truth[1]]
+    return np.array(errs)
+
+
+def test_a_disc_whose_rows_bend_keeps_its_place_at_the_scan_point(monkeypatch):
+    """A 25 px disc: its 16 rows bend, the wide fit refuses them, and the parabola's tangent at the
+    scan point places the ends (rms 0.025° whole rows, 0.009° with the window); the curve's own
+    estimate, what a refused fit kept before, reads 0.028° with a bias of -0.019° (the arc narrower)."""
+    for rw, limit in ((None, 0.03), (1.0, 0.015)):
+        e = _disc_errors(25.0, 5, rw)
+        assert np.sqrt((e ** 2).mean()) < limit and abs(e.mean()) < 0.006
+    monkeypatch.setattr(circle, "_fit_tangent", lambda *a, **k: None)
+    e_curve = _disc_errors(25.0, 5, 1.0)
+    assert abs(e_curve.mean()) > 0.012  # the curve's estimate, biased

@@ -204,6 +204,7 @@ class SimRig(DeviceRig):
 
     needs_scene_object = True
     chooses_poses = True  # it renders whatever pose it is sent to
+    takes_view_frames = True  # k frames of the render, each its own noise (capture.view_frames)
     walls: tuple[str, ...] = ("plain", "stripes")  # what capture.world.wall may be for this renderer
 
     def __init__(self, capture_cfg, camera: CameraModel, obj: SceneObject | None, noise, seed: int):

@@ -563,8 +563,8 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params, again: bo
     lines = {m: _fit_edge_line(*((list(v) for v in pts[m]) if fits[m][0] else pts[m]), **fits[m][0])
              for m in range(E) if len(pts[m][0]) >= fits[m][1]}
     for m, ln in lines.items():
-        if ln is None and fits[m][0]:  # a wide fit refused: the rows nearest the scan point (:func:`_fit_central`)
-            lines[m] = _fit_central(*pts[m])
+        if ln is None and fits[m][0]:  # a wide fit refused: the rows' tangent at the scan point (:func:`_fit_tangent`)
+            lines[m] = _fit_tangent(*pts[m], setup[m][3])
     lines = {m: ln for m, ln in lines.items() if ln is not None}
     if not lines:
         return out
@@ -605,8 +605,9 @@ class _EdgeRows:
 
 def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], win: int, half: int = 3,
                found: _EdgeRows | None = None, m0: int = 0, img: int = 0
-               ) -> tuple[list[tuple[bool, float, bool]], _EdgeRows] | list[tuple[bool, float, bool]]:
-    """Per edge (rows or columns, |dq/dθ|·1e-4 px, object to the right), and the rows around it.
+               ) -> tuple[list[tuple], _EdgeRows] | list[tuple]:
+    """Per edge (rows or columns, |dq/dθ|·1e-4 px, object to the right, the scan point's row
+    coordinate), and the rows around it.
 
     Rows when the edge crosses them more squarely than columns; 2·``half`` of them around the
     scan point (six by default), each centred where the edge (perpendicular to the curve) crosses
@@ -627,7 +628,7 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
         n_along, n_across = (h, w) if rows else (w, h)
         obj_right = (int(into[m]) * ta) > 0
         slope = -tb / ta  # d(along)/d(across) of the edge, perpendicular to t
-        setup.append((rows, nd, obj_right))
+        setup.append((rows, nd, obj_right, qb))
         for i in range(math.floor(qb) - half + 1, math.floor(qb) + half + 1):
             xc = qa + (i - qb) * slope
             j0 = int(round(xc)) - win
@@ -738,8 +739,8 @@ def _quiet_rows(noise: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: n
     var = np.where((np.abs(k - e[:, None]) <= half_px) & keep, noise, 0.0).sum(axis=1)
     out = list(clean)
     by_edge: dict[int, list[int]] = {}
-    for r, (m, kn, ok) in enumerate(zip(edge.tolist(), known.tolist(), clean)):
-        if kn and ok:
+    for r, (m, kn, ok, v) in enumerate(zip(edge.tolist(), known.tolist(), clean, var.tolist())):
+        if kn and ok and v > 0.0:  # (a row with no kept pixel in its window has no prediction: left as it is)
             by_edge.setdefault(m, []).append(r)
     for rs in by_edge.values():
         med = float(np.median(var[rs]))
@@ -854,16 +855,27 @@ def _fit_edge_line(x: list[float], y: list[float], tol_px: float = 0.25, drops: 
     return None
 
 
-def _fit_central(x: list[float], y: list[float], rows: int = 6) -> tuple[float, float] | None:
-    """:func:`_fit_edge_line` of the ``rows`` crossings nearest the middle of the rows read (the
-    scan point: the rows are read symmetrically about it), within three times their own scatter,
-    one stray row dropped, no bend test: what a refused wide fit falls back to (WIDE_RETRY_ROWS)."""
-    order = sorted(range(len(y)), key=y.__getitem__)
-    k0 = max(0, len(order) // 2 - rows // 2)
-    sel = sorted(order[k0:k0 + rows])
-    if len(sel) < 3:
-        return None
-    return _fit_edge_line([x[i] for i in sel], [y[i] for i in sel], noise_sigmas=3.0)
+def _fit_tangent(x: list[float], y: list[float], y0: float, noise_sigmas: float = 3.0, min_rows: int = 6
+                 ) -> tuple[float, float] | None:
+    """x = a + b·y: the tangent at the scan point's row ``y0`` of a parabola through the rows'
+    crossings (x at y), fitted within ``noise_sigmas`` times their own scatter (at least 0.25 px,
+    at most 1 px, as a wide fit's), the rows beyond dropped and the parabola fitted again (up to
+    twice); None with fewer than ``min_rows`` rows.  What a refused wide fit falls back to: a
+    silhouette that bends over the rows (a bottle's shoulder, a disc) keeps its place at the scan
+    point to second order, where a straight line through it would cut inside the bend, and a
+    straight one refused by its noise is read over all its rows."""
+    xs, ys = np.asarray(x, float), np.asarray(y, float) - float(y0)
+    for _ in range(3):
+        if len(xs) < min_rows:
+            return None
+        c2, c1, c0 = np.polyfit(ys, xs, 2)
+        r = np.abs((c2 * ys + c1) * ys + c0 - xs)
+        tol = min(max(0.25, noise_sigmas * 1.4826 * float(np.median(r))), 1.0)
+        if r.max() <= tol:
+            return float(c0 - c1 * float(y0)), float(c1)
+        keep = r <= tol
+        xs, ys = xs[keep], ys[keep]
+    return None
 
 
 def _bends(x: list[float], y: list[float], bend_px: float) -> bool:
@@ -920,16 +932,17 @@ NOISY_ROW = 2.0
 #: the rows were centred, and at most this many times it, is read again centred there, and kept if the
 #: rows put it within ``window_px`` of that again.  The start is the curve's estimate or, where the
 #: curve saw no contrast, the mask's whole-pixel edge, which at low contrast lies up to a few px off:
-#: on capture=mujoco's white prism (4 frames a view and of the background, the row window) one such end
-#: was left 1.34° out where its rows had found it to 0.15 px (seed 1: 0.983 -> README)
+#: on capture=mujoco's white prism (4 frames a view and of the background, the row window, seed 1) one
+#: such end was left 1.34° out where its rows had found it to 0.15 px (the hull's IoU unchanged: that
+#: end lay outside)
 RECENTRE_PX = 3.0
-#: A wide fit refused (rows that bend: a bottle's shoulder, or the strip of a face seen at grazing view;
-#: or that scatter beyond 1 px) is fitted again through the six rows nearest the scan point, as the
-#: other segmentations read, within three times their scatter (:func:`_fit_central`); only when that
-#: fails too does the end keep the curve's estimate, a reading along the curve itself, whose scatter
-#: is the rows' several times over (white prism: rms 0.25° against 0.11°).  Measured on capture=mujoco's
-#: white prism before stripes, 4 frames a view and of the background, the row window (seeds 1, 2):
-#: 4-6 of 72 ends fell back, 0.990 (3 of 4 corners) / 0.991 -> 0.992 (4) / 0.992 (README)
+# A wide fit refused (rows that bend beyond their noise: a bottle's shoulder, a disc, or the strip of a
+# face seen at grazing view; or rows that scatter beyond 1 px) falls back to the tangent at the scan point
+# of a parabola through the rows (:func:`_fit_tangent`), not to the curve's estimate (a reading along the
+# curve itself, with several times the rows' scatter: rms 0.25° against 0.11° on capture=mujoco's white
+# prism) nor to a straight line through the middle rows (which cuts inside a bend by c·mean(y²)).  A
+# 25 px disc, σ = 2 (tests/stages/test_scan_wide_rows.py): the curve's estimate rms 0.028° with a bias
+# of -0.019° (the arc narrower) -> 0.025° whole rows, 0.009° with the window, no bias.
 
 #: px: the widest faint fringe an end may start again inside of (a JPEG block's ringing: 8 px)
 FRINGE_PX = 8.0
