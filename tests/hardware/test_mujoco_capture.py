@@ -192,7 +192,7 @@ def test_background_segmentation_of_a_wood_prism_before_stripes(tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall with one "
-                   "frame a view: 0.951 with 3 of 4 corners here (seed 1: 0.904; seed 2: the views disagree). Not the "
+                   "frame a view: 0.941 with 3 of 4 corners here (seed 1: 0.902; seed 2: the views disagree). Not the "
                    "method: the same scene at noise=none gives 0.995 (4/4), and without the pixel noise (the pose and "
                    "calibration noise kept) 0.990-0.992 (seeds 1, 2). The coverage is read from hue, 4-5° apart here, so σ = 2 levels "
                    "becomes ~0.45 px of scatter per row even summed near the edge; and 18 of 72 ends lie where the shaded "
@@ -218,7 +218,7 @@ def test_a_white_prisms_rows_read_near_the_edge_over_a_median_background(tmp_pat
     """A white prism before the off-white wall, its background pass the median of 4 frames
     (capture.background_frames=4), replayed with and without scan.row_window_px=1.0: each row's
     crossing summed over the pixels within 1 px of it leaves out the hue noise of the row's other
-    pixels.  Measured: 0.939 -> 0.982 here; over seeds 0-2, 0.909-0.953 -> 0.975-0.986, no run failed
+    pixels.  Measured: 0.942 -> 0.982 here; over seeds 0-2, 0.917-0.946 -> 0.975-0.986, no run failed
     (with one background frame, seed 2 fails: the views disagree)."""
     ds = _record(tmp_path / "ds", SCENE36 + WHITE + ["capture.background_frames=4"])
     whole = _replay(ds, tmp_path / "whole", "segment=background")
