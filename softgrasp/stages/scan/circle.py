@@ -911,7 +911,7 @@ WIDE_ROWS = 16
 #: curve's estimate (rms 0.25° against the rows' 0.11°).  5 and 2 measure the same; 20 -> 5 with the
 #: row window and 4 frames of the background (seeds 0-2, stripes): 0.981 / 0.965 / 0.973 -> 0.982 /
 #: 0.978 / 0.975; the ray caster's white prism, window on: rms 0.159° -> 0.110° (plain wall), 0.233° ->
-#: 0.119° (stripes).  Whole rows sum every pixel's noise, and there such a row is worse than the curve's
+#: 0.118° (stripes).  Whole rows sum every pixel's noise, and there such a row is worse than the curve's
 #: estimate (the ray caster's white prism before the plain wall, rms 0.175° -> 0.233°, IoU 0.978 ->
 #: 0.956): without the window the 20 stays.
 APART_KNOWN = 5.0
