@@ -165,6 +165,7 @@ def test_background_segmentation_of_a_blue_prism_before_stripes(blue_dataset, tm
     m = r["metrics"]
     assert m["iou_vs_exact"] >= 0.985
     assert (m["real_vertices_found"], m["true_corners"]) == (4, 4)
+    assert m["edge_recall"] == m["edge_precision"] == 1.0
     assert r["consistency"]["views_used"] == 12
     assert r["consistency"]["edges_low_contrast"] == 0  # blue before grey-blue stripes: every end placed at contrast
 
@@ -175,9 +176,13 @@ def _run36(look, tmp_path, segment):
 
 
 def _every_corner_at(r, iou):
+    """ok, IoU against the exact-cone hull at least ``iou``, and exactly the four true corners called
+    real (the count alone would pass a wrong vertex called real in place of a missed one)."""
     assert r["status"] == "ok", r.get("error")
-    assert r["metrics"]["iou_vs_exact"] >= iou
-    assert (r["metrics"]["real_vertices_found"], r["metrics"]["true_corners"]) == (4, 4)
+    m = r["metrics"]
+    assert m["iou_vs_exact"] >= iou
+    assert (m["real_vertices_found"], m["true_corners"]) == (4, 4)
+    assert m["edge_recall"] == m["edge_precision"] == 1.0
 
 
 def test_background_segmentation_of_a_blue_prism_before_stripes_at_n36(blue36, tmp_path):
@@ -211,7 +216,6 @@ def test_a_white_prism_with_four_frames_a_view_and_of_its_background(tmp_path):
     ds = _record(tmp_path / "ds", SCENE36 + WHITE + ["capture.background_frames=4", "capture.view_frames=4"])
     r = _replay(ds, tmp_path / "run", "segment=background", "scan.row_window_px=1.0")
     _every_corner_at(r, 0.985)
-    assert r["metrics"]["edge_recall"] == r["metrics"]["edge_precision"] == 1.0  # the four called real are the true ones
 
 
 def test_a_white_prisms_rows_read_near_the_edge_over_a_median_background(tmp_path):
