@@ -703,11 +703,8 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
         cq, rq = _unmix(seg[u].reshape(-1, 1, 3), np.repeat(obj_col[u], K, axis=0), bgs.reshape(-1, 3), clip=False)
         c[q], resid[q] = cq.reshape(-1, K), rq.reshape(-1, K)
         if row_window_px is not None:
-            # c = (P - B)·v with |v|² = 1 / (|B|² - (o·B)²), o the object's unit colour: 1 / (|B| sin θ)²
-            o = obj_col[u][:, None, :]
-            oo = np.maximum((o * o).sum(-1), 1e-9)
             noise = np.zeros((len(use), K))
-            noise[q] = 1.0 / np.maximum((bgs * bgs).sum(-1) - (bgs * o).sum(-1) ** 2 / oo, 1e-6)
+            noise[q] = _coverage_variance(obj_col[u], bgs)
     # a salt or pepper pixel (or another object) in a row: skip that row
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
@@ -724,6 +721,23 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     return pts
 
 
+def _coverage_variance(obj_col: np.ndarray, bgs: np.ndarray) -> np.ndarray:
+    """(U, K): each pixel's coverage variance per unit of colour noise, unmixed against its own
+    background ``bgs`` (U, K, 3) and its row's object colour ``obj_col`` (U, 3).  The coverage is
+    c = (P - B)·v (:func:`_unmix`) with |v|² = 1 / (|B|² - (o·B)²), o the object's unit colour:
+    1 / (|B| sin θ)², θ the angle between the two colours."""
+    o = obj_col[:, None, :]
+    oo = np.maximum((o * o).sum(-1), 1e-9)
+    return 1.0 / np.maximum((bgs * bgs).sum(-1) - (bgs * o).sum(-1) ** 2 / oo, 1e-6)
+
+
+def _from_background_end(obj_right: np.ndarray, K: int) -> np.ndarray:
+    """(U, K): each row's pixel indices counted from its background's end (``obj_right`` (U,): the
+    object at larger index)."""
+    ar = np.arange(K)
+    return np.where(obj_right[:, None], ar[None, :], K - 1 - ar[None, :])
+
+
 def _quiet_rows(noise: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.ndarray, half_px: float,
                 edge: np.ndarray, known: np.ndarray, clean: list[bool]) -> list[bool]:
     """``clean`` (U,) without the known-background rows whose crossing is predicted more than
@@ -734,8 +748,7 @@ def _quiet_rows(noise: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: n
     that and the object's.  Where the edge passes a part of the background almost of the object's
     colour (the table below the horizon behind a white prism, a dark stripe), that row is mostly
     noise: an unweighted fit, whose tolerance is three times the rows' scatter, would let it pull."""
-    U, K = noise.shape
-    k = np.where(obj_right[:, None], np.arange(K)[None, :], K - 1 - np.arange(K)[None, :])
+    k = _from_background_end(obj_right, noise.shape[1])
     var = np.where((np.abs(k - e[:, None]) <= half_px) & keep, noise, 0.0).sum(axis=1)
     out = list(clean)
     by_edge: dict[int, list[int]] = {}
@@ -769,9 +782,7 @@ def _window_share(c: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.
     largest error, and the window leaves it out.  JPEG's chroma spreads an edge over more than the
     window, so on JPEG images the whole row is better (the option is off by default).
     """
-    U, K = c.shape
-    ar = np.arange(K)
-    k = np.where(obj_right[:, None], ar[None, :], K - 1 - ar[None, :])  # order from the background's end
+    k = _from_background_end(obj_right, c.shape[1])
     share = 1.0 - c
     for _ in range(passes):
         near = np.abs(k - e[:, None]) <= half_px
