@@ -211,11 +211,38 @@ def test_the_bottles_body_and_neck_slices_are_within_001_of_their_exact_cone_sli
                    "per mm of height (a 33-37° lean): 0.967 at 100 mm, 0.974 at 115 mm (a 16° cone: 0.989-0.996). The "
                    "scan fits a straight line through the edge's crossings of six pixel rows, ~14 mm of height there, "
                    "and the shoulder's silhouette bends across them (bearings -0.15° at 100 mm); a parabola fit gave "
-                   "0.987 but also bent straight prism edges under noise and stripes, so it did not land")
+                   "0.987 but also bent straight prism edges under noise and stripes, so it did not land; "
+                   "segment=background, 16 rows with a parabola's tangent where they bend, reaches it (the test below)")
 @pytest.mark.parametrize("z", [100.0, 115.0])
 def test_the_bottles_shoulder_slices_are_within_001_of_their_exact_cone_slices(bottle_run, z):
     cfg, r = bottle_run
     assert _bottle_iou(cfg, _slice(r, z)) >= 0.99
+
+
+@pytest.fixture(scope="module")
+def bottle_background_run(tmp_path_factory):
+    """The bottle as the frustum above is measured: the background pass at each pose (DESIGN §9)."""
+    from softgrasp.pipeline import run_pipeline
+    d = tmp_path_factory.mktemp("bottle_background")
+    cfg = compose_cfg(["object=bottle", f"capture.heights_mm=[{','.join(f'{z:g}' for z in BOTTLE_HEIGHTS)}]", "n=24",
+                       "segment=background", "capture.backgrounds=true", "execute=dryrun", "recording.enabled=false",
+                       "recording.plots=false"])
+    run_pipeline(cfg, d, progress=False)
+    return cfg, json.loads((d / "result.json").read_text())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("z", BOTTLE_HEIGHTS)
+def test_every_bottle_slice_with_segment_background_is_within_001_of_its_exact_cone_slice(bottle_background_run, z):
+    """With each pixel's background the scan reads 16 rows across each edge, and a fit refused because
+    the rows bend (the shoulder, 33-37° of lean) falls back to a parabola's tangent at the scan point:
+    measured 0.997 / 0.997 (body), 0.9905 / 0.993 (shoulder), 0.996 / 0.993 (neck)."""
+    cfg, r = bottle_background_run
+    assert r["status"] == "ok", r["error"]
+    s = _slice(r, z)
+    assert s["status"] == "ok" and s["views_used"] == 24
+    assert _bottle_iou(cfg, s) >= 0.99
+    assert r["grasp"]["z_mm"] == 60.0  # on the body, as with redness
 
 
 @pytest.mark.slow
