@@ -193,9 +193,36 @@ def _per_view(stages: list, views: Views, ctx: RunContext, res: RunResult, rec: 
             band.restore_view(v, ctx.camera)
         with res.timed("recording"):
             log_result(v, rec, ctx)
+    _note_unread_backgrounds(stages, views, ctx)
     sil = Silhouettes(views=views.views, cones=[v.cone for v in views.views if v.status == "used"],
                       n_captured=len(views.views), dataset=views.dataset, source=views)
     return _file(sil, ctx, res, rec)
+
+
+def _note_unread_backgrounds(stages: list, views: Views, ctx: RunContext) -> None:
+    """A background pass that the segmentation does not read is said, not silently left: before a wall
+    that is not plain, a row's background read beside the edge (segment=redness, color) is not the one
+    behind the edge's own pixels, which segment=background unmixes each pixel against (README, issue 12)."""
+    seg = next((st for st in stages if getattr(st, "name", "") == "segment"), None)
+    if seg is None or getattr(seg, "per_pixel_background", True):
+        return
+    k = sum(v.background is not None for v in views.views)
+    if k:
+        ctx.note(f"{k} of {len(views.views)} views have a background pass that segment={_option_of(seg)} does not read: "
+                 "segment=background unmixes each pixel against its own background (before a striped wall: red "
+                 "prism 0.990 against redness's 0.980, README)")
+
+
+def _option_of(stage) -> str:
+    """The config option a stage was built from (``segment=redness``'s ``redness``), or its class name."""
+    from softgrasp.stages.base import SCHEMAS
+
+    target = f"{type(stage).__module__}.{type(stage).__qualname__}"
+    for _group, option, schema in SCHEMAS:
+        f = schema.__dataclass_fields__.get("_target_")
+        if f is not None and f.default == target:
+            return option
+    return type(stage).__name__
 
 
 def _sliced(rest: list, sil: Silhouettes, ctx: RunContext, res: RunResult, rec: RunRecorder):

@@ -145,3 +145,18 @@ def test_the_right_backgrounds_are_not_refused(datasets, tmp_path):
     assert res["status"] == "ok" and all(v["status"] == "used" for v in res["views"])
     # the bar test_segment_background.py sets for a blue prism by background difference at noise=paper
     assert res["metrics"]["iou_vs_exact"] >= 0.99, res["metrics"]["iou_vs_exact"]
+
+
+def test_a_background_pass_the_segmentation_does_not_read_is_noted(datasets, tmp_path):
+    """segment=color on a dataset with a background pass ends ok (the blue prism is there to find) and
+    says that the pass went unread; segment=background, which reads it, says nothing of the kind."""
+    color = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={datasets['blue']}", "segment=color"]
+                                     + REPLAY), tmp_path / "color", progress=False)
+    assert color["status"] == "ok"
+    unread = [n for n in color["notes"] if "background pass" in n]
+    assert unread == [f"{N} of {N} views have a background pass that segment=color does not read: segment=background "
+                      "unmixes each pixel against its own background (before a striped wall: red prism 0.990 against "
+                      "redness's 0.980, README)"]
+    background = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={datasets['blue']}",
+                                           "segment=background"] + REPLAY), tmp_path / "background", progress=False)
+    assert not any("background pass" in n for n in background["notes"])
