@@ -56,7 +56,7 @@ def run_one(args) -> dict:
     from softgrasp.pipeline import run_pipeline
 
     ov = object_overrides(obj) + [f"noise={noise}", f"capture.policy={policy}", f"n={n}", "execute=dryrun",
-                                  "recording.enabled=false", "recording.plots=false", "seed=0"] + list(extra)
+                                  "recording.enabled=false", "recording.plots=false"] + list(extra)
     row = {"object": obj, "noise": noise, "policy": policy, "n": n}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
@@ -97,6 +97,9 @@ def table(df) -> str:
         ties = (nb.J_regret <= uk.J_regret + 1e-4)
         within = (nb.J_regret <= u36.J_regret + 0.005)
         honest_bad = (nb.settled.astype(bool) & (nb.J_regret > nb.J_bound.fillna(np.inf) + 0.005))
+        # the method's own error at n=36 (a corner no view count calls real) is not the choice of views
+        beyond_method = (nb.settled.astype(bool)
+                         & (nb.J_regret > nb.J_bound.fillna(np.inf) + u36.J_regret + 0.005))
         out.append({
             "noise": noise, "cases": len(objs), "median views nbv": float(nb.views.median()),
             "median J-regret nbv": float(nb.J_regret.median()),
@@ -110,6 +113,7 @@ def table(df) -> str:
             "same contact kinds as n=36": f"{(nb.kinds == u36.kinds).mean():.0%}",
             "settled": f"{nb.settled.astype(bool).mean():.0%}",
             "stopped above own bound (+0.005)": int(honest_bad.sum()),
+            "... above own bound + uniform n=36's J-regret (+0.005)": int(beyond_method.sum()),
         })
     t = pd.DataFrame(out).set_index("noise").T
     cols = [str(c) for c in t.columns]
@@ -145,6 +149,7 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", default="none,paper")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default="outputs/nbv_study")
+    ap.add_argument("--seed", type=int, default=0, help="the runs' seed: another draw of the noise")
     ap.add_argument("--nbv", nargs="*", default=[], metavar="KEY=VALUE",
                     help="overrides for the nbv runs only (e.g. capture.nbv.initial_views=3)")
     args = ap.parse_args(argv)
@@ -155,13 +160,14 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    first = [(o, z, p, 36, tuple(args.nbv) if p == "nbv" else ()) for o in objs for z in noises
+    seed = (f"seed={args.seed}",)  # the noise draw (and the nbv runs' own overrides after it)
+    first = [(o, z, p, 36, seed + (tuple(args.nbv) if p == "nbv" else ())) for o in objs for z in noises
              for p in ("nbv", "uniform")]
     with mp.get_context("spawn").Pool(args.jobs) as pool:
         rows = pool.map(run_one, first, chunksize=1)
         for r in rows:
             r["tag"] = "n36" if r["policy"] == "uniform" else "nbv"
-        equal = [(r["object"], r["noise"], "uniform", int(r["views"]), ()) for r in rows
+        equal = [(r["object"], r["noise"], "uniform", int(r["views"]), seed) for r in rows
                  if r["policy"] == "nbv" and r.get("status") == "ok"]
         more = pool.map(run_one, equal, chunksize=1)
     for r in more:
