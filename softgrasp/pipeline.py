@@ -321,7 +321,7 @@ def _nbv_decision(rule: _NbvRule, views: list[View], ctx: RunContext) -> _Decisi
     t0 = time.perf_counter()
     inner = nbv.inner_bound(H, edges.hull.lines, tol, sure=edges.real_points)
     inner_ms = 1e3 * (time.perf_counter() - t0)
-    corners = nbv.undecided_corners(len(H), edges.evidence, rule.min_turn_deg)  # the bound cuts what the score aims at
+    corners = nbv.undecided_corners(len(H), edges.evidence, rule.min_turn_deg, H)  # the bound cuts what the score aims at
     bound = nbv.decision_bound(grasp.choice, H, edges.is_real, inner, grasp.criterion, rule.corner_mm, rule.j_tol,
                                corners)
     settled, why = nbv.stop_test(bound, rule.j_tol, rule.theta_tol_deg)

@@ -261,6 +261,28 @@ def test_a_corner_the_views_have_not_decided_is_cut_off_in_one_bound_shape():
     assert nbv.undecided_corners(len(H), flat, 10.0) == []
 
 
+def test_a_corner_the_hull_spread_over_two_vertices_is_one_undecided_corner():
+    # random polygon 2's 13.9° corner at 7 views: the hull puts vertices at (0, 0), turning 9.9°, and
+    # 4.2 mm on, turning 4.0° (each its own cluster, called fake): neither turns by 10°, together they do
+    from softgrasp.stages.edge_filter import VertexEvidence
+
+    H = np.array([[0, 0], [4.2, 0], [30, 10], [10, 40], [-20, 20]], float)
+    ev = [VertexEvidence(0, 0, 2, 9.9, 9.9, False, "2 lines"), VertexEvidence(1, 1, 2, 4.0, 4.0, False, "2 lines"),
+          VertexEvidence(2, 2, 3, 90, 90, True), VertexEvidence(3, 3, 3, 90, 90, True),
+          VertexEvidence(4, 4, 3, 90, 90, True)]
+    assert nbv.undecided_corners(len(H), ev, 10.0) == []  # without the vertices: per cluster only
+    assert [g.tolist() for g in nbv.undecided_corners(len(H), ev, 10.0, H)] == [[0, 1]]
+    assert nbv.undecided_vertices(H, ev, 10.0).tolist() == [[0, 0], [4.2, 0]]  # what the score aims at
+    far = H.copy()
+    far[1] = [nbv.SPLIT_CORNER_MM + 0.1, 0.0]  # farther apart than SPLIT_CORNER_MM: two faces' crossings
+    assert nbv.undecided_corners(len(H), ev, 10.0, far) == []
+    weak = [VertexEvidence(0, 0, 2, 5.0, 5.0, False, "2 lines"), VertexEvidence(1, 1, 2, 4.0, 4.0, False, "2 lines")]
+    assert nbv.undecided_corners(len(H), weak + ev[2:], 10.0, H) == []  # 9° together: less than min_turn_deg
+    # a cluster of two vertices counts its turn once
+    one = [VertexEvidence(0, 0, 2, 6.0, 6.0, False, "2 lines"), VertexEvidence(1, 0, 2, 6.0, 6.0, False, "2 lines")]
+    assert nbv.undecided_corners(len(H), one + ev[2:], 10.0, H) == []
+
+
 RANDOM1 = "object.vertices_mm=[[-31.371,-15.522],[-37.869,10.991],[-22.346,35.451],[17.868,30.143],[20.86,8.316]]"
 
 

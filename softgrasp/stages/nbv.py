@@ -72,6 +72,12 @@ W_CONTACT, W_UNDECIDED, W_HULL = 1.0, 0.5, 0.1
 FLAT_FRACTION = 0.5
 #: an inner bound with less area than this fraction of the hull's is none
 MIN_INNER_FRACTION = 1e-3
+#: mm: neighbouring fake hull vertices this close whose turns add up to min_turn_deg are one undecided
+#: corner (:func:`undecided_corners`).  Measured (scripts/nbv_study.py, noise=paper, seeds 0-2): the runs
+#: that settle above their own bound by > 0.005, 2 / 1 / 1 -> 1 / 1 / 1 (random polygon 2 at seed 0 then
+#: stalls at 9 views, its bound 0.019, and says so); nbv beats uniform at equal views in 62 / 69 / 62 %
+#: -> 69 / 69 / 62 %; noise=none unchanged.  3 mm left random polygon 2 as it was, 8 mm measured as 5.
+SPLIT_CORNER_MM = 5.0
 
 
 def spread_indices(n_total: int, k: int) -> list[int]:
@@ -321,15 +327,48 @@ def stop_test(bound: dict, j_tol: float, theta_tol_deg: float) -> tuple[bool, st
     return False, f"angle bound {tb:.3g}° > theta_tol_deg {theta_tol_deg:g}"
 
 
-def undecided_corners(n_vertices: int, evidence, min_turn_deg: float = 10.0) -> list[np.ndarray]:
+def undecided_corners(n_vertices: int, evidence, min_turn_deg: float = 10.0, vertices: np.ndarray | None = None
+                      ) -> list[np.ndarray]:
     """The undecided corners, each as its hull vertex indices: the edge filter's clusters called fake
     that turn by at least ``min_turn_deg`` (a corner the views have not resolved, or a curve's crossing
-    that more views would show as one).  The score aims at them and the decision bound cuts them."""
+    that more views would show as one).  The score aims at them and the decision bound cuts them.
+
+    With the hull's ``vertices`` (n, 2), also each run of neighbouring fake vertices that turn by less
+    than ``min_turn_deg`` one by one but by at least that together within :data:`SPLIT_CORNER_MM` of
+    the run's first vertex: with few views the hull can spread one corner over two vertices (on random
+    polygon 2, a 13.9° corner at 7 views: 9.9° and 4.0°, 4.2 mm apart), and neither alone is undecided."""
     groups: dict[int, list[int]] = {}
     for ev in evidence or ():
         if not ev.real and ev.turn_deg >= min_turn_deg and ev.index < n_vertices:
             groups.setdefault(int(ev.cluster), []).append(int(ev.index))
-    return [np.array(sorted(g), int) for _, g in sorted(groups.items())]
+    out = [np.array(sorted(g), int) for _, g in sorted(groups.items())]
+    if vertices is not None and evidence:
+        out += _split_corners(np.asarray(vertices, float), evidence, min_turn_deg)
+    return out
+
+
+def _split_corners(V: np.ndarray, evidence, min_turn_deg: float) -> list[np.ndarray]:
+    """The runs of :func:`undecided_corners`' second kind, in the hull's (counter-clockwise) order, each
+    vertex in one run at most; a cluster's turn counted once however many of its vertices are in it."""
+    n = len(V)
+    by = {int(ev.index): ev for ev in evidence if ev.index < n}
+    weak = {i for i, ev in by.items() if not ev.real and ev.turn_deg < min_turn_deg}
+    out, used = [], set()
+    for i in sorted(weak):
+        if i in used:
+            continue
+        run, clusters, turn, j = [], set(), 0.0, i
+        while j in weak and j not in used and j not in run and float(np.linalg.norm(V[j] - V[i])) <= SPLIT_CORNER_MM:
+            run.append(j)
+            if int(by[j].cluster) not in clusters:
+                clusters.add(int(by[j].cluster))
+                turn += float(by[j].turn_deg)
+            if turn >= min_turn_deg and len(run) >= 2:
+                out.append(np.array(sorted(run), int))
+                used.update(run)
+                break
+            j = (j + 1) % n
+    return out
 
 
 def corner_points(hull_vertices: np.ndarray, groups: list[np.ndarray]) -> np.ndarray:
@@ -340,7 +379,7 @@ def corner_points(hull_vertices: np.ndarray, groups: list[np.ndarray]) -> np.nda
 
 def undecided_vertices(hull_vertices: np.ndarray, evidence, min_turn_deg: float = 10.0) -> np.ndarray:
     """(u, 2): the hull vertices of the undecided corners (:func:`undecided_corners`)."""
-    return corner_points(hull_vertices, undecided_corners(len(hull_vertices), evidence, min_turn_deg))
+    return corner_points(hull_vertices, undecided_corners(len(hull_vertices), evidence, min_turn_deg, hull_vertices))
 
 
 def _tangents(apexes: np.ndarray, P: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

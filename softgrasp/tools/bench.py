@@ -473,7 +473,7 @@ class _Bench:
         ch_s, (inner, _), ch_c = _repeat(choose, 3 * self.R)
         self.add("nbv: choose a view (inner bound + score every candidate)", n, size, ch_s, False, ch_c)
         b_s, _, b_c = _repeat(lambda: nbv.decision_bound(g, H, edges.is_real, inner, grasp.criterion, 1.0, 0.01,
-                                                              nbv.undecided_corners(len(H), edges.evidence)),
+                                                              nbv.undecided_corners(len(H), edges.evidence, vertices=H)),
                               self.R)
         self.add("nbv: decision bound (stop test)", n, size, b_s, False, b_c)
         self.compare("nbv: choose a view vs the 50 ms between arm moves", n, size, "choose a view",
