@@ -159,6 +159,10 @@ def _restore_thin(raw: np.ndarray, opened: np.ndarray, band: np.ndarray, open_px
     on = cv2.bitwise_and(raw, band)
     if not cv2.countNonZero(on):
         return opened
+    # every crossing pixel kept by the opening: no crossing can be erased (the usual case, two cheap calls
+    # instead of labelling the crossings)
+    if not cv2.countNonZero(cv2.subtract(on, opened)):
+        return opened
     nc, cross = cv2.connectedComponents(on, connectivity=8)
     kept = np.zeros(nc, bool)
     kept[cross[(opened > 0) & (on > 0)]] = True  # the crossings the opening kept a pixel of
