@@ -1021,8 +1021,9 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
                 out: np.ndarray | None = None, bg_out: np.ndarray | None = None) -> _Curve:
     """The curve's samples of the view and its arcs, the object's chosen (StageError when there is none).
 
-    ``out`` (n, 4) float64: where the colours (and, last, the score) are written (a batch's rows, so
-    that the views' samples need no stacking); ``bg_out`` (n, 3) likewise the background's."""
+    ``out`` (n, 4) float32: where the colours (and, last, the score) are written as read (a batch's rows, so
+    that the views' samples need no stacking; the caller converts the batch to float64 in one pass and sets
+    the curve's ``colors`` to its rows); ``bg_out`` (n, 3) float64 likewise the background's."""
     th, pts, step_px = scan_curve_samples(cam, p.samples)
     n = len(th)
     # only the band of pixels around the curve is read (and converted)
@@ -1033,12 +1034,12 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
     colors = None
     if image_bgr is not None:
         colors = cv2.remap(image_bgr[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_REPLICATE)[0]
-        if out is not None:
-            out[:, :3], out[:, 3] = colors, s
-            colors = out[:, :3]
+                           borderMode=cv2.BORDER_REPLICATE)
+        if out is not None:  # (a float64 row's strided write of 3 of its 4 columns costs twice merge + one cast)
+            cv2.merge([colors, s[None]], dst=out.reshape(1, n, 4))
+            colors = None  # the caller's float64 rows of ``out``
         else:
-            colors = colors.astype(np.float64)
+            colors = colors[0].astype(np.float64)
     bg_colors = None
     if image_bgr is not None and background_bgr is not None:
         bg_colors = cv2.remap(np.asarray(background_bgr, np.float32)[y0:y1, x0:x1], mx, my, cv2.INTER_LINEAR,
@@ -1178,14 +1179,18 @@ def scan_views(inputs: list[tuple], cam: CameraModel, cfg) -> list[ScanResult | 
     out: list = [None] * V
     curves: dict[int, _Curve] = {}
     # every view's colour samples (and score) and background samples written into one array each
-    slab = np.empty((V, p.samples, 4)) if any(inp[3] is not None for inp in inputs) else None
+    slab32 = np.empty((V, p.samples, 4), np.float32) if any(inp[3] is not None for inp in inputs) else None
     bg_slab = np.empty((V, p.samples, 3)) if any(inp[3] is not None and inp[5] is not None for inp in inputs) else None
     for k, (mask, score, view, image_bgr, no_object, background_bgr) in enumerate(inputs):
         try:
             curves[k] = _read_curve(mask, score, cam, p, view, image_bgr, no_object, background_bgr,
-                                    None if slab is None else slab[k], None if bg_slab is None else bg_slab[k])
+                                    None if slab32 is None else slab32[k], None if bg_slab is None else bg_slab[k])
         except StageError as err:
             out[k] = err
+    slab = None if slab32 is None else slab32.astype(np.float64)  # float32 to float64: exact
+    for k, c in curves.items():
+        if c.image_bgr is not None:
+            c.colors = slab[k, :, :3]
     placed: dict[int, tuple] = {}
     if p.method != "binary":
         groups: dict[tuple, list[int]] = {}
