@@ -152,6 +152,24 @@ class _Params:
                    float(get("merge_gap_deg")), float(get("min_arc_deg")), None if rw is None else float(rw))
 
 
+def _read_box(mx: np.ndarray, my: np.ndarray, h: int, w: int) -> tuple[int, int, int, int]:
+    """(y0, y1, x0, x1): the box of an (h, w) image holding every pixel cv2.remap's bilinear reads of
+    the points (mx, my) (float32, (1, k)) touch: 2 px past them (floor and floor + 1), clipped at the
+    image's border, from even pixels; the whole image where the points do not allow one."""
+    if not mx.size:
+        return 0, h, 0, w
+    # (a NaN or an infinity among the points is one of the extremes: min and max propagate NaN)
+    ext = [float(mx.min()), float(mx.max()), float(my.min()), float(my.max())]
+    if all(math.isfinite(v) and abs(v) < 2**23 for v in ext):
+        cx0 = max(math.floor(ext[0]) - 2, 0) & ~1
+        cy0 = max(math.floor(ext[2]) - 2, 0) & ~1
+        cx1 = min(math.ceil(ext[1]) + 3, w)
+        cy1 = min(math.ceil(ext[3]) + 3, h)
+        if cx1 - cx0 >= 2 and cy1 - cy0 >= 2:
+            return cy0, cy1, cx0, cx1
+    return 0, h, 0, w
+
+
 def _sample_maps(cam: CameraModel, n: int, shape: tuple[int, int]):
     """The crop (y0, y1, x0, x1) holding every pixel the curve's samples read, and the samples'
     remap coordinates (float32, (1, n)) relative to it; cached per camera and image size.
@@ -167,15 +185,7 @@ def _sample_maps(cam: CameraModel, n: int, shape: tuple[int, int]):
         _, pts, _ = scan_curve_samples(cam, n)
         mx = pts[:, 0].astype(np.float32).reshape(1, -1)
         my = pts[:, 1].astype(np.float32).reshape(1, -1)
-        h, w = shape
-        y0, y1, x0, x1 = 0, h, 0, w
-        if np.isfinite(mx).all() and np.isfinite(my).all() and n and max(np.abs(mx).max(), np.abs(my).max()) < 2**23:
-            cx0 = max(int(np.floor(mx.min())) - 2, 0) & ~1
-            cy0 = max(int(np.floor(my.min())) - 2, 0) & ~1
-            cx1 = min(int(np.ceil(mx.max())) + 3, w)
-            cy1 = min(int(np.ceil(my.max())) + 3, h)
-            if cx1 - cx0 >= 2 and cy1 - cy0 >= 2:
-                y0, y1, x0, x1 = cy0, cy1, cx0, cx1
+        y0, y1, x0, x1 = _read_box(mx, my, *shape)
         # subtracting an integer no larger than a float32 below 2**23 from it is exact
         _CURVES[key] = ((y0, y1, x0, x1), mx - np.float32(x0), my - np.float32(y0))
         if len(_CURVES) > 16:
@@ -336,12 +346,15 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
 
 
 def _edges_views(data: np.ndarray, has_colors: bool, f32: type, bg_colors: np.ndarray | None, view: np.ndarray,
-                 j_edge: np.ndarray, into: np.ndarray, p: _Params, step_px: float, arc_len: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 j_edge: np.ndarray, into: np.ndarray, p: _Params, step_px: float, arc_len: np.ndarray,
+                 base: np.ndarray | None = None, n_samples: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_edges` of ends on several views' curves at once: ``data`` (V, n, C) each view's curve
     samples (BGR then the score, or the score alone; float64), ``f32`` the score's dtype,
-    ``bg_colors`` (V, n, 3) or None, ``view`` (E,) each end's view, ``arc_len`` (E,) its arc's."""
-    n = data.shape[1]
+    ``bg_colors`` (V, n, 3) or None, ``view`` (E,) each end's view, ``arc_len`` (E,) its arc's.
+    With ``base`` (E,), ``data`` (E, W, C) holds per end only the samples base, base + 1, ...
+    (mod ``n_samples``, the curve's samples) of its view's curve, those its steps can read
+    (:func:`_end_samples`)."""
+    n = data.shape[1] if base is None else int(n_samples)
     j_edge = np.asarray(j_edge, np.int64)
     sgn = np.asarray(into, np.int64)
     E = len(j_edge)
@@ -356,13 +369,16 @@ def _edges_views(data: np.ndarray, has_colors: bool, f32: type, bg_colors: np.nd
         g = np.array([k for k in range(E) if reach[k] == r], np.int64)
         pos[g], contrast[g], ok[g] = _edges_group(data, has_colors, f32, bg_colors, np.asarray(view)[g], j_edge[g],
                                                   sgn[g], np.arange(r[0], r[1] + 1),
-                                                  np.arange(int(lv0), int(lv1) + 1), cw, w, p.method, n)
+                                                  np.arange(int(lv0), int(lv1) + 1), cw, w, p.method, n,
+                                                  None if base is None else (g, np.asarray(base)[g]))
     return pos, contrast, ok
 
 
 def _edges_group(data, has_colors, f32, bg_colors, view, j_edge, sgn, inner, outer, cw: int, w: float, method: str,
-                 n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_edges_views` for ends that read the same level samples (``inner``, ``outer``)."""
+                 n: int, per_end: tuple | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_edges_views` for ends that read the same level samples (``inner``, ``outer``);
+    ``per_end``: (each end's row of ``data``, the curve sample its row starts at) when ``data``
+    holds per end only the samples its steps can read."""
     E = len(j_edge)
     ki, kb = len(inner), len(outer)
     # per end, the offsets of the object's level samples, the background's, and the window
@@ -379,7 +395,13 @@ def _edges_group(data, has_colors, f32, bg_colors, view, j_edge, sgn, inner, out
         m = len(act)
         e = np.rint(pos[act]).astype(np.int64)  # round half to even, as round() on each
         at = (e[:, None] + offs[act]) % n  # (m, ki + kb + K) samples
-        d = data[view[act][:, None], at]  # (m, ki + kb + K, C)
+        if per_end is None:
+            d = data[view[act][:, None], at]  # (m, ki + kb + K, C)
+        else:  # the same samples from the end's own row
+            local = (at - per_end[1][act][:, None]) % n
+            if local.size and int(local.max()) >= data.shape[1]:  # (_edge_reach bounds the steps' reach)
+                raise RuntimeError("scan: an edge step read past the samples kept for its end")
+            d = data[per_end[0][act][:, None], local]
         if ki == kb:
             lev = _median(d[:, :2 * ki].reshape(m, 2, ki, -1))  # (m, 2, C): object, background
         else:
@@ -998,13 +1020,15 @@ class _Curve:
     view: int | None
     th: np.ndarray  # (n,) θ of the samples
     s: np.ndarray  # (n,) the score (float32)
-    colors: np.ndarray | None  # (n, 3) BGR float64, with the image
+    colors: np.ndarray | None  # (n, 3) BGR float64, with the image (None: not read yet, :func:`_curve_colors`)
     bg_colors: np.ndarray | None  # (n, 3) each sample's background colour, when known
     step_px: float
     arcs: list[tuple[int, int]]
     chosen: int
     image_bgr: np.ndarray | None
     background_bgr: np.ndarray | None
+    #: the curve's crop (y0, y1, x0, x1) and the samples' remap coordinates in it (:func:`_sample_maps`)
+    maps: tuple | None = None
 
     @property
     def ends(self) -> tuple[int, int]:
@@ -1018,12 +1042,13 @@ class _Curve:
 
 def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Params, view: int | None,
                 image_bgr: np.ndarray | None, no_object: str, background_bgr: np.ndarray | None,
-                out: np.ndarray | None = None, bg_out: np.ndarray | None = None) -> _Curve:
+                bg_out: np.ndarray | None = None, colors: bool = True) -> _Curve:
     """The curve's samples of the view and its arcs, the object's chosen (StageError when there is none).
 
-    ``out`` (n, 4) float32: where the colours (and, last, the score) are written as read (a batch's rows, so
-    that the views' samples need no stacking; the caller converts the batch to float64 in one pass and sets
-    the curve's ``colors`` to its rows); ``bg_out`` (n, 3) float64 likewise the background's."""
+    ``bg_out`` (n, 3) float64: where the background's samples are written (a batch's rows, so that
+    the views' samples need no stacking).  ``colors=False``: the image's colours are left unread
+    (``_Curve.colors`` None; :func:`_colors_at` reads the samples a batch's edge steps need,
+    :func:`_curve_colors` all of them)."""
     th, pts, step_px = scan_curve_samples(cam, p.samples)
     n = len(th)
     # only the band of pixels around the curve is read (and converted)
@@ -1031,15 +1056,8 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
     # (np.asarray: a float32 score or a uint8 mask is read in place, not copied first)
     s = cv2.remap(np.asarray(score[y0:y1, x0:x1], np.float32), mx, my, cv2.INTER_LINEAR,
                   borderMode=cv2.BORDER_REPLICATE)[0]
-    colors = None
-    if image_bgr is not None:
-        colors = cv2.remap(image_bgr[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_REPLICATE)
-        if out is not None:  # (a float64 row's strided write of 3 of its 4 columns costs twice merge + one cast)
-            cv2.merge([colors, s[None]], dst=out.reshape(1, n, 4))
-            colors = None  # the caller's float64 rows of ``out``
-        else:
-            colors = colors[0].astype(np.float64)
+    maps = ((y0, y1, x0, x1), mx, my)
+    rgb = _remap_colors(image_bgr, maps).astype(np.float64) if image_bgr is not None and colors else None
     bg_colors = None
     if image_bgr is not None and background_bgr is not None:
         bg_colors = cv2.remap(np.asarray(background_bgr, np.float32)[y0:y1, x0:x1], mx, my, cv2.INTER_LINEAR,
@@ -1070,7 +1088,33 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
         raise StageError("scan_circle", "the object covers the whole scan circle", view)
     # the object is the arc with the most redness mass: noise blobs are small and pale
     mass = [np.maximum(s[f:l + 1] if f <= l else np.concatenate((s[f:], s[:l + 1])), 0).sum() for f, l in arcs]
-    return _Curve(view, th, s, colors, bg_colors, step_px, arcs, int(np.argmax(mass)), image_bgr, background_bgr)
+    return _Curve(view, th, s, rgb, bg_colors, step_px, arcs, int(np.argmax(mass)), image_bgr, background_bgr, maps)
+
+
+def _remap_colors(image_bgr: np.ndarray, maps: tuple, idx: np.ndarray | None = None) -> np.ndarray:
+    """The image's colours (float32 BGR, (n, 3), as remapped) at the curve's samples, or at the samples ``idx``
+    only: bilinear, as cv2.remap reads them from the curve's crop.
+
+    With ``idx``, the crop is cut to the box :func:`_read_box` gives those samples (an even origin
+    inside the curve's crop, clipped at its border, which is the image's or is never read up to), so
+    each sample reads the same pixels with the same weights: the same values as the whole curve's
+    remap, from a few hundred pixels converted to float32 instead of the curve's whole box."""
+    (y0, y1, x0, x1), mx, my = maps
+    if idx is not None:
+        mx, my = mx[:, idx], my[:, idx]
+        by0, by1, bx0, bx1 = _read_box(mx, my, y1 - y0, x1 - x0)
+        y0, y1, x0, x1 = y0 + by0, y0 + by1, x0 + bx0, x0 + bx1
+        # an even integer off a float32 below 2**23: exact, as in _sample_maps
+        mx, my = mx - np.float32(bx0), my - np.float32(by0)
+    return cv2.remap(image_bgr[y0:y1, x0:x1].astype(np.float32), mx, my, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)[0]
+
+
+def _curve_colors(c: _Curve) -> np.ndarray | None:
+    """The curve's colours at every sample (None without the image), read now if they were not."""
+    if c.colors is None and c.image_bgr is not None:
+        c.colors = _remap_colors(c.image_bgr, c.maps).astype(np.float64)
+    return c.colors
 
 
 @dataclass
@@ -1096,7 +1140,8 @@ def _curve_ends(c: _Curve, p: _Params, placed: tuple | None) -> _Ends:
     else:
         pos, con, ok = placed
         if not ok.all():
-            pos, con, ok = _retry_inside(c.s, c.colors, (f, l), pos, con, ok, p, c.step_px, c.arc_len, c.bg_colors)
+            pos, con, ok = _retry_inside(c.s, _curve_colors(c), (f, l), pos, con, ok, p, c.step_px, c.arc_len,
+                                         c.bg_colors)
         pos_s, pos_e = float(pos[0]), float(pos[1])
         cs, ce = float(con[0]), float(con[1])
         if not ok.all() and (c.background_bgr is None or c.image_bgr is None):
@@ -1166,6 +1211,33 @@ def scan_view(mask: np.ndarray, score: np.ndarray, cam: CameraModel, cfg, view: 
     return _result(c, e, cam, refined)
 
 
+def _edge_reach(p: _Params, step_px: float) -> int:
+    """How far (samples) from its arc end an edge step of :func:`_edges_group` can read: its first
+    estimate is within 1 of the end, each of the two later ones within 2·cw of the one before (the
+    crossing lies in the ±cw window, the window's share within w of it), and each reads up to
+    max(level, cw) samples beyond; 2 more to spare."""
+    cw = int(np.ceil(p.window_px / step_px))
+    return 1 + 4 * cw + max(int(p.level_px[1] / step_px), cw) + 2
+
+
+def _end_samples(cs: list[_Curve], ends: np.ndarray, p: _Params) -> tuple[np.ndarray, np.ndarray]:
+    """Per end of the curves ``cs`` (two each, in order; ``ends`` their samples), the curve's samples
+    its edge steps can read (:func:`_edge_reach`): (E, W, 4) float64, BGR then the score, and the
+    sample each row starts at (E,).  The colours are read at those samples only (:func:`_remap_colors`):
+    the same values as reading the whole curve, from a few hundred pixels instead of its whole box."""
+    n = len(cs[0].th)
+    reach = _edge_reach(p, cs[0].step_px)
+    W = min(2 * reach + 1, n)
+    base = np.asarray(ends, np.int64) - reach
+    idx = (base[:, None] + np.arange(W)) % n  # (E, W)
+    data = np.empty((len(base), W, 4))
+    for e, i in enumerate(idx):
+        c = cs[e // 2]
+        data[e, :, :3] = _remap_colors(c.image_bgr, c.maps, i)  # (float32 to float64: exact)
+        data[e, :, 3] = c.s[i]
+    return data, base
+
+
 def scan_views(inputs: list[tuple], cam: CameraModel, cfg) -> list[ScanResult | StageError]:
     """:func:`scan_view` of many views of one camera at once, each input (mask, score, view,
     image_bgr, no_object, background_bgr); a view the scan refuses gives its StageError in its place.
@@ -1178,34 +1250,32 @@ def scan_views(inputs: list[tuple], cam: CameraModel, cfg) -> list[ScanResult | 
     V = len(inputs)
     out: list = [None] * V
     curves: dict[int, _Curve] = {}
-    # every view's colour samples (and score) and background samples written into one array each
-    slab32 = np.empty((V, p.samples, 4), np.float32) if any(inp[3] is not None for inp in inputs) else None
+    # every view's background samples written into one array
     bg_slab = np.empty((V, p.samples, 3)) if any(inp[3] is not None and inp[5] is not None for inp in inputs) else None
     for k, (mask, score, view, image_bgr, no_object, background_bgr) in enumerate(inputs):
         try:
             curves[k] = _read_curve(mask, score, cam, p, view, image_bgr, no_object, background_bgr,
-                                    None if slab32 is None else slab32[k], None if bg_slab is None else bg_slab[k])
+                                    None if bg_slab is None else bg_slab[k], colors=False)
         except StageError as err:
             out[k] = err
-    slab = None if slab32 is None else slab32.astype(np.float64)  # float32 to float64: exact
-    for k, c in curves.items():
-        if c.image_bgr is not None:
-            c.colors = slab[k, :, :3]
     placed: dict[int, tuple] = {}
     if p.method != "binary":
         groups: dict[tuple, list[int]] = {}
         for k, c in curves.items():  # views whose samples stack (the same channels)
-            groups.setdefault((c.colors is None, c.bg_colors is None, c.s.dtype.str), []).append(k)
+            groups.setdefault((c.image_bgr is None, c.bg_colors is None, c.s.dtype.str), []).append(k)
         for (no_colors, no_bg, _), ks in groups.items():
             cs = [curves[k] for k in ks]
+            ends = np.array([e for c in cs for e in c.ends])
+            base = None
             if no_colors:
                 data, view = np.stack([c.s[:, None].astype(float) for c in cs]), np.arange(len(ks))
-            else:  # the slab's rows, by view
-                data, view = slab, np.array(ks)
+            else:  # the samples each end's steps can read, per end (the view's colours are read there only)
+                data, base = _end_samples(cs, ends, p)
+                view = np.array(ks)
             bg = None if no_bg else bg_slab
-            pos, con, ok = _edges_views(data, not no_colors, cs[0].s.dtype.type, bg, np.repeat(view, 2),
-                                        np.array([e for c in cs for e in c.ends]), np.tile([+1, -1], len(cs)), p,
-                                        cs[0].step_px, np.repeat([c.arc_len for c in cs], 2))
+            pos, con, ok = _edges_views(data, not no_colors, cs[0].s.dtype.type, bg, np.repeat(view, 2), ends,
+                                        np.tile([+1, -1], len(cs)), p, cs[0].step_px,
+                                        np.repeat([c.arc_len for c in cs], 2), base, len(cs[0].th))
             for q, k in enumerate(ks):
                 placed[k] = (pos[2 * q:2 * q + 2], con[2 * q:2 * q + 2], ok[2 * q:2 * q + 2])
     ends = {k: _curve_ends(c, p, placed.get(k)) for k, c in curves.items()}
