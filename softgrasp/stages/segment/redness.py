@@ -75,7 +75,9 @@ def _drop_small_blobs(mask: np.ndarray, min_area: int) -> None:
     contours, hier = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if hier is None:
         return
-    outer = np.flatnonzero(hier[0][:, 3] < 0).tolist()  # the others are the borders of holes
+    # the others are the borders of holes (a crop's few contours: a Python pass costs less than numpy's)
+    outer = ([i for i, h in enumerate(hier[0].tolist()) if h[3] < 0] if len(hier[0]) <= 64
+             else np.flatnonzero(hier[0][:, 3] < 0).tolist())
     unsure = [i for i in outer if len(contours[i]) < 8 * min_area]
     if not unsure:
         return
