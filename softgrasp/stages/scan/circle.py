@@ -682,18 +682,24 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     ar = np.arange(K)
     where = rows.where
     R = len(where)
-    edge_of, _, j0s, by, bx, sy, sx, img_of = (np.array(col) for col in zip(*(r[:3] + r[4:8] + r[9:] for r in rows.rows)))
-    xcs = np.array([r[3] for r in rows.rows])
-    sides = np.array([r[8] for r in rows.rows])
+    cols = list(zip(*rows.rows))  # (the rows' fields as columns, in one transposition)
+    edge_of, j0s, by, bx, sy, sx, img_of, xcs, sides = (np.array(cols[i]) for i in (0, 2, 4, 5, 6, 7, 9, 3, 8))
     ry = by[:, None] + sy[:, None] * ar
     rx = bx[:, None] + sx[:, None] * ar
     if len(images) == 1:
         seg = images[0][ry, rx].astype(np.float64)  # (R, K, 3)
     else:
         seg = np.empty((R, K, 3))
-        for g, image in enumerate(images):
-            sel = np.flatnonzero(img_of == g)
-            seg[sel] = image[ry[sel], rx[sel]]
+        if R and bool(np.all(img_of[1:] >= img_of[:-1])):  # rows by image (as _refine_2d_views makes them): slices
+            cut = np.searchsorted(img_of, np.arange(len(images) + 1)).tolist()
+            for g, image in enumerate(images):
+                a, b = cut[g], cut[g + 1]
+                if b > a:
+                    seg[a:b] = image[ry[a:b], rx[a:b]]
+        else:
+            for g, image in enumerate(images):
+                sel = np.flatnonzero(img_of == g)
+                seg[sel] = image[ry[sel], rx[sel]]
     reach = (np.asarray(obj_reach, float)[edge_of] if np.ndim(obj_reach) else np.full(R, float(obj_reach)))[:, None]
     near_obj = (j0s[:, None] + ar - xcs[:, None]) * sides[:, None]
     o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= reach)
@@ -1029,6 +1035,7 @@ class _Curve:
     background_bgr: np.ndarray | None
     #: the curve's crop (y0, y1, x0, x1) and the samples' remap coordinates in it (:func:`_sample_maps`)
     maps: tuple | None = None
+    maps_key: tuple | None = None  # what _sample_maps cached them by
 
     @property
     def ends(self) -> tuple[int, int]:
@@ -1053,6 +1060,7 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
     n = len(th)
     # only the band of pixels around the curve is read (and converted)
     (y0, y1, x0, x1), mx, my = _sample_maps(cam, p.samples, mask.shape[:2])
+    maps_key = ("maps", cam.key(), p.samples, mask.shape[:2])  # (_sample_maps' own)
     # (np.asarray: a float32 score or a uint8 mask is read in place, not copied first)
     s = cv2.remap(np.asarray(score[y0:y1, x0:x1], np.float32), mx, my, cv2.INTER_LINEAR,
                   borderMode=cv2.BORDER_REPLICATE)[0]
@@ -1088,21 +1096,30 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
         raise StageError("scan_circle", "the object covers the whole scan circle", view)
     # the object is the arc with the most redness mass: noise blobs are small and pale
     mass = [np.maximum(s[f:l + 1] if f <= l else np.concatenate((s[f:], s[:l + 1])), 0).sum() for f, l in arcs]
-    return _Curve(view, th, s, rgb, bg_colors, step_px, arcs, int(np.argmax(mass)), image_bgr, background_bgr, maps)
+    return _Curve(view, th, s, rgb, bg_colors, step_px, arcs, int(np.argmax(mass)), image_bgr, background_bgr, maps,
+                  maps_key)
 
 
-def _remap_colors(image_bgr: np.ndarray, maps: tuple, idx: np.ndarray | None = None) -> np.ndarray:
+def _remap_colors(image_bgr: np.ndarray, maps: tuple, idx: np.ndarray | None = None,
+                  boxes: dict | None = None) -> np.ndarray:
     """The image's colours (float32 BGR, (n, 3), as remapped) at the curve's samples, or at the samples ``idx``
     only: bilinear, as cv2.remap reads them from the curve's crop.
 
     With ``idx``, the crop is cut to the box :func:`_read_box` gives those samples (an even origin
     inside the curve's crop, clipped at its border, which is the image's or is never read up to), so
     each sample reads the same pixels with the same weights: the same values as the whole curve's
-    remap, from a few hundred pixels converted to float32 instead of the curve's whole box."""
+    remap, from a few hundred pixels converted to float32 instead of the curve's whole box.  ``boxes``:
+    those boxes by ``idx[0]`` (:func:`_window_boxes`), when ``idx`` is a window of the curve's samples
+    (consecutive, mod n) of the memo's length."""
     (y0, y1, x0, x1), mx, my = maps
     if idx is not None:
         mx, my = mx[:, idx], my[:, idx]
-        by0, by1, bx0, bx1 = _read_box(mx, my, y1 - y0, x1 - x0)
+        box = None if boxes is None else boxes.get(int(idx[0]))
+        if box is None:
+            box = _read_box(mx, my, y1 - y0, x1 - x0)
+            if boxes is not None:
+                boxes[int(idx[0])] = box
+        by0, by1, bx0, bx1 = box
         y0, y1, x0, x1 = y0 + by0, y0 + by1, x0 + bx0, x0 + bx1
         # an even integer off a float32 below 2**23: exact, as in _sample_maps
         mx, my = mx - np.float32(bx0), my - np.float32(by0)
@@ -1220,6 +1237,21 @@ def _edge_reach(p: _Params, step_px: float) -> int:
     return 1 + 4 * cw + max(int(p.level_px[1] / step_px), cw) + 2
 
 
+_WINDOW_BOXES: dict[tuple, dict[int, tuple[int, int, int, int]]] = {}
+
+
+def _window_boxes(maps_key: tuple, W: int) -> dict[int, tuple[int, int, int, int]]:
+    """The read boxes (:func:`_read_box`) of the windows of W consecutive samples (mod n) of the curve
+    whose maps _sample_maps cached by ``maps_key``, by the window's first sample: filled as the ends
+    ask for them (a function of the camera, the image size and the window alone; 16 curves kept)."""
+    key = (maps_key, W)
+    if key not in _WINDOW_BOXES:
+        _WINDOW_BOXES[key] = {}
+        if len(_WINDOW_BOXES) > 16:
+            _WINDOW_BOXES.pop(next(iter(_WINDOW_BOXES)))
+    return _WINDOW_BOXES[key]
+
+
 def _end_samples(cs: list[_Curve], ends: np.ndarray, p: _Params) -> tuple[np.ndarray, np.ndarray]:
     """Per end of the curves ``cs`` (two each, in order; ``ends`` their samples), the curve's samples
     its edge steps can read (:func:`_edge_reach`): (E, W, 4) float64, BGR then the score, and the
@@ -1233,7 +1265,8 @@ def _end_samples(cs: list[_Curve], ends: np.ndarray, p: _Params) -> tuple[np.nda
     data = np.empty((len(base), W, 4))
     for e, i in enumerate(idx):
         c = cs[e // 2]
-        data[e, :, :3] = _remap_colors(c.image_bgr, c.maps, i)  # (float32 to float64: exact)
+        boxes = _window_boxes(c.maps_key, W)
+        data[e, :, :3] = _remap_colors(c.image_bgr, c.maps, i, boxes)  # (float32 to float64: exact)
         data[e, :, 3] = c.s[i]
     return data, base
 
