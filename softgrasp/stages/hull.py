@@ -59,9 +59,11 @@ def _drop_straight(v: np.ndarray, sin_tol: float = 1e-9) -> np.ndarray:
 
 
 def _cone_arrays(cones: list[Cone]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(n, 2) apexes, entering and leaving directions of ``cones``."""
-    a = np.array([(*c.apex, *c.dir_s, *c.dir_e) for c in cones], float).reshape(-1, 6)
-    return a[:, 0:2], a[:, 2:4], a[:, 4:6]
+    """(n, 2) apexes, entering and leaving directions of ``cones``: three arrays made from lists of the
+    cones' (2,) arrays (unpacking each into numpy scalars cost three times as much)."""
+    apex, d_s, d_e = (np.array([getattr(c, key) for c in cones], float).reshape(-1, 2)
+                      for key in ("apex", "dir_s", "dir_e"))
+    return apex, d_s, d_e
 
 
 def halfplanes(apex: np.ndarray, d_s: np.ndarray, d_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
