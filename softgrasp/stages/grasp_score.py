@@ -328,9 +328,27 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
             "vertex": np.stack([v1, v2], 1), "n1": N1, "n2": N2, "leans": leans}
 
 
-def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """h(θ): distance (mm) from p to the boundary along directions θ (rad, CCW from +x)."""
-    return _hits(V, np.roll(V, -1, axis=0) - V, p, np.stack([np.cos(theta), np.sin(theta)], axis=1))[2]
+def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray, units: np.ndarray | None = None) -> np.ndarray:
+    """h(θ): distance (mm) from p to the boundary along directions θ (rad, CCW from +x); ``units``:
+    their unit vectors (K, 2), when the caller has them."""
+    u = np.stack([np.cos(theta), np.sin(theta)], axis=1) if units is None else units
+    return _hits(V, np.roll(V, -1, axis=0) - V, p, u)[2]
+
+
+#: directions of the recorded h(θ) (Grasp.h_theta_rad)
+H_DIRECTIONS = 720
+_H_UNITS: dict[int, np.ndarray] = {}
+
+
+def _h_units(K: int) -> np.ndarray:
+    """The unit vectors (K, 2) of ``np.linspace(0, 2π, K, endpoint=False)``, computed once per K (every
+    run records h(θ) on the same directions; their cos and sin were a third of its cost)."""
+    if K not in _H_UNITS:
+        th = np.linspace(0, 2 * np.pi, K, endpoint=False)
+        u = np.stack([np.cos(th), np.sin(th)], axis=1)
+        u.flags.writeable = False
+        _H_UNITS[K] = u
+    return _H_UNITS[K]
 
 
 _GRID_UNITS: dict[int, tuple] = {}
@@ -518,8 +536,8 @@ class PaperCriterion(RunStage):
         lean = ctx.lean if bool(self.lean) else None  # set by the slices (views at several heights)
         g = score_grasp(hull.vertices, edges.is_real, float(self.k1), float(self.k2), self, centroid=hull.centroid,
                         face_normals=edges.face_normals, feasible=feasible, lean=lean)
-        th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
-        h = polar_radius(np.asarray(hull.vertices, float), g.centroid, th)
+        th = np.linspace(0, 2 * np.pi, H_DIRECTIONS, endpoint=False)
+        h = polar_radius(np.asarray(hull.vertices, float), g.centroid, th, _h_units(H_DIRECTIONS))
         if g.rejected:
             ctx.note(f"{g.rejected} better-scoring grasp lines were rejected: the hand could not "
                      "open wide enough or the open fingers would hit the hull")
