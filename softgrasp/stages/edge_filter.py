@@ -93,9 +93,11 @@ class EdgeFilterResult:
 
 
 def line_distances(points: np.ndarray, lines: np.ndarray) -> np.ndarray:
-    """(P, L) distances (mm) from points (P, 2) to lines (L, 4) = (x0, y0, dx, dy), d unit."""
-    rel = points[:, None, :] - lines[None, :, :2]
-    return np.abs(rel[..., 0] * lines[None, :, 3] - rel[..., 1] * lines[None, :, 2])
+    """(P, L) distances (mm) from points (P, 2) to lines (L, 4) = (x0, y0, dx, dy), d unit: |(px − x0)·dy −
+    (py − y0)·dx| on (P, 1) and (L,) component arrays (a (P, L, 2) difference and its strided halves cost
+    twice the arithmetic; the same operations on the same numbers)."""
+    px, py = points[:, 0:1], points[:, 1:2]
+    return np.abs((px - lines[:, 0]) * lines[:, 3] - (py - lines[:, 1]) * lines[:, 2])
 
 
 def _row_norms(d: np.ndarray) -> np.ndarray:
@@ -125,8 +127,8 @@ class _LineSet:
         # lines are summed in a Python loop (cheaper than a dozen numpy calls), the same arithmetic as
         # _common_point and arc_radius_fit on the cluster's rows
         self.rows = lines.tolist()
-        self._point_terms = _point_terms(self.rows)
-        self._arc_terms = _arc_terms(self.rows, centre)
+        self._point_terms = _point_terms_np(lines)
+        self._arc_terms = _arc_terms_np(lines, centre)
         self.projector_terms = _projector_terms(lines)
         self._finite = bool(np.isfinite(self.angle_deg).all())
 
@@ -237,6 +239,15 @@ def _point_terms(rows: list) -> list[tuple[float, float, float, float, float]]:
     return out
 
 
+def _point_terms_np(lines: np.ndarray) -> list[list[float]]:
+    """:func:`_point_terms` of the lines (L, 4) in numpy: the same products and sums, each correctly
+    rounded as on Python floats, for a run's dozens of lines at a third of the loop's cost."""
+    x0, y0, dx, dy = (np.ascontiguousarray(lines[:, i], float) for i in range(4))
+    with np.errstate(all="ignore"):  # (as Python floats: an infinite line's NaN without a warning)
+        t = dx * x0 + dy * y0
+        return np.stack([1.0 - dx * dx, dx * dy, 1.0 - dy * dy, x0 - dx * t, y0 - dy * t], axis=1).tolist()
+
+
 def _solve_point(terms) -> np.ndarray:
     """The least-squares point of the lines whose :func:`_point_terms` are ``terms``, summed in order."""
     a = b = c = r0 = r1 = 0.0
@@ -307,6 +318,16 @@ def _arc_terms(rows: list, centre: np.ndarray) -> list[tuple[float, float, float
             nx, ny = -nx, -ny
         out.append((nx, ny, x0, y0))
     return out
+
+
+def _arc_terms_np(lines: np.ndarray, centre: np.ndarray) -> list[list[float]]:
+    """:func:`_arc_terms` of the lines (L, 4) in numpy: the same arithmetic, elementwise."""
+    cx, cy = (float(v) for v in np.asarray(centre, float))
+    x0, y0, dx, dy = (np.ascontiguousarray(lines[:, i], float) for i in range(4))
+    nx, ny = dy, -dx
+    with np.errstate(all="ignore"):  # (as Python floats: an infinite line's NaN without a warning)
+        flip = nx * (x0 - cx) + ny * (y0 - cy) < 0  # outward: away from the inside
+    return np.stack([np.where(flip, -nx, nx), np.where(flip, -ny, ny), x0, y0], axis=1).tolist()
 
 
 def _arc_fit(terms: list, px: float, py: float) -> tuple[float, float]:
@@ -542,8 +563,11 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
     is_real = np.zeros(m, bool)
     evidence: list[VertexEvidence] = []
     corners: list[dict] = []  # one per corner: its lines, point, placement, members and reported vertex
-    for c, (sel, p) in zip(ids, fits):
-        members = np.flatnonzero(cluster == c)
+    # each cluster's members, ascending (np.flatnonzero(cluster == c) of each, from one stable sort)
+    by_cluster = np.argsort(cluster, kind="stable")
+    cuts = np.searchsorted(cluster[by_cluster], ids).tolist() + [m]
+    for k, (c, (sel, p)) in enumerate(zip(ids, fits)):
+        members = by_cluster[cuts[k]:cuts[k + 1]]
         n_lines, span = ls.distinct(sel), ls.directions(sel)[1]
         u = _placement_mm(tol, span)
         # the hull's turn at the corner: over the cluster and every vertex within 2u of the lines' point
@@ -588,16 +612,20 @@ def _cap_normals(vertices: np.ndarray, lines: np.ndarray, is_real: np.ndarray, d
     if len(real_idx) < 2:
         return out
     through = line_distances(vertices[real_idx], lines) <= tol  # (real vertices, lines)
-    makes = dist <= tol  # the lines that make each vertex
+    # run i: the fake vertices after real vertex i up to the next; a line of one of them that passes
+    # through neither end, for all runs at once (boolean logic: the same decisions as run by run)
+    run_of = np.searchsorted(real_idx, np.arange(m), side="right") - 1  # (m,) -1: before the first real one
+    run_of[run_of < 0] = len(real_idx) - 1  # (those close the last run, round the polygon)
+    ends_ok = through | np.roll(through, -1, axis=0)  # (runs, lines): through run i's start or end
+    stray = np.any((dist <= tol) & ~ends_ok[run_of], axis=1) & ~is_real  # (m,)
+    spoilt = np.zeros(len(real_idx), bool)
+    spoilt[run_of[stray]] = True
     for i, (a, b) in enumerate(zip(real_idx.tolist(), np.roll(real_idx, -1).tolist())):
-        run = (np.arange(a + 1, a + (b - a) % m) % m)
-        if len(run) == 0:
+        if (b - a) % m <= 1 or spoilt[i]:  # no fake vertex between them, or not a cap
             continue
-        pa, pb = vertices[a], vertices[b]
-        if not np.any(makes[run] & ~(through[i] | through[(i + 1) % len(real_idx)])):
-            e = pb - pa
-            n = np.array([-e[1], e[0]]) / np.linalg.norm(e)
-            out[np.arange(a, a + (b - a) % m) % m] = n
+        e = vertices[b] - vertices[a]
+        n = np.array([-e[1], e[0]]) / np.linalg.norm(e)
+        out[np.arange(a, a + (b - a) % m) % m] = n
     return out
 
 
