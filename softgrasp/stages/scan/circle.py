@@ -347,7 +347,8 @@ def _edges(score: np.ndarray, colors: np.ndarray | None, j_edge: np.ndarray, int
 
 def _edges_views(data: np.ndarray, has_colors: bool, f32: type, bg_colors: np.ndarray | None, view: np.ndarray,
                  j_edge: np.ndarray, into: np.ndarray, p: _Params, step_px: float, arc_len: np.ndarray,
-                 base: np.ndarray | None = None, n_samples: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 base: np.ndarray | None = None, n_samples: int | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_edges` of ends on several views' curves at once: ``data`` (V, n, C) each view's curve
     samples (BGR then the score, or the score alone; float64), ``f32`` the score's dtype,
     ``bg_colors`` (V, n, 3) or None, ``view`` (E,) each end's view, ``arc_len`` (E,) its arc's.
@@ -1054,7 +1055,7 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
 
     ``bg_out`` (n, 3) float64: where the background's samples are written (a batch's rows, so that
     the views' samples need no stacking).  ``colors=False``: the image's colours are left unread
-    (``_Curve.colors`` None; :func:`_colors_at` reads the samples a batch's edge steps need,
+    (``_Curve.colors`` None; :func:`_end_samples` reads the samples a batch's edge steps need,
     :func:`_curve_colors` all of them)."""
     th, pts, step_px = scan_curve_samples(cam, p.samples)
     n = len(th)
