@@ -144,8 +144,9 @@ class _LineSet:
             return
         n = np.array([len(sels[i]) for i in todo])
         a = np.full((len(todo), int(n.max()) + 1), np.inf)  # each row's angles, sorted, then padding
-        a[np.repeat(np.arange(len(todo)), n), np.concatenate([np.arange(k) for k in n])] = \
-            np.take(self.angle_deg, np.concatenate([sels[i] for i in todo]))
+        row = np.repeat(np.arange(len(todo)), n)
+        col = np.arange(len(row)) - np.repeat(np.cumsum(n) - n, n)  # 0, 1, ... within each row
+        a[row, col] = np.take(self.angle_deg, np.concatenate([sels[i] for i in todo]))
         a.sort(axis=1)
         r = np.arange(len(todo))
         a[r, n] = a[:, 0] + 180.0  # the wrap-round gap closes each row, as directions() appends it
