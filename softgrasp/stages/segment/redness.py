@@ -75,7 +75,9 @@ def _drop_small_blobs(mask: np.ndarray, min_area: int) -> None:
     contours, hier = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if hier is None:
         return
-    outer = np.flatnonzero(hier[0][:, 3] < 0).tolist()  # the others are the borders of holes
+    # the others are the borders of holes (a crop's few contours: a Python pass costs less than numpy's)
+    outer = ([i for i, h in enumerate(hier[0].tolist()) if h[3] < 0] if len(hier[0]) <= 64
+             else np.flatnonzero(hier[0][:, 3] < 0).tolist())
     unsure = [i for i in outer if len(contours[i]) < 8 * min_area]
     if not unsure:
         return
@@ -158,6 +160,10 @@ def _restore_thin(raw: np.ndarray, opened: np.ndarray, band: np.ndarray, open_px
     cleaning made it, so where no crossing was erased ``opened`` is returned unchanged."""
     on = cv2.bitwise_and(raw, band)
     if not cv2.countNonZero(on):
+        return opened
+    # every crossing pixel kept by the opening: no crossing can be erased (the usual case, two cheap calls
+    # instead of labelling the crossings)
+    if not cv2.countNonZero(cv2.subtract(on, opened)):
         return opened
     nc, cross = cv2.connectedComponents(on, connectivity=8)
     kept = np.zeros(nc, bool)
