@@ -212,7 +212,7 @@ def test_the_bottles_body_and_neck_slices_are_within_001_of_their_exact_cone_sli
                    "scan fits a straight line through the edge's crossings of six pixel rows, ~14 mm of height there, "
                    "and the shoulder's silhouette bends across them (bearings -0.15° at 100 mm); a parabola fit gave "
                    "0.987 but also bent straight prism edges under noise and stripes, so it did not land; "
-                   "segment=background, 16 rows with a parabola's tangent where they bend, reaches it (the test below)")
+                   "segment=background reaches it (the test below)")
 @pytest.mark.parametrize("z", [100.0, 115.0])
 def test_the_bottles_shoulder_slices_are_within_001_of_their_exact_cone_slices(bottle_run, z):
     cfg, r = bottle_run
@@ -234,9 +234,10 @@ def bottle_background_run(tmp_path_factory):
 @pytest.mark.slow
 @pytest.mark.parametrize("z", BOTTLE_HEIGHTS)
 def test_every_bottle_slice_with_segment_background_is_within_001_of_its_exact_cone_slice(bottle_background_run, z):
-    """With each pixel's background the scan reads 16 rows across each edge, and a fit refused because
-    the rows bend (the shoulder, 33-37° of lean) falls back to a parabola's tangent at the scan point:
-    measured 0.997 / 0.997 (body), 0.9905 / 0.993 (shoulder), 0.996 / 0.993 (neck)."""
+    """With each pixel's background the estimate along the scan curve is accurate where the rows cannot
+    be fitted with a straight line (the shoulder, 33-37° of lean: at 100 mm no end is read from the
+    rows, at 115 mm 8 of 48): measured 0.997 / 0.997 (body), 0.9905 / 0.993 (shoulder), 0.996 / 0.993
+    (neck)."""
     cfg, r = bottle_background_run
     assert r["status"] == "ok", r["error"]
     s = _slice(r, z)
