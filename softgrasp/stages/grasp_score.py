@@ -26,7 +26,7 @@ from shapely.geometry import Polygon
 from typing import Any
 
 from softgrasp.errors import ConfigError, StageError
-from softgrasp.rows import put_rows, rows
+from softgrasp.rows import rows
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 
 __all__ = ["Grasp", "PaperCriterion", "GraspResult", "evaluate_lines", "score_grasp", "polar_radius"]
@@ -113,11 +113,11 @@ def _wrap_2pi(x: np.ndarray) -> np.ndarray:
     return np.where(x < 0, x + 2 * np.pi, np.where(x >= 2 * np.pi, x - 2 * np.pi, x))
 
 
-def _convex_hits_xy(b: _PolarLookup, ux: np.ndarray, uy: np.ndarray):
+def _convex_hits_xy(b: _PolarLookup, ux: np.ndarray, uy: np.ndarray, bearing: np.ndarray | None = None):
     """The convex path of :func:`_hits`, on component arrays: each direction (ux, uy)'s edge by binary
     search over the vertices' angles; (k, s, t, good): ``good`` where the hit is on its edge in front
-    of p."""
-    ua = _wrap_2pi(np.arctan2(uy, ux) - b.ang0)
+    of p.  ``bearing``: np.arctan2(uy, ux) (rad), when the caller has it (a fixed grid's are cached)."""
+    ua = _wrap_2pi((np.arctan2(uy, ux) if bearing is None else bearing) - b.ang0)
     k = np.take(b.order_ext, np.searchsorted(b.rel_o, ua, side="right"))
     ekx, eky, wkx, wky = np.take(b.ex, k), np.take(b.ey, k), np.take(b.wx, k), np.take(b.wy, k)
     den = ux * eky - uy * ekx
@@ -229,8 +229,8 @@ def _angle_xy(ax, ay, bx, by) -> np.ndarray:
 
 
 def _alpha(b: _Boundary, k, s, cx, cy, capture):
-    """α_i (deg), whether the contact holds a vertex, and the normal it meets (N, (C, 2)), for contacts
-    on edge k at param s whose chord towards the other contact is (cx, cy)."""
+    """α_i (deg), whether the contact holds a vertex, and the normal it meets as components (Nx, Ny), for
+    contacts on edge k at param s whose chord towards the other contact is (cx, cy)."""
     Lk = np.take(b.L, k)
     # Smooth boundary across fake vertices: each hull edge is tangent to the object near
     # its midpoint, and between neighbouring midpoints the normal turns linearly with
@@ -247,7 +247,6 @@ def _alpha(b: _Boundary, k, s, cx, cy, capture):
     # a neighbour far round a sharp fake vertex can turn past it: the finger then meets the
     # boundary no better than tangentially, and 90° is the worst α there is
     alpha = np.minimum(_angle_xy(Nx, Ny, cx, cy), 90.0)
-    N = np.stack([Nx, Ny], axis=1)
     on_v = np.zeros(len(k), bool)
     sL, eL = s * Lk, (1 - s) * Lk
     near = np.flatnonzero((sL <= capture) | (eL <= capture))
@@ -269,8 +268,9 @@ def _alpha(b: _Boundary, k, s, cx, cy, capture):
         aa, ab = _angle(na, c), _angle(nb, c)
         alpha[near] = np.where(inside, 0.0, np.minimum(aa, ab))
         # the normal the finger meets: the chord itself inside the interval, else the nearer edge's
-        put_rows(N, near, np.where(inside[:, None], c, np.where((aa <= ab)[:, None], na, nb)))
-    return alpha, on_v, N
+        met = np.where(inside[:, None], c, np.where((aa <= ab)[:, None], na, nb))
+        Nx[near], Ny[near] = met[:, 0], met[:, 1]
+    return alpha, on_v, (Nx, Ny)
 
 
 def with_lean(alpha_deg: np.ndarray, lean_deg: np.ndarray) -> np.ndarray:
@@ -281,6 +281,41 @@ def with_lean(alpha_deg: np.ndarray, lean_deg: np.ndarray) -> np.ndarray:
     a, lam = np.deg2rad(alpha_deg), np.deg2rad(lean_deg)
     # sin²γ = 1 - cos²α·cos²λ = sin²α + cos²α·sin²λ: γ by atan2, exact near 0° (see _angle)
     return np.rad2deg(np.arctan2(np.hypot(np.sin(a), np.cos(a) * np.sin(lam)), np.cos(a) * np.cos(lam)))
+
+
+class _Lines:
+    """What :func:`evaluate_lines` finds for K lines, kept as the component arrays it computes: J, d_mm
+    and alpha (K,) as arrays, each line's contacts, normals and flags built only for the lines asked
+    about (:meth:`at`) or all at once (:meth:`as_dict`).  A line's values are the same arithmetic on the
+    same numbers either way (one element of each elementwise operation)."""
+
+    def __init__(self, p, ux, uy, ta, tb, a1, a2, v, Nx, Ny, leans, J, d_mm, alpha):
+        self.p, self.ux, self.uy, self.ta, self.tb = p, ux, uy, ta, tb
+        self.a1, self.a2, self.v, self.Nx, self.Ny, self.leans = a1, a2, v, Nx, Ny, leans
+        self.J, self.d_mm, self.alpha = J, d_mm, alpha
+        self.K = len(ta)
+
+    def at(self, r: int) -> dict:
+        """Line r's values, as ``as_dict()[key][r]`` gives them."""
+        K, p = self.K, self.p
+        ta, tb, ux, uy = self.ta[r], self.tb[r], self.ux[r], self.uy[r]
+        return {"J": self.J[r], "d_mm": self.d_mm[r], "alpha": self.alpha[r],
+                "alphas": np.array([self.a1[r], self.a2[r]]),
+                "c1": np.array([p[0] + ta * ux, p[1] + ta * uy]), "c2": np.array([p[0] - tb * ux, p[1] - tb * uy]),
+                "vertex": np.array([self.v[r], self.v[K + r]]),
+                "n1": np.array([self.Nx[r], self.Ny[r]]), "n2": np.array([self.Nx[K + r], self.Ny[K + r]]),
+                "leans": np.zeros(2) if self.leans is None else self.leans[r].copy()}
+
+    def as_dict(self) -> dict:
+        """Every line's values: :func:`evaluate_lines`' arrays."""
+        K, p, ta, tb, ux, uy = self.K, self.p, self.ta, self.tb, self.ux, self.uy
+        N1 = np.stack([self.Nx[:K], self.Ny[:K]], axis=1)
+        N2 = np.stack([self.Nx[K:], self.Ny[K:]], axis=1)
+        return {"J": self.J, "d_mm": self.d_mm, "alpha": self.alpha, "alphas": np.stack([self.a1, self.a2], 1),
+                "c1": np.stack([p[0] + ta * ux, p[1] + ta * uy], axis=1),
+                "c2": np.stack([p[0] - tb * ux, p[1] - tb * uy], axis=1),
+                "vertex": np.stack([self.v[:K], self.v[K:]], 1), "n1": N1, "n2": N2,
+                "leans": np.zeros((K, 2)) if self.leans is None else self.leans}
 
 
 def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,
@@ -298,13 +333,22 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
     Returns arrays J, d_mm, alpha, alphas (K, 2), c1, c2 (K, 2), vertex flags (K, 2),
     n1, n2 (K, 2): the inward normals the fingers meet at c1, c2, and leans (K, 2) deg (0 without lean).
     """
+    return _evaluate(V, real, p, phi, k1, k2, scale, capture_mm, face_normals, lean, boundary, units).as_dict()
+
+
+def _evaluate(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k1: float, k2: float,
+              scale: float, capture_mm: float = 0.0, face_normals: np.ndarray | None = None,
+              lean=None, boundary: _Boundary | None = None, units: tuple | None = None,
+              bearings: np.ndarray | None = None) -> _Lines:
+    """:func:`evaluate_lines` as a :class:`_Lines` (the grasp score reads every line's J but the contacts
+    of a few).  ``bearings``: np.arctan2 of the directions u then −u (2K,), rad, when the caller has them."""
     b = _Boundary(V, real, p, face_normals) if boundary is None else boundary
     ux, uy = (np.cos(phi), np.sin(phi)) if units is None else units
     K = len(phi)
     # both contacts of every line in the same calls (each row's arithmetic is its own: the same values
     # as one call a contact, at half the calls' overhead): the chord at c1 points back along −u
     cx, cy = np.concatenate([-ux, ux]), np.concatenate([-uy, uy])
-    hit = _convex_hits_xy(b.look, -cx, -cy) if b.polar[-1] else None
+    hit = _convex_hits_xy(b.look, -cx, -cy, bearings) if b.polar[-1] else None
     if hit is not None and np.all(hit[3]):
         k, s, t = hit[0], np.clip(hit[1], 0.0, 1.0), hit[2]
     else:  # a non-convex polygon, or a direction off the convex path: each half as _hits_both takes it
@@ -312,20 +356,17 @@ def evaluate_lines(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarr
         (ka, sa, ta), (kb, sb, tb) = _hits_both(V, b.e, p, u)
         k, s, t = np.concatenate([ka, kb]), np.concatenate([sa, sb]), np.concatenate([ta, tb])
     ta, tb = t[:K], t[K:]
-    c1 = np.stack([p[0] + ta * ux, p[1] + ta * uy], axis=1)
-    c2 = np.stack([p[0] - tb * ux, p[1] - tb * uy], axis=1)
     cap = max(float(capture_mm), 1e-7)
-    a, v, N = _alpha(b, k, s, cx, cy, cap)
-    a1, a2, v1, v2, N1, N2 = a[:K], a[K:], v[:K], v[K:], N[:K], N[K:]
+    a, v, (Nx, Ny) = _alpha(b, k, s, cx, cy, cap)
+    a1, a2 = a[:K], a[K:]
     d_mm = ta + tb
-    leans = np.zeros((len(phi), 2))
+    leans = None
     if lean is not None:
-        leans = np.stack([lean(-N1), lean(-N2)], 1)
+        leans = np.stack([lean(-np.stack([Nx[:K], Ny[:K]], axis=1)), lean(-np.stack([Nx[K:], Ny[K:]], axis=1))], 1)
         a1, a2 = with_lean(a1, leans[:, 0]), with_lean(a2, leans[:, 1])
     alpha = np.maximum(a1, a2)
     J = k1 * d_mm / scale + k2 * alpha
-    return {"J": J, "d_mm": d_mm, "alpha": alpha, "alphas": np.stack([a1, a2], 1), "c1": c1, "c2": c2,
-            "vertex": np.stack([v1, v2], 1), "n1": N1, "n2": N2, "leans": leans}
+    return _Lines(p, ux, uy, ta, tb, a1, a2, v, Nx, Ny, leans, J, d_mm, alpha)
 
 
 def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray, units: np.ndarray | None = None) -> np.ndarray:
@@ -338,6 +379,7 @@ def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray, units: np.ndar
 #: directions of the recorded h(θ) (Grasp.h_theta_rad)
 H_DIRECTIONS = 720
 _H_UNITS: dict[int, np.ndarray] = {}
+_H_DIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _h_units(K: int) -> np.ndarray:
@@ -349,6 +391,29 @@ def _h_units(K: int) -> np.ndarray:
         u.flags.writeable = False
         _H_UNITS[K] = u
     return _H_UNITS[K]
+
+
+def _h_directions(K: int) -> tuple[np.ndarray, np.ndarray]:
+    """h(θ)'s K directions: ``np.linspace(0, 2π, K, endpoint=False)`` (rad, read-only) and the bearing
+    np.arctan2 of :func:`_h_units` gives them, as :func:`_hits` computes it; once per K."""
+    if K not in _H_DIRS:
+        u = _h_units(K)
+        th, bearing = np.linspace(0, 2 * np.pi, K, endpoint=False), np.arctan2(u[:, 1], u[:, 0])
+        for a in (th, bearing):
+            a.flags.writeable = False
+        _H_DIRS[K] = (th, bearing)
+    return _H_DIRS[K]
+
+
+def _polar_radius_on(V: np.ndarray, b: _Boundary, p: np.ndarray, K: int) -> np.ndarray:
+    """:func:`polar_radius` of the hull ``b`` was made of (V, p) on h(θ)'s K directions, reading the polar
+    lookup ``b`` has and the directions' cached bearings: the same hits."""
+    u = _h_units(K)
+    if b.polar[-1]:
+        _, _, t, good = _convex_hits_xy(b.look, u[:, 0], u[:, 1], _h_directions(K)[1])
+        if np.all(good):
+            return t
+    return _hits(V, b.e, p, u, b.polar)[2]
 
 
 _GRID_UNITS: dict[int, tuple] = {}
@@ -363,6 +428,26 @@ def _grid_units(G: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
             a.flags.writeable = False
         _GRID_UNITS[G] = (grid, (c, s))
     return _GRID_UNITS[G]
+
+
+_GRID_BEARINGS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _grid_and_vertex_bearings(G: int, vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
+    """np.arctan2 of the grid pass's directions u then −u (rad): the grid's G and the vertex directions'
+    (vx, vy) each way, as :func:`_convex_hits_xy` takes them.  The grid's are computed once per G (every
+    run scores on the same grid; an arctan2 of 7 200 values was a tenth of the pass); elementwise, they
+    are the values the whole pass's arctan2 gave."""
+    if G not in _GRID_BEARINGS:
+        _, (c, s) = _grid_units(G)
+        pair = (np.arctan2(s, c), np.arctan2(-s, -c))
+        for a in pair:
+            a.flags.writeable = False
+        _GRID_BEARINGS[G] = pair
+    fwd, back = _GRID_BEARINGS[G]
+    nv = len(vx)
+    vb = np.arctan2(np.concatenate([vy, -vy]), np.concatenate([vx, -vx]))
+    return np.concatenate([fwd, vb[:nv], back, vb[nv:]])
 
 
 def _choose(J: np.ndarray, at, feasible) -> tuple[int, int]:
@@ -401,6 +486,13 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     >>> round(g.d_mm, 6), round(g.alpha_deg, 6), round(g.theta_deg % 90, 6)
     (10.0, 0.0, 0.0)
     """
+    return _score_grasp(vertices, is_real, k1, k2, cfg, centroid, face_normals, feasible, lean)[0]
+
+
+def _score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float, cfg,
+                 centroid: np.ndarray | None = None, face_normals: np.ndarray | None = None,
+                 feasible=None, lean=None) -> tuple[GraspResult, _Boundary]:
+    """:func:`score_grasp`, and the :class:`_Boundary` it scored (h(θ) reads its polar lookup)."""
     V = np.asarray(vertices, float)
     real = np.asarray(is_real, bool)
     if len(V) < 3:
@@ -415,28 +507,29 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     grid, (gx, gy) = _grid_units(G)
     vdir = np.arctan2(V[:, 1] - p[1], V[:, 0] - p[0]) % np.pi
     b = _Boundary(V, real, p, face_normals)  # the three passes below evaluate the same hull
-    units = (np.concatenate([gx, np.cos(vdir)]), np.concatenate([gy, np.sin(vdir)]))
-    ev = evaluate_lines(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap, face_normals, lean, b, units)
-    Jg = ev["J"][:G]
+    vx, vy = np.cos(vdir), np.sin(vdir)
+    units = (np.concatenate([gx, vx]), np.concatenate([gy, vy]))
+    ev = _evaluate(V, real, p, np.concatenate([grid, vdir]), k1, k2, scale, cap, face_normals, lean, b, units,
+                   _grid_and_vertex_bearings(G, vx, vy))
+    Jg = ev.J[:G]
     # refine the continuous minimum between grid neighbours (twice, 1/200 of a step each time)
     j = int(np.argmin(Jg))
     lo, hi = grid[j] - np.pi / G, grid[j] + np.pi / G
     for _ in range(2):
         fine = np.linspace(lo, hi, 201)
-        ef = evaluate_lines(V, real, p, fine, k1, k2, scale, cap, face_normals, lean, b)
-        i = int(np.argmin(ef["J"]))
-        best_phi, best = [fine[i]], {key: val[i:i + 1] for key, val in ef.items()}
+        ef = _evaluate(V, real, p, fine, k1, k2, scale, cap, face_normals, lean, b)
+        i = int(np.argmin(ef.J))
+        best_phi, best, best_i = [fine[i]], ef, i
         w = (hi - lo) / 200
         lo, hi = fine[i] - w, fine[i] + w
     # the candidates: the refined minimum, then every vertex direction and the grid, all of whose lines
     # are evaluated already (each line's values are its own: evaluated again they come out the same)
     cand = np.concatenate([best_phi, vdir, grid])
-    Jc = np.concatenate([best["J"], ev["J"][G:], ev["J"][:G]])
+    Jc = np.concatenate([best.J[best_i:best_i + 1], ev.J[G:], ev.J[:G]])
     nv = len(vdir)
 
     def at(j: int) -> dict:  # candidate j's values: the refined minimum, then the vertex directions, then the grid
-        src, r = (best, 0) if j == 0 else (ev, G + j - 1) if j <= nv else (ev, j - 1 - nv)
-        return {key: val[r] for key, val in src.items()}
+        return best.at(best_i) if j == 0 else ev.at(G + j - 1) if j <= nv else ev.at(j - 1 - nv)
 
     i, rejected = _choose(Jc, at, feasible)
     ec = at(i)
@@ -445,7 +538,7 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
     # among equal angles does not change a value; the stable sort runs through the sorted grid at once)
     order = np.argsort(np.concatenate([grid, vdir]), kind="stable")
     allphi = np.concatenate([grid, vdir])[order]
-    return GraspResult(
+    return (GraspResult(
         theta_deg=float(np.rad2deg(phi)) % 180.0,
         contacts=np.stack([ec["c1"], ec["c2"]]),
         d_mm=float(ec["d_mm"]), d=float(ec["d_mm"] / scale), alpha_deg=float(ec["alpha"]),
@@ -453,9 +546,9 @@ def score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float,
         contact_kinds=tuple("vertex" if v else "edge" for v in ec["vertex"]),
         normals_in=np.stack([ec["n1"], ec["n2"]]),
         scale_mm=scale, centroid=p,
-        curve_phi_deg=np.rad2deg(allphi), curve_J=ev["J"][order], curve_d=ev["d_mm"][order],
-        curve_alpha=ev["alpha"][order], rejected=rejected, leans_deg=ec["leans"].copy() if lean is not None else np.zeros(0),
-    )
+        curve_phi_deg=np.rad2deg(allphi), curve_J=ev.J[order], curve_d=ev.d_mm[order],
+        curve_alpha=ev.alpha[order], rejected=rejected, leans_deg=ec["leans"].copy() if lean is not None else np.zeros(0),
+    ), b)
 
 
 @dataclass
@@ -534,10 +627,11 @@ class PaperCriterion(RunStage):
             def feasible(contacts: np.ndarray, normals_in: np.ndarray) -> bool:
                 return ctx.hand.feasible(contacts, normals_in, hull.polygon, z, top)
         lean = ctx.lean if bool(self.lean) else None  # set by the slices (views at several heights)
-        g = score_grasp(hull.vertices, edges.is_real, float(self.k1), float(self.k2), self, centroid=hull.centroid,
-                        face_normals=edges.face_normals, feasible=feasible, lean=lean)
-        th = np.linspace(0, 2 * np.pi, H_DIRECTIONS, endpoint=False)
-        h = polar_radius(np.asarray(hull.vertices, float), g.centroid, th, _h_units(H_DIRECTIONS))
+        g, boundary = _score_grasp(hull.vertices, edges.is_real, float(self.k1), float(self.k2), self,
+                                   centroid=hull.centroid, face_normals=edges.face_normals, feasible=feasible,
+                                   lean=lean)
+        th = _h_directions(H_DIRECTIONS)[0].copy()  # (the run's own array: a caller may write to it)
+        h = _polar_radius_on(np.asarray(hull.vertices, float), boundary, g.centroid, H_DIRECTIONS)
         if g.rejected:
             ctx.note(f"{g.rejected} better-scoring grasp lines were rejected: the hand could not "
                      "open wide enough or the open fingers would hit the hull")
