@@ -100,6 +100,22 @@ def line_distances(points: np.ndarray, lines: np.ndarray) -> np.ndarray:
     return np.abs((px - lines[:, 0]) * lines[:, 3] - (py - lines[:, 1]) * lines[:, 2])
 
 
+def _pair_distances(pts: np.ndarray) -> np.ndarray:
+    """(P, P) distances (mm) between points (P, 2): np.linalg.norm(pts[:, None] − pts[None], axis=2)'s
+    arithmetic (sqrt(dx² + dy²)) on component arrays, without the (P, P, 2) array and its reduction."""
+    dx = pts[:, 0:1] - pts[:, 0]
+    dy = pts[:, 1:2] - pts[:, 1]
+    return np.sqrt(dx * dx + dy * dy)
+
+
+def _point_vertex_distances(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """(P, m) distances (mm) from points (P, 2) to vertices (m, 2): row k is _row_norms(vertices − points[k])
+    (the same differences, squares and sum, elementwise)."""
+    dx = vertices[:, 0] - points[:, 0:1]
+    dy = vertices[:, 1] - points[:, 1:2]
+    return np.sqrt(dx * dx + dy * dy)
+
+
 def _row_norms(d: np.ndarray) -> np.ndarray:
     """np.linalg.norm(d, axis=1) of (K, 2) rows, the same arithmetic (sqrt(x² + y²)) without its overhead."""
     return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
@@ -112,6 +128,22 @@ def turning_angles(vertices: np.ndarray) -> np.ndarray:
 
 #: deg: two lines closer in direction than this are one piece of evidence (period 180°)
 SAME_DIRECTION_DEG = 1.0
+
+
+#: :meth:`_LineSet.prime` decides up to this many line sets one by one in Python floats (~3–4 µs each; its
+#: padded arrays cost ~25 µs however few)
+PRIME_IN_PYTHON = 8
+
+
+def _directions_of(angles: list[float], sel: list[int]) -> tuple[int, float]:
+    """:meth:`_LineSet.directions` of the lines ``sel`` (at least one, every angle finite) from their
+    angles (deg, period 180°) as Python floats: the same sort, gaps (the wrap-round one last, from the
+    first angle + 180°), count above SAME_DIRECTION_DEG and span."""
+    a = sorted([angles[i] for i in sel])
+    gaps = [y - x for x, y in zip(a, a[1:])]
+    gaps.append((a[0] + 180.0) - a[-1])
+    count = max(1, sum(1 for g in gaps if g > SAME_DIRECTION_DEG))
+    return count, (180.0 - max(gaps)) if len(a) > 1 else 0.0
 
 
 class _LineSet:
@@ -131,6 +163,7 @@ class _LineSet:
         self._arc_terms = _arc_terms_np(lines, centre)
         self.projector_terms = _projector_terms(lines)
         self._finite = bool(np.isfinite(self.angle_deg).all())
+        self.angle_list = self.angle_deg.tolist()
 
     def prime(self, fits: list) -> None:
         """:meth:`directions` of every fit's lines at once (a fit list's clusters are asked about in turn
@@ -140,7 +173,9 @@ class _LineSet:
         sels = [np.asarray(sel) for sel, _ in fits]
         keys = [sel.tobytes() for sel in sels]
         todo = [i for i, key in enumerate(keys) if key not in self._dirs and len(sels[i])]
-        if not todo:
+        if len(todo) <= PRIME_IN_PYTHON:  # a refit changes a few clusters' lines: Python floats cost less
+            for i in todo:
+                self._dirs[keys[i]] = _directions_of(self.angle_list, sels[i].tolist())
             return
         n = np.array([len(sels[i]) for i in todo])
         a = np.full((len(todo), int(n.max()) + 1), np.inf)  # each row's angles, sorted, then padding
@@ -165,6 +200,9 @@ class _LineSet:
         arc (deg) holding every direction (0 for fewer than 2 lines)."""
         key = np.asarray(sel).tobytes()
         if key not in self._dirs:
+            if self._finite and len(sel):  # (Python's sort orders finite floats as np.sort does)
+                self._dirs[key] = _directions_of(self.angle_list, np.asarray(sel).tolist())
+                return self._dirs[key]
             a = np.sort(self.angle_deg[sel])
             if len(a) == 0:
                 self._dirs[key] = (0, 0.0)
@@ -185,17 +223,18 @@ class _LineSet:
             self._arcs[key] = _arc_fit([t[i] for i in np.asarray(sel).tolist()], *np.asarray(point, float).tolist())
         return self._arcs[key]
 
-    def point(self, sel: np.ndarray) -> np.ndarray:
-        """_common_point of the lines ``sel``."""
+    def point(self, sel) -> np.ndarray:
+        """_common_point of the lines ``sel`` (indices: an array or a list)."""
         t = self._point_terms
-        return _solve_point(t[i] for i in np.asarray(sel).tolist())
+        return _solve_point([t[i] for i in (sel if isinstance(sel, list) else np.asarray(sel).tolist())])
 
-    def all_within(self, sel: np.ndarray, point: np.ndarray, tol: float) -> bool:
-        """Whether every line of ``sel`` passes within ``tol`` (mm) of ``point``: line_distances' arithmetic in
-        Python floats, stopping at the first that does not (two corners' lines mostly fail at once)."""
+    def all_within(self, sel, point: np.ndarray, tol: float) -> bool:
+        """Whether every line of ``sel`` (indices: an array or a list) passes within ``tol`` (mm) of ``point``:
+        line_distances' arithmetic in Python floats, stopping at the first that does not (two corners' lines
+        mostly fail at once)."""
         px, py = np.asarray(point, float).tolist()
         rows = self.rows
-        for i in np.asarray(sel).tolist():
+        for i in (sel if isinstance(sel, list) else np.asarray(sel).tolist()):
             x0, y0, dx, dy = rows[i]
             if not abs((px - x0) * dy - (py - y0) * dx) <= tol:
                 return False
@@ -404,18 +443,30 @@ def _cluster_fits(vertices: np.ndarray, cluster: np.ndarray, ids: np.ndarray, di
     sel = (member.astype(float) @ (dist <= tol).astype(float)) > 0  # (C, L)
     p = vertices[np.argmax(member, axis=1)].astype(float)  # each cluster's first member
     active = sel.sum(axis=1) >= 2
-    if active.any():
-        p[active] = _common_points(sel[active], lines, terms)
+    p = _refit_active(p, active, sel, lines, terms)
     for _ in range(2):  # refit on the lines that really pass through the common point
         near = line_distances(p, lines) <= tol
         active &= near.sum(axis=1) >= 2
         if not active.any():
             break
-        sel[active] = near[active]
-        p[active] = _common_points(near[active], lines, terms)
+        if active.all():  # (usually: every cluster has its 2 lines; no rows to pick)
+            sel = near
+        else:
+            sel[active] = near[active]
+        p = _refit_active(p, active, near, lines, terms)
     r, cols = np.nonzero(sel)  # every cluster's line indices at once, cut into rows
     cut = np.searchsorted(r, np.arange(len(sel) + 1)).tolist()
     return [(cols[a:b], q) for a, b, q in zip(cut[:-1], cut[1:], p)]
+
+
+def _refit_active(p: np.ndarray, active: np.ndarray, W: np.ndarray, lines: np.ndarray, terms) -> np.ndarray:
+    """``p`` (C, 2) with its ``active`` rows replaced by :func:`_common_points` of those rows of ``W``: the
+    same matrix handed to the same product whether every row is active (no rows picked) or some."""
+    if active.all():
+        return _common_points(W, lines, terms)
+    if active.any():
+        p[active] = _common_points(W[active], lines, terms)
+    return p
 
 
 def _placement_mm(tol: float, span_deg: float) -> float:
@@ -473,12 +524,12 @@ def _own_lines(fits, ls: _LineSet, tol: float, min_lines: int) -> list:
     d[~cand] = np.inf
     nearest = np.argmin(d, axis=0)  # (L,)
     reach = np.array([_placement_mm(tol, ls.directions(sel)[1]) for sel, _ in fits])
-    gap = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    gap = _pair_distances(pts)
     same = (gap <= tol) | (gap <= reach[:, None] + reach[None, :])  # (clusters, clusters)
     out = []
     for k, (sel, p) in enumerate(fits):
-        if len(sel) >= 2:
-            own = sel[same[k, nearest[sel]] | ~cand[k]]
+        if cand[k]:  # (another cluster keeps all its lines: the same sel, not re-fitted)
+            own = sel[same[k, nearest[sel]]]
             if ls.directions(own)[0] >= 2 and len(own) < len(sel):
                 sel, p = own, ls.point(own)
         out.append((sel, p))
@@ -520,17 +571,22 @@ def _add_corner(corners: list[dict], here: dict, vertices: np.ndarray, ls: _Line
     """Add a real cluster to ``corners``, or merge it into the corner it is: a corner split into
     neighbouring clusters by noise or discretisation is one corner when the lines of both pass within
     tol of one point, or when each lies within what the views can place it of the other.  The merged
-    corner is where all its lines meet: the vertex of either nearest that point is reported."""
+    corner is where all its lines meet: the vertex of either nearest that point is reported.
+    (Each corner keeps its lines as a Python set too, ``line_set``: the union is asked of every pair.)"""
+    mine = here.setdefault("line_set", set(here["lines"].tolist()))
     for j, q in enumerate(corners):
         # np.union1d's sorted union, a few dozen indices: cheaper through a Python set
-        both = np.array(sorted(set(q["lines"].tolist()) | set(here["lines"].tolist())), dtype=np.asarray(q["lines"]).dtype)
+        union = q["line_set"] | mine
+        both = sorted(union)
         pq = ls.point(both)
-        if (ls.all_within(both, pq, tol)
-                or math.dist(q["point"], here["point"]) <= q["u"] + here["u"]):
+        # (the placement test first: it is cheap, and either test merges)
+        if (math.dist(q["point"], here["point"]) <= q["u"] + here["u"]
+                or ls.all_within(both, pq, tol)):
             keep = q if q["n"] >= here["n"] else here
             pool = np.concatenate([q["members"], here["members"]])
             best = pool[np.argmin(_row_norms(vertices[pool] - pq))]
-            corners[j] = {**keep, "lines": both, "members": pool, "vertex": vertices[best]}
+            corners[j] = {**keep, "lines": np.array(both, dtype=np.asarray(q["lines"]).dtype), "line_set": union,
+                          "members": pool, "vertex": vertices[best]}
             return
     corners.append(here)
 
@@ -567,6 +623,9 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
     # each cluster's members, ascending (np.flatnonzero(cluster == c) of each, from one stable sort)
     by_cluster = np.argsort(cluster, kind="stable")
     cuts = np.searchsorted(cluster[by_cluster], ids).tolist() + [m]
+    min_lines = int(cfg.min_lines)
+    # every fit's point to every hull vertex, mm (C, m): _row_norms(vertices − p) of each, in one pass
+    to_vertex = _point_vertex_distances(np.array([p for _, p in fits]).reshape(-1, 2), vertices)
     for k, (c, (sel, p)) in enumerate(zip(ids, fits)):
         members = by_cluster[cuts[k]:cuts[k + 1]]
         n_lines, span = ls.distinct(sel), ls.directions(sel)[1]
@@ -576,15 +635,15 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
         # turn into clusters more than 2·tol apart (0.64 mm at a right angle seen by 8 views through MJPG)
         near = np.zeros(m, bool)
         near[members] = True
-        if n_lines >= int(cfg.min_lines) and span > 0:  # (a vertex of 2 lines is decided by its count alone)
-            near |= _row_norms(vertices - p) <= 2 * u
+        if n_lines >= min_lines and span > 0:  # (a vertex of 2 lines is decided by its count alone)
+            near |= to_vertex[k] <= 2 * u
         turn_c = float(turn[near].sum())
         reason = _fake_reason(sel, p, turn_c, ls, spacing, tol, tol_why, cfg)
         if not reason:
             is_real[members] = True
             # the corner as the hull vertex nearest the lines' common point: exactly the corner for
             # exact cones, and the point the grasp can use
-            vertex = vertices[members[np.argmin(_row_norms(vertices[members] - p))]]
+            vertex = vertices[members[np.argmin(to_vertex[k, members])]]
             _add_corner(corners, {"lines": sel, "point": p, "vertex": vertex, "n": n_lines, "u": u,
                                   "members": members}, vertices, ls, tol)
         evidence += [VertexEvidence(int(i), int(c), int(n_lines), span, turn_c, not reason, reason) for i in members]
