@@ -241,13 +241,17 @@ class _LineSet:
         return True
 
 
-def _solve_sym2(a, b, c, r0, r1):
-    """x solving [[a, b], [b, c]] x = (r0, r1) by Cramer's rule, elementwise over arrays (a 2×2 is
-    cheaper written out than through np.linalg's batched LAPACK call: this runs hundreds of times a run)."""
-    det = a * c - b * b
-    if np.any(det == 0):
+def _solve_points(k: np.ndarray, S: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """(C, 2): row by row, x solving [[a, b], [b, c]] x = r, a = k − Sxx, b = −Sxy, c = k − Syy, by
+    Cramer's rule: ((c·r0 − b·r1) / det, (a·r1 − b·r0) / det), det = a·c − b·b (a 2×2 is cheaper
+    written out than through np.linalg's batched LAPACK call: this runs hundreds of times a run).
+    k (C,), S (C, 3: xx, xy, yy), r (C, 2); the columns side by side, the same products elementwise."""
+    ca = k[:, None] - S[:, 2::-2]  # (c, a)
+    b = -S[:, 1]
+    det = ca[:, 1] * ca[:, 0] - b * b
+    if not det.all():
         raise np.linalg.LinAlgError("Singular matrix: the lines are parallel")
-    return (c * r0 - b * r1) / det, (a * r1 - b * r0) / det
+    return (ca * r - b[:, None] * r[:, ::-1]) / det[:, None]
 
 
 def _projector_terms(lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -258,15 +262,16 @@ def _projector_terms(lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return dd, x - along
 
 
-def _common_points(W: np.ndarray, lines: np.ndarray, terms: tuple | None = None) -> np.ndarray:
+def _common_points(W: np.ndarray, lines: np.ndarray, terms: tuple | None = None,
+                   count: np.ndarray | None = None) -> np.ndarray:
     """(C, 2): for each row of the weights W (C, L), 1 on the lines (L, 4) it holds, the least-squares
     point nearest to those lines: Σ (I − d dᵀ) p = Σ (I − d dᵀ) x over the row's lines.  ``terms``:
-    :func:`_projector_terms` of the lines, when the caller has them."""
+    :func:`_projector_terms` of the lines, when the caller has them; ``count``: each row's number of
+    lines (W.sum(axis=1), exact), when the caller has it."""
     dd, xa = _projector_terms(lines) if terms is None else terms
     W = np.asarray(W, float)
-    k, S, b = W.sum(axis=1), W @ dd, W @ xa
-    px, py = _solve_sym2(k - S[:, 0], -S[:, 1], k - S[:, 2], b[:, 0], b[:, 1])
-    return np.stack([px, py], axis=1)
+    k = W.sum(axis=1) if count is None else count.astype(float)
+    return _solve_points(k, W @ dd, W @ xa)
 
 
 def _point_terms(rows: list) -> list[tuple[float, float, float, float, float]]:
@@ -428,44 +433,57 @@ def _line_scatter(fits, ls: _LineSet, at_least: int, edge_r: float, tol: float) 
         if g > 0 and abs(rho) + 2.0 * (tol / 4.0) / g < edge_r:
             if d is None:  # every fit's point to every line, once
                 d = line_distances(np.array([q for _, q in fits]), ls.lines)
-            ss += float(np.sum(np.take(d[c], sel) ** 2))
+            dc = np.take(d[c], sel)
+            ss += float((dc * dc).sum())  # (** 2 is a square, .sum() np.sum's reduction without its wrapper)
             dof += len(sel) - 2
     return float(np.sqrt(ss / dof)) if dof >= MIN_SCATTER_DOF else None
 
 
+def _membership(vertices: np.ndarray, cluster: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """What every refit of the clusters starts from, whatever the tolerance: which hull vertices each
+    cluster holds (C, m, as 0/1 floats) and each cluster's first member (C, 2), mm."""
+    member = cluster[None, :] == ids[:, None]  # (C, m)
+    return member.astype(float), vertices[np.argmax(member, axis=1)].astype(float)
+
+
 def _cluster_fits(vertices: np.ndarray, cluster: np.ndarray, ids: np.ndarray, dist: np.ndarray,
-                  lines: np.ndarray, tol: float, terms: tuple | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+                  lines: np.ndarray, tol: float, terms: tuple | None = None,
+                  membership: tuple | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Every cluster's lines and their common point, all clusters at once: the lines within tol of a
     member, refitted twice on those within tol of the least-squares point (a cluster stops refitting
     when fewer than 2 lines pass that close).  A cluster with fewer than 2 lines keeps its first
-    member as the point.  Returns [(line indices, point (2,)), ...] in the order of ``ids``."""
-    member = cluster[None, :] == ids[:, None]  # (C, m)
-    sel = (member.astype(float) @ (dist <= tol).astype(float)) > 0  # (C, L)
-    p = vertices[np.argmax(member, axis=1)].astype(float)  # each cluster's first member
-    active = sel.sum(axis=1) >= 2
-    p = _refit_active(p, active, sel, lines, terms)
+    member as the point.  ``membership``: :func:`_membership` of the clusters, when the caller has it.
+    Returns [(line indices, point (2,)), ...] in the order of ``ids``."""
+    member, first = _membership(vertices, cluster, ids) if membership is None else membership
+    sel = (member @ (dist <= tol).astype(float)) > 0  # (C, L)
+    count = sel.sum(axis=1)
+    active = count >= 2
+    p = _refit_active(first.copy(), active, sel, count, lines, terms)
     for _ in range(2):  # refit on the lines that really pass through the common point
         near = line_distances(p, lines) <= tol
-        active &= near.sum(axis=1) >= 2
+        count = near.sum(axis=1)
+        active &= count >= 2
         if not active.any():
             break
         if active.all():  # (usually: every cluster has its 2 lines; no rows to pick)
             sel = near
         else:
             sel[active] = near[active]
-        p = _refit_active(p, active, near, lines, terms)
+        p = _refit_active(p, active, near, count, lines, terms)
     r, cols = np.nonzero(sel)  # every cluster's line indices at once, cut into rows
     cut = np.searchsorted(r, np.arange(len(sel) + 1)).tolist()
     return [(cols[a:b], q) for a, b, q in zip(cut[:-1], cut[1:], p)]
 
 
-def _refit_active(p: np.ndarray, active: np.ndarray, W: np.ndarray, lines: np.ndarray, terms) -> np.ndarray:
-    """``p`` (C, 2) with its ``active`` rows replaced by :func:`_common_points` of those rows of ``W``: the
-    same matrix handed to the same product whether every row is active (no rows picked) or some."""
+def _refit_active(p: np.ndarray, active: np.ndarray, W: np.ndarray, count: np.ndarray, lines: np.ndarray,
+                  terms) -> np.ndarray:
+    """``p`` (C, 2) with its ``active`` rows replaced by :func:`_common_points` of those rows of ``W``
+    (``count``: each row's lines): the same matrix handed to the same product whether every row is
+    active (no rows picked) or some."""
     if active.all():
-        return _common_points(W, lines, terms)
+        return _common_points(W, lines, terms, count)
     if active.any():
-        p[active] = _common_points(W[active], lines, terms)
+        p[active] = _common_points(W[active], lines, terms, count[active])
     return p
 
 
@@ -478,7 +496,8 @@ def _placement_mm(tol: float, span_deg: float) -> float:
 def _clusters(vertices: np.ndarray, tol: float) -> np.ndarray:
     """(m,) cluster id per hull vertex: runs of consecutive vertices closer than 2·tol (cyclic)."""
     m = len(vertices)
-    step = np.linalg.norm(vertices - np.roll(vertices, 1, axis=0), axis=1)  # to the previous vertex
+    # to the previous vertex: np.linalg.norm(vertices − np.roll(vertices, 1, axis=0), axis=1)'s arithmetic
+    step = _row_norms(vertices - np.concatenate([vertices[-1:], vertices[:-1]]))
     breaks = step > 2 * tol
     if not breaks.any():
         return np.zeros(m, int)
@@ -607,10 +626,11 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
     ids = np.unique(cluster)
 
     fits_at: dict[float, list] = {}
+    membership = _membership(vertices, cluster, ids)  # (the same at every tolerance)
 
     def refit(t: float) -> list:  # (the line tolerance asks for the same t more than once)
         if t not in fits_at:
-            fits_at[t] = _cluster_fits(vertices, cluster, ids, dist, lines, t, ls.projector_terms)
+            fits_at[t] = _cluster_fits(vertices, cluster, ids, dist, lines, t, ls.projector_terms, membership)
             ls.prime(fits_at[t])
         return fits_at[t]
 
@@ -671,20 +691,21 @@ def _cap_normals(vertices: np.ndarray, lines: np.ndarray, is_real: np.ndarray, d
     real_idx = np.flatnonzero(is_real)
     if len(real_idx) < 2:
         return out
-    through = line_distances(vertices[real_idx], lines) <= tol  # (real vertices, lines)
+    through = dist[real_idx] <= tol  # (real vertices, lines): line_distances of the real vertices
     # run i: the fake vertices after real vertex i up to the next; a line of one of them that passes
     # through neither end, for all runs at once (boolean logic: the same decisions as run by run)
     run_of = np.searchsorted(real_idx, np.arange(m), side="right") - 1  # (m,) -1: before the first real one
     run_of[run_of < 0] = len(real_idx) - 1  # (those close the last run, round the polygon)
-    ends_ok = through | np.roll(through, -1, axis=0)  # (runs, lines): through run i's start or end
+    ends_ok = through | np.concatenate([through[1:], through[:1]])  # (runs, lines): through run i's start or end
     stray = np.any((dist <= tol) & ~ends_ok[run_of], axis=1) & ~is_real  # (m,)
     spoilt = np.zeros(len(real_idx), bool)
     spoilt[run_of[stray]] = True
-    for i, (a, b) in enumerate(zip(real_idx.tolist(), np.roll(real_idx, -1).tolist())):
-        if (b - a) % m <= 1 or spoilt[i]:  # no fake vertex between them, or not a cap
+    starts = real_idx.tolist()
+    for a, b, bad in zip(starts, starts[1:] + starts[:1], spoilt.tolist()):
+        if (b - a) % m <= 1 or bad:  # no fake vertex between them, or not a cap
             continue
         e = vertices[b] - vertices[a]
-        n = np.array([-e[1], e[0]]) / np.linalg.norm(e)
+        n = np.array([-e[1], e[0]]) / np.sqrt(e.dot(e))  # (np.linalg.norm(e)'s own arithmetic)
         out[np.arange(a, a + (b - a) % m) % m] = n
     return out
 
