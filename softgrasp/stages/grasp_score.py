@@ -77,9 +77,13 @@ def paper_angle_deg(theta_deg: float) -> float:
 
 
 def _edges(V: np.ndarray):
-    e = np.roll(V, -1, axis=0) - V
-    L = np.linalg.norm(e, axis=1)
-    n_in = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]  # left of a CCW edge is inside
+    """Each edge's vector e (m, 2), length L (m,) and inward normal (m, 2) of the CCW polygon V, mm: the
+    arithmetic of np.roll(V, −1, axis=0) − V and np.linalg.norm(e, axis=1) (sqrt(ex² + ey²)) without
+    their overhead."""
+    e = np.concatenate([V[1:], V[:1]]) - V
+    ex, ey = e[:, 0], e[:, 1]
+    L = np.sqrt(ex * ex + ey * ey)
+    n_in = np.stack([-ey, ex], axis=1) / L[:, None]  # left of a CCW edge is inside
     return e, L, n_in
 
 
@@ -528,8 +532,12 @@ def _score_grasp(vertices: np.ndarray, is_real: np.ndarray, k1: float, k2: float
     Jc = np.concatenate([best.J[best_i:best_i + 1], ev.J[G:], ev.J[:G]])
     nv = len(vdir)
 
+    asked: dict[int, dict] = {}  # (the hand's check and the result read the chosen candidate's values)
+
     def at(j: int) -> dict:  # candidate j's values: the refined minimum, then the vertex directions, then the grid
-        return best.at(best_i) if j == 0 else ev.at(G + j - 1) if j <= nv else ev.at(j - 1 - nv)
+        if j not in asked:
+            asked[j] = best.at(best_i) if j == 0 else ev.at(G + j - 1) if j <= nv else ev.at(j - 1 - nv)
+        return asked[j]
 
     i, rejected = _choose(Jc, at, feasible)
     ec = at(i)
