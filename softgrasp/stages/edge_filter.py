@@ -547,7 +547,7 @@ def _own_lines(fits, ls: _LineSet, tol: float, min_lines: int) -> list:
     same = (gap <= tol) | (gap <= reach[:, None] + reach[None, :])  # (clusters, clusters)
     out = []
     for k, (sel, p) in enumerate(fits):
-        if cand[k]:  # (another cluster keeps all its lines: the same sel, not re-fitted)
+        if cand[k]:  # (a cluster that is no corner candidate keeps every line: its sel, not refitted)
             own = sel[same[k, nearest[sel]]]
             if ls.directions(own)[0] >= 2 and len(own) < len(sel):
                 sel, p = own, ls.point(own)

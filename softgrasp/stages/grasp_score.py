@@ -293,7 +293,12 @@ class _Lines:
     about (:meth:`at`) or all at once (:meth:`as_dict`).  A line's values are the same arithmetic on the
     same numbers either way (one element of each elementwise operation)."""
 
-    def __init__(self, p, ux, uy, ta, tb, a1, a2, v, Nx, Ny, leans, J, d_mm, alpha):
+    def __init__(self, p: np.ndarray, ux: np.ndarray, uy: np.ndarray, ta: np.ndarray, tb: np.ndarray,
+                 a1: np.ndarray, a2: np.ndarray, v: np.ndarray, Nx: np.ndarray, Ny: np.ndarray,
+                 leans: np.ndarray | None, J: np.ndarray, d_mm: np.ndarray, alpha: np.ndarray):
+        """p (2,) mm; (ux, uy) the K directions; ta, tb (K,) mm from p to c1 and c2; a1, a2 (K,) deg; v, Nx, Ny
+        (2K,) for c1's contacts then c2's: vertex flags and inward normals; leans (K, 2) deg or None
+        (no lean term); J, d_mm, alpha (K,)."""
         self.p, self.ux, self.uy, self.ta, self.tb = p, ux, uy, ta, tb
         self.a1, self.a2, self.v, self.Nx, self.Ny, self.leans = a1, a2, v, Nx, Ny, leans
         self.J, self.d_mm, self.alpha = J, d_mm, alpha
