@@ -41,7 +41,8 @@ def test_ctrl_c_in_grasp_score_keeps_result_and_recording(tmp_path, monkeypatch)
     def interrupt(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(grasp_score, "score_grasp", interrupt)
+    # (the stage scores through _score_grasp, which also hands h(θ) the boundary it scored)
+    monkeypatch.setattr(grasp_score, "_score_grasp", interrupt)
     with pytest.raises(KeyboardInterrupt):
         pipeline.run_pipeline(compose_cfg(FAST), tmp_path, progress=False)
     res, paths = _check_leftovers(tmp_path, "interrupted", "KeyboardInterrupt")
