@@ -100,19 +100,12 @@ def line_distances(points: np.ndarray, lines: np.ndarray) -> np.ndarray:
     return np.abs((px - lines[:, 0]) * lines[:, 3] - (py - lines[:, 1]) * lines[:, 2])
 
 
-def _pair_distances(pts: np.ndarray) -> np.ndarray:
-    """(P, P) distances (mm) between points (P, 2): np.linalg.norm(pts[:, None] − pts[None], axis=2)'s
-    arithmetic (sqrt(dx² + dy²)) on component arrays, without the (P, P, 2) array and its reduction."""
-    dx = pts[:, 0:1] - pts[:, 0]
-    dy = pts[:, 1:2] - pts[:, 1]
-    return np.sqrt(dx * dx + dy * dy)
-
-
-def _point_vertex_distances(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """(P, m) distances (mm) from points (P, 2) to vertices (m, 2): row k is _row_norms(vertices − points[k])
-    (the same differences, squares and sum, elementwise)."""
-    dx = vertices[:, 0] - points[:, 0:1]
-    dy = vertices[:, 1] - points[:, 1:2]
+def _point_distances(points: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """(P, m) distances (mm) from points (P, 2) to others (m, 2): row k is _row_norms(others − points[k])
+    (the same differences, squares and sum, elementwise; a difference's sign does not change its square),
+    on component arrays without a (P, m, 2) array and its reduction."""
+    dx = others[:, 0] - points[:, 0:1]
+    dy = others[:, 1] - points[:, 1:2]
     return np.sqrt(dx * dx + dy * dy)
 
 
@@ -543,7 +536,7 @@ def _own_lines(fits, ls: _LineSet, tol: float, min_lines: int) -> list:
     d[~cand] = np.inf
     nearest = np.argmin(d, axis=0)  # (L,)
     reach = np.array([_placement_mm(tol, ls.directions(sel)[1]) for sel, _ in fits])
-    gap = _pair_distances(pts)
+    gap = _point_distances(pts, pts)
     same = (gap <= tol) | (gap <= reach[:, None] + reach[None, :])  # (clusters, clusters)
     out = []
     for k, (sel, p) in enumerate(fits):
@@ -645,7 +638,7 @@ def filter_edges(vertices: np.ndarray, lines: np.ndarray, cfg) -> EdgeFilterResu
     cuts = np.searchsorted(cluster[by_cluster], ids).tolist() + [m]
     min_lines = int(cfg.min_lines)
     # every fit's point to every hull vertex, mm (C, m): _row_norms(vertices − p) of each, in one pass
-    to_vertex = _point_vertex_distances(np.array([p for _, p in fits]).reshape(-1, 2), vertices)
+    to_vertex = _point_distances(np.array([p for _, p in fits]).reshape(-1, 2), vertices)
     for k, (c, (sel, p)) in enumerate(zip(ids, fits)):
         members = by_cluster[cuts[k]:cuts[k + 1]]
         n_lines, span = ls.distinct(sel), ls.directions(sel)[1]

@@ -378,48 +378,36 @@ def _evaluate(V: np.ndarray, real: np.ndarray, p: np.ndarray, phi: np.ndarray, k
     return _Lines(p, ux, uy, ta, tb, a1, a2, v, Nx, Ny, leans, J, d_mm, alpha)
 
 
-def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray, units: np.ndarray | None = None) -> np.ndarray:
-    """h(θ): distance (mm) from p to the boundary along directions θ (rad, CCW from +x); ``units``:
-    their unit vectors (K, 2), when the caller has them."""
-    u = np.stack([np.cos(theta), np.sin(theta)], axis=1) if units is None else units
-    return _hits(V, np.roll(V, -1, axis=0) - V, p, u)[2]
+def polar_radius(V: np.ndarray, p: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """h(θ): distance (mm) from p to the boundary along directions θ (rad, CCW from +x)."""
+    return _hits(V, np.roll(V, -1, axis=0) - V, p, np.stack([np.cos(theta), np.sin(theta)], axis=1))[2]
 
 
 #: directions of the recorded h(θ) (Grasp.h_theta_rad)
 H_DIRECTIONS = 720
-_H_UNITS: dict[int, np.ndarray] = {}
-_H_DIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+_H_DIRS: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
-def _h_units(K: int) -> np.ndarray:
-    """The unit vectors (K, 2) of ``np.linspace(0, 2π, K, endpoint=False)``, computed once per K (every
-    run records h(θ) on the same directions; their cos and sin were a third of its cost)."""
-    if K not in _H_UNITS:
+def _h_directions(K: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """h(θ)'s K directions, once per K (every run records h(θ) on the same ones; their cos, sin and
+    arctan2 were a third of its cost), read-only: θ = ``np.linspace(0, 2π, K, endpoint=False)`` (rad),
+    their unit vectors (K, 2), and the bearings np.arctan2 gives those (rad), as :func:`_hits` computes them."""
+    if K not in _H_DIRS:
         th = np.linspace(0, 2 * np.pi, K, endpoint=False)
         u = np.stack([np.cos(th), np.sin(th)], axis=1)
-        u.flags.writeable = False
-        _H_UNITS[K] = u
-    return _H_UNITS[K]
-
-
-def _h_directions(K: int) -> tuple[np.ndarray, np.ndarray]:
-    """h(θ)'s K directions: ``np.linspace(0, 2π, K, endpoint=False)`` (rad, read-only) and the bearing
-    np.arctan2 of :func:`_h_units` gives them, as :func:`_hits` computes it; once per K."""
-    if K not in _H_DIRS:
-        u = _h_units(K)
-        th, bearing = np.linspace(0, 2 * np.pi, K, endpoint=False), np.arctan2(u[:, 1], u[:, 0])
-        for a in (th, bearing):
+        bearing = np.arctan2(u[:, 1], u[:, 0])
+        for a in (th, u, bearing):
             a.flags.writeable = False
-        _H_DIRS[K] = (th, bearing)
+        _H_DIRS[K] = (th, u, bearing)
     return _H_DIRS[K]
 
 
 def _polar_radius_on(V: np.ndarray, b: _Boundary, p: np.ndarray, K: int) -> np.ndarray:
     """:func:`polar_radius` of the hull ``b`` was made of (V, p) on h(θ)'s K directions, reading the polar
     lookup ``b`` has and the directions' cached bearings: the same hits."""
-    u = _h_units(K)
+    _, u, bearing = _h_directions(K)
     if b.polar[-1]:
-        _, _, t, good = _convex_hits_xy(b.look, u[:, 0], u[:, 1], _h_directions(K)[1])
+        _, _, t, good = _convex_hits_xy(b.look, u[:, 0], u[:, 1], bearing)
         if np.all(good):
             return t
     return _hits(V, b.e, p, u, b.polar)[2]
