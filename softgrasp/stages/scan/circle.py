@@ -687,20 +687,7 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     edge_of, j0s, by, bx, sy, sx, img_of, xcs, sides = (np.array(cols[i]) for i in (0, 2, 4, 5, 6, 7, 9, 3, 8))
     ry = by[:, None] + sy[:, None] * ar
     rx = bx[:, None] + sx[:, None] * ar
-    if len(images) == 1:
-        seg = images[0][ry, rx].astype(np.float64)  # (R, K, 3)
-    else:
-        seg = np.empty((R, K, 3))
-        if R and bool(np.all(img_of[1:] >= img_of[:-1])):  # rows by image (as _refine_2d_views makes them): slices
-            cut = np.searchsorted(img_of, np.arange(len(images) + 1)).tolist()
-            for g, image in enumerate(images):
-                a, b = cut[g], cut[g + 1]
-                if b > a:
-                    seg[a:b] = image[ry[a:b], rx[a:b]]
-        else:
-            for g, image in enumerate(images):
-                sel = np.flatnonzero(img_of == g)
-                seg[sel] = image[ry[sel], rx[sel]]
+    seg = _row_pixels(images, ry, rx, img_of)  # (R, K, 3)
     reach = (np.asarray(obj_reach, float)[edge_of] if np.ndim(obj_reach) else np.full(R, float(obj_reach)))[:, None]
     near_obj = (j0s[:, None] + ar - xcs[:, None]) * sides[:, None]
     o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= reach)
@@ -748,6 +735,26 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
     return pts
+
+
+def _row_pixels(images: list, ry: np.ndarray, rx: np.ndarray, img_of: np.ndarray) -> np.ndarray:
+    """(R, K, 3) float64: the BGR pixels (ry, rx) (R, K) of each row, read in the image ``img_of`` (R,)
+    names; rows that come by image (as :func:`_refine_2d_views` makes them) are read as slices."""
+    if len(images) == 1:
+        return images[0][ry, rx].astype(np.float64)
+    R, K = ry.shape
+    seg = np.empty((R, K, 3))
+    if R and bool(np.all(img_of[1:] >= img_of[:-1])):
+        cut = np.searchsorted(img_of, np.arange(len(images) + 1)).tolist()
+        for g, image in enumerate(images):
+            a, b = cut[g], cut[g + 1]
+            if b > a:
+                seg[a:b] = image[ry[a:b], rx[a:b]]
+    else:
+        for g, image in enumerate(images):
+            sel = np.flatnonzero(img_of == g)
+            seg[sel] = image[ry[sel], rx[sel]]
+    return seg
 
 
 def _coverage_variance(obj_col: np.ndarray, bgs: np.ndarray) -> np.ndarray:
