@@ -28,6 +28,12 @@ the other holds as low because the object pitches onto its vertical face, which 
 weight by friction: it turns 7.6° at μ 0.17, 6.4° at 0.2, 3.7° at 0.27, 0.5° at 0.35, against
 0.02° for the lean term's grasp).  So the lean term buys a grasp that does not turn, not a lower μ:
 with a 5° turn limit the grasp without it fails at μ 0.17 and 0.2 and holds from 0.27.
+
+``--object frustum_oblique`` (conf/object/frustum_oblique.yaml: the x faces lean -8.8° and 19.9°, the
+y faces 6.2° each) with ``--k2 0.01 --heights 80 100 --mu 0.15 0.2 0.27 0.35``: without the lean term
+every seed grasps across x at 80 mm, with it across y; with the lean term 0 / 10 / 10 / 10 of 10 hold
+at those μ (turned 0.01°), without it 0 / 0 / 0 / 10 (turned ≥ 10° below μ 0.35: the pitch that
+balances -8.8° against 19.9° is 14.4°).  At ``--heights 40 80`` (grasped at 40 mm) both hold from 0.15.
 """
 
 from __future__ import annotations
@@ -42,15 +48,32 @@ from pathlib import Path
 import numpy as np
 
 
+def pair_leans(obj_cfg) -> dict[str, tuple[float, float]]:
+    """The leans (deg from the vertical, positive for a face that narrows upward) of an axis-aligned
+    rectangular frustum's two face pairs: ``x`` the two faces x = const, ``y`` the two y = const.
+    Every section is the base scaled towards the local origin, so a face whose outward normal puts it
+    t mm from the origin (negative: the origin lies beyond it) leans by atan(t·(1 - top_scale)/height)."""
+    V = np.asarray(obj_cfg.vertices_mm, float)
+    k = (1.0 - float(obj_cfg.top_scale)) / float(obj_cfg.height_mm)
+    (x0, y0), (x1, y1) = V.min(axis=0), V.max(axis=0)
+    lean = (lambda t: float(np.degrees(np.arctan(t * k))) + 0.0)  # (+ 0.0: no "-0.0°" in a label)
+    return {"x": (lean(-x0), lean(x1)), "y": (lean(-y0), lean(y1))}
+
+
+def _label(p: str, leans: dict) -> str:
+    a, b = leans[p]
+    return f"{p} ({a:.1f}°/{b:.1f}°)"
+
+
 def _one(args: tuple) -> dict:
-    seed, lean, mus, n, heights, k2 = args
+    seed, lean, mus, n, heights, k2, obj_name = args
     from softgrasp.compose import compose_config
     from softgrasp.hardware.mujoco.hand import MujocoHandConfig, simulate_grasp
     from softgrasp.hardware.mujoco.world import convex_vertices
     from softgrasp.objects import build_object
     from softgrasp.pipeline import run_pipeline
 
-    cfg = compose_config(["object=frustum_lean", f"capture.heights_mm=[{','.join(f'{z:g}' for z in heights)}]",
+    cfg = compose_config([f"object={obj_name}", f"capture.heights_mm=[{','.join(f'{z:g}' for z in heights)}]",
                           f"n={n}", f"k2={k2}", "noise=paper", f"seed={seed}", f"grasp.lean={str(lean).lower()}",
                           "execute=mujoco", f"execute.friction={mus[0]}", "execute.record_trace=false",
                           "recording.enabled=false", "recording.plots=false"])
@@ -65,7 +88,7 @@ def _one(args: tuple) -> dict:
     yaw = float(cfg.object.pose.yaw_deg)
     # which pair of faces: the closing line's angle from the object's local x axis (the short faces' normal)
     rel = (float(g["theta_deg"]) - yaw) % 180.0
-    pair = "x (short faces, 7.8°/7.8°)" if min(rel, 180 - rel) < 45 else "y (long faces, 0°/15°)"
+    pair = _label("x" if min(rel, 180 - rel) < 45 else "y", pair_leans(cfg.object))
     out = {"seed": seed, "lean": lean, "z_mm": z, "theta_deg": g["theta_deg"], "pair": pair, "d_mm": g["d_mm"],
            "J": g["J"], "per_slice_J": [s["J"] for s in g["per_slice"]], "by_mu": {}}
     from dataclasses import fields
@@ -89,6 +112,8 @@ def _failure(x: dict) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--object", default="frustum_lean", help="a rectangular frustum's object config "
+                    "(frustum_lean: leans 0°/15° and 7.8°/7.8°; frustum_oblique: -8.8°/19.9° and 6.2°/6.2°)")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--mu", type=float, nargs="+", default=[0.15, 0.16, 0.17, 0.2, 0.27, 0.35])
     ap.add_argument("--n", type=int, default=36)
@@ -99,12 +124,15 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", type=Path, default=None, help="also write every run's numbers here")
     a = ap.parse_args()
-    tasks = [(s, lean, a.mu, a.n, a.heights, a.k2) for lean in (True, False) for s in range(a.seeds)]
+    tasks = [(s, lean, a.mu, a.n, a.heights, a.k2, a.object) for lean in (True, False) for s in range(a.seeds)]
     with ProcessPoolExecutor(a.jobs) as pool:
         runs = list(pool.map(_one, tasks))
     if a.json:
         a.json.write_text(json.dumps(runs, indent=1, default=float))
-    print(f"object=frustum_lean, capture.heights_mm={a.heights}, n={a.n} each, k2={a.k2:g}, noise=paper, "
+    from softgrasp.compose import compose_config
+
+    leans = pair_leans(compose_config([f"object={a.object}"]).object)
+    print(f"object={a.object}, capture.heights_mm={a.heights}, n={a.n} each, k2={a.k2:g}, noise=paper, "
           f"seeds 0-{a.seeds - 1}\n")
     for lean in (True, False):
         rs = [r for r in runs if r["lean"] == lean]
@@ -114,7 +142,7 @@ def main() -> None:
         print(f"grasp.lean={str(lean).lower()}: height {dict(zs)}, pair {dict(pairs)}, "
               f"θ {min(r['theta_deg'] for r in rs):.1f}-{max(r['theta_deg'] for r in rs):.1f}°, "
               f"d {min(d):.1f}-{max(d):.1f} mm, J per slice e.g. {[round(j, 4) for j in rs[0]['per_slice_J']]}")
-    print("\n| μ | grasp.lean | held / seeds | held by pair: x (7.8°/7.8°), y (0°/15°) | median slip mm (held) "
+    print(f"\n| μ | grasp.lean | held / seeds | held by pair: {_label('x', leans)}, {_label('y', leans)} | median slip mm (held) "
           "| median turn ° (held) | held had the turn limit been 5° | why the others failed |")
     print("|---|---|---|---|---|---|---|---|")
     for mu in a.mu:

@@ -495,3 +495,29 @@ def test_every_slice_of_a_mesh_is_within_001_of_its_exact_cone_slice(tmp_path):
         truth = np.asarray(_twisted_hex_section(s["z_mm"]).exterior.coords)[:-1]
         ref = exact_cone_hull(truth, circle_positions(24))
         assert iou(Polygon(s["hull"]["vertices_mm"]), ref) >= 0.99, s["z_mm"]
+
+
+@pytest.mark.slow
+def test_the_lean_term_moves_the_oblique_frustums_grasp_to_the_faces_that_lean_alike(tmp_path):
+    """object=frustum_oblique (turned 20°): across its local x the faces lean -8.8° (outward) and 19.9° and
+    lie 50 mm apart at the base, across y both lean 6.2° and lie 52 mm apart.  Without the lean term the
+    shorter x chord is chosen; with it (γ = 19.9° against 6.2°: 0.137 of J at k2 = 0.01, against 0.04 of
+    d/scale) the y one.  MuJoCo turns the object past the 10° limit on the first at 80 mm and μ 0.2 and
+    holds the second still (tests/hardware/test_mujoco_solids.py; the 10-seed table in README)."""
+    from softgrasp.pipeline import run_pipeline
+
+    def theta_from_local_x(lean: bool) -> tuple[float, dict]:
+        d = tmp_path / str(lean)
+        run_pipeline(compose_cfg(["object=frustum_oblique", "capture.heights_mm=[80,100]", "n=12", "noise=none",
+                                  f"grasp.lean={str(lean).lower()}", "execute=dryrun", "recording.enabled=false",
+                                  "recording.plots=false"]), d, progress=False)
+        r = json.loads((d / "result.json").read_text())
+        assert r["status"] == "ok", r["error"]
+        rel = (r["grasp"]["theta_deg"] - 20.0) % 180.0
+        return min(rel, 180.0 - rel), r["grasp"]
+
+    off_x, g = theta_from_local_x(False)
+    assert off_x < 3.0 and g["z_mm"] == 80.0
+    off_x, g = theta_from_local_x(True)
+    assert abs(off_x - 90.0) < 3.0 and g["z_mm"] == 80.0
+    assert g["leans_deg"] == pytest.approx([6.18] * 2, abs=1.0)  # atan(26·0.5/120), from the two slices' hulls

@@ -15,7 +15,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
-from shapely.geometry import Polygon
+from shapely.geometry import Point, Polygon
 
 from softgrasp.hardware.mujoco import world
 from softgrasp.hardware.mujoco.hand import MujocoHandConfig, simulate_grasp
@@ -135,3 +135,37 @@ def test_a_mesh_of_convex_parts_is_simulated_part_by_part(tmp_path):
     assert ex["object_model"].startswith("the true mesh: 2 convex piece(s), 16 vertices, 110 mm tall")
     assert ex["object_mass_kg"] == pytest.approx(500 * (70 * 40 * 50 + 35 * 40 * 60) * 1e-9, rel=1e-6)
     assert ex["success"] is True and ex["lift_mm"] == pytest.approx(50.0, abs=1.0), ex["reason"]
+
+
+def _oblique_pair_contacts(z: float, axis: str) -> np.ndarray:
+    """The two contacts of object=frustum_oblique's slice at ``z`` across its local ``axis`` ("x": the faces
+    x = 37 and 87 of the base, "y": y = ±26), through the slice's centre, from the base's numbers alone:
+    every section is the base scaled by 1 - 0.5·z/120 towards the local origin, turned 20° and moved to
+    (-52, -4)."""
+    s = 1.0 - 0.5 * z / 120.0
+    yaw = math.radians(20.0)
+    R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    local = np.array([[37.0, 0.0], [87.0, 0.0]]) if axis == "x" else np.array([[62.0, -26.0], [62.0, 26.0]])
+    return (s * local) @ R.T + [-52.0, -4.0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("axis, held", [("x", False), ("y", True)])
+def test_the_oblique_frustums_grasp_across_its_unequal_leans_turns_beyond_the_limit(axis, held):
+    # frustum_oblique at 80 mm, μ 0.2: across x the faces lean -8.8° (outward) and 19.9°; the object pitches
+    # about the closing line towards the pitch that balances them, (19.9 + 8.8)/2 = 14.4° (docs/physics.md),
+    # and turns past the 10° success limit (measured 13.5°).  Across y both faces lean 6.2°: no pitch balances
+    # anything, and it holds still (measured 0.01°).  The lean term (grasp.lean) is what prefers the second.
+    obj = build_object(compose_cfg(["object=frustum_oblique"]).object)
+    z = 80.0
+    contacts = _oblique_pair_contacts(z, axis)
+    for p in contacts:  # the contacts lie on the true slice's boundary
+        assert Polygon(obj.slice(z).polygon).exterior.distance(Point(p)) < 1e-6
+    r = simulate_grasp(obj.slice(z).polygon, obj.height_mm, contacts, z, MujocoHandConfig(friction=0.2),
+                       solids_mm=[world.convex_vertices(p.A, p.b) for p in obj.solid.solids])
+    assert r.success is held, r.reason
+    assert r.lift_mm > 40.0  # lifted either way: it turned, it did not slide out
+    if held:
+        assert r.rotation_deg < 1.0
+    else:
+        assert r.rotation_deg > 10.0 and "turned" in r.reason
