@@ -260,3 +260,12 @@ def test_unstable_simulation_is_an_error_not_a_result(tmp_path, monkeypatch) -> 
 def test_bad_geometry_is_refused(section, height, contacts, z, match) -> None:
     with pytest.raises(StageError, match=match):
         simulate_grasp(section, height, contacts, z, MujocoHandConfig())
+
+
+def test_a_tip_sinking_deeper_than_its_radius_is_no_grasp() -> None:
+    # 1000 N on the soft tips (tuned at 15 N: 0.9 mm into the object) pushes them 23 mm into the 33 mm side
+    # and MuJoCo still lifts the prism: a "held" that is no grasp.  The run is refused, naming what to change
+    with pytest.raises(StageError, match=r"not physical: a fingertip sank 2\d\.\d mm .*9 mm radius.*grip_force_n"):
+        simulate_grasp(RECT, TRI_H, RECT_SHORT, TRI_Z, MujocoHandConfig(friction=1.0, grip_force_n=1000.0))
+    ok = simulate_grasp(RECT, TRI_H, RECT_SHORT, TRI_Z, MujocoHandConfig(friction=1.0, grip_force_n=100.0))
+    assert ok.success and 4.0 < ok.max_penetration_mm < 9.0  # deep, but the tip's centre stays outside

@@ -994,6 +994,15 @@ def _run(scene: _Scene, phases: list[_Phase], t_end: float, watch: _Watch, cfg: 
 def _judge(scene: _Scene, watch: _Watch, plan: _Plan, cfg: MujocoHandConfig,
            trace: list[TraceFrame] | None, wall0: float) -> GraspExecution:
     """Lifted and held? The object must rise with the hand, and slip and turn less than the limits."""
+    if watch.max_pen >= cfg.tip_radius_mm:
+        # the soft contact lets a tip sink into the object (the gel's deformation: 0.9 mm at the default 15 N,
+        # 3.7 mm with solref 0.02); as deep as its own radius, its centre is inside the object and the hold
+        # the simulation reports is no grasp (1000 N: 23 mm into a 33 mm prism, "held")
+        raise StageError("execute", f"the simulation is not physical: a fingertip sank {watch.max_pen:.1f} mm into the "
+                                    f"object, as deep as its own {cfg.tip_radius_mm:g} mm radius or deeper (grip "
+                                    f"{cfg.grip_force_n:g} N against the tip softness solref "
+                                    f"{cfg.solref_timeconst_s:g} s): try a smaller execute.grip_force_n or "
+                                    "execute.solref_timeconst_s")
     lift = float(watch.obj_grasp_pt()[2]) - watch.z_rest
     lift /= _MM
     slip, rot, peak, collisions = watch.slip, watch.rot, watch.peak, watch.collisions

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from softgrasp.camera.model import CameraModel
+from softgrasp.camera.model import FLIP, CameraModel
 from softgrasp.errors import StageError
 
 __all__ = ["ScanResult", "scan_curve_samples", "find_arcs", "scan_view"]
@@ -1104,8 +1104,49 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
         raise StageError("scan_circle", "the object covers the whole scan circle", view)
     # the object is the arc with the most redness mass: noise blobs are small and pale
     mass = [np.maximum(s[f:l + 1] if f <= l else np.concatenate((s[f:], s[:l + 1])), 0).sum() for f, l in arcs]
-    return _Curve(view, th, s, rgb, bg_colors, step_px, arcs, int(np.argmax(mass)), image_bgr, background_bgr, maps,
-                  maps_key)
+    chosen = int(np.argmax(mass))
+    f, l = arcs[chosen]
+    _check_crossing(mask, cam, float(th[(f + ((l - f) % n) // 2) % n]), view)
+    return _Curve(view, th, s, rgb, bg_colors, step_px, arcs, chosen, image_bgr, background_bgr, maps, maps_key)
+
+
+#: px: the object's mask must reach this far above and below the scan curve at its arc's middle
+#: (:func:`_check_crossing`)
+CROSSING_PX = 0.5
+
+
+def _check_crossing(mask: np.ndarray, cam: CameraModel, theta: float, view: int | None) -> None:
+    """StageError when the object's silhouette ends at the scan curve instead of crossing it: at the
+    chosen arc's middle (bearing ``theta``, rad) the mask's pixel ``CROSSING_PX`` above or below the
+    curve is not the object's.  Then the grasp plane lies at the object's top (or its foot): the curve's
+    samples mix the top face's rim with what is behind it and the rows across the edge find no edge, so
+    the arc is narrower than the slice by up to degrees (measured on the rectangular prism, 138 mm tall,
+    n = 12: at 137.5 mm the hull's IoU against the exact-cone hull was 0.52 and the run ended ok; the
+    top is then 0.0-0.1 px above the curve, at 136.5 mm 0.0-1.0 px (IoU 0.979), at 132 mm 2-3 px
+    (0.993)).  "Above" is towards the world's up, through the camera model, whatever its tilt."""
+    d0 = cam.plane_dirs_cam(np.array([theta]))[0]
+    up = np.array([0.0, 0.0, 1.0]) @ (FLIP @ cam.tilt)
+    probe = math.radians(0.1)
+    dirs = np.stack([d0, math.cos(probe) * d0 + math.sin(probe) * up, math.cos(probe) * d0 - math.sin(probe) * up])
+    with np.errstate(all="ignore"):
+        p0, pu, pd = cam.project(dirs)
+    h, w = mask.shape[:2]
+    for side, q in (("top", pu), ("foot", pd)):
+        step = np.hypot(*(q - p0))  # px per 0.1° of elevation there
+        if not (np.isfinite(step) and step > 0):
+            continue
+        x, y = p0 + (q - p0) * (CROSSING_PX / step)
+        i, j = int(math.floor(x)), int(math.floor(y))
+        if not (0 <= i < w - 1 and 0 <= j < h - 1):
+            continue
+        fx, fy = x - i, y - j  # the mask bilinear there: its 0.5 level is the pixels' boundary, not their rounding
+        m = mask[j:j + 2, i:i + 2].astype(float)
+        if (m[0, 0] * (1 - fx) + m[0, 1] * fx) * (1 - fy) + (m[1, 0] * (1 - fx) + m[1, 1] * fx) * fy < 0.5:
+            where, fix = ("top", "lower") if side == "top" else ("foot (where it stands)", "higher")
+            raise StageError("scan_circle", f"the object's silhouette ends at the scan circle instead of crossing it (its "
+                             f"{where} within {CROSSING_PX:g} px of the grasp plane's image: the plane meets the object "
+                             f"at its {side} edge, where no slice can be read): try capture.grasp_plane_z_mm (or "
+                             f"capture.heights_mm) a few mm {fix}", view)
 
 
 def _remap_colors(image_bgr: np.ndarray, maps: tuple, idx: np.ndarray | None = None,
