@@ -160,3 +160,24 @@ def test_a_background_pass_the_segmentation_does_not_read_is_noted(datasets, tmp
     background = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={datasets['blue']}",
                                            "segment=background"] + REPLAY), tmp_path / "background", progress=False)
     assert not any("background pass" in n for n in background["notes"])
+
+
+def test_one_view_replayed_at_another_pose_is_named_in_a_note(tmp_path):
+    """A red triangular prism, 12 views; view 3's image replaced by view 0's (30° round the circle): its
+    silhouette cuts the hull the others allow, one edge of 24 disagrees (fewer than the 10 % that fail a
+    run), and the run says so, naming the view that leaving out makes every edge agree."""
+    record(compose_cfg(["object=tri_prism", "noise=paper", "n=12"]), tmp_path / "tri", progress=False)
+    ds = read_dataset(tmp_path / "tri")
+    images = [ds.load_image(i) for i in range(12)]
+    images[3] = images[0]
+    write_dataset(tmp_path / "dup", ds.camera, ds.grasp_plane_z_mm, ds.views, images,
+                  truth_cross_section_mm=ds.truth_cross_section_mm, truth_object=ds.truth_object,
+                  truth_corners=ds.truth_corners, truth_height_mm=ds.truth_height_mm)
+    run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={tmp_path / 'dup'}", "execute=dryrun",
+                              "recording.enabled=false", "recording.plots=false", "n=12"]), tmp_path / "run",
+                 progress=False)
+    r = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert r["status"] == "ok" and r["consistency"]["edges_disagreeing"] == 1
+    note = next(n for n in r["notes"] if "outside the hull the other views allow" in n)
+    assert "without view 3 every edge agrees" in note and "check view 3" in note
+    assert r["metrics"]["area_ratio_vs_exact"] < 0.98  # the hull is cut indeed: the note is not a false alarm

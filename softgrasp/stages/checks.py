@@ -184,4 +184,34 @@ class ViewChecks(RunStage):
                                         f" (checks.max_edge_gap_deg={float(self.max_edge_gap_deg):g})")
             err.partial_result = result
             raise err
+        if far.any():
+            ctx.note(_few_disagree_note(sil, gaps, far, float(self.max_edge_gap_deg)))
         return result
+
+
+def _few_disagree_note(sil, gaps: np.ndarray, far: np.ndarray, max_gap: float) -> str:
+    """The note for a few disagreeing rays (not enough to fail the run): which views' rays lie outside
+    the hull and, when leaving out one view makes every other ray agree, that view: its silhouette cuts
+    the hull the others allow (a replayed image at another pose, a view that missed part of the object),
+    so the hull is likely cut there.  Each left-out hull costs one intersection of the cones (~1 ms)."""
+    from softgrasp.stages.hull import visual_hull
+
+    views = sorted({int(c.view) for c, row in zip(sil.cones, far) if row.any()})
+    k = int(far.sum())
+    text = (f"checks: {k} of {gaps.size} silhouette edges {'lies' if k == 1 else 'lie'} more than {max_gap:g}° outside "
+            f"the hull the other views allow (up to {gaps.max():.1f}°; view{'s' if len(views) > 1 else ''} {_ranges(views)})")
+    culprits = []
+    for i, c in enumerate(sil.cones):
+        rest = sil.cones[:i] + sil.cones[i + 1:]
+        try:
+            h = visual_hull(rest)
+        except StageError:
+            continue
+        if not (edge_gaps_deg(rest, h.vertices) > max_gap).any():
+            culprits.append(int(c.view))
+    if len(culprits) == 1:
+        return (text + f"; without view {culprits[0]} every edge agrees: its silhouette cuts the hull the others allow "
+                       "(an image at another pose, or a segmentation that missed part of the object), so the hull is "
+                       f"likely cut there: check view {culprits[0]}")
+    return text + ": the hull may be cut where they are; check those views"
+
