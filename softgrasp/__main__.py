@@ -268,7 +268,7 @@ def _precheck(argv: list[str]) -> None:
         print(f"softgrasp: error: {_one_line(e)}", file=sys.stderr)
         raise SystemExit(2) from None
     from softgrasp.errors import ConfigError
-    from softgrasp.sweeps.launcher_bounds import check_launcher
+    from softgrasp.sweeps.launcher_bounds import check_cluster, check_launcher
 
     try:
         swept = [o.input_line for o in OverridesParser.create().parse_overrides(hydra_overrides)
@@ -289,6 +289,7 @@ def _precheck(argv: list[str]) -> None:
                         cfg = compose(config_name="config", overrides=ovs + hydra_overrides, return_hydra_config=True)
                         if multirun:
                             check_launcher(cfg.hydra.get("launcher"))
+                            check_cluster(cfg.hydra.get("launcher"))
                         fast = multirun and len(variants) > 2 and os.environ.get("SOFTGRASP_COMPOSE_CACHE", "1") != "0"
                         base = cfg if fast else None  # its hydra node changes nothing a task key's override meets
                     elif base is not None and _changes_a_value(tried):

@@ -592,6 +592,29 @@ def test_launcher_keys_out_of_bounds_are_config_errors_naming_the_key(target, ke
     assert "\n" not in str(ei.value)
 
 
+def test_a_slurm_sweep_without_srun_is_refused_in_one_line_before_it_starts(monkeypatch, tmp_path):
+    import shutil
+
+    from softgrasp.__main__ import main
+    from softgrasp.sweeps.launcher_bounds import check_cluster
+
+    monkeypatch.setattr(shutil, "which", lambda name: None)  # not a SLURM node (CI's machine is not one either)
+    with pytest.raises(ConfigError) as ei:
+        check_cluster(_launcher("slurm"))
+    assert ei.value.key == "hydra/launcher" and "srun" in str(ei.value) and "slurm_local" in str(ei.value)
+    check_cluster(_launcher("local"))  # local processes need no cluster
+    check_cluster(_launcher("joblib"))
+    check_cluster(None)
+    monkeypatch.setattr(shutil, "which", lambda name: "/usr/bin/srun")
+    check_cluster(_launcher("slurm"))  # a login node: submitit finds its srun
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as ex:  # the command line's one-line refusal, exit 2
+        main(["run", "--multirun", "hydra/launcher=slurm", "seed=0,1", "execute=dryrun"])
+    assert ex.value.code == 2
+    assert not (tmp_path / "outputs").exists()  # refused before Hydra made a sweep folder
+
+
 @pytest.mark.parametrize("target,keys", [
     ("joblib", {}), ("joblib", {"n_jobs": 2}), ("joblib", {"n_jobs": -1}), ("joblib", {"n_jobs": None}),
     ("joblib", {"batch_size": "auto"}), ("joblib", {"batch_size": 4}), ("joblib", {"verbose": -1}),

@@ -135,3 +135,31 @@ def test_help_on_stdout_usage_on_stderr(capsys):
     assert report.main(["a", "b"]) == 2
     cap = capsys.readouterr()
     assert cap.out == "" and cap.err.startswith("softgrasp: error: usage: softgrasp report")
+
+
+def test_success_is_the_rate_over_the_grasps_simulated_not_the_dry_runs():
+    """A sweep over execute=dryrun,mujoco: a dry run's execute.success says only that the plan is feasible.
+    Two dry runs (success true) and two simulated grasps, one held: the sweep's success is 0.50 over the two
+    simulated, beside "held 1", not 0.75 over all four; the dry runs' own row has no success rate."""
+    rows = []
+    for backend, sim, ok_grasp in (("dryrun", False, True), ("dryrun", False, True), ("mujoco", True, True),
+                                   ("mujoco", True, False)):
+        rows.append({"job": str(len(rows)), "status": "ok", "execute": backend, "n": 36,
+                     "grasp.contact_kinds": "edge-edge", "grasp.theta_deg": 30.0, "execute.simulated": sim,
+                     "execute.success": ok_grasp, "execute.collision_on_descent": False, "metrics.iou": 0.9})
+    df = pd.DataFrame(rows)
+    df.attrs["override_keys"] = ["execute"]
+    text = report.grouped_summary(df)
+    blocks = {b.splitlines()[0]: b.splitlines()[1:] for b in text.strip().split("\n\n")}
+
+    def cell(block: str, first: str, col: str) -> str:
+        head, *rows = blocks[block]
+        row = next(r for r in rows if r.split()[0] == first)
+        at = head.index(col) + len(col)  # the columns are right-aligned under their heads
+        return row[:at].split()[-1]
+
+    assert cell("whole sweep:", "all", "held") == "1" and cell("whole sweep:", "all", "success") == "0.71"
+    assert "0.50 ± 0.71" in blocks["whole sweep:"][1]
+    assert cell("by execute:", "dryrun", "success") == "-"
+    assert blocks["by execute:"][2].rstrip().endswith("0.50 ± 0.71")
+    assert "± -0" not in text  # one angle in every run: its spread is 0, not "-0"

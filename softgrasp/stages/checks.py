@@ -89,6 +89,14 @@ def low_contrast_edges(views: list, below: float) -> list[tuple[int, list[str]]]
     return out
 
 
+def _median_arc_px(views: list) -> float | None:
+    """The median width (px of the scan curve) of the used views' arcs: each one's angular width times
+    its camera's pixels per radian along the curve (2π·r / 2π, r its mean radius), or None without any."""
+    px = [float(v.scan.width_deg) * np.pi / 180.0 * v.camera.scan_radius_px() for v in views
+          if getattr(v, "scan", None) is not None and getattr(v, "camera", None) is not None]
+    return float(np.median(px)) if px else None
+
+
 def _why_disagree(sil, low: int, below: float) -> str:
     """What the views' disagreement most likely is, and what to try: an object close to the
     background's colour (many ends placed at low contrast) or a segmentation that finds different
@@ -116,6 +124,7 @@ class ViewChecks(RunStage):
     max_edge_gap_deg: float = 1.5  # a silhouette ray farther than this from the hull disagrees with the others
     max_gap_fraction: float = 0.1  # more than this share of the rays disagreeing fails the run
     low_contrast: float = 20.0  # an edge placed where object and background differ by less (score units) is noted
+    min_arc_px: float = 4.0  # an object spanning fewer pixels of the scan circle (the views' median) is noted
 
     def __post_init__(self) -> None:
         f = float(self.min_used_fraction)
@@ -125,6 +134,8 @@ class ViewChecks(RunStage):
             raise ConfigError("max_edge_gap_deg", f"must be > 0, got {self.max_edge_gap_deg}")
         if not (np.isfinite(float(self.low_contrast)) and float(self.low_contrast) >= 0):
             raise ConfigError("low_contrast", f"must be finite and >= 0 (0: no note), got {self.low_contrast}")
+        if not (np.isfinite(float(self.min_arc_px)) and float(self.min_arc_px) >= 0):
+            raise ConfigError("min_arc_px", f"must be finite and >= 0 (0: no note), got {self.min_arc_px}")
         if not 0.0 <= float(self.max_gap_fraction) <= 1.0:
             raise ConfigError("max_gap_fraction", f"is a fraction of the rays, in [0, 1], got {self.max_gap_fraction}")
 
@@ -164,6 +175,13 @@ class ViewChecks(RunStage):
                                         "or segment=color")
             err.partial_result = result
             raise err
+        px = _median_arc_px(sil.used)
+        report["arc_median_px"] = px
+        if px is not None and px < float(self.min_arc_px):
+            ctx.note(f"checks: the object spans only {px:.2g} px of the scan circle (the views' median): each "
+                     "silhouette edge is placed to a fraction of a pixel, a large part of an object seen that small, "
+                     "so its hull and grasp are rough; a closer camera (capture.path.radius_mm) or a larger image "
+                     f"resolves more (checks.min_arc_px={float(self.min_arc_px):g})")
         if weak:
             k = report["edges_low_contrast"]
             ctx.note(f"checks: {k} of {2 * used} silhouette edges were placed where the object differs from the "

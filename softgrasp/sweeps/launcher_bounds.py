@@ -12,6 +12,7 @@ raises a ConfigError naming the key: one line, exit 2, before any job.
 from __future__ import annotations
 
 import math
+import shutil
 import os
 from typing import Any
 
@@ -56,6 +57,18 @@ def _float(launcher, key: str, unit: str) -> float | None:
         return float(v)
     except (TypeError, ValueError):
         raise ConfigError(f"hydra.launcher.{key}", f"must be null or a number of {unit}, got {v!r}") from None
+
+
+def check_cluster(launcher: Any) -> None:
+    """ConfigError when the launcher submits to SLURM and this machine has no ``srun``: submitit looks
+    for it only once the sweep has started, and ended it in a 25-line traceback (and a sweep folder
+    holding only multirun.yaml)."""
+    target = str((launcher or {}).get("_target_") or "")
+    if target.startswith(_SUBMITIT) and target.endswith("SlurmLauncher") and shutil.which("srun") is None:
+        raise ConfigError("hydra/launcher", "slurm submits to a SLURM cluster, and there is no srun on the PATH "
+                                            "(not a SLURM login node?): run the sweep from one, or use "
+                                            "hydra/launcher=slurm_local (the same jobs as local processes) or "
+                                            "hydra/launcher=cores")
 
 
 def check_launcher(launcher: Any) -> None:

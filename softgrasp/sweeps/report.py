@@ -79,8 +79,16 @@ def _mean_std(v: np.ndarray, fmt: str) -> str:
     if not len(v):
         return "-"
     if len(v) == 1:
-        return format(float(v[0]), fmt)
-    return f"{format(float(v.mean()), fmt)} ± {float(v.std(ddof=1)):.2g}"
+        return _no_minus_zero(format(float(v[0]), fmt))
+    m, sd = float(v.mean()), float(v.std(ddof=1))
+    # runs that agree to rounding: a spread of 7e-16 is the arithmetic's, not the runs'
+    sd = 0.0 if sd <= 1e-12 * max(1.0, abs(m)) else sd
+    return f"{_no_minus_zero(format(m, fmt))} ± {_no_minus_zero(f'{sd:.2g}')}"
+
+
+def _no_minus_zero(text: str) -> str:
+    """"-0", "-0.000" (a mean of -1e-17 formatted) without its sign."""
+    return text[1:] if text.startswith("-") and not text.strip("-0.e+") else text
 
 
 def _axial_cell(v: np.ndarray, fmt: str) -> str:
@@ -94,7 +102,8 @@ def _axial_cell(v: np.ndarray, fmt: str) -> str:
         return format(mean, fmt)
     if not std <= _THETA_AGREE_DEG:  # also nan / inf: grasps that cancel have no mean
         return f"differ (±{std:.2g})" if np.isfinite(std) else "differ"
-    return f"{format(mean, fmt)} ± {std:.2g}"
+    std = 0.0 if abs(std) <= 1e-9 else std  # runs at one angle: the circular std's rounding (-0, 1e-15)
+    return f"{_no_minus_zero(format(mean, fmt))} ± {_no_minus_zero(f'{std:.2g}')}"
 
 
 def _outcome_columns(ok: pd.DataFrame) -> list[tuple[str, str, str]]:
@@ -153,6 +162,10 @@ def grouped_summary(df: pd.DataFrame) -> str:
                     row[head] = _axial_cell(_num(gok[c]), fmt)
                 elif c == "timings_ms.total":
                     row[head] = _mean_std(_num(gok[c]) / 1e3, fmt)
+                elif c == "execute.success" and "execute.simulated" in gok.columns:
+                    # a dry run's success is only the plan's feasibility: the rate is over the grasps simulated
+                    sim = gok[gok["execute.simulated"].fillna(False).astype(bool)]
+                    row[head] = _mean_std(_value(sim[c]), fmt)
                 else:
                     row[head] = _mean_std(_value(gok[c]), fmt)
             rows.append(row)

@@ -104,7 +104,7 @@ def test_a_hull_inside_the_ring_passes_and_is_reported():
                           # every ray is tangent to one circle (the wedges' common disc): each touches the hull
                           "edge_gap_median_deg": pytest.approx(0.0, abs=0.01),
                           "edge_gap_max_deg": pytest.approx(0.0, abs=0.01), "edges_disagreeing": 0,
-                          "edges_low_contrast": 0}  # views without a scan: no contrast to judge
+                          "edges_low_contrast": 0, "arc_median_px": None}  # views without a scan: nothing to judge
 
 
 def _widened(sil: Silhouettes, views: list[int], by_deg: float) -> Silhouettes:
@@ -167,6 +167,20 @@ def test_a_good_run_reports_its_views_consistent(tmp_path):
     assert (c["views_taken"], c["views_used"], c["hull_inside_cameras"], c["skipped"]) == (8, 8, True, {})
     # the object sits 12.5 mm off the ring's centre; its hull's centroid about there
     assert c["hull_centroid_from_cameras_mm"] == pytest.approx(np.hypot(11, -6), abs=3.0)
+    # 33 x 67 mm at ~190 mm from cameras whose scan circle is ~70 px in radius: 10-20° wide, 12-25 px
+    assert 10.0 < c["arc_median_px"] < 30.0 and not any("spans only" in n for n in res["notes"])
+
+
+def test_an_object_a_few_pixels_wide_is_noted(tmp_path):
+    """A 3 mm square 200 mm from the cameras spans ~1° of the scan circle, ~1-2 px (0.82°/px): its edges are
+    placed to a fraction of a pixel, the size of the object (the run's hull: IoU 0.45 against the exact-cone
+    hull, and a grasp 32° off), which the run had reported ok and without a word."""
+    res = run_pipeline(compose_cfg(["object=polygon", "object.vertices_mm=[[-1.5,-1.5],[1.5,-1.5],[1.5,1.5],[-1.5,1.5]]",
+                                    "n=12", "execute=dryrun", "recording.enabled=false", "recording.plots=false"]),
+                       tmp_path, progress=False)
+    px = res["consistency"]["arc_median_px"]
+    assert 0.5 < px < 3.0
+    assert any(n.startswith("checks: the object spans only") and "capture.path.radius_mm" in n for n in res["notes"])
 
 
 def test_low_contrast_edges_are_the_ends_placed_where_object_and_background_barely_differ():
