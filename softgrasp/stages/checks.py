@@ -32,7 +32,7 @@ from softgrasp.stages.base import RunContext, RunStage, register, upstream
 from softgrasp.stages.cones import Silhouettes
 from softgrasp.stages.hull import Hull, _ranges, describe_skips, skip_reasons
 
-__all__ = ["ViewChecks", "ViewConsistency", "surround", "edge_gaps_deg"]
+__all__ = ["ViewChecks", "ViewConsistency", "surround", "ring_centre", "edge_gaps_deg"]
 
 
 @dataclass
@@ -51,6 +51,24 @@ def surround(points: np.ndarray, p: np.ndarray) -> bool:
     a = np.sort(np.arctan2(d[:, 1], d[:, 0]))
     gaps = np.diff(np.concatenate([a, a[:1] + 2 * np.pi]))
     return bool(gaps.max() < np.pi)
+
+
+def ring_centre(points: np.ndarray) -> np.ndarray:
+    """The centre (2,) of the circle through camera positions ``points`` (k, 2) by least squares (Kåsa's
+    fit: x² + y² + D·x + E·y + F = 0), or their mean where they fit no circle (fewer than 3, or in a line).
+
+    Not their mean: on a partial arc of the circle (capture.path.arc_deg=120) the mean lies beyond the
+    arc's chord, the cameras seen from it span more than 180° and seemed to surround it, and an object
+    at the circle's centre was refused as lying outside the ring."""
+    P = np.asarray(points, float).reshape(-1, 2)
+    if len(P) < 3:
+        return P.mean(axis=0) if len(P) else np.zeros(2)
+    A = np.c_[P, np.ones(len(P))]
+    sol, _, rank, _ = np.linalg.lstsq(A, -(P ** 2).sum(axis=1), rcond=None)
+    c = -0.5 * sol[:2]
+    if rank < 3 or not np.all(np.isfinite(c)) or np.linalg.norm(c - P.mean(axis=0)) > 10 * np.ptp(P, axis=0).max():
+        return P.mean(axis=0)  # (nearly) in a line: no circle to speak of
+    return c
 
 
 def edge_gaps_deg(cones: list, vertices: np.ndarray) -> np.ndarray:
@@ -145,13 +163,13 @@ class ViewChecks(RunStage):
             return None
         n, used = len(sil.views), len(sil.cones)
         cams = np.array([v.pose.as_tuple()[:2] for v in sil.used]).reshape(-1, 2)
-        around = surround(cams, cams.mean(axis=0)) if len(cams) else False
+        around = surround(cams, ring_centre(cams)) if len(cams) else False
         inside = bool(MultiPoint([tuple(c) for c in cams]).convex_hull.contains(Point(*hull.centroid))) \
             if around else None
         report = {"views_taken": n, "views_used": used, "used_fraction": used / n if n else 0.0,
                   "skipped": {why: len(views) for why, views in skip_reasons(sil)},
                   "cameras_surround": around, "hull_inside_cameras": inside,
-                  "hull_centroid_from_cameras_mm": float(np.linalg.norm(hull.centroid - cams.mean(axis=0)))
+                  "hull_centroid_from_cameras_mm": float(np.linalg.norm(hull.centroid - ring_centre(cams)))
                   if len(cams) else None}
         gaps = edge_gaps_deg(sil.cones, hull.vertices) if len(sil.cones) and len(hull.vertices) else np.zeros((0, 2))
         far = gaps > float(self.max_edge_gap_deg)

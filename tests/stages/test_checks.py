@@ -216,3 +216,25 @@ def test_views_that_disagree_where_the_object_is_close_to_the_background_say_so(
     with pytest.raises(StageError) as e:
         ViewChecks()(_hull_of(sil), RunContext(camera=None, z_mm=69.0, seed=0))
     assert "capture.background_frames=4" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_ring_centre_of_cameras_on_a_partial_arc_is_the_circles():
+    from softgrasp.stages.checks import ring_centre
+
+    a = np.deg2rad(np.linspace(-60.0, 60.0, 7))  # a 120° arc of the circle r = 200 mm about (5, -3)
+    arc = np.c_[5.0 + 200.0 * np.cos(a), -3.0 + 200.0 * np.sin(a)]
+    assert np.allclose(ring_centre(arc), [5.0, -3.0], atol=1e-9)
+    # seen from the arc's mean (beyond its chord) the cameras span more than 180°, from the circle's centre 120°
+    assert surround(arc, arc.mean(axis=0)) and not surround(arc, ring_centre(arc))
+    line = np.c_[np.linspace(0, 100, 5), np.zeros(5)]
+    assert np.allclose(ring_centre(line), line.mean(axis=0))  # no circle through a line: the mean
+
+
+def test_cameras_on_a_third_of_the_circle_see_the_object_at_its_centre(tmp_path):
+    """capture.path.arc_deg=120: the run had failed, 'the hull lies outside the ring of cameras (its
+    centroid 144 mm from their centre)', measured from the cameras' mean."""
+    res = run_pipeline(compose_cfg(["object=rect_prism", "capture.path.arc_deg=120", "n=12", "execute=dryrun",
+                                    "recording.enabled=false", "recording.plots=false"]), tmp_path, progress=False)
+    c = res["consistency"]
+    assert res["status"] == "ok" and c["cameras_surround"] is False and c["hull_inside_cameras"] is None
+    assert res["metrics"]["iou_vs_exact"] > 0.99
