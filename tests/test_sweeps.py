@@ -267,6 +267,40 @@ def _one_error(capsys, needle: str) -> None:
     assert len(err) == 1 and err[0].startswith("softgrasp: error: ") and needle in err[0], err
 
 
+def _job(d: Path, mode: str, over: str = "k2=0.01") -> None:
+    """A job folder as Hydra leaves it: .hydra/overrides.yaml and hydra.yaml with its mode, and result.json."""
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text(f"- {over}\n")
+    (d / ".hydra" / "hydra.yaml").write_text(f"hydra:\n  mode: {mode}\n")
+    (d / "result.json").write_text(json.dumps({"status": "ok"}))
+
+
+def _day_of_single_runs(d: Path) -> None:  # outputs/<date>: a folder a run, no multirun.yaml
+    for t in ("10-00-00", "10-05-00"):
+        _job(d / t, "RUN")
+
+
+def _day_of_sweeps(d: Path) -> None:  # outputs/multirun/<date>: a folder a sweep, each with its multirun.yaml
+    for t in ("10-00-00", "11-00-00"):
+        (d / t).mkdir(parents=True)
+        (d / t / "multirun.yaml").write_text("hydra:\n  mode: MULTIRUN\n")
+        _job(d / t / "0", "MULTIRUN")
+
+
+@pytest.mark.parametrize("make,needle", [
+    (_day_of_single_runs, "its 2 run folders are single runs' (Hydra's mode RUN)"),
+    (_day_of_sweeps, "not a sweep but a folder of 2 sweeps (10-00-00, 11-00-00)"),
+])
+def test_report_refuses_a_folder_of_single_runs_or_of_several_sweeps(tmp_path, capsys, make, needle):
+    """Both had been read as one sweep: the day's single runs (report wrote its table and plots into
+    outputs/<date>), or every sweep of a day merged into one table."""
+    d = tmp_path / "x"
+    make(d)
+    assert report.main([str(d)]) == 2
+    _one_error(capsys, needle)
+    assert not (d / "summary.parquet").exists()
+
+
 @pytest.mark.parametrize("make,needle", [
     (lambda d: d.mkdir(), "the folder is empty"),
     (lambda d: None, "no such folder"),

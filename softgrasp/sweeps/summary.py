@@ -293,6 +293,33 @@ def _normalise(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
+def _refuse_what_is_no_sweep(sweep_dir: Path, jobs: list[Path]) -> None:
+    """InputError for a folder without multirun.yaml whose job folders are not one sweep's: a folder of
+    several sweeps (``outputs/multirun/<date>``: each sweep its own multirun.yaml, their runs would be
+    merged into one table) or of single runs (``outputs/<date>``: Hydra's own record says mode RUN, their
+    runs are no sweep's).  A sweep folder whose multirun.yaml is lost but whose jobs say MULTIRUN is read."""
+    sweeps = sorted({p.parent for p in sweep_dir.rglob("multirun.yaml") if p.parent != sweep_dir})
+    if sweeps:
+        names = ", ".join(p.relative_to(sweep_dir).as_posix() for p in sweeps[:3]) + (", ..." if len(sweeps) > 3 else "")
+        raise InputError(sweep_dir, f"not a sweep but a folder of {len(sweeps)} sweep{'s' if len(sweeps) > 1 else ''} "
+                                    f"({names}): give one sweep's folder (the one holding multirun.yaml)")
+
+    def mode(job: Path) -> str | None:
+        try:
+            with open(job / ".hydra" / "hydra.yaml", encoding="utf-8") as f:
+                for line in f:
+                    if line.strip().startswith("mode:"):
+                        return line.split(":", 1)[1].strip()
+        except OSError:
+            return None
+        return None
+
+    if jobs and all(mode(j) == "RUN" for j in jobs):
+        raise InputError(sweep_dir, f"not a sweep: no multirun.yaml, and its {len(jobs)} run folder"
+                                    f"{'s are' if len(jobs) > 1 else ' is'} single runs' (Hydra's mode RUN); a sweep "
+                                    "is what run --multirun writes under outputs/multirun/<date>/<time>")
+
+
 def collect(sweep_dir: str | Path) -> pd.DataFrame:
     """The sweep's table, one row a run (see the module docstring for the columns).
 
@@ -324,6 +351,8 @@ def collect(sweep_dir: str | Path) -> pd.DataFrame:
     expected = _expected_jobs(sweep_dir)
     if not jobs and expected is None:
         raise InputError(sweep_dir, "not a sweep: no multirun.yaml and no job folder (<job>/.hydra/overrides.yaml)")
+    if not (sweep_dir / "multirun.yaml").is_file():
+        _refuse_what_is_no_sweep(sweep_dir, jobs)
     rows, keys, problems = [], [], []
     read = []
     for job in jobs:
