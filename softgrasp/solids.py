@@ -269,6 +269,34 @@ def piece_meshes(solid) -> list[tuple[np.ndarray, np.ndarray]]:
     return [convex_piece_mesh(convex_vertices(p.A, p.b)) for p in getattr(solid, "solids", ())]
 
 
+def _winding_problem(V: np.ndarray, T: np.ndarray) -> str | None:
+    """What is wrong with a triangle mesh's faces as a closed surface, or None: in a closed mesh whose faces
+    all turn the same way round, every edge is walked once each way.  An edge walked twice the same way has
+    two faces turned against each other (the signed volume then cancels: a cube whose faces came from
+    scipy's ConvexHull.simplices read as holding 4e16 % less than its hull); an edge walked one way only
+    borders a hole.  Vertices at the same point are one (a mesh exported face by face repeats them).
+    Vertices are named 1-based, as the OBJ file numbers them."""
+    if not len(T):
+        return None
+    _, first, weld = np.unique(np.round(V, 9), axis=0, return_index=True, return_inverse=True)
+    W = weld.reshape(-1)[T]  # each face's vertices as welded points
+    d = np.concatenate([W[:, [0, 1]], W[:, [1, 2]], W[:, [2, 0]]])
+    pairs, counts = np.unique(d, axis=0, return_counts=True)
+    twice = pairs[counts > 1]
+    if len(twice):
+        a, b = (int(first[v]) + 1 for v in twice[0])
+        return (f"has faces turned against their neighbours ({len(twice)} edge(s) walked the same way by two faces, "
+                f"the first from vertex {a} to {b}): list every face's vertices the same way round, "
+                "counter-clockwise seen from outside")
+    have = {tuple(p) for p in pairs.tolist()}
+    open_ = [p for p in pairs.tolist() if (p[1], p[0]) not in have]
+    if open_:
+        a, b = (int(first[v]) + 1 for v in open_[0])
+        return (f"is not closed: {len(open_)} edge(s) border one face only (the first from vertex {a} to {b}); "
+                "a solid's surface has no holes")
+    return None
+
+
 def _convex_mesh_piece(V: np.ndarray, T: np.ndarray, key: str, what: str = "the mesh"):
     """(its convex polyhedron, its exact section at z as a callable) of a closed convex triangle mesh
     (vertices (V, 3) world mm, triangles (T, 3)); ConfigError under ``key`` naming ``what`` otherwise."""
@@ -278,6 +306,9 @@ def _convex_mesh_piece(V: np.ndarray, T: np.ndarray, key: str, what: str = "the 
         hull = ConvexHull(V)
     except (QhullError, ValueError) as e:
         raise ConfigError(key, f"{what} has no volume (flat or degenerate: {str(e).splitlines()[0]})") from None
+    bad = _winding_problem(np.asarray(V, float), np.asarray(T, int))
+    if bad:
+        raise ConfigError(key, f"{what} {bad}")
     vol = abs(_mesh_volume(V, T))
     if not vol > 0:
         raise ConfigError(key, f"{what} encloses no volume (is it closed?)")

@@ -364,6 +364,34 @@ def test_bad_meshes_are_refused_in_one_line(tmp_path):
         build_object(compose_cfg(["object=mesh", "object.file=nowhere.obj"]).object)
 
 
+def test_a_meshs_faces_turned_wrong_or_missing_are_named_and_its_repeated_vertices_welded(tmp_path):
+    """A 40 x 40 x 120 mm box: with one face's vertices listed the other way round the signed volume half
+    cancels (before, "its convex hull holds +3958241859993600000.00 % of its volume more"); without a
+    face it has a hole; written face by face (each face its own three vertices, as an STL export does) it
+    is the same closed box."""
+    from softgrasp.objects import build_object
+    V, T = _box(0, 40, 0, 40, 0, 120)
+    obj = tmp_path / "box.obj"
+
+    def write(tris, soup=False):
+        if soup:
+            lines = [f"v {x} {y} {z}" for t in tris for x, y, z in V[t]]
+            lines += [f"f {3 * k + 1} {3 * k + 2} {3 * k + 3}" for k in range(len(tris))]
+        else:
+            lines = [f"v {x} {y} {z}" for x, y, z in V] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in tris]
+        obj.write_text("\n".join(lines) + "\n")
+        return build_object(compose_cfg(["object=mesh", f"object.file={obj}"]).object)
+
+    flipped = T.copy()
+    flipped[0] = flipped[0][::-1]
+    with pytest.raises(ConfigError, match=r"object.file.*box.obj has faces turned against their neighbours \(3 edge"):
+        write(flipped)
+    with pytest.raises(ConfigError, match=r"object.file.*box.obj is not closed: 3 edge\(s\) border one face only"):
+        write(T[1:])
+    assert write(T, soup=True).slice(60.0).polygon is not None  # welded: the same box
+    assert Polygon(write(T).slice(60.0).polygon).area == pytest.approx(1600.0)
+
+
 def _box(x0, x1, y0, y1, z0, z1):
     """A box as (vertices, outward triangles): one convex part."""
     from softgrasp.io.mesh import convex_piece_mesh
