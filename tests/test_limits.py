@@ -157,7 +157,10 @@ def test_a_sliver_the_views_cannot_resolve_gets_a_note():
     assert note.startswith("object.axes_mm: the object is 0.02 mm across") and "below what the views can resolve" in note
     iou = float(note.split("IoU ")[1].split()[0])
     assert iou < 0.01
-    for over in ([], ["object=ellipse", "object.axes_mm=[30,6]"], ["object=tri_prism"]):
+    # a concave object: the hull of exact cones is its convex hull, which they resolve (IoU 0.37 against the
+    # object itself, which the note had blamed on the camera's resolution)
+    concave = ["object=polygon", "object.vertices_mm=[[0,0],[50,0],[10,10],[0,50]]"]
+    for over in ([], ["object=ellipse", "object.axes_mm=[30,6]"], ["object=tri_prism"], concave):
         rig = _rig(over)
         rig.planned_poses(36)
         assert not rig.notes, (over, rig.notes)

@@ -342,14 +342,17 @@ class SimRig(DeviceRig):
             wedge = _P([tuple(c), tuple(c + far * np.array([np.cos(lo), np.sin(lo)])),
                         tuple(c + far * np.array([np.cos(hi), np.sin(hi)]))])
             hull = wedge if hull is None else hull.intersection(wedge)
+        # against the object's convex hull: no silhouette sees into a concavity at any resolution (a concave
+        # object's own note says so), so only what the views could resolve is judged here
+        ch = poly.convex_hull
         iou = 0.0 if hull is None or hull.is_empty or seen < 3 else \
-            float(poly.intersection(hull).area / poly.union(hull).area)
+            float(ch.intersection(hull).area / ch.union(hull).area)
         if iou < RESOLVABLE_IOU:
             thin = min_width_mm(self.truth.polygon)
             self.notes.append(f"{self._size_key()}: the object is {thin:.3g} mm across at its thinnest "
                               f"({thin / px[0]:.2g} px of the scan curve at {px[1]:.0f} mm): {len(poses) - seen} of "
                               f"{len(poses)} views see it less than a pixel wide, and exact silhouettes from the "
-                              f"others give a hull with IoU {iou:.3f} against it: below what the views can resolve "
+                              f"others give a hull with IoU {iou:.3f} against its convex hull: below what the views can resolve "
                               "(a closer camera, capture.path.radius_mm, resolves more)")
 
     def planned_poses(self, n: int) -> list[Pose]:
