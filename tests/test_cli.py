@@ -135,3 +135,19 @@ def test_plots_can_be_turned_off_for_big_sweeps(tmp_path):
     p = sh(RUN + ["n=6", "execute=dryrun", "recording.plots=false", f"hydra.run.dir={tmp_path}/run"], tmp_path)
     assert p.returncode == 0, p.stderr
     assert not (tmp_path / "run" / "plots").exists() and (tmp_path / "run" / "result.json").is_file()
+
+
+def test_a_replay_names_the_overrides_it_does_not_read(tmp_path):
+    """capture=replay takes its camera, images and truth from the dataset: camera.xi=1.2, noise=heavy and
+    object=rect_prism (on the triangle's recording) had changed nothing without a word."""
+    p = sh(RUN + ["capture=replay", "capture.dataset=tri_prism_paper", "camera.xi=1.2", "noise=heavy",
+                  "object=rect_prism", "execute=dryrun", "recording=off", f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    res = json.loads((tmp_path / "run" / "result.json").read_text())
+    note = next(n for n in res["notes"] if n.startswith("capture=replay reads"))
+    assert "camera.xi=1.2, noise=heavy, object=rect_prism change nothing here" in note
+    assert "capture.extra.camera=config" in note and "capture=replay reads" in p.stdout + p.stderr  # said on screen too
+    p = sh(RUN + ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun", "recording=off",
+                  f"hydra.run.dir={tmp_path}/plain"], tmp_path)
+    res = json.loads((tmp_path / "plain" / "result.json").read_text())
+    assert p.returncode == 0 and not any(n.startswith("capture=replay reads") for n in res["notes"])

@@ -125,6 +125,27 @@ def truth_object(ds: Dataset, default_height_mm: float | None = None) -> SceneOb
 
 
 
+def _unused_overrides(camera_from_config: bool) -> list[str]:
+    """A note naming the command line's overrides a replay does not read (the dataset's images already hold
+    the scene, its noise and the camera they were taken with; its truth is the dataset's): ``object``,
+    ``noise`` and, unless ``capture.extra.camera=config``, ``camera``.  They used to change nothing without a
+    word (``camera.xi=1.2``, ``noise=heavy``, ``object=tri_prism`` on a rectangular prism's recording).  Only
+    where Hydra composed the run (the command line, a sweep's job): a run from Python has no overrides."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        task = [str(o) for o in HydraConfig.get().overrides.task]
+    except Exception:  # noqa: BLE001 - no Hydra run (run_pipeline from Python): nothing to say
+        return []
+    groups = ("object", "noise") + (() if camera_from_config else ("camera",))
+    unused = [o for o in task if o.lstrip("+~").split("=", 1)[0].split(".")[0].split("/")[0] in groups]
+    if not unused:
+        return []
+    cam = "" if camera_from_config else "; capture.extra.camera=config replays with the run's camera model"
+    return [f"capture=replay reads the images, the camera and the truth from the dataset: {', '.join(unused)} "
+            f"change{'s' if len(unused) == 1 else ''} nothing here{cam}"]
+
+
 class ReplayRig(CaptureRig):
     """A rig whose views come from a dataset folder.
 
@@ -160,6 +181,8 @@ class ReplayRig(CaptureRig):
         h = extra.get("truth_height_mm")
         self.truth = truth_object(ds, None if h is None else float(h))
         self.dataset_name = str(name)
+        #: what the run says about the replay (Capture.into_context files them as notes)
+        self.notes = _unused_overrides(camera_from_config=which == "config")
         self._has_true_poses = all(v.true_pose is not None for v in ds.views)
         self._rows = self._rows_at(capture_cfg.get("heights_mm"))  # the dataset positions a run may replay
         #: the heights of the views (in file order of their first row): n views are taken at each
