@@ -162,6 +162,37 @@ def test_a_background_pass_the_segmentation_does_not_read_is_noted(datasets, tmp
     assert not any("background pass" in n for n in background["notes"])
 
 
+@pytest.fixture(scope="module")
+def tri12(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("tri12")
+    record(compose_cfg(["object=tri_prism", "noise=paper", "n=12"]), d / "tri", progress=False)
+    return d / "tri"
+
+
+def _rewritten(ds, out: Path, views=None, images=None) -> Path:
+    """``ds`` written to ``out`` with other view rows (poses) and/or images, its camera and truth kept."""
+    write_dataset(out, ds.camera, ds.grasp_plane_z_mm, views if views is not None else ds.views,
+                  images if images is not None else [ds.load_image(i) for i in range(len(ds))],
+                  truth_cross_section_mm=ds.truth_cross_section_mm, truth_object=ds.truth_object,
+                  truth_corners=ds.truth_corners, truth_height_mm=ds.truth_height_mm)
+    return out
+
+
+def test_poses_turned_against_their_images_fail_saying_by_how_much(tri12, tmp_path):
+    """Every recorded yaw 2° too large (a dataset's yaw_deg column, or an arm's): each view's wedge turned 2°
+    about its camera.  The views (8 of the 12 replayed) disagree, and the message had blamed the
+    segmentation; turned back by about 2° they agree, and the message says so."""
+    import dataclasses
+
+    ds = read_dataset(tri12)
+    turned = _rewritten(ds, tmp_path / "yaw2", views=[dataclasses.replace(v, yaw_deg=v.yaw_deg + 2.0) for v in ds.views])
+    msg, _ = _fails(tmp_path / "run", turned, [])
+    assert msg.startswith("checks: the views disagree") and "\n" not in msg
+    turn = float(re.search(r"they agree once every view is turned by ([-+][0-9.]+)° about its camera", msg).group(1))
+    assert abs(turn + 2.0) <= 0.25 and "yaw" in msg  # the grid of turns tried is 0.25° (measured: -2.25° here)
+    assert "segmentation" not in msg
+
+
 def test_one_view_replayed_at_another_pose_is_named_in_a_note(tmp_path):
     """A red triangular prism, 12 views; view 3's image replaced by view 0's (30° round the circle): its
     silhouette cuts the hull the others allow, one edge of 24 disagrees (fewer than the 10 % that fail a

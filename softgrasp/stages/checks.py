@@ -115,11 +115,50 @@ def _median_arc_px(views: list) -> float | None:
     return float(np.median(px)) if px else None
 
 
-def _why_disagree(sil, low: int, below: float) -> str:
+#: deg: the turns of every wedge about its camera that a disagreement is tried against (:func:`common_turn_deg`)
+TURNS_DEG = np.arange(-15.0, 15.0 + 1e-9, 0.25)
+
+
+def common_turn_deg(cones: list, max_gap_deg: float, allowed: int) -> float | None:
+    """The turn (deg, CCW) of every view's wedge about its own camera after which at most ``allowed`` rays
+    lie more than ``max_gap_deg`` outside the hull: of the turns that leave the fewest, the one whose rays
+    agree best (the least median gap); None when that is no turn.  A yaw offset of the poses, or a camera mounted
+    turned, turns every wedge the same way: the views then disagree (a dataset's yaw_deg 1° off failed as
+    "the segmentation does not find the same object in every view") and agree again turned back.  One
+    intersection of the cones a turn tried (~1 ms each): run only when the views disagree."""
+    import dataclasses
+
+    from softgrasp.stages.hull import visual_hull
+
+    best = None
+    for t in TURNS_DEG:
+        a = np.deg2rad(t)
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        turned = [dataclasses.replace(c, dir_s=R @ np.asarray(c.dir_s, float), dir_e=R @ np.asarray(c.dir_e, float))
+                  for c in cones]
+        try:
+            h = visual_hull(turned)
+        except StageError:
+            continue
+        g = edge_gaps_deg(turned, h.vertices)
+        key = (int((g > max_gap_deg).sum()), float(np.median(g)))  # the fewest out of line, then the best agreement
+        if best is None or key < best[0]:
+            best = (key, float(t))
+    if best is None or best[0][0] > allowed or abs(best[1]) < 1e-9:
+        return None
+    return best[1]
+
+
+def _why_disagree(sil, low: int, below: float, turn_deg: float | None = None) -> str:
     """What the views' disagreement most likely is, and what to try: an object close to the
-    background's colour (many ends placed at low contrast) or a segmentation that finds different
-    things in different views."""
+    background's colour (many ends placed at low contrast), every view turned the same way against its pose
+    (``turn_deg``: the turn that makes them agree, :func:`common_turn_deg`), or a segmentation that finds
+    different things in different views."""
     used = len(sil.used)
+    if turn_deg is not None:
+        return (f"they agree once every view is turned by {turn_deg:+.2f}° about its camera: the poses' yaw (the "
+                "arm's, or a dataset's yaw_deg) or the camera's mounting (camera.tilt_rpy_deg, its calibration) is "
+                "off by about that")
     if low and low >= 0.1 * 2 * used:
         has_pass = any(getattr(v, "background", None) is not None for v in sil.used)
         more = (" more frames at each view and of the background pass (capture.view_frames=4 "
@@ -216,7 +255,7 @@ class ViewChecks(RunStage):
             err = StageError(self.name, f"the views disagree: {int(far.sum())} of {gaps.size} silhouette edges lie "
                                         f"more than {float(self.max_edge_gap_deg):g}° outside the hull the other "
                                         f"views allow (up to {gaps.max():.1f}°; views {_ranges(views)}): "
-                                        f"{_why_disagree(sil, report['edges_low_contrast'], float(self.low_contrast))}"
+                                        f"{_why_disagree(sil, report['edges_low_contrast'], float(self.low_contrast), common_turn_deg(sil.cones, float(self.max_edge_gap_deg), int(float(self.max_gap_fraction) * gaps.size)))}"
                                         f" (checks.max_edge_gap_deg={float(self.max_edge_gap_deg):g})")
             err.partial_result = result
             raise err
