@@ -277,6 +277,35 @@ def _ranges(views: list[int]) -> str:
     return ", ".join(f"{r[0]}-{r[-1]}" if len(r) > 2 else ", ".join(map(str, r)) for r in runs)
 
 
+def _no_common_area_why(sil: Silhouettes) -> str:
+    """What the views say about why their cones miss each other: every wedge turned the same way against
+    its pose (the turn that makes them meet and agree, :func:`softgrasp.stages.checks.common_turn_deg`), or
+    arcs of very different widths (a segmentation that found only part of the object in some views: a
+    dark red prism under segment=redness, arcs of 1-8°), else the arcs' range."""
+    from softgrasp.stages.checks import common_turn_deg
+
+    turn = common_turn_deg(sil.cones, 1.5, max(1, len(sil.cones) // 10))
+    if turn is not None:
+        return (f"they meet and agree once every view is turned by {turn:+.2f}° about its camera: the poses' yaw "
+                "(the arm's, or a dataset's yaw_deg) or the camera's mounting (camera.tilt_rpy_deg) is off by "
+                "about that")
+    w = [float(v.scan.width_deg) for v in sil.used if getattr(v, "scan", None) is not None]
+    if not w:
+        return "check the poses and the camera's calibration"
+    lo, hi = min(w), max(w)
+    px = [float(v.scan.width_deg) * np.pi / 180.0 * v.camera.scan_radius_px() for v in sil.used
+          if getattr(v, "scan", None) is not None and getattr(v, "camera", None) is not None]
+    if px and float(np.median(px)) < 4.0:  # checks.min_arc_px's default: a few pixels, a fraction of one off
+        return (f"the object spans only {float(np.median(px)):.2g} px of the scan circle (the views' median): too "
+                "small in the images for their silhouettes to meet; a closer camera (capture.path.radius_mm) or a "
+                "larger image resolves it")
+    if hi > 3.0 * lo:
+        return (f"the views' arcs span {lo:.2g}° to {hi:.2g}° on the scan circle: a segmentation that finds only "
+                "part of the object in some views does this (check the recording's segment/mask; try "
+                "segment=background or segment=color)")
+    return f"the views' arcs span {lo:.2g}° to {hi:.2g}°: check the poses and the camera's calibration"
+
+
 def _too_few(sil: Silhouettes) -> str:
     """Why fewer than 3 views are usable, for the one-line error."""
     if any(v.status != "used" for v in sil.views):
@@ -295,6 +324,11 @@ class PolygonHull(RunStage):
     def __call__(self, sil: Silhouettes, ctx: RunContext) -> Hull:
         if len(sil.cones) < 3:
             raise StageError("hull", f"only {len(sil.cones)} usable views, need at least 3; {_too_few(sil)}")
-        hull = visual_hull(sil.cones)
+        try:
+            hull = visual_hull(sil.cones)
+        except StageError as e:
+            if str(e) != f"hull: {_NO_COMMON_AREA}":
+                raise
+            raise StageError("hull", f"{_NO_COMMON_AREA}; {_no_common_area_why(sil)}") from None
         hull.source = sil
         return hull

@@ -238,3 +238,18 @@ def test_cameras_on_a_third_of_the_circle_see_the_object_at_its_centre(tmp_path)
     c = res["consistency"]
     assert res["status"] == "ok" and c["cameras_surround"] is False and c["hull_inside_cameras"] is None
     assert res["metrics"]["iou_vs_exact"] > 0.99
+
+
+@pytest.mark.parametrize("over,says", [
+    # a dark red prism: redness finds parts of it in some views, arcs of 0.8° to 11°
+    (["object.color_bgr=[0,0,90]"], "a segmentation that finds only part of the object in some views"),
+    # a 3 mm triangle 200 mm away: a fraction of a pixel in each view
+    (["object=polygon", "object.vertices_mm=[[0,0],[3,0],[1.5,2.5]]"], "too small in the images"),
+])
+def test_cones_with_no_common_area_say_what_the_views_saw(tmp_path, over, says):
+    """Both had failed blaming "inconsistent poses, calibration, or a different object in some views"."""
+    with pytest.raises(StageError) as e:
+        run_pipeline(compose_cfg(over + ["n=12", "execute=dryrun", "recording.enabled=false", "recording.plots=false"]),
+                     tmp_path, progress=False)
+    msg = str(e.value)
+    assert msg.startswith("hull: the silhouette cones have no common area") and says in msg and "\n" not in msg
