@@ -210,6 +210,20 @@ def _sweep_variants(overrides: list[str]) -> list[tuple[str | None, list[str]]]:
     return out
 
 
+def _unreadable(overrides: list[str]) -> str:
+    """"override 'n=12,': " for the first override Hydra's parser cannot read on its own (its error names
+    the token it expected, not the override: 'n=12,' gave "mismatched input '<EOF>' expecting {...}"), else ""."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    for o in overrides:
+        try:
+            parser.parse_overrides([o])
+        except Exception:  # noqa: BLE001 - this is the one
+            return f"override {o!r}: "
+    return ""
+
+
 def _changes_a_value(override: str) -> bool:
     """``key=value`` of a key that is no config group (not ``+key``, ``~key``, ``group=option``)."""
     from hydra.core.global_hydra import GlobalHydra
@@ -265,7 +279,7 @@ def _precheck(argv: list[str]) -> None:
     try:
         variants = _sweep_variants(overrides) if multirun else [(None, overrides)]
     except Exception as e:  # noqa: BLE001 - a sweep Hydra's parser cannot read
-        print(f"softgrasp: error: {_one_line(e)}", file=sys.stderr)
+        print(f"softgrasp: error: {_unreadable(overrides)}{_one_line(e)}", file=sys.stderr)
         raise SystemExit(2) from None
     from softgrasp.errors import ConfigError
     from softgrasp.sweeps.launcher_bounds import check_cluster, check_launcher
@@ -300,7 +314,9 @@ def _precheck(argv: list[str]) -> None:
                     print(f"softgrasp: error: {e}", file=sys.stderr)
                     raise SystemExit(2) from None
                 except Exception as e:  # noqa: BLE001 - any composition failure is the user's override
-                    where = "" if tried is None else f"in the sweep, {tried}: "
+                    # (the base holds every sweep's first value: n=abc,12 fails there, as n=12,abc at its abc)
+                    where = (f"in the sweep, {tried}: " if tried is not None else "in the sweep: " if multirun
+                             else _unreadable(overrides))
                     print(f"softgrasp: error: {where}{_one_line(e)}", file=sys.stderr)
                     raise SystemExit(2) from None
     finally:
@@ -399,7 +415,11 @@ def main(argv: list[str] | None = None) -> int:
     if not argv:
         print(__doc__.strip(), file=sys.stderr)
         return 2
-    if argv[0] == "help" and len(argv) > 1 and argv[1] in _COMMANDS:
+    if argv[0] == "help" and len(argv) > 1:
+        if argv[1] not in _COMMANDS:  # (help frob: the usage and exit 0 had read as if frob existed)
+            print(f"softgrasp: error: help: unknown command {argv[1]!r}; commands: {', '.join(_COMMANDS)}",
+                  file=sys.stderr)
+            return 2
         argv = [argv[1], "--help"]
     if argv[0] in ("-h", "--help", "help"):
         print(__doc__.strip())
@@ -420,4 +440,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except BrokenPipeError:  # the output piped into `head` and cut: no traceback (Python's documented recipe)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(141)

@@ -317,7 +317,8 @@ def build_object(cfg) -> SceneObject:
             a, b = (float(v) for v in cfg.axes_mm)
             key = "object.axes_mm"
         if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
-            raise ConfigError(key, f"must be > 0, got {a}, {b}")
+            raise ConfigError(key, f"must be finite and > 0, got {a:g}" if kind == "circle"
+                              else f"must be two finite semi-axes > 0 (mm), got {a:g}, {b:g}")
         local = np.stack([a * np.cos(th), b * np.sin(th)], axis=1)
         poly = place(local)
         corners = np.zeros(len(poly), bool)

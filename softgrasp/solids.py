@@ -281,6 +281,9 @@ def _winding_problem(V: np.ndarray, T: np.ndarray) -> str | None:
     _, first, weld = np.unique(np.round(V, 9), axis=0, return_index=True, return_inverse=True)
     W = weld.reshape(-1)[T]  # each face's vertices as welded points
     d = np.concatenate([W[:, [0, 1]], W[:, [1, 2]], W[:, [2, 0]]])
+    _, per_edge = np.unique(np.sort(d, axis=1), axis=0, return_counts=True)
+    if (per_edge > 2).any():
+        return None  # not one surface (closed pieces touching along an edge or a face): the convexity check says
     pairs, counts = np.unique(d, axis=0, return_counts=True)
     twice = pairs[counts > 1]
     if len(twice):

@@ -43,6 +43,13 @@ def test_help_command_is_the_commands_help(capsys):
     assert capsys.readouterr().out == via_help
 
 
+def test_help_on_a_command_that_does_not_exist_says_so(capsys):
+    assert main(["help", "frob"]) == 2  # (it printed the usage and exited 0, as if frob were a command)
+    out = capsys.readouterr()
+    assert out.out == "" and out.err.strip() == ("softgrasp: error: help: unknown command 'frob'; commands: "
+                                                 + ", ".join(_COMMANDS))
+
+
 @pytest.mark.parametrize("argv", [["--help"], ["-h"], ["help"]])
 def test_top_level_help_lists_every_command_on_stdout(argv, capsys):
     assert main(argv) == 0
