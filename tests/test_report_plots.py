@@ -163,3 +163,17 @@ def test_success_is_the_rate_over_the_grasps_simulated_not_the_dry_runs():
     assert cell("by execute:", "dryrun", "success") == "-"
     assert blocks["by execute:"][2].rstrip().endswith("0.50 ± 0.71")
     assert "± -0" not in text  # one angle in every run: its spread is 0, not "-0"
+
+
+def test_a_plot_left_out_says_whether_the_key_or_the_ok_runs_took_one_value():
+    """k2 swept over two values and every run failed: it had read "k2 takes one value"."""
+    df = pd.DataFrame([{"job": "0", "status": "failed", "k2": 0.01, "n": 12},
+                       {"job": "1", "status": "failed", "k2": 0.1, "n": 12}])
+    df.attrs["override_keys"] = ["k2"]
+    assert report.make_figures(df, "x")[1] == [f"{p}: no run ended ok" for p in
+                                               ("iou_hausdorff_vs_n", "j_regret_vs_k2", "grasp_theta_vs_k2",
+                                                "success_vs_k2")]
+    df.loc[0, "status"] = "ok"
+    skipped = report.make_figures(df, "x")[1]
+    assert skipped[0] == "iou_hausdorff_vs_n: n takes one value"  # n was not swept
+    assert skipped[1] == "j_regret_vs_k2: k2 takes one value among the 1 run that ended ok"

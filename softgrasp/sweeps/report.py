@@ -426,6 +426,16 @@ def _views_figure(plt, ok: pd.DataFrame, ident: str):
     return fig
 
 
+def _one_value(df: pd.DataFrame, ok: pd.DataFrame, key: str) -> str:
+    """Why a plot over ``key`` is left out: it takes one value, or only among the runs that ended ok (a
+    sweep whose every run failed had read "k2 takes one value" with k2 swept over two)."""
+    if not len(ok):
+        return "no run ended ok"
+    if _varies(df, key):
+        return f"{key} takes one value among the {len(ok)} run{'s' if len(ok) > 1 else ''} that ended ok"
+    return f"{key} takes one value"
+
+
 def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[str]]:
     """({name: matplotlib Figure}, [why a plot was left out]) of the plots the sweep's swept keys allow;
     ``name``: the sweep's, for the titles."""
@@ -440,7 +450,7 @@ def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[
     skipped: list[str] = []
     have = [c for c in ("metrics.iou", "metrics.hausdorff_mm") if c in ok.columns and ok[c].notna().any()]
     if not _varies(ok, "n"):
-        skipped.append("iou_hausdorff_vs_n: n takes one value")
+        skipped.append(f"iou_hausdorff_vs_n: {_one_value(df, ok, 'n')}")
     elif not have:
         skipped.append("iou_hausdorff_vs_n: no run knows its truth (metrics.iou)")
     else:
@@ -461,7 +471,7 @@ def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[
     by_k2 = ["object", "noise"] if "noise" in swept_keys(df) else ["object"]
     for plot, col in (("j_regret_vs_k2", "metrics.J_regret"), ("grasp_theta_vs_k2", "grasp.theta_deg")):
         if not k2_varies:
-            skipped.append(f"{plot}: k2 takes one value")
+            skipped.append(f"{plot}: {_one_value(df, ok, 'k2')}")
         elif col not in ok.columns or not ok[col].notna().any():
             skipped.append(f"{plot}: no run has {col}")
         elif plot == "grasp_theta_vs_k2":
@@ -480,7 +490,7 @@ def make_figures(df: pd.DataFrame, name: str | None = None) -> tuple[dict, list[
         figs["views_vs_regret"] = views_fig
     sim = ok[ok["execute.simulated"].fillna(False).astype(bool)] if "execute.simulated" in ok.columns else ok.iloc[:0]
     if not k2_varies:
-        skipped.append("success_vs_k2: k2 takes one value")
+        skipped.append(f"success_vs_k2: {_one_value(df, ok, 'k2')}")
     elif not len(sim) or "execute.success" not in sim.columns:
         skipped.append("success_vs_k2: no run executed with physics (execute=mujoco)")
     else:
