@@ -273,9 +273,12 @@ def _validate_polygon(verts: np.ndarray, key: str) -> Polygon:
         raise ConfigError(key, f"vertices {k} and {(k + 1) % len(verts)} coincide (closer than "
                                f"{_MIN_EDGE_MM:g} mm): an edge needs a length")
     shp = Polygon(verts)
-    if not shp.is_valid or shp.area < 1.0:
+    if not shp.is_valid or shp.area <= 1e-9 * max(float(np.ptp(verts, axis=0).max()) ** 2, 1e-300):
         raise ConfigError(key, "the vertices do not form a simple polygon of positive area "
                                "(self-intersecting, repeated or collinear points?)")
+    if shp.area < 1.0:  # a valid polygon, only too small for the views (1 mm² at 200 mm: under 0.3 px)
+        raise ConfigError(key, f"the polygon's area is {shp.area:.3g} mm², under 1 mm²: far below what the views "
+                               "can resolve at their distance (give its vertices in mm)")
     return shp
 
 

@@ -178,3 +178,14 @@ def test_a_noise_sigma_of_minus_zero_is_zero(key):
     """Found by scripts/fuzz_keys.py: noise.calib_center_px=-0.0 passed the checks (it is not < 0) and then
     was numpy's "ValueError: scale < 0" in the rig."""
     _rig([f"noise.{key}=-0.0"])
+
+
+def test_a_valid_polygon_too_small_is_refused_for_its_size_not_its_shape():
+    """A 0.3 mm triangle (0.0375 mm²) had been refused as "not a simple polygon of positive area"."""
+    from softgrasp.errors import ConfigError
+    from softgrasp.objects import build_object
+
+    with pytest.raises(ConfigError, match=r"object.vertices_mm.*area is 0.0375 mm², under 1 mm²"):
+        build_object(compose_cfg(["object=polygon", "object.vertices_mm=[[0,0],[0.3,0],[0.15,0.25]]"]).object)
+    with pytest.raises(ConfigError, match="simple polygon of positive area"):  # collinear: no area at all
+        build_object(compose_cfg(["object=polygon", "object.vertices_mm=[[0,0],[10,0],[20,0]]"]).object)
