@@ -110,8 +110,15 @@ def low_contrast_edges(views: list, below: float) -> list[tuple[int, list[str]]]
 def _median_arc_px(views: list) -> float | None:
     """The median width (px of the scan curve) of the used views' arcs: each one's angular width times
     its camera's pixels per radian along the curve (2π·r / 2π, r its mean radius), or None without any."""
-    px = [float(v.scan.width_deg) * np.pi / 180.0 * v.camera.scan_radius_px() for v in views
-          if getattr(v, "scan", None) is not None and getattr(v, "camera", None) is not None]
+    radius: dict = {}  # per camera (the views share one, or a crop of it): 360 projections each
+    px = []
+    for v in views:
+        cam = getattr(v, "camera", None)
+        if getattr(v, "scan", None) is None or cam is None:
+            continue
+        if id(cam) not in radius:
+            radius[id(cam)] = cam.scan_radius_px()
+        px.append(float(v.scan.width_deg) * np.pi / 180.0 * radius[id(cam)])
     return float(np.median(px)) if px else None
 
 
