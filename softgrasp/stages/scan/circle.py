@@ -1106,7 +1106,7 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
     mass = [np.maximum(s[f:l + 1] if f <= l else np.concatenate((s[f:], s[:l + 1])), 0).sum() for f, l in arcs]
     chosen = int(np.argmax(mass))
     f, l = arcs[chosen]
-    _check_crossing(mask, cam, float(th[(f + ((l - f) % n) // 2) % n]), view)
+    _check_crossing(mask, cam, (f + ((l - f) % n) // 2) % n, n, view)
     return _Curve(view, th, s, rgb, bg_colors, step_px, arcs, chosen, image_bgr, background_bgr, maps, maps_key)
 
 
@@ -1115,33 +1115,52 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
 CROSSING_PX = 0.5
 
 
-def _check_crossing(mask: np.ndarray, cam: CameraModel, theta: float, view: int | None) -> None:
+_CROSSINGS: dict = {}
+
+
+def _crossing_probes(cam: CameraModel, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each of the ``n`` scan samples (:func:`scan_curve_samples`' grid): the pixels ``CROSSING_PX`` above
+    and below the curve's point along the image of the vertical there, (2, n, 2); cached per camera, so a
+    view's check is two lookups (a per-view projection cost 0.19 ms, most of a band view's perception)."""
+    key = (cam.key(), n)
+    if key not in _CROSSINGS:
+        th, p0, _ = scan_curve_samples(cam, n)
+        d0 = cam.plane_dirs_cam(th)
+        up = np.array([0.0, 0.0, 1.0]) @ (FLIP @ cam.tilt)
+        probe = math.radians(0.1)
+        out = np.full((2, n, 2), np.nan)
+        with np.errstate(all="ignore"):
+            for k, sgn in enumerate((1.0, -1.0)):
+                q = cam.project(math.cos(probe) * d0 + sgn * math.sin(probe) * up)
+                step = np.linalg.norm(q - p0, axis=1)  # px per 0.1° of elevation there
+                ok = np.isfinite(step) & (step > 0)
+                out[k, ok] = p0[ok] + (q[ok] - p0[ok]) * (CROSSING_PX / step[ok])[:, None]
+        _CROSSINGS[key] = out
+        if len(_CROSSINGS) > 16:
+            _CROSSINGS.pop(next(iter(_CROSSINGS)))
+    return _CROSSINGS[key]
+
+
+def _check_crossing(mask: np.ndarray, cam: CameraModel, i: int, n: int, view: int | None) -> None:
     """StageError when the object's silhouette ends at the scan curve instead of crossing it: at the
-    chosen arc's middle (bearing ``theta``, rad) the mask's pixel ``CROSSING_PX`` above or below the
-    curve is not the object's.  Then the grasp plane lies at the object's top (or its foot): the curve's
-    samples mix the top face's rim with what is behind it and the rows across the edge find no edge, so
-    the arc is narrower than the slice by up to degrees (measured on the rectangular prism, 138 mm tall,
-    n = 12: at 137.5 mm the hull's IoU against the exact-cone hull was 0.52 and the run ended ok; the
+    chosen arc's middle (sample ``i`` of ``n``) the mask, read bilinearly ``CROSSING_PX`` above or below
+    the curve, is not the object's.  Then the grasp plane lies at the object's top (or its foot): the
+    curve's samples mix the top face's rim with what is behind it and the rows across the edge find no
+    edge, so the arc is narrower than the slice by up to degrees (measured on the rectangular prism, 138 mm
+    tall, n = 12: at 137.5 mm the hull's IoU against the exact-cone hull was 0.52 and the run ended ok; the
     top is then 0.0-0.1 px above the curve, at 136.5 mm 0.0-1.0 px (IoU 0.979), at 132 mm 2-3 px
     (0.993)).  "Above" is towards the world's up, through the camera model, whatever its tilt."""
-    d0 = cam.plane_dirs_cam(np.array([theta]))[0]
-    up = np.array([0.0, 0.0, 1.0]) @ (FLIP @ cam.tilt)
-    probe = math.radians(0.1)
-    dirs = np.stack([d0, math.cos(probe) * d0 + math.sin(probe) * up, math.cos(probe) * d0 - math.sin(probe) * up])
-    with np.errstate(all="ignore"):
-        p0, pu, pd = cam.project(dirs)
     h, w = mask.shape[:2]
-    for side, q in (("top", pu), ("foot", pd)):
-        step = np.hypot(*(q - p0))  # px per 0.1° of elevation there
-        if not (np.isfinite(step) and step > 0):
+    for side, (x, y) in zip(("top", "foot"), _crossing_probes(cam, n)[:, i]):
+        if not (np.isfinite(x) and np.isfinite(y)):
             continue
-        x, y = p0 + (q - p0) * (CROSSING_PX / step)
-        i, j = int(math.floor(x)), int(math.floor(y))
-        if not (0 <= i < w - 1 and 0 <= j < h - 1):
+        c, r = int(math.floor(x)), int(math.floor(y))
+        if not (0 <= c < w - 1 and 0 <= r < h - 1):
             continue
-        fx, fy = x - i, y - j  # the mask bilinear there: its 0.5 level is the pixels' boundary, not their rounding
-        m = mask[j:j + 2, i:i + 2].astype(float)
-        if (m[0, 0] * (1 - fx) + m[0, 1] * fx) * (1 - fy) + (m[1, 0] * (1 - fx) + m[1, 1] * fx) * fy < 0.5:
+        fx, fy = x - c, y - r  # the mask bilinear there: its 0.5 level is the pixels' boundary, not their rounding
+        m = mask[r:r + 2, c:c + 2]
+        if ((float(m[0, 0] > 0) * (1 - fx) + float(m[0, 1] > 0) * fx) * (1 - fy)
+                + (float(m[1, 0] > 0) * (1 - fx) + float(m[1, 1] > 0) * fx) * fy) < 0.5:
             where, fix = ("top", "lower") if side == "top" else ("foot (where it stands)", "higher")
             raise StageError("scan_circle", f"the object's silhouette ends at the scan circle instead of crossing it (its "
                              f"{where} within {CROSSING_PX:g} px of the grasp plane's image: the plane meets the object "
