@@ -430,7 +430,7 @@ def _decide(stages: list, views: list[View], ctx: RunContext):
     from softgrasp.stages.grasp_score import Grasp
 
     x = Silhouettes(views=views, cones=[v.cone for v in views if v.status == "used"], n_captured=len(views))
-    tmp = dataclasses.replace(ctx, notes=[])
+    tmp = dataclasses.replace(ctx, notes=[], explain=False)
     try:
         for st in stages:
             y = st(x, tmp)

@@ -94,6 +94,10 @@ class RunContext:
     capture: Any = None
     progress: bool = False  # show a progress bar over the views
     lean: Any = None  # slices: outward directions (K, 2) -> the boundary's lean there, deg (stages/slices.py)
+    #: whether a failing or doubtful check works out why (a view left out, a common turn: up to ~0.1 s of
+    #: hulls); off where the stages run only to decide (capture.policy=nbv's decisions), whose notes and
+    #: messages no reader sees
+    explain: bool = True
 
     def note(self, text: str) -> None:
         self.notes.append(text)

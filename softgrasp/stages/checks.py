@@ -259,14 +259,16 @@ class ViewChecks(RunStage):
                      "than the views' number suggests")
         if gaps.size and far.sum() > float(self.max_gap_fraction) * gaps.size:
             views = sorted({int(c.view) for c, row in zip(sil.cones, far) if row.any()})
+            turn = (common_turn_deg(sil.cones, float(self.max_edge_gap_deg), int(float(self.max_gap_fraction) * gaps.size))
+                    if ctx.explain else None)
             err = StageError(self.name, f"the views disagree: {int(far.sum())} of {gaps.size} silhouette edges lie "
                                         f"more than {float(self.max_edge_gap_deg):g}° outside the hull the other "
                                         f"views allow (up to {gaps.max():.1f}°; views {_ranges(views)}): "
-                                        f"{_why_disagree(sil, report['edges_low_contrast'], float(self.low_contrast), common_turn_deg(sil.cones, float(self.max_edge_gap_deg), int(float(self.max_gap_fraction) * gaps.size)))}"
+                                        f"{_why_disagree(sil, report['edges_low_contrast'], float(self.low_contrast), turn)}"
                                         f" (checks.max_edge_gap_deg={float(self.max_edge_gap_deg):g})")
             err.partial_result = result
             raise err
-        if far.any():
+        if far.any() and ctx.explain:
             ctx.note(_few_disagree_note(sil, gaps, far, float(self.max_edge_gap_deg)))
         return result
 

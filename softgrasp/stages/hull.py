@@ -329,6 +329,8 @@ class PolygonHull(RunStage):
         except StageError as e:
             if str(e) != f"hull: {_NO_COMMON_AREA}":
                 raise
+            if not getattr(ctx, "explain", True):
+                raise
             raise StageError("hull", f"{_NO_COMMON_AREA}; {_no_common_area_why(sil)}") from None
         hull.source = sil
         return hull
