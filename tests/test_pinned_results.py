@@ -59,6 +59,9 @@ def _renamed(want: dict) -> dict:
 # else stays as the references hold it.
 #: keys added to result.json since the references
 ADDED_KEYS = {"consistency": "issue 12: how consistent the views were (softgrasp/stages/checks.py)"}
+#: fields added to a dict of the references since: (its dotted key, field) -> why (each checked by its own test)
+ADDED_FIELDS = {("consistency", "arc_median_px"): "2026-12-24: the views' median arc in pixels, for the note on "
+                                                  "objects too small in the images (tests/stages/test_checks.py)"}
 #: fields added to every item of a list since the references: (list's dotted key, field) -> why
 ADDED_ITEM_FIELDS = {("edges.evidence", "reason"): "issue 14.4: why a vertex is fake ('' when real)"}
 #: (case, dotted key) -> the value now, changed since the references
@@ -172,6 +175,21 @@ def _later_changes(case: str, want: dict, got: dict) -> list[str]:
     return bad
 
 
+def _drop_added_fields(want: dict, got: dict) -> None:
+    """``got`` without the ADDED_FIELDS its reference (original or re-pinned) does not hold."""
+    for (key, name), _ in ADDED_FIELDS.items():
+        d, w = _at(got, key), _at(want, key)
+        if isinstance(d, dict) and not (isinstance(w, dict) and name in w):
+            d.pop(name, None)
+
+
+def _at(d, dotted: str):
+    """``d``'s value at a dotted key, or None."""
+    for k in dotted.split("."):
+        d = d.get(k) if isinstance(d, dict) else None
+    return d
+
+
 def _strip(r: dict) -> dict:
     r = json.loads(json.dumps(r))  # numpy → plain JSON, as result.json holds it
     r.pop("timings_ms", None)
@@ -239,6 +257,7 @@ def test_result_json_unchanged(case, tmp_path):
     got = _strip(json.loads((tmp_path / "result.json").read_text()))
     if case not in REPINNED:  # a re-pinned reference already holds what later issues changed
         assert _later_changes(case, want, got) == []
+    _drop_added_fields(want, got)
     assert _from_the_lowest_vertex(want, got) == []
     assert _diff(want, got) == []
 
