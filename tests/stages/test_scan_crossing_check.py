@@ -73,3 +73,27 @@ def test_a_grasp_plane_at_the_prisms_top_fails_in_one_line(tmp_path):
     assert r["status"] == "failed" and "\n" not in msg
     assert "ends at the scan circle instead of crossing it" in msg and "in 12 of 12 views" in msg
     assert "capture.grasp_plane_z_mm" in msg
+
+
+def test_holes_in_the_mask_on_the_circle_are_not_a_top():
+    """A 2 x 3 px hole of the wall's colour on the curve near each end and at the middle (a printed label, a
+    highlight): the check reads only where the curve's own sample is the object's and asks two probes of
+    three at an end, so the sector is scanned, not refused as ending at the circle."""
+    img = sector_image([(20.0, 60.0)])
+    for t in np.deg2rad([21.0, 40.0, 59.0]):
+        x, y = CAM.scan_curve(np.array([t]))[0]
+        img[int(y) - 1:int(y) + 2, int(x) - 1:int(x) + 1] = (150, 155, 140)  # the background colour BG
+    s = run_scan(img)
+    assert np.rad2deg(s.theta_e) == pytest.approx(60.0, abs=0.5)
+
+
+def test_a_top_at_one_end_of_the_arc_only_is_refused():
+    """The step block's base under its post, as seen from a camera at the base's top: one end of the arc is
+    the post (it crosses the circle), the other the base's top (it ends there)."""
+    post = sector_image([(20.0, 45.0)])  # reaches far across the circle both ways
+    base = _sector(40.0, "top", 0.0)  # from 40° to 80°: its top on the circle
+    # (0.1-0.2 px short of it the base's rim on the curve breaks into pieces of arc, the post's is chosen and
+    # measured: a limit of the check, docs/method.md)
+    img = np.where((post != sector_image([])).any(axis=2, keepdims=True), post, base)
+    with pytest.raises(StageError, match="ends at the scan circle instead of crossing it"):
+        run_scan(img)

@@ -1106,7 +1106,7 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
     mass = [np.maximum(s[f:l + 1] if f <= l else np.concatenate((s[f:], s[:l + 1])), 0).sum() for f, l in arcs]
     chosen = int(np.argmax(mass))
     f, l = arcs[chosen]
-    _check_crossing(mask, cam, (f + ((l - f) % n) // 2) % n, n, view)
+    _check_crossing(mask, cam, inside, f, l, step_px, view)
     return _Curve(view, th, s, rgb, bg_colors, step_px, arcs, chosen, image_bgr, background_bgr, maps, maps_key)
 
 
@@ -1141,31 +1141,69 @@ def _crossing_probes(cam: CameraModel, n: int) -> tuple[np.ndarray, np.ndarray]:
     return _CROSSINGS[key]
 
 
-def _check_crossing(mask: np.ndarray, cam: CameraModel, i: int, n: int, view: int | None) -> None:
-    """StageError when the object's silhouette ends at the scan curve instead of crossing it: at the
-    chosen arc's middle (sample ``i`` of ``n``) the mask, read bilinearly ``CROSSING_PX`` above or below
-    the curve, is not the object's.  Then the grasp plane lies at the object's top (or its foot): the
-    curve's samples mix the top face's rim with what is behind it and the rows across the edge find no
-    edge, so the arc is narrower than the slice by up to degrees (measured on the rectangular prism, 138 mm
-    tall, n = 12: at 137.5 mm the hull's IoU against the exact-cone hull was 0.52 and the run ended ok; the
-    top is then 0.0-0.1 px above the curve, at 136.5 mm 0.0-1.0 px (IoU 0.979), at 132 mm 2-3 px
-    (0.993)).  "Above" is towards the world's up, through the camera model, whatever its tilt."""
+#: px along the curve inside each arc end where the crossing is probed (:func:`_check_crossing`): where the
+#: edge's rows are read, and spread so that a hole of a pixel or two in the mask (a printed label, a
+#: highlight) meets one probe at most
+CROSSING_PROBES_PX = (1.5, 3.0, 4.5)
+
+
+def _mask_at(mask: np.ndarray, x: float, y: float) -> float | None:
+    """The mask (0/1) read bilinearly at (x, y), or None off the image: its 0.5 level is the pixels' boundary."""
     h, w = mask.shape[:2]
-    for side, (x, y) in zip(("top", "foot"), _crossing_probes(cam, n)[:, i]):
-        if not (np.isfinite(x) and np.isfinite(y)):
-            continue
-        c, r = int(math.floor(x)), int(math.floor(y))
-        if not (0 <= c < w - 1 and 0 <= r < h - 1):
-            continue
-        fx, fy = x - c, y - r  # the mask bilinear there: its 0.5 level is the pixels' boundary, not their rounding
-        m = mask[r:r + 2, c:c + 2]
-        if ((float(m[0, 0] > 0) * (1 - fx) + float(m[0, 1] > 0) * fx) * (1 - fy)
-                + (float(m[1, 0] > 0) * (1 - fx) + float(m[1, 1] > 0) * fx) * fy) < 0.5:
-            where, fix = ("top", "lower") if side == "top" else ("foot (where it stands)", "higher")
-            raise StageError("scan_circle", f"the object's silhouette ends at the scan circle instead of crossing it (its "
-                             f"{where} within {CROSSING_PX:g} px of the grasp plane's image: the plane meets the object "
-                             f"at its {side} edge, where no slice can be read): try capture.grasp_plane_z_mm (or "
-                             f"capture.heights_mm) a few mm {fix}", view)
+    if not (np.isfinite(x) and np.isfinite(y)):
+        return None
+    c, r = int(math.floor(x)), int(math.floor(y))
+    if not (0 <= c < w - 1 and 0 <= r < h - 1):
+        return None
+    fx, fy = x - c, y - r
+    m = mask[r:r + 2, c:c + 2]
+    return ((float(m[0, 0] > 0) * (1 - fx) + float(m[0, 1] > 0) * fx) * (1 - fy)
+            + (float(m[1, 0] > 0) * (1 - fx) + float(m[1, 1] > 0) * fx) * fy)
+
+
+def _check_crossing(mask: np.ndarray, cam: CameraModel, inside: np.ndarray, f: int, l: int, step_px: float,
+                    view: int | None) -> None:
+    """StageError when the object's silhouette ends at the scan curve instead of crossing it at one of the
+    chosen arc's ends (samples ``f`` and ``l`` of ``inside``, the mask on the curve's samples): at two or
+    more of the probes :data:`CROSSING_PROBES_PX` inside that end whose own curve sample is the object's,
+    the mask read bilinearly ``CROSSING_PX`` above (or below) the curve is not.  Then the grasp plane
+    meets the object at a top (or its foot) there: the curve's samples mix the top face's rim with what is
+    behind it and the rows across the edge find no edge, so the arc is narrower than the slice by up to
+    degrees (measured on the rectangular prism, 138 mm tall, n = 12: at 137.5 mm the hull's IoU against
+    the exact-cone hull was 0.52 and the run ended ok; the top is then 0.0-0.1 px above the curve; at
+    136.5 mm 0.0-1.0 px, IoU 0.979, and 10 of the 12 views are refused: a slice a fraction of a pixel
+    below a top is refused, not measured roughly; at 132 mm 2-3 px, 0.993).  Probing at the ends, not
+    only the middle, catches a top that ends part of the slice (the step block's base under its post);
+    probing where the curve's own sample is inside, and asking two probes of three, keeps a hole in the
+    mask (a print on the object) from reading as a top.  "Above" is towards the world's up, through the
+    camera model, whatever its tilt.  Not caught: a top a tenth or two of a pixel inside the curve on part
+    of the slice only, whose rim then lies on the curve in pieces of arc apart from the chosen one (a drawn
+    sector, tests/stages/test_scan_crossing_check.py)."""
+    n = len(inside)
+    probes = _crossing_probes(cam, n)
+    span = (l - f) % n + 1
+    for end, sgn in ((f, 1), (l, -1)):
+        fails = {"top": 0, "foot": 0}
+        tried = 0
+        for px in CROSSING_PROBES_PX:
+            k = int(round(px / max(step_px, 1e-9)))
+            if k >= span:
+                break
+            i = (end + sgn * k) % n
+            if not inside[i]:
+                continue  # a hole on the curve itself: nothing to read above or below it
+            tried += 1
+            for side, (x, y) in zip(("top", "foot"), probes[:, i]):
+                v = _mask_at(mask, x, y)
+                if v is not None and v < 0.5:
+                    fails[side] += 1
+        for side in ("top", "foot"):
+            if tried and fails[side] >= min(2, tried):
+                where, fix = ("top", "lower") if side == "top" else ("foot (where it stands)", "higher")
+                raise StageError("scan_circle", f"the object's silhouette ends at the scan circle instead of crossing "
+                                 f"it (its {where} within {CROSSING_PX:g} px of the grasp plane's image at an arc's "
+                                 f"end: the plane meets the object at its {side} edge, where no slice can be read): "
+                                 f"try capture.grasp_plane_z_mm (or capture.heights_mm) a few mm {fix}", view)
 
 
 def _remap_colors(image_bgr: np.ndarray, maps: tuple, idx: np.ndarray | None = None,
