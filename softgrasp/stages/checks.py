@@ -156,16 +156,12 @@ def common_turn_deg(cones: list, max_gap_deg: float, allowed: int) -> float | No
     return best[1]
 
 
-def _why_disagree(sil, low: int, below: float, turn_deg: float | None = None) -> str:
-    """What the views' disagreement most likely is, and what to try: an object close to the
-    background's colour (many ends placed at low contrast), every view turned the same way against its pose
-    (``turn_deg``: the turn that makes them agree, :func:`common_turn_deg`), or a segmentation that finds
-    different things in different views."""
+def _why_disagree(sil, low: int, below: float, hull=None, far: np.ndarray | None = None, max_gap: float = 1.5) -> str:
+    """What the views' disagreement most likely is, and what to try: an object close to the background's
+    colour (many ends placed at low contrast), one view (leaving it out makes every other ray agree), every
+    view turned the same way against its pose (the turn that makes them all agree,
+    :func:`common_turn_deg`), or a segmentation that finds different things in different views."""
     used = len(sil.used)
-    if turn_deg is not None:
-        return (f"they agree once every view is turned by {turn_deg:+.2f}° about its camera: the poses' yaw (the "
-                "arm's, or a dataset's yaw_deg) or the camera's mounting (camera.tilt_rpy_deg, its calibration) is "
-                "off by about that")
     if low and low >= 0.1 * 2 * used:
         has_pass = any(getattr(v, "background", None) is not None for v in sil.used)
         more = (" more frames at each view and of the background pass (capture.view_frames=4 "
@@ -173,6 +169,15 @@ def _why_disagree(sil, low: int, below: float, turn_deg: float | None = None) ->
         return (f"{low} of {2 * used} edges were placed where the object differs from the background by less "
                 f"than {below:g} (the score's units), an object that close to the background's colour; "
                 f"try{more} a more contrasting background or light")
+    if hull is not None and far is not None:
+        culprit = lone_culprit(sil.cones, hull, far, max_gap)
+        if culprit is not None:
+            return _culprit_says(sil.cones, far, culprit)
+        turn = common_turn_deg(sil.cones, max_gap, max(1, int(0.02 * 2 * len(sil.cones))))
+        if turn is not None and abs(turn) >= 0.5:
+            return (f"they agree once every view is turned by {turn:+.2f}° about its camera: the poses' yaw (the "
+                    "arm's, or a dataset's yaw_deg) or the camera's mounting (camera.tilt_rpy_deg, its calibration) "
+                    "is off by about that")
     return ("the segmentation does not find the same object in every view; check the recording's segment/mask, "
             "try another segmentation, or a plainer or more contrasting background")
 
@@ -224,6 +229,7 @@ class ViewChecks(RunStage):
                       edges_disagreeing=int(far.sum()))
         weak = low_contrast_edges(sil.used, float(self.low_contrast))
         report["edges_low_contrast"] = sum(len(w) for _, w in weak)
+        report["arc_median_px"] = _median_arc_px(sil.used)  # (before the failures below: a failed run reports it too)
         result = ViewConsistency(report=report, source=hull)
         if used < float(self.min_used_fraction) * n:
             err = StageError(self.name, f"only {used} of {n} views show an object ({describe_skips(sil)}); "
@@ -239,8 +245,7 @@ class ViewChecks(RunStage):
                                         "or segment=color")
             err.partial_result = result
             raise err
-        px = _median_arc_px(sil.used)
-        report["arc_median_px"] = px
+        px = report["arc_median_px"]
         if px is not None and px < float(self.min_arc_px):
             ctx.note(f"checks: the object spans only {px:.2g} px of the scan circle (the views' median): each "
                      "silhouette edge is placed to a fraction of a pixel, a large part of an object seen that small, "
@@ -259,43 +264,92 @@ class ViewChecks(RunStage):
                      "than the views' number suggests")
         if gaps.size and far.sum() > float(self.max_gap_fraction) * gaps.size:
             views = sorted({int(c.view) for c, row in zip(sil.cones, far) if row.any()})
-            turn = (common_turn_deg(sil.cones, float(self.max_edge_gap_deg), int(float(self.max_gap_fraction) * gaps.size))
-                    if ctx.explain else None)
+            why = (_why_disagree(sil, report["edges_low_contrast"], float(self.low_contrast), hull, far,
+                                 float(self.max_edge_gap_deg)) if getattr(ctx, "explain", True)
+                   else "the views disagree")
             err = StageError(self.name, f"the views disagree: {int(far.sum())} of {gaps.size} silhouette edges lie "
                                         f"more than {float(self.max_edge_gap_deg):g}° outside the hull the other "
                                         f"views allow (up to {gaps.max():.1f}°; views {_ranges(views)}): "
-                                        f"{_why_disagree(sil, report['edges_low_contrast'], float(self.low_contrast), turn)}"
+                                        f"{why}"
                                         f" (checks.max_edge_gap_deg={float(self.max_edge_gap_deg):g})")
             err.partial_result = result
             raise err
-        if far.any() and ctx.explain:
-            ctx.note(_few_disagree_note(sil, gaps, far, float(self.max_edge_gap_deg)))
+        if far.any() and getattr(ctx, "explain", True):
+            ctx.note(_few_disagree_note(sil, hull, gaps, far, float(self.max_edge_gap_deg)))
         return result
 
 
-def _few_disagree_note(sil, gaps: np.ndarray, far: np.ndarray, max_gap: float) -> str:
-    """The note for a few disagreeing rays (not enough to fail the run): which views' rays lie outside
-    the hull and, when leaving out one view makes every other ray agree, that view: its silhouette cuts
-    the hull the others allow (a replayed image at another pose, a view that missed part of the object),
-    so the hull is likely cut there.  Each left-out hull costs one intersection of the cones (~1 ms)."""
+def _suspects(cones: list, hull, far: np.ndarray, cap: int = 8) -> list[int]:
+    """The cone indices a left-out hull is tried without (:func:`lone_culprit`): each out-of-line ray's own
+    cone, and the cones whose rays pass through the hull vertex nearest that ray (the ones that keep it off
+    the hull: a cone cutting the hull there bounds it there), at most ``cap``.  Not every cone: leaving out
+    each of n costs n hulls (n = 360: 1.6 s)."""
+    V = np.asarray(hull.vertices, float)
+    L = np.asarray(hull.lines, float)
+    owner = np.repeat(np.arange(len(cones)), 2)
+    scale = float(np.ptp(V, axis=0).max()) if len(V) else 1.0
+    out: list[int] = []
+    for i, side in zip(*np.nonzero(far)):
+        if i not in out:
+            out.append(int(i))
+        c = cones[i]
+        ray = np.asarray(c.dir_s if side == 0 else c.dir_e, float)
+        d = V - np.asarray(c.apex, float)
+        ang = np.abs(np.arctan2(ray[0] * d[:, 1] - ray[1] * d[:, 0], d @ ray))
+        v = V[int(np.argmin(ang))]
+        # the lines through that vertex (to rounding): p + t·u with the perpendicular distance ~0
+        w = v - L[:, :2]
+        dist = np.abs(L[:, 2] * w[:, 1] - L[:, 3] * w[:, 0]) / np.maximum(np.hypot(L[:, 2], L[:, 3]), 1e-12)
+        for j in owner[dist <= 1e-6 * max(scale, 1.0)]:
+            if int(j) not in out:
+                out.append(int(j))
+    return out[:cap]
+
+
+def lone_culprit(cones: list, hull, far: np.ndarray, max_gap: float) -> tuple[int, float] | None:
+    """(the index in ``cones`` of the one cone without which every other ray touches the hull of the rest,
+    the area (mm²) of that hull), or None: tried on :func:`_suspects` only."""
     from softgrasp.stages.hull import visual_hull
 
-    views = sorted({int(c.view) for c, row in zip(sil.cones, far) if row.any()})
-    k = int(far.sum())
-    text = (f"checks: {k} of {gaps.size} silhouette edges {'lies' if k == 1 else 'lie'} more than {max_gap:g}° outside "
-            f"the hull the other views allow (up to {gaps.max():.1f}°; view{'s' if len(views) > 1 else ''} {_ranges(views)})")
-    culprits = []
-    for i, c in enumerate(sil.cones):
-        rest = sil.cones[:i] + sil.cones[i + 1:]
+    found = []
+    for i in _suspects(cones, hull, far):
+        rest = cones[:i] + cones[i + 1:]
         try:
             h = visual_hull(rest)
         except StageError:
             continue
         if not (edge_gaps_deg(rest, h.vertices) > max_gap).any():
-            culprits.append(int(c.view))
-    if len(culprits) == 1:
-        return (text + f"; without view {culprits[0]} every edge agrees: its silhouette cuts the hull the others allow "
-                       "(an image at another pose, or a segmentation that missed part of the object), so the hull is "
-                       f"likely cut there: check view {culprits[0]}")
+            found.append((i, float(h.polygon.area)))
+    if len(found) > 1:  # a cone that cut the hull and the one whose ray it left out of line: the cutter
+        found = [f for f in found if f[1] > float(hull.polygon.area) * (1.0 + 1e-3)]
+    return found[0] if len(found) == 1 else None
+
+
+def _culprit_says(cones: list, far: np.ndarray, culprit: tuple[int, float]) -> str:
+    """What a lone culprit cone did: others' rays kept off the hull by it (it cuts the hull), or only its own
+    rays out of line (it reaches beyond the hull the others allow: something beside the object, or an image
+    at another pose, which may cut the hull with its other edge)."""
+    i = culprit[0]
+    v = int(cones[i].view)
+    others = np.delete(far, i, axis=0).any()
+    if not others:
+        return (f"without view {v} every edge agrees: its silhouette reaches beyond the hull the others allow "
+                "(something beside the object in that view, or an image taken at another pose, whose other edge "
+                f"may then cut the hull): check view {v}")
+    return (f"without view {v} every edge agrees: its silhouette cuts the hull the others allow (an image at "
+            f"another pose, or a segmentation that missed part of the object), so the hull is likely cut there: "
+            f"check view {v}")
+
+
+def _few_disagree_note(sil, hull, gaps: np.ndarray, far: np.ndarray, max_gap: float) -> str:
+    """The note for a few disagreeing rays (not enough to fail the run): which views' rays lie outside the
+    hull and, when leaving out one view makes every other ray agree, what that view did."""
+    views = sorted({int(c.view) for c, row in zip(sil.cones, far) if row.any()})
+    k = int(far.sum())
+    text = (f"checks: {k} of {gaps.size} silhouette edges {'lies' if k == 1 else 'lie'} more than {max_gap:g}° outside "
+            f"the hull the other views allow (up to {gaps.max():.1f}°; view{'s' if len(views) > 1 else ''} {_ranges(views)})")
+    culprit = lone_culprit(sil.cones, hull, far, max_gap)
+    if culprit is not None:
+        return text + "; " + _culprit_says(sil.cones, far, culprit)
     return text + ": the hull may be cut where they are; check those views"
 

@@ -284,8 +284,9 @@ def _no_common_area_why(sil: Silhouettes) -> str:
     dark red prism under segment=redness, arcs of 1-8°), else the arcs' range."""
     from softgrasp.stages.checks import common_turn_deg
 
-    turn = common_turn_deg(sil.cones, 1.5, max(1, len(sil.cones) // 10))
-    if turn is not None:
+    # (the checks' defaults: 1.5° out of line; nearly every ray agreeing once turned, by half a degree or more)
+    turn = common_turn_deg(sil.cones, 1.5, max(1, int(0.02 * 2 * len(sil.cones))))
+    if turn is not None and abs(turn) >= 0.5:
         return (f"they meet and agree once every view is turned by {turn:+.2f}° about its camera: the poses' yaw "
                 "(the arm's, or a dataset's yaw_deg) or the camera's mounting (camera.tilt_rpy_deg) is off by "
                 "about that")
@@ -303,7 +304,8 @@ def _no_common_area_why(sil: Silhouettes) -> str:
         return (f"the views' arcs span {lo:.2g}° to {hi:.2g}° on the scan circle: a segmentation that finds only "
                 "part of the object in some views does this (check the recording's segment/mask; try "
                 "segment=background or segment=color)")
-    return f"the views' arcs span {lo:.2g}° to {hi:.2g}°: check the poses and the camera's calibration"
+    return (f"the views' arcs span {lo:.2g}° to {hi:.2g}°: check what the segmentation finds (the recording's "
+            "segment/mask), the poses and the camera's calibration")
 
 
 def _too_few(sil: Silhouettes) -> str:

@@ -253,3 +253,33 @@ def test_cones_with_no_common_area_say_what_the_views_saw(tmp_path, over, says):
                      tmp_path, progress=False)
     msg = str(e.value)
     assert msg.startswith("hull: the silhouette cones have no common area") and says in msg and "\n" not in msg
+
+
+def _checked(sil: Silhouettes) -> tuple[str, dict | None]:
+    """The checks' note or error message on ``sil``'s hull, and the report."""
+    ctx = RunContext(camera=None, z_mm=69.0, seed=0)
+    try:
+        out = ViewChecks()(_hull_of(sil), ctx)
+        return " ".join(ctx.notes), out.report
+    except StageError as e:
+        return str(e), e.partial_result.report
+
+
+def test_a_view_wider_than_the_others_allow_is_named_and_said_not_to_cut():
+    """Six wedges tangent to one disc, view 1's entering ray turned 10° outwards (a shadow beside the object in
+    that view): only its own ray lies out of line: the note names it and says it reaches beyond the hull the
+    others allow (it had said the view cuts the hull)."""
+    text, rep = _checked(_widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1], 10.0))
+    assert rep["edges_disagreeing"] == 1
+    assert "without view 1 every edge agrees: its silhouette reaches beyond the hull the others allow" in text
+    assert "cuts the hull" not in text
+
+
+def test_a_view_that_cuts_the_hull_is_named_not_blamed_on_a_turn_of_every_view():
+    """View 1's entering ray turned 3° inwards: it cuts the hull the others allow, and their rays there lie
+    out of line.  Leaving view 1 out makes every edge agree and the hull larger (leaving out the view whose ray
+    it put out of line makes them agree too, and changes no hull); no common turn of all the views is claimed."""
+    text, rep = _checked(_widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1], -3.0))
+    assert rep["edges_disagreeing"] >= 1
+    assert "without view 1 every edge agrees: its silhouette cuts the hull the others allow" in text
+    assert "turned by" not in text
