@@ -309,13 +309,19 @@ def _convex_mesh_piece(V: np.ndarray, T: np.ndarray, key: str, what: str = "the 
         hull = ConvexHull(V)
     except (QhullError, ValueError) as e:
         raise ConfigError(key, f"{what} has no volume (flat or degenerate: {str(e).splitlines()[0]})") from None
-    bad = _winding_problem(np.asarray(V, float), np.asarray(T, int))
-    if bad:
-        raise ConfigError(key, f"{what} {bad}")
-    vol = abs(_mesh_volume(V, T))
+    # about the vertices' mean: a closed mesh's volume is the same about any point, an open or misturned
+    # one's is not, and about the file's origin a face through it counts for nothing (a box's bottom face
+    # missing or turned wrong had passed: the origin was its corner)
+    vol = abs(_mesh_volume(V - V.mean(axis=0), T))
+    excess = hull.volume / vol - 1.0 if vol > 0 else np.inf
+    if not abs(excess) <= 1e-6:
+        # why, where the faces say it (a closed mesh with T-junctions, a CAD export's, passes the volume test
+        # and is not judged by its edges)
+        bad = _winding_problem(np.asarray(V, float), np.asarray(T, int))
+        if bad:
+            raise ConfigError(key, f"{what} {bad}")
     if not vol > 0:
         raise ConfigError(key, f"{what} encloses no volume (is it closed?)")
-    excess = hull.volume / vol - 1.0
     if abs(excess) > 1e-6:
         kind = "not convex, or not closed" if excess > 0 else "not closed (faces missing or doubled)"
         raise ConfigError(key, f"{what} is {kind}: its convex hull holds {100 * excess:+.2f} % of its volume more; "

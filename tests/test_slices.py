@@ -390,6 +390,17 @@ def test_a_meshs_faces_turned_wrong_or_missing_are_named_and_its_repeated_vertic
         write(T[1:])
     assert write(T, soup=True).slice(60.0).polygon is not None  # welded: the same box
     assert Polygon(write(T).slice(60.0).polygon).area == pytest.approx(1600.0)
+    # a T-junction (the top split at an edge's midpoint, as a CAD export leaves it): closed, the box's
+    # volume: accepted, though an edge of it borders one face only
+    Vt = np.vstack([V, [[20.0, 0.0, 120.0]]])
+    top = [t for t in T.tolist() if all(V[i][2] == 120.0 for i in t)]
+    keep = [t for t in T.tolist() if t not in top]
+    corners = {(x, y): i for i, (x, y, z) in enumerate(V) if z == 120.0}
+    a, b, c, d, m = corners[(0, 0)], corners[(40, 0)], corners[(40, 40)], corners[(0, 40)], len(V)
+    obj.write_text("\n".join([f"v {x} {y} {z}" for x, y, z in Vt] + [f"f {p + 1} {q + 1} {r + 1}" for p, q, r in
+                   keep + [[a, m, d], [m, b, c], [m, c, d]]]) + "\n")
+    tj = build_object(compose_cfg(["object=mesh", f"object.file={obj}"]).object)
+    assert Polygon(tj.slice(60.0).polygon).area == pytest.approx(1600.0)
 
 
 def _box(x0, x1, y0, y1, z0, z1):
