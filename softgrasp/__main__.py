@@ -409,8 +409,21 @@ def main(argv: list[str] | None = None) -> int:
     """The command line; returns the exit code.
 
     No arguments: the usage on stderr, exit 2.  ``--help`` / ``-h`` / ``help``: the usage on
-    stdout, exit 0; ``help <command>`` is ``<command> --help``.
+    stdout, exit 0; ``help <command>`` is ``<command> --help``.  Output piped into a reader that stops
+    early (``| head``) ends quietly with 141, as a shell's own commands do (the ``softgrasp`` script calls
+    this directly, not through ``python -m``).
     """
+    try:
+        return _main(argv)
+    except BrokenPipeError:  # Python's documented recipe: no traceback, stdout sent nowhere for the exit
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):  # a stdout with no file behind it (a test's capture)
+            pass
+        return 141
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv:
         print(__doc__.strip(), file=sys.stderr)
@@ -440,8 +453,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except BrokenPipeError:  # the output piped into `head` and cut: no traceback (Python's documented recipe)
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        sys.exit(141)
+    sys.exit(main())

@@ -92,3 +92,18 @@ def test_run_help_with_a_bad_override_is_one_line(capsys):
     assert e.value.code == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and "Could not find 'object/nosuch'" in err[0]
+
+
+def test_output_cut_by_a_pipe_ends_quietly(monkeypatch):
+    """`softgrasp report --help | head -1` (the script calls main directly): a BrokenPipeError ends the
+    command with 141, as a shell's own commands do, not a traceback."""
+    import softgrasp.__main__ as cli
+
+    def cut(argv):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    sent = []
+    monkeypatch.setattr(cli, "_main", cut)
+    monkeypatch.setattr(cli.os, "dup2", lambda a, b: sent.append(b))  # (not onto pytest's own capture of fd 1)
+    assert cli.main(["report", "--help"]) == 141
+    assert len(sent) == 1  # stdout sent to /dev/null, so the interpreter's last flush does not raise again
