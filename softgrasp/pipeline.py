@@ -242,6 +242,8 @@ def _sliced(rest: list, sil: Silhouettes, ctx: RunContext, res: RunResult, rec: 
         raise StageError("grasp_score", slicing.describe_failure(sc.slices))
     chosen = sc.slices[sc.chosen]
     for s in sc.slices:
+        if s.error is not None:  # in slices[] only, it was easy to miss: a height the run could not read
+            ctx.note(f"the slice at {s.z_mm:g} mm failed and the grasp was chosen among the others: {s.error}")
         if s is chosen:
             continue
         if s.error is None:

@@ -560,3 +560,16 @@ def test_the_lean_term_moves_the_oblique_frustums_grasp_to_the_faces_that_lean_a
     off_x, g = theta_from_local_x(True)
     assert abs(off_x - 90.0) < 3.0 and g["z_mm"] == 80.0
     assert g["leans_deg"] == pytest.approx([6.18] * 2, abs=1.0)  # atan(26·0.5/120), from the two slices' hulls
+
+
+def test_a_slice_that_fails_is_said_in_a_note(tmp_path):
+    """Views at 60 and 137.5 mm of the 138 mm prism: the upper slice's views are all refused (its top on the
+    scan circle) and the grasp is on the 60 mm slice; that was said only in slices[].error."""
+    from softgrasp.pipeline import run_pipeline
+    run_pipeline(compose_cfg(["capture.heights_mm=[60,137.5]", "n=12", "execute=dryrun", "recording.enabled=false",
+                              "recording.plots=false"]), tmp_path, progress=False)
+    r = json.loads((tmp_path / "result.json").read_text())
+    assert r["status"] == "ok" and r["grasp"]["z_mm"] == 60.0
+    assert _slice(r, 137.5)["status"] == "failed"
+    note = next(n for n in r["notes"] if n.startswith("the slice at 137.5 mm failed"))
+    assert "ends at the scan circle instead of crossing it" in note
