@@ -81,13 +81,15 @@ def _mean_std(v: np.ndarray, fmt: str) -> str:
     if len(v) == 1:
         return _no_minus_zero(format(float(v[0]), fmt))
     m, sd = float(v.mean()), float(v.std(ddof=1))
+    m = 0.0 if abs(m) <= 1e-12 * max(1.0, float(np.abs(v).max())) else m  # runs that sum to zero to rounding
     # runs that agree to rounding: a spread of 7e-16 is the arithmetic's, not the runs'
     sd = 0.0 if sd <= 1e-12 * max(1.0, abs(m)) else sd
     return f"{_no_minus_zero(format(m, fmt))} ± {_no_minus_zero(f'{sd:.2g}')}"
 
 
 def _no_minus_zero(text: str) -> str:
-    """"-0", "-0.000" (a mean of -1e-17 formatted) without its sign."""
+    """"-0", "-0.000" (a mean of -1e-17 formatted) without its sign; a number that shows as non-zero
+    ("-1e-17" under .3g) is left as it is."""
     return text[1:] if text.startswith("-") and not text.strip("-0.e+") else text
 
 

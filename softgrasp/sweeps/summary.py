@@ -307,12 +307,11 @@ def _refuse_what_is_no_sweep(sweep_dir: Path, jobs: list[Path]) -> None:
     def mode(job: Path) -> str | None:
         try:
             with open(job / ".hydra" / "hydra.yaml", encoding="utf-8") as f:
-                for line in f:
-                    if line.strip().startswith("mode:"):
-                        return line.split(":", 1)[1].strip()
-        except OSError:
+                doc = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError):
             return None
-        return None
+        m = (doc or {}).get("hydra", {}).get("mode") if isinstance(doc, dict) else None
+        return str(m) if m is not None else None
 
     if jobs and all(mode(j) == "RUN" for j in jobs):
         raise InputError(sweep_dir, f"not a sweep: no multirun.yaml, and its {len(jobs)} run folder"
