@@ -41,8 +41,8 @@ def _sector(a: float, side: str, past_px: float) -> np.ndarray:
 @pytest.mark.parametrize("side", ["top", "foot"])
 @pytest.mark.parametrize("a", [0.0, 95.0, 200.0, 310.0])
 def test_a_sector_ending_at_the_circle_is_refused_naming_the_grasp_plane(side, a):
-    with pytest.raises(StageError) as e:  # its rim 0.2 px short of the circle: the rim's pixels on it are partly covered
-        run_scan(_sector(a, side, -0.2))
+    with pytest.raises(StageError) as e:  # its rim on the circle (0.1-0.2 px short of it, the rim breaks into pieces of arc)
+        run_scan(_sector(a, side, 0.0))
     msg = str(e.value)
     assert "ends at the scan circle instead of crossing it" in msg and f"at its {side} edge" in msg
     assert "capture.grasp_plane_z_mm" in msg and ("lower" if side == "top" else "higher") in msg

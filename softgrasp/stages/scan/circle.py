@@ -1176,12 +1176,15 @@ def _check_crossing(mask: np.ndarray, cam: CameraModel, inside: np.ndarray, f: i
     only the middle, catches a top that ends part of the slice (the step block's base under its post);
     probing where the curve's own sample is inside, and asking two probes of three, keeps a hole in the
     mask (a print on the object) from reading as a top.  "Above" is towards the world's up, through the
-    camera model, whatever its tilt.  Not caught: a top a tenth or two of a pixel inside the curve on part
+    camera model, whatever its tilt.  Not checked: an arc under 9 px (a thin silhouette whose mask the
+    cleaning put back on the scan curve's pixels only).  Not caught: a top a tenth or two of a pixel inside the curve on part
     of the slice only, whose rim then lies on the curve in pieces of arc apart from the chosen one (a drawn
     sector, tests/stages/test_scan_crossing_check.py)."""
     n = len(inside)
-    probes = _crossing_probes(cam, n)
     span = (l - f) % n + 1
+    if span * step_px < 2.0 * CROSSING_PROBES_PX[-1]:
+        return  # an arc a few px wide: a thin silhouette's mask may be put back on the curve alone (clean_mask)
+    probes = _crossing_probes(cam, n)
     for end, sgn in ((f, 1), (l, -1)):
         fails = {"top": 0, "foot": 0}
         tried = 0
