@@ -1119,9 +1119,11 @@ _CROSSINGS: dict = {}
 
 
 def _crossing_probes(cam: CameraModel, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """For each of the ``n`` scan samples (:func:`scan_curve_samples`' grid): the pixels ``CROSSING_PX`` above
-    and below the curve's point along the image of the vertical there, (2, n, 2); cached per camera, so a
-    view's check is two lookups (a per-view projection cost 0.19 ms, most of a band view's perception)."""
+    """For each of the ``n`` scan samples (:func:`scan_curve_samples`' grid): the points ``CROSSING_PX`` above
+    and below the curve's point along the image of the vertical there, (2, n, 2) float, and the pixels
+    (rounded) twice that far, (2, n, 2) int (-1 where there is none): the check's quick test.  Cached per
+    camera, so a view's check is lookups (a per-view projection cost 0.19 ms, most of a band view's
+    perception)."""
     key = (cam.key(), n)
     if key not in _CROSSINGS:
         th, p0, _ = scan_curve_samples(cam, n)
@@ -1135,7 +1137,9 @@ def _crossing_probes(cam: CameraModel, n: int) -> tuple[np.ndarray, np.ndarray]:
                 step = np.linalg.norm(q - p0, axis=1)  # px per 0.1° of elevation there
                 ok = np.isfinite(step) & (step > 0)
                 out[k, ok] = p0[ok] + (q[ok] - p0[ok]) * (CROSSING_PX / step[ok])[:, None]
-        _CROSSINGS[key] = out
+        far = 2.0 * out - p0[None]  # twice as far from the curve: a pixel whose centre is there is beyond 0.5 px
+        quick = np.where(np.isfinite(far), np.rint(np.nan_to_num(far, nan=-1.0)), -1).astype(np.int64)
+        _CROSSINGS[key] = (out, quick)
         if len(_CROSSINGS) > 16:
             _CROSSINGS.pop(next(iter(_CROSSINGS)))
     return _CROSSINGS[key]
@@ -1184,8 +1188,16 @@ def _check_crossing(mask: np.ndarray, cam: CameraModel, inside: np.ndarray, f: i
     span = (l - f) % n + 1
     if span * step_px < 2.0 * CROSSING_PROBES_PX[-1]:
         return  # an arc a few px wide: a thin silhouette's mask may be put back on the curve alone (clean_mask)
-    probes = _crossing_probes(cam, n)
+    probes, quick = _crossing_probes(cam, n)
+    h, w = mask.shape[:2]
     for end, sgn in ((f, 1), (l, -1)):
+        # the quick test (the usual view, 4 reads): at the middle probe, the pixels a whole pixel above and
+        # below the curve are the object's: it crosses there, and the careful test below is not needed
+        i = (end + sgn * int(round(CROSSING_PROBES_PX[1] / max(step_px, 1e-9)))) % n
+        (xu, yu), (xd, yd) = quick[0, i], quick[1, i]
+        if (inside[i] and 0 <= xu < w and 0 <= yu < h and 0 <= xd < w and 0 <= yd < h
+                and mask[yu, xu] and mask[yd, xd]):
+            continue
         fails = {"top": 0, "foot": 0}
         tried = 0
         for px in CROSSING_PROBES_PX:
