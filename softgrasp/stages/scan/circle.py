@@ -1110,7 +1110,7 @@ def _read_curve(mask: np.ndarray, score: np.ndarray, cam: CameraModel, p: _Param
     return _Curve(view, th, s, rgb, bg_colors, step_px, arcs, chosen, image_bgr, background_bgr, maps, maps_key)
 
 
-#: px: the object's mask must reach this far above and below the scan curve at its arc's middle
+#: px: the object's mask must reach this far above and below the scan curve inside its arc's ends
 #: (:func:`_check_crossing`)
 CROSSING_PX = 0.5
 
@@ -1181,9 +1181,9 @@ def _check_crossing(mask: np.ndarray, cam: CameraModel, inside: np.ndarray, f: i
     probing where the curve's own sample is inside, and asking two probes of three, keeps a hole in the
     mask (a print on the object) from reading as a top.  "Above" is towards the world's up, through the
     camera model, whatever its tilt.  Not checked: an arc under 9 px (a thin silhouette whose mask the
-    cleaning put back on the scan curve's pixels only).  Not caught: a top a tenth or two of a pixel inside the curve on part
-    of the slice only, whose rim then lies on the curve in pieces of arc apart from the chosen one (a drawn
-    sector, tests/stages/test_scan_crossing_check.py)."""
+    cleaning put back on the scan curve's pixels only).  Not caught: a top a tenth or two of a pixel
+    inside the curve on part of the slice only, whose rim then lies on the curve in pieces of arc apart
+    from the chosen one (a drawn sector, tests/stages/test_scan_crossing_check.py)."""
     n = len(inside)
     span = (l - f) % n + 1
     if span * step_px < 2.0 * CROSSING_PROBES_PX[-1]:
