@@ -282,7 +282,7 @@ def _no_common_area_why(sil: Silhouettes) -> str:
     its pose (the turn that makes them meet and agree, :func:`softgrasp.stages.checks.common_turn_deg`), or
     arcs of very different widths (a segmentation that found only part of the object in some views: a
     dark red prism under segment=redness, arcs of 1-8°), else the arcs' range."""
-    from softgrasp.stages.checks import common_turn_deg
+    from softgrasp.stages.checks import _median_arc_px, common_turn_deg
 
     # (the checks' defaults: 1.5° out of line; nearly every ray agreeing once turned, by half a degree or more)
     turn = common_turn_deg(sil.cones, 1.5, max(1, int(0.02 * 2 * len(sil.cones))))
@@ -294,10 +294,9 @@ def _no_common_area_why(sil: Silhouettes) -> str:
     if not w:
         return "check the poses and the camera's calibration"
     lo, hi = min(w), max(w)
-    px = [float(v.scan.width_deg) * np.pi / 180.0 * v.camera.scan_radius_px() for v in sil.used
-          if getattr(v, "scan", None) is not None and getattr(v, "camera", None) is not None]
-    if px and float(np.median(px)) < 4.0:  # checks.min_arc_px's default: a few pixels, a fraction of one off
-        return (f"the object spans only {float(np.median(px)):.2g} px of the scan circle (the views' median): too "
+    px = _median_arc_px(sil.used)
+    if px is not None and px < 4.0:  # checks.min_arc_px's default: a few pixels, a fraction of one off
+        return (f"the object spans only {px:.2g} px of the scan circle (the views' median): too "
                 "small in the images for their silhouettes to meet; a closer camera (capture.path.radius_mm) or a "
                 "larger image resolves it")
     if hi > 3.0 * lo:
