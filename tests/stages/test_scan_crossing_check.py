@@ -97,3 +97,24 @@ def test_a_top_at_one_end_of_the_arc_only_is_refused():
     img = np.where((post != sector_image([])).any(axis=2, keepdims=True), post, base)
     with pytest.raises(StageError, match="ends at the scan circle instead of crossing it"):
         run_scan(img)
+
+
+@pytest.mark.parametrize("tilt", [(0.0, 0.0, 0.0), (5.0, 3.0, 0.0), (-4.0, 0.0, 30.0)])
+def test_the_probes_lie_half_a_pixel_off_the_curve_towards_the_worlds_up_and_down(tilt):
+    """For a level and two tilted mounts: each probe is 0.5 px from its scan-curve point, and its pixel
+    lifted back to a ray (CameraModel.lift, the inverse of the projection the probes were made with) points
+    above the grasp plane for "top" and below it for "foot" (the hand frame's z, DESIGN §2)."""
+    from softgrasp.camera.model import FLIP, CameraModel
+    from softgrasp.stages.scan.circle import _crossing_probes, scan_curve_samples
+
+    cam = CameraModel(tilt_rpy_deg=tilt)
+    n = 512
+    _, p0, _ = scan_curve_samples(cam, n)
+    probes, _ = _crossing_probes(cam, n)
+    to_hand = (FLIP @ cam.tilt).T  # a camera-frame row vector times this is the hand frame's
+    for side, sign in ((0, 1.0), (1, -1.0)):
+        ok = np.isfinite(probes[side]).all(axis=1)
+        assert ok.mean() > 0.99
+        assert np.allclose(np.linalg.norm(probes[side][ok] - p0[ok], axis=1), 0.5, atol=1e-9)
+        elevation = np.rad2deg(np.arcsin((cam.lift(probes[side][ok]) @ to_hand)[:, 2]))
+        assert (sign * elevation > 0.05).all()  # half a pixel is ~0.4° of elevation on this camera
