@@ -126,10 +126,16 @@ def _median_arc_px(views: list) -> float | None:
 TURNS_DEG = np.arange(-15.0, 15.0 + 1e-9, 0.25)
 
 
-def common_turn_deg(cones: list, max_gap_deg: float, allowed: int) -> float | None:
-    """The turn (deg, CCW) of every view's wedge about its own camera after which at most ``allowed`` rays
-    lie more than ``max_gap_deg`` outside the hull: of the turns that leave the fewest, the one whose rays
-    agree best (the least median gap); None when that is no turn.  A yaw offset of the poses, or a camera mounted
+#: a common turn is claimed where, turned, at most this share of the rays (and at least 1) is out of line, and
+#: it is at least MIN_TURN_DEG: a turn of 0.25° that only brought a one-view error under the limit is none
+TURN_AGREE_FRACTION, MIN_TURN_DEG = 0.02, 0.5
+
+
+def common_turn_deg(cones: list, max_gap_deg: float) -> float | None:
+    """The turn (deg, CCW) of every view's wedge about its own camera after which nearly every ray
+    (:data:`TURN_AGREE_FRACTION`) touches the hull, within ``max_gap_deg``: of the turns that leave the
+    fewest out of line, the one whose rays agree best (the least median gap); None when that is a turn
+    under :data:`MIN_TURN_DEG`.  A yaw offset of the poses, or a camera mounted
     turned, turns every wedge the same way: the views then disagree (a dataset's yaw_deg 1° off failed as
     "the segmentation does not find the same object in every view") and agree again turned back.  One
     intersection of the cones a turn tried (~1 ms each): run only when the views disagree."""
@@ -151,9 +157,17 @@ def common_turn_deg(cones: list, max_gap_deg: float, allowed: int) -> float | No
         key = (int((g > max_gap_deg).sum()), float(np.median(g)))  # the fewest out of line, then the best agreement
         if best is None or key < best[0]:
             best = (key, float(t))
-    if best is None or best[0][0] > allowed or abs(best[1]) < 1e-9:
+    allowed = max(1, int(TURN_AGREE_FRACTION * 2 * len(cones)))
+    if best is None or best[0][0] > allowed or abs(best[1]) < MIN_TURN_DEG:
         return None
     return best[1]
+
+
+def turn_says(turn_deg: float, meet: bool = False) -> str:
+    """The diagnosis of a common turn (:func:`common_turn_deg`), for the checks' and the hull's errors."""
+    return (f"they {'meet and ' if meet else ''}agree once every view is turned by {turn_deg:+.2f}° about its "
+            "camera: the poses' yaw (the arm's, or a dataset's yaw_deg) or the camera's mounting "
+            "(camera.tilt_rpy_deg, its calibration) is off by about that")
 
 
 def _why_disagree(sil, low: int, below: float, hull=None, far: np.ndarray | None = None, max_gap: float = 1.5) -> str:
@@ -173,11 +187,9 @@ def _why_disagree(sil, low: int, below: float, hull=None, far: np.ndarray | None
         culprit = lone_culprit(sil.cones, hull, far, max_gap)
         if culprit is not None:
             return _culprit_says(sil.cones, far, culprit)
-        turn = common_turn_deg(sil.cones, max_gap, max(1, int(0.02 * 2 * len(sil.cones))))
-        if turn is not None and abs(turn) >= 0.5:
-            return (f"they agree once every view is turned by {turn:+.2f}° about its camera: the poses' yaw (the "
-                    "arm's, or a dataset's yaw_deg) or the camera's mounting (camera.tilt_rpy_deg, its calibration) "
-                    "is off by about that")
+        turn = common_turn_deg(sil.cones, max_gap)
+        if turn is not None:
+            return turn_says(turn)
     return ("the segmentation does not find the same object in every view; check the recording's segment/mask, "
             "try another segmentation, or a plainer or more contrasting background")
 
@@ -214,13 +226,14 @@ class ViewChecks(RunStage):
             return None
         n, used = len(sil.views), len(sil.cones)
         cams = np.array([v.pose.as_tuple()[:2] for v in sil.used]).reshape(-1, 2)
-        around = surround(cams, ring_centre(cams)) if len(cams) else False
+        centre = ring_centre(cams) if len(cams) else None
+        around = surround(cams, centre) if len(cams) else False
         inside = bool(MultiPoint([tuple(c) for c in cams]).convex_hull.contains(Point(*hull.centroid))) \
             if around else None
         report = {"views_taken": n, "views_used": used, "used_fraction": used / n if n else 0.0,
                   "skipped": {why: len(views) for why, views in skip_reasons(sil)},
                   "cameras_surround": around, "hull_inside_cameras": inside,
-                  "hull_centroid_from_cameras_mm": float(np.linalg.norm(hull.centroid - ring_centre(cams)))
+                  "hull_centroid_from_cameras_mm": float(np.linalg.norm(hull.centroid - centre))
                   if len(cams) else None}
         gaps = edge_gaps_deg(sil.cones, hull.vertices) if len(sil.cones) and len(hull.vertices) else np.zeros((0, 2))
         far = gaps > float(self.max_edge_gap_deg)

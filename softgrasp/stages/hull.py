@@ -282,14 +282,11 @@ def _no_common_area_why(sil: Silhouettes) -> str:
     its pose (the turn that makes them meet and agree, :func:`softgrasp.stages.checks.common_turn_deg`), or
     arcs of very different widths (a segmentation that found only part of the object in some views: a
     dark red prism under segment=redness, arcs of 1-8°), else the arcs' range."""
-    from softgrasp.stages.checks import _median_arc_px, common_turn_deg
+    from softgrasp.stages.checks import _median_arc_px, common_turn_deg, turn_says
 
-    # (the checks' defaults: 1.5° out of line; nearly every ray agreeing once turned, by half a degree or more)
-    turn = common_turn_deg(sil.cones, 1.5, max(1, int(0.02 * 2 * len(sil.cones))))
-    if turn is not None and abs(turn) >= 0.5:
-        return (f"they meet and agree once every view is turned by {turn:+.2f}° about its camera: the poses' yaw "
-                "(the arm's, or a dataset's yaw_deg) or the camera's mounting (camera.tilt_rpy_deg) is off by "
-                "about that")
+    turn = common_turn_deg(sil.cones, 1.5)  # (checks.max_edge_gap_deg's default: the hull stage has no checks)
+    if turn is not None:
+        return turn_says(turn, meet=True)
     w = [float(v.scan.width_deg) for v in sil.used if getattr(v, "scan", None) is not None]
     if not w:
         return "check the poses and the camera's calibration"

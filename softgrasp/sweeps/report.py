@@ -82,9 +82,14 @@ def _mean_std(v: np.ndarray, fmt: str) -> str:
         return _no_minus_zero(format(float(v[0]), fmt))
     m, sd = float(v.mean()), float(v.std(ddof=1))
     m = 0.0 if abs(m) <= 1e-12 * max(1.0, float(np.abs(v).max())) else m  # runs that sum to zero to rounding
-    # runs that agree to rounding: a spread of 7e-16 is the arithmetic's, not the runs'
-    sd = 0.0 if sd <= 1e-12 * max(1.0, abs(m)) else sd
-    return f"{_no_minus_zero(format(m, fmt))} ± {_no_minus_zero(f'{sd:.2g}')}"
+    return _plus_minus(m, sd, fmt, 1e-12 * max(1.0, abs(m)))
+
+
+def _plus_minus(mean: float, spread: float, fmt: str, rounding: float) -> str:
+    """"mean ± spread", a spread within ``rounding`` of 0 shown as 0 (runs that agree to the arithmetic's
+    rounding: 7e-16, or a circular std's -0), and no "-0" either side."""
+    spread = 0.0 if abs(spread) <= rounding else spread
+    return f"{_no_minus_zero(format(mean, fmt))} ± {_no_minus_zero(f'{spread:.2g}')}"
 
 
 def _no_minus_zero(text: str) -> str:
@@ -104,8 +109,7 @@ def _axial_cell(v: np.ndarray, fmt: str) -> str:
         return format(mean, fmt)
     if not std <= _THETA_AGREE_DEG:  # also nan / inf: grasps that cancel have no mean
         return f"differ (±{std:.2g})" if np.isfinite(std) else "differ"
-    std = 0.0 if abs(std) <= 1e-9 else std  # runs at one angle: the circular std's rounding (-0, 1e-15)
-    return f"{_no_minus_zero(format(mean, fmt))} ± {_no_minus_zero(f'{std:.2g}')}"
+    return _plus_minus(mean, std, fmt, 1e-9)  # runs at one angle: the circular std's rounding (-0, 1e-15)
 
 
 def _outcome_columns(ok: pd.DataFrame) -> list[tuple[str, str, str]]:

@@ -306,8 +306,7 @@ def _refuse_what_is_no_sweep(sweep_dir: Path, jobs: list[Path]) -> None:
 
     def mode(job: Path) -> str | None:
         try:
-            with open(job / ".hydra" / "hydra.yaml", encoding="utf-8") as f:
-                doc = yaml.safe_load(f)
+            doc = _load_yaml(job / ".hydra" / "hydra.yaml")
         except (OSError, yaml.YAMLError):
             return None
         m = (doc or {}).get("hydra", {}).get("mode") if isinstance(doc, dict) else None
