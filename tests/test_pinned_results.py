@@ -24,8 +24,8 @@ PINNED = Path(__file__).parent / "data" / "pinned"
 
 CASES = {
     "sim_paper": ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
-                  "n=36", "noise=paper", "seed=3", "capture.band_rays=all", "noise.draw=image"],
-    "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun"],
+                  "n=36", "noise=paper", "seed=3", "capture.band_rays=all", "noise.draw=image", "scan.row_window_px=null"],
+    "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun", "scan.row_window_px=null"],
     "oracle_tri": ["object=tri_prism", "pipeline=oracle", "k2=0.001"],
     "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "segment.red_threshold=300", "n=8"],
     "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12", "scan=binary",
@@ -35,6 +35,9 @@ CASES = {
 # 16 rays; the references were rendered with 16 rays in every band pixel, which band_rays=all still gives
 # (tests/test_band_path.py compares the two renderers); and its image noise is drawn from streams addressed by
 # pixel, the references' with numpy's normal() over the whole image, which noise.draw=image still gives
+# 2026-12-24: redness's rows are summed near their first estimate by default (scan.row_window_px=1.0); the
+# references summed whole rows, which scan.row_window_px=null still gives (what the default changes in these two
+# runs: test_what_the_row_window_changes_in_the_pinned_runs)
 # the same runs as the references were made, in the old spelling (translated, with a note)
 OLD_SPELLING = {
     "oracle_tri": ["object=tri_prism", "perception=oracle", "k2=0.001"],
@@ -285,3 +288,26 @@ def test_old_spelling_composes_the_same_config(case, capsys):
     old = compose_cfg(OLD_SPELLING[case])
     assert "now spelt" in capsys.readouterr().err
     assert OmegaConf.to_container(old, resolve=True) == OmegaConf.to_container(compose_cfg(CASES[case]), resolve=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["sim_paper", "replay_tri"])
+def test_what_the_row_window_changes_in_the_pinned_runs(case, tmp_path):
+    """The two pinned runs with redness's rows summed near their crossing (scan.row_window_px=1.0, the default
+    since 2026-12-24) against their references (whole rows): the same real corners, each within 0.1 mm; the
+    contacts within 0.1 mm, the grasp angle within 0.15°, J within 0.002; the cones less biased (mean bearing
+    error measured +0.018° -> +0.004° and +0.021° -> +0.014°) and the hull at least as close to the exact-cone
+    hull (0.9887 -> 0.9895, 0.9968 -> 0.9978)."""
+    old = json.loads((PINNED / REPINNED.get(case, f"{case}.json")).read_text())
+    cfg = compose_cfg([o for o in CASES[case] if o != "scan.row_window_px=null"])
+    run_pipeline(cfg, tmp_path, progress=False)
+    new = json.loads((tmp_path / "result.json").read_text())
+    assert new["status"] == "ok" and new["edges"]["n_real"] == old["edges"]["n_real"] > 0
+    gaps = [min(math.dist(a, b) for b in new["edges"]["real_vertices_mm"]) for a in old["edges"]["real_vertices_mm"]]
+    assert max(gaps) < 0.1
+    og, ng = old["grasp"], new["grasp"]
+    assert max(math.dist(a, b) for a, b in zip(og["contacts_mm"], ng["contacts_mm"])) < 0.1
+    assert abs(og["theta_deg"] - ng["theta_deg"]) < 0.15 and abs(og["J"] - ng["J"]) < 0.002
+    om, nm = old["metrics"], new["metrics"]
+    assert 0 < nm["bearing_error_mean_deg"] < om["bearing_error_mean_deg"] - 0.005
+    assert nm["iou_vs_exact"] > om["iou_vs_exact"]

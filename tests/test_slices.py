@@ -151,12 +151,10 @@ def test_every_frustum_slice_is_within_001_of_its_exact_cone_slice(frustum_run, 
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 15 target not met with the paper's segment=redness at a 30 mm camera "
-                   "height: 0.982 (60 and 90 mm: 0.997, 0.995; segment=background 0.998 at all three). Not the slicing: "
-                   "a prism's views at 30 mm give 0.985 with redness too (0.994 at 60 mm; 0.998 with segment=background):"
-                   " its bearings are biased by +0.04° there, where the table and the floor lie 2-3 px below the horizon;"
-                   " the opt-in scan.row_window_px=1.0 gives 0.992 (it costs the curved objects: docs/method.md)")
 def test_the_lowest_frustum_slice_with_redness_is_within_001_of_its_exact_cone_slice(tmp_path):
+    """The paper's segment=redness at a 30 mm camera height, where the table and the floor lie 2-3 px
+    below the horizon: 0.982 over whole rows (scan.row_window_px=null, before 2026-12-24; its bearings
+    biased by +0.04° there), 0.992 with each row summed near its crossing (the default)."""
     s = _slice(_frustum(tmp_path), 30.0)
     ref = exact_cone_hull(frustum_section(30.0), circle_positions(24))
     assert iou(Polygon(s["hull"]["vertices_mm"]), ref) >= 0.99
@@ -208,7 +206,7 @@ def test_the_bottles_body_and_neck_slices_are_within_001_of_their_exact_cone_sli
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue 15 target not met on the shoulder, where the radius falls 0.65-0.77 mm "
-                   "per mm of height (a 33-37° lean): 0.967 at 100 mm, 0.974 at 115 mm (a 16° cone: 0.989-0.996). The "
+                   "per mm of height (a 33-37° lean): 0.964 at 100 mm, 0.977 at 115 mm (a 16° cone: 0.987-0.996). The "
                    "scan fits a straight line through the edge's crossings of six pixel rows, ~14 mm of height there, "
                    "and the shoulder's silhouette bends across them (bearings -0.15° at 100 mm); a parabola fit gave "
                    "0.987 but also bent straight prism edges under noise and stripes, so it did not land; "

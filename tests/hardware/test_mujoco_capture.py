@@ -210,41 +210,43 @@ def test_background_segmentation_of_a_white_prism_before_stripes(tmp_path):
 def test_a_white_prism_with_four_frames_a_view_and_of_its_background(tmp_path):
     """The white prism before stripes, the view and its background pass each the median of 4 frames
     (capture.view_frames=4 capture.background_frames=4: a still camera's 130 ms at each pose), each
-    row's crossing summed near the edge (scan.row_window_px=1.0), the rows predicted noisy left out:
+    row's crossing summed near the edge (scan.background_row_window_px=1.0), the rows predicted noisy left out:
     issue 12's 0.985 with every corner (measured 0.988; seeds 1, 2: 0.986, 0.991, every corner; the
     plain wall 0.991 / 0.990 / 0.989; README)."""
     ds = _record(tmp_path / "ds", SCENE36 + WHITE + ["capture.background_frames=4", "capture.view_frames=4"])
-    r = _replay(ds, tmp_path / "run", "segment=background", "scan.row_window_px=1.0")
+    r = _replay(ds, tmp_path / "run", "segment=background", "scan.background_row_window_px=1.0")
     _every_corner_at(r, 0.985)
 
 
 def test_a_white_prisms_rows_read_near_the_edge_over_a_median_background(tmp_path):
     """A white prism before the off-white wall, its background pass the median of 4 frames
-    (capture.background_frames=4), replayed with and without scan.row_window_px=1.0: each row's
+    (capture.background_frames=4), replayed with and without scan.background_row_window_px=1.0: each row's
     crossing summed over the pixels within 1 px of it leaves out the hue noise of the row's other
     pixels.  Measured: 0.942 -> 0.982 here; over seeds 0-2, 0.917-0.946 -> 0.975-0.986, no run failed
     (with one background frame, seed 2 fails: the views disagree)."""
     ds = _record(tmp_path / "ds", SCENE36 + WHITE + ["capture.background_frames=4"])
     whole = _replay(ds, tmp_path / "whole", "segment=background")
-    near = _replay(ds, tmp_path / "near", "segment=background", "scan.row_window_px=1.0")
+    near = _replay(ds, tmp_path / "near", "segment=background", "scan.background_row_window_px=1.0")
     assert whole["status"] == near["status"] == "ok"
     assert near["metrics"]["iou_vs_exact"] >= 0.975
     assert near["metrics"]["iou_vs_exact"] >= whole["metrics"]["iou_vs_exact"] + 0.02
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met by the paper's segment=redness before stripes: "
-                   "0.980 with 3 of 4 corners (seeds 1, 2: 0.986; 0.986 before the plain wall): with no background pass, a row's "
-                   "background colour is its median beside the edge, where a stripe's edge can be; "
-                   "scan.row_window_px=1.0 reaches 0.987 (the test below), opt-in: see docs/method.md")
 def test_redness_segmentation_of_a_red_prism_before_stripes(red36, tmp_path):
+    """segment=redness before stripes, with no background pass: each row's crossing summed again over
+    the pixels within 1 px of its first estimate (scan.row_window_px=1.0, the default since 2026-12-24),
+    which drops most of the clipped coverage's bias (mean bearing error +0.098° -> +0.015°): 0.987
+    with every corner (over whole rows, scan.row_window_px=null: 0.980 with 3 of 4, the test below)."""
     _every_corner_at(_replay(red36, tmp_path, "segment=redness"), 0.985)
 
 
-def test_redness_before_stripes_with_the_row_window(red36, tmp_path):
-    """scan.row_window_px=1.0 (opt-in): each row's crossing summed again over the pixels within 1 px of
-    its first estimate, which drops most of the clipped coverage's bias towards the object (mean
-    bearing error +0.098° -> +0.015°): 0.980 (3/4) -> 0.987 (4/4)."""
-    _every_corner_at(_replay(red36, tmp_path, "segment=redness", "scan.row_window_px=1.0"), 0.985)
+def test_redness_before_stripes_over_whole_rows_misses_a_corner(red36, tmp_path):
+    """What the default window changes: the same views summed over whole rows (scan.row_window_px=null,
+    the default before 2026-12-24) read 0.980 and call one of the four corners fake."""
+    r = _replay(red36, tmp_path, "segment=redness", "scan.row_window_px=null")
+    assert r["status"] == "ok"
+    assert 0.975 <= r["metrics"]["iou_vs_exact"] < 0.985
+    assert r["metrics"]["real_vertices_found"] == 3
 
 
 def test_color_segmentation_of_a_blue_prism_before_stripes_at_n36(blue36, tmp_path):

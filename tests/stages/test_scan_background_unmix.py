@@ -19,15 +19,19 @@ STRIPES = ["object=rect_prism", "object.pose.x_mm=10", "object.pose.y_mm=-6", "o
 @pytest.mark.slow
 def test_a_striped_wall_does_not_move_the_edges_when_the_background_is_known(tmp_path):
     """Stripes every 15° put a wall colour edge beside some silhouette edges: unmixed against the
-    colour read beside the edge (segment=redness) an end moves by up to 0.32°; against each
-    pixel's own background colour it stays within 0.03° of the truth (noise=none)."""
+    colour read beside the edge (segment=redness) an end moves by up to 0.32° over whole rows and
+    0.12° with the row window (its default); against each pixel's own background colour it stays
+    within 0.03° of the truth (noise=none)."""
     bg = run_pipeline(compose_cfg(STRIPES + ["segment=background"]), tmp_path / "bg", progress=False)
     red = run_pipeline(compose_cfg(STRIPES), tmp_path / "red", progress=False)
-    assert bg["status"] == red["status"] == "ok"
+    whole = run_pipeline(compose_cfg(STRIPES + ["scan.row_window_px=null"]), tmp_path / "whole", progress=False)
+    assert bg["status"] == red["status"] == whole["status"] == "ok"
     assert bg["metrics"]["bearing_error_max_deg"] < 0.04
     assert bg["metrics"]["iou_vs_exact"] >= 0.997
-    # the same views without the background image: the stripes do move the edges (why it matters)
-    assert red["metrics"]["bearing_error_max_deg"] > 0.2
+    # the same views without the background image: the stripes do move the edges (why it matters),
+    # less where each row is summed only near its crossing (the stripe's pixels beyond it left out)
+    assert whole["metrics"]["bearing_error_max_deg"] > 0.2
+    assert 0.08 < red["metrics"]["bearing_error_max_deg"] < 0.6 * whole["metrics"]["bearing_error_max_deg"]
 
 
 def test_a_dark_face_of_the_walls_hue_is_object_not_shadow():

@@ -1,5 +1,6 @@
 """Without a per-pixel background, each row's crossing is summed again near its first estimate
-(scan.row_window_px; softgrasp/stages/scan/circle.py ``_window_share``).
+(scan.row_window_px, 1.0 by default; softgrasp/stages/scan/circle.py ``_window_share``); with one,
+only on request (scan.background_row_window_px).
 
 A row's coverage is clipped to [0, 1], so on noisy colours a pixel of the background reads a little
 object (≥ 0) and one of the object a little background (≤ 1): summed over the whole row, those
@@ -71,7 +72,8 @@ def _noisy_red_scan(seed: int, row_window_px):
     clean = sector_image([(a, b)]).astype(float)
     img = np.clip(np.rint(clean + rng.normal(0, 6, clean.shape)), 0, 255).astype(np.uint8)
     seg = segment(img, RednessSegment())
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(row_window_px=row_window_px), view=7, image_bgr=img)
+    scan = CoverageScan() if row_window_px == "default" else CoverageScan(row_window_px=row_window_px)
+    s = scan_view(seg.mask, seg.score, CAM, scan, view=7, image_bgr=img)
     return np.rad2deg(s.theta_s) - a, np.rad2deg(s.theta_e) - b, s.method
 
 
@@ -87,8 +89,44 @@ def test_a_noisy_red_sectors_edges_are_closer_with_the_window():
 
 
 def test_the_row_window_is_checked():
-    with pytest.raises(ConfigError, match="row_window_px"):
-        CoverageScan(row_window_px=0.1)
-    with pytest.raises(ConfigError, match="row_window_px"):
-        CoverageScan(row_window_px=True)
-    assert CoverageScan(row_window_px=None).row_window_px is None
+    for key in ("row_window_px", "background_row_window_px"):
+        with pytest.raises(ConfigError, match=key):
+            CoverageScan(**{key: 0.1})
+        with pytest.raises(ConfigError, match=key):
+            CoverageScan(**{key: True})
+        assert getattr(CoverageScan(**{key: None}), key) is None
+
+
+def test_the_window_is_the_default_for_rows_read_against_their_median_colours():
+    """The default scan (the class's and conf/scan/coverage.yaml's) sums redness's rows near their crossing
+    and the rows with their own background whole, and equals the window set by hand."""
+    from softgrasp.compose import compose_config
+
+    assert (CoverageScan().row_window_px, CoverageScan().background_row_window_px) == (1.0, None)
+    for name in ("coverage", "crossing", "binary"):
+        scan = compose_config([f"scan={name}"]).scan
+        assert (scan.row_window_px, scan.background_row_window_px) == (1.0, None)
+    assert _noisy_red_scan(3, 1.0) == _noisy_red_scan(3, "default") != _noisy_red_scan(3, None)
+
+
+def test_each_window_reads_only_its_own_rows():
+    """row_window_px reaches only the rows read against the colours beside the edge, and
+    background_row_window_px only those read against each pixel's own background."""
+    from softgrasp.stages.segment.background import BackgroundSegment
+
+    rng = np.random.default_rng(4)
+    clean = sector_image([(30.0, 47.3)]).astype(float)
+    empty = sector_image([]).astype(float)
+    img, bg = (np.clip(np.rint(a + rng.normal(0, 4, a.shape)), 0, 255).astype(np.uint8) for a in (clean, empty))
+    seg_b = BackgroundSegment().segment(img, bg)
+    seg_r = segment(img, RednessSegment())
+
+    def ends(seg, background, **kw):
+        s = scan_view(seg.mask, seg.score, CAM, CoverageScan(**kw), view=7, image_bgr=img, background_bgr=background)
+        return s.theta_s, s.theta_e, s.method
+
+    with_bg = [ends(seg_b, seg_b.background, row_window_px=w) for w in (None, 1.0, 2.0)]
+    assert with_bg[0] == with_bg[1] == with_bg[2]
+    assert ends(seg_b, seg_b.background, background_row_window_px=1.0) != with_bg[0]
+    no_bg = [ends(seg_r, None, background_row_window_px=w) for w in (None, 1.0)]
+    assert no_bg[0] == no_bg[1] != ends(seg_r, None, row_window_px=None)

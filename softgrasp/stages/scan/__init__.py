@@ -38,9 +38,13 @@ class CircleScan(ViewStage):
     level_px: List[float] = field(default_factory=lambda: [1.6, 3.0])  # where object/background colours are read
     merge_gap_deg: float = 1.0  # arcs closer than this are one (pepper noise inside the object)
     min_arc_deg: float = 0.5  # arcs narrower than this are noise
-    # px, opt-in: each row's crossing summed again over the pixels this close to its first estimate
-    # (circle._window_share; lossless images: JPEG's chroma spreads wider); None (default): the whole row
-    row_window_px: Optional[float] = None
+    # px: each row's crossing summed again over the pixels this close to its first estimate
+    # (circle._window_share), for the rows unmixed against the colours read beside the edge
+    # (segment=redness, color); None: the whole row.  background_row_window_px: the same for the
+    # rows unmixed against each pixel's own background (segment=background): opt-in (1.0 on
+    # lossless images; JPEG's chroma spreads an edge wider), None (default) the whole row
+    row_window_px: Optional[float] = 1.0
+    background_row_window_px: Optional[float] = None
 
     def __post_init__(self) -> None:
         if not 360 <= int(self.samples) <= SAMPLES_MAX:
@@ -55,10 +59,11 @@ class CircleScan(ViewStage):
             raise ConfigError("level_px", f"need [near, far], two numbers in [0, 30] px, got {lv!r}")
         if not lv[0] < lv[1]:
             raise ConfigError("level_px", f"need [near, far] with near < far, got {lv}")
-        rw = self.row_window_px
-        if rw is not None and not (isinstance(rw, (int, float)) and not isinstance(rw, bool) and 0.5 <= rw <= 6):
-            raise ConfigError("row_window_px", f"must be null (the whole row) or in [0.5, 6] px, got {rw!r} (a "
-                                               "straight edge straddles the pixels within 1 px of its crossing)")
+        for key in ("row_window_px", "background_row_window_px"):
+            rw = getattr(self, key)
+            if rw is not None and not (isinstance(rw, (int, float)) and not isinstance(rw, bool) and 0.5 <= rw <= 6):
+                raise ConfigError(key, f"must be null (the whole row) or in [0.5, 6] px, got {rw!r} (a straight "
+                                       "edge straddles the pixels within 1 px of its crossing)")
         for key in ("merge_gap_deg", "min_arc_deg"):
             v = float(getattr(self, key))
             if not (np.isfinite(v) and v >= 0):

@@ -140,16 +140,20 @@ class _Params:
     level_px: tuple[float, float]
     merge_gap_deg: float
     min_arc_deg: float
-    row_window_px: float | None = None
+    row_window_px: float | None = 1.0
+    background_row_window_px: float | None = None
 
     @classmethod
     def of(cls, cfg) -> "_Params":
         d = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else None
         get = d.__getitem__ if d is not None else lambda k: getattr(cfg, k)
         lv = get("level_px")
-        rw = d.get("row_window_px") if d is not None else getattr(cfg, "row_window_px", None)  # opt-in: may be absent
+        # (a config written before these keys existed has neither: the defaults)
+        rw, bw = ((d.get(k, v) if d is not None else getattr(cfg, k, v))
+                  for k, v in (("row_window_px", cls.row_window_px), ("background_row_window_px", None)))
         return cls(str(get("method")), int(get("samples")), float(get("window_px")), (float(lv[0]), float(lv[1])),
-                   float(get("merge_gap_deg")), float(get("min_arc_deg")), None if rw is None else float(rw))
+                   float(get("merge_gap_deg")), float(get("min_arc_deg")), None if rw is None else float(rw),
+                   None if bw is None else float(bw))
 
 
 def _read_box(mx: np.ndarray, my: np.ndarray, h: int, w: int) -> tuple[int, int, int, int]:
@@ -581,7 +585,7 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params, again: bo
         return out
     E = len(setup)
     pts = _row_crossings([items[k][0] for k in todo], rows, setup, E, win, p.level_px, reach,
-                         [items[k][4] for k in todo], p.row_window_px)
+                         [items[k][4] for k in todo], p.row_window_px, p.background_row_window_px)
     # (a wide fit is handed copies: it drops rows from the lists it is given, and its fallback reads them all)
     lines = {m: _fit_edge_line(*((list(v) for v in pts[m]) if fits[m][0] else pts[m]), **fits[m][0])
              for m in range(E) if len(pts[m][0]) >= fits[m][1]}
@@ -664,15 +668,16 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
 
 def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int,
                    win: int, level_px: tuple[float, float], obj_reach: float | list[float],
-                   backgrounds: np.ndarray | list | None = None, row_window_px: float | None = None
-                   ) -> list[tuple[list, list]]:
+                   backgrounds: np.ndarray | list | None = None, row_window_px: float | None = None,
+                   background_row_window_px: float | None = None) -> list[tuple[list, list]]:
     """Per edge, the (across, along) pixel positions where its clean rows cross it.
 
     Each row's colours are unmixed between the object's and the background's (medians
     over the row's pixels well inside each; with ``background``, each pixel's own
     background colour); an edge with a row that lacks either colour is not measured at all.
     ``row_window_px``: the crossing is summed again over the pixels within that many px of the
-    row's first estimate (:func:`_window_share`).  ``images`` is one image or a list (each row
+    row's first estimate (:func:`_window_share`), in the rows read against the median colours;
+    ``background_row_window_px`` likewise in those read against their pixels' own background.  ``images`` is one image or a list (each row
     read in the image its tuple names), ``backgrounds`` likewise; ``obj_reach`` one number or one per edge.
     """
     if not isinstance(images, list):
@@ -697,7 +702,7 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     known_r = np.array([backgrounds[g] is not None for g in range(len(images))])[img_of]
     # (APART_KNOWN: with the row window only)
     use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), where, E,
-                           known_r.tolist() if row_window_px is not None else None)
+                           known_r.tolist() if background_row_window_px is not None else None)
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
     if not use:
         return pts
@@ -718,17 +723,19 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
             bgs[sel] = np.asarray(backgrounds[g])[ry[u[sel]], rx[u[sel]]]  # (converted to float64 by the copy)
         cq, rq = _unmix(seg[u].reshape(-1, 1, 3), np.repeat(obj_col[u], K, axis=0), bgs.reshape(-1, 3), clip=False)
         c[q], resid[q] = cq.reshape(-1, K), rq.reshape(-1, K)
-        if row_window_px is not None:
+        if background_row_window_px is not None:
             noise = np.zeros((len(use), K))
             noise[q] = _coverage_variance(obj_col[u], bgs)
     # a salt or pepper pixel (or another object) in a row: skip that row
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
     e = -0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)
-    if row_window_px is not None:
-        e = _window_share(c, keep, sides[use_a] > 0, e, row_window_px)
-        if noise is not None:
-            clean = _quiet_rows(noise, keep, sides[use_a] > 0, e, row_window_px, edge_of[use_a], known, clean)
+    for half_px, rows_of in ((row_window_px, ~known), (background_row_window_px, known)):
+        if half_px is not None and rows_of.any():
+            w = np.flatnonzero(rows_of)
+            e[w] = _window_share(c[w], keep[w], sides[use_a[w]] > 0, e[w], half_px)
+    if noise is not None:
+        clean = _quiet_rows(noise, keep, sides[use_a] > 0, e, background_row_window_px, edge_of[use_a], known, clean)
     for r, ok_r, e_r in zip(use, clean, e.tolist()):
         if ok_r:
             m, i, j0, _ = where[r]
