@@ -233,6 +233,30 @@ _STAGE_MODULES = ("softgrasp.stages.segment", "softgrasp.stages.scan", "softgras
                   "softgrasp.stages.evaluate", "softgrasp.stages.oracle")
 
 
+def command_line_overrides() -> list[str]:
+    """The overrides Hydra composed this run with (the command line, a sweep's job), as typed; [] for a
+    run from Python, which has none."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return [str(o) for o in HydraConfig.get().overrides.task]
+    except Exception:  # noqa: BLE001 - no Hydra run (run_pipeline from Python): nothing to say
+        return []
+
+
+def moved_key_notes(cfg, overrides: list[str]) -> list[str]:
+    """Notes for overrides whose meaning changed under them.  ``scan.row_window_px`` set on the command line
+    of a ``segment=background`` run: since 2026-12-24 it sums only the rows read without a background (the
+    white prism's old recipe ``scan.row_window_px=1.0`` would otherwise change nothing without a word)."""
+    given = [o for o in overrides if o.lstrip("+~").split("=", 1)[0] == "scan.row_window_px"]
+    segment = str(OmegaConf.select(cfg, "segment._target_", default="") or "")
+    if not given or not segment.endswith("BackgroundSegment"):
+        return []
+    return [f"{given[0]}: since 2026-12-24 that window sums only the rows read without a background (segment="
+            "redness, color: 1.0 by default); with segment=background the same window is "
+            "scan.background_row_window_px (opt-in, 1.0 on lossless images)"]
+
+
 def register_configs() -> None:
     """Store the root schema (``base_config``) and every stage's (``<group>/<option>_schema``)."""
     import importlib

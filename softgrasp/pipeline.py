@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from softgrasp.camera.model import build_camera
-from softgrasp.config import validate
+from softgrasp.config import command_line_overrides, moved_key_notes, validate
 from softgrasp.errors import ConfigError, SoftgraspError, StageError
 from softgrasp.results import RunResult
 from softgrasp.stages.base import RunContext, View, run_together, settle_view
@@ -83,6 +83,7 @@ def run_pipeline(cfg, run_dir: Path, progress: bool = True) -> dict:
                 validate(cfg)
                 ctx = RunContext(camera=None, z_mm=float(cfg.capture.grasp_plane_z_mm), seed=int(cfg.seed),
                                  capture=cfg.capture, progress=bool(progress) and _is_terminal(sys.stderr))
+                ctx.notes.extend(moved_key_notes(cfg, command_line_overrides()))
                 res.identify(cfg, ctx)
                 rec = _recorder(cfg, run_dir, res.run_id)
                 with res.timed("setup"):

@@ -151,3 +151,24 @@ def test_a_replay_names_the_overrides_it_does_not_read(tmp_path):
                   f"hydra.run.dir={tmp_path}/plain"], tmp_path)
     res = json.loads((tmp_path / "plain" / "result.json").read_text())
     assert p.returncode == 0 and not any(n.startswith("capture=replay reads") for n in res["notes"])
+
+
+def test_the_background_windows_old_spelling_is_noted(tmp_path):
+    """scan.row_window_px=1.0 was the white prism's recipe with segment=background; since 2026-12-24 it sums only
+    the rows read without a background, so on such a run it is named with the key that now does it."""
+    p = sh(RUN + ["segment=background", "capture.backgrounds=true", "scan.row_window_px=1.0", "n=8", "execute=dryrun",
+                  "recording=off", f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    notes = json.loads((tmp_path / "run" / "result.json").read_text())["notes"]
+    said = [n for n in notes if n.startswith("scan.row_window_px=1.0: since 2026-12-24")]
+    assert len(said) == 1 and "scan.background_row_window_px" in said[0]
+
+
+def test_the_row_window_is_not_noted_where_it_means_what_it_says():
+    from softgrasp.compose import compose_config
+    from softgrasp.config import moved_key_notes
+
+    bg = compose_config(["segment=background", "capture.backgrounds=true"])
+    assert moved_key_notes(bg, ["segment=background", "scan.background_row_window_px=1.0"]) == []
+    assert moved_key_notes(compose_config(["scan.row_window_px=null"]), ["scan.row_window_px=null"]) == []  # redness
+    assert len(moved_key_notes(bg, ["segment=background", "scan.row_window_px=null"])) == 1

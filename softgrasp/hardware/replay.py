@@ -131,12 +131,9 @@ def _unused_overrides(camera_from_config: bool) -> list[str]:
     ``noise`` and, unless ``capture.extra.camera=config``, ``camera``.  They used to change nothing without a
     word (``camera.xi=1.2``, ``noise=heavy``, ``object=tri_prism`` on a rectangular prism's recording).  Only
     where Hydra composed the run (the command line, a sweep's job): a run from Python has no overrides."""
-    try:
-        from hydra.core.hydra_config import HydraConfig
+    from softgrasp.config import command_line_overrides
 
-        task = [str(o) for o in HydraConfig.get().overrides.task]
-    except Exception:  # noqa: BLE001 - no Hydra run (run_pipeline from Python): nothing to say
-        return []
+    task = command_line_overrides()
     groups = ("object", "noise") + (() if camera_from_config else ("camera",))
     unused = [o for o in task if o.lstrip("+~").split("=", 1)[0].split(".")[0].split("/")[0] in groups]
     if not unused:

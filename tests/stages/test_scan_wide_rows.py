@@ -36,7 +36,7 @@ def _painted(background, *args, **kw) -> np.ndarray:
 
 
 def _noisy_scan(colour, wall, seed: int, monkeypatch, rows: int = 16, known_background: bool = True,
-                row_window_px: float | None = None):
+                background_row_window_px: float | None = None):
     """One view of the sector before ``wall`` with σ = 2 levels of noise in the view and in its
     background pass, segmented against the background and scanned with ``rows`` rows across each
     edge (and each pixel's background colour unless not ``known_background``); (θ_s error, θ_e
@@ -47,7 +47,7 @@ def _noisy_scan(colour, wall, seed: int, monkeypatch, rows: int = 16, known_back
     img = np.clip(np.rint(clean + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     bg = np.clip(np.rint(empty + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     seg = BackgroundSegment().segment(img, bg)
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=row_window_px), view=7, image_bgr=img,
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=background_row_window_px), view=7, image_bgr=img,
                   background_bgr=seg.background if known_background else None)
     return np.rad2deg(s.theta_s) - A, np.rad2deg(s.theta_e) - B, s.method
 
@@ -66,12 +66,12 @@ def test_a_white_object_before_an_off_white_wall_is_read_over_wide_rows(monkeypa
 
 @pytest.mark.slow
 def test_the_row_window_leaves_out_the_noise_of_the_pixels_beyond_a_white_edge(monkeypatch):
-    """scan.row_window_px with each pixel's background: the coverage is unclipped (unbiased), but
+    """scan.background_row_window_px with each pixel's background: the coverage is unclipped (unbiased), but
     every pixel of a row adds its hue noise to the row's sum; the edge straddles only the pixels
     within 1 px of its crossing, so summing those (the rest counted whole) keeps the crossing and
     drops most of the noise."""
     whole = [_noisy_scan(WHITE, WALL, k, monkeypatch) for k in range(12)]
-    win = [_noisy_scan(WHITE, WALL, k, monkeypatch, row_window_px=1.0) for k in range(12)]
+    win = [_noisy_scan(WHITE, WALL, k, monkeypatch, background_row_window_px=1.0) for k in range(12)]
     assert all(m == "coverage" for *_, m in win)
     e_whole, e_win = (np.array([e[:2] for e in r]).ravel() for r in (whole, win))
     rms_whole, rms_win = np.sqrt((e_whole ** 2).mean()), np.sqrt((e_win ** 2).mean())
@@ -212,7 +212,7 @@ def test_a_refused_wide_fit_falls_back_to_the_rows_tangent_at_the_scan_point():
     assert _fit_tangent(list(x[:5]), list(y[:5]), 102.0) is None  # fewer than six rows: no tangent
 
 
-def _white_before_a_table(seed: int, row_window_px: float | None):
+def _white_before_a_table(seed: int, background_row_window_px: float | None):
     """The white sector before the wall, and beyond 3 px outside the scan circle (the rows on one side
     of the horizon) before a "table" of the object's own hue (5 % darker): there a row's crossing is
     mostly noise.  σ = 2 levels in the view and its background; (θ_s, θ_e) errors in degrees."""
@@ -225,7 +225,7 @@ def _white_before_a_table(seed: int, row_window_px: float | None):
     img, bg = (np.clip(np.rint(x + rng.normal(0, 2, x.shape)), 0, 255).astype(np.uint8)
                for x in (cover * WHITE + (1 - cover) * wall, wall + 0 * cover))
     seg = BackgroundSegment().segment(img, bg)
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=row_window_px), view=7, image_bgr=img,
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=background_row_window_px), view=7, image_bgr=img,
                   background_bgr=seg.background)
     return np.rad2deg(s.theta_s) - A, np.rad2deg(s.theta_e) - B
 
@@ -270,7 +270,7 @@ def test_quiet_rows_judges_each_edge_by_its_own_median_row():
     assert _quiet_rows(noise, keep, right, far, 1.0, edge, np.ones(9, bool), clean)[:6] == [True] * 6
 
 
-def _disc_errors(radius_px: float, seeds: int, row_window_px: float | None) -> np.ndarray:
+def _disc_errors(radius_px: float, seeds: int, background_row_window_px: float | None) -> np.ndarray:
     """A blue disc of ``radius_px`` on the scan circle (its silhouette bends over the rows), area-
     integrated (8 x 8 rays a pixel), σ = 2 levels in the view and its background: the two ends'
     bearing errors (degrees) over ``seeds`` noise draws, against the exact crossings of the disc's
@@ -296,7 +296,7 @@ def _disc_errors(radius_px: float, seeds: int, row_window_px: float | None) -> n
         img, bg = (np.clip(np.rint(x + rng.normal(0, 2.0, (h, w, 3))), 0, 255).astype(np.uint8)
                    for x in (cov * blue + (1 - cov) * wall, wall + 0 * cov))
         seg = BackgroundSegment().segment(img, bg)
-        s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=row_window_px), view=7, image_bgr=img,
+        s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=background_row_window_px), view=7, image_bgr=img,
                       background_bgr=seg.background)
         errs += [np.rad2deg(s.theta_s) - truth[0], np.rad2deg(s.theta_e) - truth[1]]
     return np.array(errs)

@@ -700,7 +700,7 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
     known_r = np.array([backgrounds[g] is not None for g in range(len(images))])[img_of]
-    # (APART_KNOWN: with the row window only)
+    # (APART_KNOWN: with background_row_window_px only)
     use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), where, E,
                            known_r.tolist() if background_row_window_px is not None else None)
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
@@ -710,7 +710,7 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     keep = near_obj[use_a] <= reach[use_a]
     known = known_r[use_a]
     c, resid = np.empty((len(use), K)), np.empty((len(use), K))
-    noise = None  # with the row window, each known-background pixel's coverage variance per unit of noise
+    noise = None  # with background_row_window_px, each known-background pixel's coverage variance per unit of noise
     if not known.all():  # against the median colours beside the edge
         u = use_a[~known]
         c[~known], resid[~known] = _unmix(seg[u], obj_col[u], bg_col[u])
@@ -823,7 +823,8 @@ def _window_share(c: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.
     is unclipped and unbiased, but each pixel beyond the edge adds its noise to the sum: where the
     two colours are close in hue (a white object before an off-white wall) that noise is the rows'
     largest error, and the window leaves it out.  JPEG's chroma spreads an edge over more than the
-    window, so on JPEG images the whole row is better (the option is off by default).
+    window, so on JPEG images the whole row is better (scan.background_row_window_px is off by default;
+    scan.row_window_px, for the rows without a background, is 1.0).
     """
     k = _from_background_end(obj_right, c.shape[1])
     share = 1.0 - c
@@ -957,7 +958,8 @@ def _bends(x: list[float], y: list[float], bend_px: float) -> bool:
 #: hull, six rows -> sixteen: wood 0.977 -> 0.988, blue 0.985 -> 0.987; JPEG 80: see README.
 WIDE_ROWS = 16
 #: levels: how far apart a row's median object and background colours must be for its edge to be
-#: measured, where each pixel's own background colour is known and the row window is on (20 otherwise).
+#: measured, where each pixel's own background colour is known and its row window is on
+#: (scan.background_row_window_px; 20 otherwise).
 #: Without a background a row is unmixed against those two medians, which must differ; with it each
 #: pixel is unmixed against its own background, and the medians only say that an object is there: a
 #: white object before an off-white wall lies 10-20 levels from it where its face is lit like the wall,
@@ -972,7 +974,7 @@ APART_KNOWN = 5.0
 #: px: a wide-row fit refuses rows that bend (dropping their ends would let a bend through the
 #: tolerance) where the bend moves the line's middle by more than this, beyond the rows' noise
 WIDE_BEND_PX = 0.1
-#: With each pixel's background known and the row window on, a row whose crossing is predicted more than
+#: With each pixel's background known and its row window on (scan.background_row_window_px), a row whose crossing is predicted more than
 #: this many times as noisy as its edge's median row is left out of the edge's fit (:func:`_quiet_rows`).
 #: Measured on capture=mujoco's white prism before stripes (4 frames a view and of the background, the
 #: window; seeds 0-2): rms bearing error 0.09-0.10° -> 0.06-0.07°, IoU 0.986 / 0.983 / 0.975 -> 0.988 /
