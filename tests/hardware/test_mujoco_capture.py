@@ -264,8 +264,8 @@ def test_a_webcams_jpeg80_copy_reaches_098(blue36, tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met at n=12: segment=color before stripes measures "
-                   "0.967 here (0.983 at n=36, README): with no background to unmix against, the wall's colour is "
-                   "read beside the edge, where a stripe's edge can be")
+                   "0.978 here with 3 of 4 corners (0.967 over whole rows; 0.986 at n=36, README): with no background "
+                   "to unmix against, the wall's colour is read beside the edge, where a stripe's edge can be")
 def test_color_segmentation_of_a_blue_prism_before_stripes(blue_dataset, tmp_path):
     r = _replay(blue_dataset, tmp_path, "segment=color")
     assert r["status"] == "ok", r.get("error")
