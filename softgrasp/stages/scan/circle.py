@@ -150,7 +150,8 @@ class _Params:
         lv = get("level_px")
         # (a config written before these keys existed has neither: the defaults)
         rw, bw = ((d.get(k, v) if d is not None else getattr(cfg, k, v))
-                  for k, v in (("row_window_px", cls.row_window_px), ("background_row_window_px", None)))
+                  for k, v in (("row_window_px", cls.row_window_px),
+                               ("background_row_window_px", cls.background_row_window_px)))
         return cls(str(get("method")), int(get("samples")), float(get("window_px")), (float(lv[0]), float(lv[1])),
                    float(get("merge_gap_deg")), float(get("min_arc_deg")), None if rw is None else float(rw),
                    None if bw is None else float(bw))
@@ -677,8 +678,9 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     background colour); an edge with a row that lacks either colour is not measured at all.
     ``row_window_px``: the crossing is summed again over the pixels within that many px of the
     row's first estimate (:func:`_window_share`), in the rows read against the median colours;
-    ``background_row_window_px`` likewise in those read against their pixels' own background.  ``images`` is one image or a list (each row
-    read in the image its tuple names), ``backgrounds`` likewise; ``obj_reach`` one number or one per edge.
+    ``background_row_window_px`` likewise in those read against their pixels' own background.
+    ``images`` is one image or a list (each row read in the image its tuple names), ``backgrounds``
+    likewise; ``obj_reach`` one number or one per edge.
     """
     if not isinstance(images, list):
         images, backgrounds = [images], [backgrounds]
@@ -974,8 +976,9 @@ APART_KNOWN = 5.0
 #: px: a wide-row fit refuses rows that bend (dropping their ends would let a bend through the
 #: tolerance) where the bend moves the line's middle by more than this, beyond the rows' noise
 WIDE_BEND_PX = 0.1
-#: With each pixel's background known and its row window on (scan.background_row_window_px), a row whose crossing is predicted more than
-#: this many times as noisy as its edge's median row is left out of the edge's fit (:func:`_quiet_rows`).
+#: With each pixel's background known and its row window on (scan.background_row_window_px), a row whose
+#: crossing is predicted more than this many times as noisy as its edge's median row is left out of the
+#: edge's fit (:func:`_quiet_rows`).
 #: Measured on capture=mujoco's white prism before stripes (4 frames a view and of the background, the
 #: window; seeds 0-2): rms bearing error 0.09-0.10° -> 0.06-0.07°, IoU 0.986 / 0.983 / 0.975 -> 0.988 /
 #: 0.986 / 0.991 (plain wall 0.986 / 0.986 / 0.983 -> 0.991 / 0.990 / 0.989); the red, blue and wood
