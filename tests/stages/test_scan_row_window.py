@@ -132,36 +132,37 @@ def test_each_window_reads_only_its_own_rows():
     assert no_bg[0] == no_bg[1] != ends(seg_r, None, row_window_px=None)
 
 
-def _circle_runs(*overrides) -> np.ndarray:
-    """(3, 2): the circle column at n = 36, seeds 0-2: each run's hull area over the exact-cone hull's,
-    and its mean bearing error (deg)."""
+def _circle_runs(d, seeds: int, *overrides) -> np.ndarray:
+    """(seeds, 2): the circle column at n = 36, seeds 0.., run in folder ``d``: each run's hull area over the
+    exact-cone hull's, and its mean bearing error (deg)."""
     import json
-    import tempfile
-    from pathlib import Path
 
     from softgrasp.compose import compose_config
     from softgrasp.pipeline import run_pipeline
 
     out = []
-    for seed in range(3):
-        d = Path(tempfile.mkdtemp())
+    for seed in range(seeds):
         run_pipeline(compose_config(["object=circle_column", "n=36", f"seed={seed}", "execute=dryrun",
-                                     "recording=off", *overrides]), d, progress=False)
-        m = json.loads((d / "result.json").read_text())["metrics"]
+                                     "recording=off", *overrides]), d / f"{len(overrides)}-{seed}", progress=False)
+        m = json.loads((d / f"{len(overrides)}-{seed}" / "result.json").read_text())["metrics"]
         out.append((m["area_ratio_vs_exact"], m["bearing_error_mean_deg"]))
     return np.array(out)
 
 
 @pytest.mark.slow
-def test_why_the_window_costs_the_curved_objects_at_noise_paper():
+def test_why_the_window_costs_the_curved_objects_at_noise_paper(tmp_path):
     """docs/method.md: the window's arcs are less wide than whole rows' (noise=none: the hull 0.28 % larger
     than the exact-cone hull against 0.55 %, mean bearing error +0.011° against +0.019°), and noise=paper's
     pose and calibration noise alone (no pixel noise, blur or salt) shrink the circle's hull by ~0.7 %
     (the intersection keeps the innermost of the turned wedges' lines): so the window's hull comes out
     small there (mean 0.995), where whole rows' wide arcs had offset it (0.998)."""
     only_pose = ["noise=paper", "noise.pixel_sigma=0", "noise.blur_sigma_px=0", "noise.salt_pepper=0"]
-    none_win, none_whole = _circle_runs("noise=none"), _circle_runs("noise=none", "scan.row_window_px=null")
-    pose_win, pose_whole = _circle_runs(*only_pose), _circle_runs(*only_pose, "scan.row_window_px=null")
+    whole = "scan.row_window_px=null"
+    # (noise=none draws nothing: one seed is every seed)
+    none_win = _circle_runs(tmp_path / "nw", 1, "noise=none")
+    none_whole = _circle_runs(tmp_path / "nh", 1, "noise=none", whole)
+    pose_win = _circle_runs(tmp_path / "pw", 3, *only_pose)
+    pose_whole = _circle_runs(tmp_path / "ph", 3, *only_pose, whole)
     assert 1.0 < none_win[:, 0].mean() < none_whole[:, 0].mean() - 0.002
     assert 0.0 < none_win[:, 1].mean() < none_whole[:, 1].mean() - 0.005
     for pose, none in ((pose_win, none_win), (pose_whole, none_whole)):
