@@ -142,6 +142,8 @@ class RunResult:
                              "n_vertices": len(h.vertices)}
         self.data["edges"] = {"real_vertices_mm": x.real_points, "is_real": x.is_real,
                               "evidence": [e.to_dict() for e in x.evidence], "n_real": len(x.real_points)}
+        if getattr(x, "anchoring", None) is not None:
+            self.data["edges"]["anchoring"] = x.anchoring.to_dict()
 
     @add.register
     def _(self, x: Grasp, ctx: RunContext) -> None:

@@ -55,6 +55,7 @@ import numpy as np
 from softgrasp.errors import ConfigError
 from softgrasp.errors import StageError
 from softgrasp.objects import turn_deg
+from softgrasp.stages.anchor import anchor_corners
 from softgrasp.stages.base import RunContext, RunStage, register, upstream
 
 __all__ = ["Edges", "PivotEdges", "VertexEvidence", "EdgeFilterResult", "filter_edges", "line_distances",
@@ -720,6 +721,7 @@ class Edges:
     view_spacing_deg: float | None = None  # the largest gap between the cameras, seen from the hull
     line_scatter_mm: float | None = None  # how closely the lines meet at the clearest corners (None: none)
     line_tol_mm: float | None = None  # what "a line passes through a point" meant in this run
+    anchoring: Any = None  # the corners' lines turned onto their points (stages.anchor.Anchoring), or None
 
     @property
     def source(self):
@@ -741,6 +743,8 @@ class PivotEdges(RunStage):
     edge_radius_mm: float = 9.0  # the lines must fit no arc rounder than this: the fingertip (execute.tip_radius_mm)
     min_span_deg: float = 35.0  # where the views cannot tell sharp from round, a corner spans this (the paper's rule)
     min_turn_deg: float = 10.0  # the hull turns at a corner by this and half its lines' span (a curve: ~2°)
+    anchor_corners: bool = True  # turn each real corner's lines onto their common point (stages/anchor.py)
+    anchor_max_sigma_deg: float = 0.3  # ... unless the lines scatter by more than this (deg)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(float(self.tol_mm)) and float(self.tol_mm) > 0):
@@ -753,6 +757,8 @@ class PivotEdges(RunStage):
             v = float(getattr(self, key))
             if not (np.isfinite(v) and 0.0 <= v <= 360.0):
                 raise ConfigError(key, f"is an angle in degrees in [0, 360], got {v:g}")
+        if not float(self.anchor_max_sigma_deg) > 0:
+            raise ConfigError("anchor_max_sigma_deg", f"is an angle in degrees, > 0, got {self.anchor_max_sigma_deg}")
 
     def __call__(self, x, ctx: RunContext) -> Edges:
         from softgrasp.stages.hull import Hull
@@ -761,6 +767,58 @@ class PivotEdges(RunStage):
         if hull is None:
             raise StageError(self.name, "no hull before the edge filter in pipeline.stages")
         ef = filter_edges(hull.vertices, hull.lines, self)
+        anchoring = None
+        if self.anchor_corners and ef.n_real and len(hull.lines) and getattr(hull.source, "cones", None):
+            anchoring = anchor_corners(hull.lines, ef.real_points, hull.centroid, float(self.anchor_max_sigma_deg))
+            if anchoring.n_lines:
+                hull, ef = _anchored(hull, ef, anchoring)
         return Edges(hull=hull, is_real=ef.is_real, real_points=ef.real_points, evidence=ef.evidence,
                      face_normals=ef.face_normals, view_spacing_deg=ef.view_spacing_deg,
-                     line_scatter_mm=ef.line_scatter_mm, line_tol_mm=ef.line_tol_mm)
+                     line_scatter_mm=ef.line_scatter_mm, line_tol_mm=ef.line_tol_mm, anchoring=anchoring)
+
+
+def _anchored(hull, ef: EdgeFilterResult, a) -> tuple[Any, EdgeFilterResult]:
+    """The hull of the anchored lines and the filter's decisions carried over to it.
+
+    The filter is not run again: the anchored corners' lines now meet exactly, and the line tolerance
+    it would measure there (4 × their scatter) would be the floor, too tight for the corners left as
+    they were.  Each real corner is the new hull's vertex nearest its point (the anchored point, or
+    the filter's corner where it was refused) within the run's line tolerance; the other vertices are
+    fake, with the evidence of the old vertex nearest them."""
+    from softgrasp.stages.cones import Cone
+    from softgrasp.stages.hull import visual_hull
+
+    sil = hull.source
+    L = a.lines
+    cones = [Cone(view=c.view, apex=c.apex, dir_s=L[2 * k, 2:].copy(), dir_e=L[2 * k + 1, 2:].copy())
+             for k, c in enumerate(sil.cones)]
+    new = visual_hull(cones)
+    new.source = sil
+    V, tol = new.vertices, float(ef.line_tol_mm or 0.3)
+    targets = np.where(np.isfinite(a.points), a.points, ef.real_points)
+    is_real = np.zeros(len(V), bool)
+    picked = []
+    for q in targets:
+        d = _row_norms(V - q)
+        i = int(np.argmin(d))
+        if d[i] <= tol and not is_real[i]:
+            is_real[i] = True
+            picked.append(i)
+    old_real = np.flatnonzero(ef.is_real)
+    to_old = _point_distances(V, hull.vertices)  # (new, old)
+    evidence = []
+    for i in range(len(V)):
+        if is_real[i]:
+            j = int(old_real[np.argmin(to_old[i, old_real])])
+            e = ef.evidence[j]
+            evidence.append(VertexEvidence(i, e.cluster, e.n_lines, e.span_deg, e.turn_deg, True, ""))
+        else:
+            j = int(np.argmin(to_old[i]))
+            e = ef.evidence[j]
+            reason = e.reason or "a vertex beside a corner whose lines were turned onto it (edges.anchor_corners)"
+            evidence.append(VertexEvidence(i, e.cluster, e.n_lines, e.span_deg, e.turn_deg, False, reason))
+    new_ef = EdgeFilterResult(is_real=is_real, evidence=evidence, real_points=V[picked].reshape(-1, 2),
+                              face_normals=_cap_normals(V, new.lines, is_real, line_distances(V, new.lines), tol),
+                              view_spacing_deg=ef.view_spacing_deg, line_scatter_mm=ef.line_scatter_mm,
+                              line_tol_mm=ef.line_tol_mm)
+    return new, new_ef
