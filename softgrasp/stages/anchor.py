@@ -27,7 +27,7 @@ through it (a correction of the line's bearing, the only thing that was measured
   to something beyond the corner (a curve, a corner the filter missed), and turning it inward would
   cut that (measured: turning every line within ±3σ cost the half cylinder 0.006 of IoU; within
   −1σ…+6σ it gains on every object measured, README).
-* **Refused** (nothing turned): corners whose point moved more than 4σ·range from where the filter
+* **Refused** (nothing turned): corners whose point moved more than 8σ·range from where the filter
   reported it (its lines do not agree on one point), and every corner when σ exceeds
   ``max_sigma_deg`` (at that scatter the filter's corners are themselves uncertain: the white prism
   before an off-white wall at one frame a view reads σ = 0.6–1.7°).
@@ -51,7 +51,7 @@ K_FIT = 3.0
 #: a line passing outside its corner by up to this many σ is turned inward onto it (see the module doc)
 K_OUTSIDE = 1.0
 #: a corner whose point moved more than this many σ·range from the filter's is left as it was
-K_MOVE = 4.0
+K_MOVE = 8.0
 
 
 @dataclass
