@@ -27,7 +27,11 @@ through it (a correction of the line's bearing, the only thing that was measured
   to something beyond the corner (a curve, a corner the filter missed), and turning it inward would
   cut that (measured: turning every line within ±3σ cost the half cylinder 0.006 of IoU; within
   −1σ…+6σ it gains on every object measured, README).
-* **Refused** (nothing turned): corners whose point moved more than 8σ·range from where the filter
+* **Refused** (nothing turned): corners whose lines meet at two points rather than one (the best split
+  of them, in the order of their directions, into two sets each fitted a point of its own leaves so
+  much less misfit that one point is rejected at the 1e-4 level of an F test: a short face between two
+  corners the filter took for one, as on a hexagon with chamfered edges, where one point outside both
+  moved the hull out by 3 mm); corners whose point moved more than 8σ·range from where the filter
   reported it (its lines do not agree on one point), and every corner when σ exceeds
   ``max_sigma_deg`` (at that scatter the filter's corners are themselves uncertain: the white prism
   before an off-white wall at one frame a view reads σ = 0.6–1.7°).
@@ -48,8 +52,13 @@ _MAD = 1.4826
 SIGMA_FLOOR_DEG = 0.02
 #: the fit's and the turned lines' reach, in σ: lines within K_FIT·σ of a corner place it
 K_FIT = 3.0
+#: rounds of fitting the points and re-measuring σ on the lines within K_FIT·σ of them (see the module doc)
+SIGMA_ROUNDS = 5
 #: a line passing outside its corner by up to this many σ is turned inward onto it (see the module doc)
 K_OUTSIDE = 1.0
+#: two points that explain a corner's lines better than one are two corners when they lie farther apart than
+#: this many σ·range (closer, the hull cannot tell them from one: a 1-1.4 mm "split" of noisy red lines)
+K_APART = 6.0
 #: a corner whose point moved more than this many σ·range from the filter's is left as it was
 K_MOVE = 8.0
 
@@ -61,7 +70,10 @@ class Anchoring:
     lines: (L, 4) the silhouette lines (x0, y0, dx, dy), the anchored ones turned about (x0, y0);
     points: (K, 2) each real corner's common point, world mm (NaN where it was refused);
     owner: (L,) the corner each turned line now passes through, -1 for the lines left as they were;
-    sigma_deg: the lines' measured scatter (None: no corner with 3 lines to measure it on);
+    sigma_deg: the scatter of the lines through the corners (None: no corner with 3 lines to measure it on);
+    spread_deg: the scatter of all the corners' lines, from their first differences (what the limit
+    ``max_sigma_deg`` and the move guard are measured against: it includes lines that pass near but
+    not through a corner, and a scatter too wide for one);
     refused: per corner, why it was left ("" where it was anchored);
     moved_mm: (K,) how far each corner's point lies from where the filter reported it.
     """
@@ -72,6 +84,7 @@ class Anchoring:
     sigma_deg: float | None
     refused: list[str] = field(default_factory=list)
     moved_mm: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    spread_deg: float | None = None
 
     @property
     def n_lines(self) -> int:
@@ -80,6 +93,7 @@ class Anchoring:
     def to_dict(self) -> dict:
         """For result.json (``edges.anchoring``)."""
         return {"sigma_deg": None if self.sigma_deg is None else round(float(self.sigma_deg), 4),
+                "spread_deg": None if self.spread_deg is None else round(float(self.spread_deg), 4),
                 "lines_turned": self.n_lines,
                 "corners": [{"point_mm": None if not np.isfinite(p).all() else [round(float(v), 4) for v in p],
                              "moved_mm": round(float(m), 4), "lines": int((self.owner == k).sum()),
@@ -137,6 +151,58 @@ def _fit_points(lines: np.ndarray, normals: np.ndarray, P: np.ndarray, sigma_deg
             P[k] = np.linalg.solve(M, (normals[sel].T * w) @ c[sel])
 
 
+def _ls_point(normals: np.ndarray, c: np.ndarray, w: np.ndarray) -> np.ndarray | None:
+    M = (normals.T * w) @ normals
+    if np.linalg.cond(M) > 1e8:
+        return None
+    return np.linalg.solve(M, (normals.T * w) @ c)
+
+
+#: the level at which one point is rejected for a corner's lines in favour of two (:func:`_two_points`)
+SPLIT_LEVEL = 1e-3
+
+
+def _two_points(lines: np.ndarray, normals: np.ndarray, sel: np.ndarray, p: np.ndarray) -> float | None:
+    """How far apart (mm) two points lie that explain the lines ``sel`` significantly better than the
+    one point ``p`` (an F test at :data:`SPLIT_LEVEL` on the angular residuals, the lines split in the
+    order of their directions, at least 3 on each side), or None when one point is enough."""
+    from scipy.stats import f as f_dist
+
+    k = len(sel)
+    if k < 6:
+        return None
+    o = sel[np.argsort(np.arctan2(normals[sel, 1], normals[sel, 0]))]
+    # (directions wrap at ±180°: start the order after the largest gap between them)
+    phi = np.arctan2(normals[o, 1], normals[o, 0])
+    gaps = np.diff(np.concatenate([phi, phi[:1] + 2 * np.pi]))
+    o = np.roll(o, -(int(np.argmax(gaps)) + 1))
+    A, n = lines[o, :2], normals[o]
+    c = (n * A).sum(axis=1)
+
+    def resid(q, idx):
+        rng = np.linalg.norm(q - A[idx], axis=1)
+        return (n[idx] @ q - c[idx]) / rng
+
+    ssr1 = float((resid(p, np.arange(k)) ** 2).sum())
+    best = (np.inf, 0.0)
+    for j in range(3, k - 2):
+        a, b = np.arange(j), np.arange(j, k)
+        pts = []
+        for idx in (a, b):
+            w = 1.0 / np.linalg.norm(p - A[idx], axis=1) ** 2
+            pts.append(_ls_point(n[idx], c[idx], w))
+        if any(q is None for q in pts):
+            continue
+        ssr2 = float((resid(pts[0], a) ** 2).sum() + (resid(pts[1], b) ** 2).sum())
+        if ssr2 < best[0]:
+            best = (ssr2, float(np.linalg.norm(pts[0] - pts[1])))
+    ssr2, apart = best
+    if not np.isfinite(ssr2):
+        return None
+    F = ((ssr1 - ssr2) / 2.0) / max(ssr2 / (k - 4), 1e-30)
+    return apart if F > f_dist.ppf(1.0 - SPLIT_LEVEL, 2, k - 4) else None
+
+
 def anchor_corners(lines: np.ndarray, corners: np.ndarray, inside: np.ndarray,
                    max_sigma_deg: float = 0.3) -> Anchoring:
     """Turn the lines of each real corner onto the corner's common point (the module's doc).
@@ -156,22 +222,39 @@ def anchor_corners(lines: np.ndarray, corners: np.ndarray, inside: np.ndarray,
     sigma = _diff_sigma_deg(normals, own, r, K)
     if sigma is None:
         return out
-    sigma = max(sigma, SIGMA_FLOOR_DEG)
-    out.sigma_deg = sigma
+    sigma = sigma_diff = max(sigma, SIGMA_FLOOR_DEG)
+    out.sigma_deg = out.spread_deg = sigma
     _fit_points(lines, normals, P, max(_MAD * float(np.median(np.abs(r))), sigma), 3)  # off a chamfer
-    _fit_points(lines, normals, P, sigma, 3)  # then on the lines through the corner
+    for _ in range(SIGMA_ROUNDS):  # then on the lines through the corners, σ re-measured on them
+        _fit_points(lines, normals, P, sigma, 1)
+        own, r, _ = corner_residuals_deg(lines, normals, P)
+        # on the lines within K_FIT·σ, and never up: the lines of a neighbouring vertex a short face away
+        # (a chamfered hexagon's), of a curve running on or of a corner the filter missed lie beyond the
+        # corner's own and would widen it round after round
+        near = np.abs(r) <= K_FIT * sigma
+        if near.sum() < 3:
+            break
+        sigma = max(min(sigma, _MAD * float(np.median(np.abs(r[near])))), SIGMA_FLOOR_DEG)
+    out.sigma_deg = sigma
     own, r, rng = corner_residuals_deg(lines, normals, P)
     out.moved_mm = np.linalg.norm(P - P0, axis=1)
     reach = K_MOVE * np.radians(sigma) * float(np.median(rng))
     refused = []
     for k in range(K):
-        if sigma > float(max_sigma_deg):
-            refused.append(f"the lines scatter by {sigma:.2f}° (edges.anchor_max_sigma_deg={float(max_sigma_deg):g})")
+        sel = np.flatnonzero((own == k) & (np.abs(r) <= K_FIT * sigma))
+        # one point or two, tested on the lines that would be turned onto it (a short face's second set
+        # of lines, a neighbouring vertex's, lies partly beyond K_FIT·σ of the one point)
+        turned_k = np.flatnonzero((own == k) & (r >= -K_OUTSIDE * sigma) & (r <= 2.0 * K_FIT * sigma))
+        apart = _two_points(lines, normals, turned_k, P[k]) if sigma_diff <= float(max_sigma_deg) else None
+        if sigma_diff > float(max_sigma_deg):
+            refused.append(f"the lines scatter by {sigma_diff:.2f}° (edges.anchor_max_sigma_deg={float(max_sigma_deg):g})")
         elif out.moved_mm[k] > reach:
             refused.append(f"its lines meet {out.moved_mm[k]:.2f} mm from the filter's corner, beyond "
                            f"{K_MOVE:g}σ·range ({reach:.2f} mm)")
-        elif int(((own == k) & (np.abs(r) <= K_FIT * sigma)).sum()) < 3:
+        elif len(sel) < 3:
             refused.append("fewer than 3 lines pass through it")
+        elif apart is not None and apart > K_APART * np.radians(sigma) * float(np.median(rng)):
+            refused.append(f"its lines meet at two points {apart:.2f} mm apart, not one (a short face)")
         else:
             refused.append("")
     out.refused = refused

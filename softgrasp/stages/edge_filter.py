@@ -44,6 +44,7 @@ where a silhouette line passes with noise=paper (bearing σ ≈ 0.03° at 200 mm
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from dataclasses import dataclass, field
@@ -770,11 +771,34 @@ class PivotEdges(RunStage):
         anchoring = None
         if self.anchor_corners and ef.n_real and len(hull.lines) and getattr(hull.source, "cones", None):
             anchoring = anchor_corners(hull.lines, ef.real_points, hull.centroid, float(self.anchor_max_sigma_deg))
+            ef, anchoring = self._at_the_lines_scatter(hull, ef, anchoring)
             if anchoring.n_lines:
                 hull, ef = _anchored(hull, ef, anchoring)
         return Edges(hull=hull, is_real=ef.is_real, real_points=ef.real_points, evidence=ef.evidence,
                      face_normals=ef.face_normals, view_spacing_deg=ef.view_spacing_deg,
                      line_scatter_mm=ef.line_scatter_mm, line_tol_mm=ef.line_tol_mm, anchoring=anchoring)
+
+    def _at_the_lines_scatter(self, hull, ef: EdgeFilterResult, a) -> tuple[EdgeFilterResult, Any]:
+        """The filter once more at a line tolerance of RETOL_SIGMAS times the scatter the anchoring
+        measured (mm at the cameras' median range, at most RETOL_MAX_MM), where that exceeds ``tol_mm``;
+        kept when it calls more corners real (and those anchored in turn).  At a bearing scatter of
+        0.1-0.2° (0.35-0.7 mm at 200 mm) only 2-3 of a corner's lines pass within 0.3 mm of one point, and
+        the filter left some corners fake: capture=mujoco's white prism before stripes (seed 0, its 4th
+        corner), wood before the plain wall and two JPEG 80 copies (red, blue before stripes)."""
+        if a.spread_deg is None or a.spread_deg > float(self.anchor_max_sigma_deg):
+            return ef, a
+        rho = float(np.median(_row_norms(hull.lines[:, :2] - hull.centroid)))
+        tol = min(RETOL_SIGMAS * math.radians(a.sigma_deg) * rho, RETOL_MAX_MM)
+        if tol <= float(self.tol_mm):
+            return ef, a
+        wider = filter_edges(hull.vertices, hull.lines, dataclasses.replace(self, tol_mm=tol))
+        if wider.n_real <= ef.n_real:
+            return ef, a
+        return wider, anchor_corners(hull.lines, wider.real_points, hull.centroid, float(self.anchor_max_sigma_deg))
+
+
+#: the line tolerance of the filter's second look, in the anchoring's measured scatter, and its cap (mm)
+RETOL_SIGMAS, RETOL_MAX_MM = 3.0, 1.0
 
 
 def _anchored(hull, ef: EdgeFilterResult, a) -> tuple[Any, EdgeFilterResult]:

@@ -41,10 +41,13 @@ class CircleScan(ViewStage):
     # px: each row's crossing summed again over the pixels this close to its first estimate
     # (circle._window_share), for the rows unmixed against the colours read beside the edge
     # (segment=redness, color); None: the whole row.  background_row_window_px: the same for the
-    # rows unmixed against each pixel's own background (segment=background): opt-in (1.0 on
-    # lossless images; JPEG's chroma spreads an edge wider), None (default) the whole row
+    # rows unmixed against each pixel's own background (segment=background) whose two colours are
+    # closer in hue than background_row_window_contrast (levels: |B|·sin θ, circle.hue_contrast; a
+    # white object before an off-white wall); None: every such row (JPEG's chroma spreads a strongly
+    # coloured edge wider than the window)
     row_window_px: Optional[float] = 1.0
-    background_row_window_px: Optional[float] = None
+    background_row_window_px: Optional[float] = 1.0
+    background_row_window_contrast: Optional[float] = 30.0
 
     def __post_init__(self) -> None:
         if not 360 <= int(self.samples) <= SAMPLES_MAX:
@@ -64,6 +67,10 @@ class CircleScan(ViewStage):
             if rw is not None and not (isinstance(rw, (int, float)) and not isinstance(rw, bool) and 0.5 <= rw <= 6):
                 raise ConfigError(key, f"must be null (the whole row) or in [0.5, 6] px, got {rw!r} (a straight "
                                        "edge straddles the pixels within 1 px of its crossing)")
+        bc = self.background_row_window_contrast
+        if bc is not None and not (isinstance(bc, (int, float)) and not isinstance(bc, bool) and 0 < bc <= 500):
+            raise ConfigError("background_row_window_contrast", f"must be null (every row) or in (0, 500] levels of "
+                                                                f"hue contrast, got {bc!r}")
         for key in ("merge_gap_deg", "min_arc_deg"):
             v = float(getattr(self, key))
             if not (np.isfinite(v) and v >= 0):

@@ -32,6 +32,17 @@ __all__ = ["ScanResult", "scan_curve_samples", "find_arcs", "scan_view"]
 _TWO_PI = 2.0 * np.pi
 _CURVES: dict = {}
 _PROBE = np.array([0.0, 1e-4, 1e-6])  # rad: a scan point, its direction, Newton's first difference
+#: levels: rows read against each pixel's own background (segment=background) get the row window
+#: (scan.background_row_window_px) where their background's part across the object's colour
+#: (:func:`hue_contrast`, |B|·sin θ) is below this: there the coverage, read from hue, is noisy, and
+#: the pixels beyond the window add only noise.  Elsewhere the whole row: a JPEG's edge spreads wider
+#: than the window, and on JPEG 80 the window had cost red, blue and wood 0.001-0.015 of IoU.  A white
+#: prism before the off-white wall reads ~22, wood ~55, red and blue ~170.  Measured on capture=mujoco
+#: (n = 36, noise=paper, one frame a view, the corners anchored): the white prism before stripes seeds
+#: 0-2 0.941 / 0.902 / fails -> 0.993 / 0.982 / fails, before the plain wall 0.945 / 0.933 / fails ->
+#: 0.983 / 0.984 / 0.983; red, blue and their JPEG copies unchanged to the bit; wood 0.991 -> 0.992.
+#: 45 gives the white prism the same and costs wood 0.003 (some of its rows fall below).
+BACKGROUND_WINDOW_CONTRAST = 30.0
 
 
 @dataclass
@@ -141,7 +152,8 @@ class _Params:
     merge_gap_deg: float
     min_arc_deg: float
     row_window_px: float | None = 1.0
-    background_row_window_px: float | None = None
+    background_row_window_px: float | None = 1.0
+    background_row_window_contrast: float | None = BACKGROUND_WINDOW_CONTRAST
 
     @classmethod
     def of(cls, cfg) -> "_Params":
@@ -149,12 +161,13 @@ class _Params:
         get = d.__getitem__ if d is not None else lambda k: getattr(cfg, k)
         lv = get("level_px")
         # (a config written before these keys existed has neither: the defaults)
-        rw, bw = ((d.get(k, v) if d is not None else getattr(cfg, k, v))
-                  for k, v in (("row_window_px", cls.row_window_px),
-                               ("background_row_window_px", cls.background_row_window_px)))
+        rw, bw, bc = ((d.get(k, v) if d is not None else getattr(cfg, k, v))
+                      for k, v in (("row_window_px", cls.row_window_px),
+                                   ("background_row_window_px", cls.background_row_window_px),
+                                   ("background_row_window_contrast", cls.background_row_window_contrast)))
         return cls(str(get("method")), int(get("samples")), float(get("window_px")), (float(lv[0]), float(lv[1])),
                    float(get("merge_gap_deg")), float(get("min_arc_deg")), None if rw is None else float(rw),
-                   None if bw is None else float(bw))
+                   None if bw is None else float(bw), None if bc is None else float(bc))
 
 
 def _read_box(mx: np.ndarray, my: np.ndarray, h: int, w: int) -> tuple[int, int, int, int]:
@@ -586,7 +599,8 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params, again: bo
         return out
     E = len(setup)
     pts = _row_crossings([items[k][0] for k in todo], rows, setup, E, win, p.level_px, reach,
-                         [items[k][4] for k in todo], p.row_window_px, p.background_row_window_px)
+                         [items[k][4] for k in todo], p.row_window_px, p.background_row_window_px,
+                         p.background_row_window_contrast)
     # (a wide fit is handed copies: it drops rows from the lists it is given, and its fallback reads them all)
     lines = {m: _fit_edge_line(*((list(v) for v in pts[m]) if fits[m][0] else pts[m]), **fits[m][0])
              for m in range(E) if len(pts[m][0]) >= fits[m][1]}
@@ -670,7 +684,8 @@ def _edge_rows(qq: list | np.ndarray, into: np.ndarray, shape: tuple[int, int], 
 def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple[bool, float, bool]], E: int,
                    win: int, level_px: tuple[float, float], obj_reach: float | list[float],
                    backgrounds: np.ndarray | list | None = None, row_window_px: float | None = None,
-                   background_row_window_px: float | None = None) -> list[tuple[list, list]]:
+                   background_row_window_px: float | None = None,
+                   background_row_window_contrast: float | None = None) -> list[tuple[list, list]]:
     """Per edge, the (across, along) pixel positions where its clean rows cross it.
 
     Each row's colours are unmixed between the object's and the background's (medians
@@ -678,7 +693,9 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     background colour); an edge with a row that lacks either colour is not measured at all.
     ``row_window_px``: the crossing is summed again over the pixels within that many px of the
     row's first estimate (:func:`_window_share`), in the rows read against the median colours;
-    ``background_row_window_px`` likewise in those read against their pixels' own background.
+    ``background_row_window_px`` likewise in those read against their pixels' own background whose
+    colours are close in hue (``background_row_window_contrast``: :func:`hue_contrast` below it; None:
+    every such row).
     ``images`` is one image or a list (each row read in the image its tuple names), ``backgrounds``
     likewise; ``obj_reach`` one number or one per edge.
     """
@@ -732,18 +749,31 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
     e = -0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)
-    for half_px, rows_of in ((row_window_px, ~known), (background_row_window_px, known)):
+    windowed = known
+    if background_row_window_contrast is not None and known.any():
+        windowed = known & (hue_contrast(obj_col[use_a], bg_col[use_a]) < float(background_row_window_contrast))
+    for half_px, rows_of in ((row_window_px, ~known), (background_row_window_px, windowed)):
         if half_px is not None and rows_of.any():
             w = np.flatnonzero(rows_of)
             e[w] = _window_share(c[w], keep[w], sides[use_a[w]] > 0, e[w], half_px)
     if noise is not None:
-        clean = _quiet_rows(noise, keep, sides[use_a] > 0, e, background_row_window_px, edge_of[use_a], known, clean)
+        clean = _quiet_rows(noise, keep, sides[use_a] > 0, e, background_row_window_px, edge_of[use_a], windowed,
+                            clean)
     for r, ok_r, e_r in zip(use, clean, e.tolist()):
         if ok_r:
             m, i, j0, _ = where[r]
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
     return pts
+
+
+def hue_contrast(obj_col: np.ndarray, bg_col: np.ndarray) -> np.ndarray:
+    """(R,) levels: |B|·sin θ of each row's background colour B and object colour O (R, 3) each, θ the
+    angle between them: B's part across O, which is what the shading-independent unmixing reads the
+    coverage from (its noise is σ / that).  A white prism before the off-white wall: ~22; wood before
+    it ~55; red or blue ~170."""
+    o = np.asarray(obj_col, float)
+    return np.linalg.norm(np.cross(o, np.asarray(bg_col, float)), axis=1) / np.maximum(np.linalg.norm(o, axis=1), 1e-9)
 
 
 def _row_pixels(images: list, ry: np.ndarray, rx: np.ndarray, img_of: np.ndarray) -> np.ndarray:
@@ -825,8 +855,10 @@ def _window_share(c: np.ndarray, keep: np.ndarray, obj_right: np.ndarray, e: np.
     is unclipped and unbiased, but each pixel beyond the edge adds its noise to the sum: where the
     two colours are close in hue (a white object before an off-white wall) that noise is the rows'
     largest error, and the window leaves it out.  JPEG's chroma spreads an edge over more than the
-    window, so on JPEG images the whole row is better (scan.background_row_window_px is off by default;
-    scan.row_window_px, for the rows without a background, is 1.0).
+    window, so on JPEG images the whole row is better where the hue differs enough for it: the window
+    applies to the rows whose :func:`hue_contrast` is below scan.background_row_window_contrast (30
+    levels: :data:`BACKGROUND_WINDOW_CONTRAST`); scan.row_window_px, for the rows without a background,
+    applies to all of them.
     """
     k = _from_background_end(obj_right, c.shape[1])
     share = 1.0 - c
