@@ -15,26 +15,27 @@ through it (a correction of the line's bearing, the only thing that was measured
 * **Which lines.**  Each line belongs to the real corner it cuts most (for a convex polygon of those
   corners, the corner it is tangent to).  Its residual is the signed angle, seen from its camera,
   from the line to the corner's point: positive where the line cuts the corner off.
-* **The noise** σ is measured on the residuals' first differences between neighbouring lines of one
-  corner (in the order of their directions), 1.4826·MAD/√2: a smooth trend (the tangents of a curve
-  running away from a corner at its end: a half cylinder's flat face meeting its arc) does not
-  inflate it, and a missing corner's lines do not either.
-* **The point** is fitted twice: with the lines within 3 of the residuals' own robust spread, then
-  within 3σ: the first pass moves a point that the filter reported on a chamfer (up to a few
-  σ·range off) to the lines, the second keeps only the lines that pass through it.
-* **Which lines are turned.**  A line that cuts the corner (residual > 0) by up to ``2k``σ, and one
-  that passes outside it by up to 1σ.  A line passing further outside is left: it can be tangent
-  to something beyond the corner (a curve, a corner the filter missed), and turning it inward would
-  cut that (measured: turning every line within ±3σ cost the half cylinder 0.006 of IoU; within
-  −1σ…+6σ it gains on every object measured, README).
-* **Refused** (nothing turned): corners whose lines meet at two points rather than one (the best split
-  of them, in the order of their directions, into two sets each fitted a point of its own leaves so
-  much less misfit that one point is rejected at the 1e-4 level of an F test: a short face between two
-  corners the filter took for one, as on a hexagon with chamfered edges, where one point outside both
-  moved the hull out by 3 mm); corners whose point moved more than 8σ·range from where the filter
-  reported it (its lines do not agree on one point), and every corner when σ exceeds
-  ``max_sigma_deg`` (at that scatter the filter's corners are themselves uncertain: the white prism
-  before an off-white wall at one frame a view reads σ = 0.6–1.7°).
+* **The spread** of the lines is measured on the residuals' first differences between neighbouring
+  lines of one corner (in the order of their directions), 1.4826·MAD/√2: a smooth trend (the
+  tangents of a curve running on from a corner) does not inflate it.  Above ``max_sigma_deg`` nothing
+  is anchored: at that scatter the filter's corners are themselves uncertain (the white prism before
+  an off-white wall read by whole rows: 0.6–1.7°).
+* **The point** is fitted on the lines within 3 robust spreads of it (moving a point the filter
+  reported on a chamfer, up to a few σ·range off, onto its lines), then 5 times on the lines within
+  3σ, σ re-measured each time on those lines (1.4826·median |r|) and never raised: on a hexagon with
+  chamfered edges, without noise, the spread reads 0.17° from the lines of the vertex a short face
+  away, and σ falls to the floor (0.02°) on the corner's own exact lines.
+* **Which lines are turned.**  A line that cuts the corner (residual > 0) by up to 6σ, and one that
+  passes outside it by up to 1σ.  A line passing further outside is left: it can be tangent to
+  something beyond the corner (a curve, a corner the filter missed), and turning it inward would cut
+  that (measured: turning every line within ±3σ cost the half cylinder 0.006 of IoU).
+* **Refused** (its lines left as they are): a corner whose lines to be turned meet at two points
+  rather than one, farther apart than 6σ·range (the best split of them, in the order of their
+  directions, into two sets each with a point of its own leaves so much less misfit that one point
+  is rejected at the 1e-3 level of an F test: a short face between two corners the filter took for
+  one; turned onto one point outside both, the chamfered hexagon's hull grew by 3 mm); a corner whose
+  point moved more than 8σ·range from where the filter reported it (its lines do not agree on one
+  point); a corner with fewer than 3 lines through it.
 
 Exact lines through a corner meet at it: their residuals are 0 to rounding, and nothing changes.
 """

@@ -37,11 +37,13 @@ _PROBE = np.array([0.0, 1e-4, 1e-6])  # rad: a scan point, its direction, Newton
 #: (:func:`hue_contrast`, |B|·sin θ) is below this: there the coverage, read from hue, is noisy, and
 #: the pixels beyond the window add only noise.  Elsewhere the whole row: a JPEG's edge spreads wider
 #: than the window, and on JPEG 80 the window had cost red, blue and wood 0.001-0.015 of IoU.  A white
-#: prism before the off-white wall reads ~22, wood ~55, red and blue ~170.  Measured on capture=mujoco
-#: (n = 36, noise=paper, one frame a view, the corners anchored): the white prism before stripes seeds
-#: 0-2 0.941 / 0.902 / fails -> 0.993 / 0.982 / fails, before the plain wall 0.945 / 0.933 / fails ->
-#: 0.983 / 0.984 / 0.983; red, blue and their JPEG copies unchanged to the bit; wood 0.991 -> 0.992.
-#: 45 gives the white prism the same and costs wood 0.003 (some of its rows fall below).
+#: face in light shade before the off-white wall reads ~18, a wooden one ~60, red and blue ~150-170.
+#: Measured on capture=mujoco (n = 36, noise=paper, one frame a view), with the corners anchored
+#: (stages/anchor.py), against the default before both: the white prism before stripes, seeds 0-2,
+#: 0.941 (3 corners) / 0.902 (1) / fails -> 0.985 (4) / 0.982 (4) / fails (the views disagree), before
+#: the plain wall 0.945 (2) / 0.933 (2) / fails -> 0.977 (3) / 0.984 (4) / 0.980 (5); red, blue and
+#: their JPEG copies read the same rows as before (their changes are the anchoring's); wood 0.989 ->
+#: 0.994.  45 gives the white prism the same and costs wood 0.003 (some of its rows fall below).
 BACKGROUND_WINDOW_CONTRAST = 30.0
 
 
@@ -770,8 +772,8 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
 def hue_contrast(obj_col: np.ndarray, bg_col: np.ndarray) -> np.ndarray:
     """(R,) levels: |B|·sin θ of each row's background colour B and object colour O (R, 3) each, θ the
     angle between them: B's part across O, which is what the shading-independent unmixing reads the
-    coverage from (its noise is σ / that).  A white prism before the off-white wall: ~22; wood before
-    it ~55; red or blue ~170."""
+    coverage from (its noise is σ / that).  A white face in light shade before the off-white wall: ~18;
+    wood before it ~60; red or blue ~150-170."""
     o = np.asarray(obj_col, float)
     return np.linalg.norm(np.cross(o, np.asarray(bg_col, float)), axis=1) / np.maximum(np.linalg.norm(o, axis=1), 1e-9)
 
