@@ -24,12 +24,14 @@ PINNED = Path(__file__).parent / "data" / "pinned"
 
 CASES = {
     "sim_paper": ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
-                  "n=36", "noise=paper", "seed=3", "capture.band_rays=all", "noise.draw=image", "scan.row_window_px=null"],
-    "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun", "scan.row_window_px=null"],
+                  "n=36", "noise=paper", "seed=3", "capture.band_rays=all", "noise.draw=image", "scan.row_window_px=null",
+                  "edges.anchor_corners=false"],
+    "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun", "scan.row_window_px=null",
+                   "edges.anchor_corners=false"],
     "oracle_tri": ["object=tri_prism", "pipeline=oracle", "k2=0.001"],
     "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "segment.red_threshold=300", "n=8"],
     "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12", "scan=binary",
-                   "execute=dryrun", "capture.band_rays=all"],
+                   "execute=dryrun", "capture.band_rays=all", "edges.anchor_corners=false"],
 }
 # issue 17: the simulator's default integrates only the band's pixels near the object or a colour edge with
 # 16 rays; the references were rendered with 16 rays in every band pixel, which band_rays=all still gives
@@ -38,13 +40,17 @@ CASES = {
 # 2026-12-24: redness's rows are summed near their first estimate by default (scan.row_window_px=1.0); the
 # references summed whole rows, which scan.row_window_px=null still gives (what the default changes in these two
 # runs: test_what_the_row_window_changes_in_the_pinned_runs)
+# 2026-12-24: each real corner's lines are turned onto their common point by default (edges.anchor_corners,
+# softgrasp/stages/anchor.py); the references intersect the lines as measured, which edges.anchor_corners=false
+# still gives (what anchoring changes in these runs: test_what_anchoring_changes_in_the_pinned_runs)
 # the same runs as the references were made, in the old spelling (translated, with a note)
 OLD_SPELLING = {
     "oracle_tri": ["object=tri_prism", "perception=oracle", "k2=0.001"],
     "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "perception.segment.red_threshold=300",
                       "n=8"],
     "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12",
-                   "perception.scan.method=binary", "execute.backend=dryrun", "capture.band_rays=all"],
+                   "perception.scan.method=binary", "execute.backend=dryrun", "capture.band_rays=all",
+                   "edges.anchor_corners=false"],
 }
 
 

@@ -1,6 +1,7 @@
 """Without a per-pixel background, each row's crossing is summed again near its first estimate
 (scan.row_window_px, 1.0 by default; softgrasp/stages/scan/circle.py ``_window_share``); with one,
-only on request (scan.background_row_window_px).
+on the rows whose two colours are close in hue (scan.background_row_window_px, on the rows whose
+hue contrast is below scan.background_row_window_contrast: tests/stages/test_scan_hue_gate.py).
 
 A row's coverage is clipped to [0, 1], so on noisy colours a pixel of the background reads a little
 object (≥ 0) and one of the object a little background (≤ 1): summed over the whole row, those
@@ -98,14 +99,17 @@ def test_the_row_window_is_checked():
 
 
 def test_the_window_is_the_default_for_rows_read_against_their_median_colours():
-    """The default scan (the class's and conf/scan/coverage.yaml's) sums redness's rows near their crossing
-    and the rows with their own background whole, and equals the window set by hand."""
+    """The default scan (the class's and conf/scan/coverage.yaml's) sums redness's rows near their crossing,
+    and the rows with their own background near theirs where the two colours are within 30 levels of hue
+    contrast (whole otherwise), and equals the window set by hand."""
     from softgrasp.compose import compose_config
 
-    assert (CoverageScan().row_window_px, CoverageScan().background_row_window_px) == (1.0, None)
+    default = (CoverageScan().row_window_px, CoverageScan().background_row_window_px,
+               CoverageScan().background_row_window_contrast)
+    assert default == (1.0, 1.0, 30.0)
     for name in ("coverage", "crossing", "binary"):
         scan = compose_config([f"scan={name}"]).scan
-        assert (scan.row_window_px, scan.background_row_window_px) == (1.0, None)
+        assert (scan.row_window_px, scan.background_row_window_px, scan.background_row_window_contrast) == default
     assert _noisy_red_scan(3, 1.0) == _noisy_red_scan(3, "default") != _noisy_red_scan(3, None)
 
 
@@ -127,7 +131,10 @@ def test_each_window_reads_only_its_own_rows():
 
     with_bg = [ends(seg_b, seg_b.background, row_window_px=w) for w in (None, 1.0, 2.0)]
     assert with_bg[0] == with_bg[1] == with_bg[2]
-    assert ends(seg_b, seg_b.background, background_row_window_px=1.0) != with_bg[0]
+    # a red object: its rows' hue contrast is far above 30 levels, so the default reads them whole ...
+    assert ends(seg_b, seg_b.background, background_row_window_px=None) == with_bg[0]
+    # ... and the window on every row reads them near their crossing
+    assert ends(seg_b, seg_b.background, background_row_window_contrast=None) != with_bg[0]
     no_bg = [ends(seg_r, None, background_row_window_px=w) for w in (None, 1.0)]
     assert no_bg[0] == no_bg[1] != ends(seg_r, None, row_window_px=None)
 

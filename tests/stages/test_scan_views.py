@@ -60,7 +60,7 @@ def _one_by_one(inputs, scan) -> list:
 
 
 @pytest.mark.parametrize("scan", [CoverageScan(), CrossingScan(), BinaryScan(), CoverageScan(row_window_px=None),
-                                  CoverageScan(background_row_window_px=1.0)])
+                                  CoverageScan(background_row_window_contrast=None, background_row_window_px=1.0)])
 def test_many_views_at_once_are_each_views_scan(scan):
     inputs = _views()
     ref = _one_by_one(inputs, scan)

@@ -47,7 +47,7 @@ def _noisy_scan(colour, wall, seed: int, monkeypatch, rows: int = 16, known_back
     img = np.clip(np.rint(clean + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     bg = np.clip(np.rint(empty + rng.normal(0, 2, clean.shape)), 0, 255).astype(np.uint8)
     seg = BackgroundSegment().segment(img, bg)
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=background_row_window_px), view=7, image_bgr=img,
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_contrast=None, background_row_window_px=background_row_window_px), view=7, image_bgr=img,
                   background_bgr=seg.background if known_background else None)
     return np.rad2deg(s.theta_s) - A, np.rad2deg(s.theta_e) - B, s.method
 
@@ -153,13 +153,14 @@ def test_an_end_8_levels_from_its_background_is_measured_by_its_rows():
     near, far, obj = np.array([157.0, 163.0, 168.0]), np.array([120.0, 140.0, 160.0]), np.array([154.0, 159.0, 162.0])
     img, empty = _painted_behind(near, far, obj)
     seg = BackgroundSegment().segment(img, empty)
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=1.0), view=7, image_bgr=img,
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_contrast=None, background_row_window_px=1.0), view=7, image_bgr=img,
                   background_bgr=seg.background)
     assert s.contrast[0] < 10.0 <= s.contrast[1]
     assert s.method == "coverage"
     assert abs(np.rad2deg(s.theta_s) - A) < 0.01  # measured 0.006°
     assert abs(np.rad2deg(s.theta_e) - B) < 0.01
-    whole = scan_view(seg.mask, seg.score, CAM, CoverageScan(), view=7, image_bgr=img, background_bgr=seg.background)
+    whole = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=None), view=7, image_bgr=img,
+                      background_bgr=seg.background)
     assert whole.method == "coverage-binary" and abs(np.rad2deg(whole.theta_s) - A) < 0.1
 
 
@@ -173,7 +174,7 @@ def test_rows_started_px_off_the_edge_are_read_again_where_they_put_it(monkeypat
     wall, blue = np.array([120.0, 140.0, 160.0]), np.array([200.0, 80.0, 40.0])
     img, empty = _painted_behind(wall, wall, blue)
     _, _, step_px = scan_curve_samples(CAM, 4096)
-    p = _Params.of(CoverageScan(background_row_window_px=1.0))  # (whole rows centred 2 px off read the background's colour
+    p = _Params.of(CoverageScan(background_row_window_contrast=None, background_row_window_px=1.0))  # (whole rows centred 2 px off read the background's colour
     # beside the edge partly on the object, and their 20-level test refuses them: circle.APART_KNOWN)
 
     def entering(off_px: float, background) -> float | None:
@@ -225,7 +226,7 @@ def _white_before_a_table(seed: int, background_row_window_px: float | None):
     img, bg = (np.clip(np.rint(x + rng.normal(0, 2, x.shape)), 0, 255).astype(np.uint8)
                for x in (cover * WHITE + (1 - cover) * wall, wall + 0 * cover))
     seg = BackgroundSegment().segment(img, bg)
-    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=background_row_window_px), view=7, image_bgr=img,
+    s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_contrast=None, background_row_window_px=background_row_window_px), view=7, image_bgr=img,
                   background_bgr=seg.background)
     return np.rad2deg(s.theta_s) - A, np.rad2deg(s.theta_e) - B
 
@@ -296,7 +297,7 @@ def _disc_errors(radius_px: float, seeds: int, background_row_window_px: float |
         img, bg = (np.clip(np.rint(x + rng.normal(0, 2.0, (h, w, 3))), 0, 255).astype(np.uint8)
                    for x in (cov * blue + (1 - cov) * wall, wall + 0 * cov))
         seg = BackgroundSegment().segment(img, bg)
-        s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_px=background_row_window_px), view=7, image_bgr=img,
+        s = scan_view(seg.mask, seg.score, CAM, CoverageScan(background_row_window_contrast=None, background_row_window_px=background_row_window_px), view=7, image_bgr=img,
                       background_bgr=seg.background)
         errs += [np.rad2deg(s.theta_s) - truth[0], np.rad2deg(s.theta_e) - truth[1]]
     return np.array(errs)
