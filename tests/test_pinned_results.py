@@ -317,3 +317,32 @@ def test_what_the_row_window_changes_in_the_pinned_runs(case, tmp_path):
     om, nm = old["metrics"], new["metrics"]
     assert 0 < nm["bearing_error_mean_deg"] < om["bearing_error_mean_deg"] - 0.005
     assert nm["iou_vs_exact"] > om["iou_vs_exact"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["sim_paper", "replay_tri"])
+def test_what_anchoring_changes_in_the_pinned_runs(case, tmp_path):
+    """The two pinned runs with each real corner's lines turned onto their common point (edges.anchor_corners,
+    the default since 2026-12-24) against their references (the lines as measured): the same real corners,
+    each within 0.2 mm (measured 0.153 and 0.109 mm); the contacts within 0.15 mm (0.085, 0.107), the grasp
+    angle within 0.25° (0.169°, 0.193°), J within 0.003 (0.0019, 0.0020); every corner anchored, none
+    refused, at a spread well under the refusal's 0.3°; the hull within 0.002 of the reference's IoU against
+    the exact-cone hull (sim_paper 0.9887 -> 0.9904, replay_tri 0.9968 -> 0.9957: its measured lines pass
+    outside its corners by less than their noise, and the turned ones cut a little more of the cones)."""
+    old = json.loads((PINNED / REPINNED.get(case, f"{case}.json")).read_text())
+    cfg = compose_cfg([o for o in CASES[case] if o != "edges.anchor_corners=false"])
+    run_pipeline(cfg, tmp_path, progress=False)
+    new = json.loads((tmp_path / "result.json").read_text())
+    assert new["status"] == "ok" and new["edges"]["n_real"] == old["edges"]["n_real"] > 0
+    a = new["edges"]["anchoring"]
+    assert len(a["corners"]) == new["edges"]["n_real"] and all(c["refused"] == "" for c in a["corners"])
+    assert a["lines_turned"] >= 3 * len(a["corners"]) and 0 < a["spread_deg"] < 0.3
+    gaps = [min(math.dist(p, q) for q in new["edges"]["real_vertices_mm"]) for p in old["edges"]["real_vertices_mm"]]
+    assert max(gaps) < 0.2
+    og, ng = old["grasp"], new["grasp"]
+    assert max(math.dist(p, q) for p, q in zip(og["contacts_mm"], ng["contacts_mm"])) < 0.15
+    assert abs(og["theta_deg"] - ng["theta_deg"]) < 0.25 and abs(og["J"] - ng["J"]) < 0.003
+    om, nm = old["metrics"], new["metrics"]
+    assert abs(nm["iou_vs_exact"] - om["iou_vs_exact"]) < 0.002
+    if case == "sim_paper":
+        assert nm["iou_vs_exact"] > om["iou_vs_exact"]
