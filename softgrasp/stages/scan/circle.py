@@ -721,9 +721,23 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
     known_r = np.array([backgrounds[g] is not None for g in range(len(images))])[img_of]
-    # (APART_KNOWN: with background_row_window_px only)
+    # the rows close in hue (the window's and APART_KNOWN's): the recorded background beside the edge
+    # against the object's colour as its edge's rows see it (their median), not the row's two colours
+    # in the image: where the silhouette bends across the rows (a bottle's shoulder) a row's object
+    # side is partly background and its background side partly object, and a red bottle's shoulder
+    # read as hue-close measured 0.9905 / 0.9931 -> 0.950 / 0.980 against the exact-cone slices at
+    # 100 / 115 mm
+    hue_close = np.ones(R, bool)
+    if background_row_window_contrast is not None and known_r.any():
+        behind = bg_col.copy()  # the recorded background beside the edge (the image's may be the object)
+        for g in set(img_of[known_r].tolist()):
+            sel = np.flatnonzero(known_r & (img_of == g))
+            behind[sel] = _median(np.asarray(backgrounds[g])[ry[sel], rx[sel]].astype(float), b_sel[sel])
+        hue_close = (hue_contrast(_edge_medians(obj_col, edge_of, E)[edge_of], behind)
+                     < float(background_row_window_contrast))
+    apart_known = known_r & hue_close if background_row_window_px is not None else None
     use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), where, E,
-                           known_r.tolist() if background_row_window_px is not None else None)
+                           None if apart_known is None else apart_known.tolist())
     pts: list[tuple[list, list]] = [([], []) for _ in range(E)]
     if not use:
         return pts
@@ -751,9 +765,7 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     clean = (~(keep & (resid > 40.0)).any(axis=1)).tolist()
     # each row crosses background then object: the edge is where the background's share ends
     e = -0.5 + np.where(keep, 1.0 - c, 0.0).sum(axis=1)
-    windowed = known
-    if background_row_window_contrast is not None and known.any():
-        windowed = known & (hue_contrast(obj_col[use_a], bg_col[use_a]) < float(background_row_window_contrast))
+    windowed = known & hue_close[use_a]
     for half_px, rows_of in ((row_window_px, ~known), (background_row_window_px, windowed)):
         if half_px is not None and rows_of.any():
             w = np.flatnonzero(rows_of)
@@ -767,6 +779,16 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
     return pts
+
+
+def _edge_medians(values: np.ndarray, edge_of: np.ndarray, E: int) -> np.ndarray:
+    """(E, C) each edge's median of its rows' ``values`` (R, C) (NaN where an edge has no row)."""
+    out = np.full((E, values.shape[1]), np.nan)
+    order = np.argsort(edge_of, kind="stable")
+    edges, starts = np.unique(edge_of[order], return_index=True)
+    for m, rows in zip(edges.tolist(), np.split(order, starts[1:])):
+        out[m] = np.median(values[rows], axis=0)
+    return out
 
 
 def hue_contrast(obj_col: np.ndarray, bg_col: np.ndarray) -> np.ndarray:
