@@ -116,7 +116,9 @@ def corner_residuals_deg(lines: np.ndarray, normals: np.ndarray, points: np.ndar
     from its camera from the line to that point (> 0: the line cuts it off) and the range (mm)."""
     c = (normals * lines[:, :2]).sum(axis=1)
     gap = normals @ points.T - c[:, None]  # (L, K) mm
-    own = np.argmax(gap, axis=1)
+    # a line through two corners at once (a face seen edge-on) is the first one's: rounding alone (1e-13 mm,
+    # the band's crop against the whole image) must not hand it from one to the other
+    own = np.argmax(gap >= gap.max(axis=1, keepdims=True) - OWN_TIE_MM, axis=1)
     rng = np.linalg.norm(points[own] - lines[:, :2], axis=1)
     return own, np.degrees(gap[np.arange(len(lines)), own] / np.maximum(rng, 1e-9)), rng
 
@@ -158,6 +160,9 @@ def _ls_point(normals: np.ndarray, c: np.ndarray, w: np.ndarray) -> np.ndarray |
         return None
     return np.linalg.solve(M, (normals.T * w) @ c)
 
+
+#: mm: gaps to two corners this close are a tie (:func:`corner_residuals_deg`)
+OWN_TIE_MM = 1e-6
 
 #: the level at which one point is rejected for a corner's lines in favour of two (:func:`_two_points`)
 SPLIT_LEVEL = 1e-3

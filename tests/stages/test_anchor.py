@@ -130,3 +130,17 @@ def test_no_corner_leaves_every_line():
     hull = exact_cone_hull(o, circle_positions(36))
     a = anchor_corners(hull.lines, np.zeros((0, 2)), hull.centroid)
     assert a.n_lines == 0 and a.sigma_deg is None and np.array_equal(a.lines, hull.lines)
+
+
+@pytest.mark.parametrize("eps", [1e-13, -1e-13])
+def test_a_line_through_two_corners_belongs_to_the_first_whichever_way_it_rounds(eps):
+    # the face y = 0 between the corners (0, 0) and (10, 0), seen edge-on from a camera at (-200, 0): the line
+    # passes through both; rounding (the band's crop against the whole image) tilts it by 1e-13 rad, which
+    # puts one corner or the other 2e-11 mm further outside it
+    corners = np.array([[0.0, 0.0], [10.0, 0.0]])
+    lines = np.array([[-200.0, 0.0, 1.0, eps],  # (x0, y0) the camera, (dx, dy) the line's direction
+                      [0.0, -200.0, 0.0, 1.0]])
+    normals = np.array([[eps, -1.0], [-1.0, 0.0]])  # outward, away from an inside point at (5, 5)
+    own, r, _ = corner_residuals_deg(lines, normals, corners)
+    assert own[0] == 0 and abs(r[0]) < 1e-9
+    assert own[1] == 0  # the line x = 0 passes through (0, 0) and 10 mm outside (10, 0)
