@@ -6,7 +6,7 @@ pass), then replayed with each segmentation; a JPEG-80 copy of the MuJoCo datase
 MJPG webcam gives, with 4:2:2 and with 4:2:0 chroma) is replayed too.  Prints a markdown table of IoU against the exact-cone
 hull, real corners found / true corners, J-regret and the run's status.
 
-    MUJOCO_GL=egl python scripts/segmentation_matrix.py --out /tmp/segmatrix [--n 36]
+    MUJOCO_GL=egl python scripts/segmentation_matrix.py --out /tmp/segmatrix [--n 36] [--seed 0]
 
 Recording is the slow part (MuJoCo: ~2-3 s a view with its background on 2 cores); the
 datasets are kept in ``--out`` and reused when the script is run again.
@@ -71,6 +71,7 @@ def main() -> None:
     ap.add_argument("--renderers", default="sim,mujoco")
     ap.add_argument("--looks", default=",".join(LOOKS))
     ap.add_argument("--walls", default=",".join(WALLS))
+    ap.add_argument("--seed", type=int, default=0, help="the recording's noise draw (the README's table: 0)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -83,7 +84,7 @@ def main() -> None:
                 ds = a.out / "datasets" / name
                 if not (ds / "dataset.yaml").exists():
                     rc = sh(["record", f"capture={renderer}", *OBJECT, *LOOKS[look], f"capture.world.wall={wall}",
-                             "capture.backgrounds=true", "noise=paper", f"n={a.n}", f"out={ds}", "overwrite=true"],
+                             "capture.backgrounds=true", "noise=paper", f"n={a.n}", f"seed={a.seed}", f"out={ds}", "overwrite=true"],
                             a.out / f"record_{name}.log")
                     if rc:
                         print(f"record {name} failed: see {a.out / f'record_{name}.log'}", file=sys.stderr)

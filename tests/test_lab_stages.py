@@ -61,18 +61,21 @@ def test_a_labs_scan_method_replaces_the_builtin_one(builtin, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_stage_inserted_by_config_alone_runs_once_and_changes_nothing(builtin, tmp_path):
+def test_a_stage_inserted_by_config_alone_runs_once_and_changes_nothing(tmp_path):
     log = tmp_path / "areas.txt"
     stages = ("[capture,segment,{_target_:tests.lab_stages.DropView,view:3},scan,cones,hull,"
               f"{{_target_:tests.lab_stages.HullLogger,path:'{log}'}},checks,edges,grasp,execute,metrics]")
-    res = _run(tmp_path, "lab", [f"pipeline.stages={stages}"])
+    # the logger sees the hull stage's hull; edges turns the real corners' lines (edges.anchor_corners) and
+    # intersects them again, so the hulls compared here are the unanchored ones
+    res = _run(tmp_path, "lab", [f"pipeline.stages={stages}", "edges.anchor_corners=false"])
+    raw = _run(tmp_path, "builtin_raw", ["edges.anchor_corners=false"])
     areas = [float(x) for x in log.read_text().split()]
     assert len(areas) == 1 and areas[0] == pytest.approx(res["hull"]["area_mm2"], rel=1e-9)
     v3 = res["views"][3]
     assert v3["status"] == "skipped" and v3["error"] == "glare_check, view 3: glare on the object"
     assert sum(v["status"] == "used" for v in res["views"]) == 11
     # 11 of the 12 builtin views: the hull can only grow, and barely
-    assert Polygon(res["hull"]["vertices_mm"]).area >= builtin["hull"]["area_mm2"] - 1e-9
+    assert raw["hull"]["area_mm2"] <= Polygon(res["hull"]["vertices_mm"]).area < 1.05 * raw["hull"]["area_mm2"]
 
 
 @pytest.mark.parametrize("override, key, says", [

@@ -96,6 +96,13 @@ def test_basic_sweep_table_has_a_row_per_run_and_the_runs_values(basic):
     leaves = {f"{sec}.{k}" for sec in ("metrics", "grasp", "hull", "edges", "timings_ms")
               for k, v in res[sec].items() if not isinstance(v, (list, dict))}
     leaves |= {f"execute.{k}" for k, v in res["execute"].items() if not isinstance(v, (list, dict))}
+    # the corners' anchoring (edges.anchoring, a dict of result.json's edges): its scalars too
+    anchoring = {f"edges.anchoring.{k}": v for k, v in res["edges"]["anchoring"].items()
+                 if not isinstance(v, (list, dict))}
+    assert set(anchoring) == {"edges.anchoring.sigma_deg", "edges.anchoring.spread_deg", "edges.anchoring.lines_turned"}
+    for k, v in anchoring.items():
+        assert (pd.isna(row[k]) and v is None) or row[k] == pytest.approx(v, rel=1e-12), k
+    leaves |= set(anchoring)
     head = {"job", "job_num", "object", "noise", "seed", "k2", "n", "execute", "recording.images", "status",
             "error_type", "error", "k1", "pipeline", "scan", "segment", "execute.friction", "grasp.contact_kinds",
             "views.used", "views.skipped", "views.taken", "run_id", "softgrasp_version",

@@ -26,9 +26,18 @@ def _iou(vertices, truth) -> float:
     return a.intersection(b).area / a.union(b).area
 
 
+@pytest.fixture(scope="module")
+def replay_iou(tmp_path_factory) -> float:
+    """The hull of the same dataset replayed losslessly (capture=replay), against the truth: 0.771."""
+    d = tmp_path_factory.mktemp("replay")
+    res = run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={DS}", *COMMON[1:]]), d, progress=False)
+    assert res["status"] == "ok"
+    return _iou(res["hull"]["vertices_mm"], truth_object(read_dataset(DS)))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["override", "own config file"])
-def test_an_external_rig_is_picked_up(tmp_path, how):
+def test_an_external_rig_is_picked_up(tmp_path, how, replay_iou):
     LabRig.instances.clear()
     if how == "override":
         ov = ["capture._target_=tests.hardware.fake_lab_driver.LabRig", f"+capture.extra.frames={DS / 'images'}"]
@@ -43,11 +52,12 @@ def test_an_external_rig_is_picked_up(tmp_path, how):
     if how == "own config file":
         assert cfg.capture.name == "lab_rig" and rig.arm.host == "10.0.0.2"
     # the views of rect_prism_paper, with poses as the lab's encoders report them (0.01 mm):
-    # the hull of a lossless replay (IoU 0.768) within a hair
+    # the hull of a lossless replay within a hair (the rig's frames are the dataset's images)
     ds = read_dataset(DS)
     assert [v["x_mm"] for v in res["views"]] == [p.x_mm for p in rig.arm.moves]
     assert np.allclose([v["x_mm"] for v in res["views"]], [v.x_mm for v in ds.views], atol=0.005)
-    assert _iou(res["hull"]["vertices_mm"], truth_object(ds)) == pytest.approx(0.768, abs=0.003)
+    assert 0.7 < replay_iou < 0.85  # n = 8: the paper's coarsest circle
+    assert _iou(res["hull"]["vertices_mm"], truth_object(ds)) == pytest.approx(replay_iou, abs=0.003)
 
 
 def test_a_lab_rig_that_takes_one_frame_a_view_says_view_frames_does_nothing(tmp_path):

@@ -242,8 +242,10 @@ def test_redness_segmentation_of_a_red_prism_before_stripes(red36, tmp_path):
 
 def test_redness_before_stripes_over_whole_rows_misses_a_corner(red36, tmp_path):
     """What the default window changes: the same views summed over whole rows (scan.row_window_px=null,
-    the default before 2026-12-24) read 0.980 and call one of the four corners fake."""
-    r = _replay(red36, tmp_path, "segment=redness", "scan.row_window_px=null")
+    the default before 2026-12-24) read 0.980 and call one of the four corners fake, with the lines as
+    measured (edges.anchor_corners=false: anchoring's second look at the lines' own scatter finds that
+    corner, so the window's part is seen without it)."""
+    r = _replay(red36, tmp_path, "segment=redness", "scan.row_window_px=null", "edges.anchor_corners=false")
     assert r["status"] == "ok"
     assert 0.975 <= r["metrics"]["iou_vs_exact"] < 0.985
     assert r["metrics"]["real_vertices_found"] == 3
