@@ -254,7 +254,8 @@ def moved_key_notes(cfg, overrides: list[str]) -> list[str]:
         return []
     return [f"{given[0]}: since 2026-12-24 that window sums only the rows read without a background (segment="
             "redness, color: 1.0 by default); with segment=background the same window is "
-            "scan.background_row_window_px (opt-in, 1.0 on lossless images)"]
+            "scan.background_row_window_px (1.0 by default on the rows whose object and background are close in hue: "
+            "scan.background_row_window_contrast; null there gives every such row)"]
 
 
 def register_configs() -> None:

@@ -179,7 +179,7 @@ def _why_disagree(sil, low: int, below: float, hull=None, far: np.ndarray | None
     if low and low >= 0.1 * 2 * used:
         has_pass = any(getattr(v, "background", None) is not None for v in sil.used)
         more = (" more frames at each view and of the background pass (capture.view_frames=4 "
-                "capture.background_frames=4) and, on lossless images, scan.background_row_window_px=1.0, or" if has_pass else "")
+                "capture.background_frames=4), or" if has_pass else "")
         return (f"{low} of {2 * used} edges were placed where the object differs from the background by less "
                 f"than {below:g} (the score's units), an object that close to the background's colour; "
                 f"try{more} a more contrasting background or light")
