@@ -806,9 +806,11 @@ def _anchored(hull, ef: EdgeFilterResult, a) -> tuple[Any, EdgeFilterResult]:
 
     The filter is not run again: the anchored corners' lines now meet exactly, and the line tolerance
     it would measure there (4 × their scatter) would be the floor, too tight for the corners left as
-    they were.  Each real corner is the new hull's vertex nearest its point (the anchored point, or
-    the filter's corner where it was refused) within the run's line tolerance; the other vertices are
-    fake, with the evidence of the old vertex nearest them."""
+    they were.  Each real corner is the new hull's vertices within the run's line tolerance of its point
+    (the anchored point, or the filter's corner where it was refused), and, where lines left as they
+    were cut that point off, within twice the cut's depth (at most RETOL_MAX_MM more); its reported
+    point is the nearest of them.  The other vertices are fake, with the evidence of the old vertex
+    nearest them."""
     from softgrasp.stages.cones import Cone
     from softgrasp.stages.hull import visual_hull
 
@@ -822,12 +824,18 @@ def _anchored(hull, ef: EdgeFilterResult, a) -> tuple[Any, EdgeFilterResult]:
     targets = np.where(np.isfinite(a.points), a.points, ef.real_points)
     is_real = np.zeros(len(V), bool)
     picked = []
+    from shapely.geometry import Point
     for q in targets:
         d = _row_norms(V - q)
-        i = int(np.argmin(d))
-        if d[i] <= tol and not is_real[i]:
-            is_real[i] = True
-            picked.append(i)
+        # a line left as measured (cutting the point by more than the turned lines' reach) chamfers the
+        # corner: the chamfer's vertices, up to ~2x its depth from the point, are the corner's
+        # (measured: the ray caster's blue prism before stripes by segment=color kept 2 of its 4 corners)
+        pt = Point(float(q[0]), float(q[1]))
+        depth = 0.0 if new.polygon.covers(pt) else float(new.polygon.exterior.distance(pt))
+        near = np.flatnonzero((d <= tol + min(2.0 * depth, RETOL_MAX_MM)) & ~is_real)
+        if len(near):
+            is_real[near] = True
+            picked.append(int(near[np.argmin(d[near])]))
     old_real = np.flatnonzero(ef.is_real)
     to_old = _point_distances(V, hull.vertices)  # (new, old)
     evidence = []

@@ -144,3 +144,30 @@ def test_a_line_through_two_corners_belongs_to_the_first_whichever_way_it_rounds
     own, r, _ = corner_residuals_deg(lines, normals, corners)
     assert own[0] == 0 and abs(r[0]) < 1e-9
     assert own[1] == 0  # the line x = 0 passes through (0, 0) and 10 mm outside (10, 0)
+
+
+def test_a_corner_chamfered_by_a_line_left_as_measured_stays_real():
+    # the noisy rectangle's corners anchored, then the line that cut corner 0 deepest put back as measured: it
+    # chamfers the anchored corner, whose new hull vertices lie beyond the filter's line tolerance of the
+    # anchored point; the corner is still real, reported at a chamfer vertex within 1 mm of the true corner
+    from types import SimpleNamespace
+
+    from softgrasp.stages.anchor import _outward_normals
+    from softgrasp.stages.edge_filter import _anchored
+
+    o = _obj(RECT)
+    cones = _noisy_cones(o, 36, 0.1, 0)
+    hull = visual_hull(cones)
+    hull.source = SimpleNamespace(cones=cones)
+    ef = filter_edges(hull.vertices, hull.lines, PivotEdges())
+    a = anchor_corners(hull.lines, ef.real_points, hull.centroid)
+    assert ef.n_real == 4 and a.refused == [""] * 4
+    own, r, rng = corner_residuals_deg(hull.lines, _outward_normals(hull.lines, hull.centroid), a.points)
+    turned = np.flatnonzero(a.owner == 0)
+    deepest = int(turned[np.argmax(r[turned])])
+    depth_mm = np.radians(r[deepest]) * rng[deepest]
+    assert depth_mm > float(ef.line_tol_mm)  # the case the carry-over has to handle
+    a.lines[deepest] = hull.lines[deepest]
+    new_hull, new_ef = _anchored(hull, ef, a)
+    assert new_ef.real_points.shape == (4, 2)
+    assert _nearest(new_ef.real_points, _true_corners(o)).max() < 1.0
