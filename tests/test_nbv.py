@@ -287,15 +287,22 @@ RANDOM1 = "object.vertices_mm=[[-31.371,-15.522],[-37.869,10.991],[-22.346,35.45
 
 
 def test_a_grasp_no_view_can_decide_stops_stalled_with_the_36_view_grasp(tmp_path):
-    # a pentagon whose chosen grasp keeps a J bound ~0.02 > j_tol however many views (uniform n=36
-    # itself is 0.020 off: a blunt corner): once no candidate can cut near the contacts or an
-    # undecided corner, nbv stops, says it did not settle, and holds the 36-view grasp
+    # a pentagon whose chosen grasp keeps a J bound ~0.02 > j_tol however many views (uniform n = 15 / 24 /
+    # 36 / 72 are 0.015 / 0.011 / 0.013 / 0.017 off: a blunt corner): once no candidate can cut near the
+    # contacts or an undecided corner, nbv stops, says it did not settle, and holds the 36-view grasp
+    # within what it says the views can still change (measured: 15 views, J-regret 0.0195 against the
+    # 36 views' 0.0134, its J bound 0.022; the angle 0.58° from the 36-view grasp's, its bound 1.53°.
+    # Before the corners were anchored, 2026-12-24, the two regrets were 0.0181 and 0.0183)
     res = _run(tmp_path / "nbv", "object=polygon", RANDOM1)
     nb = res["nbv"]
     assert nb["stop_reason"].startswith("stalled, not settled") and nb["views_taken"] <= 20
-    assert nb["bound"][-1]["J_bound"] > 0.01  # what it says: not settled
+    last = nb["bound"][-1]
+    assert last["J_bound"] > 0.01  # what it says: not settled
+    assert res["metrics"]["J_regret"] <= last["J_bound"]
     u36 = run_pipeline(compose_cfg(["object=polygon", RANDOM1, *FAST]), tmp_path / "u36", progress=False)
-    assert abs(res["metrics"]["J_regret"] - u36["metrics"]["J_regret"]) < 0.002
+    assert abs(res["metrics"]["J_regret"] - u36["metrics"]["J_regret"]) < last["J_bound"]
+    gap = abs(res["grasp"]["theta_deg"] - u36["grasp"]["theta_deg"])
+    assert min(gap, 180.0 - gap) < last["theta_bound_deg"]
     assert res["grasp"]["contact_kinds"] == u36["grasp"]["contact_kinds"]
 
 
