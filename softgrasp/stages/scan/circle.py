@@ -40,10 +40,11 @@ _PROBE = np.array([0.0, 1e-4, 1e-6])  # rad: a scan point, its direction, Newton
 #: face in light shade before the off-white wall reads ~18, a wooden one ~60, red and blue ~150-170.
 #: Measured on capture=mujoco (n = 36, noise=paper, one frame a view), with the corners anchored
 #: (stages/anchor.py), against the default before both: the white prism before stripes, seeds 0-2,
-#: 0.941 (3 corners) / 0.902 (1) / fails -> 0.985 (4) / 0.982 (4) / fails (the views disagree), before
+#: 0.941 (3 corners) / 0.902 (1) / fails -> 0.9848 (4) / 0.982 (4) / fails (the views disagree), before
 #: the plain wall 0.945 (2) / 0.933 (2) / fails -> 0.977 (3) / 0.984 (4) / 0.980 (5); red, blue and
-#: their JPEG copies read the same rows as before (their changes are the anchoring's); wood 0.989 ->
-#: 0.994.  45 gives the white prism the same and costs wood 0.003 (some of its rows fall below).
+#: their JPEG copies read the same rows as before (their changes are the anchoring's); wood before
+#: stripes 0.989 / 0.988 / 0.982 -> 0.992 / 0.996 / 0.986.  45 gave the white prism the same and cost
+#: wood 0.003 (some of its rows fall below; measured with the gate on each row's own two colours).
 BACKGROUND_WINDOW_CONTRAST = 30.0
 
 
