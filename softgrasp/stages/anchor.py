@@ -73,8 +73,9 @@ class Anchoring:
     owner: (L,) the corner each turned line now passes through, -1 for the lines left as they were;
     sigma_deg: the scatter of the lines through the corners (None: no corner with 3 lines to measure it on);
     spread_deg: the scatter of all the corners' lines, from their first differences (what the limit
-    ``max_sigma_deg`` and the move guard are measured against: it includes lines that pass near but
-    not through a corner, and a scatter too wide for one);
+    ``max_sigma_deg`` is measured against: it includes lines that pass near but not through a corner,
+    and a scatter too wide for one); the move guard (K_MOVE), the two points' gap (K_APART) and the
+    lines turned are measured in ``sigma_deg``;
     refused: per corner, why it was left ("" where it was anchored);
     moved_mm: (K,) how far each corner's point lies from where the filter reported it.
     """
@@ -116,6 +117,7 @@ def corner_residuals_deg(lines: np.ndarray, normals: np.ndarray, points: np.ndar
     from its camera from the line to that point (> 0: the line cuts it off) and the range (mm)."""
     c = (normals * lines[:, :2]).sum(axis=1)
     gap = normals @ points.T - c[:, None]  # (L, K) mm
+    gap[:, ~np.isfinite(points).all(axis=1)] = -np.inf  # (a refused corner's point is NaN: it owns no line)
     # a line through two corners at once (a face seen edge-on) is the first one's: rounding alone (1e-13 mm,
     # the band's crop against the whole image) must not hand it from one to the other
     own = np.argmax(gap >= gap.max(axis=1, keepdims=True) - OWN_TIE_MM, axis=1)

@@ -758,8 +758,11 @@ class PivotEdges(RunStage):
             v = float(getattr(self, key))
             if not (np.isfinite(v) and 0.0 <= v <= 360.0):
                 raise ConfigError(key, f"is an angle in degrees in [0, 360], got {v:g}")
-        if not float(self.anchor_max_sigma_deg) > 0:
-            raise ConfigError("anchor_max_sigma_deg", f"is an angle in degrees, > 0, got {self.anchor_max_sigma_deg}")
+        if not isinstance(self.anchor_corners, (bool, np.bool_)):
+            raise ConfigError("anchor_corners", f"is true or false, got {self.anchor_corners!r}")
+        s = self.anchor_max_sigma_deg
+        if isinstance(s, bool) or not isinstance(s, (int, float)) or not (np.isfinite(s) and s > 0):
+            raise ConfigError("anchor_max_sigma_deg", f"is an angle in degrees, > 0 and finite, got {s!r}")
 
     def __call__(self, x, ctx: RunContext) -> Edges:
         from softgrasp.stages.hull import Hull

@@ -171,3 +171,22 @@ def test_a_corner_chamfered_by_a_line_left_as_measured_stays_real():
     new_hull, new_ef = _anchored(hull, ef, a)
     assert new_ef.real_points.shape == (4, 2)
     assert _nearest(new_ef.real_points, _true_corners(o)).max() < 1.0
+
+
+def test_a_refused_corners_nan_point_owns_no_line():
+    # Anchoring.points is NaN where a corner was refused: handed back in, it must not take every line
+    corners = np.array([[np.nan, np.nan], [10.0, 0.0], [0.0, 10.0]])
+    lines = np.array([[20.0, -200.0, 0.0, 1.0],    # the line x = 20 passes 10 mm outside (10, 0), 20 mm beyond (0, 10)
+                      [-200.0, 20.0, 1.0, 0.0]])   # y = 20: 10 mm outside (0, 10)
+    normals = np.array([[1.0, 0.0], [0.0, 1.0]])  # outward, away from an inside point at (5, 5)
+    own, r, _ = corner_residuals_deg(lines, normals, corners)
+    assert own.tolist() == [1, 2] and np.isfinite(r).all()
+
+
+@pytest.mark.parametrize("key, value", [("anchor_corners", "yes"), ("anchor_max_sigma_deg", float("inf")),
+                                        ("anchor_max_sigma_deg", None), ("anchor_max_sigma_deg", 0.0)])
+def test_the_anchoring_keys_are_checked(key, value):
+    from softgrasp.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=key):
+        PivotEdges(**{key: value})

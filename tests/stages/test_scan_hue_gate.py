@@ -64,3 +64,13 @@ def test_the_gate_is_checked():
         with pytest.raises(ConfigError, match="background_row_window_contrast"):
             CoverageScan(background_row_window_contrast=bad)
     assert CoverageScan(background_row_window_contrast=None).background_row_window_contrast is None
+
+
+def test_an_edges_object_colour_leaves_out_the_rows_without_object_pixels():
+    from softgrasp.stages.scan.circle import _edge_medians
+
+    white, inf = [235.0, 235.0, 235.0], [np.inf] * 3  # (_median's +inf: a row with no pixel on its object side)
+    values = np.array([white, inf, inf, white, [40.0, 60.0, 200.0]])
+    got = _edge_medians(values, np.array([0, 0, 0, 1, 2]), 4)
+    np.testing.assert_array_equal(got[:3], [white, white, [40.0, 60.0, 200.0]])
+    assert np.isnan(got[3]).all()  # an edge with no row

@@ -783,9 +783,12 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
 
 
 def _edge_medians(values: np.ndarray, edge_of: np.ndarray, E: int) -> np.ndarray:
-    """(E, C) each edge's median of its rows' ``values`` (R, C) (NaN where an edge has no row)."""
+    """(E, C) each edge's median of its rows' finite ``values`` (R, C) (a row without pixels on one side
+    reads +inf there: left out), NaN where an edge has none."""
     out = np.full((E, values.shape[1]), np.nan)
+    ok = np.isfinite(values).all(axis=1)
     order = np.argsort(edge_of, kind="stable")
+    order = order[ok[order]]
     edges, starts = np.unique(edge_of[order], return_index=True)
     for m, rows in zip(edges.tolist(), np.split(order, starts[1:])):
         out[m] = np.median(values[rows], axis=0)
