@@ -296,6 +296,15 @@ def test_old_spelling_composes_the_same_config(case, capsys):
     assert OmegaConf.to_container(old, resolve=True) == OmegaConf.to_container(compose_cfg(CASES[case]), resolve=True)
 
 
+def _reference_and_default(case: str, keeps_reference: str, tmp_path) -> tuple[dict, dict]:
+    """A pinned case's reference and its run without the override that keeps it as the reference was made
+    (``keeps_reference``, one of CASES[case]), i.e. with today's default in its place."""
+    old = json.loads((PINNED / REPINNED.get(case, f"{case}.json")).read_text())
+    assert keeps_reference in CASES[case]
+    run_pipeline(compose_cfg([o for o in CASES[case] if o != keeps_reference]), tmp_path, progress=False)
+    return old, json.loads((tmp_path / "result.json").read_text())
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["sim_paper", "replay_tri"])
 def test_what_the_row_window_changes_in_the_pinned_runs(case, tmp_path):
@@ -304,10 +313,7 @@ def test_what_the_row_window_changes_in_the_pinned_runs(case, tmp_path):
     contacts within 0.1 mm, the grasp angle within 0.15°, J within 0.002; the cones less biased (mean bearing
     error measured +0.018° -> +0.004° and +0.021° -> +0.014°) and the hull at least as close to the exact-cone
     hull (0.9887 -> 0.9895, 0.9968 -> 0.9978)."""
-    old = json.loads((PINNED / REPINNED.get(case, f"{case}.json")).read_text())
-    cfg = compose_cfg([o for o in CASES[case] if o != "scan.row_window_px=null"])
-    run_pipeline(cfg, tmp_path, progress=False)
-    new = json.loads((tmp_path / "result.json").read_text())
+    old, new = _reference_and_default(case, "scan.row_window_px=null", tmp_path)
     assert new["status"] == "ok" and new["edges"]["n_real"] == old["edges"]["n_real"] > 0
     gaps = [min(math.dist(a, b) for b in new["edges"]["real_vertices_mm"]) for a in old["edges"]["real_vertices_mm"]]
     assert max(gaps) < 0.1
@@ -329,10 +335,7 @@ def test_what_anchoring_changes_in_the_pinned_runs(case, tmp_path):
     refused, at a spread well under the refusal's 0.3°; the hull within 0.002 of the reference's IoU against
     the exact-cone hull (sim_paper 0.9887 -> 0.9904, replay_tri 0.9968 -> 0.9957: its measured lines pass
     outside its corners by less than their noise, and the turned ones cut a little more of the cones)."""
-    old = json.loads((PINNED / REPINNED.get(case, f"{case}.json")).read_text())
-    cfg = compose_cfg([o for o in CASES[case] if o != "edges.anchor_corners=false"])
-    run_pipeline(cfg, tmp_path, progress=False)
-    new = json.loads((tmp_path / "result.json").read_text())
+    old, new = _reference_and_default(case, "edges.anchor_corners=false", tmp_path)
     assert new["status"] == "ok" and new["edges"]["n_real"] == old["edges"]["n_real"] > 0
     a = new["edges"]["anchoring"]
     assert len(a["corners"]) == new["edges"]["n_real"] and all(c["refused"] == "" for c in a["corners"])

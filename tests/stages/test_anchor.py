@@ -117,8 +117,7 @@ def test_lines_that_scatter_beyond_the_limit_are_left_and_it_says_why():
     cones = _noisy_cones(o, 36, 0.6, 0)
     hull = visual_hull(cones)
     ef = filter_edges(hull.vertices, hull.lines, PivotEdges())
-    if ef.n_real == 0:
-        pytest.skip("no corner called real at this noise: nothing to anchor")
+    assert ef.n_real > 0  # (at 0.6° the filter still calls corners real: there is something to refuse)
     a = anchor_corners(hull.lines, ef.real_points, hull.centroid, max_sigma_deg=0.3)
     assert a.sigma_deg > 0.3
     assert a.n_lines == 0 and np.array_equal(a.lines, hull.lines)

@@ -722,20 +722,10 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
     known_r = np.array([backgrounds[g] is not None for g in range(len(images))])[img_of]
-    # the rows close in hue (the window's and APART_KNOWN's): the recorded background beside the edge
-    # against the object's colour as its edge's rows see it (their median), not the row's two colours
-    # in the image: where the silhouette bends across the rows (a bottle's shoulder) a row's object
-    # side is partly background and its background side partly object, and a red bottle's shoulder
-    # read as hue-close measured 0.9905 / 0.9931 -> 0.950 / 0.980 against the exact-cone slices at
-    # 100 / 115 mm
     hue_close = np.ones(R, bool)
     if background_row_window_contrast is not None and known_r.any():
-        behind = bg_col.copy()  # the recorded background beside the edge (the image's may be the object)
-        for g in set(img_of[known_r].tolist()):
-            sel = np.flatnonzero(known_r & (img_of == g))
-            behind[sel] = _median(np.asarray(backgrounds[g])[ry[sel], rx[sel]].astype(float), b_sel[sel])
-        hue_close = (hue_contrast(_edge_medians(obj_col, edge_of, E)[edge_of], behind)
-                     < float(background_row_window_contrast))
+        hue_close = _hue_close_rows(obj_col, bg_col, known_r, backgrounds, img_of, ry, rx, b_sel, edge_of, E,
+                                    float(background_row_window_contrast))
     apart_known = known_r & hue_close if background_row_window_px is not None else None
     use = _measurable_rows(lev.tolist(), (o_sel.any(axis=1) & b_sel.any(axis=1)).tolist(), where, E,
                            None if apart_known is None else apart_known.tolist())
@@ -780,6 +770,25 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
             pts[m][0].append(j0 + e_r if setup[m][2] else j0 + 2 * win - e_r)
             pts[m][1].append(float(i))
     return pts
+
+
+def _hue_close_rows(obj_col: np.ndarray, bg_col: np.ndarray, known: np.ndarray, backgrounds: list,
+                    img_of: np.ndarray, ry: np.ndarray, rx: np.ndarray, b_sel: np.ndarray, edge_of: np.ndarray,
+                    E: int, contrast: float) -> np.ndarray:
+    """(R,) the rows whose object and background are closer in hue than ``contrast`` (:func:`hue_contrast`):
+    the row window's and APART_KNOWN's rows.
+
+    The recorded background beside the edge (``known`` rows; the others keep the image's median
+    ``bg_col``) against the object's colour as its edge's rows see it (their median), not the row's two
+    colours in the image: where the silhouette bends across the rows (a bottle's shoulder) a row's
+    object side is partly background and its background side partly object, and a red bottle's
+    shoulder read as hue-close measured 0.9905 / 0.9931 -> 0.950 / 0.980 against the exact-cone slices
+    at 100 / 115 mm."""
+    behind = bg_col.copy()
+    for g in set(img_of[known].tolist()):
+        sel = np.flatnonzero(known & (img_of == g))
+        behind[sel] = _median(np.asarray(backgrounds[g])[ry[sel], rx[sel]].astype(float), b_sel[sel])
+    return hue_contrast(_edge_medians(obj_col, edge_of, E)[edge_of], behind) < contrast
 
 
 def _edge_medians(values: np.ndarray, edge_of: np.ndarray, E: int) -> np.ndarray:
