@@ -123,6 +123,8 @@ class RunResult:
     @add.register
     def _(self, x: ViewConsistency, ctx: RunContext) -> None:
         self.data["consistency"] = x.report
+        for d in x.report.get("dropped_views", []):  # a view the checks left out (its silhouette alone disagreed)
+            self._rows[d["view"]].update(status="dropped", error=f"checks: left out: {d['why']}")
 
     def add_partial(self, x: Any, ctx: RunContext) -> None:
         """What a failing stage had done (its exception's ``partial_result``): the views taken before

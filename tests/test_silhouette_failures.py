@@ -193,10 +193,11 @@ def test_poses_turned_against_their_images_fail_saying_by_how_much(tri12, tmp_pa
     assert "segmentation" not in msg
 
 
-def test_one_view_replayed_at_another_pose_is_named_in_a_note(tmp_path):
+def test_one_view_replayed_at_another_pose_is_left_out(tmp_path):
     """A red triangular prism, 12 views; view 3's image replaced by view 0's (30° round the circle): its
-    silhouette cuts the hull the others allow, one edge of 24 disagrees (fewer than the 10 % that fail a
-    run), and the run says so, naming the view that leaving out makes every edge agree."""
+    silhouette cuts the hull the others allow, and one edge of 24 disagrees.  By default (checks.drop_views=1)
+    view 3 is left out and the hull is the other 11's; with checks.drop_views=0 the run keeps it, says so
+    (fewer than the 10 % that fail a run), naming the view that leaving out makes every edge agree."""
     record(compose_cfg(["object=tri_prism", "noise=paper", "n=12"]), tmp_path / "tri", progress=False)
     ds = read_dataset(tmp_path / "tri")
     images = [ds.load_image(i) for i in range(12)]
@@ -204,11 +205,30 @@ def test_one_view_replayed_at_another_pose_is_named_in_a_note(tmp_path):
     write_dataset(tmp_path / "dup", ds.camera, ds.grasp_plane_z_mm, ds.views, images,
                   truth_cross_section_mm=ds.truth_cross_section_mm, truth_object=ds.truth_object,
                   truth_corners=ds.truth_corners, truth_height_mm=ds.truth_height_mm)
-    run_pipeline(compose_cfg(["capture=replay", f"capture.dataset={tmp_path / 'dup'}", "execute=dryrun",
-                              "recording.enabled=false", "recording.plots=false", "n=12"]), tmp_path / "run",
-                 progress=False)
-    r = json.loads((tmp_path / "run" / "result.json").read_text())
+    over = ["capture=replay", f"capture.dataset={tmp_path / 'dup'}", "execute=dryrun", "recording.enabled=false",
+            "recording.plots=false", "n=12"]
+    run_pipeline(compose_cfg(over + ["checks.drop_views=0"]), tmp_path / "kept", progress=False)
+    r = json.loads((tmp_path / "kept" / "result.json").read_text())
     assert r["status"] == "ok" and r["consistency"]["edges_disagreeing"] == 1
     note = next(n for n in r["notes"] if "outside the hull the other views allow" in n)
     assert "without view 3 every edge agrees" in note and "check view 3" in note
     assert r["metrics"]["area_ratio_vs_exact"] < 0.98  # the hull is cut indeed: the note is not a false alarm
+    run_pipeline(compose_cfg([o for o in over if not o.startswith("recording.enabled")]), tmp_path / "run",
+                 progress=False)
+    r = json.loads((tmp_path / "run" / "result.json").read_text())
+    from rerun.chunk import RrdReader
+
+    texts = {"/summary": [], "/log": []}
+    for ch in RrdReader(str(tmp_path / "run" / "run.rrd")).store().stream():
+        if str(ch.entity_path) in texts:
+            d = ch.to_record_batch().to_pydict()
+            texts[str(ch.entity_path)] += [t[0] for t in d.get("TextDocument:text", d.get("TextLog:text", []))]
+    assert any("views left out" in t and ": 3" in t for t in texts["/summary"])  # the recording says so too
+    assert any(t.startswith("view 3 left out by the checks") for t in texts["/log"])
+    assert r["status"] == "ok" and r["consistency"]["edges_disagreeing"] == 0
+    assert [d["view"] for d in r["consistency"]["dropped_views"]] == [3] and r["consistency"]["views_used"] == 11
+    # view 0's silhouette seen from view 3's pose: one edge lies 2.8° beyond the hull, and the hull was cut (above)
+    assert r["views"][3]["status"] == "dropped" and "reached beyond the hull" in r["views"][3]["error"]
+    assert any(n.startswith("checks: view 3 left out") for n in r["notes"])
+    # the exact-cone hull is of the 12 true poses; the 11 views' hull is within a few tenths of a percent of it
+    assert r["metrics"]["iou_vs_exact"] > 0.99 and r["metrics"]["area_ratio_vs_exact"] > 0.995

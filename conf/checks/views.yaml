@@ -7,3 +7,4 @@ max_edge_gap_deg: 1.5       # a silhouette ray farther than this from the hull d
 max_gap_fraction: 0.1       # more than this share of the rays disagreeing fails the run
 low_contrast: 20.0          # an edge placed where object and background differ by less than this (score units) is noted
 min_arc_px: 4.0             # an object spanning fewer pixels of the scan circle (the views' median) is noted
+drop_views: 1               # at most this many views are left out, each the one without which every other edge agrees (0: none)

@@ -15,8 +15,15 @@ line saying what it saw and what to try, when
   the rays with such a gap fails the run (a segmentation that cut part of the object in some
   views, or took a background edge for the object's).
 
+Before it judges, one view whose silhouette alone disagrees with every other is left out
+(``drop_views``, at most one by default): where leaving out that view makes every other ray
+touch the hull of the rest (:func:`lone_culprit`), the many views that agree outvote the one
+that does not (a face missed at low contrast, an image at another pose), the hull is rebuilt
+without it and the run says so (a note, ``consistency.dropped_views``, the view's ``status``
+``dropped``).  A disagreement that no one view explains is judged as it is.
+
 Either way it reports how consistent the views were (result.json ``consistency``): views
-taken and used, the skip reasons with their counts, and where the hull lies.
+taken and used, the skip reasons with their counts, the views left out, and where the hull lies.
 """
 
 from __future__ import annotations
@@ -206,6 +213,7 @@ class ViewChecks(RunStage):
     max_gap_fraction: float = 0.1  # more than this share of the rays disagreeing fails the run
     low_contrast: float = 20.0  # an edge placed where object and background differ by less (score units) is noted
     min_arc_px: float = 4.0  # an object spanning fewer pixels of the scan circle (the views' median) is noted
+    drop_views: int = 1  # at most this many views that alone disagree with all the others are left out (0: none)
 
     def __post_init__(self) -> None:
         f = float(self.min_used_fraction)
@@ -219,6 +227,8 @@ class ViewChecks(RunStage):
             raise ConfigError("min_arc_px", f"must be finite and >= 0 (0: no note), got {self.min_arc_px}")
         if not 0.0 <= float(self.max_gap_fraction) <= 1.0:
             raise ConfigError("max_gap_fraction", f"is a fraction of the rays, in [0, 1], got {self.max_gap_fraction}")
+        if isinstance(self.drop_views, bool) or not isinstance(self.drop_views, int) or not 0 <= self.drop_views <= 3:
+            raise ConfigError("drop_views", f"is a number of views, 0 (never leave one out) to 3, got {self.drop_views!r}")
 
     def __call__(self, x: Any, ctx: RunContext) -> ViewConsistency | None:
         hull, sil = upstream(x, Hull), upstream(x, Silhouettes)
@@ -237,6 +247,26 @@ class ViewChecks(RunStage):
                   if len(cams) else None}
         gaps = edge_gaps_deg(sil.cones, hull.vertices) if len(sil.cones) and len(hull.vertices) else np.zeros((0, 2))
         far = gaps > float(self.max_edge_gap_deg)
+        dropped: list[dict] = []
+        while far.any() and len(dropped) < int(self.drop_views):
+            out = leave_out_lone_culprit(sil, hull, far, float(self.max_edge_gap_deg))
+            if out is None:
+                break
+            sil, hull, row = out
+            dropped.append(row)
+            used = len(sil.cones)
+            gaps = edge_gaps_deg(sil.cones, hull.vertices)
+            far = gaps > float(self.max_edge_gap_deg)
+        if dropped:
+            report.update(views_used=used, used_fraction=used / n if n else 0.0,
+                          hull_centroid_from_cameras_mm=float(np.linalg.norm(hull.centroid - centre)))
+            inside = bool(MultiPoint([tuple(c) for c in cams]).convex_hull.contains(Point(*hull.centroid))) \
+                if around else None
+            report["hull_inside_cameras"] = inside
+            for row in dropped:
+                ctx.note(f"checks: view {row['view']} left out: {row['why']}; without it every other edge agrees "
+                         f"(checks.drop_views={int(self.drop_views)}; 0 keeps every view)")
+        report["dropped_views"] = dropped
         report.update(edge_gap_median_deg=float(np.median(gaps)) if gaps.size else None,
                       edge_gap_max_deg=float(gaps.max()) if gaps.size else None,
                       edges_disagreeing=int(far.sum()))
@@ -336,6 +366,42 @@ def lone_culprit(cones: list, hull, far: np.ndarray, max_gap: float) -> tuple[in
     if len(found) > 1:  # a cone that cut the hull and the one whose ray it left out of line: the cutter
         found = [f for f in found if f[1] > float(hull.polygon.area) * (1.0 + 1e-3)]
     return found[0] if len(found) == 1 else None
+
+
+def leave_out_lone_culprit(sil: Silhouettes, hull, far: np.ndarray, max_gap: float
+                           ) -> tuple[Silhouettes, Any, dict] | None:
+    """The silhouettes and hull without the one view whose leaving out makes every other ray touch the hull
+    of the rest (:func:`lone_culprit`), and what result.json says of it ({view, why, gap_deg}); None when no one
+    view explains the disagreement.
+
+    The view is copied with ``status`` ``dropped`` and its reason as ``error`` (the views given are left as they
+    are); the new hull's ``source`` is the new silhouettes, so every later stage reads the views it rests on."""
+    import dataclasses
+
+    from softgrasp.stages.hull import visual_hull
+
+    culprit = lone_culprit(sil.cones, hull, far, max_gap)
+    if culprit is None or len(sil.cones) <= 3:
+        return None
+    i = culprit[0]
+    v = int(sil.cones[i].view)
+    others = np.delete(far, i, axis=0)
+    if others.any():
+        why = (f"its silhouette cut the hull the other views allow ({int(others.sum())} of their edges lay up to "
+               f"{float(edge_gaps_deg(sil.cones, hull.vertices)[np.delete(np.arange(len(sil.cones)), i)].max()):.1f}° "
+               "outside it): a segmentation that missed part of the object there, or an image at another pose")
+    else:
+        why = ("its silhouette reached beyond the hull the other views allow (up to "
+               f"{float(edge_gaps_deg(sil.cones, hull.vertices)[i].max()):.1f}°, and its other edge may have cut "
+               "it): something beside the object in that view, or an image at another pose")
+    gap = float(edge_gaps_deg(sil.cones, hull.vertices).max())
+    views = [dataclasses.replace(w, status="dropped", error=f"checks, view {w.index}: left out: {why}")
+             if w.index == v and w.status == "used" else w for w in sil.views]
+    cones = sil.cones[:i] + sil.cones[i + 1:]
+    new_sil = dataclasses.replace(sil, views=views, cones=cones)
+    new_hull = visual_hull(cones)
+    new_hull.source = new_sil
+    return new_sil, new_hull, {"view": v, "why": why, "gap_deg": gap}
 
 
 def _culprit_says(cones: list, far: np.ndarray, culprit: tuple[int, float]) -> str:

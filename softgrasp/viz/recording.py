@@ -55,7 +55,7 @@ _MAGENTA, _CYAN, _WOOD = (220, 50, 220), (0, 200, 220), (150, 110, 60)
 LEGEND = {"truth": _GREEN, "exact-cone hull": _GREY, "hull": _RED, "real vertex": _ORANGE, "fake vertex": _CYAN,
           "grasp": _MAGENTA, "cameras": _BLUE}
 _NBV_INNER, _NBV_CAND = (250, 230, 60), (120, 120, 255)  # capture.policy=nbv: the inner bound, the candidates
-_SUMMARY_ORDER = ["execute", "grasp", "metrics", "edges"]  # the "result" panel: the outcome first
+_SUMMARY_ORDER = ["execute", "grasp", "metrics", "edges", "checks"]  # the "result" panel: the outcome first
 _PLOT_W, _PLOT_H = 360.0, 180.0  # the static 2-D plots' box (x: degrees)
 
 
@@ -577,6 +577,7 @@ def log_result(x: Any, rec: RunRecorder, ctx) -> None:
 def _register_stage_types() -> None:
     """The loggers of softgrasp's own result types (imported here: stages never import viz)."""
     from softgrasp.stages.base import View
+    from softgrasp.stages.checks import ViewConsistency
     from softgrasp.stages.cones import Silhouettes
     from softgrasp.stages.edge_filter import Edges
     from softgrasp.stages.evaluate import Metrics
@@ -601,6 +602,14 @@ def _register_stage_types() -> None:
     def _(s: Silhouettes, rec: RunRecorder, ctx) -> None:
         cams = np.array([v.pose.as_tuple()[:3] for v in s.used]).reshape(-1, 3)  # each at its own height
         rec.plane(float(ctx.z_mm), cams)
+
+    @log_result.register(ViewConsistency)
+    def _(c: ViewConsistency, rec: RunRecorder, ctx) -> None:
+        for d in c.report.get("dropped_views", []):
+            rec.text(f"view {d['view']} left out by the checks: {d['why']}", "WARN")
+        if c.report.get("dropped_views"):
+            rec.summary("checks", "views left out (alone, they disagreed with all the others): "
+                                  + ", ".join(str(d["view"]) for d in c.report["dropped_views"]))
 
     @log_result.register(Edges)
     def _(e: Edges, rec: RunRecorder, ctx) -> None:

@@ -8,13 +8,13 @@ import json
 import numpy as np
 import pytest
 
-from softgrasp.errors import StageError
+from softgrasp.errors import ConfigError, StageError
 from softgrasp.hardware.base import Pose
 from softgrasp.pipeline import run_pipeline
 from softgrasp.stages.base import RunContext, View
 from softgrasp.stages.checks import ViewChecks, surround
 from softgrasp.stages.cones import Silhouettes, cone_from_bearings
-from softgrasp.stages.hull import describe_skips, skip_reasons, visual_hull
+from softgrasp.stages.hull import Hull, describe_skips, skip_reasons, visual_hull
 from softgrasp.stages.segment import Segmentation
 
 from ..conftest import circle_positions, compose_cfg
@@ -104,7 +104,8 @@ def test_a_hull_inside_the_ring_passes_and_is_reported():
                           # every ray is tangent to one circle (the wedges' common disc): each touches the hull
                           "edge_gap_median_deg": pytest.approx(0.0, abs=0.01),
                           "edge_gap_max_deg": pytest.approx(0.0, abs=0.01), "edges_disagreeing": 0,
-                          "edges_low_contrast": 0, "arc_median_px": None}  # views without a scan: nothing to judge
+                          "edges_low_contrast": 0, "arc_median_px": None,  # views without a scan: nothing to judge
+                          "dropped_views": []}
 
 
 def _widened(sil: Silhouettes, views: list[int], by_deg: float) -> Silhouettes:
@@ -255,11 +256,11 @@ def test_cones_with_no_common_area_say_what_the_views_saw(tmp_path, over, says):
     assert msg.startswith("hull: the silhouette cones have no common area") and says in msg and "\n" not in msg
 
 
-def _checked(sil: Silhouettes) -> tuple[str, dict | None]:
-    """The checks' note or error message on ``sil``'s hull, and the report."""
+def _checked(sil: Silhouettes, **keys) -> tuple[str, dict | None]:
+    """The checks' note or error message on ``sil``'s hull, and the report (``keys``: the stage's)."""
     ctx = RunContext(camera=None, z_mm=69.0, seed=0)
     try:
-        out = ViewChecks()(_hull_of(sil), ctx)
+        out = ViewChecks(**keys)(_hull_of(sil), ctx)
         return " ".join(ctx.notes), out.report
     except StageError as e:
         return str(e), e.partial_result.report
@@ -269,17 +270,64 @@ def test_a_view_wider_than_the_others_allow_is_named_and_said_not_to_cut():
     """Six wedges tangent to one disc, view 1's entering ray turned 10° outwards (a shadow beside the object in
     that view): only its own ray lies out of line: the note names it and says it reaches beyond the hull the
     others allow (it had said the view cuts the hull)."""
-    text, rep = _checked(_widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1], 10.0))
-    assert rep["edges_disagreeing"] == 1
+    text, rep = _checked(_widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1], 10.0),
+                         drop_views=0)
+    assert rep["edges_disagreeing"] == 1 and rep["dropped_views"] == []
     assert "without view 1 every edge agrees: its silhouette reaches beyond the hull the others allow" in text
     assert "cuts the hull" not in text
+
+
+def test_a_view_wider_than_the_others_allow_is_left_out():
+    """The same six wedges, view 1's entering ray 10° out (checks.drop_views=1, the default): view 1 is left
+    out, the hull is the other five's (their rays all tangent to the disc: every gap 0), and the note and
+    result.json say which view and why."""
+    sil = _widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1], 10.0)
+    ctx = RunContext(camera=None, z_mm=69.0, seed=0)
+    out = ViewChecks()(_hull_of(sil), ctx)
+    rep = out.report
+    assert [d["view"] for d in rep["dropped_views"]] == [1] and rep["dropped_views"][0]["gap_deg"] > 5.0
+    assert rep["views_used"] == 5 and rep["edges_disagreeing"] == 0 and rep["edge_gap_max_deg"] < 0.01
+    assert "reached beyond the hull the other views allow" in rep["dropped_views"][0]["why"]
+    assert any(n.startswith("checks: view 1 left out: its silhouette reached beyond") for n in ctx.notes)
+    new_hull = out.source
+    assert isinstance(new_hull, Hull)
+    kept = new_hull.source
+    assert [v.index for v in kept.used] == [0, 2, 3, 4, 5] and kept.views[1].status == "dropped"
+    assert sil.views[1].status == "used"  # the views given are not changed
+    # the hull of the other five, built independently
+    assert new_hull.polygon.symmetric_difference(visual_hull([c for i, c in enumerate(sil.cones) if i != 1]).polygon
+                                                 ).area < 1e-9
 
 
 def test_a_view_that_cuts_the_hull_is_named_not_blamed_on_a_turn_of_every_view():
     """View 1's entering ray turned 3° inwards: it cuts the hull the others allow, and their rays there lie
     out of line.  Leaving view 1 out makes every edge agree and the hull larger (leaving out the view whose ray
     it put out of line makes them agree too, and changes no hull); no common turn of all the views is claimed."""
-    text, rep = _checked(_widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1], -3.0))
+    text, rep = _checked(_widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1], -3.0),
+                         drop_views=0)
     assert rep["edges_disagreeing"] >= 1
     assert "without view 1 every edge agrees: its silhouette cuts the hull the others allow" in text
     assert "turned by" not in text
+
+
+def test_a_view_that_cuts_the_hull_is_left_out_and_the_hull_grows_back():
+    """View 1's entering ray 3° inwards, checks.drop_views=1 (the default): view 1 is left out, and the hull is
+    the other five's, larger than the cut one and with every ray touching it."""
+    sil = _widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1], -3.0)
+    cut = _hull_of(sil)
+    ctx = RunContext(camera=None, z_mm=69.0, seed=0)
+    out = ViewChecks()(cut, ctx)
+    rep = out.report
+    assert [d["view"] for d in rep["dropped_views"]] == [1] and rep["edges_disagreeing"] == 0
+    assert "cut the hull the other views allow" in rep["dropped_views"][0]["why"]
+    rest = visual_hull([c for i, c in enumerate(sil.cones) if i != 1])
+    assert out.source.polygon.symmetric_difference(rest.polygon).area < 1e-9 and rest.area > cut.area * 1.01
+    # with drop_views=0 the hull stays cut and the run is only told
+    kept = ViewChecks(drop_views=0)(cut, RunContext(camera=None, z_mm=69.0, seed=0))
+    assert kept.source is cut and kept.report["dropped_views"] == [] and kept.report["edges_disagreeing"] >= 1
+
+
+@pytest.mark.parametrize("bad", [-1, 4, 1.5, True, None])
+def test_drop_views_is_checked(bad):
+    with pytest.raises(ConfigError, match="drop_views"):
+        ViewChecks(drop_views=bad)
