@@ -39,7 +39,7 @@ from softgrasp.stages.base import RunContext, RunStage, register, upstream
 from softgrasp.stages.cones import Silhouettes
 from softgrasp.stages.hull import Hull, _ranges, describe_skips, skip_reasons
 
-__all__ = ["ViewChecks", "ViewConsistency", "surround", "ring_centre", "edge_gaps_deg"]
+__all__ = ["ViewChecks", "ViewConsistency", "surround", "ring_centre", "edge_gaps_deg", "ends_off_the_mask"]
 
 
 @dataclass
@@ -129,6 +129,35 @@ def _median_arc_px(views: list) -> float | None:
     return float(np.median(px)) if px else None
 
 
+#: px: an end the sub-pixel scan placed farther than this from the mask's own whole-pixel edge is "off the mask"
+#: (:func:`ends_off_the_mask`).  Measured on capture=mujoco (n = 36, noise=paper, one frame): red, blue, wood
+#: and white prisms, every segmentation, at most 1.9 px (90 % within 1.3 px); a printed many-coloured prism
+#: (object.texture=print) 17 of 72 ends beyond 2 px, up to 6 px: its edges are unmixed against one object
+#: colour, which a print does not have.
+OFF_MASK_PX = 2.0
+#: a disagreement with at least this share of the ends off the mask is put down to the scan's unmixing
+OFF_MASK_FRACTION = 0.1
+
+
+def ends_off_the_mask(views: list, px: float = OFF_MASK_PX) -> tuple[int, int, float]:
+    """(how many ends, of how many, the largest distance in px): the used views' scan ends placed more than
+    ``px`` pixels of the scan curve from the chosen arc's whole-pixel ends in the mask (``ScanResult.arcs_deg``).
+    Views scanned from the mask alone (``scan=binary``) or without a camera are left out."""
+    radius: dict = {}
+    d: list[float] = []
+    for v in views:
+        sc, cam = getattr(v, "scan", None), getattr(v, "camera", None)
+        if sc is None or cam is None or sc.method == "binary" or not sc.arcs_deg:
+            continue
+        if id(cam) not in radius:
+            radius[id(cam)] = cam.scan_radius_px() * np.pi / 180.0  # px of the curve per degree
+        a, b = sc.arcs_deg[sc.chosen]
+        for got, mask in ((np.rad2deg(sc.theta_s), a), (np.rad2deg(sc.theta_e), b)):
+            d.append(abs((got - mask + 180.0) % 360.0 - 180.0) * radius[id(cam)])
+    d_a = np.asarray(d)
+    return int((d_a > px).sum()), len(d), float(d_a.max()) if len(d) else 0.0
+
+
 #: deg: the turns of every wedge about its camera that a disagreement is tried against (:func:`common_turn_deg`)
 TURNS_DEG = np.arange(-15.0, 15.0 + 1e-9, 0.25)
 
@@ -183,6 +212,12 @@ def _why_disagree(sil, low: int, below: float, hull=None, far: np.ndarray | None
     view turned the same way against its pose (the turn that makes them all agree,
     :func:`common_turn_deg`), or a segmentation that finds different things in different views."""
     used = len(sil.used)
+    off, ends, worst = ends_off_the_mask(sil.used)
+    if ends and off >= max(2, OFF_MASK_FRACTION * ends):
+        return (f"{off} of {ends} edges were placed more than {OFF_MASK_PX:g} px from the mask's own edge (up to "
+                f"{worst:.1f} px): the sub-pixel scan unmixes each edge against one object colour, which an object "
+                "printed or painted in many colours does not have; try scan=binary (each edge at the mask's whole "
+                "pixel: coarser, from the mask alone)")
     if low and low >= 0.1 * 2 * used:
         has_pass = any(getattr(v, "background", None) is not None for v in sil.used)
         more = (" more frames at each view and of the background pass (capture.view_frames=4 "
@@ -272,6 +307,7 @@ class ViewChecks(RunStage):
                       edges_disagreeing=int(far.sum()))
         weak = low_contrast_edges(sil.used, float(self.low_contrast))
         report["edges_low_contrast"] = sum(len(w) for _, w in weak)
+        report["ends_off_mask"] = ends_off_the_mask(sil.used)[0]
         report["arc_median_px"] = _median_arc_px(sil.used)  # (before the failures below: a failed run reports it too)
         result = ViewConsistency(report=report, source=hull)
         if used < float(self.min_used_fraction) * n:

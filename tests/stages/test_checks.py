@@ -105,7 +105,7 @@ def test_a_hull_inside_the_ring_passes_and_is_reported():
                           "edge_gap_median_deg": pytest.approx(0.0, abs=0.01),
                           "edge_gap_max_deg": pytest.approx(0.0, abs=0.01), "edges_disagreeing": 0,
                           "edges_low_contrast": 0, "arc_median_px": None,  # views without a scan: nothing to judge
-                          "dropped_views": []}
+                          "dropped_views": [], "ends_off_mask": 0}
 
 
 def _widened(sil: Silhouettes, views: list[int], by_deg: float) -> Silhouettes:
@@ -331,3 +331,51 @@ def test_a_view_that_cuts_the_hull_is_left_out_and_the_hull_grows_back():
 def test_drop_views_is_checked(bad):
     with pytest.raises(ConfigError, match="drop_views"):
         ViewChecks(drop_views=bad)
+
+
+class _Ring:
+    """A camera stand-in whose scan curve has 180/π px a degree (1 px a degree)."""
+
+    def scan_radius_px(self) -> float:
+        return 180.0 / np.pi
+
+
+def _scan(arc_deg: tuple[float, float], ends_deg: tuple[float, float], method: str = "coverage"):
+    from softgrasp.stages.scan import ScanResult
+
+    return ScanResult(theta_s=float(np.deg2rad(ends_deg[0] % 360)), theta_e=float(np.deg2rad(ends_deg[1] % 360)),
+                      p_s=np.zeros(2), p_e=np.zeros(2), arcs_deg=[(0.0, 1.0), arc_deg], chosen=1, method=method)
+
+
+def test_ends_off_the_mask_counts_the_ends_placed_far_from_the_masks_edge():
+    from softgrasp.stages.checks import ends_off_the_mask
+
+    cam = _Ring()
+    views = [View(index=0, image=None, pose=None, camera=cam, status="used", scan=_scan((10, 20), (10.5, 17.0))),
+             # across 0°: 359.5 is 0.5 px from 359, 2.5 px from 3 the other way
+             View(index=1, image=None, pose=None, camera=cam, status="used", scan=_scan((359, 3), (359.5, 5.5))),
+             # scan=binary's ends are the mask's: not judged, whatever they say
+             View(index=2, image=None, pose=None, camera=cam, status="used", scan=_scan((10, 20), (0, 30), "binary"))]
+    n, of, worst = ends_off_the_mask(views)
+    assert (n, of) == (2, 4) and worst == pytest.approx(3.0)
+    assert ends_off_the_mask(views, px=2.75)[0] == 1
+
+
+def test_views_that_disagree_with_ends_off_the_mask_are_put_down_to_the_scans_unmixing():
+    """Two of six wedges turned 3° inwards (no one view explains it: none is left out), and 3 of the 12 ends lie
+    3 px from the mask's edge (a printed, many-coloured object: measured on capture=mujoco's, 17 of 72 up to
+    6 px): the error says so and what to try; with the ends on the mask's edge it does not."""
+    def sil_with(off: bool) -> Silhouettes:
+        sil = _widened(_silhouettes_aimed_at(np.array([12.0, -5.0]), half_width_deg=8.0), [1, 4], -3.0)
+        for i, v in enumerate(sil.views):
+            v.camera = _Ring()
+            shift = 3.0 if off and i in (0, 2, 3) else 0.5
+            v.scan = _scan((100.0, 116.0), (100.0 + shift, 116.0))
+        return sil
+
+    text, rep = _checked(sil_with(True), max_gap_fraction=0.05)
+    assert text.startswith("checks: the views disagree") and rep["dropped_views"] == [] and rep["ends_off_mask"] == 3
+    assert "3 of 12 edges were placed more than 2 px from the mask's own edge (up to 3.0 px)" in text
+    assert "try scan=binary" in text
+    text, rep = _checked(sil_with(False), max_gap_fraction=0.05)
+    assert text.startswith("checks: the views disagree") and rep["ends_off_mask"] == 0 and "scan=binary" not in text
