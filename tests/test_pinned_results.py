@@ -70,7 +70,11 @@ def _renamed(want: dict) -> dict:
 ADDED_KEYS = {"consistency": "issue 12: how consistent the views were (softgrasp/stages/checks.py)"}
 #: fields added to a dict of the references since: (its dotted key, field) -> why (each checked by its own test)
 ADDED_FIELDS = {("consistency", "arc_median_px"): "2026-12-24: the views' median arc in pixels, for the note on "
-                                                  "objects too small in the images (tests/stages/test_checks.py)"}
+                                                  "objects too small in the images (tests/stages/test_checks.py)",
+                ("consistency", "dropped_views"): "2026-12-24: the views left out because, without each, every other "
+                                                  "edge agrees (checks.drop_views; tests/stages/test_checks.py)",
+                ("consistency", "ends_off_mask"): "2026-12-24: ends the scan placed more than 2 px from the mask's own "
+                                                  "edge, a many-coloured object's (tests/stages/test_checks.py)"}
 #: fields added to every item of a list since the references: (list's dotted key, field) -> why
 ADDED_ITEM_FIELDS = {("edges.evidence", "reason"): "issue 14.4: why a vertex is fake ('' when real)"}
 #: (case, dotted key) -> the value now, changed since the references
