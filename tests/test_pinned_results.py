@@ -25,9 +25,9 @@ PINNED = Path(__file__).parent / "data" / "pinned"
 CASES = {
     "sim_paper": ["object=rect_prism", "object.pose.x_mm=13", "object.pose.y_mm=-8", "object.pose.yaw_deg=17",
                   "n=36", "noise=paper", "seed=3", "capture.band_rays=all", "noise.draw=image", "scan.row_window_px=null",
-                  "edges.anchor_corners=false"],
+                  "edges.anchor_corners=false", "scan.median_level_px=null"],
     "replay_tri": ["capture=replay", "capture.dataset=tri_prism_paper", "execute=dryrun", "scan.row_window_px=null",
-                   "edges.anchor_corners=false"],
+                   "edges.anchor_corners=false", "scan.median_level_px=null"],
     "oracle_tri": ["object=tri_prism", "pipeline=oracle", "k2=0.001"],
     "failed_replay": ["capture=replay", "capture.dataset=tri_prism_paper", "segment.red_threshold=300", "n=8"],
     "sim_binary": ["object=half_cylinder", "object.pose.x_mm=10", "object.pose.y_mm=5", "n=12", "scan=binary",
@@ -43,6 +43,9 @@ CASES = {
 # 2026-12-24: each real corner's lines are turned onto their common point by default (edges.anchor_corners,
 # softgrasp/stages/anchor.py); the references intersect the lines as measured, which edges.anchor_corners=false
 # still gives (what anchoring changes in these runs: test_what_anchoring_changes_in_the_pinned_runs)
+# 2026-12-24 (second session): redness's and color's rows read the colours beside the edge nearer to it
+# (scan.median_level_px=[1.0, 2.0]); the references read them at scan.level_px, which scan.median_level_px=null
+# still gives (what it changes: test_what_reading_the_colours_nearer_changes_in_the_pinned_runs)
 # the same runs as the references were made, in the old spelling (translated, with a note)
 OLD_SPELLING = {
     "oracle_tri": ["object=tri_prism", "perception=oracle", "k2=0.001"],
@@ -353,3 +356,30 @@ def test_what_anchoring_changes_in_the_pinned_runs(case, tmp_path):
     assert abs(nm["iou_vs_exact"] - om["iou_vs_exact"]) < 0.002
     if case == "sim_paper":
         assert nm["iou_vs_exact"] > om["iou_vs_exact"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["sim_paper", "replay_tri"])
+def test_what_reading_the_colours_nearer_changes_in_the_pinned_runs(case, tmp_path):
+    """The two pinned runs on today's defaults, with redness's rows reading the colours beside the edge at
+    scan.median_level_px=[1.0, 2.0] (the default since the second session of 2026-12-24) and at
+    scan.level_px (null, as before): on the ray caster's plain wall, where no stripe lies beside an edge,
+    the same real corners within 0.25 mm, the grasp angle within 0.3°, the IoU against the exact-cone hull
+    within 0.0015 (measured sim_paper 0.9943 -> 0.9933, replay_tri 0.9976 -> 0.9975) and the bearing
+    errors' scatter no larger (0.0216° -> 0.0211°, 0.0142° -> 0.0116°).  What it is for, a striped wall's
+    edges: tests/hardware/test_mujoco_capture.py."""
+    cfg = [o for o in CASES[case] if o not in ("scan.row_window_px=null", "edges.anchor_corners=false",
+                                               "scan.median_level_px=null")]
+    runs = {}
+    for name, extra in (("near", []), ("level", ["scan.median_level_px=null"])):
+        run_pipeline(compose_cfg(cfg + extra), tmp_path / name, progress=False)
+        runs[name] = json.loads((tmp_path / name / "result.json").read_text())
+    near, level = runs["near"], runs["level"]
+    assert near["status"] == level["status"] == "ok"
+    assert near["edges"]["n_real"] == level["edges"]["n_real"] > 0
+    gaps = [min(math.dist(p, q) for q in near["edges"]["real_vertices_mm"]) for p in level["edges"]["real_vertices_mm"]]
+    assert max(gaps) < 0.25
+    assert abs(near["grasp"]["theta_deg"] - level["grasp"]["theta_deg"]) < 0.3
+    nm, lm = near["metrics"], level["metrics"]
+    assert abs(nm["iou_vs_exact"] - lm["iou_vs_exact"]) < 0.0015
+    assert nm["bearing_error_std_deg"] <= lm["bearing_error_std_deg"] + 1e-4

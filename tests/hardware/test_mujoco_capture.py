@@ -239,7 +239,9 @@ def test_redness_segmentation_of_a_red_prism_before_stripes(red36, tmp_path):
     """segment=redness before stripes, with no background pass: each row's crossing summed again over
     the pixels within 1 px of its first estimate (scan.row_window_px=1.0, the default since 2026-12-24),
     which drops most of the clipped coverage's bias (mean bearing error +0.098° -> +0.015°): 0.987
-    with every corner (over whole rows, scan.row_window_px=null: 0.980 with 3 of 4, the test below)."""
+    with every corner (over whole rows, scan.row_window_px=null: 0.980 with 3 of 4, the test below); with the
+    colours read nearer the edge (scan.median_level_px, the default since the second session of 2026-12-24)
+    0.990 (seeds 1, 2: 0.9915, 0.9925)."""
     _every_corner_at(_replay(red36, tmp_path, "segment=redness"), 0.985)
 
 
@@ -248,22 +250,29 @@ def test_redness_before_stripes_over_whole_rows_misses_a_corner(red36, tmp_path)
     the default before 2026-12-24) read 0.980 and call one of the four corners fake, with the lines as
     measured (edges.anchor_corners=false: anchoring's second look at the lines' own scatter finds that
     corner, so the window's part is seen without it)."""
-    r = _replay(red36, tmp_path, "segment=redness", "scan.row_window_px=null", "edges.anchor_corners=false")
+    r = _replay(red36, tmp_path, "segment=redness", "scan.row_window_px=null", "edges.anchor_corners=false",
+                "scan.median_level_px=null")
     assert r["status"] == "ok"
     assert 0.975 <= r["metrics"]["iou_vs_exact"] < 0.985
     assert r["metrics"]["real_vertices_found"] == 3
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met with the corners anchored (edges.anchor_corners, the "
-                   "default since 2026-12-24): 0.978 with 3 of 4 corners (0.986 with the lines as measured, the test "
-                   "below). Without a background pass each row's background is read beside the edge, and the stripes "
-                   "bias whole groups of lines by up to 0.2° (measured against the true corners): the filter's second "
-                   "look at the lines' scatter calls the 4th corner real, and its lines, two groups 0.17° apart, are "
-                   "turned onto a point 0.9 mm from the true corner")
 def test_color_segmentation_of_a_blue_prism_before_stripes_at_n36(blue36, tmp_path):
-    r = _replay(blue36, tmp_path, "segment=color")
+    """segment=color before stripes, no background pass: issue 12's 0.98, every corner (measured 0.986; seeds
+    1, 2: 0.991, 0.990).  Each row's colours are read nearer the edge (scan.median_level_px=[1.0, 2.0], the
+    default since the second session of 2026-12-24): a stripe boundary 2-4 px beside an edge had put
+    another grey into the row's median background than the one under the edge, for all the edge's rows at
+    once, and the anchoring turned two such groups of lines onto a point 0.9 mm off (0.978 at scan.level_px,
+    the test below)."""
+    _every_corner_at(_replay(blue36, tmp_path, "segment=color"), 0.98)
+
+
+def test_color_before_stripes_reading_the_colours_at_level_px(blue36, tmp_path):
+    """What the nearer reading changes: the same views with the colours read at scan.level_px
+    (scan.median_level_px=null, the default before) measure 0.978 with every corner, under issue 12's 0.98."""
+    r = _replay(blue36, tmp_path, "segment=color", "scan.median_level_px=null")
     assert r["status"] == "ok", r.get("error")
-    assert r["metrics"]["iou_vs_exact"] >= 0.98
+    assert 0.97 <= r["metrics"]["iou_vs_exact"] < 0.98 and r["metrics"]["real_vertices_found"] == 4
 
 
 def test_color_segmentation_of_a_blue_prism_before_stripes_at_n36_with_the_lines_as_measured(blue36, tmp_path):

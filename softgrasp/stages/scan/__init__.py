@@ -48,6 +48,10 @@ class CircleScan(ViewStage):
     row_window_px: Optional[float] = 1.0
     background_row_window_px: Optional[float] = 1.0
     background_row_window_contrast: Optional[float] = 30.0
+    # px [near, far]: where the rows without each pixel's background (segment=redness, color) read the
+    # colours beside the edge (circle.MEDIAN_LEVEL_PX: nearer than level_px, fewer stripes between);
+    # None: level_px
+    median_level_px: Optional[List[float]] = field(default_factory=lambda: [1.0, 2.0])
 
     def __post_init__(self) -> None:
         if not 360 <= int(self.samples) <= SAMPLES_MAX:
@@ -62,6 +66,13 @@ class CircleScan(ViewStage):
             raise ConfigError("level_px", f"need [near, far], two numbers in [0, 30] px, got {lv!r}")
         if not lv[0] < lv[1]:
             raise ConfigError("level_px", f"need [near, far] with near < far, got {lv}")
+        ml = self.median_level_px
+        if ml is not None:
+            ml = list(ml)
+            if len(ml) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 30
+                                       for v in ml) or not ml[0] < ml[1]:
+                raise ConfigError("median_level_px", f"need null (level_px) or [near, far], two numbers in [0, 30] px "
+                                                     f"with near < far, got {self.median_level_px!r}")
         for key in ("row_window_px", "background_row_window_px"):
             rw = getattr(self, key)
             if rw is not None and not (isinstance(rw, (int, float)) and not isinstance(rw, bool) and 0.5 <= rw <= 6):

@@ -46,6 +46,16 @@ _PROBE = np.array([0.0, 1e-4, 1e-6])  # rad: a scan point, its direction, Newton
 #: stripes 0.989 / 0.988 / 0.982 -> 0.992 / 0.996 / 0.986.  45 gave the white prism the same and cost
 #: wood 0.003 (some of its rows fall below; measured with the gate on each row's own two colours).
 BACKGROUND_WINDOW_CONTRAST = 30.0
+#: px [near, far]: where a pixel row without each pixel's own background (segment=redness, color) reads its
+#: object and background colours beside the edge (pixels from near + 0.5 to far + 1.5 px either side of
+#: the row's predicted crossing; scan.median_level_px, null: scan.level_px, [1.6, 3.0], which the rows
+#: with a background pass keep).  A striped wall's stripes run along a prism's vertical edges, so a stripe
+#: boundary 2-4 px beside an edge puts another grey into the row's median background than the one under
+#: the edge, for all the edge's rows at once: a bias of up to 0.2° per edge.  Read nearer, fewer edges
+#: have one there.  Measured on capture=mujoco (n = 36, noise=paper, seeds 0-2, before stripes), IoU
+#: against the exact-cone hull, [1.6, 3.0] -> [1.0, 2.0]: blue by `color` 0.978 / 0.983 / 0.980 -> see
+#: README; red by `redness` 0.988 / 0.987 / 0.986 -> see README.
+MEDIAN_LEVEL_PX = (1.0, 2.0)
 
 
 @dataclass
@@ -157,6 +167,7 @@ class _Params:
     row_window_px: float | None = 1.0
     background_row_window_px: float | None = 1.0
     background_row_window_contrast: float | None = BACKGROUND_WINDOW_CONTRAST
+    median_level_px: tuple[float, float] | None = MEDIAN_LEVEL_PX
 
     @classmethod
     def of(cls, cfg) -> "_Params":
@@ -164,13 +175,20 @@ class _Params:
         get = d.__getitem__ if d is not None else lambda k: getattr(cfg, k)
         lv = get("level_px")
         # (a config written before these keys existed has neither: the defaults)
-        rw, bw, bc = ((d.get(k, v) if d is not None else getattr(cfg, k, v))
-                      for k, v in (("row_window_px", cls.row_window_px),
-                                   ("background_row_window_px", cls.background_row_window_px),
-                                   ("background_row_window_contrast", cls.background_row_window_contrast)))
+        rw, bw, bc, ml = ((d.get(k, v) if d is not None else getattr(cfg, k, v))
+                          for k, v in (("row_window_px", cls.row_window_px),
+                                       ("background_row_window_px", cls.background_row_window_px),
+                                       ("background_row_window_contrast", cls.background_row_window_contrast),
+                                       ("median_level_px", cls.median_level_px)))
         return cls(str(get("method")), int(get("samples")), float(get("window_px")), (float(lv[0]), float(lv[1])),
                    float(get("merge_gap_deg")), float(get("min_arc_deg")), None if rw is None else float(rw),
-                   None if bw is None else float(bw), None if bc is None else float(bc))
+                   None if bw is None else float(bw), None if bc is None else float(bc),
+                   None if ml is None else (float(ml[0]), float(ml[1])))
+
+    @property
+    def beside_level_px(self) -> tuple[float, float]:
+        """Where a row without each pixel's background reads its two colours beside the edge."""
+        return self.level_px if self.median_level_px is None else self.median_level_px
 
 
 def _read_box(mx: np.ndarray, my: np.ndarray, h: int, w: int) -> tuple[int, int, int, int]:
@@ -576,9 +594,11 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params, again: bo
     for all of them.  ``again``: an edge read with its view's background whose fit lies beyond
     ``window_px`` of its start is read once more there (:data:`RECENTRE_PX`)."""
     out: list[list] = [[None] * len(it[1]) for it in items]
-    lv0, lv1 = p.level_px
-    win = int(np.ceil(p.window_px + lv1 + 1))
-    todo = [k for k, it in enumerate(items) if len(it[1]) and min(lv1 + 1.5, float(it[3])) >= lv0 + 1.0]
+    # a view read with each pixel's background (it[4]) reads the colours at level_px, one without at
+    # median_level_px (MEDIAN_LEVEL_PX)
+    lvs = [p.level_px if it[4] is not None else p.beside_level_px for it in items]
+    win = int(np.ceil(p.window_px + max(p.level_px[1], p.beside_level_px[1]) + 1))
+    todo = [k for k, it in enumerate(items) if len(it[1]) and min(lvs[k][1] + 1.5, float(it[3])) >= lvs[k][0] + 1.0]
     if not todo:
         return out
     theta0 = np.concatenate([np.asarray(items[k][1], float) for k in todo])
@@ -594,7 +614,7 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params, again: bo
         wide = background is not None
         setup += _edge_rows(qq[m0:m0 + len(th0)], into, image.shape[:2], win, half=WIDE_ROWS // 2 if wide else 3,
                             found=rows, m0=m0, img=g)
-        reach += [min(lv1 + 1.5, float(max_obj_px))] * len(th0)
+        reach += [min(lvs[k][1] + 1.5, float(max_obj_px))] * len(th0)
         fits += [(dict(drops=WIDE_ROWS // 2 - 1, bend_px=WIDE_BEND_PX, noise_sigmas=3.0), WIDE_ROWS // 2) if wide
                  else ({}, 3)] * len(th0)
         owner += [(k, e) for e in range(len(th0))]
@@ -603,7 +623,7 @@ def _refine_2d_views(items: list[tuple], cam: CameraModel, p: _Params, again: bo
     E = len(setup)
     pts = _row_crossings([items[k][0] for k in todo], rows, setup, E, win, p.level_px, reach,
                          [items[k][4] for k in todo], p.row_window_px, p.background_row_window_px,
-                         p.background_row_window_contrast)
+                         p.background_row_window_contrast, p.beside_level_px)
     # (a wide fit is handed copies: it drops rows from the lists it is given, and its fallback reads them all)
     lines = {m: _fit_edge_line(*((list(v) for v in pts[m]) if fits[m][0] else pts[m]), **fits[m][0])
              for m in range(E) if len(pts[m][0]) >= fits[m][1]}
@@ -688,7 +708,8 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
                    win: int, level_px: tuple[float, float], obj_reach: float | list[float],
                    backgrounds: np.ndarray | list | None = None, row_window_px: float | None = None,
                    background_row_window_px: float | None = None,
-                   background_row_window_contrast: float | None = None) -> list[tuple[list, list]]:
+                   background_row_window_contrast: float | None = None,
+                   median_level_px: tuple[float, float] | None = None) -> list[tuple[list, list]]:
     """Per edge, the (across, along) pixel positions where its clean rows cross it.
 
     Each row's colours are unmixed between the object's and the background's (medians
@@ -698,14 +719,14 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     row's first estimate (:func:`_window_share`), in the rows read against the median colours;
     ``background_row_window_px`` likewise in those read against their pixels' own background whose
     colours are close in hue (``background_row_window_contrast``: :func:`hue_contrast` below it; None:
-    every such row).
+    every such row).  ``median_level_px``: where the rows read against the median colours read them
+    (None: ``level_px``, which the rows read against their pixels' own background keep).
     ``images`` is one image or a list (each row read in the image its tuple names), ``backgrounds``
     likewise; ``obj_reach`` one number or one per edge.
     """
     if not isinstance(images, list):
         images, backgrounds = [images], [backgrounds]
     backgrounds = backgrounds if backgrounds is not None else [None] * len(images)
-    lv0, lv1 = level_px
     K = 2 * win + 1
     ar = np.arange(K)
     where = rows.where
@@ -717,11 +738,14 @@ def _row_crossings(images: np.ndarray | list, rows: _EdgeRows, setup: list[tuple
     seg = _row_pixels(images, ry, rx, img_of)  # (R, K, 3)
     reach = (np.asarray(obj_reach, float)[edge_of] if np.ndim(obj_reach) else np.full(R, float(obj_reach)))[:, None]
     near_obj = (j0s[:, None] + ar - xcs[:, None]) * sides[:, None]
+    known_r = np.array([backgrounds[g] is not None for g in range(len(images))])[img_of]
+    beside = level_px if median_level_px is None else median_level_px
+    lv0 = np.where(known_r, level_px[0], beside[0])[:, None]
+    lv1 = np.where(known_r, level_px[1], beside[1])[:, None]
     o_sel = (near_obj >= lv0 + 0.5) & (near_obj <= reach)
     b_sel = (-near_obj >= lv0 + 0.5) & (-near_obj <= lv1 + 1.5)
     lev = _median(np.concatenate([seg, seg]), np.concatenate([o_sel, b_sel]))  # (2R, 3)
     obj_col, bg_col = lev[:R], lev[R:]
-    known_r = np.array([backgrounds[g] is not None for g in range(len(images))])[img_of]
     hue_close = np.ones(R, bool)
     if background_row_window_contrast is not None and known_r.any():
         hue_close = _hue_close_rows(obj_col, bg_col, known_r, backgrounds, img_of, ry, rx, b_sel, edge_of, E,
