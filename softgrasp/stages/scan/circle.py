@@ -53,8 +53,8 @@ BACKGROUND_WINDOW_CONTRAST = 30.0
 #: boundary 2-4 px beside an edge puts another grey into the row's median background than the one under
 #: the edge, for all the edge's rows at once: a bias of up to 0.2° per edge.  Read nearer, fewer edges
 #: have one there.  Measured on capture=mujoco (n = 36, noise=paper, seeds 0-2, before stripes), IoU
-#: against the exact-cone hull, [1.6, 3.0] -> [1.0, 2.0]: blue by `color` 0.978 / 0.983 / 0.980 -> see
-#: README; red by `redness` 0.988 / 0.987 / 0.986 -> see README.
+#: against the exact-cone hull, [1.6, 3.0] -> [1.0, 2.0]: blue by `color` 0.978 / 0.983 / 0.980 -> 0.986 / 0.991 / 0.990,
+#: red by `redness` 0.988 / 0.987 / 0.986 -> 0.990 / 0.992 / 0.993 (README: JPEG, plain walls, the ray caster).
 MEDIAN_LEVEL_PX = (1.0, 2.0)
 
 
