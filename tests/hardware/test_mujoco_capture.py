@@ -198,7 +198,8 @@ def test_background_segmentation_of_a_wood_prism_before_stripes(tmp_path):
 
 @pytest.mark.xfail(strict=True, reason="issue 12 target not met for a white prism before the off-white wall with one "
                    "frame a view: 0.9848 with every corner here since the corners are anchored and the row window is on "
-                   "for rows this close in hue (0.941 with 3 of 4 before; seed 2: the views disagree). Not the "
+                   "for rows this close in hue (0.941 with 3 of 4 before; seeds 1, 2: 0.982, and 0.979 once the one view "
+                   "whose end missed a face lit like the wall is left out, checks.drop_views). Not the "
                    "method: the same scene at noise=none gives 0.995 (4/4), and without the pixel noise (the pose and "
                    "calibration noise kept) 0.990-0.992 (seeds 1, 2). The coverage is read from hue, 4-5° apart here, so σ = 2 levels "
                    "becomes ~0.45 px of scatter per row even summed near the edge; and 18 of 72 ends lie where the shaded "
