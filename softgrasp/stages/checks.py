@@ -114,18 +114,24 @@ def low_contrast_edges(views: list, below: float) -> list[tuple[int, list[str]]]
     return out
 
 
+def _px_per_deg(cam, cache: dict) -> float:
+    """Pixels of the scan curve per degree on ``cam`` (2π·r / 360, r the curve's mean radius), cached in ``cache``
+    per camera (the views share one, or a crop of it: 360 projections each)."""
+    if id(cam) not in cache:
+        cache[id(cam)] = cam.scan_radius_px() * np.pi / 180.0
+    return cache[id(cam)]
+
+
 def _median_arc_px(views: list) -> float | None:
     """The median width (px of the scan curve) of the used views' arcs: each one's angular width times
-    its camera's pixels per radian along the curve (2π·r / 2π, r its mean radius), or None without any."""
-    radius: dict = {}  # per camera (the views share one, or a crop of it): 360 projections each
+    its camera's pixels per degree along the curve, or None without any."""
+    radius: dict = {}
     px = []
     for v in views:
         cam = getattr(v, "camera", None)
         if getattr(v, "scan", None) is None or cam is None:
             continue
-        if id(cam) not in radius:
-            radius[id(cam)] = cam.scan_radius_px()
-        px.append(float(v.scan.width_deg) * np.pi / 180.0 * radius[id(cam)])
+        px.append(float(v.scan.width_deg) * _px_per_deg(cam, radius))
     return float(np.median(px)) if px else None
 
 
@@ -149,11 +155,9 @@ def ends_off_the_mask(views: list, px: float = OFF_MASK_PX) -> tuple[int, int, f
         sc, cam = getattr(v, "scan", None), getattr(v, "camera", None)
         if sc is None or cam is None or sc.method == "binary" or not sc.arcs_deg:
             continue
-        if id(cam) not in radius:
-            radius[id(cam)] = cam.scan_radius_px() * np.pi / 180.0  # px of the curve per degree
         a, b = sc.arcs_deg[sc.chosen]
         for got, mask in ((np.rad2deg(sc.theta_s), a), (np.rad2deg(sc.theta_e), b)):
-            d.append(abs((got - mask + 180.0) % 360.0 - 180.0) * radius[id(cam)])
+            d.append(abs((got - mask + 180.0) % 360.0 - 180.0) * _px_per_deg(cam, radius))
     d_a = np.asarray(d)
     return int((d_a > px).sum()), len(d), float(d_a.max()) if len(d) else 0.0
 
@@ -269,39 +273,21 @@ class ViewChecks(RunStage):
         hull, sil = upstream(x, Hull), upstream(x, Silhouettes)
         if hull is None or sil is None:  # nothing was seen (the oracle): nothing to check
             return None
-        n, used = len(sil.views), len(sil.cones)
+        # the cameras and the skips of the views as they came (a view left out below is neither)
         cams = np.array([v.pose.as_tuple()[:2] for v in sil.used]).reshape(-1, 2)
+        skipped = {why: len(views) for why, views in skip_reasons(sil)}
+        gaps = edge_gaps_deg(sil.cones, hull.vertices) if len(sil.cones) and len(hull.vertices) else np.zeros((0, 2))
+        sil, hull, gaps, dropped = self._leave_out(sil, hull, gaps, ctx)
+        far = gaps > float(self.max_edge_gap_deg)
+        n, used = len(sil.views), len(sil.cones)
         centre = ring_centre(cams) if len(cams) else None
         around = surround(cams, centre) if len(cams) else False
         inside = bool(MultiPoint([tuple(c) for c in cams]).convex_hull.contains(Point(*hull.centroid))) \
             if around else None
         report = {"views_taken": n, "views_used": used, "used_fraction": used / n if n else 0.0,
-                  "skipped": {why: len(views) for why, views in skip_reasons(sil)},
-                  "cameras_surround": around, "hull_inside_cameras": inside,
+                  "skipped": skipped, "cameras_surround": around, "hull_inside_cameras": inside,
                   "hull_centroid_from_cameras_mm": float(np.linalg.norm(hull.centroid - centre))
-                  if len(cams) else None}
-        gaps = edge_gaps_deg(sil.cones, hull.vertices) if len(sil.cones) and len(hull.vertices) else np.zeros((0, 2))
-        far = gaps > float(self.max_edge_gap_deg)
-        dropped: list[dict] = []
-        while far.any() and len(dropped) < int(self.drop_views):
-            out = leave_out_lone_culprit(sil, hull, far, float(self.max_edge_gap_deg))
-            if out is None:
-                break
-            sil, hull, row = out
-            dropped.append(row)
-            used = len(sil.cones)
-            gaps = edge_gaps_deg(sil.cones, hull.vertices)
-            far = gaps > float(self.max_edge_gap_deg)
-        if dropped:
-            report.update(views_used=used, used_fraction=used / n if n else 0.0,
-                          hull_centroid_from_cameras_mm=float(np.linalg.norm(hull.centroid - centre)))
-            inside = bool(MultiPoint([tuple(c) for c in cams]).convex_hull.contains(Point(*hull.centroid))) \
-                if around else None
-            report["hull_inside_cameras"] = inside
-            for row in dropped:
-                ctx.note(f"checks: view {row['view']} left out: {row['why']}; without it every other edge agrees "
-                         f"(checks.drop_views={int(self.drop_views)}; 0 keeps every view)")
-        report["dropped_views"] = dropped
+                  if len(cams) else None, "dropped_views": dropped}
         report.update(edge_gap_median_deg=float(np.median(gaps)) if gaps.size else None,
                       edge_gap_max_deg=float(gaps.max()) if gaps.size else None,
                       edges_disagreeing=int(far.sum()))
@@ -358,6 +344,23 @@ class ViewChecks(RunStage):
         return result
 
 
+    def _leave_out(self, sil: Silhouettes, hull, gaps: np.ndarray, ctx: RunContext) -> tuple:
+        """(silhouettes, hull, gaps, the views left out): up to ``drop_views`` times, the one view without which
+        every other edge agrees is left out (:func:`leave_out_lone_culprit`), each with a note."""
+        dropped: list[dict] = []
+        max_gap = float(self.max_edge_gap_deg)
+        while (gaps > max_gap).any() and len(dropped) < int(self.drop_views):
+            out = leave_out_lone_culprit(sil, hull, gaps, max_gap)
+            if out is None:
+                break
+            sil, hull, row = out
+            dropped.append(row)
+            gaps = edge_gaps_deg(sil.cones, hull.vertices)
+            ctx.note(f"checks: view {row['view']} left out: {row['why']}; without it every other edge agrees "
+                     f"(checks.drop_views={int(self.drop_views)}; 0 keeps every view)")
+        return sil, hull, gaps, dropped
+
+
 def _suspects(cones: list, hull, far: np.ndarray, cap: int = 8) -> list[int]:
     """The cone indices a left-out hull is tried without (:func:`lone_culprit`): each out-of-line ray's own
     cone, and the cones whose rays pass through the hull vertex nearest that ray (the ones that keep it off
@@ -404,11 +407,11 @@ def lone_culprit(cones: list, hull, far: np.ndarray, max_gap: float) -> tuple[in
     return found[0] if len(found) == 1 else None
 
 
-def leave_out_lone_culprit(sil: Silhouettes, hull, far: np.ndarray, max_gap: float
+def leave_out_lone_culprit(sil: Silhouettes, hull, gaps: np.ndarray, max_gap: float
                            ) -> tuple[Silhouettes, Any, dict] | None:
     """The silhouettes and hull without the one view whose leaving out makes every other ray touch the hull
     of the rest (:func:`lone_culprit`), and what result.json says of it ({view, why, gap_deg}); None when no one
-    view explains the disagreement.
+    view explains the disagreement.  ``gaps``: :func:`edge_gaps_deg` of ``sil``'s cones on ``hull``.
 
     The view is copied with ``status`` ``dropped`` and its reason as ``error`` (the views given are left as they
     are); the new hull's ``source`` is the new silhouettes, so every later stage reads the views it rests on."""
@@ -416,6 +419,7 @@ def leave_out_lone_culprit(sil: Silhouettes, hull, far: np.ndarray, max_gap: flo
 
     from softgrasp.stages.hull import visual_hull
 
+    far = gaps > max_gap
     culprit = lone_culprit(sil.cones, hull, far, max_gap)
     if culprit is None or len(sil.cones) <= 3:
         return None
@@ -424,13 +428,13 @@ def leave_out_lone_culprit(sil: Silhouettes, hull, far: np.ndarray, max_gap: flo
     others = np.delete(far, i, axis=0)
     if others.any():
         why = (f"its silhouette cut the hull the other views allow ({int(others.sum())} of their edges lay up to "
-               f"{float(edge_gaps_deg(sil.cones, hull.vertices)[np.delete(np.arange(len(sil.cones)), i)].max()):.1f}° "
-               "outside it): a segmentation that missed part of the object there, or an image at another pose")
+               f"{float(np.delete(gaps, i, axis=0).max()):.1f}° outside it): a segmentation that missed part of the "
+               "object there, or an image at another pose")
     else:
         why = ("its silhouette reached beyond the hull the other views allow (up to "
-               f"{float(edge_gaps_deg(sil.cones, hull.vertices)[i].max()):.1f}°, and its other edge may have cut "
-               "it): something beside the object in that view, or an image at another pose")
-    gap = float(edge_gaps_deg(sil.cones, hull.vertices).max())
+               f"{float(gaps[i].max()):.1f}°, and its other edge may have cut it): something beside the object in "
+               "that view, or an image at another pose")
+    gap = float(gaps.max())
     views = [dataclasses.replace(w, status="dropped", error=f"checks, view {w.index}: left out: {why}")
              if w.index == v and w.status == "used" else w for w in sil.views]
     cones = sil.cones[:i] + sil.cones[i + 1:]
